@@ -1,0 +1,11 @@
+"""`activestereo match` (placeholder until its issue lands)."""
+
+HELP = "not implemented yet"
+
+
+def add_arguments(parser):
+    pass
+
+
+def run(args):
+    raise NotImplementedError("activestereo match is not implemented yet")

@@ -1,0 +1,11 @@
+"""`activestereo render` (placeholder until its issue lands)."""
+
+HELP = "not implemented yet"
+
+
+def add_arguments(parser):
+    pass
+
+
+def run(args):
+    raise NotImplementedError("activestereo render is not implemented yet")

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine. It installs what it needs, then runs the job.
+#   ./run.sh reproduce [activestereo reproduce options]   the paper's comparison (results/paper)
+#   ./run.sh test [pytest options]                          the test suite
+#   ./run.sh setup                                          only install
+# Safe to run twice: each step checks first and says what it does.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")"
+
+VENV=${ACTIVESTEREO_VENV:-.venv}
+PY=${PYTHON:-python3}
+
+say() { printf '[run.sh] %s\n' "$*"; }
+
+find_libllvm() {
+    local f
+    for f in /usr/lib/x86_64-linux-gnu/libLLVM.so.19* /usr/lib/aarch64-linux-gnu/libLLVM.so.19* \
+             /usr/lib/llvm-19/lib/libLLVM.so* /usr/lib/*/libLLVM-19.so*; do
+        [ -e "$f" ] && { echo "$f"; return 0; }
+    done
+    return 1
+}
+
+ensure_llvm() {
+    if find_libllvm >/dev/null; then
+        say "libLLVM 19 found ($(find_libllvm)): Mitsuba's LLVM backend is available."
+        return
+    fi
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        say "Installing Debian's libllvm19 (Mitsuba's fast CPU backend, llvm_ad_mono)..."
+        apt-get update -qq || say "apt-get update failed; trying the install anyway"
+        if DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null; then
+            say "libllvm19 installed."
+        else
+            say "Could not install libllvm19: renders will use Mitsuba's slower scalar_rgb variant."
+        fi
+    else
+        say "libLLVM 19 not found and not root: renders will use Mitsuba's slower scalar_rgb variant."
+        say "(As root: apt-get install libllvm19.)"
+    fi
+}
+
+ensure_venv() {
+    if [ ! -x "$VENV/bin/python" ]; then
+        say "Creating the Python environment in $VENV ..."
+        "$PY" -m venv "$VENV"
+    fi
+    local stamp="$VENV/.installed-stamp"
+    if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+        say "Installing the package and its dependencies into $VENV (first time: a few minutes)..."
+        "$VENV/bin/python" -m pip install -q --upgrade pip
+        "$VENV/bin/python" -m pip install -q -e ".[dev]"
+        touch "$stamp"
+        say "Python environment ready."
+    else
+        say "Python environment $VENV is up to date."
+    fi
+}
+
+cmd=${1:-}
+[ $# -gt 0 ] && shift
+case "$cmd" in
+    setup)
+        ensure_llvm; ensure_venv ;;
+    reproduce)
+        ensure_llvm; ensure_venv
+        say "Running: activestereo reproduce $*"
+        exec "$VENV/bin/activestereo" reproduce "$@" ;;
+    test)
+        ensure_llvm; ensure_venv
+        say "Running the test suite: pytest $*"
+        exec "$VENV/bin/python" -m pytest "$@" ;;
+    *)
+        echo "usage: ./run.sh {reproduce|test|setup} [options]" >&2
+        exit 2 ;;
+esac

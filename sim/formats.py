@@ -1,0 +1,222 @@
+"""File formats others read: PFM, Middlebury ``calib.txt``, exact PNGs, and atomic writes.
+
+Every writer here writes to a temporary file in the target folder and renames it into place,
+so a reader never sees a half-written file and an interrupted run leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_json",
+    "write_pfm",
+    "read_pfm",
+    "write_png",
+    "read_png",
+    "write_calib_txt",
+    "read_calib_txt",
+]
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write UTF-8 ``text`` to ``path`` atomically."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
+
+
+def write_json(path: str | os.PathLike, obj, *, indent: int = 2) -> Path:
+    """Write ``obj`` as JSON atomically (sorted keys, numpy values converted)."""
+    text = json.dumps(obj, indent=indent, sort_keys=True, default=_json_default, allow_nan=True)
+    return atomic_write_text(path, text + "\n")
+
+
+# ---------------------------------------------------------------------------------------------
+# PFM
+# ---------------------------------------------------------------------------------------------
+
+def write_pfm(path: str | os.PathLike, image: np.ndarray) -> Path:
+    """Write a float32 image as PFM (little-endian, rows bottom-to-top).
+
+    ``image`` is (H, W) for ``Pf`` or (H, W, 3) for ``PF``. NaN is written as +inf, the
+    Middlebury convention for "unknown".
+    """
+    arr = np.asarray(image, dtype=np.float32)
+    if arr.ndim == 2:
+        header = b"Pf"
+    elif arr.ndim == 3 and arr.shape[2] == 3:
+        header = b"PF"
+    else:
+        raise ValueError(f"PFM needs an (H, W) or (H, W, 3) array, got shape {arr.shape}")
+    arr = np.where(np.isnan(arr), np.float32(np.inf), arr)
+    h, w = arr.shape[:2]
+    body = np.ascontiguousarray(arr[::-1]).astype("<f4").tobytes()
+    data = header + b"\n" + f"{w} {h}\n".encode() + b"-1.0\n" + body
+    return atomic_write_bytes(path, data)
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """Read a PFM file; returns float32 (H, W) or (H, W, 3), top row first."""
+    path = Path(path)
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    tokens = []
+    pos = 0
+    # header: three whitespace-separated tokens: magic, "W H", scale (W and H are two tokens)
+    while len(tokens) < 4:
+        m = re.compile(rb"\s*(\S+)").match(raw, pos)
+        if m is None:
+            raise ValueError(f"{path}: truncated PFM header")
+        tokens.append(m.group(1))
+        pos = m.end()
+    pos += 1  # the single whitespace byte after the scale
+    magic, w, h, scale = tokens
+    if magic not in (b"Pf", b"PF"):
+        raise ValueError(f"{path}: not a PFM file (magic {magic!r}, expected b'Pf' or b'PF')")
+    try:
+        w, h, scale = int(w), int(h), float(scale)
+    except ValueError as exc:
+        raise ValueError(f"{path}: malformed PFM header: {exc}") from None
+    channels = 3 if magic == b"PF" else 1
+    dtype = "<f4" if scale < 0 else ">f4"
+    count = w * h * channels
+    data = np.frombuffer(raw, dtype=dtype, count=count, offset=pos) if len(raw) - pos >= 4 * count \
+        else None
+    if data is None:
+        raise ValueError(f"{path}: PFM data truncated (expected {count} floats)")
+    shape = (h, w, 3) if channels == 3 else (h, w)
+    return np.ascontiguousarray(data.reshape(shape)[::-1]).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# PNG (exact values: no colour management, no gamma)
+# ---------------------------------------------------------------------------------------------
+
+def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
+    """Write a uint8 or uint16 image (H, W) or (H, W, 3 RGB) as PNG, values unchanged."""
+    import cv2
+
+    arr = np.asarray(image)
+    if arr.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"write_png needs uint8 or uint16 data, got {arr.dtype}")
+    if arr.ndim == 3 and arr.shape[2] == 3:
+        arr = arr[:, :, ::-1]  # RGB -> OpenCV's BGR
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr))
+    if not ok:
+        raise ValueError(f"could not encode PNG for {path}")
+    return atomic_write_bytes(path, buf.tobytes())
+
+
+def read_png(path: str | os.PathLike) -> np.ndarray:
+    """Read a PNG unchanged (uint8/uint16; colour images come back RGB)."""
+    import cv2
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such image")
+    arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if arr is None:
+        raise ValueError(f"{path}: not a readable image")
+    if arr.ndim == 3:
+        arr = arr[:, :, 2::-1] if arr.shape[2] >= 3 else arr
+    return arr
+
+
+# ---------------------------------------------------------------------------------------------
+# Middlebury calib.txt
+# ---------------------------------------------------------------------------------------------
+
+_INT_KEYS = ("width", "height", "ndisp", "isint")
+
+
+def _fmt_matrix(k: np.ndarray) -> str:
+    return "[" + "; ".join(" ".join(f"{v:.10g}" for v in row) for row in k) + "]"
+
+
+def write_calib_txt(path: str | os.PathLike, calib: Mapping) -> Path:
+    """Write a Middlebury ``calib.txt``.
+
+    ``calib`` holds ``cam0`` and ``cam1`` (3x3 K), ``doffs`` (px), ``baseline`` (mm), ``width``,
+    ``height``, ``ndisp`` and optionally ``isint``, ``vmin``, ``vmax``, ``dyavg``, ``dymax``.
+    """
+    lines = [
+        f"cam0={_fmt_matrix(np.asarray(calib['cam0'], dtype=float))}",
+        f"cam1={_fmt_matrix(np.asarray(calib['cam1'], dtype=float))}",
+    ]
+    for key in ("doffs", "baseline", "width", "height", "ndisp", "isint", "vmin", "vmax",
+                "dyavg", "dymax"):
+        if key in calib:
+            v = calib[key]
+            text = str(int(v)) if key in _INT_KEYS else f"{float(v):.10g}"
+            lines.append(f"{key}={text}")
+    return atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def read_calib_txt(path: str | os.PathLike) -> dict:
+    """Read a Middlebury ``calib.txt``; matrices come back as 3x3 float arrays."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no calib.txt")
+    out: dict = {}
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line:
+            continue
+        if "=" not in line:
+            raise ValueError(f"{path}:{n}: expected key=value, got {line!r}")
+        key, value = (s.strip() for s in line.split("=", 1))
+        if value.startswith("["):
+            rows = value.strip("[]").split(";")
+            try:
+                out[key] = np.array([[float(v) for v in r.split()] for r in rows])
+            except ValueError:
+                raise ValueError(f"{path}:{n}: malformed matrix for {key}") from None
+        else:
+            try:
+                num = float(value)
+            except ValueError:
+                raise ValueError(f"{path}:{n}: {key} must be a number, got {value!r}") from None
+            out[key] = int(num) if num.is_integer() and key in _INT_KEYS else num
+    for key in ("cam0", "cam1", "baseline"):
+        if key not in out:
+            raise ValueError(f"{path}: missing {key}=")
+    out.setdefault("doffs", 0.0)
+    return out
