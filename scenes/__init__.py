@@ -1,4 +1,50 @@
 """Textureless scenes built with trimesh: built-in scenes and a YAML scene-file format.
 
 World frame = the left camera's OpenCV frame (x right, y down, z forward), metres.
+``load_scene(name_or_path)`` takes a built-in name (``builtin_names()``) or a .yaml file path.
 """
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from scenes.builtin import builtin_names, builtin_spec, describe
+from scenes.scene import Scene, SceneObject
+from scenes.spec import SceneFileError, read_scene_file, scene_from_spec
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+
+__all__ = [
+    "DATA_DIR",
+    "Scene",
+    "SceneFileError",
+    "SceneObject",
+    "builtin_names",
+    "builtin_spec",
+    "describe",
+    "load_scene",
+    "read_scene_file",
+    "scene_from_spec",
+]
+
+
+def load_scene(name_or_path: str | os.PathLike, *, frames: int | None = None) -> Scene:
+    """Scene from a built-in name (see ``builtin_names()``) or a YAML scene-file path.
+
+    ``frames`` (if given) overrides the scene's frame count (per-frame motion steps are
+    generated for that many frames; an explicit ``poses`` list must have that length).
+    Raises SceneFileError (a ValueError) with a one-line message for an unknown name, a
+    missing file or an invalid file.
+    """
+    if isinstance(name_or_path, str) and name_or_path in builtin_names():
+        return scene_from_spec(builtin_spec(name_or_path), source=f"built-in scene "
+                               f"{name_or_path!r}", base_dir=DATA_DIR,
+                               default_name=name_or_path, frames=frames)
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise SceneFileError(f"scene must be a built-in name or a path, got {name_or_path!r}")
+    path = Path(name_or_path)
+    if path.is_file() or path.suffix.lower() in (".yaml", ".yml"):
+        return read_scene_file(path, frames=frames)
+    raise SceneFileError(f"unknown scene {os.fspath(name_or_path)!r}: pass a built-in name "
+                         f"({', '.join(builtin_names())}) or the path of a .yaml scene file")

@@ -1,0 +1,245 @@
+"""Table I in the paper's layout, the computed claims, and a self-contained ``report.html``.
+
+Everything here works on the plain dictionaries that :mod:`experiments.reproduce` writes to
+``table1.json``; nothing is typed in by hand.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from sim.formats import atomic_write_text
+
+PATTERN_LABELS = {"snb": "SNB", "random": "RAND", "gray": "GRAY"}
+
+# Thresholds of the claims, fixed before any run (see README "Claims"). "Correct" is the share
+# of evaluated pixels with an estimate within 1 px, i.e. 1 - Middlebury's totbad at 1.0 px.
+FAIL_CORRECT = 0.5          # a pattern "fails": fewer than half the evaluated pixels correct
+CLEAN_RELATIVE = 0.9        # "clean": at least 90 % of SNB's correct share at w_t = 3
+COVERAGE_GAIN = 2.0         # single-shot "multiplies" passive coverage: at least 2x
+OFFBASELINE_DROP = 0.10     # single-shot loses >= 10 points of correct pixels on the side wall
+OFFBASELINE_STABLE = 0.05   # while space-time SNB changes by < 5 points
+
+
+def correct_fraction(cell: Mapping) -> float:
+    """Fraction of evaluated pixels estimated within 1 px: ``1 - totbad_1_0``."""
+    return 1.0 - float(cell["totbad_1_0"])
+
+
+def _fmt(value, digits: int = 2) -> str:
+    if value is None:
+        return "-"
+    v = float(value)
+    if math.isinf(v):
+        return "inf"
+    if math.isnan(v):
+        return "nan"
+    return f"{v:.{digits}f}"
+
+
+def _pct(value) -> str:
+    return "-" if value is None else f"{100.0 * float(value):.1f}"
+
+
+def table1_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of Table I: one row per w_t; per pattern RMS, stddev (static) and
+    dynamic RMS, with coverage (%) and bad-1 (%) beside each RMS."""
+    patterns = list(table["meta"]["patterns"])
+    wts = [int(w) for w in table["meta"]["wt_values"]]
+    header = ["w_t"]
+    for section, label in (("static", "static"), ("dynamic", "dynamic")):
+        for p in patterns:
+            name = PATTERN_LABELS.get(p, p)
+            header += [f"{name} RMS {label}", f"{name} cov% {label}", f"{name} bad1% {label}"]
+        if section == "static":
+            header += [f"{PATTERN_LABELS.get(p, p)} stddev static" for p in patterns]
+    rows = []
+    for wt in wts:
+        row = [str(wt)]
+        for section in ("static", "dynamic"):
+            cells = [table.get(section, {}).get(p, {}).get(str(wt)) for p in patterns]
+            for c in cells:
+                if c is None:
+                    row += ["-", "-", "-"]
+                else:
+                    row += [_fmt(c["rms"]), _pct(c["coverage"]), _pct(c["bad_1_0"])]
+            if section == "static":
+                row += [_fmt(c.get("stddev") if c else None, 3) for c in cells]
+        rows.append(row)
+    return header, rows
+
+
+def table1_markdown(table: Mapping) -> str:
+    """Table I as GitHub markdown, with a caption saying how it was measured."""
+    meta = table["meta"]
+    header, rows = table1_rows(table)
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---:" for _ in header) + "|",
+    ]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    caption = (
+        f"RMS disparity error (px) against rendered ground truth on `{meta['scene_static']}` "
+        f"(static) and `{meta['scene_dynamic']}` (dynamic, stop motion), {meta['resolution']}, "
+        f"mask: {meta['mask']}. cov% = coverage, bad1% = share of estimates off by > 1 px "
+        f"(ETH3D). stddev = average per-pixel standard deviation of disparity over "
+        f"{meta['trials']} frames with independent sensor noise. Engine: {meta['engine']}. "
+        f"{meta['aggregation']}."
+    )
+    return caption + "\n\n" + "\n".join(lines) + "\n"
+
+
+def _claim(name: str, statement: str, held: bool, numbers: Mapping) -> dict:
+    return {"name": name, "statement": statement, "held": bool(held), "numbers": dict(numbers)}
+
+
+def compute_claims(table: Mapping, fig1: Mapping | None = None,
+                   offbaseline: Mapping | None = None) -> list[dict]:
+    """The paper's claims, each decided from the measured numbers."""
+    static, dynamic = table["static"], table["dynamic"]
+    claims = []
+
+    snb3, rand3, gray3 = static["snb"]["3"], static["random"]["3"], static["gray"]["3"]
+    c_snb, c_rand, c_gray = map(correct_fraction, (snb3, rand3, gray3))
+    claims.append(_claim(
+        "snb_beats_rand_wt3",
+        "Static, w_t = 3: SNB has a lower RMS and more correct pixels than RAND.",
+        snb3["rms"] < rand3["rms"] and c_snb > c_rand,
+        {"snb_rms": snb3["rms"], "rand_rms": rand3["rms"],
+         "snb_correct": c_snb, "rand_correct": c_rand}))
+    claims.append(_claim(
+        "gray_fails_wt3",
+        f"Static, w_t = 3: GRAY fails (fewer than {FAIL_CORRECT:.0%} of evaluated pixels "
+        "within 1 px): 6 bit planes cannot be told apart in 3 frames.",
+        c_gray < FAIL_CORRECT,
+        {"gray_correct": c_gray, "gray_rms": gray3["rms"], "threshold": FAIL_CORRECT}))
+
+    gray6 = static["gray"]["6"]
+    c_gray6 = correct_fraction(gray6)
+    claims.append(_claim(
+        "gray_clean_wt6",
+        f"Static, w_t = 6: GRAY is clean (at least {CLEAN_RELATIVE:.0%} of SNB's correct "
+        "fraction at w_t = 3).",
+        c_gray6 >= CLEAN_RELATIVE * c_snb,
+        {"gray_correct_wt6": c_gray6, "snb_correct_wt3": c_snb, "relative": CLEAN_RELATIVE}))
+
+    snb_dyn = {int(w): correct_fraction(c) for w, c in dynamic["snb"].items()}
+    wts = sorted(snb_dyn)
+    hi = max(wts)
+    mid = (3 + hi) // 2
+    grows = snb_dyn[3] > snb_dyn[mid] > snb_dyn[hi]
+    claims.append(_claim(
+        "dynamic_error_grows_with_wt",
+        f"Dynamic: SNB's share of wrong or missing pixels grows with w_t (3 < {mid} < {hi}).",
+        grows,
+        {f"snb_wrong_or_missing_wt{w}": 1.0 - snb_dyn[w] for w in wts}))
+
+    best = {p: max(correct_fraction(c) for c in dynamic[p].values()) for p in dynamic}
+    claims.append(_claim(
+        "snb_wins_dynamic",
+        "Dynamic: SNB's best w_t gives more correct pixels than any w_t of RAND or GRAY.",
+        best["snb"] > max(v for p, v in best.items() if p != "snb"),
+        {f"{p}_best_correct": v for p, v in best.items()}))
+
+    if fig1 is not None:
+        passive, active = fig1["passive"]["coverage"], fig1["single_shot"]["coverage"]
+        gain = active / passive if passive > 0 else math.inf
+        claims.append(_claim(
+            "single_shot_multiplies_coverage",
+            f"Fig. 1: block stereo with the single-shot SNB pattern covers at least "
+            f"{COVERAGE_GAIN:g}x the pixels that passive block stereo covers.",
+            gain >= COVERAGE_GAIN,
+            {"passive_coverage": passive, "single_shot_coverage": active, "gain": gain}))
+
+    if offbaseline is not None:
+        on, off = offbaseline["on_baseline"], offbaseline["off_baseline"]
+        ss_drop = correct_fraction(on["single_shot"]) - correct_fraction(off["single_shot"])
+        st_change = abs(correct_fraction(on["spacetime"]) - correct_fraction(off["spacetime"]))
+        claims.append(_claim(
+            "off_baseline_breaks_single_shot",
+            "Projector off the baseline: on the wall facing sideways the single-shot pattern "
+            f"loses at least {OFFBASELINE_DROP:.0%} of correct pixels, space-time SNB changes "
+            f"by less than {OFFBASELINE_STABLE:.0%}.",
+            ss_drop >= OFFBASELINE_DROP and st_change < OFFBASELINE_STABLE,
+            {"single_shot_correct_on": correct_fraction(on["single_shot"]),
+             "single_shot_correct_off": correct_fraction(off["single_shot"]),
+             "spacetime_correct_on": correct_fraction(on["spacetime"]),
+             "spacetime_correct_off": correct_fraction(off["spacetime"])}))
+    return claims
+
+
+def claims_markdown(claims: Sequence[Mapping]) -> str:
+    """The claims as a markdown list: held / did not hold, with the numbers."""
+    lines = []
+    for c in claims:
+        mark = "held" if c["held"] else "DID NOT HOLD"
+        nums = ", ".join(f"{k} = {_fmt(v, 3)}" for k, v in c["numbers"].items())
+        lines.append(f"- **{mark}**: {c['statement']} ({nums})")
+    return "\n".join(lines) + "\n"
+
+
+def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+_CSS = """
+body { font-family: sans-serif; max-width: 1200px; margin: 2em auto; color: #222; }
+table { border-collapse: collapse; font-size: 12px; margin: 1em 0; }
+th, td { border: 1px solid #bbb; padding: 3px 6px; text-align: right; }
+th { background: #eee; }
+.held { color: #070; font-weight: bold; } .failed { color: #b00; font-weight: bold; }
+figure { display: inline-block; margin: 0.5em; vertical-align: top; }
+figure img { max-width: 360px; border: 1px solid #ccc; }
+figcaption { font-size: 12px; max-width: 360px; }
+pre { background: #f6f6f6; padding: 0.5em; overflow-x: auto; }
+"""
+
+
+def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping],
+                      figures: Sequence[tuple[str, str]], extra_tables: Mapping | None = None,
+                      notes: Sequence[str] = ()) -> Path:
+    """Write ``report.html``: Table I, the claims, extra tables and the figures.
+
+    ``figures`` are (relative image path, caption) pairs, relative to the report's folder, so
+    the page opens from disk with no server.
+    """
+    meta = table["meta"]
+    header, rows = table1_rows(table)
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        "<title>activestereo: reproduction of Lim 2009, Table I</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>Optimized projection patterns (Lim, ICRA 2009), reproduced in simulation</h1>",
+        f"<p>Scenes <code>{html.escape(meta['scene_static'])}</code> (static) and "
+        f"<code>{html.escape(meta['scene_dynamic'])}</code> (dynamic), {meta['resolution']}, "
+        f"engine {html.escape(meta['engine'])}, mask {html.escape(meta['mask'])}, "
+        f"{html.escape(meta['aggregation'])}.</p>",
+        "<h2>Claims (computed from the numbers)</h2><ul>",
+    ]
+    for c in claims:
+        cls, mark = ("held", "held") if c["held"] else ("failed", "did not hold")
+        nums = ", ".join(f"{html.escape(k)} = {_fmt(v, 3)}" for k, v in c["numbers"].items())
+        parts.append(f"<li><span class='{cls}'>{mark}</span>: {html.escape(c['statement'])}"
+                     f" <small>({nums})</small></li>")
+    parts.append("</ul><h2>Table I</h2>")
+    parts.append(_html_table(header, rows))
+    for title, (thead, trows) in (extra_tables or {}).items():
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        parts.append(_html_table(thead, trows))
+    parts.append("<h2>Figures</h2>")
+    for src, caption in figures:
+        parts.append(f"<figure><a href='{html.escape(src)}'><img src='{html.escape(src)}' "
+                     f"alt='{html.escape(caption)}'></a><figcaption>{html.escape(caption)}"
+                     "</figcaption></figure>")
+    if notes:
+        parts.append("<h2>Notes</h2><ul>")
+        parts += [f"<li>{html.escape(n)}</li>" for n in notes]
+        parts.append("</ul>")
+    parts.append("</body></html>\n")
+    return atomic_write_text(path, "\n".join(parts))
