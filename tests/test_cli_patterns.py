@@ -1,0 +1,103 @@
+"""`activestereo patterns` / `uniqueness` run in-process; PNGs decoded back to the JSON."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from experiments.cli import main
+
+FAMILY_ARGS = {
+    "snb": [],
+    "gray": [],
+    "random": ["--seed", "3", "--planes", "5"],
+    "debruijn-separator": ["--k", "3"],
+    "xor": [],
+}
+
+
+def load(out):
+    meta = json.loads((out / "patterns.json").read_text())
+    planes = [cv2.imread(str(out / name), cv2.IMREAD_UNCHANGED) for name in meta["planes"]]
+    return meta, planes
+
+
+@pytest.mark.parametrize("family", list(FAMILY_ARGS))
+def test_patterns_pngs_decode_to_json(family, tmp_path, capsys):
+    out = tmp_path / family
+    rc = main(["patterns", family, "--out", str(out), "--width", "150", "--height", "10",
+               "--stripe-px", "3", *FAMILY_ARGS[family]])
+    assert rc == 0
+    assert "patterns.json" in capsys.readouterr().out
+    meta, planes = load(out)
+    assert meta["family"] == family
+    assert sorted(p.name for p in out.glob("plane_*.png")) == meta["planes"]
+    assert len(meta["codewords"]) == 50
+    for img in planes:
+        assert img.dtype == np.uint8 and img.shape == (10, 150)
+        assert set(np.unique(img).tolist()) <= {0, 255}
+    for j, cw in enumerate(meta["codewords"]):
+        for t, img in enumerate(planes):
+            stripe = img[:, 3 * j : 3 * j + 3]
+            assert np.all(stripe == stripe[0, 0])
+            assert int(stripe[0, 0] == 255) == int(cw[t])
+    if meta["sequence"] is not None:
+        period = len(meta["sequence"])
+        for j, cw in enumerate(meta["codewords"]):
+            assert int(cw, 2) == meta["sequence"][j % period]
+
+
+def test_single_shot_png_bands(tmp_path):
+    out = tmp_path / "ss"
+    assert main(["patterns", "snb", "--single-shot", "--band-px", "3", "--out", str(out),
+                 "--width", "84", "--height", "20", "--stripe-px", "2"]) == 0
+    meta, planes = load(out)
+    assert len(planes) == 1
+    img = planes[0]
+    assert set(np.unique(img).tolist()) <= {0, 255}
+    for j, cw in enumerate(meta["codewords"]):
+        for y in range(20):
+            assert int(img[y, 2 * j] == 255) == int(cw[(y // 3) % 3])
+
+
+def test_stale_planes_removed(tmp_path):
+    out = tmp_path / "p"
+    assert main(["patterns", "gray", "--out", str(out), "--width", "32", "--height", "2"]) == 0
+    assert len(list(out.glob("plane_*.png"))) == 6
+    assert main(["patterns", "snb", "--out", str(out), "--width", "32", "--height", "2"]) == 0
+    assert len(list(out.glob("plane_*.png"))) == 3
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["patterns", "snb", "--k", "9"], "7 or 11"),
+    (["patterns", "snb", "--k", "2"], "k >= 3"),
+    (["patterns", "gray", "--stripe-px", "0"], "stripe_px"),
+    (["patterns", "snb", "--width", "300000", "--height", "300000"], "GiB"),
+    (["patterns", "gray", "--single-shot"], "snb"),
+])
+def test_patterns_errors(argv, needle, tmp_path, capsys):
+    assert main([*argv, "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_uniqueness_cli(capsys):
+    assert main(["uniqueness", "snb", "--width", "256", "--height", "4"]) == 0
+    text = capsys.readouterr().out
+    assert "unique: 0 position" in text
+    assert main(["uniqueness", "gray", "--width", "256", "--height", "4", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["n_repeating"] > 0 and not rep["unique"] and rep["w_t"] == 3
+    assert main(["uniqueness", "gray", "--width", "256", "--height", "4", "--wt", "6",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["unique"]
+    assert main(["uniqueness", "snb", "--width", "256", "--height", "4", "--window-stripes",
+                 "2", "--range-stripes", "42", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["unit"] == "stripe" and rep["n_repeating"] == 64 - 1 - 42
+    assert main(["uniqueness", "snb", "--single-shot", "--width", "256", "--height", "12",
+                 "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["unique"] and rep["window_y"] == 6 and rep["w_t"] == 1
+    assert main(["uniqueness", "snb", "--window-px", "5", "--range-stripes", "3"]) == 2
