@@ -1,0 +1,355 @@
+"""Disparity error metrics against ground truth (ETH3D, Middlebury SDK and KITTI definitions).
+
+Conventions (``shared/docs/evaluation.md``):
+
+- Evaluated pixels: finite ground truth; for the ``"nonocc"`` mask also ``mask == 255``
+  (non-occluded and lit). ``"all"`` is every pixel with finite ground truth.
+- An estimate is *missing* (a hole) where it is NaN/inf or ``|d| > width``.
+- Error ``e = estimate - gt`` in pixels. Thresholds are strict: a pixel is bad if ``|e| > t``.
+- Rates are fractions in [0, 1], not percent.
+- Numbers are pooled over pixels: every evaluated pixel (of every frame, when pooling
+  frames) weighs the same.
+
+Keys of one result (one mask):
+
+==================  ==========================================================================
+``coverage``        n_estimated / n_evaluated
+``bad_T``           #(|e| > T) / n_estimated (ETH3D); 1 when nothing is estimated
+``avgerr``          mean |e| over estimated pixels (px); inf when nothing is estimated
+``rms``             sqrt(mean e^2) over estimated pixels (px); inf when nothing is estimated
+``aQ``              sorted |e| at index floor(n_estimated * Q / 100), clamped to n - 1 (px)
+``invalid``         n_missing / n_evaluated (Middlebury ``invalid``)
+``bad_all_T``       #(|e| > T) / n_evaluated (Middlebury ``bad``, holes not counted)
+``totbad_T``        bad_all_T + invalid (Middlebury ``totbad``, holes count as errors)
+``d1``              #(|e| > 3 and |e| / |gt| > 0.05) / n_estimated (KITTI D1)
+``d1_total``        (#D1 outliers + n_missing) / n_evaluated (holes count as outliers)
+``depth_*``         with a calibration: Z = f B / (d + doffs) in metres; ``depth_rms_m``,
+                    ``depth_avgerr_m`` and ``depth_rel`` = mean |Z_est - Z_gt| / Z_gt over
+                    estimated pixels with d + doffs > 0 for both maps (``n_depth`` of them)
+==================  ==========================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "AGGREGATION_POOLED",
+    "QUANTILES",
+    "KITTI_ABS_PX",
+    "KITTI_REL",
+    "missing_estimate",
+    "evaluated_pixels",
+    "evaluate_disparity",
+    "evaluate_frames",
+    "evaluate_pixels",
+    "average_results",
+    "disparity_std_map",
+    "disparity_std_over_trials",
+    "threshold_key",
+]
+
+AGGREGATION_POOLED = "pooled over pixels"
+QUANTILES = (50, 90, 95, 99)  # a50, a90, a95, a99 (percent)
+KITTI_ABS_PX = 3.0
+KITTI_REL = 0.05
+MASK_NAMES = ("nonocc", "all")
+
+
+def threshold_key(t: float) -> str:
+    """Metric-name suffix of threshold ``t``: 0.5 -> ``"0_5"``, 1 -> ``"1_0"``."""
+    return f"{float(t)}".replace(".", "_").replace("-", "m")
+
+
+def missing_estimate(estimate: np.ndarray, width: int | None = None) -> np.ndarray:
+    """Boolean map of holes: NaN/inf, or ``|d| > width`` (default: the map's own width)."""
+    est = np.asarray(estimate)
+    width = est.shape[-1] if width is None else width
+    with np.errstate(invalid="ignore"):
+        return ~np.isfinite(est) | (np.abs(est) > width)
+
+
+def evaluated_pixels(gt: np.ndarray, mask: np.ndarray | None, which: str) -> np.ndarray:
+    """Boolean map of evaluated pixels for mask name ``which`` (``"nonocc"`` or ``"all"``).
+
+    ``"all"`` is every pixel with finite ground truth; ``"nonocc"`` also needs
+    ``mask == 255`` (a boolean ``mask`` is used as is).
+    """
+    gt = np.asarray(gt)
+    finite = np.isfinite(gt)
+    if which == "all":
+        return finite
+    if which != "nonocc":
+        raise ValueError(f"mask must be 'nonocc' or 'all', got {which!r}")
+    if mask is None:
+        raise ValueError("the 'nonocc' mask needs a mask array (255 = evaluated); pass mask=")
+    mask = np.asarray(mask)
+    if mask.shape != gt.shape:
+        raise ValueError(f"mask shape {mask.shape} differs from ground truth shape {gt.shape}")
+    sel = mask if mask.dtype == bool else (mask == 255)
+    return finite & sel
+
+
+def _check_thresholds(thresholds: Sequence[float]) -> tuple[float, ...]:
+    ts = tuple(float(t) for t in thresholds)
+    if not ts or any(not np.isfinite(t) or t < 0 for t in ts):
+        raise ValueError(f"thresholds must be finite, non-negative px values, got {thresholds!r}")
+    return ts
+
+
+def _calib_params(calib: Mapping) -> tuple[float, float, float]:
+    """(f px, baseline m, doffs px) from a Middlebury calib dict (baseline in mm)."""
+    try:
+        f = float(np.asarray(calib["cam0"], dtype=float)[0, 0])
+        baseline_m = float(calib["baseline"]) / 1000.0
+    except (KeyError, IndexError, TypeError):
+        raise ValueError("calib needs 'cam0' (3x3 K) and 'baseline' (mm), as read_calib_txt "
+                         "returns") from None
+    return f, baseline_m, float(calib.get("doffs", 0.0))
+
+
+def evaluate_pixels(
+    estimate: np.ndarray,
+    gt: np.ndarray,
+    *,
+    calib: Mapping | None = None,
+    thresholds: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    width: int,
+    max_disparity: float | None = None,
+) -> dict:
+    """Metrics over a flat list of evaluated pixels.
+
+    Parameters
+    ----------
+    estimate, gt : (N,) arrays of the evaluated pixels (gt finite), px.
+    width : image width in px (estimates with ``|d| > width`` are holes).
+    max_disparity : if given, finite estimates are clipped to [0, max_disparity] before the
+        error is taken (as the Middlebury SDK's ``maxdisp``).
+
+    Returns
+    -------
+    dict of the metrics in the module docstring plus ``n_evaluated``, ``n_estimated``,
+    ``n_missing``, ``thresholds`` and ``aggregation``.
+    """
+    est = np.asarray(estimate, dtype=np.float64).ravel()
+    g = np.asarray(gt, dtype=np.float64).ravel()
+    if est.shape != g.shape:
+        raise ValueError(f"estimate has {est.size} pixels, ground truth {g.size}")
+    if not np.all(np.isfinite(g)):
+        raise ValueError("evaluate_pixels needs finite ground truth at every evaluated pixel")
+    ts = _check_thresholds(thresholds)
+    hole = missing_estimate(est, width)
+    n_eval = int(g.size)
+    e_est = est[~hole]
+    if max_disparity is not None:
+        e_est = np.clip(e_est, 0.0, float(max_disparity))
+    g_est = g[~hole]
+    err = e_est - g_est
+    abs_err = np.abs(err)
+    n_est = int(abs_err.size)
+    n_miss = n_eval - n_est
+
+    def frac(num, den, empty):
+        return float(num) / den if den > 0 else empty
+
+    out: dict = {
+        "n_evaluated": n_eval,
+        "n_estimated": n_est,
+        "n_missing": n_miss,
+        "thresholds": list(ts),
+        "aggregation": AGGREGATION_POOLED,
+        "units": "disparity errors in px; rates as fractions in [0, 1]",
+        "max_disparity": None if max_disparity is None else float(max_disparity),
+    }
+    nan = float("nan")
+    out["coverage"] = frac(n_est, n_eval, nan)
+    out["invalid"] = frac(n_miss, n_eval, nan)
+    for t in ts:
+        k = threshold_key(t)
+        n_bad = int(np.count_nonzero(abs_err > t))
+        out[f"bad_{k}"] = frac(n_bad, n_est, 1.0)
+        out[f"bad_all_{k}"] = frac(n_bad, n_eval, nan)
+        out[f"totbad_{k}"] = frac(n_bad + n_miss, n_eval, nan)
+    inf = float("inf")
+    if n_est:
+        out["avgerr"] = float(abs_err.mean())
+        out["rms"] = float(np.sqrt(np.mean(err * err)))
+        srt = np.sort(abs_err)
+        for q in QUANTILES:
+            out[f"a{q}"] = float(srt[min(n_est * q // 100, n_est - 1)])
+    else:
+        out["avgerr"] = inf
+        out["rms"] = inf
+        for q in QUANTILES:
+            out[f"a{q}"] = inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        outlier = (abs_err > KITTI_ABS_PX) & (abs_err / np.abs(g_est) > KITTI_REL)
+    n_d1 = int(np.count_nonzero(outlier))
+    out["d1"] = frac(n_d1, n_est, 1.0)
+    out["d1_total"] = frac(n_d1 + n_miss, n_eval, nan)
+    if calib is not None:
+        f, b, doffs = _calib_params(calib)
+        ok = (e_est + doffs > 0) & (g_est + doffs > 0)
+        z_est = f * b / (e_est[ok] + doffs)
+        z_gt = f * b / (g_est[ok] + doffs)
+        dz = z_est - z_gt
+        n_z = int(dz.size)
+        out["n_depth"] = n_z
+        out["depth_rms_m"] = float(np.sqrt(np.mean(dz * dz))) if n_z else inf
+        out["depth_avgerr_m"] = float(np.mean(np.abs(dz))) if n_z else inf
+        out["depth_rel"] = float(np.mean(np.abs(dz) / z_gt)) if n_z else inf
+    return out
+
+
+def _as_2d(name: str, a) -> np.ndarray:
+    a = np.asarray(a)
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be an (H, W) array, got shape {a.shape}")
+    return a
+
+
+def evaluate_disparity(
+    estimate: np.ndarray,
+    gt: np.ndarray,
+    mask: np.ndarray | None = None,
+    *,
+    calib: Mapping | None = None,
+    thresholds: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    max_disparity: float | None = None,
+) -> dict:
+    """Score one (H, W) disparity map against ground truth.
+
+    Parameters
+    ----------
+    estimate : (H, W) disparity in px, NaN/inf (or ``|d| > W``) where missing.
+    gt : (H, W) ground-truth disparity in px, NaN/inf where unknown.
+    mask : (H, W) uint8 Middlebury/ETH3D mask (255 = evaluated) or bool; without it only
+        ``"all"`` is computed.
+    calib : Middlebury calib dict (``read_calib_txt``) for depth errors in metres.
+    thresholds : bad-pixel thresholds in px (strict ``|e| > t``).
+    max_disparity : clip finite estimates to [0, max_disparity] first (Middlebury
+        ``maxdisp``); None = no clipping.
+
+    Returns
+    -------
+    dict mapping ``"nonocc"`` (if a mask is given) and ``"all"`` to result dicts (see the
+    module docstring); each also records ``mask``, ``resolution`` and ``aggregation``.
+    """
+    est = _as_2d("estimate", estimate)
+    gt = _as_2d("gt", gt)
+    if est.shape != gt.shape:
+        raise ValueError(f"estimate shape {est.shape} differs from ground truth shape "
+                         f"{gt.shape}; pass a disparity map of the dataset's resolution")
+    return evaluate_frames(est[None], gt[None], None if mask is None else np.asarray(mask)[None],
+                           calib=calib, thresholds=thresholds, max_disparity=max_disparity)
+
+
+def evaluate_frames(
+    estimates: np.ndarray,
+    gts: np.ndarray,
+    masks: np.ndarray | None = None,
+    *,
+    calib: Mapping | None = None,
+    thresholds: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    max_disparity: float | None = None,
+) -> dict:
+    """Score F frames pooled over pixels: the evaluated pixels of all frames are concatenated.
+
+    ``estimates``, ``gts`` and ``masks`` are (F, H, W) stacks (a single (H, W) ground truth /
+    mask is broadcast to every frame, for static scenes). Returns the same layout as
+    :func:`evaluate_disparity`, with ``n_frames`` recorded.
+    """
+    est = np.asarray(estimates)
+    if est.ndim != 3:
+        raise ValueError(f"estimates must be an (F, H, W) stack, got shape {est.shape}")
+    gts = np.asarray(gts)
+    if gts.ndim == 2:
+        gts = np.broadcast_to(gts, est.shape)
+    if gts.shape != est.shape:
+        raise ValueError(f"ground truth shape {gts.shape} differs from estimates {est.shape}")
+    if masks is not None:
+        masks = np.asarray(masks)
+        if masks.ndim == 2:
+            masks = np.broadcast_to(masks, est.shape)
+        if masks.shape != est.shape:
+            raise ValueError(f"mask shape {masks.shape} differs from estimates {est.shape}")
+    n_frames, h, w = est.shape
+    out = {}
+    for which in MASK_NAMES:
+        if which == "nonocc" and masks is None:
+            continue
+        sel = evaluated_pixels(gts, masks, which)
+        res = evaluate_pixels(est[sel], gts[sel], calib=calib, thresholds=thresholds, width=w,
+                              max_disparity=max_disparity)
+        res["mask"] = which
+        res["resolution"] = {"width": int(w), "height": int(h)}
+        res["n_frames"] = int(n_frames)
+        out[which] = res
+    return out
+
+
+_COUNT_KEYS = ("n_evaluated", "n_estimated", "n_missing", "n_depth", "n_frames")
+
+
+def average_results(results: Sequence[Mapping]) -> dict:
+    """Average per-image results: each numeric metric is the mean over images.
+
+    ``results`` are result dicts of one mask (e.g. ``evaluate_disparity(...)["all"]``) or
+    whole ``evaluate_disparity`` outputs (then each mask is averaged). Counts are summed and
+    ``aggregation`` becomes ``"mean over N images"``. For numbers pooled over pixels use
+    :func:`evaluate_frames` instead (percentiles cannot be pooled from summaries).
+    """
+    results = list(results)
+    if not results:
+        raise ValueError("average_results needs at least one result dict")
+    first = results[0]
+    if all(k in MASK_NAMES for k in first):
+        return {k: average_results([r[k] for r in results]) for k in first}
+    out = dict(first)
+    for key, value in first.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value is None:
+            continue
+        vals = [r[key] for r in results]
+        if key in _COUNT_KEYS:
+            out[key] = int(sum(vals))
+        else:
+            out[key] = float(np.mean(np.asarray(vals, dtype=np.float64)))
+    out["aggregation"] = f"mean over {len(results)} images"
+    return out
+
+
+def disparity_std_map(stack: np.ndarray, *, ddof: int = 0) -> np.ndarray:
+    """Per-pixel standard deviation (px) of R disparity maps (R, H, W) over the trials.
+
+    Only pixels estimated in *every* trial get a value (NaN elsewhere), so a pixel that is
+    a hole in some trials does not get a std from its surviving trials alone.
+    Returns float32 (H, W).
+    """
+    s = np.asarray(stack, dtype=np.float64)
+    if s.ndim != 3 or s.shape[0] < 2:
+        raise ValueError(f"need an (R, H, W) stack with R >= 2 trials, got shape {s.shape}")
+    valid = ~missing_estimate(s).any(axis=0)
+    sd = np.full(s.shape[1:], np.nan)
+    sd[valid] = s[:, valid].std(axis=0, ddof=ddof)
+    return sd.astype(np.float32)
+
+
+def disparity_std_over_trials(stack: np.ndarray, mask: np.ndarray | None = None, *,
+                              ddof: int = 0) -> float:
+    """Average per-pixel standard deviation of disparity over R trials, in px.
+
+    Averaged over pixels inside ``mask`` (uint8: 255 = evaluated; bool used as is; None =
+    every pixel) that are estimated in **all** R trials (see :func:`disparity_std_map`).
+    Population std (``ddof=0``) by default. Returns NaN if no pixel qualifies.
+    """
+    sd = disparity_std_map(stack, ddof=ddof)
+    if mask is not None:
+        mask = np.asarray(mask)
+        if mask.shape != sd.shape:
+            raise ValueError(f"mask shape {mask.shape} differs from the maps' {sd.shape}")
+        sel = mask if mask.dtype == bool else (mask == 255)
+        sd = sd[sel]
+    sd = sd[np.isfinite(sd)]
+    return float(sd.mean()) if sd.size else float("nan")

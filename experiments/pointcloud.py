@@ -1,0 +1,113 @@
+"""Point clouds from disparity: left camera's OpenCV frame (x right, y down, z forward), metres.
+
+``Z = f B / (d + doffs)``, ``X = (x - cx) Z / fx``, ``Y = (y - cy) Z / fy`` with the
+Middlebury calibration (``cam0`` K in px, ``baseline`` in mm, ``doffs`` in px).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from sim.formats import atomic_write_bytes
+
+__all__ = ["disparity_to_points", "write_ply", "disparity_to_ply"]
+
+
+def _colours(image, shape) -> np.ndarray:
+    img = np.asarray(image)
+    if img.shape[:2] != shape:
+        raise ValueError(f"image shape {img.shape[:2]} differs from the disparity's {shape}")
+    if img.dtype != np.uint8:
+        f = img.astype(np.float64)
+        if img.dtype == np.uint16:
+            f = f / 65535.0
+        img = (np.clip(f, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    if img.ndim == 2:
+        img = np.repeat(img[:, :, None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] < 3:
+        raise ValueError(f"image must be grey (H, W) or RGB (H, W, 3), got {img.shape}")
+    return img[:, :, :3]
+
+
+def disparity_to_points(
+    disparity: np.ndarray,
+    calib: Mapping,
+    *,
+    image: np.ndarray | None = None,
+    max_depth: float | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Back-project a left disparity map (px) to 3-D points.
+
+    Pixels with NaN/inf disparity, ``d + doffs <= 0`` or depth beyond ``max_depth`` (m) are
+    skipped. ``image`` (grey float in [0, 1], uint8, or RGB) gives per-point colours.
+
+    Returns
+    -------
+    points : float64 (N, 3) in metres, left camera frame; row-major pixel order.
+    colours : uint8 (N, 3) RGB, or None without ``image``.
+    """
+    d = np.asarray(disparity, dtype=np.float64)
+    if d.ndim != 2:
+        raise ValueError(f"disparity must be (H, W), got shape {d.shape}")
+    try:
+        k = np.asarray(calib["cam0"], dtype=np.float64)
+        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+        b = float(calib["baseline"]) / 1000.0
+    except (KeyError, IndexError, TypeError):
+        raise ValueError("calib needs 'cam0' (3x3 K) and 'baseline' (mm), as read_calib_txt "
+                         "returns") from None
+    doffs = float(calib.get("doffs", 0.0))
+    den = d + doffs
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.isfinite(den) & (den > 0)
+        z = np.where(ok, fx * b / np.where(ok, den, 1.0), np.nan)
+    if max_depth is not None:
+        ok &= z <= max_depth
+    ys, xs = np.nonzero(ok)
+    zz = z[ys, xs]
+    pts = np.stack([(xs - cx) * zz / fx, (ys - cy) * zz / fy, zz], axis=1)
+    cols = None if image is None else _colours(image, d.shape)[ys, xs]
+    return pts, cols
+
+
+def write_ply(path: str | os.PathLike, points: np.ndarray,
+              colours: np.ndarray | None = None) -> Path:
+    """Write points (N, 3) (and uint8 RGB colours (N, 3)) as a binary PLY via trimesh.
+
+    Returns the path written. An empty cloud gives a valid PLY with zero vertices.
+    """
+    import trimesh
+
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must be (N, 3), got shape {pts.shape}")
+    if colours is not None:
+        colours = np.asarray(colours, dtype=np.uint8)
+        if colours.shape != pts.shape:
+            raise ValueError(f"colours must be (N, 3) uint8 like points, got {colours.shape}")
+    if len(pts) == 0:  # trimesh cannot export an empty cloud; write the header alone
+        props = ["x", "y", "z"] + (["red", "green", "blue"] if colours is not None else [])
+        types = ["double"] * 3 + ["uchar"] * (len(props) - 3)
+        lines = ["ply", "format binary_little_endian 1.0", "element vertex 0"]
+        lines += [f"property {t} {n}" for t, n in zip(types, props, strict=True)]
+        return atomic_write_bytes(path, ("\n".join(lines + ["end_header"]) + "\n").encode())
+    if colours is not None:
+        rgba = np.concatenate([colours, np.full((len(colours), 1), 255, np.uint8)], axis=1)
+        cloud = trimesh.PointCloud(pts, colors=rgba)
+    else:
+        cloud = trimesh.PointCloud(pts)
+    data = cloud.export(file_type="ply")
+    if isinstance(data, str):
+        data = data.encode()
+    return atomic_write_bytes(path, data)
+
+
+def disparity_to_ply(path: str | os.PathLike, disparity: np.ndarray, calib: Mapping, *,
+                     image: np.ndarray | None = None, max_depth: float | None = None) -> Path:
+    """Back-project ``disparity`` (see :func:`disparity_to_points`) and write it as PLY."""
+    pts, cols = disparity_to_points(disparity, calib, image=image, max_depth=max_depth)
+    return write_ply(path, pts, cols)

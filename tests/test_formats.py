@@ -1,0 +1,179 @@
+"""sim.formats: PFM, PNG, Middlebury calib.txt, atomic writes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.formats import (
+    read_calib_txt,
+    read_pfm,
+    read_png,
+    write_calib_txt,
+    write_json,
+    write_pfm,
+    write_png,
+)
+
+# ------------------------------------------------------------------------------------ PFM
+
+
+def test_pfm_bytes_follow_the_spec(tmp_path):
+    img = np.arange(12, dtype=np.float32).reshape(3, 4)
+    path = write_pfm(tmp_path / "a.pfm", img)
+    raw = path.read_bytes()
+    header = b"Pf\n4 3\n-1.0\n"
+    assert raw.startswith(header)
+    body = np.frombuffer(raw[len(header):], dtype="<f4").reshape(3, 4)
+    # rows are stored bottom-to-top
+    np.testing.assert_array_equal(body, img[::-1])
+
+
+def test_pfm_round_trip_nan_becomes_inf(tmp_path):
+    rng = np.random.default_rng(0)
+    img = rng.normal(size=(5, 7)).astype(np.float32)
+    img[1, 2] = np.nan
+    img[3, 4] = np.inf
+    back = read_pfm(write_pfm(tmp_path / "a.pfm", img))
+    assert back.dtype == np.float32 and back.shape == (5, 7)
+    assert back[1, 2] == np.inf and back[3, 4] == np.inf
+    finite = np.isfinite(img)
+    np.testing.assert_array_equal(back[finite], img[finite])
+
+
+def test_pfm_big_endian_written_by_hand(tmp_path):
+    img = np.array([[1.5, -2.25, 3.0], [np.inf, 0.125, 1e6]], dtype=np.float32)
+    data = b"Pf\n3 2\n1.0\n" + img[::-1].astype(">f4").tobytes()
+    (tmp_path / "be.pfm").write_bytes(data)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "be.pfm"), img)
+
+
+def test_pfm_header_tokens_on_separate_lines(tmp_path):
+    img = np.array([[1.0, 2.0], [3.0, 4.0]], dtype=np.float32)
+    data = b"Pf\n2\n2\n-1\n" + img[::-1].astype("<f4").tobytes()
+    (tmp_path / "x.pfm").write_bytes(data)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "x.pfm"), img)
+
+
+def test_pfm_three_channels(tmp_path):
+    rng = np.random.default_rng(1)
+    img = rng.random((4, 3, 3)).astype(np.float32)
+    back = read_pfm(write_pfm(tmp_path / "c.pfm", img))
+    np.testing.assert_array_equal(back, img)
+    # big-endian colour file by hand: pixels interleaved RGB, rows bottom-to-top
+    data = b"PF\n3 4\n1.0\n" + img[::-1].astype(">f4").tobytes()
+    (tmp_path / "cbe.pfm").write_bytes(data)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "cbe.pfm"), img)
+
+
+def test_pfm_truncated_and_malformed(tmp_path):
+    img = np.ones((4, 5), np.float32)
+    raw = write_pfm(tmp_path / "a.pfm", img).read_bytes()
+    (tmp_path / "short.pfm").write_bytes(raw[:-3])
+    with pytest.raises(ValueError, match="truncated"):
+        read_pfm(tmp_path / "short.pfm")
+    (tmp_path / "hdr.pfm").write_bytes(b"Pf\n5")
+    with pytest.raises(ValueError, match="truncated"):
+        read_pfm(tmp_path / "hdr.pfm")
+    (tmp_path / "magic.pfm").write_bytes(b"P6\n5 4\n-1.0\n" + bytes(80))
+    with pytest.raises(ValueError, match="not a PFM"):
+        read_pfm(tmp_path / "magic.pfm")
+    (tmp_path / "size.pfm").write_bytes(b"Pf\nfive 4\n-1.0\n" + bytes(80))
+    with pytest.raises(ValueError, match="malformed"):
+        read_pfm(tmp_path / "size.pfm")
+    with pytest.raises(ValueError, match="PFM needs"):
+        write_pfm(tmp_path / "bad.pfm", np.zeros((2, 2, 2), np.float32))
+
+
+# ------------------------------------------------------------------------------------ PNG
+
+
+@pytest.mark.parametrize("dtype,shape", [(np.uint8, (5, 6)), (np.uint16, (5, 6)),
+                                         (np.uint8, (5, 6, 3))])
+def test_png_exact_round_trip(tmp_path, dtype, shape):
+    rng = np.random.default_rng(2)
+    img = rng.integers(0, np.iinfo(dtype).max, size=shape, endpoint=True).astype(dtype)
+    back = read_png(write_png(tmp_path / "a.png", img))
+    assert back.dtype == dtype
+    np.testing.assert_array_equal(back, img)
+
+
+def test_png_rgb_channel_order(tmp_path):
+    import cv2
+
+    img = np.zeros((2, 2, 3), np.uint8)
+    img[..., 0] = 200  # red
+    write_png(tmp_path / "r.png", img)
+    bgr = cv2.imread(str(tmp_path / "r.png"), cv2.IMREAD_UNCHANGED)
+    assert (bgr[..., 2] == 200).all() and (bgr[..., 0] == 0).all()
+
+
+def test_png_errors(tmp_path):
+    with pytest.raises(ValueError, match="uint8 or uint16"):
+        write_png(tmp_path / "f.png", np.zeros((2, 2), np.float32))
+    with pytest.raises(FileNotFoundError):
+        read_png(tmp_path / "missing.png")
+
+
+# ------------------------------------------------------------------------------- calib.txt
+
+MIDDLEBURY_CALIB = """cam0=[4161.221 0 1445.577; 0 4161.221 984.686; 0 0 1]
+cam1=[4161.221 0 1654.636; 0 4161.221 984.686; 0 0 1]
+doffs=209.059
+baseline=176.252
+width=2880
+height=1988
+ndisp=280
+isint=0
+vmin=33
+vmax=218
+dyavg=0
+dymax=0
+"""
+
+
+def test_read_middlebury_calib_text(tmp_path):
+    (tmp_path / "calib.txt").write_text(MIDDLEBURY_CALIB)
+    c = read_calib_txt(tmp_path / "calib.txt")
+    np.testing.assert_array_equal(c["cam0"], [[4161.221, 0, 1445.577], [0, 4161.221, 984.686],
+                                              [0, 0, 1]])
+    assert c["cam1"][0, 2] == 1654.636
+    # doffs = cx1 - cx0 in a Middlebury file
+    assert c["doffs"] == pytest.approx(c["cam1"][0, 2] - c["cam0"][0, 2])
+    assert c["baseline"] == 176.252
+    assert c["width"] == 2880 and isinstance(c["width"], int)
+    assert c["height"] == 1988 and c["ndisp"] == 280 and isinstance(c["ndisp"], int)
+    assert c["vmin"] == 33 and c["vmax"] == 218
+
+
+def test_calib_round_trip(tmp_path):
+    k = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    calib = {"cam0": k, "cam1": k, "doffs": 0.0, "baseline": 100.0, "width": 640,
+             "height": 480, "ndisp": 64, "vmin": 20.0, "vmax": 60.0}
+    back = read_calib_txt(write_calib_txt(tmp_path / "calib.txt", calib))
+    np.testing.assert_array_equal(back["cam0"], k)
+    np.testing.assert_array_equal(back["cam1"], k)
+    for key in ("doffs", "baseline", "width", "height", "ndisp", "vmin", "vmax"):
+        assert back[key] == calib[key]
+    assert isinstance(back["ndisp"], int)
+
+
+def test_calib_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        read_calib_txt(tmp_path / "none.txt")
+    (tmp_path / "a.txt").write_text("cam0=[1 0 0; 0 1 0; 0 0 1]\nbaseline=1\n")
+    with pytest.raises(ValueError, match="cam1"):
+        read_calib_txt(tmp_path / "a.txt")
+    (tmp_path / "b.txt").write_text(MIDDLEBURY_CALIB + "garbage line\n")
+    with pytest.raises(ValueError, match="key=value"):
+        read_calib_txt(tmp_path / "b.txt")
+    (tmp_path / "c.txt").write_text(MIDDLEBURY_CALIB.replace("ndisp=280", "ndisp=lots"))
+    with pytest.raises(ValueError, match="ndisp"):
+        read_calib_txt(tmp_path / "c.txt")
+
+
+def test_atomic_write_leaves_no_temp_files(tmp_path):
+    write_json(tmp_path / "r.json", {"a": np.float32(1.5), "b": np.arange(3)})
+    write_pfm(tmp_path / "d.pfm", np.zeros((2, 2), np.float32))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.pfm", "r.json"]
+    assert '"a": 1.5' in (tmp_path / "r.json").read_text()
