@@ -1,0 +1,260 @@
+"""Plain data of a render: ground truth per view, clean renders, captures, dataset folders.
+
+Frames and GT are in each camera's own pixel grid. Units: depth metres (camera z), disparity
+px, radiance as in :mod:`sim.sensor`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from sim.formats import atomic_write_bytes, write_json, write_pfm, write_png
+from sim.rig import Rig
+from sim.sensor import SensorModel, apply_sensor
+
+__all__ = ["ViewGroundTruth", "CleanRender", "Capture", "write_dataset", "sensor_frames",
+           "MASK_EVALUATED", "MASK_EXCLUDED", "MASK_NONE"]
+
+MASK_EVALUATED, MASK_EXCLUDED, MASK_NONE = 255, 128, 0
+
+_GT_FIELDS = ("depth", "disparity", "nonoccluded", "lit", "proj_col", "proj_row", "normals",
+              "object_id")
+
+
+@dataclass(frozen=True, eq=False)
+class ViewGroundTruth:
+    """Exact ground truth of one camera view at pixel centres.
+
+    depth: float32 (H, W) camera-z depth in metres, inf where no surface.
+    disparity: float32 (H, W) px, inf where no surface. Left view: d = x_left - x_right of the
+        surface point (= f B / z - doffs on a rectified rig); right view: positive, with
+        x_right + d = x_left.
+    nonoccluded: bool (H, W) the surface point is seen by the other camera (inside its image,
+        facing it, nothing in between).
+    lit: bool (H, W) the projector lights the point (inside its frustum, facing it, not in
+        its shadow, and the camera sees the lit side).
+    proj_col, proj_row: float32 (H, W) sub-pixel projector coordinates of the point (OpenCV
+        convention: the lit pattern pixel is floor(proj_col + 0.5)); NaN where not lit.
+    normals: float32 (H, W, 3) unit geometric normal, world frame; 0 where no surface.
+    object_id: int16 (H, W) index into ``scene.objects``, -1 where no surface.
+    """
+
+    depth: np.ndarray
+    disparity: np.ndarray
+    nonoccluded: np.ndarray
+    lit: np.ndarray
+    proj_col: np.ndarray
+    proj_row: np.ndarray
+    normals: np.ndarray
+    object_id: np.ndarray
+
+    @property
+    def valid(self) -> np.ndarray:
+        """bool (H, W): a surface is seen in the pixel."""
+        return np.isfinite(self.depth)
+
+    @property
+    def evaluated(self) -> np.ndarray:
+        """bool (H, W): surface, non-occluded and lit (mask value 255)."""
+        return self.valid & self.nonoccluded & self.lit
+
+    def mask(self) -> np.ndarray:
+        """uint8 (H, W) Middlebury-style mask: 255 evaluated, 128 occluded or unlit, 0 none."""
+        m = np.where(self.valid, MASK_EXCLUDED, MASK_NONE).astype(np.uint8)
+        m[self.evaluated] = MASK_EVALUATED
+        return m
+
+    def points(self, camera) -> np.ndarray:
+        """(N, 3) world points of the valid pixels (row-major order), metres."""
+        ys, xs = np.nonzero(self.valid)
+        return camera.backproject(xs, ys, self.depth[ys, xs].astype(np.float64))
+
+    def to_arrays(self, prefix: str) -> dict:
+        return {f"{prefix}{k}": getattr(self, k) for k in _GT_FIELDS}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, prefix: str) -> ViewGroundTruth:
+        return cls(**{k: arrays[f"{prefix}{k}"] for k in _GT_FIELDS})
+
+
+@dataclass(frozen=True, eq=False)
+class CleanRender:
+    """Noise-free render of one scene frame under T patterns.
+
+    left, right: float32 (T, H, W) radiance, one image per pattern (order of the patterns
+    given). ambient_left, ambient_right: float32 (H, W) albedo seen in each pixel (for the
+    sensor's ambient light). gt_left, gt_right: ViewGroundTruth. frame: the scene frame.
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    ambient_left: np.ndarray
+    ambient_right: np.ndarray
+    gt_left: ViewGroundTruth
+    gt_right: ViewGroundTruth
+    frame: int = 0
+
+    def to_arrays(self) -> dict:
+        return {"left": self.left, "right": self.right, "ambient_left": self.ambient_left,
+                "ambient_right": self.ambient_right, "frame": np.array(self.frame),
+                **self.gt_left.to_arrays("gtl_"), **self.gt_right.to_arrays("gtr_")}
+
+    @classmethod
+    def from_arrays(cls, a: dict) -> CleanRender:
+        return cls(left=a["left"], right=a["right"], ambient_left=a["ambient_left"],
+                   ambient_right=a["ambient_right"], frame=int(a["frame"]),
+                   gt_left=ViewGroundTruth.from_arrays(a, "gtl_"),
+                   gt_right=ViewGroundTruth.from_arrays(a, "gtr_"))
+
+
+@dataclass(frozen=True, eq=False)
+class Capture:
+    """A rendered capture: N sensor frames per camera with their ground truth.
+
+    left, right: uint8 (N, H, W) sensor images (uint16 when the sensor has > 8 bits).
+    radiance_left, radiance_right: float32 (N, H, W) clean radiance of each frame.
+    ambient_left, ambient_right: float32 (N, H, W) albedo images (read-only broadcast views
+        for static scenes).
+    gt_left, gt_right: tuple of N ViewGroundTruth (the same object repeated for static scenes).
+    pattern_index: int (N,) pattern of each frame (f % T).
+    rig, sensor, seed: what made it; meta: the JSON-able record written to capture.json.
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    radiance_left: np.ndarray
+    radiance_right: np.ndarray
+    ambient_left: np.ndarray
+    ambient_right: np.ndarray
+    gt_left: tuple
+    gt_right: tuple
+    pattern_index: np.ndarray
+    rig: Rig
+    sensor: SensorModel = field(default_factory=SensorModel)
+    seed: int | tuple = 0
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.left.shape[0])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) in px."""
+        return int(self.left.shape[1]), int(self.left.shape[2])
+
+    def redraw(self, seed=None, sensor: SensorModel | None = None) -> Capture:
+        """The same clean render with a new noise realisation and/or sensor model."""
+        seed = self.seed if seed is None else seed
+        sensor = self.sensor if sensor is None else sensor
+        left, right = sensor_frames(self.radiance_left, self.radiance_right, self.ambient_left,
+                                    self.ambient_right, sensor, seed)
+        meta = dict(self.meta, seed=seed, sensor=sensor.to_dict())
+        return replace(self, left=left, right=right, sensor=sensor, seed=seed, meta=meta)
+
+
+def _seed_list(seed) -> list:
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed)]
+    return [int(s) for s in seed]
+
+
+def sensor_frames(rad_l, rad_r, amb_l, amb_r, sensor: SensorModel, seed):
+    """Apply the sensor to both views with independent streams (seed, 0) and (seed, 1)."""
+    base = _seed_list(seed)
+    left = apply_sensor(rad_l, amb_l, sensor, base + [0])
+    right = apply_sensor(rad_r, amb_r, sensor, base + [1])
+    return left, right
+
+
+def _grey8(img: np.ndarray) -> np.ndarray:
+    return img if img.dtype in (np.uint8, np.uint16) else np.clip(img, 0, 255).astype(np.uint8)
+
+
+_FRAME_DIRS = ("im0", "im1", "disp0GT", "disp1GT", "depth0GT", "mask0nocc")
+
+
+def _remove_stale_frames(out: Path, n_images: int, n_gt: int) -> None:
+    """Delete NNNN.png/.pfm files a previous, longer (or dynamic) capture left behind."""
+    for name in _FRAME_DIRS:
+        keep = n_images if name in ("im0", "im1") else n_gt
+        folder = out / name
+        if not folder.is_dir():
+            continue
+        for f in folder.iterdir():
+            if f.suffix in (".png", ".pfm") and f.stem.isdigit() and int(f.stem) >= keep:
+                f.unlink()
+        if not any(folder.iterdir()):
+            folder.rmdir()
+
+
+def write_dataset(capture: Capture, out_dir: str | os.PathLike, *,
+                  progress: bool = False) -> Path:
+    """Write ``capture`` as a dataset folder (layout of ``notes/rig-contract.md``).
+
+    Files: calib.txt, rig.yaml, im0.png/im1.png (frame 0), im0/NNNN.png and im1/NNNN.png,
+    disp0GT.pfm, disp1GT.pfm, depth0GT.pfm, mask0nocc.png, mask1nocc.png, gt_points.ply,
+    capture.json; for dynamic captures also disp0GT/, disp1GT/, depth0GT/, mask0nocc/
+    with one NNNN file per frame. Frame files a previous capture left in ``out_dir`` are
+    removed. Returns the folder.
+    """
+    import trimesh
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a folder; pass a folder for --out")
+    out.mkdir(parents=True, exist_ok=True)
+    n = capture.n_frames
+    dynamic = len({id(g) for g in capture.gt_left}) > 1
+    _remove_stale_frames(out, n, n if dynamic else 0)
+    steps = 4 + n + (n if dynamic else 0)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, desc="write", unit="file", leave=False)
+
+    def tick():
+        if bar is not None:
+            bar.update(1)
+
+    capture.rig.write_calib_txt(out / "calib.txt")
+    capture.rig.write_opencv_yaml(out / "rig.yaml")
+    tick()
+    write_png(out / "im0.png", _grey8(capture.left[0]))
+    write_png(out / "im1.png", _grey8(capture.right[0]))
+    for f in range(n):
+        write_png(out / "im0" / f"{f:04d}.png", _grey8(capture.left[f]))
+        write_png(out / "im1" / f"{f:04d}.png", _grey8(capture.right[f]))
+        tick()
+    gl, gr = capture.gt_left[0], capture.gt_right[0]
+    write_pfm(out / "disp0GT.pfm", gl.disparity)
+    write_pfm(out / "disp1GT.pfm", gr.disparity)
+    write_pfm(out / "depth0GT.pfm", gl.depth)
+    write_png(out / "mask0nocc.png", gl.mask())
+    write_png(out / "mask1nocc.png", gr.mask())
+    tick()
+    if dynamic:
+        for f in range(n):
+            gl_f, gr_f = capture.gt_left[f], capture.gt_right[f]
+            write_pfm(out / "disp0GT" / f"{f:04d}.pfm", gl_f.disparity)
+            write_pfm(out / "disp1GT" / f"{f:04d}.pfm", gr_f.disparity)
+            write_pfm(out / "depth0GT" / f"{f:04d}.pfm", gl_f.depth)
+            write_png(out / "mask0nocc" / f"{f:04d}.png", gl_f.mask())
+            tick()
+    pts = gl.points(capture.rig.left)
+    ply = trimesh.PointCloud(pts).export(file_type="ply")
+    atomic_write_bytes(out / "gt_points.ply", ply if isinstance(ply, bytes) else ply.encode())
+    tick()
+    meta = dict(capture.meta)
+    meta.update(n_frames=n, pattern_index=[int(i) for i in capture.pattern_index],
+                dynamic=dynamic, image_size=[capture.shape[1], capture.shape[0]])
+    write_json(out / "capture.json", meta)
+    tick()
+    if bar is not None:
+        bar.close()
+    return out

@@ -1,0 +1,1003 @@
+"""Render pattern sets with exact ground truth: Mitsuba 3 ray casts + a light-transport lookup.
+
+How a view is rendered (the "traced light-transport lookup" of ``mitsuba-facts.md``):
+
+1. Ground truth: one ray through every exact pixel centre (OpenCV convention) is cast with
+   Mitsuba (``scene.ray_intersect_preliminary``); the hit is re-intersected in float64 with the
+   plane of the triangle Mitsuba hit, giving depth, normal and disparity to ~1e-12. Shadow
+   rays (``scene.ray_test``) towards the projector and the other camera give the lit and
+   non-occluded masks.
+2. Light transport: ``spp`` samples per pixel on a regular n x n sub-pixel grid (box filter,
+   no jitter; spp = 1 is the centre ray) each get the projector pixel that lights them and a
+   radiometric weight ``albedo * brightness * cos_s / (z_p**2 * cos_e)`` (0 if unlit), the
+   exact response of Mitsuba's ``projector`` emitter with the ``direct`` integrator. Where
+   the 3x3 centre rays around a pixel hit one triangle with one lit state, its samples lie on
+   that triangle and go through the triangle's exact camera -> projector homography; the
+   samples of all other pixels (edges, shadow borders, textures) are traced.
+3. Any pattern image is then a lookup: radiance = mean over samples of weight * pattern
+   (nearest projector pixel, like the projector's ``filter_type='nearest'``).
+
+The scene is built in Mitsuba once per capture; moving objects are updated in place per frame.
+``RenderSettings(method='mitsuba')`` instead renders each pattern with Mitsuba's ``direct``
+integrator, swapping ``proj.irradiance.data`` without reloading (same GT); it and
+:func:`render_reference` are the independent check of the lookup.
+
+Units: radiance is Mitsuba's (projector brightness 1 = ``scale`` 1; a white pattern on a
+fronto-parallel albedo-a surface at projector depth z_p gives a / z_p**2); the ambient image
+is the albedo seen in each pixel. :mod:`sim.sensor` turns both into DN
+(``DN = exposure * radiance + ambient * ambient_image`` before noise).
+This module and :mod:`sim.backend` are the only ones that import mitsuba / drjit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import asdict, dataclass
+
+import numba
+import numpy as np
+
+from scenes.scene import Scene
+from sim import backend
+from sim.cache import cache_key, resolve_cache
+from sim.capture import Capture, CleanRender, ViewGroundTruth, sensor_frames
+from sim.rig import Camera, Rig
+from sim.sensor import SensorModel
+
+__all__ = [
+    "RenderSettings",
+    "LightTransport",
+    "render_clean",
+    "render_capture",
+    "render_reference",
+    "trace_view",
+    "pattern_images",
+    "RENDER_FORMAT",
+]
+
+RENDER_FORMAT = 1  # bump when the renderer's output changes (invalidates cached renders)
+DEFAULT_SENSOR = SensorModel()
+METHODS = ("lookup", "mitsuba")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How images are formed (ground truth is always at exact pixel centres).
+
+    spp: samples per pixel for the pattern and ambient images, a perfect square (n x n regular
+        sub-pixel grid, box filter); 1 = the pixel-centre ray only. The default 4 integrates
+        2.5-px stripes over the pixel like a sensor does.
+    method: 'lookup' (traced light transport, fast) or 'mitsuba' (Mitsuba's direct integrator
+        with the projector emitter, pattern swapped by parameter update).
+    projector_blur: Gaussian sigma of projector defocus in projector px, applied to every
+        pattern before projection (0 = in focus).
+    """
+
+    spp: int = 4
+    method: str = "lookup"
+    projector_blur: float = 0.0
+
+    def __post_init__(self):
+        n = math.isqrt(int(self.spp)) if isinstance(self.spp, (int, np.integer)) else 0
+        if isinstance(self.spp, bool) or n < 1 or n * n != self.spp:
+            raise ValueError(f"RenderSettings.spp must be a perfect square >= 1 (1, 4, 9, 16, "
+                             f"...), got {self.spp!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"RenderSettings.method must be one of {METHODS}, got "
+                             f"{self.method!r}")
+        if not (np.isfinite(self.projector_blur) and self.projector_blur >= 0):
+            raise ValueError(f"RenderSettings.projector_blur must be >= 0 projector px, got "
+                             f"{self.projector_blur!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# ---------------------------------------------------------------------------------------------
+# Patterns
+# ---------------------------------------------------------------------------------------------
+
+def pattern_images(patterns, rig: Rig) -> np.ndarray:
+    """Validate patterns for ``rig``'s projector: returns float32 (T, Hp, Wp), C-contiguous.
+
+    ``patterns``: a PatternSet (anything with ``.images``), an (Hp, Wp) or (T, Hp, Wp) array of
+    values >= 0 (1 = full brightness), or None for the projector switched off (one black image).
+    """
+    hp, wp = rig.projector.height, rig.projector.width
+    if patterns is None:
+        return np.zeros((1, hp, wp), np.float32)
+    images = getattr(patterns, "images", patterns)
+    arr = np.asarray(images, dtype=np.float32)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[0] < 1:
+        raise ValueError(f"patterns must be (T, H, W) images, got shape {arr.shape}")
+    if arr.shape[1:] != (hp, wp):
+        raise ValueError(f"patterns are {arr.shape[2]}x{arr.shape[1]} px but the projector is "
+                         f"{wp}x{hp}; generate them with width={wp}, height={hp}")
+    if not (np.all(np.isfinite(arr)) and np.all(arr >= 0)):
+        raise ValueError("pattern values must be finite and >= 0 (1 = full brightness)")
+    return np.ascontiguousarray(arr)
+
+
+def _blurred(pats: np.ndarray, sigma: float) -> np.ndarray:
+    if sigma <= 0:
+        return pats
+    import cv2
+
+    return np.stack([cv2.GaussianBlur(p, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                                      borderType=cv2.BORDER_REPLICATE) for p in pats])
+
+
+def _hash_array(a: np.ndarray) -> str:
+    a = np.ascontiguousarray(a)
+    h = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
+    h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _patterns_meta(patterns, pats: np.ndarray) -> dict:
+    meta = {"sha256": _hash_array(pats), "shape": list(pats.shape)}
+    if patterns is None:
+        meta["family"] = "none"
+    for name in ("family", "stripe_px", "params"):
+        if hasattr(patterns, name):
+            meta[name] = getattr(patterns, name)
+    return meta
+
+
+# ---------------------------------------------------------------------------------------------
+# numba kernels (float64 geometry; shared by every mitsuba variant)
+# ---------------------------------------------------------------------------------------------
+
+@numba.njit(inline="always", error_model="numpy")
+def _pixel_ray(x, y, cam, rot):  # pragma: no cover - numba
+    """World direction (not normalised) through pixel (x, y); cam = (f, cx, cy, W, H, 1/f)."""
+    a, b = (x - cam[1]) * cam[5], (y - cam[2]) * cam[5]
+    return (rot[0, 0] * a + rot[1, 0] * b + rot[2, 0], rot[0, 1] * a + rot[1, 1] * b + rot[2, 1],
+            rot[0, 2] * a + rot[1, 2] * b + rot[2, 2])
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _plane_hit(k, o, dx, dy, dz, tri_n, tri_d):  # pragma: no cover - numba
+    """float64 intersection of ray o + t d with the plane n . x = d of triangle k."""
+    nx, ny, nz = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2]
+    den = dx * nx + dy * ny + dz * nz
+    if abs(den) < 1e-12:
+        return False, 0.0, 0.0, 0.0, nx, ny, nz
+    t = (tri_d[k] - (o[0] * nx + o[1] * ny + o[2] * nz)) / den
+    return True, o[0] + t * dx, o[1] + t * dy, o[2] + t * dz, nx, ny, nz
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _projector_light(px, py, pz, nx, ny, nz, cam_c, proj, p_rot, p_t,
+                     p_c):  # pragma: no cover - numba
+    """(lit, col, row, weight per unit albedo, flat pattern index) of a surface point.
+
+    proj = (f, W, H, brightness). weight = brightness * cos_s / (z_p**2 cos_e)
+    = brightness * (l . n) / z_p**3 with l = projector centre - point."""
+    if ((cam_c[0] - px) * nx + (cam_c[1] - py) * ny + (cam_c[2] - pz) * nz) <= 0:
+        return False, np.nan, np.nan, 0.0, 0
+    qz = p_rot[2, 0] * px + p_rot[2, 1] * py + p_rot[2, 2] * pz + p_t[2]
+    if qz <= 0:
+        return False, np.nan, np.nan, 0.0, 0
+    iz = 1.0 / qz
+    pw, ph = proj[1], proj[2]
+    c = proj[0] * (p_rot[0, 0] * px + p_rot[0, 1] * py + p_rot[0, 2] * pz + p_t[0]) * iz \
+        + (pw - 1) * 0.5
+    r = proj[0] * (p_rot[1, 0] * px + p_rot[1, 1] * py + p_rot[1, 2] * pz + p_t[1]) * iz \
+        + (ph - 1) * 0.5
+    if not (-0.5 <= c < pw - 0.5 and -0.5 <= r < ph - 0.5):
+        return False, np.nan, np.nan, 0.0, 0
+    ln = (p_c[0] - px) * nx + (p_c[1] - py) * ny + (p_c[2] - pz) * nz
+    if ln <= 0:
+        return False, np.nan, np.nan, 0.0, 0
+    iw = int(pw)
+    ci = min(max(int(math.floor(c + 0.5)), 0), iw - 1)
+    ri = min(max(int(math.floor(r + 0.5)), 0), int(ph) - 1)
+    return True, c, r, proj[3] * ln * iz * iz * iz, ri * iw + ci
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ_p, occ_o,
+               tri_n, tri_d, tri_off, proj, p_rot, p_t, p_c, other, o_rot, o_t, o_c,
+               left_view, depth, disp, nonocc, lit, col, row, nrm, w, idx,
+               amb):  # pragma: no cover - numba
+    """Ground truth at pixel centres from Mitsuba's hits (float32) refined in float64.
+
+    cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays."""
+    width = int(cam[3])
+    for i in numba.prange(px.shape[0]):
+        depth[i] = np.inf
+        disp[i] = np.inf
+        nonocc[i] = False
+        lit[i] = False
+        col[i] = np.nan
+        row[i] = np.nan
+        nrm[i, 0], nrm[i, 1], nrm[i, 2] = 0.0, 0.0, 0.0
+        w[i] = 0.0
+        idx[i] = 0
+        amb[i] = 0.0
+        if oid[i] < 0:
+            continue
+        x, y = float(i % width), float(i // width)
+        if dirs.shape[0] > 0:
+            dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+        else:
+            dx, dy, dz = _pixel_ray(x, y, cam, cam_rot)
+        ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[i]] + prim[i], cam_c, dx, dy, dz,
+                                                tri_n, tri_d)
+        if not ok:
+            qx, qy, qz = float(px[i]), float(py[i]), float(pz[i])
+        nrm[i, 0], nrm[i, 1], nrm[i, 2] = nx, ny, nz
+        depth[i] = cam_rot[2, 0] * qx + cam_rot[2, 1] * qy + cam_rot[2, 2] * qz + cam_t[2]
+        if ((cam_c[0] - qx) * nx + (cam_c[1] - qy) * ny + (cam_c[2] - qz) * nz) > 0:
+            amb[i] = alb[i]
+        if not occ_p[i]:
+            lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, cam_c, proj, p_rot, p_t,
+                                               p_c)
+            lit[i], col[i], row[i], w[i], idx[i] = lt, c, r, wt * alb[i], k
+        oz = o_rot[2, 0] * qx + o_rot[2, 1] * qy + o_rot[2, 2] * qz + o_t[2]
+        if oz > 0:
+            u = other[0] * (o_rot[0, 0] * qx + o_rot[0, 1] * qy + o_rot[0, 2] * qz + o_t[0]) / oz \
+                + other[1]
+            v = other[0] * (o_rot[1, 0] * qx + o_rot[1, 1] * qy + o_rot[1, 2] * qz + o_t[1]) / oz \
+                + other[2]
+            disp[i] = x - u if left_view else u - x
+            facing = ((o_c[0] - qx) * nx + (o_c[1] - qy) * ny + (o_c[2] - qz) * nz) > 0
+            inside = -0.5 <= u < other[3] - 0.5 and -0.5 <= v < other[4] - 0.5
+            nonocc[i] = facing and inside and not occ_o[i]
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _interior_kernel(width, height, oid, prim, lit, textured, need):  # pragma: no cover
+    """``need[i]`` = False where the 3x3 neighbourhood of centre rays around pixel i hits one
+    untextured triangle with one lit state: the pixel's sub-samples lie inside that triangle
+    (convexity), so they are computed on its plane; other pixels are traced."""
+    for i in numba.prange(oid.shape[0]):
+        x, y = i % width, i // width
+        interior = 0 < x < width - 1 and 0 < y < height - 1
+        if interior and oid[i] >= 0 and textured[oid[i]]:
+            interior = False
+        if interior:
+            for j in (i - width - 1, i - width, i - width + 1, i - 1, i + 1, i + width - 1,
+                      i + width, i + width + 1):
+                if oid[j] != oid[i] or prim[j] != prim[i] or lit[j] != lit[i]:
+                    interior = False
+                    break
+        need[i] = not interior
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _sample_kernel(o, dirs, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d, tri_off, proj,
+                   p_rot, p_t, p_c, idx, w, amb):  # pragma: no cover - numba
+    """Projector lookup of traced sample rays (o, dirs (M, 3))."""
+    for i in numba.prange(px.shape[0]):
+        idx[i] = 0
+        w[i] = 0.0
+        amb[i] = 0.0
+        if oid[i] < 0:
+            continue
+        ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[i]] + prim[i], o, dirs[i, 0],
+                                                dirs[i, 1], dirs[i, 2], tri_n, tri_d)
+        if not ok:
+            qx, qy, qz = float(px[i]), float(py[i]), float(pz[i])
+        if ((o[0] - qx) * nx + (o[1] - qy) * ny + (o[2] - qz) * nz) > 0:
+            amb[i] = alb[i]
+        if occ_p[i]:
+            continue
+        lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, o, proj, p_rot, p_t, p_c)
+        if lt:
+            w[i] = wt * alb[i]
+            idx[i] = k
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _lookup_kernel(n_sub, width, tri, scale, coef, proj, sel, s_idx, s_w, pats,
+                   out):  # pragma: no cover - numba
+    """Radiance (T, N) of patterns (T, Hp*Wp): plane pixels (tri >= 0) through their
+    triangle's camera -> projector map (:func:`_triangle_maps`), traced pixels ``sel`` from
+    their samples (s_idx, s_w: (S, K)); mean over the n_sub x n_sub samples."""
+    n_t = pats.shape[0]
+    ns = n_sub * n_sub
+    inv_s = 1.0 / ns
+    pw, ph = proj[1], proj[2]
+    iw, ih = int(pw), int(ph)
+    f, hx, hy = proj[0], (pw - 1) * 0.5, (ph - 1) * 0.5
+    off_x, off_y = np.empty(ns), np.empty(ns)
+    for s in range(ns):
+        off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
+        off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
+    for i in numba.prange(tri.shape[0]):
+        k = tri[i]
+        if k < 0:
+            for t in range(n_t):
+                out[t, i] = 0.0
+            continue
+        x, y = i % width, i // width
+        q0, q1, q2 = coef[k, 0], coef[k, 1], coef[k, 2]
+        q3, q4, q5 = coef[k, 3], coef[k, 4], coef[k, 5]
+        q6, q7, q8 = coef[k, 6], coef[k, 7], coef[k, 8]
+        n0, n1, n2 = coef[k, 9], coef[k, 10], coef[k, 11]
+        for t0 in range(0, n_t, 4):  # four patterns per pass, accumulated in registers
+            a0 = a1 = a2 = a3 = 0.0
+            for s in range(ns):
+                sx = x + off_x[s]
+                sy = y + off_y[s]
+                inv = 1.0 / (q6 * sx + q7 * sy + q8)
+                col = f * (q0 * sx + q1 * sy + q2) * inv + hx
+                row = f * (q3 * sx + q4 * sy + q5) * inv + hy
+                if -0.5 <= col < pw - 0.5 and -0.5 <= row < ph - 0.5:
+                    r = (n0 * sx + n1 * sy + n2) * inv
+                    wgt = scale[i] * r * r * r
+                    ci = min(max(int(math.floor(col + 0.5)), 0), iw - 1)
+                    ri = min(max(int(math.floor(row + 0.5)), 0), ih - 1)
+                    kk = ri * iw + ci
+                    a0 += wgt * pats[t0, kk]
+                    if t0 + 1 < n_t:
+                        a1 += wgt * pats[t0 + 1, kk]
+                    if t0 + 2 < n_t:
+                        a2 += wgt * pats[t0 + 2, kk]
+                    if t0 + 3 < n_t:
+                        a3 += wgt * pats[t0 + 3, kk]
+            out[t0, i] = a0 * inv_s
+            if t0 + 1 < n_t:
+                out[t0 + 1, i] = a1 * inv_s
+            if t0 + 2 < n_t:
+                out[t0 + 2, i] = a2 * inv_s
+            if t0 + 3 < n_t:
+                out[t0 + 3, i] = a3 * inv_s
+    n_sel = sel.shape[0]
+    for j in numba.prange(n_sel):
+        i = sel[j]
+        for t in range(n_t):
+            acc = 0.0
+            for s in range(s_idx.shape[0]):
+                acc += s_w[s, j] * pats[t, s_idx[s, j]]
+            out[t, i] = acc / s_idx.shape[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Mitsuba scene
+# ---------------------------------------------------------------------------------------------
+
+def _to_world(mi, R: np.ndarray, t: np.ndarray):
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = R, t
+    return mi.ScalarTransform4f(np.linalg.inv(m) @ np.diag([-1.0, -1.0, 1.0, 1.0]))
+
+
+def _sensor_dict(cam: Camera, spp: int) -> dict:
+    if cam.dist is not None:
+        raise ValueError(f"{cam.name} camera has lens distortion: Mitsuba's perspective sensor "
+                         f"cannot render it; use RenderSettings(method='lookup')")
+    mi = backend.mitsuba()
+    w, h = cam.width, cam.height
+    return {
+        "type": "perspective",
+        "fov": math.degrees(2 * math.atan(w / (2 * cam.f))),
+        "fov_axis": "x",
+        "principal_point_offset_x": ((w - 1) / 2 - cam.cx) / w,
+        "principal_point_offset_y": ((h - 1) / 2 - cam.cy) / h,
+        "near_clip": 1e-3,
+        "far_clip": 1e4,
+        "to_world": _to_world(mi, cam.R, cam.t),
+        "sampler": {"type": "stratified", "sample_count": spp, "jitter": False},
+        "film": {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"},
+                 "pixel_format": "luminance", "sample_border": False},
+    }
+
+
+class _MiScene:
+    """A Scene in Mitsuba (optionally with the rig's cameras and projector for real renders)."""
+
+    def __init__(self, scene: Scene, frame: int = 0, rig: Rig | None = None,
+                 pattern: np.ndarray | None = None, spp: int = 1):
+        if not isinstance(scene, Scene):
+            raise ValueError(f"expected a scenes.scene.Scene, got {type(scene).__name__}")
+        if not scene.objects:
+            raise ValueError(f"scene {scene.name!r} has no objects")
+        mi = backend.mitsuba()
+        self.mi = mi
+        self.scene_data = scene
+        self.meshes = [self._mesh(i, o, frame) for i, o in enumerate(scene.objects)]
+        self.albedo = np.array([float(o.albedo) for o in scene.objects], np.float32)
+        self.textured = np.array([o.texture is not None and o.uv is not None
+                                  for o in scene.objects], bool)
+        d = {"type": "scene"}
+        for i, m in enumerate(self.meshes):
+            d[f"obj{i}"] = m
+        if rig is not None:
+            d["cam0"] = _sensor_dict(rig.left, spp)
+            d["cam1"] = _sensor_dict(rig.right, spp)
+            p = rig.projector
+            d["proj"] = {
+                "type": "projector",
+                "irradiance": {"type": "bitmap", "data": mi.TensorXf(pattern[..., None]),
+                               "raw": True, "filter_type": "nearest", "wrap_mode": "clamp"},
+                "scale": p.brightness,
+                "fov": p.fov_x,
+                "fov_axis": "x",
+                "to_world": _to_world(mi, p.R, p.t),
+            }
+            d["integrator"] = {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
+        self.scene = mi.load_dict(d, optimize=False)
+        self.jit = not mi.variant().startswith("scalar")
+        self.frame = None
+        self.set_frame(frame)
+
+    def _mesh(self, i, obj, frame):
+        mi = self.mi
+        verts = obj.vertices_at(frame)
+        faces = np.asarray(obj.faces)
+        if verts.ndim != 2 or verts.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError(f"object {obj.name!r}: vertices must be (V, 3) and faces (F, 3)")
+        if len(faces) == 0 or faces.min() < 0 or faces.max() >= len(verts):
+            raise ValueError(f"object {obj.name!r}: faces must index its {len(verts)} vertices")
+        albedo = float(obj.albedo)
+        if obj.texture is not None and obj.uv is not None:
+            tex = (albedo * np.asarray(obj.texture, np.float32))[..., None]
+            refl = {"type": "bitmap", "data": mi.TensorXf(np.ascontiguousarray(tex)),
+                    "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
+        else:
+            refl = {"type": "uniform", "value": albedo}
+        props = mi.Properties()
+        props["bsdf"] = mi.load_dict({"type": "diffuse", "reflectance": refl})
+        has_uv = obj.texture is not None and obj.uv is not None
+        mesh = mi.Mesh(f"obj{i}", len(verts), len(faces), props=props,
+                       has_vertex_texcoords=has_uv)
+        params = mi.traverse(mesh)
+        params["vertex_positions"] = type(params["vertex_positions"])(
+            np.ascontiguousarray(verts, np.float32).ravel())
+        params["faces"] = type(params["faces"])(np.ascontiguousarray(faces, np.uint32).ravel())
+        if has_uv:
+            params["vertex_texcoords"] = type(params["vertex_texcoords"])(
+                np.ascontiguousarray(obj.uv, np.float32).ravel())
+        params.update()
+        return mesh
+
+    def set_frame(self, frame: int) -> None:
+        """Move the dynamic objects to ``frame`` (in place, no reload)."""
+        if frame == self.frame:
+            return
+        objs = self.scene_data.objects
+        if self.frame is not None:
+            moving = [i for i, o in enumerate(objs)
+                      if not np.array_equal(o.transform(frame), o.transform(self.frame))]
+            if moving:
+                params = self.mi.traverse(self.scene)
+                for i in moving:
+                    key = f"obj{i}.vertex_positions"
+                    params[key] = type(params[key])(
+                        np.ascontiguousarray(objs[i].vertices_at(frame), np.float32).ravel())
+                params.update()
+        tris = [o.vertices_at(frame)[np.asarray(o.faces)] for o in objs]
+        tri = np.concatenate(tris).astype(np.float64)
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        norm = np.linalg.norm(n, axis=1, keepdims=True)
+        self.tri_n = np.ascontiguousarray(np.divide(n, norm, out=np.zeros_like(n),
+                                                    where=norm > 0))
+        self.tri_d = np.ascontiguousarray(np.einsum("ij,ij->i", self.tri_n, tri[:, 0]))
+        self.tri_off = np.cumsum([0] + [len(t) for t in tris[:-1]]).astype(np.int64)
+        self.frame = frame
+
+    def set_pattern(self, pattern: np.ndarray) -> None:
+        params = self.mi.traverse(self.scene)
+        params["proj.irradiance.data"] = self.mi.TensorXf(np.ascontiguousarray(pattern[..., None]))
+        params.update()
+
+    def render(self, sensor: int, spp: int) -> np.ndarray:
+        img = self.mi.render(self.scene, sensor=sensor, spp=spp)
+        return np.array(img, dtype=np.float32).reshape(img.shape[0], img.shape[1], -1)[..., 0]
+
+    # ---- ray casts -------------------------------------------------------------------------
+
+    def trace(self, origin, targets, dirs=None, pinhole=None) -> dict:
+        """Cast rays from ``origin``: float32 unit ``dirs`` (M, 3), or every pixel centre of
+        ``pinhole`` = (width, height, f, cx, cy, R world->camera). Each hit is shadow-tested
+        towards every point of ``targets``.
+
+        Returns numpy arrays px, py, pz (float32 hit points), oid (int32 object index, -1 =
+        no hit), prim (int32 triangle index), albedo (float32), occ (K, M) bool.
+        """
+        if self.jit:
+            return self._trace_jit(origin, targets, dirs, pinhole)
+        if dirs is None:
+            w, h, f, cx, cy, rot = pinhole
+            ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+            d = np.stack([(xs - cx) / f, (ys - cy) / f, np.ones_like(xs)], -1).reshape(-1, 3)
+            d = d @ np.asarray(rot)
+            dirs = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        return self._trace_scalar(origin, dirs, targets)
+
+    def _trace_jit(self, origin, targets, dirs, pinhole):
+        mi = self.mi
+        import drjit as dr
+
+        def op(v):
+            return dr.opaque(mi.Float, float(v))
+
+        if dirs is not None:
+            d = np.asarray(dirs, np.float32)
+            direction = mi.Vector3f(mi.Float(np.ascontiguousarray(d[:, 0])),
+                                    mi.Float(np.ascontiguousarray(d[:, 1])),
+                                    mi.Float(np.ascontiguousarray(d[:, 2])))
+        else:
+            w, h, f, cx, cy, rot = pinhole
+            i = dr.arange(mi.UInt32, w * h)
+            a = (mi.Float(i % w) - op(cx)) / op(f)
+            b = (mi.Float(i // w) - op(cy)) / op(f)
+            r = [[op(v) for v in row] for row in np.asarray(rot)]
+            direction = dr.normalize(mi.Vector3f(r[0][0] * a + r[1][0] * b + r[2][0],
+                                                 r[0][1] * a + r[1][1] * b + r[2][1],
+                                                 r[0][2] * a + r[1][2] * b + r[2][2]))
+        ray = mi.Ray3f(mi.Point3f(*(op(v) for v in origin)), direction)
+        pi = self.scene.ray_intersect_preliminary(ray, dirs is None)
+        valid = pi.is_valid()
+        oid = dr.full(mi.Int32, -1, dr.width(valid))
+        for k, m in enumerate(self.meshes):
+            oid = dr.select(pi.shape == mi.ShapePtr(m), k, oid)
+        oid = dr.select(valid, oid, -1)
+        t = dr.select(valid, pi.t, 0.0)
+        p = ray.o + ray.d * t
+        # shadow rays start a hair in front of the surface (pulled back towards the camera),
+        # so they cannot hit the surface they start on when it faces the target
+        start = ray.o + ray.d * (t * (1.0 - 1e-5))
+        occ = []
+        for tgt in targets:
+            to = mi.Point3f(*(op(v) for v in tgt)) - start
+            dist = dr.norm(to)
+            occ.append(self.scene.ray_test(mi.Ray3f(start, to / dist, dist * (1.0 - 1e-5)),
+                                           False, valid))
+        prim = mi.Int32(pi.prim_index)
+        alb = None
+        if self.textured.any():  # uniform albedos come from the table, no BSDF call
+            si = pi.compute_surface_interaction(ray)
+            alb = dr.select(valid, si.bsdf().eval_diffuse_reflectance(si, valid)[0], 0.0)
+        dr.eval(p, oid, prim, *occ, *([] if alb is None else [alb]))
+        oid_np = oid.numpy()
+        albedo = np.where(oid_np >= 0, self.albedo[oid_np], 0).astype(np.float32) \
+            if alb is None else alb.numpy()
+        return {"px": p.x.numpy(), "py": p.y.numpy(), "pz": p.z.numpy(), "oid": oid_np,
+                "prim": prim.numpy(), "albedo": albedo, "occ": [o_.numpy() for o_ in occ]}
+
+    def _trace_scalar(self, origin, dirs, targets):
+        mi = self.mi
+        n = len(dirs)
+        out = {"px": np.zeros(n, np.float32), "py": np.zeros(n, np.float32),
+               "pz": np.zeros(n, np.float32), "oid": np.full(n, -1, np.int32),
+               "prim": np.zeros(n, np.int32), "albedo": np.zeros(n, np.float32),
+               "occ": [np.zeros(n, bool) for _ in targets]}
+        ids = {m.id(): i for i, m in enumerate(self.meshes)}
+        o = mi.Point3f(*(float(v) for v in origin))
+        tgts = [mi.Point3f(*(float(v) for v in t)) for t in targets]
+        import drjit as dr
+
+        for i in range(n):
+            d = mi.Vector3f(*(float(v) for v in dirs[i]))
+            si = self.scene.ray_intersect(mi.Ray3f(o, d))
+            if not si.is_valid():
+                continue
+            out["px"][i], out["py"][i], out["pz"][i] = si.p
+            out["oid"][i] = ids.get(si.shape.id(), -1)
+            out["prim"][i] = int(si.prim_index)
+            out["albedo"][i] = float(si.bsdf().eval_diffuse_reflectance(si)[0])
+            start = o + d * (si.t * (1.0 - 1e-5))
+            for k, t in enumerate(tgts):
+                to = t - start
+                dist = dr.norm(to)
+                out["occ"][k][i] = bool(self.scene.ray_test(
+                    mi.Ray3f(start, to / dist, dist * (1.0 - 1e-5))))
+        return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Light transport and ground truth of one view
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class LightTransport:
+    """Projector lookup of one view: any pattern image is ``render(patterns)``.
+
+    Pixels whose samples all lie on one triangle (``tri`` >= 0) are mapped exactly through
+    that triangle's camera -> projector homography ``coef`` at render time; the others
+    (``sel``) keep their traced samples: ``s_idx`` int32 (S, K) flat projector pixel
+    (row * Wp + col) and ``s_w`` float32 (S, K) radiance per unit pattern value.
+    ambient: float32 (H, W) albedo seen in each pixel (mean over the samples).
+    """
+
+    n_sub: int
+    tri: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    proj: np.ndarray
+    sel: np.ndarray
+    s_idx: np.ndarray
+    s_w: np.ndarray
+    ambient: np.ndarray
+    shape: tuple
+    projector_shape: tuple
+
+    @property
+    def spp(self) -> int:
+        return self.n_sub * self.n_sub
+
+    def render(self, patterns: np.ndarray) -> np.ndarray:
+        """Radiance float32 (T, H, W) of patterns (T, Hp, Wp) (or one (Hp, Wp))."""
+        pats = np.asarray(patterns, dtype=np.float32)
+        if pats.ndim == 2:
+            pats = pats[None]
+        if pats.ndim != 3 or pats.shape[1:] != tuple(self.projector_shape):
+            raise ValueError(f"patterns must be (T, {self.projector_shape[0]}, "
+                             f"{self.projector_shape[1]}), got {pats.shape}")
+        flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
+        out = np.empty((len(pats), self.tri.shape[0]), np.float32)
+        _lookup_kernel(self.n_sub, self.shape[1], self.tri, self.scale, self.coef, self.proj,
+                       self.sel, self.s_idx, self.s_w, flat, out)
+        return out.reshape(len(pats), *self.shape)
+
+
+def _view_cameras(rig: Rig, view: str) -> tuple[Camera, Camera]:
+    if view == "left":
+        return rig.left, rig.right
+    if view == "right":
+        return rig.right, rig.left
+    raise ValueError(f"view must be 'left' or 'right', got {view!r}")
+
+
+def _proj_args(rig: Rig):
+    p = rig.projector
+    return (np.array([p.focal, p.width, p.height, p.brightness], np.float64), p.R, p.t,
+            p.center)
+
+
+def _cam_args(cam: Camera):
+    return np.array([cam.f, cam.cx, cam.cy, cam.width, cam.height, 1.0 / cam.f], np.float64)
+
+
+def _triangle_maps(mis: _MiScene, cam: Camera, rig: Rig) -> np.ndarray:
+    """Per triangle, the exact map from camera pixel X = (x, y, 1) to the projector (F, 13).
+
+    With the camera ray d = M X (M = R^T K^-1), the triangle plane n . p = D and k = D - n . o:
+    the hit is p = o + k M X / (N . X) with N = n^T M, so the projector-frame point is
+    q = Q X / (N . X) with Q = q0 N^T + k G (q0 = R_p o + t_p, G = R_p M): column
+    f_p (Q_0 . X) / (Q_2 . X) + c_x and row alike, z_p = (Q_2 . X) / (N . X), and
+    n . l = n . c_p - D is constant, so the weight is brightness * (n . c_p - D) * z_p**-3.
+    Returns [Q (9, row-major), N (3), n . c_p - D].
+    """
+    p = rig.projector
+    kinv = np.linalg.inv(cam.K)
+    m = cam.R.T @ kinv
+    o = cam.center
+    big_n = mis.tri_n @ m                                   # (F, 3)
+    k = mis.tri_d - mis.tri_n @ o                            # (F,)
+    q0 = p.R @ o + p.t
+    g = p.R @ m                                              # (3, 3)
+    q = q0[None, :, None] * big_n[:, None, :] + k[:, None, None] * g[None]
+    lt = mis.tri_n @ p.center - mis.tri_d
+    return np.ascontiguousarray(np.concatenate([q.reshape(-1, 9), big_n, lt[:, None]], 1))
+
+
+def _sub_offsets(spp: int) -> np.ndarray:
+    n = math.isqrt(spp)
+    o = (np.arange(n) + 0.5) / n - 0.5
+    return np.stack(np.meshgrid(o, o), -1).reshape(-1, 2)  # sample s = (s % n, s // n)
+
+
+def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
+    cam, other = _view_cameras(rig, view)
+    h, w = cam.shape
+    n = h * w
+    targets = [rig.projector.center, other.center]
+    if cam.dist is None:
+        hits = mis.trace(cam.center, targets, pinhole=(w, h, cam.f, cam.cx, cam.cy, cam.R))
+        dirs = np.zeros((0, 3))
+    else:
+        ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+        dirs = np.ascontiguousarray(cam.ray_directions(xs, ys).reshape(-1, 3))
+        hits = mis.trace(cam.center, targets, dirs=dirs.astype(np.float32))
+    oid = np.ascontiguousarray(hits["oid"], np.int32)
+    prim = np.ascontiguousarray(hits["prim"], np.int32)
+    alb = np.ascontiguousarray(hits["albedo"], np.float32)
+    f4 = np.float32
+    out = {k: np.empty(n, dt) for k, dt in (("depth", f4), ("disp", f4), ("nonocc", bool),
+                                            ("lit", bool), ("col", f4), ("row", f4),
+                                            ("w", f4), ("idx", np.int32), ("amb", f4))}
+    nrm = np.empty((n, 3), f4)
+    _gt_kernel(_cam_args(cam), cam.R, cam.t, cam.center, dirs, hits["px"], hits["py"],
+               hits["pz"], oid, prim, alb, hits["occ"][0], hits["occ"][1], mis.tri_n,
+               mis.tri_d, mis.tri_off, *_proj_args(rig), _cam_args(other), other.R, other.t,
+               other.center, view == "left", out["depth"], out["disp"], out["nonocc"],
+               out["lit"], out["col"], out["row"], nrm, out["w"], out["idx"], out["amb"])
+    if other.dist is not None:  # the kernel projected through a pinhole: redo with distortion
+        valid = oid >= 0
+        xs = np.tile(np.arange(w, dtype=np.float64), h)[valid]
+        ys = np.repeat(np.arange(h, dtype=np.float64), w)[valid]
+        pts = cam.backproject(xs, ys, out["depth"][valid].astype(np.float64))
+        uv = other.project(pts)
+        inside = ((uv[:, 0] >= -0.5) & (uv[:, 0] < other.width - 0.5)
+                  & (uv[:, 1] >= -0.5) & (uv[:, 1] < other.height - 0.5))
+        facing = np.einsum("ij,ij->i", other.center - pts, nrm[valid].astype(np.float64)) > 0
+        out["disp"][valid] = xs - uv[:, 0] if view == "left" else uv[:, 0] - xs
+        out["nonocc"][valid] = inside & facing & ~hits["occ"][1][valid]
+    gt = ViewGroundTruth(
+        depth=out["depth"].reshape(h, w),
+        disparity=out["disp"].reshape(h, w),
+        nonoccluded=out["nonocc"].reshape(h, w),
+        lit=out["lit"].reshape(h, w),
+        proj_col=out["col"].reshape(h, w),
+        proj_row=out["row"].reshape(h, w),
+        normals=nrm.reshape(h, w, 3),
+        object_id=oid.reshape(h, w).astype(np.int16),
+    )
+    pshape = (rig.projector.height, rig.projector.width)
+    proj = _proj_args(rig)[0]
+    if spp == 1:
+        lit_px = np.flatnonzero(out["lit"]).astype(np.int32)
+        lt = LightTransport(1, np.full(n, -1, np.int32), np.zeros(n, np.float32),
+                            np.zeros((1, 13)), proj, lit_px, out["idx"][lit_px][None],
+                            out["w"][lit_px][None], out["amb"].reshape(h, w), (h, w), pshape)
+        return lt, gt
+    n_sub = math.isqrt(spp)
+    need = np.ones(n, bool)
+    tri = np.full(n, -1, np.int32)
+    scale = np.zeros(n, np.float32)
+    coef = np.zeros((1, 13))
+    if cam.dist is None:
+        _interior_kernel(w, h, oid, prim, out["lit"], mis.textured, need)
+        coef = _triangle_maps(mis, cam, rig)
+        plane = ~need & out["lit"]
+        k = mis.tri_off[oid[plane]] + prim[plane]
+        tri[plane] = k
+        scale[plane] = rig.projector.brightness * coef[k, 12] * alb[plane]
+    amb = out["amb"].astype(np.float64)
+    sel = np.flatnonzero(need).astype(np.int32)
+    s_idx = np.zeros((spp, len(sel)), np.int32)
+    s_w = np.zeros((spp, len(sel)), np.float32)
+    if len(sel):
+        offs = _sub_offsets(spp)
+        sx = (sel % w)[None, :] + offs[:, :1]
+        sy = (sel // w)[None, :] + offs[:, 1:]
+        d = np.ascontiguousarray(cam.ray_directions(sx, sy).reshape(-1, 3))
+        hs = mis.trace(cam.center, targets[:1], dirs=d.astype(np.float32))
+        s_amb = np.empty(len(d), np.float32)
+        _sample_kernel(cam.center, d, hs["px"], hs["py"], hs["pz"],
+                       np.ascontiguousarray(hs["oid"], np.int32),
+                       np.ascontiguousarray(hs["prim"], np.int32),
+                       np.ascontiguousarray(hs["albedo"], np.float32), hs["occ"][0],
+                       mis.tri_n, mis.tri_d, mis.tri_off, *_proj_args(rig), s_idx.reshape(-1),
+                       s_w.reshape(-1), s_amb)
+        amb[sel] = s_amb.reshape(spp, -1).mean(0, dtype=np.float64)
+    lt = LightTransport(n_sub, tri, scale, coef, proj, sel, s_idx, s_w,
+                        amb.reshape(h, w).astype(np.float32), (h, w), pshape)
+    return lt, gt
+
+
+def trace_view(scene: Scene, rig: Rig, view: str = "left", *, frame: int = 0,
+               spp: int = 4) -> tuple[LightTransport, ViewGroundTruth]:
+    """Trace one camera view of ``scene`` at ``frame``.
+
+    Returns (LightTransport, ViewGroundTruth): the pattern-independent lookup of the view and
+    its exact ground truth. ``view`` is 'left' or 'right'; ``spp`` a perfect square.
+    """
+    RenderSettings(spp=spp)
+    _view_cameras(rig, view)
+    return _trace_view_in(_MiScene(scene, frame), rig, view, spp)
+
+
+# ---------------------------------------------------------------------------------------------
+# Public renders
+# ---------------------------------------------------------------------------------------------
+
+def _package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("activestereo")
+    except Exception:  # noqa: BLE001 - not installed: still cache, under a fixed tag
+        return "0+unknown"
+
+
+def _key(scene: Scene, rig: Rig, pats: np.ndarray, frame: int, settings: RenderSettings) -> str:
+    mi = backend.mitsuba()
+    return cache_key({
+        "kind": "clean", "format": RENDER_FORMAT, "scene": scene.fingerprint(),
+        "rig": rig.fingerprint(), "patterns": _hash_array(pats), "frame": int(frame),
+        "settings": settings.to_dict(), "package": _package_version(),
+        "variant": backend.variant(), "mitsuba": mi.__version__,
+    })
+
+
+def _check_inputs(scene, rig, frame):
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a scenes.scene.Scene (use scenes.load_scene(name)), got "
+                         f"{type(scene).__name__}")
+    if not isinstance(rig, Rig):
+        raise ValueError(f"rig must be a sim.rig.Rig (e.g. Rig.default()), got "
+                         f"{type(rig).__name__}")
+    if isinstance(frame, bool) or int(frame) != frame or frame < 0:
+        raise ValueError(f"frame must be an integer >= 0, got {frame!r}")
+
+
+class _FrameRenderer:
+    """Renders frames of one scene, building the Mitsuba scene only when first needed."""
+
+    def __init__(self, scene: Scene, rig: Rig, settings: RenderSettings):
+        self.scene, self.rig, self.settings = scene, rig, settings
+        self.mis = None
+        self.ref = None
+
+    def render(self, pats: np.ndarray, frame: int, on_step=None) -> CleanRender:
+        s = self.settings
+        src = _blurred(pats, s.projector_blur)
+        if self.mis is None:
+            if s.method == "mitsuba":  # one scene with cameras and projector serves both
+                self.ref = self.mis = _MiScene(self.scene, frame, self.rig, src[0], s.spp)
+            else:
+                self.mis = _MiScene(self.scene, frame)
+        self.mis.set_frame(frame)
+        views = {}
+        for view in ("left", "right"):
+            lt, gt = _trace_view_in(self.mis, self.rig, view, s.spp)
+            views[view] = (lt, gt)
+            if on_step:
+                on_step()
+        if s.method == "lookup":
+            rad = {v: views[v][0].render(src) for v in views}
+        else:
+            rad = {"left": [], "right": []}
+            for img in src:
+                self.ref.set_pattern(img)
+                rad["left"].append(self.ref.render(0, s.spp))
+                rad["right"].append(self.ref.render(1, s.spp))
+            rad = {v: np.stack(r) for v, r in rad.items()}
+        return CleanRender(left=rad["left"], right=rad["right"],
+                           ambient_left=views["left"][0].ambient,
+                           ambient_right=views["right"][0].ambient,
+                           gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
+
+
+def _cached_frame(renderer: _FrameRenderer, store, pats, frame, on_step=None) -> CleanRender:
+    key = None
+    if store is not None:
+        key = _key(renderer.scene, renderer.rig, pats, frame, renderer.settings)
+        hit = store.get(key)
+        if hit is not None:
+            if on_step:
+                on_step()
+                on_step()
+            return CleanRender.from_arrays(hit)
+    clean = renderer.render(pats, frame, on_step)
+    if store is not None:
+        store.put(key, clean.to_arrays())
+    return clean
+
+
+def render_clean(scene: Scene, rig: Rig, patterns, frame: int = 0, *,
+                 settings: RenderSettings = RenderSettings(), cache=False) -> CleanRender:
+    """Noise-free render of ``scene`` at ``frame`` under every pattern, both cameras.
+
+    Parameters
+    ----------
+    scene : scenes.scene.Scene.
+    rig : sim.rig.Rig.
+    patterns : PatternSet, (T, Hp, Wp) / (Hp, Wp) float array at the projector's resolution
+        (values >= 0, 1 = full brightness), or None (projector off).
+    frame : scene frame (dynamic scenes).
+    settings : RenderSettings.
+    cache : False (default), True (default cache folder), a folder or a RenderCache.
+
+    Returns
+    -------
+    CleanRender: radiance float32 (T, H, W) per camera, ambient (albedo) images, and exact
+    ground truth of both views.
+    """
+    _check_inputs(scene, rig, frame)
+    pats = pattern_images(patterns, rig)
+    return _cached_frame(_FrameRenderer(scene, rig, settings), resolve_cache(cache), pats,
+                         int(frame))
+
+
+def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = None,
+                   sensor: SensorModel = DEFAULT_SENSOR, seed=0,
+                   settings: RenderSettings = RenderSettings(), cache=True,
+                   progress: bool = False) -> Capture:
+    """Render a capture: N frames per camera, frame f lit by pattern f % T, sensor applied.
+
+    Parameters
+    ----------
+    scene, rig, patterns, settings : as in :func:`render_clean`.
+    n_frames : number of frames; default ``scene.n_frames`` for a dynamic scene, else T (one
+        frame per pattern). Static scenes repeat the clean render of pattern f % T with fresh
+        noise per frame; dynamic scenes move objects to frame f and render its own GT.
+    sensor : SensorModel applied to every frame (:func:`sim.sensor.apply_sensor`).
+    seed : int or sequence of ints; left and right frames use streams (seed, 0), (seed, 1).
+    cache : True (default folder), False, a folder or a RenderCache; clean renders are
+        cached, the sensor is always re-applied.
+    progress : show a tqdm bar on stderr.
+
+    Returns
+    -------
+    Capture.
+    """
+    _check_inputs(scene, rig, 0)
+    pats = pattern_images(patterns, rig)
+    n_pat = len(pats)
+    dynamic = scene.is_dynamic
+    if n_frames is None:
+        n_frames = scene.n_frames if dynamic else n_pat
+    if isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 1:
+        raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
+    n_frames = int(n_frames)
+    store = resolve_cache(cache)
+    renderer = _FrameRenderer(scene, rig, settings)
+    pattern_index = np.arange(n_frames) % n_pat
+    bar = None
+    steps = 2 * (n_frames if dynamic else 1)
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, desc=f"render {scene.name}", unit="view", leave=False)
+    tick = bar.update if bar is not None else None
+    if dynamic:
+        cleans = [_cached_frame(renderer, store, pats[pattern_index[f]:pattern_index[f] + 1], f,
+                                tick) for f in range(n_frames)]
+        rad_l = np.stack([c.left[0] for c in cleans])
+        rad_r = np.stack([c.right[0] for c in cleans])
+        amb_l = np.stack([c.ambient_left for c in cleans])
+        amb_r = np.stack([c.ambient_right for c in cleans])
+        gt_l = tuple(c.gt_left for c in cleans)
+        gt_r = tuple(c.gt_right for c in cleans)
+    else:
+        c = _cached_frame(renderer, store, pats, 0, tick)
+        rad_l, rad_r = c.left[pattern_index], c.right[pattern_index]
+        shape = (n_frames, *c.ambient_left.shape)
+        amb_l = np.broadcast_to(c.ambient_left, shape)
+        amb_r = np.broadcast_to(c.ambient_right, shape)
+        gt_l, gt_r = (c.gt_left,) * n_frames, (c.gt_right,) * n_frames
+    if bar is not None:
+        bar.close()
+    left, right = sensor_frames(rad_l, rad_r, amb_l, amb_r, sensor, seed)
+    meta = {
+        "scene": {"name": scene.name, "fingerprint": scene.fingerprint(),
+                  "n_frames": scene.n_frames, "dynamic": dynamic,
+                  "objects": [{"name": o.name, "albedo": float(o.albedo)}
+                              for o in scene.objects]},
+        "rig": rig.to_dict(),
+        "patterns": _patterns_meta(patterns, pats),
+        "pattern_index": pattern_index.tolist(),
+        "sensor": sensor.to_dict(),
+        "seed": seed if isinstance(seed, (int, np.integer)) else list(seed),
+        "render": settings.to_dict(),
+        "variant": backend.variant(),
+        "mitsuba": backend.mitsuba().__version__,
+        "package": _package_version(),
+        "render_format": RENDER_FORMAT,
+    }
+    return Capture(left=left, right=right, radiance_left=rad_l, radiance_right=rad_r,
+                   ambient_left=amb_l, ambient_right=amb_r, gt_left=gt_l, gt_right=gt_r,
+                   pattern_index=pattern_index, rig=rig, sensor=sensor, seed=seed, meta=meta)
+
+
+def render_reference(scene: Scene, rig: Rig, patterns, *, frame: int = 0, spp: int = 1,
+                     reload_per_pattern: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Real Mitsuba renders (``direct`` integrator, projector emitter) of every pattern.
+
+    The independent check of the lookup, and the benchmark's baseline: with
+    ``reload_per_pattern`` the Mitsuba scene is rebuilt and reloaded for each pattern.
+    Returns (left, right) float32 (T, H, W) radiance.
+    """
+    _check_inputs(scene, rig, frame)
+    RenderSettings(spp=spp)
+    pats = pattern_images(patterns, rig)
+    left, right = [], []
+    ref = None
+    for img in pats:
+        if ref is None or reload_per_pattern:
+            ref = _MiScene(scene, frame, rig, img, spp)
+        else:
+            ref.set_pattern(img)
+        left.append(ref.render(0, spp))
+        right.append(ref.render(1, spp))
+    return np.stack(left), np.stack(right)

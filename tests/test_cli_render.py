@@ -1,0 +1,93 @@
+"""`activestereo render` writes a dataset folder others can read."""
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from experiments.cli import main
+from experiments.dataset import load_dataset
+from sim.formats import read_calib_txt, read_pfm, read_png
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("ACTIVESTEREO_CACHE", str(tmp_path / "cache"))
+
+
+def test_render_wall_dataset(tmp_path, capsys):
+    out = tmp_path / "wall"
+    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.25", "--seed", "2",
+                 "--out", str(out)]) == 0
+    for name in ("calib.txt", "rig.yaml", "im0.png", "im1.png", "im0/0000.png", "im0/0002.png",
+                 "im1/0002.png", "disp0GT.pfm", "disp1GT.pfm", "depth0GT.pfm", "mask0nocc.png",
+                 "gt_points.ply", "capture.json"):
+        assert (out / name).is_file(), name
+    ds = load_dataset(out)
+    assert ds.left.shape == (3, 120, 160) and ds.n_frames == 3
+    calib = read_calib_txt(out / "calib.txt")
+    depth = read_pfm(out / "depth0GT.pfm")
+    np.testing.assert_allclose(depth, 1.5, rtol=1e-5)
+    f, b = calib["cam0"][0, 0], calib["baseline"] / 1000
+    np.testing.assert_allclose(read_pfm(out / "disp0GT.pfm"), f * b / depth - calib["doffs"],
+                               atol=1e-4)
+    mask = read_png(out / "mask0nocc.png")
+    assert set(np.unique(mask)) <= {0, 128, 255} and (mask == 255).mean() > 0.8
+    fs = cv2.FileStorage(str(out / "rig.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.isOpened()
+    np.testing.assert_allclose(fs.getNode("K1").mat(), calib["cam0"])
+    assert fs.getNode("Q").mat().shape == (4, 4)
+    fs.release()
+    cloud = trimesh.load(out / "gt_points.ply")
+    assert len(cloud.vertices) == 160 * 120
+    np.testing.assert_allclose(cloud.vertices[:, 2], 1.5, rtol=1e-5)
+    assert ds.meta["patterns"]["family"] == "snb" and ds.meta["seed"] == 2
+    assert ds.meta["pattern_index"] == [0, 1, 2] and ds.meta["variant"]
+    im0 = read_png(out / "im0.png")
+    np.testing.assert_array_equal(im0, read_png(out / "im0" / "0000.png"))
+    assert 100 < im0.max() <= 255  # bright stripes on the 1.5 m wall
+    assert "render wall" not in capsys.readouterr().out
+
+
+def test_render_dynamic_scene_writes_per_frame_gt(tmp_path):
+    out = tmp_path / "moving"
+    assert main(["render", "table-moving", "--patterns", "snb", "--frames", "4", "--scale",
+                 "0.25", "--spp", "1", "--quiet", "--out", str(out)]) == 0
+    ds = load_dataset(out)
+    assert ds.n_frames == 4 and ds.gt_disparity_frames.shape == (4, 120, 160)
+    assert ds.mask_frames.shape == (4, 120, 160)
+    assert not np.array_equal(ds.gt_disparity_frames[0], ds.gt_disparity_frames[3],
+                              equal_nan=True)
+    np.testing.assert_array_equal(ds.gt_disparity_frames[0], ds.gt_disparity, strict=True)
+
+
+def test_bad_scene_file_gives_one_clear_error_line(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nobjects:\n  - name: wall\n    plane: {size: [1, 1]}\n"
+                   "    colour: red\n")
+    assert main(["render", str(bad), "--patterns", "snb", "--scale", "0.25",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("activestereo render: error:")
+    assert "bad.yaml" in err[0] and "Traceback" not in err[0]
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--patterns", "stripes"], "unknown pattern family"),
+    (["--patterns", "snb", "--projector-offset", "1,2"], "--projector-offset"),
+    (["--patterns", "snb", "--spp", "3"], "perfect square"),
+])
+def test_bad_options(tmp_path, capsys, args, text):
+    assert main(["render", "wall", "--scale", "0.25", "--out", str(tmp_path / "o"), *args]) == 2
+    assert text in capsys.readouterr().err
+
+
+def test_rewriting_a_folder_drops_stale_frames(tmp_path):
+    out = tmp_path / "ds"
+    assert main(["render", "table-moving", "--patterns", "gray", "--frames", "5", "--scale",
+                 "0.25", "--spp", "1", "--quiet", "--out", str(out)]) == 0
+    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.25", "--spp", "1",
+                 "--quiet", "--out", str(out)]) == 0
+    ds = load_dataset(out)
+    assert ds.n_frames == 3 and ds.gt_disparity_frames is None
+    np.testing.assert_allclose(ds.depth, 1.5, rtol=1e-5)

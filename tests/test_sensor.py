@@ -1,0 +1,75 @@
+"""Sensor model: determinism, quantisation, saturation, noise statistics, defaults."""
+
+import numpy as np
+import pytest
+
+from sim.sensor import SensorModel, apply_sensor, expected_dn, noise_variance
+
+
+def test_same_seed_same_bytes_different_seed_differs():
+    rng = np.random.default_rng(5)
+    rad = rng.uniform(0, 0.4, (3, 40, 50)).astype(np.float32)
+    amb = rng.uniform(0, 0.8, (40, 50)).astype(np.float32)
+    a = apply_sensor(rad, amb, SensorModel(), seed=7)
+    b = apply_sensor(rad, amb, SensorModel(), seed=7)
+    c = apply_sensor(rad, amb, SensorModel(), seed=8)
+    assert a.dtype == np.uint8 and a.shape == rad.shape
+    assert a.tobytes() == b.tobytes()
+    assert a.tobytes() != c.tobytes()
+
+
+def test_quantisation_and_saturation_without_noise():
+    model = SensorModel(exposure=100.0, ambient=0.0, noise=False)
+    rad = np.array([[0.0, 0.0149, 0.0151, 1.004, 2.549, 2.551, 50.0]], np.float32)
+    out = apply_sensor(rad, None, model)
+    # round(100 * r), clipped to 0..255
+    np.testing.assert_array_equal(out[0], [0, 1, 2, 100, 255, 255, 255])
+
+
+def test_gain_and_bit_depth():
+    model = SensorModel(exposure=100.0, ambient=0.0, gain=2.0, bits=10, noise=False)
+    out = apply_sensor(np.array([[1.0, 4.0, 9.0]], np.float32), None, model)
+    assert out.dtype == np.uint16
+    np.testing.assert_array_equal(out[0], [200, 800, 1023])
+
+
+@pytest.mark.parametrize("signal", [0.02, 0.3])
+def test_noise_matches_poisson_plus_read_model(signal):
+    model = SensorModel(exposure=500.0, ambient=20.0, electrons_per_dn=4.0, read_noise=1.5)
+    rad = np.full((20, 100, 100), signal, np.float32)  # 20 realisations of a flat field
+    amb = np.full((100, 100), 0.5, np.float32)
+    out = apply_sensor(rad, amb, model, seed=1).astype(np.float64)
+    mean = 500 * signal + 20 * 0.5
+    var = mean / 4.0 + 1.5 ** 2 + 1 / 12  # photon + read + quantisation
+    assert out.mean() == pytest.approx(mean, abs=0.05)
+    assert out.var() == pytest.approx(var, rel=0.03)
+    np.testing.assert_allclose(noise_variance(rad[:1], amb, model), var - 1 / 12)
+    np.testing.assert_allclose(expected_dn(rad[:1], amb, model), mean, rtol=1e-6)
+
+
+def test_defaults_fade_with_depth_and_albedo():
+    """Default exposure: bright stripes on a 0.8-albedo wall at 1.5 m near 150-220 DN, dark
+    stripes at the ambient level, a 0.15-albedo object at 2.5 m still above ambient."""
+    m = SensorModel()
+    # radiance of a white projector pixel on a fronto-parallel wall: albedo / z**2
+    bright = expected_dn(np.float32(0.8 / 1.5 ** 2)[None, None], np.float32(0.8)[None, None], m)
+    dark = expected_dn(np.zeros((1, 1), np.float32), np.float32(0.8)[None, None], m)
+    assert 150 <= bright[0, 0] <= 220
+    assert 10 <= dark[0, 0] <= 20
+    faint = expected_dn(np.float32(0.15 / 2.5 ** 2)[None, None], np.float32(0.15)[None, None], m)
+    faint_dark = expected_dn(np.zeros((1, 1), np.float32), np.float32(0.15)[None, None], m)
+    contrast = faint[0, 0] - faint_dark[0, 0]
+    noise = np.sqrt(noise_variance(np.float32(0.15 / 2.5 ** 2)[None, None],
+                                   np.float32(0.15)[None, None], m))[0, 0]
+    assert 3 * noise < contrast < 0.2 * (bright[0, 0] - dark[0, 0])
+
+
+def test_bad_input():
+    with pytest.raises(ValueError):
+        SensorModel(gain=0)
+    with pytest.raises(ValueError):
+        SensorModel(bits=17)
+    with pytest.raises(ValueError):
+        apply_sensor(np.full((4, 4), -1.0), None)
+    with pytest.raises(ValueError):
+        apply_sensor(np.zeros((4, 4)), np.zeros((3, 3)))
