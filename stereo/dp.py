@@ -1,0 +1,237 @@
+"""Scanline dynamic programming over the window costs (the lectures' 1-D optimisation).
+
+Each row is solved exactly for E(d) = sum_x C(x, d_x) + sum_x V(d_x - d_{x-1}) with
+V(delta) = lam * [delta != 0] ("potts") or lam * min(|delta|, trunc) ("l1", truncated
+linear; trunc=None for plain L1). C is the window cost of :mod:`stereo.costs` (a (T, H, W)
+stack sums over frames first). The right view's map comes from the same DP on the
+re-indexed costs C_R(x_r, d) = C(x_r + d, d), for the L/R check. Sub-pixel refinement fits
+the data cost around the chosen d where that d is a local minimum of it.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import njit, prange
+from numba import uint64 as u64
+
+from .costs import BIG, FASTMATH, cost_of_key, fill_col, prepare, row_cost, slide_col
+from .sgm import default_penalties
+from .validation import check_choice, check_number, check_problem
+from .winner import subpixel_mode, subpixel_offset
+
+__all__ = ["scanline_dp", "SMOOTHNESS"]
+
+SMOOTHNESS = ("potts", "l1")
+_HALF_BIG = np.float32(1e29)
+_WINDOWED = 16.0  # truncations up to this use the shifted-window form of the l1 step
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result):
+    """Minimise one scanline; cost (W, ndisp) float32 (BIG = inadmissible), j order.
+
+    result[x] = chosen j for x_lo <= x < x_hi (-1 outside). back (W, ndisp) int32 scratch.
+    """
+    nd = cost.shape[1]
+    for x in range(result.shape[0]):
+        result[x] = -1
+    if x_hi <= x_lo:
+        return
+    for j in range(nd):
+        prev[j] = cost[x_lo, j]
+    for x in range(x_lo + 1, x_hi):
+        mp = prev[0]
+        am = 0
+        for j in range(1, nd):
+            if prev[j] <= mp:  # ties: the larger j, i.e. the smaller d
+                mp = prev[j]
+                am = j
+        if model == 0:
+            jump = mp + lam
+            for j in range(nd):
+                stay = prev[j]
+                if stay <= jump:
+                    cur[j] = cost[x, j] + (stay - mp)
+                    back[x, j] = j
+                else:
+                    cur[j] = cost[x, j] + lam
+                    back[x, j] = am
+        elif trunc <= _WINDOWED:
+            # min over |j - j'| < trunc of prev[j'] + lam |j - j'| (shifted, vectorised),
+            # then the cap mp + lam * trunc for every farther j'
+            for j in range(nd):
+                f[j] = prev[j]
+                org[j] = j
+            for dlt in range(1, int(np.ceil(trunc))):
+                pen = lam * dlt
+                for i in range(nd - dlt):  # j = i + dlt from j' = i
+                    hi = u64(i + dlt)
+                    a = prev[i] + pen
+                    u = a < f[hi]
+                    f[hi] = a if u else f[hi]
+                    org[hi] = i if u else org[hi]
+                for i in range(nd - dlt):  # j = i from j' = i + dlt
+                    a = prev[u64(i + dlt)] + pen
+                    u = a < f[i]
+                    f[i] = a if u else f[i]
+                    org[i] = i + dlt if u else org[i]
+            cap = mp + lam * trunc
+            for j in range(nd):
+                u = cap < f[j]
+                cur[j] = cost[x, j] + ((cap if u else f[j]) - mp)
+                back[x, j] = am if u else org[j]
+        else:
+            # lower envelope of prev[j'] + lam |j - j'| (two passes), then the truncation
+            for j in range(nd):
+                f[j] = prev[j]
+                org[j] = j
+            for j in range(1, nd):
+                if f[j - 1] + lam < f[j]:
+                    f[j] = f[j - 1] + lam
+                    org[j] = org[j - 1]
+            for j in range(nd - 2, -1, -1):
+                if f[j + 1] + lam < f[j]:
+                    f[j] = f[j + 1] + lam
+                    org[j] = org[j + 1]
+            cap = mp + lam * trunc
+            for j in range(nd):
+                if cap < f[j]:
+                    f[j] = cap
+                    org[j] = am
+                cur[j] = cost[x, j] + (f[j] - mp)
+                back[x, j] = org[j]
+        for j in range(nd):
+            prev[j] = cur[j]
+    best = prev[0]
+    bj = 0
+    for j in range(1, nd):
+        if prev[j] <= best:
+            best = prev[j]
+            bj = j
+    for x in range(x_hi - 1, x_lo - 1, -1):
+        result[x] = bj
+        if x > x_lo:
+            bj = back[x, bj]
+
+
+@njit(parallel=True, cache=True)
+def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, rx, ry, ax, ay,
+               n_inv, model, lam, trunc, sub_mode, lr, tol, nblocks, out):
+    _, h, w = left.shape
+    min_disp = max_disp - nd
+    rows = h - 2 * ry
+    per = (rows + nblocks - 1) // nblocks
+    for b in prange(nblocks):
+        y0 = ry + b * per
+        y1 = min(h - ry, y0 + per)
+        if y0 >= y1:
+            continue
+        col = np.zeros((w, nd), np.float32)
+        acc = np.empty(nd, np.float32)
+        keys = np.empty((w, nd), np.int32)
+        cost = np.empty((w, nd), np.float32)
+        cost_r = np.empty((w, nd), np.float32)
+        back = np.zeros((w, nd), np.int32)
+        prev = np.empty(nd, np.float32)
+        cur = np.empty(nd, np.float32)
+        f = np.empty(nd, np.float32)
+        org = np.empty(nd, np.int64)
+        jl = np.empty(w, np.int64)
+        jr = np.empty(w, np.int64)
+        fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
+        for y in range(y0, y1):
+            if y > y0:
+                slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
+            row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, 0, zsl[y], zil[y],
+                     zsr[y], zir[y], n_inv)
+            for x in range(w):
+                for j in range(nd):
+                    k = keys[x, j]
+                    cost[x, j] = cost_of_key(k, 0) if (rx <= x < w - rx) else BIG
+            _dp_row(cost, rx + min_disp, w - rx, model, lam, trunc, back, prev, cur, f, org,
+                    jl)
+            if lr:
+                # right view: C_R(x_r, d) = C(x_r + d, d)
+                for xr in range(w):
+                    for j in range(nd):
+                        x = xr + max_disp - 1 - j
+                        cost_r[xr, j] = cost[x, j] if x < w - rx else BIG
+                _dp_row(cost_r, rx, w - rx - min_disp, model, lam, trunc, back, prev, cur, f,
+                        org, jr)
+            for x in range(rx, w - rx):
+                j = jl[x]
+                if j < 0:
+                    continue
+                d = max_disp - 1 - j
+                if lr:
+                    xr = x - d
+                    if jr[xr] < 0 or abs(d - (max_disp - 1 - jr[xr])) > tol:
+                        continue
+                off = 0.0
+                if sub_mode > 0 and 1 <= j <= nd - 2 and cost[x, j - 1] < _HALF_BIG:
+                    c0 = cost[x, j]
+                    cm = cost[x, j + 1]  # d - 1
+                    cp = cost[x, j - 1]  # d + 1
+                    if c0 <= cm and c0 <= cp:
+                        off = subpixel_offset(np.float64(cm), np.float64(c0), np.float64(cp),
+                                              sub_mode)
+                out[y, x] = np.float32(d + off)
+    return out
+
+
+def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
+                smoothness="l1", lam=None, trunc=None, lr_check=True, lr_tolerance=1.0,
+                subpixel=True):
+    """Scanline dynamic programming stereo on a pair or a (T, H, W) stack.
+
+    Parameters
+    ----------
+    left, right : ndarray, (H, W) or (T, H, W)
+        float32 in [0, 1] (or uint8), same shape and dtype.
+    max_disp : int
+        One past the largest disparity (d = min_disp .. max_disp - 1).
+    window : (wx, wy) or (wx, wy, wt)
+        Window of the data cost (wt frames, default all).
+    smoothness : {"potts", "l1"}
+        V(delta) = lam [delta != 0], or lam * min(|delta|, trunc) (truncated linear).
+    lam : float or None
+        Weight in the cost's units (window sums). None: P2 of
+        :func:`stereo.sgm.default_penalties` for potts, P1 for l1.
+    trunc : float or None
+        Truncation of l1 in disparities; None: P2 / P1 (4) with the default lam, else no
+        truncation.
+    lr_check, lr_tolerance, subpixel
+        As in :func:`stereo.block_match`.
+
+    Returns
+    -------
+    ndarray, float32 (H, W)
+        Left disparity, NaN where invalid (border rule of block matching).
+    """
+    engine = "scanline_dp"
+    pb = check_problem(left, right, max_disp, window, min_disp=min_disp, cost=cost,
+                       engine=engine)
+    check_choice(smoothness, "smoothness", SMOOTHNESS, engine=engine)
+    p1, p2 = default_penalties(cost, pb.wx, pb.wy, pb.wt)
+    if lam is None:
+        lam_v = p2 if smoothness == "potts" else p1
+        trunc_v = p2 / p1 if trunc is None else check_number(trunc, "trunc", low=0.0,
+                                                            engine=engine)
+    else:
+        lam_v = check_number(lam, "lam", low=0.0, engine=engine)
+        trunc_v = np.inf if trunc is None else check_number(trunc, "trunc", low=0.0,
+                                                           engine=engine)
+    trunc_v = min(trunc_v, float(pb.ndisp))
+    tol = check_number(lr_tolerance, "lr_tolerance", low=0.0, engine=engine)
+    sub = subpixel_mode(subpixel, cost, engine)
+    p = prepare(pb)
+    h, w = pb.shape
+    out = np.full((h, w), np.nan, np.float32)
+    nblocks = max(1, min(h - 2 * p.ry, 4 * numba.get_num_threads()))
+    _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir, p.kind,
+               p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
+               0 if smoothness == "potts" else 1, np.float32(lam_v), np.float32(trunc_v), sub,
+               bool(lr_check), tol, nblocks, out)
+    return out
+
