@@ -45,51 +45,63 @@ def _pct(value) -> str:
 
 
 def table1_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of Table I: one row per w_t; per pattern RMS, stddev (static) and
-    dynamic RMS, with coverage (%) and bad-1 (%) beside each RMS."""
+    """Table I in the paper's layout: one row per w_t; RMS (static), stddev (static), RMS
+    (dynamic) per pattern, with the coverage (%) beside each RMS in brackets."""
     patterns = list(table["meta"]["patterns"])
-    wts = [int(w) for w in table["meta"]["wt_values"]]
-    header = ["w_t"]
-    for section, label in (("static", "static"), ("dynamic", "dynamic")):
-        for p in patterns:
-            name = PATTERN_LABELS.get(p, p)
-            header += [f"{name} RMS {label}", f"{name} cov% {label}", f"{name} bad1% {label}"]
-        if section == "static":
-            header += [f"{PATTERN_LABELS.get(p, p)} stddev static" for p in patterns]
+    names = [PATTERN_LABELS.get(p, p) for p in patterns]
+    header = (["w_t"] + [f"RMS static {n} (cov%)" for n in names]
+              + [f"stddev static {n}" for n in names]
+              + [f"RMS dynamic {n} (cov%)" for n in names])
     rows = []
-    for wt in wts:
-        row = [str(wt)]
-        for section in ("static", "dynamic"):
-            cells = [table.get(section, {}).get(p, {}).get(str(wt)) for p in patterns]
-            for c in cells:
-                if c is None:
-                    row += ["-", "-", "-"]
-                else:
-                    row += [_fmt(c["rms"]), _pct(c["coverage"]), _pct(c["bad_1_0"])]
-            if section == "static":
-                row += [_fmt(c.get("stddev") if c else None, 3) for c in cells]
-        rows.append(row)
+    for wt in table["meta"]["wt_values"]:
+        static = [table["static"][p][str(wt)] for p in patterns]
+        dynamic = [table["dynamic"][p][str(wt)] for p in patterns]
+        rows.append([str(wt)]
+                    + [f"{_fmt(c['rms'])} ({_pct(c['coverage'])})" for c in static]
+                    + [_fmt(c["stddev"], 3) for c in static]
+                    + [f"{_fmt(c['rms'])} ({_pct(c['coverage'])})" for c in dynamic])
     return header, rows
 
 
-def table1_markdown(table: Mapping) -> str:
-    """Table I as GitHub markdown, with a caption saying how it was measured."""
-    meta = table["meta"]
-    header, rows = table1_rows(table)
-    lines = [
-        "| " + " | ".join(header) + " |",
-        "|" + "|".join("---:" for _ in header) + "|",
-    ]
+def correct_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
+    """Share of evaluated pixels within 1 px of the GT (holes count as wrong), per w_t:
+    static, dynamic (whole mask) and dynamic on the moving region."""
+    patterns = list(table["meta"]["patterns"])
+    names = [PATTERN_LABELS.get(p, p) for p in patterns]
+    header = (["w_t"] + [f"static {n}" for n in names] + [f"dynamic {n}" for n in names]
+              + [f"dynamic moving {n}" for n in names])
+    rows = []
+    for wt in table["meta"]["wt_values"]:
+        cells = [table["static"][p][str(wt)] for p in patterns]
+        dyn = [table["dynamic"][p][str(wt)] for p in patterns]
+        rows.append([str(wt)] + [_pct(correct_fraction(c)) for c in cells]
+                    + [_pct(correct_fraction(c)) for c in dyn]
+                    + [_pct(correct_fraction(c["moving_region"])) for c in dyn])
+    return header, rows
+
+
+def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---:" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def table1_markdown(table: Mapping) -> str:
+    """Table I and the correct-pixel table as GitHub markdown, with captions."""
+    meta = table["meta"]
     caption = (
-        f"RMS disparity error (px) against rendered ground truth on `{meta['scene_static']}` "
-        f"(static) and `{meta['scene_dynamic']}` (dynamic, stop motion), {meta['resolution']}, "
-        f"mask: {meta['mask']}. cov% = coverage, bad1% = share of estimates off by > 1 px "
-        f"(ETH3D). stddev = average per-pixel standard deviation of disparity over "
-        f"{meta['trials']} frames with independent sensor noise. Engine: {meta['engine']}. "
+        f"RMS disparity error (px) of the estimated pixels against rendered ground truth on "
+        f"`{meta['scene_static']}` (static) and `{meta['scene_dynamic']}` (dynamic, stop "
+        f"motion), {meta['resolution']}, mask: {meta['mask']}; coverage in brackets. stddev = "
+        f"average per-pixel standard deviation of disparity (px) over {meta['trials']} "
+        f"captures with independent sensor noise. Engine: {meta['engine']}. "
         f"{meta['aggregation']}."
     )
-    return caption + "\n\n" + "\n".join(lines) + "\n"
+    caption2 = ("Evaluated pixels with an estimate within 1 px of the GT (%, holes count as "
+                "wrong); 'moving' = evaluated pixels whose GT changes within the largest "
+                "temporal window.")
+    return (caption + "\n\n" + _markdown(*table1_rows(table)) + "\n" + caption2 + "\n\n"
+            + _markdown(*correct_rows(table)))
 
 
 def _claim(name: str, statement: str, held: bool, numbers: Mapping) -> dict:
@@ -100,7 +112,11 @@ def compute_claims(table: Mapping, fig1: Mapping | None = None,
                    offbaseline: Mapping | None = None) -> list[dict]:
     """The paper's claims, each decided from the measured numbers."""
     static, dynamic = table["static"], table["dynamic"]
+    wts = {int(w) for w in static["snb"]}
     claims = []
+    if not {3, 6} <= wts:
+        raise ValueError(f"the claims compare w_t = 3 and w_t = 6; the table has w_t = "
+                         f"{sorted(wts)} (run with --max-wt 6 or more)")
 
     snb3, rand3, gray3 = static["snb"]["3"], static["random"]["3"], static["gray"]["3"]
     c_snb, c_rand, c_gray = map(correct_fraction, (snb3, rand3, gray3))
@@ -126,21 +142,25 @@ def compute_claims(table: Mapping, fig1: Mapping | None = None,
         c_gray6 >= CLEAN_RELATIVE * c_snb,
         {"gray_correct_wt6": c_gray6, "snb_correct_wt3": c_snb, "relative": CLEAN_RELATIVE}))
 
-    snb_dyn = {int(w): correct_fraction(c) for w, c in dynamic["snb"].items()}
-    wts = sorted(snb_dyn)
-    hi = max(wts)
+    # Motion artifacts live where the scene moves: the dynamic claims are scored on the
+    # moving region (evaluated pixels whose GT changes within the largest temporal window).
+    snb_dyn = {int(w): correct_fraction(c["moving_region"]) for w, c in dynamic["snb"].items()}
+    hi = max(snb_dyn)
     mid = (3 + hi) // 2
     grows = snb_dyn[3] > snb_dyn[mid] > snb_dyn[hi]
     claims.append(_claim(
         "dynamic_error_grows_with_wt",
-        f"Dynamic: SNB's share of wrong or missing pixels grows with w_t (3 < {mid} < {hi}).",
+        f"Dynamic, moving region: SNB's share of wrong or missing pixels grows with w_t "
+        f"(3 < {mid} < {hi}).",
         grows,
         {f"snb_wrong_or_missing_wt{w}": 1.0 - snb_dyn[w] for w in wts}))
 
-    best = {p: max(correct_fraction(c) for c in dynamic[p].values()) for p in dynamic}
+    best = {p: max(correct_fraction(c["moving_region"]) for c in dynamic[p].values())
+            for p in dynamic}
     claims.append(_claim(
         "snb_wins_dynamic",
-        "Dynamic: SNB's best w_t gives more correct pixels than any w_t of RAND or GRAY.",
+        "Dynamic, moving region: SNB's best w_t gives more correct pixels than any w_t of "
+        "RAND or GRAY.",
         best["snb"] > max(v for p, v in best.items() if p != "snb"),
         {f"{p}_best_correct": v for p, v in best.items()}))
 
@@ -229,6 +249,9 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
                      f" <small>({nums})</small></li>")
     parts.append("</ul><h2>Table I</h2>")
     parts.append(_html_table(header, rows))
+    parts.append("<p>Evaluated pixels within 1 px of the GT (%, holes count as wrong); "
+                 "'moving' = pixels whose GT changes within the largest temporal window.</p>")
+    parts.append(_html_table(*correct_rows(table)))
     for title, (thead, trows) in (extra_tables or {}).items():
         parts.append(f"<h2>{html.escape(title)}</h2>")
         parts.append(_html_table(thead, trows))

@@ -203,12 +203,9 @@ def test_match_errors(tmp_path, fake_engines, capsys):
 
 
 def test_match_then_eval_with_opencv_bm(tmp_path, capsys):
-    try:
-        import stereo.engines as engines
-    except ImportError:
-        pytest.skip("stereo.engines registry not written yet (the lead re-runs this later)")
-    if "opencv-bm" not in engines.ENGINES:
-        pytest.skip("stereo.engines has no 'opencv-bm' engine yet")
+    import stereo.engines as engines
+
+    assert "opencv-bm" in engines.ENGINES
     h, w, d = 32, 64, 5
     left, right = textured_pair(h, w, d, seed=3)
     gt = np.full((h, w), float(d), np.float32)
