@@ -111,3 +111,45 @@ def disparity_to_ply(path: str | os.PathLike, disparity: np.ndarray, calib: Mapp
     """Back-project ``disparity`` (see :func:`disparity_to_points`) and write it as PLY."""
     pts, cols = disparity_to_points(disparity, calib, image=image, max_depth=max_depth)
     return write_ply(path, pts, cols)
+
+
+def render_points(points: np.ndarray, *, yaw_deg: float = 35.0, pitch_deg: float = 20.0,
+                  distance: float = 0.8, size: tuple[int, int] = (640, 480),
+                  splat: int = 2) -> np.ndarray:
+    """A picture of a point cloud seen from a virtual camera turned about its foreground.
+
+    points: (N, 3) metres in the left camera frame (x right, y down, z forward). The virtual
+    camera looks at the foreground (points within 25 cm of the nearest 1 %) from
+    ``distance`` times its depth, turned ``yaw_deg`` about the vertical and ``pitch_deg``
+    down. Points are coloured by their depth in the original camera (turbo, near = red) and
+    z-buffered as ``splat`` px squares. Returns RGB uint8 (H, W, 3), black background.
+    """
+    from matplotlib import colormaps
+
+    w, h = size
+    img = np.zeros((h, w, 3), np.uint8)
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.size == 0:
+        return img
+    near = pts[:, 2] <= np.percentile(pts[:, 2], 1) + 0.25
+    centre = np.median(pts[near], axis=0)  # look at the foreground object
+    yaw, pitch = np.radians(yaw_deg), np.radians(pitch_deg)
+    ry = np.array([[np.cos(yaw), 0, -np.sin(yaw)], [0, 1, 0], [np.sin(yaw), 0, np.cos(yaw)]])
+    rx = np.array([[1, 0, 0], [0, np.cos(pitch), np.sin(pitch)],
+                   [0, -np.sin(pitch), np.cos(pitch)]])
+    cam = (pts - centre) @ (rx @ ry).T + np.array([0.0, 0.0, distance * centre[2]])
+    keep = cam[:, 2] > 0.05
+    cam, z0 = cam[keep], pts[keep, 2]
+    f = 0.9 * w
+    u = np.round(f * cam[:, 0] / cam[:, 2] + (w - 1) / 2).astype(np.int64)
+    v = np.round(f * cam[:, 1] / cam[:, 2] + (h - 1) / 2).astype(np.int64)
+    lo, hi = np.percentile(z0, [1, 99]) if len(z0) > 1 else (z0[0], z0[0] + 1)
+    t = np.clip((hi - z0) / max(hi - lo, 1e-9), 0, 1)
+    rgb = (colormaps["turbo"](t)[:, :3] * 255).astype(np.uint8)
+    order = np.argsort(-cam[:, 2])  # far first, near points overwrite
+    for dy in range(splat):
+        for dx in range(splat):
+            uu, vv = u[order] + dx, v[order] + dy
+            ok = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
+            img[vv[ok], uu[ok]] = rgb[order][ok]
+    return img

@@ -21,10 +21,10 @@ from tqdm import tqdm
 import scenes
 from experiments import metrics, report, visualize
 from experiments.penalty_plot import write_penalty_plot
-from experiments.pointcloud import disparity_to_ply
+from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
 from sim import patterns as pattern_lib
 from sim.capture import Capture, write_dataset
-from sim.formats import read_pfm, read_png, write_json, write_pfm
+from sim.formats import read_pfm, read_png, write_json, write_pfm, write_png
 from sim.render import render_capture
 from sim.rig import Rig
 from sim.sensor import SensorModel
@@ -295,7 +295,6 @@ def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
                                      title=f"Fig. 1 {name.replace('_', '-')}: block stereo "
                                            f"{config.block_window[0]}x{config.block_window[1]}")
         cam = f"figures/fig1_{name}_left.png"
-        from sim.formats import write_png
         write_png(out / cam, cap.left[0])
         files += [pfm, png, cam]
         results[name] = dict(_scores(disp, gt, mask, rig), map=pfm, figure=png, image=cam,
@@ -356,7 +355,11 @@ def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
     vmin, vmax = rig.disparity_range()
     visualize.save_disparity_png(out / png, disp, vmin=vmin, vmax=vmax,
                                  title=f"Fig. 8: {config.scene_cloud}, SNB, w_t = 3")
-    return dict(_scores(disp, gt, mask, rig), map=pfm, ply=ply, figure=png), [pfm, ply, png]
+    points, _ = disparity_to_points(disp, rig.calib())
+    view = "figures/fig8f_points.png"
+    write_png(out / view, render_points(points, splat=max(1, round(2 * config.scale))))
+    return (dict(_scores(disp, gt, mask, rig), map=pfm, ply=ply, figure=png, view=view),
+            [pfm, ply, png, view])
 
 
 # --------------------------------------------------------------------------------------------
@@ -511,8 +514,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
         (fig1["single_shot"]["figure"], "Fig. 1b: block stereo with the single-shot SNB"),
         (fig1["single_shot"]["image"], "Left camera image with the single-shot SNB"),
         (str(Path(penalty["png"]).relative_to(out)), "Fig. 7: penalty of each coding"),
-        (cloud["figure"], f"Fig. 8: {config.scene_cloud}, SNB w_t=3 (point cloud: "
-                          f"{cloud['ply']})"),
+        (cloud["figure"], f"Fig. 8: {config.scene_cloud}, SNB w_t=3, disparity"),
+        (cloud["view"], f"Fig. 8f: its point cloud, seen from the side ({cloud['ply']})"),
     ]
     elapsed = time.perf_counter() - t_start
     notes = ["Stage times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in
