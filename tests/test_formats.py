@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sim.formats import (
+    atomic_write_text,
     read_calib_txt,
     read_pfm,
     read_png,
@@ -177,3 +178,13 @@ def test_atomic_write_leaves_no_temp_files(tmp_path):
     write_pfm(tmp_path / "d.pfm", np.zeros((2, 2), np.float32))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.pfm", "r.json"]
     assert '"a": 1.5' in (tmp_path / "r.json").read_text()
+
+
+def test_atomic_write_gives_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    umask = os.umask(0)
+    os.umask(umask)
+    path = atomic_write_text(tmp_path / "x.txt", "hello")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
