@@ -366,49 +366,56 @@ def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
 # Figures
 # --------------------------------------------------------------------------------------------
 
-def _fig9(out: Path, table: dict, rig: Rig, wt: int = 3) -> str:
-    """Fig. 9: SNB / RAND / GRAY disparity at w_t, static and dynamic, beside the GT."""
+def _save_figure(fig, out: Path, path: str) -> str:
+    """Save a matplotlib figure atomically under ``out``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    target = out / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.stem}.tmp.png")
+    fig.savefig(tmp, dpi=80)
+    plt.close(fig)
+    tmp.replace(target)
+    return path
+
+
+def _fig9(out: Path, table: dict, rig: Rig) -> str:
+    """Fig. 9: SNB / RAND / GRAY disparity at w_t = 3, static and dynamic, and the dynamic
+    scene at the paper's windows (SNB 3, RAND 5, GRAY 7), each row beside its GT."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     vmin, vmax = rig.disparity_range()
-    pats = ("snb", "random", "gray")
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6.4), constrained_layout=True)
-    for row, section in enumerate(("static", "dynamic")):
+    rows = [("static", {"snb": 3, "random": 3, "gray": 3}),
+            ("dynamic", {"snb": 3, "random": 3, "gray": 3}),
+            ("dynamic", {"snb": 3, "random": 5, "gray": 7})]
+    fig, axes = plt.subplots(len(rows), 4, figsize=(16, 3.2 * len(rows)),
+                             constrained_layout=True)
+    for row, (section, windows) in enumerate(rows):
         cells = table[section]
-        any_cell = cells["snb"][str(wt)]
-        if section == "static":
-            ds = out / any_cell["dataset"]
-            frame = None
-        else:
-            ds = out / any_cell["dataset"]
-            frame = max(int(f) for f in any_cell["frames"])
-        gt_path = ds / ("disp0GT.pfm" if frame is None else f"disp0GT/{frame:04d}.pfm")
-        gt = read_pfm(gt_path)
-        mask = read_png(ds / ("mask0nocc.png" if frame is None else
-                              f"mask0nocc/{frame:04d}.png"))
-        gt = np.where(np.isfinite(gt) & (mask == 255), gt, np.nan)
-        panels = [("reference (GT, evaluated mask)", gt)]
-        for p in pats:
+        first = cells["snb"]["3"]
+        ds = out / first["dataset"]
+        frame = None if section == "static" else max(int(f) for f in first["frames"])
+        suffix = "" if frame is None else f"/{frame:04d}"
+        gt = read_pfm(ds / (f"disp0GT{suffix}.pfm" if frame is not None else "disp0GT.pfm"))
+        mask = read_png(ds / (f"mask0nocc{suffix}.png" if frame is not None else
+                              "mask0nocc.png"))
+        panels = [("GT, evaluated mask",
+                   np.where(np.isfinite(gt) & (mask == 255), gt, np.nan))]
+        for p, wt in windows.items():
             c = cells[p][str(wt)]
             path = c["map"] if frame is None else c["frames"][str(frame)]["map"]
             panels.append((f"{report.PATTERN_LABELS[p]}, w_t={wt}", read_pfm(out / path)))
         for ax, (title, d) in zip(axes[row], panels, strict=True):
             d = np.where(np.isfinite(d), d, np.nan)
             ax.imshow(visualize.colorize_disparity(d, vmin=vmin, vmax=vmax))
-            ax.set_title(f"{section}: {title}" + ("" if frame is None else f", frame {frame}"))
+            ax.set_title(f"{section}" + ("" if frame is None else f" frame {frame}") + f": {title}")
             ax.axis("off")
     sm = plt.cm.ScalarMappable(cmap="turbo", norm=plt.Normalize(vmin, vmax))
     fig.colorbar(sm, ax=axes, shrink=0.8, label="disparity (px); black = no estimate")
-    path = "figures/fig9.png"
-    (out / path).parent.mkdir(parents=True, exist_ok=True)
-    tmp = out / "figures" / ".fig9.tmp.png"
-    fig.savefig(tmp, dpi=80)
-    plt.close(fig)
-    tmp.replace(out / path)
-    return path
+    return _save_figure(fig, out, "figures/fig9.png")
 
 
 def _table1_plot(out: Path, table: dict) -> str:
@@ -435,13 +442,7 @@ def _table1_plot(out: Path, table: dict) -> str:
         ax.set_xlabel("temporal window w_t (frames)")
         ax.grid(alpha=0.3)
         ax.legend()
-    path = "figures/table1.png"
-    tmp = out / "figures" / ".table1.tmp.png"
-    tmp.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    tmp.replace(out / path)
-    return path
+    return _save_figure(fig, out, "figures/table1.png")
 
 
 # --------------------------------------------------------------------------------------------
@@ -508,7 +509,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
                  report._pct(report.correct_fraction(e[kind])), str(e["sideways_pixels"])]
                 for tag, e in offb.items() for kind in ("single_shot", "spacetime")]
     figures = [
-        (fig9, "Fig. 9: disparity at w_t = 3 (top static, bottom dynamic), GT on the left"),
+        (fig9, "Fig. 9: disparity at w_t = 3, static (top) and dynamic (middle); bottom: "
+               "dynamic at the paper's windows (SNB 3, RAND 5, GRAY 7); GT on the left"),
         (t1plot, "Table I as curves"),
         (fig1["passive"]["figure"], "Fig. 1a: passive block stereo (ambient light only)"),
         (fig1["single_shot"]["figure"], "Fig. 1b: block stereo with the single-shot SNB"),
