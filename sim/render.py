@@ -533,12 +533,12 @@ class _MiScene:
                                                  r[0][1] * a + r[1][1] * b + r[2][1],
                                                  r[0][2] * a + r[1][2] * b + r[2][2]))
         ray = mi.Ray3f(mi.Point3f(*(op(v) for v in origin)), direction)
-        pi = self.scene.ray_intersect_preliminary(ray, dirs is None)
+        # every ray starts at one camera centre: coherent (a traversal hint, same hits)
+        pi = self.scene.ray_intersect_preliminary(ray, True)
         valid = pi.is_valid()
-        oid = dr.full(mi.Int32, -1, dr.width(valid))
-        for k, m in enumerate(self.meshes):
-            oid = dr.select(pi.shape == mi.ShapePtr(m), k, oid)
-        oid = dr.select(valid, oid, -1)
+        # the shape's registry id, mapped to the object index in numpy: comparing with each
+        # mesh pointer would bake the pointers into the kernel (a recompile per new scene)
+        sid = dr.select(valid, dr.reinterpret_array(mi.UInt32, pi.shape), 0)
         t = dr.select(valid, pi.t, 0.0)
         p = ray.o + ray.d * t
         # shadow rays start a hair in front of the surface (pulled back towards the camera),
@@ -555,12 +555,25 @@ class _MiScene:
         if self.textured.any():  # uniform albedos come from the table, no BSDF call
             si = pi.compute_surface_interaction(ray)
             alb = dr.select(valid, si.bsdf().eval_diffuse_reflectance(si, valid)[0], 0.0)
-        dr.eval(p, oid, prim, *occ, *([] if alb is None else [alb]))
-        oid_np = oid.numpy()
+        dr.eval(p, sid, prim, *occ, *([] if alb is None else [alb]))
+        oid_np = self._oid_table()[sid.numpy()]
         albedo = np.where(oid_np >= 0, self.albedo[oid_np], 0).astype(np.float32) \
             if alb is None else alb.numpy()
         return {"px": p.x.numpy(), "py": p.y.numpy(), "pz": p.z.numpy(), "oid": oid_np,
                 "prim": prim.numpy(), "albedo": albedo, "occ": [o_.numpy() for o_ in occ]}
+
+    def _oid_table(self) -> np.ndarray:
+        """int32 lookup: shape registry id -> object index (-1: no hit or another shape)."""
+        if getattr(self, "_oid_lut", None) is None:
+            mi = self.mi
+            import drjit as dr
+
+            ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(m))[0]) for m in self.meshes]
+            lut = np.full(max(ids) + 1, -1, np.int32)
+            lut[ids] = np.arange(len(ids), dtype=np.int32)
+            lut[0] = -1
+            self._oid_lut = lut
+        return self._oid_lut
 
     def _trace_scalar(self, origin, dirs, targets):
         mi = self.mi
