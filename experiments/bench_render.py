@@ -8,7 +8,8 @@ Compared in the same run (each timed ``--repeat`` times, interleaved; min and me
   once, ground truth, every pattern a lookup), cache off.
 - ``reload``: the naive pipeline: for every pattern the Mitsuba scene is rebuilt and reloaded
   with that pattern and both views are rendered (``direct`` integrator, same spp), plus the
-  ground truth of both views traced once (so both produce the same outputs).
+  ground truth of both views traced once from one more load (so both produce the same
+  outputs).
 - ``param_update``: ``RenderSettings(method='mitsuba')``: scene loaded once, pattern swapped by
   parameter update, each pattern rendered by Mitsuba (with the same ground truth).
 - ``lookup_only``: the per-pattern marginal cost of the lookup (LightTransport.render).
@@ -31,7 +32,14 @@ from scenes import load_scene
 from sim import backend
 from sim.formats import write_json
 from sim.patterns import pattern_set
-from sim.render import RenderSettings, render_clean, render_reference, trace_view
+from sim.render import (
+    RenderSettings,
+    _MiScene,
+    _trace_view_in,
+    render_clean,
+    render_reference,
+    trace_view,
+)
 from sim.rig import Rig
 
 OUT = Path(__file__).resolve().parent / "benchmarks" / "render.json"
@@ -62,8 +70,9 @@ def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 7,
 
     def reload():
         render_reference(scene, rig, pats, spp=settings.spp, reload_per_pattern=True)
-        trace_view(scene, rig, "left", spp=1)
-        trace_view(scene, rig, "right", spp=1)
+        gt_scene = _MiScene(scene)  # ground truth of both views from one more load
+        _trace_view_in(gt_scene, rig, "left", 1)
+        _trace_view_in(gt_scene, rig, "right", 1)
 
     def param_update():
         render_clean(scene, rig, pats, settings=mitsuba_settings, cache=False)

@@ -270,6 +270,37 @@ def _interior_kernel(width, height, oid, prim, lit, textured, need):  # pragma: 
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
+def _plane_pixels(need, lit, oid, prim, tri_off, coef, alb, brightness, tri,
+                  scale):  # pragma: no cover - numba
+    """``tri`` (global triangle) and ``scale`` (brightness * (n . c_p - D) * albedo) of the
+    lit pixels computed on their triangle's plane (``need`` False); others keep -1 / 0."""
+    for i in numba.prange(need.shape[0]):
+        if not need[i] and lit[i]:
+            k = tri_off[oid[i]] + prim[i]
+            tri[i] = k
+            scale[i] = brightness * coef[k, 12] * np.float64(alb[i])
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _sample_dirs(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numba
+    """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera:
+    sample s of pixel j is row s * len(sel) + j (float64 ``d64`` and its float32 ``d32``)."""
+    width = int(cam[3])
+    n_sel = sel.shape[0]
+    for j in numba.prange(n_sel):
+        x, y = float(sel[j] % width), float(sel[j] // width)
+        for s in range(offs.shape[0]):  # the arithmetic of Camera.ray_directions
+            a, b = (x + offs[s, 0] - cam[1]) / cam[0], (y + offs[s, 1] - cam[2]) / cam[0]
+            dx = a * rot[0, 0] + b * rot[1, 0] + rot[2, 0]
+            dy = a * rot[0, 1] + b * rot[1, 1] + rot[2, 1]
+            dz = a * rot[0, 2] + b * rot[1, 2] + rot[2, 2]
+            nrm = math.sqrt(dx * dx + dy * dy + dz * dz)
+            m = s * n_sel + j
+            d64[m, 0], d64[m, 1], d64[m, 2] = dx / nrm, dy / nrm, dz / nrm
+            d32[m, 0], d32[m, 1], d32[m, 2] = d64[m, 0], d64[m, 1], d64[m, 2]
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
 def _sample_kernel(o, dirs, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d, tri_off, proj,
                    p_rot, p_t, p_c, idx, w, amb):  # pragma: no cover - numba
     """Projector lookup of traced sample rays (o, dirs (M, 3))."""
@@ -534,7 +565,7 @@ class _MiScene:
                                                  r[0][2] * a + r[1][2] * b + r[2][2]))
         ray = mi.Ray3f(mi.Point3f(*(op(v) for v in origin)), direction)
         # every ray starts at one camera centre: coherent (a traversal hint, same hits)
-        pi = self.scene.ray_intersect_preliminary(ray, True)
+        pi = self.scene.ray_intersect_preliminary(ray, dirs is None)
         valid = pi.is_valid()
         # the shape's registry id, mapped to the object index in numpy: comparing with each
         # mesh pointer would bake the pointers into the kernel (a recompile per new scene)
@@ -557,8 +588,7 @@ class _MiScene:
             alb = dr.select(valid, si.bsdf().eval_diffuse_reflectance(si, valid)[0], 0.0)
         dr.eval(p, sid, prim, *occ, *([] if alb is None else [alb]))
         oid_np = self._oid_table()[sid.numpy()]
-        albedo = np.where(oid_np >= 0, self.albedo[oid_np], 0).astype(np.float32) \
-            if alb is None else alb.numpy()
+        albedo = np.append(self.albedo, np.float32(0))[oid_np] if alb is None else alb.numpy()
         return {"px": p.x.numpy(), "py": p.y.numpy(), "pz": p.z.numpy(), "oid": oid_np,
                 "prim": prim.numpy(), "albedo": albedo, "occ": [o_.numpy() for o_ in occ]}
 
@@ -760,20 +790,24 @@ def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
     if cam.dist is None:
         _interior_kernel(w, h, oid, prim, out["lit"], mis.textured, need)
         coef = _triangle_maps(mis, cam, rig)
-        plane = ~need & out["lit"]
-        k = mis.tri_off[oid[plane]] + prim[plane]
-        tri[plane] = k
-        scale[plane] = rig.projector.brightness * coef[k, 12] * alb[plane]
+        _plane_pixels(need, out["lit"], oid, prim, mis.tri_off, coef, alb,
+                      float(rig.projector.brightness), tri, scale)
     amb = out["amb"].astype(np.float64)
     sel = np.flatnonzero(need).astype(np.int32)
     s_idx = np.zeros((spp, len(sel)), np.int32)
     s_w = np.zeros((spp, len(sel)), np.float32)
     if len(sel):
         offs = _sub_offsets(spp)
-        sx = (sel % w)[None, :] + offs[:, :1]
-        sy = (sel // w)[None, :] + offs[:, 1:]
-        d = np.ascontiguousarray(cam.ray_directions(sx, sy).reshape(-1, 3))
-        hs = mis.trace(cam.center, targets[:1], dirs=d.astype(np.float32))
+        if cam.dist is None:
+            d = np.empty((spp * len(sel), 3))
+            d32 = np.empty((spp * len(sel), 3), np.float32)
+            _sample_dirs(sel, offs, _cam_args(cam), cam.R, d, d32)
+        else:
+            sx = (sel % w)[None, :] + offs[:, :1]
+            sy = (sel // w)[None, :] + offs[:, 1:]
+            d = np.ascontiguousarray(cam.ray_directions(sx, sy).reshape(-1, 3))
+            d32 = d.astype(np.float32)
+        hs = mis.trace(cam.center, targets[:1], dirs=d32)
         s_amb = np.empty(len(d), np.float32)
         _sample_kernel(cam.center, d, hs["px"], hs["py"], hs["pz"],
                        np.ascontiguousarray(hs["oid"], np.int32),
