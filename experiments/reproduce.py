@@ -86,12 +86,14 @@ class ReproduceConfig:
 
 
 def _code_fingerprint() -> str:
-    """Hash of the code a stage result depends on (engines, metrics, this module), so a code
-    change recomputes the stages instead of reusing stale numbers."""
+    """Hash of the code a stage result depends on (scenes, sim, engines, metrics, this
+    module), so a code change recomputes the stages instead of reusing stale numbers."""
+    import sim
     import stereo
 
     h = hashlib.sha256()
-    roots = [Path(stereo.__file__).parent, Path(metrics.__file__), Path(__file__)]
+    roots = [Path(scenes.__file__).parent, Path(sim.__file__).parent,
+             Path(stereo.__file__).parent, Path(metrics.__file__), Path(__file__)]
     for root in roots:
         for path in sorted(root.rglob("*.py")) if root.is_dir() else [root]:
             h.update(path.read_bytes())
