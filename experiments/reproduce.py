@@ -210,6 +210,14 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
         cell["stddev"] = metrics.disparity_std_over_trials(stack, mask == 255)
         cell["map"] = name
         cell["dataset"] = str(ds.relative_to(out))
+        if wt == 3:
+            err = f"figures/error_static_{family}_wt3.png"
+            gt_eval = np.where(mask == 255, gt, np.nan)
+            visualize.save_error_png(out / err, maps[wt][0], gt_eval, limit=2.0,
+                                     title=f"static {report.PATTERN_LABELS[family]}, w_t = 3: "
+                                           "estimate - GT (evaluated mask)")
+            files.append(err)
+            cell["error_map"] = err
         cells[str(wt)] = cell
     return cells, files
 
@@ -514,6 +522,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
         (fig9, "Fig. 9: disparity at w_t = 3, static (top) and dynamic (middle); bottom: "
                "dynamic at the paper's windows (SNB 3, RAND 5, GRAY 7); GT on the left"),
         (t1plot, "Table I as curves"),
+        *[(static[p]["3"]["error_map"], f"Signed error, static {report.PATTERN_LABELS[p]}, "
+                                        "w_t = 3") for p in ("snb", "random", "gray")],
         (fig1["passive"]["figure"], "Fig. 1a: passive block stereo (ambient light only)"),
         (fig1["single_shot"]["figure"], "Fig. 1b: block stereo with the single-shot SNB"),
         (fig1["single_shot"]["image"], "Left camera image with the single-shot SNB"),
