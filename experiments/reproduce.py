@@ -61,6 +61,7 @@ class ReproduceConfig:
     block_window: tuple[int, int] = (5, 5)
     lr_tolerance: float = 1.0
     projector_offset_off: tuple[float, float, float] = (0.0, -0.08, 0.0)
+    offset_sweep_m: tuple[float, ...] = (0.16, 0.32)
     passive_ambient: float = 150.0
     seed: int = 0
     sensor: SensorModel = field(default_factory=SensorModel)
@@ -319,37 +320,50 @@ def _sideways_mask(cap: Capture) -> np.ndarray:
     return np.where(g.evaluated & side, 255, 0).astype(np.uint8)
 
 
+def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> tuple:
+    """Single-shot SNB (block stereo) and space-time SNB (w_t = 3) with the projector moved by
+    ``offset`` (metres), scored on the wall facing sideways; returns (entry, files)."""
+    r = Rig.default(config.scale, projector_offset=offset)
+    p = r.projector
+    stripe = max(1, round(4 * p.width / 1024))
+    single = pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
+                                         band_px=max(1, round(2 * p.width / 1024))).images
+    entry, files = {"projector_offset_m": [float(v) for v in offset]}, []
+    cap = _capture(config.scene_offbaseline, r, single, 1, config, seed=(config.seed, 3000))
+    gt, _ = _gt_arrays(cap, 0)
+    side = _sideways_mask(cap)
+    disp = block_match(_to_float(cap.left[0]), _to_float(cap.right[0]), r.ndisp,
+                       window=config.block_window, lr_check=True,
+                       lr_tolerance=config.lr_tolerance, subpixel=True)
+    name = f"maps/offbaseline/{tag}_single_shot.pfm"
+    write_pfm(out / name, disp)
+    files.append(name)
+    entry["single_shot"] = dict(_scores(disp, gt, side, r), map=name)
+    snb = _pattern_images("snb", r, config.seed)
+    cap = _capture(config.scene_offbaseline, r, snb, 3, config, seed=(config.seed, 3001))
+    disp = _match_st(_to_float(cap.left), _to_float(cap.right), r, config, 3)
+    name = f"maps/offbaseline/{tag}_spacetime_snb_wt3.pfm"
+    write_pfm(out / name, disp)
+    files.append(name)
+    entry["spacetime"] = dict(_scores(disp, gt, side, r), map=name)
+    entry["sideways_pixels"] = int((side == 255).sum())
+    return entry, files
+
+
 def _stage_offbaseline(out: Path, rig: Rig, config: ReproduceConfig):
-    """Single-shot SNB vs space-time SNB with the projector on and off the baseline, scored on
-    the wall facing sideways."""
+    """The projector on and off the baseline (the claim), and a sweep of vertical offsets
+    (informative only: the claim is decided at ``config.projector_offset_off``)."""
     results, files = {}, []
     for tag, offset in (("on_baseline", (0.0, 0.0, 0.0)),
                         ("off_baseline", config.projector_offset_off)):
-        r = Rig.default(config.scale, projector_offset=offset)
-        p = r.projector
-        stripe = max(1, round(4 * p.width / 1024))
-        single = pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
-                                             band_px=max(1, round(2 * p.width / 1024))).images
-        snb = _pattern_images("snb", r, config.seed)
-        entry = {"projector_offset_m": list(offset)}
-        cap = _capture(config.scene_offbaseline, r, single, 1, config, seed=(config.seed, 3000))
-        gt, _ = _gt_arrays(cap, 0)
-        side = _sideways_mask(cap)
-        disp = block_match(_to_float(cap.left[0]), _to_float(cap.right[0]), r.ndisp,
-                           window=config.block_window, lr_check=True,
-                           lr_tolerance=config.lr_tolerance, subpixel=True)
-        name = f"maps/offbaseline/{tag}_single_shot.pfm"
-        write_pfm(out / name, disp)
-        files.append(name)
-        entry["single_shot"] = dict(_scores(disp, gt, side, r), map=name)
-        cap = _capture(config.scene_offbaseline, r, snb, 3, config, seed=(config.seed, 3001))
-        disp = _match_st(_to_float(cap.left), _to_float(cap.right), r, config, 3)
-        name = f"maps/offbaseline/{tag}_spacetime_snb_wt3.pfm"
-        write_pfm(out / name, disp)
-        files.append(name)
-        entry["spacetime"] = dict(_scores(disp, gt, side, r), map=name)
-        entry["sideways_pixels"] = int((side == 255).sum())
-        results[tag] = entry
+        results[tag], f = _offbaseline_entry(out, config, tag, offset)
+        files += f
+    sweep = []
+    for dy in config.offset_sweep_m:
+        entry, f = _offbaseline_entry(out, config, f"sweep_dy{dy:+.2f}", (0.0, -dy, 0.0))
+        sweep.append(entry)
+        files += f
+    results["sweep"] = sweep
     return results, files
 
 
@@ -515,9 +529,12 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     fig1_rows = [[k, report._pct(v["coverage"]), report._fmt(v["rms"]),
                   report._pct(v["bad_1_0"]), report._pct(report.correct_fraction(v))]
                  for k, v in fig1.items()]
-    off_rows = [[tag, kind, report._pct(e[kind]["coverage"]), report._fmt(e[kind]["rms"]),
+    entries = [("on_baseline", offb["on_baseline"]), ("off_baseline", offb["off_baseline"])]
+    entries += [("sweep", e) for e in offb["sweep"]]
+    off_rows = [[tag, f"{-e['projector_offset_m'][1] * 100:.0f} cm above", kind,
+                 report._pct(e[kind]["coverage"]), report._fmt(e[kind]["rms"]),
                  report._pct(report.correct_fraction(e[kind])), str(e["sideways_pixels"])]
-                for tag, e in offb.items() for kind in ("single_shot", "spacetime")]
+                for tag, e in entries for kind in ("single_shot", "spacetime")]
     figures = [
         (fig9, "Fig. 9: disparity at w_t = 3, static (top) and dynamic (middle); bottom: "
                "dynamic at the paper's windows (SNB 3, RAND 5, GRAY 7); GT on the left"),
@@ -541,7 +558,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
         "Fig. 1: block stereo on the static scene": (
             ["capture", "coverage %", "RMS px", "bad1 %", "correct %"], fig1_rows),
         "Projector on / off the baseline (sideways wall pixels only)": (
-            ["rig", "engine", "coverage %", "RMS px", "correct %", "pixels"], off_rows)},
+            ["rig", "projector", "engine", "coverage %", "RMS px", "correct %", "pixels"],
+            off_rows)},
         notes=notes)
     report.write_report_html(out / "report.html", table, claims, figures,
                              **write_report_kwargs)
