@@ -29,7 +29,8 @@ def correct_fraction(cell: Mapping) -> float:
     return 1.0 - float(cell["totbad_1_0"])
 
 
-def _fmt(value, digits: int = 2) -> str:
+def format_number(value, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals; "-" for None, "inf"/"nan" spelled out."""
     if value is None:
         return "-"
     v = float(value)
@@ -40,8 +41,13 @@ def _fmt(value, digits: int = 2) -> str:
     return f"{v:.{digits}f}"
 
 
-def _pct(value) -> str:
+def format_percent(value) -> str:
+    """A fraction in [0, 1] as a percentage with one decimal; "-" for None."""
     return "-" if value is None else f"{100.0 * float(value):.1f}"
+
+
+def _rms_cov(cell: Mapping) -> str:
+    return f"{format_number(cell['rms'])} ({format_percent(cell['coverage'])})"
 
 
 def table1_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
@@ -56,10 +62,9 @@ def table1_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
     for wt in table["meta"]["wt_values"]:
         static = [table["static"][p][str(wt)] for p in patterns]
         dynamic = [table["dynamic"][p][str(wt)] for p in patterns]
-        rows.append([str(wt)]
-                    + [f"{_fmt(c['rms'])} ({_pct(c['coverage'])})" for c in static]
-                    + [_fmt(c["stddev"], 3) for c in static]
-                    + [f"{_fmt(c['rms'])} ({_pct(c['coverage'])})" for c in dynamic])
+        rows.append([str(wt)] + [_rms_cov(c) for c in static]
+                    + [format_number(c["stddev"], 3) for c in static]
+                    + [_rms_cov(c) for c in dynamic])
     return header, rows
 
 
@@ -74,9 +79,9 @@ def correct_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
     for wt in table["meta"]["wt_values"]:
         cells = [table["static"][p][str(wt)] for p in patterns]
         dyn = [table["dynamic"][p][str(wt)] for p in patterns]
-        rows.append([str(wt)] + [_pct(correct_fraction(c)) for c in cells]
-                    + [_pct(correct_fraction(c)) for c in dyn]
-                    + [_pct(correct_fraction(c["moving_region"])) for c in dyn])
+        rows.append([str(wt)] + [format_percent(correct_fraction(c)) for c in cells]
+                    + [format_percent(correct_fraction(c)) for c in dyn]
+                    + [format_percent(correct_fraction(c["moving_region"])) for c in dyn])
     return header, rows
 
 
@@ -196,7 +201,7 @@ def claims_markdown(claims: Sequence[Mapping]) -> str:
     lines = []
     for c in claims:
         mark = "held" if c["held"] else "DID NOT HOLD"
-        nums = ", ".join(f"{k} = {_fmt(v, 3)}" for k, v in c["numbers"].items())
+        nums = ", ".join(f"{k} = {format_number(v, 3)}" for k, v in c["numbers"].items())
         lines.append(f"- **{mark}**: {c['statement']} ({nums})")
     return "\n".join(lines) + "\n"
 
@@ -244,7 +249,8 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
     ]
     for c in claims:
         cls, mark = ("held", "held") if c["held"] else ("failed", "did not hold")
-        nums = ", ".join(f"{html.escape(k)} = {_fmt(v, 3)}" for k, v in c["numbers"].items())
+        nums = ", ".join(f"{html.escape(k)} = {format_number(v, 3)}"
+                         for k, v in c["numbers"].items())
         parts.append(f"<li><span class='{cls}'>{mark}</span>: {html.escape(c['statement'])}"
                      f" <small>({nums})</small></li>")
     parts.append("</ul><h2>Table I</h2>")

@@ -24,7 +24,7 @@ from experiments.penalty_plot import write_penalty_plot
 from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
 from sim import patterns as pattern_lib
 from sim.capture import Capture, write_dataset
-from sim.formats import read_pfm, read_png, write_json, write_pfm, write_png
+from sim.formats import atomic_write_text, read_pfm, read_png, write_json, write_pfm, write_png
 from sim.render import render_capture
 from sim.rig import Rig
 from sim.sensor import SensorModel
@@ -522,18 +522,17 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     write_json(out / "table1.json", {**table, "fig1": fig1, "offbaseline": offb,
                                      "fig8f": cloud, "claims": claims})
     md = report.table1_markdown(table)
-    from sim.formats import atomic_write_text
     atomic_write_text(out / "table1.md", md)
     atomic_write_text(out / "claims.md", report.claims_markdown(claims))
 
-    fig1_rows = [[k, report._pct(v["coverage"]), report._fmt(v["rms"]),
-                  report._pct(v["bad_1_0"]), report._pct(report.correct_fraction(v))]
-                 for k, v in fig1.items()]
+    pct, num = report.format_percent, report.format_number
+    fig1_rows = [[k, pct(v["coverage"]), num(v["rms"]), pct(v["bad_1_0"]),
+                  pct(report.correct_fraction(v))] for k, v in fig1.items()]
     entries = [("on_baseline", offb["on_baseline"]), ("off_baseline", offb["off_baseline"])]
     entries += [("sweep", e) for e in offb["sweep"]]
     off_rows = [[tag, f"{-e['projector_offset_m'][1] * 100:.0f} cm above", kind,
-                 report._pct(e[kind]["coverage"]), report._fmt(e[kind]["rms"]),
-                 report._pct(report.correct_fraction(e[kind])), str(e["sideways_pixels"])]
+                 pct(e[kind]["coverage"]), num(e[kind]["rms"]),
+                 pct(report.correct_fraction(e[kind])), str(e["sideways_pixels"])]
                 for tag, e in entries for kind in ("single_shot", "spacetime")]
     figures = [
         (fig9, "Fig. 9: disparity at w_t = 3, static (top) and dynamic (middle); bottom: "
@@ -554,15 +553,15 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
              f"Total {elapsed:.1f} s. Mitsuba variant {meta['mitsuba_variant']}.",
              "Every number recomputes with `activestereo eval DATASET MAP.pfm` from the "
              "files named in table1.json (dynamic: add --frame N)."]
-    write_report_kwargs = dict(extra_tables={
+    extra_tables = {
         "Fig. 1: block stereo on the static scene": (
             ["capture", "coverage %", "RMS px", "bad1 %", "correct %"], fig1_rows),
         "Projector on / off the baseline (sideways wall pixels only)": (
             ["rig", "projector", "engine", "coverage %", "RMS px", "correct %", "pixels"],
-            off_rows)},
-        notes=notes)
+            off_rows),
+    }
     report.write_report_html(out / "report.html", table, claims, figures,
-                             **write_report_kwargs)
+                             extra_tables=extra_tables, notes=notes)
     tqdm.write(f"[reproduce] wrote {out / 'report.html'}, table1.md, table1.json "
                f"({elapsed:.1f} s)")
     return {"table": table, "claims": claims, "elapsed_s": elapsed,
