@@ -530,7 +530,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
                   pct(report.correct_fraction(v))] for k, v in fig1.items()]
     entries = [("on_baseline", offb["on_baseline"]), ("off_baseline", offb["off_baseline"])]
     entries += [("sweep", e) for e in offb["sweep"]]
-    off_rows = [[tag, f"{-e['projector_offset_m'][1] * 100:.0f} cm above", kind,
+    off_rows = [[tag, f"{abs(e['projector_offset_m'][1]) * 100:.0f} cm above", kind,
                  pct(e[kind]["coverage"]), num(e[kind]["rms"]),
                  pct(report.correct_fraction(e[kind])), str(e["sideways_pixels"])]
                 for tag, e in entries for kind in ("single_shot", "spacetime")]
