@@ -255,18 +255,22 @@ def _interior_kernel(width, height, oid, prim, lit, textured, need):  # pragma: 
     """``need[i]`` = False where the 3x3 neighbourhood of centre rays around pixel i hits one
     untextured triangle with one lit state: the pixel's sub-samples lie inside that triangle
     (convexity), so they are computed on its plane; other pixels are traced."""
-    for i in numba.prange(oid.shape[0]):
-        x, y = i % width, i // width
-        interior = 0 < x < width - 1 and 0 < y < height - 1
-        if interior and oid[i] >= 0 and textured[oid[i]]:
-            interior = False
-        if interior:
-            for j in (i - width - 1, i - width, i - width + 1, i - 1, i + 1, i + width - 1,
-                      i + width, i + width + 1):
-                if oid[j] != oid[i] or prim[j] != prim[i] or lit[j] != lit[i]:
-                    interior = False
-                    break
-        need[i] = not interior
+    for y in numba.prange(height):  # rows: no integer division per pixel
+        for x in range(width):
+            need[y * width + x] = True
+        if y == 0 or y == height - 1:
+            continue
+        for x in range(1, width - 1):
+            i = y * width + x
+            o = oid[i]
+            if o >= 0 and textured[o]:
+                continue
+            p, li = prim[i], lit[i]
+            same = True
+            for j in (i - width - 1, i - width, i - width + 1, i - 1, i + 1,
+                      i + width - 1, i + width, i + width + 1):
+                same &= (oid[j] == o) & (prim[j] == p) & (lit[j] == li)
+            need[i] = not same
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -284,7 +288,8 @@ def _plane_pixels(need, lit, oid, prim, tri_off, coef, alb, brightness, tri,
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _sample_dirs(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numba
     """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera:
-    sample s of pixel j is row s * len(sel) + j (float64 ``d64`` and its float32 ``d32``)."""
+    sample s of pixel j is row s * len(sel) + j of float64 ``d64`` and row j * S + s of its
+    float32 ``d32`` (the rays cast: a pixel's samples side by side trace faster)."""
     width = int(cam[3])
     n_sel = sel.shape[0]
     for j in numba.prange(n_sel):
@@ -297,30 +302,35 @@ def _sample_dirs(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numba
             nrm = math.sqrt(dx * dx + dy * dy + dz * dz)
             m = s * n_sel + j
             d64[m, 0], d64[m, 1], d64[m, 2] = dx / nrm, dy / nrm, dz / nrm
-            d32[m, 0], d32[m, 1], d32[m, 2] = d64[m, 0], d64[m, 1], d64[m, 2]
+            m32 = j * offs.shape[0] + s
+            d32[m32, 0], d32[m32, 1], d32[m32, 2] = d64[m, 0], d64[m, 1], d64[m, 2]
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _sample_kernel(o, dirs, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d, tri_off, proj,
-                   p_rot, p_t, p_c, idx, w, amb):  # pragma: no cover - numba
-    """Projector lookup of traced sample rays (o, dirs (M, 3))."""
+def _sample_kernel(o, dirs, n_s, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d, tri_off,
+                   proj, p_rot, p_t, p_c, idx, w, amb):  # pragma: no cover - numba
+    """Projector lookup of traced sample rays (o, dirs (M, 3)): ray i = s * K + j (sample s
+    of pixel j, K = M / n_s) has its hit in row j * n_s + s of the hit arrays."""
+    n_sel = px.shape[0] // n_s
     for i in numba.prange(px.shape[0]):
         idx[i] = 0
         w[i] = 0.0
         amb[i] = 0.0
-        if oid[i] < 0:
+        s = i // n_sel
+        h = (i - s * n_sel) * n_s + s
+        if oid[h] < 0:
             continue
-        ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[i]] + prim[i], o, dirs[i, 0],
+        ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[h]] + prim[h], o, dirs[i, 0],
                                                 dirs[i, 1], dirs[i, 2], tri_n, tri_d)
         if not ok:
-            qx, qy, qz = float(px[i]), float(py[i]), float(pz[i])
+            qx, qy, qz = float(px[h]), float(py[h]), float(pz[h])
         if ((o[0] - qx) * nx + (o[1] - qy) * ny + (o[2] - qz) * nz) > 0:
-            amb[i] = alb[i]
-        if occ_p[i]:
+            amb[i] = alb[h]
+        if occ_p[h]:
             continue
         lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, o, proj, p_rot, p_t, p_c)
         if lt:
-            w[i] = wt * alb[i]
+            w[i] = wt * alb[h]
             idx[i] = k
 
 
@@ -340,45 +350,39 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, sel, s_idx, s_w, pats,
     for s in range(ns):
         off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
         off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
-    for i in numba.prange(tri.shape[0]):
-        k = tri[i]
-        if k < 0:
-            for t in range(n_t):
-                out[t, i] = 0.0
-            continue
-        x, y = i % width, i // width
-        q0, q1, q2 = coef[k, 0], coef[k, 1], coef[k, 2]
-        q3, q4, q5 = coef[k, 3], coef[k, 4], coef[k, 5]
-        q6, q7, q8 = coef[k, 6], coef[k, 7], coef[k, 8]
-        n0, n1, n2 = coef[k, 9], coef[k, 10], coef[k, 11]
-        for t0 in range(0, n_t, 4):  # four patterns per pass, accumulated in registers
-            a0 = a1 = a2 = a3 = 0.0
-            for s in range(ns):
+    height = tri.shape[0] // width
+    for y in numba.prange(height):  # rows: no integer division per pixel
+        kk = np.empty(ns, np.int64)
+        ww = np.empty(ns)
+        for x in range(width):
+            i = y * width + x
+            k = tri[i]
+            if k < 0:
+                for t in range(n_t):
+                    out[t, i] = 0.0
+                continue
+            q0, q1, q2 = coef[k, 0], coef[k, 1], coef[k, 2]
+            q3, q4, q5 = coef[k, 3], coef[k, 4], coef[k, 5]
+            q6, q7, q8 = coef[k, 6], coef[k, 7], coef[k, 8]
+            n0, n1, n2 = coef[k, 9], coef[k, 10], coef[k, 11]
+            sc = np.float64(scale[i])
+            for s in range(ns):  # projector pixel and weight of each sample (0 outside)
                 sx = x + off_x[s]
                 sy = y + off_y[s]
                 inv = 1.0 / (q6 * sx + q7 * sy + q8)
                 col = f * (q0 * sx + q1 * sy + q2) * inv + hx
                 row = f * (q3 * sx + q4 * sy + q5) * inv + hy
-                if -0.5 <= col < pw - 0.5 and -0.5 <= row < ph - 0.5:
-                    r = (n0 * sx + n1 * sy + n2) * inv
-                    wgt = scale[i] * r * r * r
-                    ci = min(max(int(math.floor(col + 0.5)), 0), iw - 1)
-                    ri = min(max(int(math.floor(row + 0.5)), 0), ih - 1)
-                    kk = ri * iw + ci
-                    a0 += wgt * pats[t0, kk]
-                    if t0 + 1 < n_t:
-                        a1 += wgt * pats[t0 + 1, kk]
-                    if t0 + 2 < n_t:
-                        a2 += wgt * pats[t0 + 2, kk]
-                    if t0 + 3 < n_t:
-                        a3 += wgt * pats[t0 + 3, kk]
-            out[t0, i] = a0 * inv_s
-            if t0 + 1 < n_t:
-                out[t0 + 1, i] = a1 * inv_s
-            if t0 + 2 < n_t:
-                out[t0 + 2, i] = a2 * inv_s
-            if t0 + 3 < n_t:
-                out[t0 + 3, i] = a3 * inv_s
+                r = (n0 * sx + n1 * sy + n2) * inv
+                inside = -0.5 <= col < pw - 0.5 and -0.5 <= row < ph - 0.5
+                ci = min(max(int(math.floor(col + 0.5)), 0), iw - 1) if inside else 0
+                ri = min(max(int(math.floor(row + 0.5)), 0), ih - 1) if inside else 0
+                kk[s] = ri * iw + ci
+                ww[s] = sc * r * r * r if inside else 0.0
+            for t in range(n_t):  # then each pattern is a gather + weighted sum
+                acc = 0.0
+                for s in range(ns):
+                    acc += ww[s] * pats[t, kk[s]]
+                out[t, i] = acc * inv_s
     n_sel = sel.shape[0]
     for j in numba.prange(n_sel):
         i = sel[j]
@@ -392,6 +396,17 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, sel, s_idx, s_w, pats,
 # ---------------------------------------------------------------------------------------------
 # Mitsuba scene
 # ---------------------------------------------------------------------------------------------
+
+def _park_workers() -> None:
+    """Stop drjit's idle workers spinning (they busy-wait ~20 ms after a kernel, taking a core
+    from the numba kernels that follow): restarting the pool (~0.1 ms) puts them to sleep."""
+    import drjit as dr
+
+    n = dr.thread_count()
+    if n > 0:
+        dr.set_thread_count(0)
+        dr.set_thread_count(n)
+
 
 def _to_world(mi, R: np.ndarray, t: np.ndarray):
     m = np.eye(4)
@@ -532,38 +547,71 @@ class _MiScene:
         Returns numpy arrays px, py, pz (float32 hit points), oid (int32 object index, -1 =
         no hit), prim (int32 triangle index), albedo (float32), occ (K, M) bool.
         """
-        if self.jit:
-            return self._trace_jit(origin, targets, dirs, pinhole)
+        return self.trace_many([(origin, targets, dirs, pinhole)])[0]
+
+    def trace_many(self, jobs) -> list[dict]:
+        """:meth:`trace` of several (origin, targets, dirs, pinhole) jobs, cast together (one
+        Mitsuba call) where they are alike: all ``dirs`` or all ``pinhole``, as many targets."""
+        if not self.jit:
+            return [self._trace_scalar(*self._scalar_job(*j)) for j in jobs]
+        kinds = {(j[2] is None, len(j[1])) for j in jobs}
+        if len(kinds) > 1:
+            return [self._trace_jit([j])[0] for j in jobs]
+        return self._trace_jit(jobs)
+
+    @staticmethod
+    def _scalar_job(origin, targets, dirs, pinhole):
         if dirs is None:
             w, h, f, cx, cy, rot = pinhole
             ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
             d = np.stack([(xs - cx) / f, (ys - cy) / f, np.ones_like(xs)], -1).reshape(-1, 3)
             d = d @ np.asarray(rot)
             dirs = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
-        return self._trace_scalar(origin, dirs, targets)
+        return origin, dirs, targets
 
-    def _trace_jit(self, origin, targets, dirs, pinhole):
+    def _trace_jit(self, jobs):
         mi = self.mi
         import drjit as dr
 
         def op(v):
             return dr.opaque(mi.Float, float(v))
 
-        if dirs is not None:
-            d = np.asarray(dirs, np.float32)
+        pinholes = jobs[0][2] is None
+        sizes = [len(j[2]) if not pinholes else j[3][0] * j[3][1] for j in jobs]
+        offs = np.cumsum([0] + sizes)
+        gi = dr.arange(mi.UInt32, int(offs[-1]))
+        # lane -> job: per-job values are picked with selects on the lane index (one kernel)
+        in_job = [None] + [gi >= dr.opaque(mi.UInt32, int(o)) for o in offs[1:-1]]
+
+        def pick(values, cast=op):
+            out = cast(values[0])
+            for k in range(1, len(values)):
+                out = dr.select(in_job[k], cast(values[k]), out)
+            return out
+
+        if not pinholes:
+            d = np.concatenate([np.asarray(j[2], np.float32) for j in jobs]) if len(jobs) > 1 \
+                else np.asarray(jobs[0][2], np.float32)
             direction = mi.Vector3f(mi.Float(np.ascontiguousarray(d[:, 0])),
                                     mi.Float(np.ascontiguousarray(d[:, 1])),
                                     mi.Float(np.ascontiguousarray(d[:, 2])))
         else:
-            w, h, f, cx, cy, rot = pinhole
-            i = dr.arange(mi.UInt32, w * h)
-            a = (mi.Float(i % w) - op(cx)) / op(f)
-            b = (mi.Float(i // w) - op(cy)) / op(f)
-            r = [[op(v) for v in row] for row in np.asarray(rot)]
+            ph = [j[3] for j in jobs]
+            i = gi - pick(offs[:-1], lambda v: dr.opaque(mi.UInt32, int(v)))
+            w = pick([q[0] for q in ph], lambda v: dr.opaque(mi.UInt32, int(v)))
+            f = pick([q[2] for q in ph])
+            a = (mi.Float(i % w) - pick([q[3] for q in ph])) / f
+            b = (mi.Float(i // w) - pick([q[4] for q in ph])) / f
+            r = [[pick([np.asarray(q[5])[u, v] for q in ph]) for v in range(3)]
+                 for u in range(3)]
             direction = dr.normalize(mi.Vector3f(r[0][0] * a + r[1][0] * b + r[2][0],
                                                  r[0][1] * a + r[1][1] * b + r[2][1],
                                                  r[0][2] * a + r[1][2] * b + r[2][2]))
-        ray = mi.Ray3f(mi.Point3f(*(op(v) for v in origin)), direction)
+        origin = mi.Point3f(*(pick([j[0][c] for j in jobs]) for c in range(3)))
+        targets = [mi.Point3f(*(pick([j[1][k][c] for j in jobs]) for c in range(3)))
+                   for k in range(len(jobs[0][1]))]
+        dirs = None if pinholes else d
+        ray = mi.Ray3f(origin, direction)
         # every ray starts at one camera centre: coherent (a traversal hint, same hits)
         pi = self.scene.ray_intersect_preliminary(ray, dirs is None)
         valid = pi.is_valid()
@@ -577,7 +625,7 @@ class _MiScene:
         start = ray.o + ray.d * (t * (1.0 - 1e-5))
         occ = []
         for tgt in targets:
-            to = mi.Point3f(*(op(v) for v in tgt)) - start
+            to = tgt - start
             dist = dr.norm(to)
             occ.append(self.scene.ray_test(mi.Ray3f(start, to / dist, dist * (1.0 - 1e-5)),
                                            False, valid))
@@ -586,23 +634,31 @@ class _MiScene:
         if self.textured.any():  # uniform albedos come from the table, no BSDF call
             si = pi.compute_surface_interaction(ray)
             alb = dr.select(valid, si.bsdf().eval_diffuse_reflectance(si, valid)[0], 0.0)
-        dr.eval(p, sid, prim, *occ, *([] if alb is None else [alb]))
-        oid_np = self._oid_table()[sid.numpy()]
-        albedo = np.append(self.albedo, np.float32(0))[oid_np] if alb is None else alb.numpy()
-        return {"px": p.x.numpy(), "py": p.y.numpy(), "pz": p.z.numpy(), "oid": oid_np,
-                "prim": prim.numpy(), "albedo": albedo, "occ": [o_.numpy() for o_ in occ]}
+        lut, alb_table = self._oid_table()
+        # shifted table: 0 = no hit / another shape, so masked-off lanes (0) read as -1
+        oid = dr.gather(mi.Int32, lut, sid, sid < dr.width(lut)) - 1
+        if alb is None:
+            alb = dr.gather(mi.Float, alb_table, oid, oid >= 0)
+        dr.eval(p, oid, prim, alb, *occ)
+        res = {"px": p.x.numpy(), "py": p.y.numpy(), "pz": p.z.numpy(), "oid": oid.numpy(),
+               "prim": prim.numpy(), "albedo": alb.numpy(), "occ": [o_.numpy() for o_ in occ]}
+        _park_workers()
+        if len(jobs) == 1:
+            return [res]
+        return [{k: ([o_[lo:hi] for o_ in v] if k == "occ" else v[lo:hi])
+                 for k, v in res.items()} for lo, hi in zip(offs[:-1], offs[1:], strict=True)]
 
-    def _oid_table(self) -> np.ndarray:
-        """int32 lookup: shape registry id -> object index (-1: no hit or another shape)."""
+    def _oid_table(self):
+        """drjit tables: shape registry id -> object index + 1 (0: no hit or another shape),
+        and object index -> albedo."""
         if getattr(self, "_oid_lut", None) is None:
             mi = self.mi
             import drjit as dr
 
             ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(m))[0]) for m in self.meshes]
-            lut = np.full(max(ids) + 1, -1, np.int32)
-            lut[ids] = np.arange(len(ids), dtype=np.int32)
-            lut[0] = -1
-            self._oid_lut = lut
+            lut = np.zeros(max(ids) + 1, np.int32)
+            lut[ids] = np.arange(1, len(ids) + 1, dtype=np.int32)
+            self._oid_lut = (mi.Int32(lut), mi.Float(self.albedo))
         return self._oid_lut
 
     def _trace_scalar(self, origin, dirs, targets):
@@ -729,17 +785,41 @@ def _sub_offsets(spp: int) -> np.ndarray:
 
 
 def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
+    return _trace_views_in(mis, rig, (view,), spp)[0]
+
+
+def _trace_views_in(mis: _MiScene, rig: Rig, views, spp: int) -> list:
+    """[(LightTransport, ViewGroundTruth)] of ``views``; their rays are cast together (one
+    Mitsuba call for the pixel centres, one for the sub-samples)."""
+    jobs, dirs_all = [], []
+    for view in views:
+        cam, other = _view_cameras(rig, view)
+        h, w = cam.shape
+        targets = [rig.projector.center, other.center]
+        if cam.dist is None:
+            jobs.append((cam.center, targets, None, (w, h, cam.f, cam.cx, cam.cy, cam.R)))
+            dirs_all.append(np.zeros((0, 3)))
+        else:
+            ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+            dirs = np.ascontiguousarray(cam.ray_directions(xs, ys).reshape(-1, 3))
+            jobs.append((cam.center, targets, dirs.astype(np.float32), None))
+            dirs_all.append(dirs)
+    states = [_view_gt(mis, rig, view, spp, hits, dirs)
+              for view, hits, dirs in zip(views, mis.trace_many(jobs), dirs_all, strict=True)]
+    sub = [st for st in states if "d" in st]
+    if sub:
+        sub_hits = mis.trace_many([(st["cam"].center, [rig.projector.center], st["d32"], None)
+                                   for st in sub])
+        for st, hs in zip(sub, sub_hits, strict=True):
+            _view_samples(mis, rig, st, hs)
+    return [st["result"] if "result" in st else _view_transport(rig, st) for st in states]
+
+
+def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> dict:
+    """Ground truth of a view from its pixel-centre hits, and what its samples need."""
     cam, other = _view_cameras(rig, view)
     h, w = cam.shape
     n = h * w
-    targets = [rig.projector.center, other.center]
-    if cam.dist is None:
-        hits = mis.trace(cam.center, targets, pinhole=(w, h, cam.f, cam.cx, cam.cy, cam.R))
-        dirs = np.zeros((0, 3))
-    else:
-        ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
-        dirs = np.ascontiguousarray(cam.ray_directions(xs, ys).reshape(-1, 3))
-        hits = mis.trace(cam.center, targets, dirs=dirs.astype(np.float32))
     oid = np.ascontiguousarray(hits["oid"], np.int32)
     prim = np.ascontiguousarray(hits["prim"], np.int32)
     alb = np.ascontiguousarray(hits["albedo"], np.float32)
@@ -781,8 +861,7 @@ def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
         lt = LightTransport(1, np.full(n, -1, np.int32), np.zeros(n, np.float32),
                             np.zeros((1, 13)), proj, lit_px, out["idx"][lit_px][None],
                             out["w"][lit_px][None], out["amb"].reshape(h, w), (h, w), pshape)
-        return lt, gt
-    n_sub = math.isqrt(spp)
+        return {"result": (lt, gt)}
     need = np.ones(n, bool)
     tri = np.full(n, -1, np.int32)
     scale = np.zeros(n, np.float32)
@@ -792,10 +871,11 @@ def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
         coef = _triangle_maps(mis, cam, rig)
         _plane_pixels(need, out["lit"], oid, prim, mis.tri_off, coef, alb,
                       float(rig.projector.brightness), tri, scale)
-    amb = out["amb"].astype(np.float64)
     sel = np.flatnonzero(need).astype(np.int32)
-    s_idx = np.zeros((spp, len(sel)), np.int32)
-    s_w = np.zeros((spp, len(sel)), np.float32)
+    st = {"cam": cam, "gt": gt, "spp": spp, "tri": tri, "scale": scale, "coef": coef,
+          "sel": sel, "amb": out["amb"],
+          "s_idx": np.zeros((spp, len(sel)), np.int32),
+          "s_w": np.zeros((spp, len(sel)), np.float32)}
     if len(sel):
         offs = _sub_offsets(spp)
         if cam.dist is None:
@@ -806,19 +886,32 @@ def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
             sx = (sel % w)[None, :] + offs[:, :1]
             sy = (sel // w)[None, :] + offs[:, 1:]
             d = np.ascontiguousarray(cam.ray_directions(sx, sy).reshape(-1, 3))
-            d32 = d.astype(np.float32)
-        hs = mis.trace(cam.center, targets[:1], dirs=d32)
-        s_amb = np.empty(len(d), np.float32)
-        _sample_kernel(cam.center, d, hs["px"], hs["py"], hs["pz"],
-                       np.ascontiguousarray(hs["oid"], np.int32),
-                       np.ascontiguousarray(hs["prim"], np.int32),
-                       np.ascontiguousarray(hs["albedo"], np.float32), hs["occ"][0],
-                       mis.tri_n, mis.tri_d, mis.tri_off, *_proj_args(rig), s_idx.reshape(-1),
-                       s_w.reshape(-1), s_amb)
-        amb[sel] = s_amb.reshape(spp, -1).mean(0, dtype=np.float64)
-    lt = LightTransport(n_sub, tri, scale, coef, proj, sel, s_idx, s_w,
-                        amb.reshape(h, w).astype(np.float32), (h, w), pshape)
-    return lt, gt
+            d32 = np.ascontiguousarray(d.reshape(spp, len(sel), 3).transpose(1, 0, 2)
+                                       .reshape(-1, 3), np.float32)
+        st["d"], st["d32"] = d, d32
+    return st
+
+
+def _view_samples(mis: _MiScene, rig: Rig, st: dict, hs: dict) -> None:
+    """Projector lookup of a view's traced sub-samples (hits ``hs``), into ``st``."""
+    d, spp = st["d"], st["spp"]
+    s_amb = np.empty(len(d), np.float32)
+    _sample_kernel(st["cam"].center, d, spp, hs["px"], hs["py"], hs["pz"],
+                   np.ascontiguousarray(hs["oid"], np.int32),
+                   np.ascontiguousarray(hs["prim"], np.int32),
+                   np.ascontiguousarray(hs["albedo"], np.float32), hs["occ"][0],
+                   mis.tri_n, mis.tri_d, mis.tri_off, *_proj_args(rig), st["s_idx"].reshape(-1),
+                   st["s_w"].reshape(-1), s_amb)
+    st["amb"][st["sel"]] = s_amb.reshape(spp, -1).mean(0, dtype=np.float64)  # rounded to float32
+
+
+def _view_transport(rig: Rig, st: dict):
+    h, w = st["cam"].shape
+    pshape = (rig.projector.height, rig.projector.width)
+    lt = LightTransport(math.isqrt(st["spp"]), st["tri"], st["scale"], st["coef"],
+                        _proj_args(rig)[0], st["sel"], st["s_idx"], st["s_w"],
+                        st["amb"].reshape(h, w), (h, w), pshape)
+    return lt, st["gt"]
 
 
 def trace_view(scene: Scene, rig: Rig, view: str = "left", *, frame: int = 0,
@@ -884,12 +977,12 @@ class _FrameRenderer:
             else:
                 self.mis = _MiScene(self.scene, frame)
         self.mis.set_frame(frame)
-        views = {}
-        for view in ("left", "right"):
-            lt, gt = _trace_view_in(self.mis, self.rig, view, s.spp)
-            views[view] = (lt, gt)
-            if on_step:
-                on_step()
+        views = dict(zip(("left", "right"),
+                         _trace_views_in(self.mis, self.rig, ("left", "right"), s.spp),
+                         strict=True))
+        if on_step:
+            on_step()
+            on_step()
         if s.method == "lookup":
             rad = {v: views[v][0].render(src) for v in views}
         else:
