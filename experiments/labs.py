@@ -24,6 +24,7 @@ import numpy as np
 
 from experiments.dataset import load_dataset
 from experiments.metrics import evaluate_disparity
+from experiments.visualize import write_figure
 from sim.formats import atomic_write_text
 from stereo import block_match, spacetime_match
 
@@ -103,12 +104,7 @@ def write_sweep(rows: list[dict], out_dir, name: str, x: str) -> dict:
         ax.set_xlabel("window (px)" if x == "window" else "temporal window w_t (frames)")
         ax.grid(alpha=0.3)
         ax.legend()
-    png_path = out / f"{name}.png"
-    tmp = out / f".{name}.tmp.png"
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    tmp.replace(png_path)
-    return {"csv": csv_path, "png": png_path}
+    return {"csv": csv_path, "png": write_figure(fig, out / f"{name}.png", dpi=90)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,13 +9,13 @@ documented in :mod:`sim.penalty`.
 from __future__ import annotations
 
 import argparse
-import io
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from sim.formats import atomic_write_bytes, atomic_write_text
+from experiments.visualize import write_figure
+from sim.formats import atomic_write_text
 from sim.penalty import CODINGS, LABELS, exponents, penalty
 
 __all__ = ["penalty_table", "write_penalty_plot", "main"]
@@ -99,10 +99,7 @@ def write_penalty_plot(
     ax.text(0.98, 0.02, NOTE, transform=ax.transAxes, ha="right", va="bottom", fontsize=7,
             bbox={"boxstyle": "round", "fc": "white", "ec": "0.7"})
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
-    png = atomic_write_bytes(out / "penalty.png", buf.getvalue())
+    png = write_figure(fig, out / "penalty.png", dpi=dpi)
     csv = atomic_write_text(out / "penalty.csv", _csv(table))
     return {"png": png, "csv": csv}
 

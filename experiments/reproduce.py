@@ -22,6 +22,7 @@ import scenes
 from experiments import metrics, report, visualize
 from experiments.penalty_plot import write_penalty_plot
 from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
+from experiments.visualize import write_figure
 from sim import patterns as pattern_lib
 from sim.capture import Capture, write_dataset
 from sim.formats import atomic_write_text, read_pfm, read_png, write_json, write_pfm, write_png
@@ -390,19 +391,6 @@ def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
 # Figures
 # --------------------------------------------------------------------------------------------
 
-def _save_figure(fig, out: Path, path: str) -> str:
-    """Save a matplotlib figure atomically under ``out``; returns ``path``."""
-    import matplotlib.pyplot as plt
-
-    target = out / path
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.stem}.tmp.png")
-    fig.savefig(tmp, dpi=80)
-    plt.close(fig)
-    tmp.replace(target)
-    return path
-
-
 def _fig9(out: Path, table: dict, rig: Rig) -> str:
     """Fig. 9: SNB / RAND / GRAY disparity at w_t = 3, static and dynamic, and the dynamic
     scene at the paper's windows (SNB 3, RAND 5, GRAY 7), each row beside its GT."""
@@ -439,7 +427,8 @@ def _fig9(out: Path, table: dict, rig: Rig) -> str:
             ax.axis("off")
     sm = plt.cm.ScalarMappable(cmap="turbo", norm=plt.Normalize(vmin, vmax))
     fig.colorbar(sm, ax=axes, shrink=0.8, label="disparity (px); black = no estimate")
-    return _save_figure(fig, out, "figures/fig9.png")
+    write_figure(fig, out / "figures/fig9.png", dpi=80)
+    return "figures/fig9.png"
 
 
 def _table1_plot(out: Path, table: dict) -> str:
@@ -466,7 +455,8 @@ def _table1_plot(out: Path, table: dict) -> str:
         ax.set_xlabel("temporal window w_t (frames)")
         ax.grid(alpha=0.3)
         ax.legend()
-    return _save_figure(fig, out, "figures/table1.png")
+    write_figure(fig, out / "figures/table1.png", dpi=80)
+    return "figures/table1.png"
 
 
 # --------------------------------------------------------------------------------------------

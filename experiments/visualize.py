@@ -16,6 +16,7 @@ import numpy as np
 from sim.formats import atomic_write_bytes
 
 __all__ = [
+    "write_figure",
     "HOLE_RGB",
     "NO_GT_RGB",
     "colorize",
@@ -109,6 +110,18 @@ def colorize_error(estimate: np.ndarray, gt: np.ndarray, *, limit: float = 2.0,
     return rgb
 
 
+def write_figure(fig, path: str | os.PathLike, *, dpi: int | None = None,
+                 tight: bool = False) -> Path:
+    """Write a matplotlib figure as PNG atomically, close it, and return the path."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
+    if hasattr(fig, "number"):  # a pyplot figure: release it
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
 def _save_figure(path, rgb, *, vmin, vmax, cmap, label, title, legend, dpi) -> Path:
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
@@ -130,9 +143,7 @@ def _save_figure(path, rgb, *, vmin, vmax, cmap, label, title, legend, dpi) -> P
                    for n, c in legend]
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.01),
                   ncol=len(handles), fontsize=8, frameon=False)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    return atomic_write_bytes(path, buf.getvalue())
+    return write_figure(fig, path, tight=True)
 
 
 def save_disparity_png(path: str | os.PathLike, disparity: np.ndarray, *,
