@@ -147,8 +147,13 @@ class _Stages:
 
 
 def _pattern_images(family: str, rig: Rig, seed: int) -> np.ndarray:
+    """Projector images of ``family`` ("single-shot" = the one-image SNB of Fig. 6c) for
+    ``rig``'s projector, with the default 4-px stripes and 2-px bands scaled to its size."""
     p = rig.projector
     stripe = max(1, round(4 * p.width / 1024))
+    if family == "single-shot":
+        return pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
+                                           band_px=max(1, round(2 * p.width / 1024))).images
     return pattern_lib.pattern_set(family, width=p.width, height=p.height, stripe_px=stripe,
                                    seed=seed).images
 
@@ -156,8 +161,7 @@ def _pattern_images(family: str, rig: Rig, seed: int) -> np.ndarray:
 def _capture(scene_name: str, rig: Rig, images: np.ndarray, n_frames: int,
              config: ReproduceConfig, seed, sensor: SensorModel | None = None,
              frames: int | None = None) -> Capture:
-    scene = scenes.load_scene(scene_name, frames=frames) if frames else \
-        scenes.load_scene(scene_name)
+    scene = scenes.load_scene(scene_name, frames=frames)
     return render_capture(scene, rig, images, n_frames=n_frames,
                           sensor=sensor or config.sensor, seed=seed)
 
@@ -283,10 +287,7 @@ def _moving_mask(cap: Capture, frame: int, span: int) -> np.ndarray:
 
 def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 1: block stereo, passive (ambient only) vs the single-shot SNB pattern."""
-    p = rig.projector
-    stripe = max(1, round(4 * p.width / 1024))
-    single = pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
-                                         band_px=max(1, round(2 * p.width / 1024))).images
+    single = _pattern_images("single-shot", rig, config.seed)
     dark = np.zeros_like(single)
     passive_sensor = replace(config.sensor, ambient=config.passive_ambient)
     results, files = {}, []
@@ -325,10 +326,7 @@ def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> 
     """Single-shot SNB (block stereo) and space-time SNB (w_t = 3) with the projector moved by
     ``offset`` (metres), scored on the wall facing sideways; returns (entry, files)."""
     r = Rig.default(config.scale, projector_offset=offset)
-    p = r.projector
-    stripe = max(1, round(4 * p.width / 1024))
-    single = pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
-                                         band_px=max(1, round(2 * p.width / 1024))).images
+    single = _pattern_images("single-shot", r, config.seed)
     entry, files = {"projector_offset_m": [float(v) for v in offset]}, []
     cap = _capture(config.scene_offbaseline, r, single, 1, config, seed=(config.seed, 3000))
     gt, _ = _gt_arrays(cap, 0)
