@@ -11,9 +11,11 @@ How a view is rendered (the "traced light-transport lookup" of ``mitsuba-facts.m
    no jitter; spp = 1 is the centre ray) each get the projector pixel that lights them and a
    radiometric weight ``albedo * brightness * cos_s / (z_p**2 * cos_e)`` (0 if unlit), the
    exact response of Mitsuba's ``projector`` emitter with the ``direct`` integrator. Where
-   the 3x3 centre rays around a pixel hit one triangle with one lit state, its samples lie on
-   that triangle and go through the triangle's exact camera -> projector homography; the
-   samples of all other pixels (edges, shadow borders, textures) are traced.
+   the 3x3 centre rays around a pixel hit one triangle with one shadow state, its samples lie
+   on that triangle and go through the triangle's exact camera -> projector homography;
+   where they hit one object (triangle seams, the image border), each sample goes through
+   the nearest of those triangles that contains it in the image; the samples of all other
+   pixels (object and shadow edges, textures, samples outside every candidate) are traced.
 3. Any pattern image is then a lookup: radiance = mean over samples of weight * pattern
    (nearest projector pixel, like the projector's ``filter_type='nearest'``).
 
@@ -56,7 +58,7 @@ __all__ = [
     "RENDER_FORMAT",
 ]
 
-RENDER_FORMAT = 1  # bump when the renderer's output changes (invalidates cached renders)
+RENDER_FORMAT = 2  # bump when the renderer's output changes (invalidates cached renders)
 DEFAULT_SENSOR = SensorModel()
 METHODS = ("lookup", "mitsuba")
 
@@ -116,7 +118,7 @@ def pattern_images(patterns, rig: Rig) -> np.ndarray:
     if arr.shape[1:] != (hp, wp):
         raise ValueError(f"patterns are {arr.shape[2]}x{arr.shape[1]} px but the projector is "
                          f"{wp}x{hp}; generate them with width={wp}, height={hp}")
-    if not (np.all(np.isfinite(arr)) and np.all(arr >= 0)):
+    if not (arr.min() >= 0 and np.isfinite(arr.max())):  # NaN fails the first test
         raise ValueError("pattern values must be finite and >= 0 (1 = full brightness)")
     return np.ascontiguousarray(arr)
 
@@ -208,81 +210,224 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
 
     cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays."""
     width = int(cam[3])
-    for i in numba.prange(px.shape[0]):
-        depth[i] = np.inf
-        disp[i] = np.inf
-        nonocc[i] = False
-        lit[i] = False
-        col[i] = np.nan
-        row[i] = np.nan
-        nrm[i, 0], nrm[i, 1], nrm[i, 2] = 0.0, 0.0, 0.0
-        w[i] = 0.0
-        idx[i] = 0
-        amb[i] = 0.0
-        if oid[i] < 0:
-            continue
-        x, y = float(i % width), float(i // width)
-        if dirs.shape[0] > 0:
-            dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-        else:
-            dx, dy, dz = _pixel_ray(x, y, cam, cam_rot)
-        ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[i]] + prim[i], cam_c, dx, dy, dz,
-                                                tri_n, tri_d)
-        if not ok:
-            qx, qy, qz = float(px[i]), float(py[i]), float(pz[i])
-        nrm[i, 0], nrm[i, 1], nrm[i, 2] = nx, ny, nz
-        depth[i] = cam_rot[2, 0] * qx + cam_rot[2, 1] * qy + cam_rot[2, 2] * qz + cam_t[2]
-        if ((cam_c[0] - qx) * nx + (cam_c[1] - qy) * ny + (cam_c[2] - qz) * nz) > 0:
-            amb[i] = alb[i]
-        if not occ_p[i]:
-            lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, cam_c, proj, p_rot, p_t,
-                                               p_c)
-            lit[i], col[i], row[i], w[i], idx[i] = lt, c, r, wt * alb[i], k
-        oz = o_rot[2, 0] * qx + o_rot[2, 1] * qy + o_rot[2, 2] * qz + o_t[2]
-        if oz > 0:
-            u = other[0] * (o_rot[0, 0] * qx + o_rot[0, 1] * qy + o_rot[0, 2] * qz + o_t[0]) / oz \
-                + other[1]
-            v = other[0] * (o_rot[1, 0] * qx + o_rot[1, 1] * qy + o_rot[1, 2] * qz + o_t[1]) / oz \
-                + other[2]
-            disp[i] = x - u if left_view else u - x
-            facing = ((o_c[0] - qx) * nx + (o_c[1] - qy) * ny + (o_c[2] - qz) * nz) > 0
-            inside = -0.5 <= u < other[3] - 0.5 and -0.5 <= v < other[4] - 0.5
-            nonocc[i] = facing and inside and not occ_o[i]
-
-
-@numba.njit(parallel=True, cache=True, error_model="numpy")
-def _interior_kernel(width, height, oid, prim, lit, textured, need):  # pragma: no cover
-    """``need[i]`` = False where the 3x3 neighbourhood of centre rays around pixel i hits one
-    untextured triangle with one lit state: the pixel's sub-samples lie inside that triangle
-    (convexity), so they are computed on its plane; other pixels are traced."""
-    for y in numba.prange(height):  # rows: no integer division per pixel
-        for x in range(width):
-            need[y * width + x] = True
-        if y == 0 or y == height - 1:
-            continue
-        for x in range(1, width - 1):
-            i = y * width + x
-            o = oid[i]
-            if o >= 0 and textured[o]:
+    for yi in numba.prange(px.shape[0] // width):  # rows: no integer division per pixel
+        for xi in range(width):
+            i = yi * width + xi
+            if oid[i] < 0:
+                depth[i], disp[i], nonocc[i], lit[i] = np.inf, np.inf, False, False
+                col[i], row[i], w[i], idx[i], amb[i] = np.nan, np.nan, 0.0, 0, 0.0
+                nrm[i, 0], nrm[i, 1], nrm[i, 2] = 0.0, 0.0, 0.0
                 continue
-            p, li = prim[i], lit[i]
-            same = True
-            for j in (i - width - 1, i - width, i - width + 1, i - 1, i + 1,
-                      i + width - 1, i + width, i + width + 1):
-                same &= (oid[j] == o) & (prim[j] == p) & (lit[j] == li)
-            need[i] = not same
+            x, y = float(xi), float(yi)
+            if dirs.shape[0] > 0:
+                dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+            else:
+                dx, dy, dz = _pixel_ray(x, y, cam, cam_rot)
+            ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[i]] + prim[i], cam_c, dx, dy, dz,
+                                                    tri_n, tri_d)
+            if not ok:
+                qx, qy, qz = float(px[i]), float(py[i]), float(pz[i])
+            nrm[i, 0], nrm[i, 1], nrm[i, 2] = nx, ny, nz
+            depth[i] = cam_rot[2, 0] * qx + cam_rot[2, 1] * qy + cam_rot[2, 2] * qz + cam_t[2]
+            facing = ((cam_c[0] - qx) * nx + (cam_c[1] - qy) * ny + (cam_c[2] - qz) * nz) > 0
+            amb[i] = alb[i] if facing else 0.0
+            lt, c, r, wt, k = False, np.nan, np.nan, 0.0, 0
+            if not occ_p[i]:
+                lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, cam_c, proj, p_rot, p_t,
+                                                   p_c)
+            lit[i], col[i], row[i], w[i], idx[i] = lt, c, r, wt * alb[i], k
+            oz = o_rot[2, 0] * qx + o_rot[2, 1] * qy + o_rot[2, 2] * qz + o_t[2]
+            d, vis = np.inf, False
+            if oz > 0:
+                u = other[0] * (o_rot[0, 0] * qx + o_rot[0, 1] * qy + o_rot[0, 2] * qz
+                                 + o_t[0]) / oz + other[1]
+                v = other[0] * (o_rot[1, 0] * qx + o_rot[1, 1] * qy + o_rot[1, 2] * qz
+                                 + o_t[1]) / oz + other[2]
+                d = x - u if left_view else u - x
+                facing = ((o_c[0] - qx) * nx + (o_c[1] - qy) * ny + (o_c[2] - qz) * nz) > 0
+                inside = -0.5 <= u < other[3] - 0.5 and -0.5 <= v < other[4] - 0.5
+                vis = facing and inside and not occ_o[i]
+            disp[i], nonocc[i] = d, vis
+
+
+PLANE, CANDIDATES, TRACED = 0, 1, 2  # how a pixel's sub-samples are computed
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _border_class(okey, width, height, x, y):  # pragma: no cover - numba
+    co = okey[y * width + x]
+    same_o = co >= 0
+    for yy in range(max(y - 1, 0), min(y + 2, height)):
+        for xx in range(max(x - 1, 0), min(x + 2, width)):
+            same_o &= okey[yy * width + xx] == co
+    return CANDIDATES if same_o else TRACED
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _plane_pixels(need, lit, oid, prim, tri_off, coef, alb, brightness, tri,
-                  scale):  # pragma: no cover - numba
+def _pixel_classes(width, height, oid, prim, shadow, textured, tri_off,
+                   cls):  # pragma: no cover - numba
+    """How each pixel's sub-samples are found, from the centre rays around it:
+
+    PLANE where the full 3x3 neighbourhood hits one untextured triangle (or nothing) with one
+    shadow state: the samples lie inside that triangle (convexity) and are mapped through its
+    plane. CANDIDATES where the in-image neighbourhood hits one untextured object with one
+    shadow state (triangle seams, the image border): each sample is matched against the
+    neighbourhood's triangles (:func:`_candidate_samples`). TRACED elsewhere (object edges,
+    shadow edges, textures): the samples are ray traced."""
+    n = width * height
+    key = np.empty(n, np.int32)  # (global triangle, shadow); -1 = no hit
+    okey = np.empty(n, np.int32)  # (object, shadow)
+    for y in numba.prange(height):
+        for i in range(y * width, (y + 1) * width):
+            o = oid[i]
+            sh = np.int32(shadow[i])
+            if o < 0:
+                key[i], okey[i] = -1, -1
+            else:
+                key[i] = (np.int32(tri_off[o]) + prim[i]) * 2 + sh
+                okey[i] = o * 2 + sh
+    for y in numba.prange(1, height - 1):
+        r1 = y * width
+        r0, r2 = r1 - width, r1 + width
+        for x in range(1, width - 1):  # branch-free: vectorised
+            c, co = key[r1 + x], okey[r1 + x]
+            same = ((key[r0 + x - 1] == c) & (key[r0 + x] == c) & (key[r0 + x + 1] == c)
+                    & (key[r1 + x - 1] == c) & (key[r1 + x + 1] == c)
+                    & (key[r2 + x - 1] == c) & (key[r2 + x] == c) & (key[r2 + x + 1] == c))
+            same_o = ((okey[r0 + x - 1] == co) & (okey[r0 + x] == co)
+                      & (okey[r0 + x + 1] == co) & (okey[r1 + x - 1] == co)
+                      & (okey[r1 + x + 1] == co) & (okey[r2 + x - 1] == co)
+                      & (okey[r2 + x] == co) & (okey[r2 + x + 1] == co))
+            cand = same_o & (co >= 0)
+            cls[r1 + x] = PLANE if same else (CANDIDATES if cand else TRACED)
+    for x in range(width):
+        cls[x] = _border_class(okey, width, height, x, 0)
+        cls[(height - 1) * width + x] = _border_class(okey, width, height, x, height - 1)
+    for y in range(1, height - 1):
+        cls[y * width] = _border_class(okey, width, height, 0, y)
+        cls[y * width + width - 1] = _border_class(okey, width, height, width - 1, y)
+    if textured.any():
+        for i in numba.prange(n):
+            if oid[i] >= 0 and textured[oid[i]]:
+                cls[i] = TRACED
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _project(cam, rot, t, tri_v, k, v):  # pragma: no cover - numba
+    """(in front, x, y): pixel of vertex v of triangle k in a pinhole camera."""
+    wx, wy, wz = tri_v[k, v, 0], tri_v[k, v, 1], tri_v[k, v, 2]
+    z = rot[2, 0] * wx + rot[2, 1] * wy + rot[2, 2] * wz + t[2]
+    if not z > 1e-9:
+        return False, 0.0, 0.0
+    return (True, cam[0] * (rot[0, 0] * wx + rot[0, 1] * wy + rot[0, 2] * wz + t[0]) / z
+            + cam[1], cam[0] * (rot[1, 0] * wx + rot[1, 1] * wy + rot[1, 2] * wz + t[1]) / z
+            + cam[2])
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _edge(xa, ya, xb, yb, sgn, e, m, o):  # pragma: no cover - numba
+    ex, ey = xb - xa, yb - ya
+    e[m, o], e[m, o + 1], e[m, o + 2] = -ey * sgn, ex * sgn, (ey * xa - ex * ya) * sgn
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, e, m):  # pragma: no cover - numba
+    """Triangle k in the image of a pinhole camera (cam = (f, cx, cy, W, H, 1/f), world ->
+    camera rot, t), into row ``m`` of ``e`` (., 12): three edge functions a x + b y + c, each
+    >= 0 inside, then its plane's inverse depth 1/z = a x + b y + c at pixel (x, y). False
+    where a vertex is not in front of the camera or the triangle is seen edge-on."""
+    ok0, x0, y0 = _project(cam, rot, t, tri_v, k, 0)
+    ok1, x1, y1 = _project(cam, rot, t, tri_v, k, 1)
+    ok2, x2, y2 = _project(cam, rot, t, tri_v, k, 2)
+    area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+    if not (ok0 and ok1 and ok2) or area == 0.0:
+        return False
+    sgn = 1.0 if area > 0 else -1.0
+    _edge(x0, y0, x1, y1, sgn, e, m, 0)  # inside: cross(b - a, x - a) * sign(area) >= 0
+    _edge(x1, y1, x2, y2, sgn, e, m, 3)
+    _edge(x2, y2, x0, y0, sgn, e, m, 6)
+    nx = rot[0, 0] * tri_n[k, 0] + rot[0, 1] * tri_n[k, 1] + rot[0, 2] * tri_n[k, 2]
+    ny = rot[1, 0] * tri_n[k, 0] + rot[1, 1] * tri_n[k, 1] + rot[1, 2] * tri_n[k, 2]
+    nz = rot[2, 0] * tri_n[k, 0] + rot[2, 1] * tri_n[k, 1] + rot[2, 2] * tri_n[k, 2]
+    dc = tri_d[k] + nx * t[0] + ny * t[1] + nz * t[2]  # plane n_c . P = dc, camera frame
+    if dc == 0.0:
+        return False
+    e[m, 9], e[m, 10] = nx * cam[5] / dc, ny * cam[5] / dc
+    e[m, 11] = (nz - (nx * cam[1] + ny * cam[2]) * cam[5]) / dc
+    return True
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _candidate_samples(cand, offs, cam, rot, t, cam_c, oid, prim, shadow, alb, tri_off, tri_v,
+                       tri_n, tri_d, coef, brightness, s_tri, s_scale, amb,
+                       ok):  # pragma: no cover - numba
+    """Sub-samples of the CANDIDATES pixels ``cand``: the nearest of the triangles hit by the
+    pixel's in-image 3x3 centre rays that contains each sample in the image (``s_tri`` (S, K),
+    global triangle), its weight scale ``s_scale`` (brightness * (n . c_p - D) * albedo; 0
+    where the triangle faces away from the camera or projector, or the pixel is in shadow)
+    and the pixel's ambient ``amb`` (K,). ``ok[j]`` False where some sample lies in none of
+    them: that pixel is traced instead."""
+    width, height = int(cam[3]), int(cam[4])
+    n_s = offs.shape[0]
+    chunk = 64
+    for c in numba.prange((cand.shape[0] + chunk - 1) // chunk):
+        ks = np.empty(9, np.int64)
+        es = np.empty((9, 12))
+        for j in range(c * chunk, min((c + 1) * chunk, cand.shape[0])):
+            i = cand[j]
+            y = i // width
+            x = i - y * width
+            base = tri_off[oid[i]]
+            n_k = 0  # the distinct triangles hit by the in-image 3x3 centre rays
+            for yy in range(max(y - 1, 0), min(y + 2, height)):
+                for xx in range(max(x - 1, 0), min(x + 2, width)):
+                    k = base + prim[yy * width + xx]
+                    new = True
+                    for m in range(n_k):
+                        new &= ks[m] != k
+                    if new and _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, es, n_k):
+                        ks[n_k] = k
+                        n_k += 1
+            ok[j] = True
+            amb_sum = 0.0
+            a_i = np.float64(alb[i])
+            for s in range(n_s):
+                sx, sy = x + offs[s, 0], y + offs[s, 1]
+                best_iz, best_k = 0.0, -1
+                for m in range(n_k):
+                    inside = ((es[m, 0] * sx + es[m, 1] * sy + es[m, 2] >= 0)
+                              & (es[m, 3] * sx + es[m, 4] * sy + es[m, 5] >= 0)
+                              & (es[m, 6] * sx + es[m, 7] * sy + es[m, 8] >= 0))
+                    iz = es[m, 9] * sx + es[m, 10] * sy + es[m, 11]
+                    if inside and iz > best_iz:
+                        best_iz, best_k = iz, ks[m]
+                if best_k < 0:
+                    ok[j] = False
+                    break
+                s_tri[s, j] = best_k
+                facing = (cam_c[0] * tri_n[best_k, 0] + cam_c[1] * tri_n[best_k, 1]
+                          + cam_c[2] * tri_n[best_k, 2]) > tri_d[best_k]
+                lit = facing and not shadow[i] and coef[best_k, 12] > 0
+                s_scale[s, j] = brightness * coef[best_k, 12] * a_i if lit else 0.0
+                amb_sum += a_i if facing else 0.0
+            amb[j] = amb_sum / n_s
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _plane_pixels(cls, shadow, oid, prim, tri_off, coef, alb, brightness, cam_c, tri_n, tri_d,
+                  tri, scale):  # pragma: no cover - numba
     """``tri`` (global triangle) and ``scale`` (brightness * (n . c_p - D) * albedo) of the
-    lit pixels computed on their triangle's plane (``need`` False); others keep -1 / 0."""
-    for i in numba.prange(need.shape[0]):
-        if not need[i] and lit[i]:
+    PLANE pixels whose triangle faces the camera and the projector, out of shadow; others
+    keep -1 / 0 (dark). Whether each sample is inside the projector image is decided per
+    sample at render time."""
+    for i in numba.prange(cls.shape[0]):
+        if cls[i] == 0 and oid[i] >= 0 and not shadow[i]:
             k = tri_off[oid[i]] + prim[i]
-            tri[i] = k
-            scale[i] = brightness * coef[k, 12] * np.float64(alb[i])
+            facing = (cam_c[0] * tri_n[k, 0] + cam_c[1] * tri_n[k, 1]
+                      + cam_c[2] * tri_n[k, 2]) > tri_d[k]
+            if facing and coef[k, 12] > 0:
+                tri[i] = k
+                scale[i] = brightness * coef[k, 12] * np.float64(alb[i])
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -334,18 +479,42 @@ def _sample_kernel(o, dirs, n_s, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d
             idx[i] = k
 
 
+@numba.njit(inline="always", error_model="numpy")
+def _plane_sample(coef, k, sx, sy, sc, proj):  # pragma: no cover - numba
+    """(flat projector pixel, weight) of camera sample (sx, sy) on triangle k's plane
+    (:func:`_triangle_maps`); weight 0 outside the projector image or behind it."""
+    pw, ph = proj[1], proj[2]
+    inv = 1.0 / (coef[k, 6] * sx + coef[k, 7] * sy + coef[k, 8])
+    col = proj[0] * (coef[k, 0] * sx + coef[k, 1] * sy + coef[k, 2]) * inv + (pw - 1) * 0.5
+    row = proj[0] * (coef[k, 3] * sx + coef[k, 4] * sy + coef[k, 5]) * inv + (ph - 1) * 0.5
+    r = (coef[k, 9] * sx + coef[k, 10] * sy + coef[k, 11]) * inv  # 1 / projector depth
+    if not (r > 0 and -0.5 <= col < pw - 0.5 and -0.5 <= row < ph - 0.5):
+        return 0, 0.0
+    ci = min(max(int(math.floor(col + 0.5)), 0), int(pw) - 1)
+    ri = min(max(int(math.floor(row + 0.5)), 0), int(ph) - 1)
+    return ri * int(pw) + ci, sc * r * r * r
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
+    """out[t, i] = mean over samples s of ww[s] * pattern t at projector pixel kk[s]."""
+    for t in range(out.shape[0]):  # each pattern is a gather + weighted sum
+        a = 0.0
+        for s in range(ns):
+            a += ww[s] * pats[t, kk[s]]
+        out[t, i] = a * inv_s
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _lookup_kernel(n_sub, width, tri, scale, coef, proj, sel, s_idx, s_w, pats,
-                   out):  # pragma: no cover - numba
-    """Radiance (T, N) of patterns (T, Hp*Wp): plane pixels (tri >= 0) through their
-    triangle's camera -> projector map (:func:`_triangle_maps`), traced pixels ``sel`` from
-    their samples (s_idx, s_w: (S, K)); mean over the n_sub x n_sub samples."""
+def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_scale, sel, s_idx,
+                   s_w, pats, out):  # pragma: no cover - numba
+    """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
+    samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map,
+    ``seam`` pixels through each sample's triangle (seam_tri, seam_scale: (S, K)), traced
+    pixels ``sel`` from their samples (s_idx, s_w: (S, K))."""
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
-    pw, ph = proj[1], proj[2]
-    iw, ih = int(pw), int(ph)
-    f, hx, hy = proj[0], (pw - 1) * 0.5, (ph - 1) * 0.5
     off_x, off_y = np.empty(ns), np.empty(ns)
     for s in range(ns):
         off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
@@ -361,36 +530,30 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, sel, s_idx, s_w, pats,
                 for t in range(n_t):
                     out[t, i] = 0.0
                 continue
-            q0, q1, q2 = coef[k, 0], coef[k, 1], coef[k, 2]
-            q3, q4, q5 = coef[k, 3], coef[k, 4], coef[k, 5]
-            q6, q7, q8 = coef[k, 6], coef[k, 7], coef[k, 8]
-            n0, n1, n2 = coef[k, 9], coef[k, 10], coef[k, 11]
             sc = np.float64(scale[i])
-            for s in range(ns):  # projector pixel and weight of each sample (0 outside)
-                sx = x + off_x[s]
-                sy = y + off_y[s]
-                inv = 1.0 / (q6 * sx + q7 * sy + q8)
-                col = f * (q0 * sx + q1 * sy + q2) * inv + hx
-                row = f * (q3 * sx + q4 * sy + q5) * inv + hy
-                r = (n0 * sx + n1 * sy + n2) * inv
-                inside = -0.5 <= col < pw - 0.5 and -0.5 <= row < ph - 0.5
-                ci = min(max(int(math.floor(col + 0.5)), 0), iw - 1) if inside else 0
-                ri = min(max(int(math.floor(row + 0.5)), 0), ih - 1) if inside else 0
-                kk[s] = ri * iw + ci
-                ww[s] = sc * r * r * r if inside else 0.0
-            for t in range(n_t):  # then each pattern is a gather + weighted sum
-                acc = 0.0
-                for s in range(ns):
-                    acc += ww[s] * pats[t, kk[s]]
-                out[t, i] = acc * inv_s
+            for s in range(ns):  # projector pixel and weight of each sample
+                kk[s], ww[s] = _plane_sample(coef, k, x + off_x[s], y + off_y[s], sc, proj)
+            _store_mean(kk, ww, ns, inv_s, pats, out, i)
+    chunk = 64
+    for c in numba.prange((seam.shape[0] + chunk - 1) // chunk):
+        kk = np.empty(ns, np.int64)
+        ww = np.empty(ns)
+        for j in range(c * chunk, min((c + 1) * chunk, seam.shape[0])):
+            i = seam[j]
+            y = i // width
+            x = i - y * width
+            for s in range(ns):
+                kk[s], ww[s] = _plane_sample(coef, seam_tri[s, j], x + off_x[s], y + off_y[s],
+                                             np.float64(seam_scale[s, j]), proj)
+            _store_mean(kk, ww, ns, inv_s, pats, out, i)
     n_sel = sel.shape[0]
     for j in numba.prange(n_sel):
         i = sel[j]
         for t in range(n_t):
-            acc = 0.0
+            a = 0.0
             for s in range(s_idx.shape[0]):
-                acc += s_w[s, j] * pats[t, s_idx[s, j]]
-            out[t, i] = acc / s_idx.shape[0]
+                a += s_w[s, j] * pats[t, s_idx[s, j]]
+            out[t, i] = a / s_idx.shape[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -525,6 +688,7 @@ class _MiScene:
         self.tri_n = np.ascontiguousarray(np.divide(n, norm, out=np.zeros_like(n),
                                                     where=norm > 0))
         self.tri_d = np.ascontiguousarray(np.einsum("ij,ij->i", self.tri_n, tri[:, 0]))
+        self.tri_v = np.ascontiguousarray(tri)
         self.tri_off = np.cumsum([0] + [len(t) for t in tris[:-1]]).astype(np.int64)
         self.frame = frame
 
@@ -610,10 +774,12 @@ class _MiScene:
         origin = mi.Point3f(*(pick([j[0][c] for j in jobs]) for c in range(3)))
         targets = [mi.Point3f(*(pick([j[1][k][c] for j in jobs]) for c in range(3)))
                    for k in range(len(jobs[0][1]))]
-        dirs = None if pinholes else d
         ray = mi.Ray3f(origin, direction)
-        # every ray starts at one camera centre: coherent (a traversal hint, same hits)
-        pi = self.scene.ray_intersect_preliminary(ray, dirs is None)
+        # pixel-centre grids are traced as coherent packets, like Mitsuba's camera rays (a
+        # grazing ray's hit can depend on its packet, which the grid fixes); sub-sample sets
+        # change with the scene and are traced as incoherent rays
+        coherent = pinholes
+        pi = self.scene.ray_intersect_preliminary(ray, coherent)
         valid = pi.is_valid()
         # the shape's registry id, mapped to the object index in numpy: comparing with each
         # mesh pointer would bake the pointers into the kernel (a recompile per new scene)
@@ -628,7 +794,7 @@ class _MiScene:
             to = tgt - start
             dist = dr.norm(to)
             occ.append(self.scene.ray_test(mi.Ray3f(start, to / dist, dist * (1.0 - 1e-5)),
-                                           False, valid))
+                                           coherent, valid))
         prim = mi.Int32(pi.prim_index)
         alb = None
         if self.textured.any():  # uniform albedos come from the table, no BSDF call
@@ -699,10 +865,12 @@ class _MiScene:
 class LightTransport:
     """Projector lookup of one view: any pattern image is ``render(patterns)``.
 
-    Pixels whose samples all lie on one triangle (``tri`` >= 0) are mapped exactly through
-    that triangle's camera -> projector homography ``coef`` at render time; the others
-    (``sel``) keep their traced samples: ``s_idx`` int32 (S, K) flat projector pixel
-    (row * Wp + col) and ``s_w`` float32 (S, K) radiance per unit pattern value.
+    Samples on a known triangle are mapped exactly through that triangle's camera ->
+    projector homography ``coef`` at render time: all samples of the pixels with ``tri`` >= 0,
+    and of the ``seam`` pixels each sample through its own triangle ``seam_tri`` (S, K) with
+    weight scale ``seam_scale`` (S, K). The other pixels (``sel``) keep their traced samples:
+    ``s_idx`` int32 (S, K) flat projector pixel (row * Wp + col) and ``s_w`` float32 (S, K)
+    radiance per unit pattern value.
     ambient: float32 (H, W) albedo seen in each pixel (mean over the samples).
     """
 
@@ -711,6 +879,9 @@ class LightTransport:
     scale: np.ndarray
     coef: np.ndarray
     proj: np.ndarray
+    seam: np.ndarray
+    seam_tri: np.ndarray
+    seam_scale: np.ndarray
     sel: np.ndarray
     s_idx: np.ndarray
     s_w: np.ndarray
@@ -733,7 +904,8 @@ class LightTransport:
         flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
         out = np.empty((len(pats), self.tri.shape[0]), np.float32)
         _lookup_kernel(self.n_sub, self.shape[1], self.tri, self.scale, self.coef, self.proj,
-                       self.sel, self.s_idx, self.s_w, flat, out)
+                       self.seam, self.seam_tri, self.seam_scale, self.sel, self.s_idx,
+                       self.s_w, flat, out)
         return out.reshape(len(pats), *self.shape)
 
 
@@ -859,21 +1031,22 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
     if spp == 1:
         lit_px = np.flatnonzero(out["lit"]).astype(np.int32)
         lt = LightTransport(1, np.full(n, -1, np.int32), np.zeros(n, np.float32),
-                            np.zeros((1, 13)), proj, lit_px, out["idx"][lit_px][None],
+                            np.zeros((1, 13)), proj, np.zeros(0, np.int32),
+                            np.zeros((1, 0), np.int32), np.zeros((1, 0), np.float32),
+                            lit_px, out["idx"][lit_px][None],
                             out["w"][lit_px][None], out["amb"].reshape(h, w), (h, w), pshape)
         return {"result": (lt, gt)}
-    need = np.ones(n, bool)
-    tri = np.full(n, -1, np.int32)
-    scale = np.zeros(n, np.float32)
-    coef = np.zeros((1, 13))
     if cam.dist is None:
-        _interior_kernel(w, h, oid, prim, out["lit"], mis.textured, need)
-        coef = _triangle_maps(mis, cam, rig)
-        _plane_pixels(need, out["lit"], oid, prim, mis.tri_off, coef, alb,
-                      float(rig.projector.brightness), tri, scale)
-    sel = np.flatnonzero(need).astype(np.int32)
+        cls, tri, scale, coef, seam, seam_tri, seam_scale = _sample_shortcuts(
+            mis, rig, cam, spp, oid, prim, alb, hits["occ"][0], out["amb"])
+    else:  # distorted camera: every sample is traced
+        cls, tri, scale = np.full(n, TRACED, np.int8), np.full(n, -1, np.int32), np.zeros(n, f4)
+        coef, seam = np.zeros((1, 13)), np.zeros(0, np.int32)
+        seam_tri, seam_scale = np.zeros((spp, 0), np.int32), np.zeros((spp, 0), f4)
+    sel = np.flatnonzero(cls == TRACED).astype(np.int32)
     st = {"cam": cam, "gt": gt, "spp": spp, "tri": tri, "scale": scale, "coef": coef,
-          "sel": sel, "amb": out["amb"],
+          "seam": seam, "seam_tri": seam_tri, "seam_scale": seam_scale, "sel": sel,
+          "amb": out["amb"],
           "s_idx": np.zeros((spp, len(sel)), np.int32),
           "s_w": np.zeros((spp, len(sel)), np.float32)}
     if len(sel):
@@ -890,6 +1063,34 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
                                        .reshape(-1, 3), np.float32)
         st["d"], st["d32"] = d, d32
     return st
+
+
+def _sample_shortcuts(mis: _MiScene, rig: Rig, cam: Camera, spp: int, oid, prim, alb, shadow,
+                      amb) -> tuple:
+    """Which sub-samples of a pinhole view need no ray: (cls, tri, scale, coef, seam, seam_tri,
+    seam_scale) as in :class:`LightTransport`; ``amb`` of the seam pixels is filled in."""
+    h, w = cam.shape
+    n = h * w
+    cls = np.empty(n, np.int8)
+    tri = np.full(n, -1, np.int32)
+    scale = np.zeros(n, np.float32)
+    brightness = float(rig.projector.brightness)
+    _pixel_classes(w, h, oid, prim, shadow, mis.textured, mis.tri_off, cls)
+    coef = _triangle_maps(mis, cam, rig)
+    _plane_pixels(cls, shadow, oid, prim, mis.tri_off, coef, alb, brightness, cam.center,
+                  mis.tri_n, mis.tri_d, tri, scale)
+    cand = np.flatnonzero(cls == CANDIDATES).astype(np.int32)
+    seam_tri = np.empty((spp, len(cand)), np.int32)
+    seam_scale = np.empty((spp, len(cand)), np.float32)
+    seam_amb = np.empty(len(cand), np.float32)
+    ok = np.empty(len(cand), bool)
+    _candidate_samples(cand, _sub_offsets(spp), _cam_args(cam), cam.R, cam.t, cam.center, oid,
+                       prim, shadow, alb, mis.tri_off, mis.tri_v, mis.tri_n, mis.tri_d, coef,
+                       brightness, seam_tri, seam_scale, seam_amb, ok)
+    cls[cand[~ok]] = TRACED
+    amb[cand[ok]] = seam_amb[ok]
+    return (cls, tri, scale, coef, cand[ok], np.ascontiguousarray(seam_tri[:, ok]),
+            np.ascontiguousarray(seam_scale[:, ok]))
 
 
 def _view_samples(mis: _MiScene, rig: Rig, st: dict, hs: dict) -> None:
@@ -909,7 +1110,8 @@ def _view_transport(rig: Rig, st: dict):
     h, w = st["cam"].shape
     pshape = (rig.projector.height, rig.projector.width)
     lt = LightTransport(math.isqrt(st["spp"]), st["tri"], st["scale"], st["coef"],
-                        _proj_args(rig)[0], st["sel"], st["s_idx"], st["s_w"],
+                        _proj_args(rig)[0], st["seam"], st["seam_tri"], st["seam_scale"],
+                        st["sel"], st["s_idx"], st["s_w"],
                         st["amb"].reshape(h, w), (h, w), pshape)
     return lt, st["gt"]
 

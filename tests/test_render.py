@@ -353,17 +353,24 @@ def test_projector_defocus_blurs_an_edge_like_a_gaussian(rig):
     np.testing.assert_allclose(ratio[near], expected[near], atol=0.05)
 
 
-def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch):
-    """Sub-samples of pixels inside one triangle are computed on its plane instead of traced;
-    tracing all of them must give the same images."""
+@pytest.mark.parametrize("name,view", [("table", "left"), ("hand", "right")])
+def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, view):
+    """Sub-samples of pixels inside one triangle are mapped through its plane, those at
+    triangle seams and the image border through the neighbourhood's triangles, instead of
+    being traced; tracing all of them must give the same images."""
     import sim.render as render_mod
 
-    scene = scenes.load_scene("table")
+    scene = scenes.load_scene(name)
     pats = (np.random.default_rng(3).random((2, 192, 256)) > 0.5).astype(np.float32)
-    lt, _ = trace_view(scene, odd_rig, "left", spp=4)
+    lt, _ = trace_view(scene, odd_rig, view, spp=4)
+    h, w = lt.shape
     assert (lt.tri >= 0).mean() > 0.5
-    monkeypatch.setattr(render_mod, "_interior_kernel", lambda *a: a[-1].fill(True))
-    traced, _ = trace_view(scene, odd_rig, "left", spp=4)
-    assert (traced.tri >= 0).sum() == 0
+    seam_y, seam_x = np.divmod(lt.seam, w)
+    on_border = (seam_x == 0) | (seam_y == 0) | (seam_x == w - 1) | (seam_y == h - 1)
+    assert on_border.sum() > 100 and (~on_border).sum() > 100  # sphere / finger seams
+    assert len(lt.sel) < 0.1 * h * w
+    monkeypatch.setattr(render_mod, "_pixel_classes", lambda *a: a[-1].fill(render_mod.TRACED))
+    traced, _ = trace_view(scene, odd_rig, view, spp=4)
+    assert (traced.tri >= 0).sum() == 0 and len(traced.seam) == 0
     np.testing.assert_allclose(lt.render(pats), traced.render(pats), atol=1e-6)
     np.testing.assert_allclose(lt.ambient, traced.ambient, atol=1e-6)
