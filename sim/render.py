@@ -357,6 +357,15 @@ def _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, e, m):  # pragma: no co
     return True
 
 
+@numba.njit(inline="always", error_model="numpy")
+def _triangle_light(k, cam_c, tri_n, tri_d, coef, brightness, alb):  # pragma: no cover
+    """(faces the camera, faces the camera and the projector, weight scale) of triangle k:
+    scale = brightness * (n . c_p - D) * albedo where it faces both, else 0."""
+    facing = (cam_c[0] * tri_n[k, 0] + cam_c[1] * tri_n[k, 1] + cam_c[2] * tri_n[k, 2]) > tri_d[k]
+    lit = facing and coef[k, 12] > 0
+    return facing, lit, (brightness * coef[k, 12] * np.float64(alb) if lit else 0.0)
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _candidate_samples(cand, offs, cam, rot, t, cam_c, oid, prim, shadow, alb, tri_off, tri_v,
                        tri_n, tri_d, coef, brightness, s_tri, s_scale, amb,
@@ -405,10 +414,9 @@ def _candidate_samples(cand, offs, cam, rot, t, cam_c, oid, prim, shadow, alb, t
                     ok[j] = False
                     break
                 s_tri[s, j] = best_k
-                facing = (cam_c[0] * tri_n[best_k, 0] + cam_c[1] * tri_n[best_k, 1]
-                          + cam_c[2] * tri_n[best_k, 2]) > tri_d[best_k]
-                lit = facing and not shadow[i] and coef[best_k, 12] > 0
-                s_scale[s, j] = brightness * coef[best_k, 12] * a_i if lit else 0.0
+                facing, _, sc = _triangle_light(best_k, cam_c, tri_n, tri_d, coef, brightness,
+                                                alb[i])
+                s_scale[s, j] = 0.0 if shadow[i] else sc
                 amb_sum += a_i if facing else 0.0
             amb[j] = amb_sum / n_s
 
@@ -421,13 +429,12 @@ def _plane_pixels(cls, shadow, oid, prim, tri_off, coef, alb, brightness, cam_c,
     keep -1 / 0 (dark). Whether each sample is inside the projector image is decided per
     sample at render time."""
     for i in numba.prange(cls.shape[0]):
-        if cls[i] == 0 and oid[i] >= 0 and not shadow[i]:
+        if cls[i] == PLANE and oid[i] >= 0 and not shadow[i]:
             k = tri_off[oid[i]] + prim[i]
-            facing = (cam_c[0] * tri_n[k, 0] + cam_c[1] * tri_n[k, 1]
-                      + cam_c[2] * tri_n[k, 2]) > tri_d[k]
-            if facing and coef[k, 12] > 0:
+            _, lit, sc = _triangle_light(k, cam_c, tri_n, tri_d, coef, brightness, alb[i])
+            if lit:
                 tri[i] = k
-                scale[i] = brightness * coef[k, 12] * np.float64(alb[i])
+                scale[i] = sc
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -987,6 +994,11 @@ def _trace_views_in(mis: _MiScene, rig: Rig, views, spp: int) -> list:
     return [st["result"] if "result" in st else _view_transport(rig, st) for st in states]
 
 
+def _no_seams(spp: int) -> tuple:
+    """(seam, seam_tri, seam_scale) of a view without seam pixels."""
+    return np.zeros(0, np.int32), np.zeros((spp, 0), np.int32), np.zeros((spp, 0), np.float32)
+
+
 def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> dict:
     """Ground truth of a view from its pixel-centre hits, and what its samples need."""
     cam, other = _view_cameras(rig, view)
@@ -1031,9 +1043,8 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
     if spp == 1:
         lit_px = np.flatnonzero(out["lit"]).astype(np.int32)
         lt = LightTransport(1, np.full(n, -1, np.int32), np.zeros(n, np.float32),
-                            np.zeros((1, 13)), proj, np.zeros(0, np.int32),
-                            np.zeros((1, 0), np.int32), np.zeros((1, 0), np.float32),
-                            lit_px, out["idx"][lit_px][None],
+                            np.zeros((1, 13)), proj, *_no_seams(1), lit_px,
+                            out["idx"][lit_px][None],
                             out["w"][lit_px][None], out["amb"].reshape(h, w), (h, w), pshape)
         return {"result": (lt, gt)}
     if cam.dist is None:
@@ -1041,8 +1052,8 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
             mis, rig, cam, spp, oid, prim, alb, hits["occ"][0], out["amb"])
     else:  # distorted camera: every sample is traced
         cls, tri, scale = np.full(n, TRACED, np.int8), np.full(n, -1, np.int32), np.zeros(n, f4)
-        coef, seam = np.zeros((1, 13)), np.zeros(0, np.int32)
-        seam_tri, seam_scale = np.zeros((spp, 0), np.int32), np.zeros((spp, 0), f4)
+        coef = np.zeros((1, 13))
+        seam, seam_tri, seam_scale = _no_seams(spp)
     sel = np.flatnonzero(cls == TRACED).astype(np.int32)
     st = {"cam": cam, "gt": gt, "spp": spp, "tri": tri, "scale": scale, "coef": coef,
           "seam": seam, "seam_tri": seam_tri, "seam_scale": seam_scale, "sel": sel,
