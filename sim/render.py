@@ -201,6 +201,12 @@ def _projector_light(px, py, pz, nx, ny, nz, cam_c, proj, p_rot, p_t,
     return True, c, r, proj[3] * ln * iz * iz * iz, ri * iw + ci
 
 
+# Pixels per block of the GT kernel. A block's inputs and outputs live in one scratch array
+# of constant shape, so LLVM can prove its rows apart and vectorise the per-pixel arithmetic
+# (with a dozen separate output arrays it gives up: too many run-time alias checks).
+_GT_BLOCK = 64
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ_p, occ_o,
                tri_n, tri_d, tri_off, proj, p_rot, p_t, p_c, other, o_rot, o_t, o_c,
@@ -208,46 +214,103 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
                amb):  # pragma: no cover - numba
     """Ground truth at pixel centres from Mitsuba's hits (float32) refined in float64.
 
-    cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays."""
+    cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays. The
+    projector test is :func:`_projector_light`'s, written branch-free."""
     width = int(cam[3])
-    for yi in numba.prange(px.shape[0] // width):  # rows: no integer division per pixel
-        for xi in range(width):
-            i = yi * width + xi
-            if oid[i] < 0:
-                depth[i], disp[i], nonocc[i], lit[i] = np.inf, np.inf, False, False
-                col[i], row[i], w[i], idx[i], amb[i] = np.nan, np.nan, 0.0, 0, 0.0
-                nrm[i, 0], nrm[i, 1], nrm[i, 2] = 0.0, 0.0, 0.0
-                continue
-            x, y = float(xi), float(yi)
-            if dirs.shape[0] > 0:
-                dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-            else:
-                dx, dy, dz = _pixel_ray(x, y, cam, cam_rot)
-            ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[i]] + prim[i], cam_c, dx, dy, dz,
-                                                    tri_n, tri_d)
-            if not ok:
-                qx, qy, qz = float(px[i]), float(py[i]), float(pz[i])
-            nrm[i, 0], nrm[i, 1], nrm[i, 2] = nx, ny, nz
-            depth[i] = cam_rot[2, 0] * qx + cam_rot[2, 1] * qy + cam_rot[2, 2] * qz + cam_t[2]
-            facing = ((cam_c[0] - qx) * nx + (cam_c[1] - qy) * ny + (cam_c[2] - qz) * nz) > 0
-            amb[i] = alb[i] if facing else 0.0
-            lt, c, r, wt, k = False, np.nan, np.nan, 0.0, 0
-            if not occ_p[i]:
-                lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, cam_c, proj, p_rot, p_t,
-                                                   p_c)
-            lit[i], col[i], row[i], w[i], idx[i] = lt, c, r, wt * alb[i], k
-            oz = o_rot[2, 0] * qx + o_rot[2, 1] * qy + o_rot[2, 2] * qz + o_t[2]
-            d, vis = np.inf, False
-            if oz > 0:
-                u = other[0] * (o_rot[0, 0] * qx + o_rot[0, 1] * qy + o_rot[0, 2] * qz
-                                 + o_t[0]) / oz + other[1]
-                v = other[0] * (o_rot[1, 0] * qx + o_rot[1, 1] * qy + o_rot[1, 2] * qz
-                                 + o_t[1]) / oz + other[2]
-                d = x - u if left_view else u - x
-                facing = ((o_c[0] - qx) * nx + (o_c[1] - qy) * ny + (o_c[2] - qz) * nz) > 0
-                inside = -0.5 <= u < other[3] - 0.5 and -0.5 <= v < other[4] - 0.5
-                vis = facing and inside and not occ_o[i]
-            disp[i], nonocc[i] = d, vis
+    pinhole = dirs.shape[0] == 0
+    # every constant in a local: loads from the small arrays would need alias checks too
+    c0, c1, c2 = cam_c[0], cam_c[1], cam_c[2]
+    z0, z1, z2, zt = cam_rot[2, 0], cam_rot[2, 1], cam_rot[2, 2], cam_t[2]
+    pf, pw, ph, pb = proj[0], proj[1], proj[2], proj[3]
+    hcx, hcy = (pw - 1) * 0.5, (ph - 1) * 0.5
+    a00, a01, a02, a03 = p_rot[0, 0], p_rot[0, 1], p_rot[0, 2], p_t[0]
+    a10, a11, a12, a13 = p_rot[1, 0], p_rot[1, 1], p_rot[1, 2], p_t[1]
+    a20, a21, a22, a23 = p_rot[2, 0], p_rot[2, 1], p_rot[2, 2], p_t[2]
+    pc0, pc1, pc2 = p_c[0], p_c[1], p_c[2]
+    of, ocx, ocy, ow, oh = other[0], other[1], other[2], other[3], other[4]
+    b00, b01, b02, b03 = o_rot[0, 0], o_rot[0, 1], o_rot[0, 2], o_t[0]
+    b10, b11, b12, b13 = o_rot[1, 0], o_rot[1, 1], o_rot[1, 2], o_t[1]
+    b20, b21, b22, b23 = o_rot[2, 0], o_rot[2, 1], o_rot[2, 2], o_t[2]
+    oc0, oc1, oc2 = o_c[0], o_c[1], o_c[2]
+    for yi in numba.prange(px.shape[0] // width):
+        y = float(yi)
+        g = np.empty((23, _GT_BLOCK))  # rows 0-13: inputs, 14-22: outputs of the block
+        for x0 in range(0, width, _GT_BLOCK):
+            n = min(_GT_BLOCK, width - x0)
+            i0 = yi * width + x0
+            for j in range(n):  # gathers (scalar)
+                i = i0 + j
+                o = oid[i]
+                k = tri_off[o] + prim[i] if o >= 0 else 0
+                g[0, j], g[1, j], g[2, j], g[3, j] = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2], tri_d[k]
+                if o >= 0:
+                    nrm[i, 0], nrm[i, 1], nrm[i, 2] = g[0, j], g[1, j], g[2, j]
+                else:
+                    nrm[i, 0], nrm[i, 1], nrm[i, 2] = 0.0, 0.0, 0.0
+                if not pinhole:
+                    g[4, j], g[5, j], g[6, j] = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+                g[7, j], g[8, j], g[9, j], g[10, j] = px[i], py[i], pz[i], alb[i]
+                g[11, j] = 1.0 if occ_p[i] else 0.0
+                g[12, j] = 1.0 if occ_o[i] else 0.0
+                g[13, j] = 1.0 if o >= 0 else 0.0
+            for j in range(n):  # arithmetic (vectorised)
+                x = float(x0 + j)
+                valid = g[13, j] != 0.0
+                nx, ny, nz = g[0, j], g[1, j], g[2, j]
+                if pinhole:
+                    dx, dy, dz = _pixel_ray(x, y, cam, cam_rot)
+                else:
+                    dx, dy, dz = g[4, j], g[5, j], g[6, j]
+                den = dx * nx + dy * ny + dz * nz  # float64 re-intersection (_plane_hit)
+                t = (g[3, j] - (c0 * nx + c1 * ny + c2 * nz)) / den
+                ok = abs(den) >= 1e-12
+                qx = c0 + t * dx if ok else g[7, j]
+                qy = c1 + t * dy if ok else g[8, j]
+                qz = c2 + t * dz if ok else g[9, j]
+                g[14, j] = z0 * qx + z1 * qy + z2 * qz + zt if valid else np.inf
+                facing = ((c0 - qx) * nx + (c1 - qy) * ny + (c2 - qz) * nz) > 0
+                a = g[10, j]
+                g[15, j] = a if (facing and valid) else 0.0
+                p_z = a20 * qx + a21 * qy + a22 * qz + a23
+                iz = 1.0 / p_z
+                c = pf * (a00 * qx + a01 * qy + a02 * qz + a03) * iz + hcx
+                r = pf * (a10 * qx + a11 * qy + a12 * qz + a13) * iz + hcy
+                ln = (pc0 - qx) * nx + (pc1 - qy) * ny + (pc2 - qz) * nz
+                lt = (valid & facing & (g[11, j] == 0.0) & (p_z > 0) & (c >= -0.5)
+                      & (c < pw - 0.5) & (r >= -0.5) & (r < ph - 0.5) & (ln > 0))
+                g[16, j] = 1.0 if lt else 0.0
+                g[17, j] = c if lt else np.nan
+                g[18, j] = r if lt else np.nan
+                g[19, j] = pb * ln * iz * iz * iz * a if lt else 0.0
+                cf = min(max(math.floor(c + 0.5) if lt else 0.0, 0.0), pw - 1)
+                rf = min(max(math.floor(r + 0.5) if lt else 0.0, 0.0), ph - 1)
+                g[20, j] = rf * pw + cf  # flat projector pixel, exact in float64
+                oz = b20 * qx + b21 * qy + b22 * qz + b23
+                u = of * (b00 * qx + b01 * qy + b02 * qz + b03) / oz + ocx
+                v = of * (b10 * qx + b11 * qy + b12 * qz + b13) / oz + ocy
+                front = valid & (oz > 0)
+                g[21, j] = (x - u if left_view else u - x) if front else np.inf
+                o_facing = ((oc0 - qx) * nx + (oc1 - qy) * ny + (oc2 - qz) * nz) > 0
+                inside = (u >= -0.5) & (u < ow - 0.5) & (v >= -0.5) & (v < oh - 0.5)
+                g[22, j] = 1.0 if front & o_facing & inside & (g[12, j] == 0.0) else 0.0
+            for j in range(n):  # one loop per output: each vectorises
+                depth[i0 + j] = g[14, j]
+            for j in range(n):
+                amb[i0 + j] = g[15, j]
+            for j in range(n):
+                lit[i0 + j] = g[16, j] != 0.0
+            for j in range(n):
+                col[i0 + j] = g[17, j]
+            for j in range(n):
+                row[i0 + j] = g[18, j]
+            for j in range(n):
+                w[i0 + j] = g[19, j]
+            for j in range(n):
+                idx[i0 + j] = int(g[20, j])
+            for j in range(n):
+                disp[i0 + j] = g[21, j]
+            for j in range(n):
+                nonocc[i0 + j] = g[22, j] != 0.0
 
 
 PLANE, CANDIDATES, TRACED = 0, 1, 2  # how a pixel's sub-samples are computed
@@ -255,12 +318,12 @@ PLANE, CANDIDATES, TRACED = 0, 1, 2  # how a pixel's sub-samples are computed
 
 @numba.njit(inline="always", error_model="numpy")
 def _border_class(okey, width, height, x, y):  # pragma: no cover - numba
-    co = okey[y * width + x]
-    same_o = co >= 0
+    c = okey[y * width + x]
+    same = c >= 0
     for yy in range(max(y - 1, 0), min(y + 2, height)):
         for xx in range(max(x - 1, 0), min(x + 2, width)):
-            same_o &= okey[yy * width + xx] == co
-    return CANDIDATES if same_o else TRACED
+            same &= okey[yy * width + xx] == c
+    return CANDIDATES if same else TRACED
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -276,30 +339,28 @@ def _pixel_classes(width, height, oid, prim, shadow, textured, tri_off,
     shadow edges, textures): the samples are ray traced."""
     n = width * height
     key = np.empty(n, np.int32)  # (global triangle, shadow); -1 = no hit
-    okey = np.empty(n, np.int32)  # (object, shadow)
+    okey = np.empty(n, np.int32)  # (object, shadow) of an untextured hit; -1 = no hit, texture
     for y in numba.prange(height):
         for i in range(y * width, (y + 1) * width):
             o = oid[i]
             sh = np.int32(shadow[i])
-            if o < 0:
-                key[i], okey[i] = -1, -1
-            else:
-                key[i] = (np.int32(tri_off[o]) + prim[i]) * 2 + sh
-                okey[i] = o * 2 + sh
+            k = (np.int32(tri_off[o]) + prim[i]) * 2 + sh if o >= 0 else -1
+            key[i] = k
+            okey[i] = o * 2 + sh if k >= 0 and not textured[o] else -1
     for y in numba.prange(1, height - 1):
-        r1 = y * width
-        r0, r2 = r1 - width, r1 + width
-        for x in range(1, width - 1):  # branch-free: vectorised
-            c, co = key[r1 + x], okey[r1 + x]
-            same = ((key[r0 + x - 1] == c) & (key[r0 + x] == c) & (key[r0 + x + 1] == c)
-                    & (key[r1 + x - 1] == c) & (key[r1 + x + 1] == c)
-                    & (key[r2 + x - 1] == c) & (key[r2 + x] == c) & (key[r2 + x + 1] == c))
-            same_o = ((okey[r0 + x - 1] == co) & (okey[r0 + x] == co)
-                      & (okey[r0 + x + 1] == co) & (okey[r1 + x - 1] == co)
-                      & (okey[r1 + x + 1] == co) & (okey[r2 + x - 1] == co)
-                      & (okey[r2 + x] == co) & (okey[r2 + x + 1] == co))
-            cand = same_o & (co >= 0)
-            cls[r1 + x] = PLANE if same else (CANDIDATES if cand else TRACED)
+        # row slices: the x - 1 reads are then not negative-index wrap-arounds, and vectorise
+        k0, k1, k2 = key[(y - 1) * width:y * width], key[y * width:(y + 1) * width], \
+            key[(y + 1) * width:(y + 2) * width]
+        s0, s1, s2 = okey[(y - 1) * width:y * width], okey[y * width:(y + 1) * width], \
+            okey[(y + 1) * width:(y + 2) * width]
+        out = cls[y * width:(y + 1) * width]
+        for x in range(1, width - 1):
+            c, sc = k1[x], s1[x]
+            same = ((k0[x - 1] == c) & (k0[x] == c) & (k0[x + 1] == c) & (k1[x - 1] == c)
+                    & (k1[x + 1] == c) & (k2[x - 1] == c) & (k2[x] == c) & (k2[x + 1] == c))
+            same_s = ((s0[x - 1] == sc) & (s0[x] == sc) & (s0[x + 1] == sc) & (s1[x - 1] == sc)
+                      & (s1[x + 1] == sc) & (s2[x - 1] == sc) & (s2[x] == sc) & (s2[x + 1] == sc))
+            out[x] = PLANE if same else (CANDIDATES if same_s & (sc >= 0) else TRACED)
     for x in range(width):
         cls[x] = _border_class(okey, width, height, x, 0)
         cls[(height - 1) * width + x] = _border_class(okey, width, height, x, height - 1)
@@ -381,43 +442,45 @@ def _candidate_samples(cand, offs, cam, rot, t, cam_c, oid, prim, shadow, alb, t
     chunk = 64
     for c in numba.prange((cand.shape[0] + chunk - 1) // chunk):
         ks = np.empty(9, np.int64)
+        ka = np.empty(9)  # albedo of each triangle's object
         es = np.empty((9, 12))
         for j in range(c * chunk, min((c + 1) * chunk, cand.shape[0])):
             i = cand[j]
             y = i // width
             x = i - y * width
-            base = tri_off[oid[i]]
             n_k = 0  # the distinct triangles hit by the in-image 3x3 centre rays
             for yy in range(max(y - 1, 0), min(y + 2, height)):
                 for xx in range(max(x - 1, 0), min(x + 2, width)):
-                    k = base + prim[yy * width + xx]
+                    q = yy * width + xx
+                    k = tri_off[oid[q]] + prim[q]
                     new = True
                     for m in range(n_k):
                         new &= ks[m] != k
                     if new and _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, es, n_k):
                         ks[n_k] = k
+                        ka[n_k] = alb[q]
                         n_k += 1
             ok[j] = True
             amb_sum = 0.0
-            a_i = np.float64(alb[i])
             for s in range(n_s):
                 sx, sy = x + offs[s, 0], y + offs[s, 1]
-                best_iz, best_k = 0.0, -1
+                best_iz, best_m = 0.0, -1
                 for m in range(n_k):
                     inside = ((es[m, 0] * sx + es[m, 1] * sy + es[m, 2] >= 0)
                               & (es[m, 3] * sx + es[m, 4] * sy + es[m, 5] >= 0)
                               & (es[m, 6] * sx + es[m, 7] * sy + es[m, 8] >= 0))
                     iz = es[m, 9] * sx + es[m, 10] * sy + es[m, 11]
                     if inside and iz > best_iz:
-                        best_iz, best_k = iz, ks[m]
-                if best_k < 0:
+                        best_iz, best_m = iz, m
+                if best_m < 0:
                     ok[j] = False
                     break
-                s_tri[s, j] = best_k
-                facing, _, sc = _triangle_light(best_k, cam_c, tri_n, tri_d, coef, brightness,
-                                                alb[i])
+                k = ks[best_m]
+                s_tri[s, j] = k
+                facing, _, sc = _triangle_light(k, cam_c, tri_n, tri_d, coef, brightness,
+                                                ka[best_m])
                 s_scale[s, j] = 0.0 if shadow[i] else sc
-                amb_sum += a_i if facing else 0.0
+                amb_sum += ka[best_m] if facing else 0.0
             amb[j] = amb_sum / n_s
 
 
