@@ -201,21 +201,22 @@ def _projector_light(px, py, pz, nx, ny, nz, cam_c, proj, p_rot, p_t,
     return True, c, r, proj[3] * ln * iz * iz * iz, ri * iw + ci
 
 
-# Pixels per block of the GT kernel. A block's inputs and outputs live in one scratch array
-# of constant shape, so LLVM can prove its rows apart and vectorise the per-pixel arithmetic
-# (with a dozen separate output arrays it gives up: too many run-time alias checks).
-_GT_BLOCK = 64
+# Pixels per block of the GT and lookup kernels. A block's inputs and outputs live in one
+# scratch array of constant shape, so LLVM can prove its rows apart and vectorise the
+# per-pixel arithmetic (with a dozen separate arrays it gives up: too many alias checks).
+_BLOCK = 64
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ_p, occ_o,
                tri_n, tri_d, tri_off, proj, p_rot, p_t, p_c, other, o_rot, o_t, o_c,
-               left_view, depth, disp, nonocc, lit, col, row, nrm, w, idx,
+               left_view, weights, depth, disp, nonocc, lit, col, row, nrm, w, idx,
                amb):  # pragma: no cover - numba
     """Ground truth at pixel centres from Mitsuba's hits (float32) refined in float64.
 
     cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays. The
-    projector test is :func:`_projector_light`'s, written branch-free."""
+    projector test is :func:`_projector_light`'s, written branch-free. ``w`` and ``idx`` (the
+    centre ray's projector weight and pixel, the lookup of spp 1) are written if ``weights``."""
     width = int(cam[3])
     pinhole = dirs.shape[0] == 0
     # every constant in a local: loads from the small arrays would need alias checks too
@@ -234,9 +235,9 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
     oc0, oc1, oc2 = o_c[0], o_c[1], o_c[2]
     for yi in numba.prange(px.shape[0] // width):
         y = float(yi)
-        g = np.empty((23, _GT_BLOCK))  # rows 0-13: inputs, 14-22: outputs of the block
-        for x0 in range(0, width, _GT_BLOCK):
-            n = min(_GT_BLOCK, width - x0)
+        g = np.empty((23, _BLOCK))  # rows 0-13: inputs, 14-22: outputs of the block
+        for x0 in range(0, width, _BLOCK):
+            n = min(_BLOCK, width - x0)
             i0 = yi * width + x0
             for j in range(n):  # gathers (scalar)
                 i = i0 + j
@@ -303,10 +304,11 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
                 col[i0 + j] = g[17, j]
             for j in range(n):
                 row[i0 + j] = g[18, j]
-            for j in range(n):
-                w[i0 + j] = g[19, j]
-            for j in range(n):
-                idx[i0 + j] = int(g[20, j])
+            if weights:
+                for j in range(n):
+                    w[i0 + j] = g[19, j]
+                for j in range(n):
+                    idx[i0 + j] = int(g[20, j])
             for j in range(n):
                 disp[i0 + j] = g[21, j]
             for j in range(n):
@@ -326,9 +328,12 @@ def _border_class(okey, width, height, x, y):  # pragma: no cover - numba
     return CANDIDATES if same else TRACED
 
 
+_CLASS_ROWS = 16  # image rows per task of _pixel_classes (plus one halo row above and below)
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _pixel_classes(width, height, oid, prim, shadow, textured, tri_off,
-                   cls):  # pragma: no cover - numba
+def _pixel_classes(width, height, oid, prim, shadow, textured, tri_off, tri_lit, tri_scale, cls,
+                   tri, scale):  # pragma: no cover - numba
     """How each pixel's sub-samples are found, from the centre rays around it:
 
     PLANE where the full 3x3 neighbourhood hits one untextured triangle (or nothing) with one
@@ -336,41 +341,59 @@ def _pixel_classes(width, height, oid, prim, shadow, textured, tri_off,
     plane. CANDIDATES where the in-image neighbourhood hits one untextured object with one
     shadow state (triangle seams, the image border): each sample is matched against the
     neighbourhood's triangles (:func:`_candidate_samples`). TRACED elsewhere (object edges,
-    shadow edges, textures): the samples are ray traced."""
-    n = width * height
-    key = np.empty(n, np.int32)  # (global triangle, shadow); -1 = no hit
-    okey = np.empty(n, np.int32)  # (object, shadow) of an untextured hit; -1 = no hit, texture
-    for y in numba.prange(height):
-        for i in range(y * width, (y + 1) * width):
-            o = oid[i]
-            sh = np.int32(shadow[i])
-            k = (np.int32(tri_off[o]) + prim[i]) * 2 + sh if o >= 0 else -1
-            key[i] = k
-            okey[i] = o * 2 + sh if k >= 0 and not textured[o] else -1
-    for y in numba.prange(1, height - 1):
-        # row slices: the x - 1 reads are then not negative-index wrap-arounds, and vectorise
-        k0, k1, k2 = key[(y - 1) * width:y * width], key[y * width:(y + 1) * width], \
-            key[(y + 1) * width:(y + 2) * width]
-        s0, s1, s2 = okey[(y - 1) * width:y * width], okey[y * width:(y + 1) * width], \
-            okey[(y + 1) * width:(y + 2) * width]
-        out = cls[y * width:(y + 1) * width]
-        for x in range(1, width - 1):
-            c, sc = k1[x], s1[x]
-            same = ((k0[x - 1] == c) & (k0[x] == c) & (k0[x + 1] == c) & (k1[x - 1] == c)
-                    & (k1[x + 1] == c) & (k2[x - 1] == c) & (k2[x] == c) & (k2[x + 1] == c))
-            same_s = ((s0[x - 1] == sc) & (s0[x] == sc) & (s0[x + 1] == sc) & (s1[x - 1] == sc)
-                      & (s1[x + 1] == sc) & (s2[x - 1] == sc) & (s2[x] == sc) & (s2[x + 1] == sc))
-            out[x] = PLANE if same else (CANDIDATES if same_s & (sc >= 0) else TRACED)
-    for x in range(width):
-        cls[x] = _border_class(okey, width, height, x, 0)
-        cls[(height - 1) * width + x] = _border_class(okey, width, height, x, height - 1)
-    for y in range(1, height - 1):
-        cls[y * width] = _border_class(okey, width, height, 0, y)
-        cls[y * width + width - 1] = _border_class(okey, width, height, width - 1, y)
+    shadow edges, textures): the samples are ray traced.
+
+    PLANE pixels out of shadow on a triangle lit by the projector (``tri_lit``, see
+    :func:`_triangle_tables`) get that triangle in ``tri`` and its ``tri_scale`` in ``scale``;
+    all other pixels -1 and 0 (dark, or not PLANE). Whether each sample is inside the
+    projector image is decided per sample at render time."""
+    for c in numba.prange((height + _CLASS_ROWS - 1) // _CLASS_ROWS):
+        y0, y1 = c * _CLASS_ROWS, min((c + 1) * _CLASS_ROWS, height)
+        h0, h1 = max(y0 - 1, 0), min(y1 + 1, height)  # the rows whose keys are needed
+        key = np.empty((h1 - h0) * width, np.int32)  # (global triangle, shadow); -1 = no hit
+        okey = np.empty((h1 - h0) * width, np.int32)  # (object, shadow) if untextured, or -1
+        for y in range(h0, h1):
+            own = y0 <= y < y1
+            for x in range(width):
+                i, q = y * width + x, (y - h0) * width + x
+                o = oid[i]
+                sh = np.int32(shadow[i])
+                k = np.int32(tri_off[o]) + prim[i] if o >= 0 else -1
+                key[q] = k * 2 + sh if o >= 0 else -1
+                okey[q] = o * 2 + sh if o >= 0 and not textured[o] else -1
+                if own:
+                    lit = o >= 0 and not shadow[i] and tri_lit[k]
+                    tri[i] = k if lit else -1
+                    scale[i] = tri_scale[k] if lit else 0.0
+        for y in range(max(y0, 1), min(y1, height - 1)):
+            # row slices: the x - 1 reads are then not negative-index wrap-arounds (vectorised)
+            r = (y - h0) * width
+            k0, k1, k2 = key[r - width:r], key[r:r + width], key[r + width:r + 2 * width]
+            s0, s1, s2 = okey[r - width:r], okey[r:r + width], okey[r + width:r + 2 * width]
+            out = cls[y * width:(y + 1) * width]
+            for x in range(1, width - 1):
+                c_, sc = k1[x], s1[x]
+                same = ((k0[x - 1] == c_) & (k0[x] == c_) & (k0[x + 1] == c_)
+                        & (k1[x - 1] == c_) & (k1[x + 1] == c_) & (k2[x - 1] == c_)
+                        & (k2[x] == c_) & (k2[x + 1] == c_))
+                same_s = ((s0[x - 1] == sc) & (s0[x] == sc) & (s0[x + 1] == sc)
+                          & (s1[x - 1] == sc) & (s1[x + 1] == sc) & (s2[x - 1] == sc)
+                          & (s2[x] == sc) & (s2[x + 1] == sc))
+                out[x] = PLANE if same else (CANDIDATES if same_s & (sc >= 0) else TRACED)
+            t1, c1 = tri[y * width:(y + 1) * width], scale[y * width:(y + 1) * width]
+            for x in range(1, width - 1):  # separate loop: fewer arrays, so it still vectorises
+                t1[x] = t1[x] if out[x] == PLANE else -1
+                c1[x] = c1[x] if out[x] == PLANE else 0.0
+        for y in range(y0, y1):  # image border: the in-image neighbourhood
+            step = 1 if y == 0 or y == height - 1 else max(width - 1, 1)
+            for x in range(0, width, step):
+                i = y * width + x
+                cls[i] = _border_class(okey, width, h1 - h0, x, y - h0)
+                tri[i], scale[i] = -1, 0.0
     if textured.any():
-        for i in numba.prange(n):
+        for i in numba.prange(width * height):
             if oid[i] >= 0 and textured[oid[i]]:
-                cls[i] = TRACED
+                cls[i], tri[i], scale[i] = TRACED, -1, 0.0
 
 
 @numba.njit(inline="always", error_model="numpy")
@@ -418,32 +441,36 @@ def _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, e, m):  # pragma: no co
     return True
 
 
-@numba.njit(inline="always", error_model="numpy")
-def _triangle_light(k, cam_c, tri_n, tri_d, coef, brightness, alb):  # pragma: no cover
-    """(faces the camera, faces the camera and the projector, weight scale) of triangle k:
-    scale = brightness * (n . c_p - D) * albedo where it faces both, else 0."""
-    facing = (cam_c[0] * tri_n[k, 0] + cam_c[1] * tri_n[k, 1] + cam_c[2] * tri_n[k, 2]) > tri_d[k]
-    lit = facing and coef[k, 12] > 0
-    return facing, lit, (brightness * coef[k, 12] * np.float64(alb) if lit else 0.0)
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _triangle_tables(cam, rot, t, cam_c, tri_v, tri_n, tri_d, tri_alb, coef, brightness, img,
+                     img_ok, facing, lit, scale):  # pragma: no cover - numba
+    """Per triangle k, in one pinhole view: its image edges and inverse depth ``img[k]``
+    (:func:`_image_triangle`; ``img_ok[k]`` False where it has none), whether it faces the
+    camera, whether it faces the camera and the projector (``lit``), and the weight scale
+    brightness * (n . c_p - D) * albedo where lit, else 0 (n . c_p - D is ``coef[k, 12]``,
+    :func:`_triangle_maps`). Every triangle costs less here than the BVH Mitsuba built."""
+    for k in numba.prange(tri_n.shape[0]):
+        img_ok[k] = _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, img, k)
+        f = (cam_c[0] * tri_n[k, 0] + cam_c[1] * tri_n[k, 1] + cam_c[2] * tri_n[k, 2]) > tri_d[k]
+        lt = f and coef[k, 12] > 0
+        facing[k], lit[k] = f, lt
+        scale[k] = brightness * coef[k, 12] * np.float64(tri_alb[k]) if lt else 0.0
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _candidate_samples(cand, offs, cam, rot, t, cam_c, oid, prim, shadow, alb, tri_off, tri_v,
-                       tri_n, tri_d, coef, brightness, s_tri, s_scale, amb,
+def _candidate_samples(cand, offs, width, height, oid, prim, shadow, tri_off, tri_alb, img,
+                       img_ok, tri_facing, tri_scale, s_tri, s_scale, amb,
                        ok):  # pragma: no cover - numba
     """Sub-samples of the CANDIDATES pixels ``cand``: the nearest of the triangles hit by the
     pixel's in-image 3x3 centre rays that contains each sample in the image (``s_tri`` (S, K),
-    global triangle), its weight scale ``s_scale`` (brightness * (n . c_p - D) * albedo; 0
-    where the triangle faces away from the camera or projector, or the pixel is in shadow)
-    and the pixel's ambient ``amb`` (K,). ``ok[j]`` False where some sample lies in none of
-    them: that pixel is traced instead."""
-    width, height = int(cam[3]), int(cam[4])
+    global triangle), its weight scale ``s_scale`` (``tri_scale``; 0 where the pixel is in
+    shadow) and the pixel's ambient ``amb`` (K,). The triangle tables are
+    :func:`_triangle_tables`'. ``ok[j]`` False where some sample lies in none of them: that
+    pixel is traced instead."""
     n_s = offs.shape[0]
     chunk = 64
     for c in numba.prange((cand.shape[0] + chunk - 1) // chunk):
         ks = np.empty(9, np.int64)
-        ka = np.empty(9)  # albedo of each triangle's object
-        es = np.empty((9, 12))
         for j in range(c * chunk, min((c + 1) * chunk, cand.shape[0])):
             i = cand[j]
             y = i // width
@@ -453,51 +480,32 @@ def _candidate_samples(cand, offs, cam, rot, t, cam_c, oid, prim, shadow, alb, t
                 for xx in range(max(x - 1, 0), min(x + 2, width)):
                     q = yy * width + xx
                     k = tri_off[oid[q]] + prim[q]
-                    new = True
+                    new = img_ok[k]
                     for m in range(n_k):
                         new &= ks[m] != k
-                    if new and _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, es, n_k):
+                    if new:
                         ks[n_k] = k
-                        ka[n_k] = alb[q]
                         n_k += 1
             ok[j] = True
             amb_sum = 0.0
             for s in range(n_s):
                 sx, sy = x + offs[s, 0], y + offs[s, 1]
-                best_iz, best_m = 0.0, -1
+                best_iz, best_k = 0.0, -1
                 for m in range(n_k):
-                    inside = ((es[m, 0] * sx + es[m, 1] * sy + es[m, 2] >= 0)
-                              & (es[m, 3] * sx + es[m, 4] * sy + es[m, 5] >= 0)
-                              & (es[m, 6] * sx + es[m, 7] * sy + es[m, 8] >= 0))
-                    iz = es[m, 9] * sx + es[m, 10] * sy + es[m, 11]
+                    e = img[ks[m]]
+                    inside = ((e[0] * sx + e[1] * sy + e[2] >= 0)
+                              & (e[3] * sx + e[4] * sy + e[5] >= 0)
+                              & (e[6] * sx + e[7] * sy + e[8] >= 0))
+                    iz = e[9] * sx + e[10] * sy + e[11]
                     if inside and iz > best_iz:
-                        best_iz, best_m = iz, m
-                if best_m < 0:
+                        best_iz, best_k = iz, ks[m]
+                if best_k < 0:
                     ok[j] = False
                     break
-                k = ks[best_m]
-                s_tri[s, j] = k
-                facing, _, sc = _triangle_light(k, cam_c, tri_n, tri_d, coef, brightness,
-                                                ka[best_m])
-                s_scale[s, j] = 0.0 if shadow[i] else sc
-                amb_sum += ka[best_m] if facing else 0.0
+                s_tri[s, j] = best_k
+                s_scale[s, j] = 0.0 if shadow[i] else tri_scale[best_k]
+                amb_sum += np.float64(tri_alb[best_k]) if tri_facing[best_k] else 0.0
             amb[j] = amb_sum / n_s
-
-
-@numba.njit(parallel=True, cache=True, error_model="numpy")
-def _plane_pixels(cls, shadow, oid, prim, tri_off, coef, alb, brightness, cam_c, tri_n, tri_d,
-                  tri, scale):  # pragma: no cover - numba
-    """``tri`` (global triangle) and ``scale`` (brightness * (n . c_p - D) * albedo) of the
-    PLANE pixels whose triangle faces the camera and the projector, out of shadow; others
-    keep -1 / 0 (dark). Whether each sample is inside the projector image is decided per
-    sample at render time."""
-    for i in numba.prange(cls.shape[0]):
-        if cls[i] == PLANE and oid[i] >= 0 and not shadow[i]:
-            k = tri_off[oid[i]] + prim[i]
-            _, lit, sc = _triangle_light(k, cam_c, tri_n, tri_d, coef, brightness, alb[i])
-            if lit:
-                tri[i] = k
-                scale[i] = sc
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -579,7 +587,8 @@ def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
 def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_scale, sel, s_idx,
                    s_w, pats, out):  # pragma: no cover - numba
     """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
-    samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map,
+    samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map
+    (:func:`_plane_sample`, in blocks as in :func:`_gt_kernel` so that it vectorises),
     ``seam`` pixels through each sample's triangle (seam_tri, seam_scale: (S, K)), traced
     pixels ``sel`` from their samples (s_idx, s_w: (S, K))."""
     n_t = pats.shape[0]
@@ -589,21 +598,42 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
     for s in range(ns):
         off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
         off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
+    pf, pw, ph = proj[0], proj[1], proj[2]
+    hcx, hcy = (pw - 1) * 0.5, (ph - 1) * 0.5
     height = tri.shape[0] // width
-    for y in numba.prange(height):  # rows: no integer division per pixel
-        kk = np.empty(ns, np.int64)
-        ww = np.empty(ns)
-        for x in range(width):
-            i = y * width + x
-            k = tri[i]
-            if k < 0:
+    for y in numba.prange(height):
+        g = np.empty((13 + ns, _BLOCK))  # the triangle's map and scale, the samples' weights
+        kk = np.empty((ns, _BLOCK), np.int64)  # the samples' flat projector pixels
+        yf = float(y)
+        for x0 in range(0, width, _BLOCK):
+            n = min(_BLOCK, width - x0)
+            i0 = y * width + x0
+            for j in range(n):  # gathers (scalar); pixels without a triangle get weight 0
+                k = tri[i0 + j]
+                kc = max(k, 0)
+                for m in range(12):
+                    g[m, j] = coef[kc, m]
+                g[12, j] = scale[i0 + j] if k >= 0 else 0.0
+            for s in range(ns):
+                ox, oy = off_x[s], off_y[s]
+                for j in range(n):  # _plane_sample, branch-free (vectorised)
+                    sx, sy = float(x0 + j) + ox, yf + oy
+                    inv = 1.0 / (g[6, j] * sx + g[7, j] * sy + g[8, j])
+                    col = pf * (g[0, j] * sx + g[1, j] * sy + g[2, j]) * inv + hcx
+                    row = pf * (g[3, j] * sx + g[4, j] * sy + g[5, j]) * inv + hcy
+                    r = (g[9, j] * sx + g[10, j] * sy + g[11, j]) * inv  # 1 / projector depth
+                    inside = ((g[12, j] != 0.0) & (r > 0) & (col >= -0.5) & (col < pw - 0.5)
+                              & (row >= -0.5) & (row < ph - 0.5))
+                    cf = min(max(math.floor(col + 0.5) if inside else 0.0, 0.0), pw - 1)
+                    rf = min(max(math.floor(row + 0.5) if inside else 0.0, 0.0), ph - 1)
+                    kk[s, j] = int(rf * pw + cf)
+                    g[13 + s, j] = g[12, j] * r * r * r if inside else 0.0
+            for j in range(n):  # pattern gathers (scalar)
                 for t in range(n_t):
-                    out[t, i] = 0.0
-                continue
-            sc = np.float64(scale[i])
-            for s in range(ns):  # projector pixel and weight of each sample
-                kk[s], ww[s] = _plane_sample(coef, k, x + off_x[s], y + off_y[s], sc, proj)
-            _store_mean(kk, ww, ns, inv_s, pats, out, i)
+                    a = 0.0
+                    for s in range(ns):
+                        a += g[13 + s, j] * pats[t, kk[s, j]]
+                    out[t, i0 + j] = a * inv_s
     chunk = 64
     for c in numba.prange((seam.shape[0] + chunk - 1) // chunk):
         kk = np.empty(ns, np.int64)
@@ -760,6 +790,7 @@ class _MiScene:
         self.tri_d = np.ascontiguousarray(np.einsum("ij,ij->i", self.tri_n, tri[:, 0]))
         self.tri_v = np.ascontiguousarray(tri)
         self.tri_off = np.cumsum([0] + [len(t) for t in tris[:-1]]).astype(np.int64)
+        self.tri_alb = np.repeat(self.albedo, [len(t) for t in tris])  # of each triangle's object
         self.frame = frame
 
     def set_pattern(self, pattern: np.ndarray) -> None:
@@ -1071,14 +1102,15 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
     prim = np.ascontiguousarray(hits["prim"], np.int32)
     alb = np.ascontiguousarray(hits["albedo"], np.float32)
     f4 = np.float32
-    out = {k: np.empty(n, dt) for k, dt in (("depth", f4), ("disp", f4), ("nonocc", bool),
-                                            ("lit", bool), ("col", f4), ("row", f4),
-                                            ("w", f4), ("idx", np.int32), ("amb", f4))}
+    n_w = n if spp == 1 else 0  # the centre rays' lookup is the transport of spp 1 only
+    out = {k: np.empty(size, dt) for k, size, dt in (
+        ("depth", n, f4), ("disp", n, f4), ("nonocc", n, bool), ("lit", n, bool),
+        ("col", n, f4), ("row", n, f4), ("w", n_w, f4), ("idx", n_w, np.int32), ("amb", n, f4))}
     nrm = np.empty((n, 3), f4)
     _gt_kernel(_cam_args(cam), cam.R, cam.t, cam.center, dirs, hits["px"], hits["py"],
                hits["pz"], oid, prim, alb, hits["occ"][0], hits["occ"][1], mis.tri_n,
                mis.tri_d, mis.tri_off, *_proj_args(rig), _cam_args(other), other.R, other.t,
-               other.center, view == "left", out["depth"], out["disp"], out["nonocc"],
+               other.center, view == "left", spp == 1, out["depth"], out["disp"], out["nonocc"],
                out["lit"], out["col"], out["row"], nrm, out["w"], out["idx"], out["amb"])
     if other.dist is not None:  # the kernel projected through a pinhole: redo with distortion
         valid = oid >= 0
@@ -1112,7 +1144,7 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
         return {"result": (lt, gt)}
     if cam.dist is None:
         cls, tri, scale, coef, seam, seam_tri, seam_scale = _sample_shortcuts(
-            mis, rig, cam, spp, oid, prim, alb, hits["occ"][0], out["amb"])
+            mis, rig, cam, spp, oid, prim, hits["occ"][0], out["amb"])
     else:  # distorted camera: every sample is traced
         cls, tri, scale = np.full(n, TRACED, np.int8), np.full(n, -1, np.int32), np.zeros(n, f4)
         coef = np.zeros((1, 13))
@@ -1139,28 +1171,29 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
     return st
 
 
-def _sample_shortcuts(mis: _MiScene, rig: Rig, cam: Camera, spp: int, oid, prim, alb, shadow,
+def _sample_shortcuts(mis: _MiScene, rig: Rig, cam: Camera, spp: int, oid, prim, shadow,
                       amb) -> tuple:
     """Which sub-samples of a pinhole view need no ray: (cls, tri, scale, coef, seam, seam_tri,
     seam_scale) as in :class:`LightTransport`; ``amb`` of the seam pixels is filled in."""
     h, w = cam.shape
     n = h * w
-    cls = np.empty(n, np.int8)
-    tri = np.full(n, -1, np.int32)
-    scale = np.zeros(n, np.float32)
-    brightness = float(rig.projector.brightness)
-    _pixel_classes(w, h, oid, prim, shadow, mis.textured, mis.tri_off, cls)
+    n_tri = len(mis.tri_n)
     coef = _triangle_maps(mis, cam, rig)
-    _plane_pixels(cls, shadow, oid, prim, mis.tri_off, coef, alb, brightness, cam.center,
-                  mis.tri_n, mis.tri_d, tri, scale)
+    img, img_ok = np.empty((n_tri, 12)), np.empty(n_tri, bool)
+    facing, lit, tri_scale = np.empty(n_tri, bool), np.empty(n_tri, bool), np.empty(n_tri)
+    _triangle_tables(_cam_args(cam), cam.R, cam.t, cam.center, mis.tri_v, mis.tri_n, mis.tri_d,
+                     mis.tri_alb, coef, float(rig.projector.brightness), img, img_ok, facing,
+                     lit, tri_scale)
+    cls, tri, scale = np.empty(n, np.int8), np.empty(n, np.int32), np.empty(n, np.float32)
+    _pixel_classes(w, h, oid, prim, shadow, mis.textured, mis.tri_off, lit, tri_scale, cls, tri,
+                   scale)
     cand = np.flatnonzero(cls == CANDIDATES).astype(np.int32)
     seam_tri = np.empty((spp, len(cand)), np.int32)
     seam_scale = np.empty((spp, len(cand)), np.float32)
     seam_amb = np.empty(len(cand), np.float32)
     ok = np.empty(len(cand), bool)
-    _candidate_samples(cand, _sub_offsets(spp), _cam_args(cam), cam.R, cam.t, cam.center, oid,
-                       prim, shadow, alb, mis.tri_off, mis.tri_v, mis.tri_n, mis.tri_d, coef,
-                       brightness, seam_tri, seam_scale, seam_amb, ok)
+    _candidate_samples(cand, _sub_offsets(spp), w, h, oid, prim, shadow, mis.tri_off, mis.tri_alb,
+                       img, img_ok, facing, tri_scale, seam_tri, seam_scale, seam_amb, ok)
     cls[cand[~ok]] = TRACED
     amb[cand[ok]] = seam_amb[ok]
     return (cls, tri, scale, coef, cand[ok], np.ascontiguousarray(seam_tri[:, ok]),
