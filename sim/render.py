@@ -442,16 +442,25 @@ def _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, e, m):  # pragma: no co
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _triangle_tables(cam, rot, t, cam_c, tri_v, tri_n, tri_d, tri_alb, coef, brightness, img,
-                     img_ok, facing, lit, scale):  # pragma: no cover - numba
-    """Per triangle k, in one pinhole view: its image edges and inverse depth ``img[k]``
-    (:func:`_image_triangle`; ``img_ok[k]`` False where it has none), whether it faces the
-    camera, whether it faces the camera and the projector (``lit``), and the weight scale
-    brightness * (n . c_p - D) * albedo where lit, else 0 (n . c_p - D is ``coef[k, 12]``,
-    :func:`_triangle_maps`). Every triangle costs less here than the BVH Mitsuba built."""
+def _triangle_tables(cam, rot, t, cam_c, m, q0, g, p_c, tri_v, tri_n, tri_d, tri_alb, brightness,
+                     coef, img, img_ok, facing, lit, scale):  # pragma: no cover - numba
+    """Per triangle k, in one pinhole view: its camera -> projector map ``coef[k]``
+    (:func:`_triangle_maps`, which gives m, q0, g), its image edges and inverse depth
+    ``img[k]`` (:func:`_image_triangle`; ``img_ok[k]`` False where it has none), whether it
+    faces the camera, whether it faces the camera and the projector (``lit``), and the weight
+    scale brightness * (n . c_p - D) * albedo where lit, else 0. Every triangle costs less
+    here than the BVH Mitsuba built for it."""
     for k in numba.prange(tri_n.shape[0]):
+        n0, n1, n2 = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2]
+        kk = tri_d[k] - (n0 * cam_c[0] + n1 * cam_c[1] + n2 * cam_c[2])
+        for c in range(3):
+            coef[k, 9 + c] = n0 * m[0, c] + n1 * m[1, c] + n2 * m[2, c]  # N = n^T M
+        for r in range(3):
+            for c in range(3):  # Q = q0 N^T + k G
+                coef[k, 3 * r + c] = q0[r] * coef[k, 9 + c] + kk * g[r, c]
+        coef[k, 12] = (n0 * p_c[0] + n1 * p_c[1] + n2 * p_c[2]) - tri_d[k]
         img_ok[k] = _image_triangle(cam, rot, t, tri_v, tri_n, tri_d, k, img, k)
-        f = (cam_c[0] * tri_n[k, 0] + cam_c[1] * tri_n[k, 1] + cam_c[2] * tri_n[k, 2]) > tri_d[k]
+        f = (cam_c[0] * n0 + cam_c[1] * n1 + cam_c[2] * n2) > tri_d[k]
         lt = f and coef[k, 12] > 0
         facing[k], lit[k] = f, lt
         scale[k] = brightness * coef[k, 12] * np.float64(tri_alb[k]) if lt else 0.0
@@ -1028,27 +1037,20 @@ def _cam_args(cam: Camera):
     return np.array([cam.f, cam.cx, cam.cy, cam.width, cam.height, 1.0 / cam.f], np.float64)
 
 
-def _triangle_maps(mis: _MiScene, cam: Camera, rig: Rig) -> np.ndarray:
-    """Per triangle, the exact map from camera pixel X = (x, y, 1) to the projector (F, 13).
+def _triangle_maps(cam: Camera, rig: Rig) -> tuple:
+    """(m, q0, g) of the exact per-triangle maps from camera pixel X = (x, y, 1) to the
+    projector, each triangle's [Q (9, row-major), N (3), n . c_p - D] computed by
+    :func:`_triangle_tables`.
 
     With the camera ray d = M X (M = R^T K^-1), the triangle plane n . p = D and k = D - n . o:
     the hit is p = o + k M X / (N . X) with N = n^T M, so the projector-frame point is
     q = Q X / (N . X) with Q = q0 N^T + k G (q0 = R_p o + t_p, G = R_p M): column
     f_p (Q_0 . X) / (Q_2 . X) + c_x and row alike, z_p = (Q_2 . X) / (N . X), and
     n . l = n . c_p - D is constant, so the weight is brightness * (n . c_p - D) * z_p**-3.
-    Returns [Q (9, row-major), N (3), n . c_p - D].
     """
     p = rig.projector
-    kinv = np.linalg.inv(cam.K)
-    m = cam.R.T @ kinv
-    o = cam.center
-    big_n = mis.tri_n @ m                                   # (F, 3)
-    k = mis.tri_d - mis.tri_n @ o                            # (F,)
-    q0 = p.R @ o + p.t
-    g = p.R @ m                                              # (3, 3)
-    q = q0[None, :, None] * big_n[:, None, :] + k[:, None, None] * g[None]
-    lt = mis.tri_n @ p.center - mis.tri_d
-    return np.ascontiguousarray(np.concatenate([q.reshape(-1, 9), big_n, lt[:, None]], 1))
+    m = cam.R.T @ np.linalg.inv(cam.K)
+    return np.ascontiguousarray(m), p.R @ cam.center + p.t, np.ascontiguousarray(p.R @ m)
 
 
 def _sub_offsets(spp: int) -> np.ndarray:
@@ -1178,12 +1180,11 @@ def _sample_shortcuts(mis: _MiScene, rig: Rig, cam: Camera, spp: int, oid, prim,
     h, w = cam.shape
     n = h * w
     n_tri = len(mis.tri_n)
-    coef = _triangle_maps(mis, cam, rig)
-    img, img_ok = np.empty((n_tri, 12)), np.empty(n_tri, bool)
+    coef, img, img_ok = np.empty((n_tri, 13)), np.empty((n_tri, 12)), np.empty(n_tri, bool)
     facing, lit, tri_scale = np.empty(n_tri, bool), np.empty(n_tri, bool), np.empty(n_tri)
-    _triangle_tables(_cam_args(cam), cam.R, cam.t, cam.center, mis.tri_v, mis.tri_n, mis.tri_d,
-                     mis.tri_alb, coef, float(rig.projector.brightness), img, img_ok, facing,
-                     lit, tri_scale)
+    _triangle_tables(_cam_args(cam), cam.R, cam.t, cam.center, *_triangle_maps(cam, rig),
+                     rig.projector.center, mis.tri_v, mis.tri_n, mis.tri_d, mis.tri_alb,
+                     float(rig.projector.brightness), coef, img, img_ok, facing, lit, tri_scale)
     cls, tri, scale = np.empty(n, np.int8), np.empty(n, np.int32), np.empty(n, np.float32)
     _pixel_classes(w, h, oid, prim, shadow, mis.textured, mis.tri_off, lit, tri_scale, cls, tri,
                    scale)

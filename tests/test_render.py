@@ -369,7 +369,14 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
     on_border = (seam_x == 0) | (seam_y == 0) | (seam_x == w - 1) | (seam_y == h - 1)
     assert on_border.sum() > 100 and (~on_border).sum() > 100  # sphere / finger seams
     assert len(lt.sel) < 0.1 * h * w
-    monkeypatch.setattr(render_mod, "_pixel_classes", lambda *a: a[-1].fill(render_mod.TRACED))
+
+    def trace_every_pixel(*args):  # outputs cls, tri, scale: every pixel TRACED
+        cls, tri, scale = args[-3:]
+        cls.fill(render_mod.TRACED)
+        tri.fill(-1)
+        scale.fill(0.0)
+
+    monkeypatch.setattr(render_mod, "_pixel_classes", trace_every_pixel)
     traced, _ = trace_view(scene, odd_rig, view, spp=4)
     assert (traced.tri >= 0).sum() == 0 and len(traced.seam) == 0
     np.testing.assert_allclose(lt.render(pats), traced.render(pats), atol=1e-6)
