@@ -372,10 +372,10 @@ def _pixel_classes(width, height, oid, prim, shadow, textured, tri_off, tri_lit,
             s0, s1, s2 = okey[r - width:r], okey[r:r + width], okey[r + width:r + 2 * width]
             out = cls[y * width:(y + 1) * width]
             for x in range(1, width - 1):
-                c_, sc = k1[x], s1[x]
-                same = ((k0[x - 1] == c_) & (k0[x] == c_) & (k0[x + 1] == c_)
-                        & (k1[x - 1] == c_) & (k1[x + 1] == c_) & (k2[x - 1] == c_)
-                        & (k2[x] == c_) & (k2[x + 1] == c_))
+                kc, sc = k1[x], s1[x]
+                same = ((k0[x - 1] == kc) & (k0[x] == kc) & (k0[x + 1] == kc)
+                        & (k1[x - 1] == kc) & (k1[x + 1] == kc) & (k2[x - 1] == kc)
+                        & (k2[x] == kc) & (k2[x + 1] == kc))
                 same_s = ((s0[x - 1] == sc) & (s0[x] == sc) & (s0[x + 1] == sc)
                           & (s1[x - 1] == sc) & (s1[x + 1] == sc) & (s2[x - 1] == sc)
                           & (s2[x] == sc) & (s2[x + 1] == sc))
