@@ -162,43 +162,64 @@ def _pixel_ray(x, y, cam, rot):  # pragma: no cover - numba
 
 
 @numba.njit(inline="always", error_model="numpy")
-def _plane_hit(k, o, dx, dy, dz, tri_n, tri_d):  # pragma: no cover - numba
-    """float64 intersection of ray o + t d with the plane n . x = d of triangle k."""
-    nx, ny, nz = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2]
+def _plane_hit(o0, o1, o2, dx, dy, dz, nx, ny, nz, d):  # pragma: no cover - numba
+    """(ok, x, y, z): float64 intersection of ray o + t d with the plane n . x = d; ok is
+    False (the point undefined) where the ray is parallel to it. Branch-free."""
     den = dx * nx + dy * ny + dz * nz
-    if abs(den) < 1e-12:
-        return False, 0.0, 0.0, 0.0, nx, ny, nz
-    t = (tri_d[k] - (o[0] * nx + o[1] * ny + o[2] * nz)) / den
-    return True, o[0] + t * dx, o[1] + t * dy, o[2] + t * dz, nx, ny, nz
+    t = (d - (o0 * nx + o1 * ny + o2 * nz)) / den
+    return abs(den) >= 1e-12, o0 + t * dx, o1 + t * dy, o2 + t * dz
 
 
 @numba.njit(inline="always", error_model="numpy")
-def _projector_light(px, py, pz, nx, ny, nz, cam_c, proj, p_rot, p_t,
-                     p_c):  # pragma: no cover - numba
-    """(lit, col, row, weight per unit albedo, flat pattern index) of a surface point.
+def _projector_frame(proj, p_rot, p_t, p_c):  # pragma: no cover - numba
+    """The projector as one tuple of floats: (f, W, H, brightness, the rows of [R | t] (12),
+    centre (3)). Kernels read it from registers: loads from the small arrays inside a loop
+    would need run-time alias checks, and LLVM would not vectorise the loop."""
+    return (proj[0], proj[1], proj[2], proj[3],
+            p_rot[0, 0], p_rot[0, 1], p_rot[0, 2], p_t[0],
+            p_rot[1, 0], p_rot[1, 1], p_rot[1, 2], p_t[1],
+            p_rot[2, 0], p_rot[2, 1], p_rot[2, 2], p_t[2], p_c[0], p_c[1], p_c[2])
 
-    proj = (f, W, H, brightness). weight = brightness * cos_s / (z_p**2 cos_e)
-    = brightness * (l . n) / z_p**3 with l = projector centre - point."""
-    if ((cam_c[0] - px) * nx + (cam_c[1] - py) * ny + (cam_c[2] - pz) * nz) <= 0:
-        return False, np.nan, np.nan, 0.0, 0
-    qz = p_rot[2, 0] * px + p_rot[2, 1] * py + p_rot[2, 2] * pz + p_t[2]
-    if qz <= 0:
-        return False, np.nan, np.nan, 0.0, 0
-    iz = 1.0 / qz
-    pw, ph = proj[1], proj[2]
-    c = proj[0] * (p_rot[0, 0] * px + p_rot[0, 1] * py + p_rot[0, 2] * pz + p_t[0]) * iz \
-        + (pw - 1) * 0.5
-    r = proj[0] * (p_rot[1, 0] * px + p_rot[1, 1] * py + p_rot[1, 2] * pz + p_t[1]) * iz \
-        + (ph - 1) * 0.5
-    if not (-0.5 <= c < pw - 0.5 and -0.5 <= r < ph - 0.5):
-        return False, np.nan, np.nan, 0.0, 0
-    ln = (p_c[0] - px) * nx + (p_c[1] - py) * ny + (p_c[2] - pz) * nz
-    if ln <= 0:
-        return False, np.nan, np.nan, 0.0, 0
-    iw = int(pw)
-    ci = min(max(int(math.floor(c + 0.5)), 0), iw - 1)
-    ri = min(max(int(math.floor(r + 0.5)), 0), int(ph) - 1)
-    return True, c, r, proj[3] * ln * iz * iz * iz, ri * iw + ci
+
+@numba.njit(inline="always", error_model="numpy")
+def _projector_light(qx, qy, qz, nx, ny, nz, pj):  # pragma: no cover - numba
+    """(sees the projector, col, row, weight per unit albedo) of a surface point with normal
+    n, branch-free; pj is :func:`_projector_frame`. It sees the projector where it is in
+    front of it, inside its image and faces it; facing the camera and shadows are the
+    caller's. weight = brightness * cos_s / (z_p**2 cos_e) = brightness * (l . n) / z_p**3
+    with l = projector centre - point."""
+    p_z = pj[12] * qx + pj[13] * qy + pj[14] * qz + pj[15]
+    iz = 1.0 / p_z
+    c = pj[0] * (pj[4] * qx + pj[5] * qy + pj[6] * qz + pj[7]) * iz + (pj[1] - 1) * 0.5
+    r = pj[0] * (pj[8] * qx + pj[9] * qy + pj[10] * qz + pj[11]) * iz + (pj[2] - 1) * 0.5
+    ln = (pj[16] - qx) * nx + (pj[17] - qy) * ny + (pj[18] - qz) * nz
+    sees = ((p_z > 0) & (c >= -0.5) & (c < pj[1] - 0.5) & (r >= -0.5) & (r < pj[2] - 0.5)
+            & (ln > 0))
+    return sees, c, r, pj[3] * ln * iz * iz * iz
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _nearest_pixel(col, row, ok, pw, ph):  # pragma: no cover - numba
+    """Flat index (row * W + col, exact in float64) of the projector pixel nearest to
+    (col, row), like the projector's ``filter_type='nearest'``; 0 where not ``ok``."""
+    cf = min(max(math.floor(col + 0.5) if ok else 0.0, 0.0), pw - 1)
+    rf = min(max(math.floor(row + 0.5) if ok else 0.0, 0.0), ph - 1)
+    return rf * pw + cf
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _plane_sample(q, sx, sy, sc, pf, pw, ph):  # pragma: no cover - numba
+    """(flat projector pixel as float, weight) of camera sample (sx, sy) on the plane of a
+    triangle with map ``q`` (its first 12 coefficients, :func:`_triangle_maps`) and weight
+    scale ``sc``, branch-free; weight 0 outside the projector image, behind it, or where sc
+    is 0."""
+    inv = 1.0 / (q[6] * sx + q[7] * sy + q[8])
+    col = pf * (q[0] * sx + q[1] * sy + q[2]) * inv + (pw - 1) * 0.5
+    row = pf * (q[3] * sx + q[4] * sy + q[5]) * inv + (ph - 1) * 0.5
+    r = (q[9] * sx + q[10] * sy + q[11]) * inv  # 1 / projector depth
+    inside = ((sc != 0.0) & (r > 0) & (col >= -0.5) & (col < pw - 0.5) & (row >= -0.5)
+              & (row < ph - 0.5))
+    return _nearest_pixel(col, row, inside, pw, ph), (sc * r * r * r if inside else 0.0)
 
 
 # Pixels per block of the GT and lookup kernels. A block's inputs and outputs live in one
@@ -214,20 +235,15 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
                amb):  # pragma: no cover - numba
     """Ground truth at pixel centres from Mitsuba's hits (float32) refined in float64.
 
-    cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays. The
-    projector test is :func:`_projector_light`'s, written branch-free. ``w`` and ``idx`` (the
-    centre ray's projector weight and pixel, the lookup of spp 1) are written if ``weights``."""
+    cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays. ``w``
+    and ``idx`` (the centre ray's projector weight and pixel, the lookup of spp 1) are
+    written if ``weights``."""
     width = int(cam[3])
     pinhole = dirs.shape[0] == 0
-    # every constant in a local: loads from the small arrays would need alias checks too
+    # every constant in a local or a tuple: loads from the small arrays would need alias checks
     c0, c1, c2 = cam_c[0], cam_c[1], cam_c[2]
     z0, z1, z2, zt = cam_rot[2, 0], cam_rot[2, 1], cam_rot[2, 2], cam_t[2]
-    pf, pw, ph, pb = proj[0], proj[1], proj[2], proj[3]
-    hcx, hcy = (pw - 1) * 0.5, (ph - 1) * 0.5
-    a00, a01, a02, a03 = p_rot[0, 0], p_rot[0, 1], p_rot[0, 2], p_t[0]
-    a10, a11, a12, a13 = p_rot[1, 0], p_rot[1, 1], p_rot[1, 2], p_t[1]
-    a20, a21, a22, a23 = p_rot[2, 0], p_rot[2, 1], p_rot[2, 2], p_t[2]
-    pc0, pc1, pc2 = p_c[0], p_c[1], p_c[2]
+    pj = _projector_frame(proj, p_rot, p_t, p_c)
     of, ocx, ocy, ow, oh = other[0], other[1], other[2], other[3], other[4]
     b00, b01, b02, b03 = o_rot[0, 0], o_rot[0, 1], o_rot[0, 2], o_t[0]
     b10, b11, b12, b13 = o_rot[1, 0], o_rot[1, 1], o_rot[1, 2], o_t[1]
@@ -262,30 +278,21 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
                     dx, dy, dz = _pixel_ray(x, y, cam, cam_rot)
                 else:
                     dx, dy, dz = g[4, j], g[5, j], g[6, j]
-                den = dx * nx + dy * ny + dz * nz  # float64 re-intersection (_plane_hit)
-                t = (g[3, j] - (c0 * nx + c1 * ny + c2 * nz)) / den
-                ok = abs(den) >= 1e-12
-                qx = c0 + t * dx if ok else g[7, j]
-                qy = c1 + t * dy if ok else g[8, j]
-                qz = c2 + t * dz if ok else g[9, j]
+                ok, qx, qy, qz = _plane_hit(c0, c1, c2, dx, dy, dz, nx, ny, nz, g[3, j])
+                qx = qx if ok else g[7, j]
+                qy = qy if ok else g[8, j]
+                qz = qz if ok else g[9, j]
                 g[14, j] = z0 * qx + z1 * qy + z2 * qz + zt if valid else np.inf
                 facing = ((c0 - qx) * nx + (c1 - qy) * ny + (c2 - qz) * nz) > 0
                 a = g[10, j]
                 g[15, j] = a if (facing and valid) else 0.0
-                p_z = a20 * qx + a21 * qy + a22 * qz + a23
-                iz = 1.0 / p_z
-                c = pf * (a00 * qx + a01 * qy + a02 * qz + a03) * iz + hcx
-                r = pf * (a10 * qx + a11 * qy + a12 * qz + a13) * iz + hcy
-                ln = (pc0 - qx) * nx + (pc1 - qy) * ny + (pc2 - qz) * nz
-                lt = (valid & facing & (g[11, j] == 0.0) & (p_z > 0) & (c >= -0.5)
-                      & (c < pw - 0.5) & (r >= -0.5) & (r < ph - 0.5) & (ln > 0))
+                sees, c, r, wt = _projector_light(qx, qy, qz, nx, ny, nz, pj)
+                lt = valid & facing & (g[11, j] == 0.0) & sees
                 g[16, j] = 1.0 if lt else 0.0
                 g[17, j] = c if lt else np.nan
                 g[18, j] = r if lt else np.nan
-                g[19, j] = pb * ln * iz * iz * iz * a if lt else 0.0
-                cf = min(max(math.floor(c + 0.5) if lt else 0.0, 0.0), pw - 1)
-                rf = min(max(math.floor(r + 0.5) if lt else 0.0, 0.0), ph - 1)
-                g[20, j] = rf * pw + cf  # flat projector pixel, exact in float64
+                g[19, j] = wt * a if lt else 0.0
+                g[20, j] = _nearest_pixel(c, r, lt, pj[1], pj[2])
                 oz = b20 * qx + b21 * qy + b22 * qz + b23
                 u = of * (b00 * qx + b01 * qy + b02 * qz + b03) / oz + ocx
                 v = of * (b10 * qx + b11 * qy + b12 * qz + b13) / oz + ocy
@@ -544,6 +551,7 @@ def _sample_kernel(o, dirs, n_s, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d
     """Projector lookup of traced sample rays (o, dirs (M, 3)): ray i = s * K + j (sample s
     of pixel j, K = M / n_s) has its hit in row j * n_s + s of the hit arrays."""
     n_sel = px.shape[0] // n_s
+    pj = _projector_frame(proj, p_rot, p_t, p_c)
     for i in numba.prange(px.shape[0]):
         idx[i] = 0
         w[i] = 0.0
@@ -552,34 +560,21 @@ def _sample_kernel(o, dirs, n_s, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d
         h = (i - s * n_sel) * n_s + s
         if oid[h] < 0:
             continue
-        ok, qx, qy, qz, nx, ny, nz = _plane_hit(tri_off[oid[h]] + prim[h], o, dirs[i, 0],
-                                                dirs[i, 1], dirs[i, 2], tri_n, tri_d)
+        k = tri_off[oid[h]] + prim[h]
+        nx, ny, nz = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2]
+        ok, qx, qy, qz = _plane_hit(o[0], o[1], o[2], dirs[i, 0], dirs[i, 1], dirs[i, 2], nx, ny,
+                                    nz, tri_d[k])
         if not ok:
             qx, qy, qz = float(px[h]), float(py[h]), float(pz[h])
-        if ((o[0] - qx) * nx + (o[1] - qy) * ny + (o[2] - qz) * nz) > 0:
-            amb[i] = alb[h]
+        if ((o[0] - qx) * nx + (o[1] - qy) * ny + (o[2] - qz) * nz) <= 0:
+            continue  # faces away from the camera
+        amb[i] = alb[h]
         if occ_p[h]:
             continue
-        lt, c, r, wt, k = _projector_light(qx, qy, qz, nx, ny, nz, o, proj, p_rot, p_t, p_c)
-        if lt:
+        sees, c, r, wt = _projector_light(qx, qy, qz, nx, ny, nz, pj)
+        if sees:
             w[i] = wt * alb[h]
-            idx[i] = k
-
-
-@numba.njit(inline="always", error_model="numpy")
-def _plane_sample(coef, k, sx, sy, sc, proj):  # pragma: no cover - numba
-    """(flat projector pixel, weight) of camera sample (sx, sy) on triangle k's plane
-    (:func:`_triangle_maps`); weight 0 outside the projector image or behind it."""
-    pw, ph = proj[1], proj[2]
-    inv = 1.0 / (coef[k, 6] * sx + coef[k, 7] * sy + coef[k, 8])
-    col = proj[0] * (coef[k, 0] * sx + coef[k, 1] * sy + coef[k, 2]) * inv + (pw - 1) * 0.5
-    row = proj[0] * (coef[k, 3] * sx + coef[k, 4] * sy + coef[k, 5]) * inv + (ph - 1) * 0.5
-    r = (coef[k, 9] * sx + coef[k, 10] * sy + coef[k, 11]) * inv  # 1 / projector depth
-    if not (r > 0 and -0.5 <= col < pw - 0.5 and -0.5 <= row < ph - 0.5):
-        return 0, 0.0
-    ci = min(max(int(math.floor(col + 0.5)), 0), int(pw) - 1)
-    ri = min(max(int(math.floor(row + 0.5)), 0), int(ph) - 1)
-    return ri * int(pw) + ci, sc * r * r * r
+            idx[i] = int(_nearest_pixel(c, r, True, pj[1], pj[2]))
 
 
 @numba.njit(inline="always", error_model="numpy")
@@ -608,7 +603,6 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
         off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
         off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
     pf, pw, ph = proj[0], proj[1], proj[2]
-    hcx, hcy = (pw - 1) * 0.5, (ph - 1) * 0.5
     height = tri.shape[0] // width
     for y in numba.prange(height):
         g = np.empty((13 + ns, _BLOCK))  # the triangle's map and scale, the samples' weights
@@ -625,18 +619,12 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
                 g[12, j] = scale[i0 + j] if k >= 0 else 0.0
             for s in range(ns):
                 ox, oy = off_x[s], off_y[s]
-                for j in range(n):  # _plane_sample, branch-free (vectorised)
-                    sx, sy = float(x0 + j) + ox, yf + oy
-                    inv = 1.0 / (g[6, j] * sx + g[7, j] * sy + g[8, j])
-                    col = pf * (g[0, j] * sx + g[1, j] * sy + g[2, j]) * inv + hcx
-                    row = pf * (g[3, j] * sx + g[4, j] * sy + g[5, j]) * inv + hcy
-                    r = (g[9, j] * sx + g[10, j] * sy + g[11, j]) * inv  # 1 / projector depth
-                    inside = ((g[12, j] != 0.0) & (r > 0) & (col >= -0.5) & (col < pw - 0.5)
-                              & (row >= -0.5) & (row < ph - 0.5))
-                    cf = min(max(math.floor(col + 0.5) if inside else 0.0, 0.0), pw - 1)
-                    rf = min(max(math.floor(row + 0.5) if inside else 0.0, 0.0), ph - 1)
-                    kk[s, j] = int(rf * pw + cf)
-                    g[13 + s, j] = g[12, j] * r * r * r if inside else 0.0
+                for j in range(n):  # vectorised
+                    q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
+                         g[8, j], g[9, j], g[10, j], g[11, j])
+                    f, g[13 + s, j] = _plane_sample(q, float(x0 + j) + ox, yf + oy, g[12, j],
+                                                    pf, pw, ph)
+                    kk[s, j] = int(f)
             for j in range(n):  # pattern gathers (scalar)
                 for t in range(n_t):
                     a = 0.0
@@ -652,8 +640,9 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
             y = i // width
             x = i - y * width
             for s in range(ns):
-                kk[s], ww[s] = _plane_sample(coef, seam_tri[s, j], x + off_x[s], y + off_y[s],
-                                             np.float64(seam_scale[s, j]), proj)
+                f, ww[s] = _plane_sample(coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
+                                         np.float64(seam_scale[s, j]), pf, pw, ph)
+                kk[s] = int(f)
             _store_mean(kk, ww, ns, inv_s, pats, out, i)
     n_sel = sel.shape[0]
     for j in numba.prange(n_sel):
