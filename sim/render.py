@@ -33,8 +33,12 @@ This module and :mod:`sim.backend` are the only ones that import mitsuba / drjit
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import hashlib
 import math
+import os
+import sys
 from dataclasses import asdict, dataclass
 
 import numba
@@ -58,7 +62,7 @@ __all__ = [
     "RENDER_FORMAT",
 ]
 
-RENDER_FORMAT = 2  # bump when the renderer's output changes (invalidates cached renders)
+RENDER_FORMAT = 3  # bump when the renderer's output changes (invalidates cached renders)
 DEFAULT_SENSOR = SensorModel()
 METHODS = ("lookup", "mitsuba")
 
@@ -118,9 +122,20 @@ def pattern_images(patterns, rig: Rig) -> np.ndarray:
     if arr.shape[1:] != (hp, wp):
         raise ValueError(f"patterns are {arr.shape[2]}x{arr.shape[1]} px but the projector is "
                          f"{wp}x{hp}; generate them with width={wp}, height={hp}")
-    if not (arr.min() >= 0 and np.isfinite(arr.max())):  # NaN fails the first test
+    arr = np.ascontiguousarray(arr)
+    if _count_invalid(arr.reshape(-1)):
         raise ValueError("pattern values must be finite and >= 0 (1 = full brightness)")
-    return np.ascontiguousarray(arr)
+    return arr
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _count_invalid(values):  # pragma: no cover - numba
+    """Number of float32 ``values`` that are negative, infinite or NaN (one pass)."""
+    n = 0
+    for i in numba.prange(values.shape[0]):
+        v = values[i]
+        n += 0 if (v >= 0) & (v <= np.float32(3.4028234663852886e38)) else 1
+    return n
 
 
 def _blurred(pats: np.ndarray, sigma: float) -> np.ndarray:
@@ -231,13 +246,13 @@ _BLOCK = 64
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ_p, occ_o,
                tri_n, tri_d, tri_off, proj, p_rot, p_t, p_c, other, o_rot, o_t, o_c,
-               left_view, weights, depth, disp, nonocc, lit, col, row, nrm, w, idx,
-               amb):  # pragma: no cover - numba
+               left_view, weights, depth, disp, nonocc, lit, col, row, nrm, w, idx, amb,
+               obj):  # pragma: no cover - numba
     """Ground truth at pixel centres from Mitsuba's hits (float32) refined in float64.
 
     cam / other = (f, cx, cy, W, H, 1/f); dirs (N, 3), or (0, 3) for pinhole rays. ``w``
     and ``idx`` (the centre ray's projector weight and pixel, the lookup of spp 1) are
-    written if ``weights``."""
+    written if ``weights``; ``obj`` (int16) is the object index, -1 = none."""
     width = int(cam[3])
     pinhole = dirs.shape[0] == 0
     # every constant in a local or a tuple: loads from the small arrays would need alias checks
@@ -258,6 +273,7 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
             for j in range(n):  # gathers (scalar)
                 i = i0 + j
                 o = oid[i]
+                obj[i] = o
                 k = tri_off[o] + prim[i] if o >= 0 else 0
                 g[0, j], g[1, j], g[2, j], g[3, j] = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2], tri_d[k]
                 if o >= 0:
@@ -524,6 +540,25 @@ def _candidate_samples(cand, offs, width, height, oid, prim, shadow, tri_off, tr
             amb[j] = amb_sum / n_s
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _keep_seams(cand, ok, s_tri, s_scale, s_amb, cls, amb, seam, seam_tri,
+                seam_scale):  # pragma: no cover - numba
+    """The candidates with ``ok`` become seam pixels (``seam``, ``seam_tri``, ``seam_scale``
+    in order; their ``amb`` set), the others TRACED in ``cls``."""
+    n = 0
+    for j in range(cand.shape[0]):
+        i = cand[j]
+        if ok[j]:
+            seam[n] = i
+            for s in range(s_tri.shape[0]):
+                seam_tri[s, n] = s_tri[s, j]
+                seam_scale[s, n] = s_scale[s, j]
+            amb[i] = s_amb[j]
+            n += 1
+        else:
+            cls[i] = TRACED
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _sample_dirs(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numba
     """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera:
@@ -577,6 +612,17 @@ def _sample_kernel(o, dirs, n_s, px, py, pz, oid, prim, alb, occ_p, tri_n, tri_d
             idx[i] = int(_nearest_pixel(c, r, True, pj[1], pj[2]))
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _store_sample_means(values, n_s, sel, out):  # pragma: no cover - numba
+    """out[sel[j]] = float64 mean over s of values[s * K + j] (rounded to out's float32)."""
+    n_sel = sel.shape[0]
+    for j in range(n_sel):
+        a = 0.0
+        for s in range(n_s):
+            a += values[s * n_sel + j]
+        out[sel[j]] = a / n_s
+
+
 @numba.njit(inline="always", error_model="numpy")
 def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
     """out[t, i] = mean over samples s of ww[s] * pattern t at projector pixel kk[s]."""
@@ -605,7 +651,8 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
     pf, pw, ph = proj[0], proj[1], proj[2]
     height = tri.shape[0] // width
     for y in numba.prange(height):
-        g = np.empty((13 + ns, _BLOCK))  # the triangle's map and scale, the samples' weights
+        # the triangle's map and scale, a sum, the samples' weights
+        g = np.empty((14 + ns, _BLOCK))
         kk = np.empty((ns, _BLOCK), np.int64)  # the samples' flat projector pixels
         yf = float(y)
         for x0 in range(0, width, _BLOCK):
@@ -622,15 +669,18 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
                 for j in range(n):  # vectorised
                     q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
                          g[8, j], g[9, j], g[10, j], g[11, j])
-                    f, g[13 + s, j] = _plane_sample(q, float(x0 + j) + ox, yf + oy, g[12, j],
+                    f, g[14 + s, j] = _plane_sample(q, float(x0 + j) + ox, yf + oy, g[12, j],
                                                     pf, pw, ph)
                     kk[s, j] = int(f)
-            for j in range(n):  # pattern gathers (scalar)
-                for t in range(n_t):
-                    a = 0.0
-                    for s in range(ns):
-                        a += g[13 + s, j] * pats[t, kk[s, j]]
-                    out[t, i0 + j] = a * inv_s
+            for t in range(n_t):  # pattern gathers, pixels innermost
+                pat = pats[t]
+                for j in range(n):
+                    g[13, j] = 0.0
+                for s in range(ns):
+                    for j in range(n):
+                        g[13, j] += g[14 + s, j] * pat[kk[s, j]]
+                for j in range(n):
+                    out[t, i0 + j] = g[13, j] * inv_s
     chunk = 64
     for c in numba.prange((seam.shape[0] + chunk - 1) // chunk):
         kk = np.empty(ns, np.int64)
@@ -657,6 +707,31 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
 # ---------------------------------------------------------------------------------------------
 # Mitsuba scene
 # ---------------------------------------------------------------------------------------------
+
+ENV_KEEP_FREED_MEMORY = "ACTIVESTEREO_KEEP_FREED_MEMORY"
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters
+_memory_kept: list = []
+
+
+def _keep_freed_memory() -> None:
+    """Ask glibc's malloc to keep up to 256 MB of freed memory for reuse (arrays up to 32 MB
+    from its heap), once per process; ``ACTIVESTEREO_KEEP_FREED_MEMORY=0`` leaves malloc alone.
+
+    A capture returns ~30 MB of fresh arrays (640 x 480). With glibc's defaults the freed
+    arrays of the previous capture go back to the OS and every page of the next one is
+    faulted in again (1.2 us a page on the reference VM: ~6 ms a capture)."""
+    if _memory_kept or os.environ.get(ENV_KEEP_FREED_MEMORY, "1") == "0":
+        return
+    _memory_kept.append(True)
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc
+        return
+    mallopt(_M_MMAP_THRESHOLD, 32 << 20)  # glibc's largest; setting it fixes both thresholds
+    mallopt(_M_TRIM_THRESHOLD, 256 << 20)
+
 
 def _park_workers() -> None:
     """Stop drjit's idle workers spinning (they busy-wait ~20 ms after a kernel, taking a core
@@ -708,7 +783,9 @@ class _MiScene:
         mi = backend.mitsuba()
         self.mi = mi
         self.scene_data = scene
-        self.meshes = [self._mesh(i, o, frame) for i, o in enumerate(scene.objects)]
+        verts = [o.vertices_at(frame) for o in scene.objects]
+        self.meshes = [self._mesh(i, o, v) for i, (o, v) in enumerate(zip(scene.objects, verts,
+                                                                          strict=True))]
         self.albedo = np.array([float(o.albedo) for o in scene.objects], np.float32)
         self.textured = np.array([o.texture is not None and o.uv is not None
                                   for o in scene.objects], bool)
@@ -732,11 +809,10 @@ class _MiScene:
         self.scene = mi.load_dict(d, optimize=False)
         self.jit = not mi.variant().startswith("scalar")
         self.frame = None
-        self.set_frame(frame)
+        self._set_triangles(frame, verts)
 
-    def _mesh(self, i, obj, frame):
+    def _mesh(self, i, obj, verts):
         mi = self.mi
-        verts = obj.vertices_at(frame)
         faces = np.asarray(obj.faces)
         if verts.ndim != 2 or verts.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
             raise ValueError(f"object {obj.name!r}: vertices must be (V, 3) and faces (F, 3)")
@@ -779,7 +855,12 @@ class _MiScene:
                     params[key] = type(params[key])(
                         np.ascontiguousarray(objs[i].vertices_at(frame), np.float32).ravel())
                 params.update()
-        tris = [o.vertices_at(frame)[np.asarray(o.faces)] for o in objs]
+        self._set_triangles(frame, [o.vertices_at(frame) for o in objs])
+
+    def _set_triangles(self, frame: int, verts: list) -> None:
+        """The float64 triangle tables of the objects with vertices ``verts`` at ``frame``."""
+        objs = self.scene_data.objects
+        tris = [v[np.asarray(o.faces)] for o, v in zip(objs, verts, strict=True)]
         tri = np.concatenate(tris).astype(np.float64)
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(n, axis=1, keepdims=True)
@@ -874,10 +955,10 @@ class _MiScene:
         targets = [mi.Point3f(*(pick([j[1][k][c] for j in jobs]) for c in range(3)))
                    for k in range(len(jobs[0][1]))]
         ray = mi.Ray3f(origin, direction)
-        # pixel-centre grids are traced as coherent packets, like Mitsuba's camera rays (a
-        # grazing ray's hit can depend on its packet, which the grid fixes); sub-sample sets
-        # change with the scene and are traced as incoherent rays
-        coherent = pinholes
+        # coherent packets, like Mitsuba's camera rays: pixel-centre grids, and sub-samples
+        # ordered pixel by pixel (Embree may resolve a ray through a shared edge to either
+        # triangle depending on its packet; both are hits of the same surface)
+        coherent = True
         pi = self.scene.ray_intersect_preliminary(ray, coherent)
         valid = pi.is_valid()
         # the shape's registry id, mapped to the object index in numpy: comparing with each
@@ -1043,9 +1124,15 @@ def _triangle_maps(cam: Camera, rig: Rig) -> tuple:
 
 
 def _sub_offsets(spp: int) -> np.ndarray:
+    """(spp, 2) sub-pixel offsets (x, y) of the samples: sample s = (s % n, s // n)."""
+    return _sub_offsets_of(spp).copy()
+
+
+@functools.cache
+def _sub_offsets_of(spp: int) -> np.ndarray:
     n = math.isqrt(spp)
     o = (np.arange(n) + 0.5) / n - 0.5
-    return np.stack(np.meshgrid(o, o), -1).reshape(-1, 2)  # sample s = (s % n, s // n)
+    return np.stack(np.meshgrid(o, o), -1).reshape(-1, 2)
 
 
 def _trace_view_in(mis: _MiScene, rig: Rig, view: str, spp: int):
@@ -1096,13 +1183,15 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
     n_w = n if spp == 1 else 0  # the centre rays' lookup is the transport of spp 1 only
     out = {k: np.empty(size, dt) for k, size, dt in (
         ("depth", n, f4), ("disp", n, f4), ("nonocc", n, bool), ("lit", n, bool),
-        ("col", n, f4), ("row", n, f4), ("w", n_w, f4), ("idx", n_w, np.int32), ("amb", n, f4))}
+        ("col", n, f4), ("row", n, f4), ("w", n_w, f4), ("idx", n_w, np.int32), ("amb", n, f4),
+        ("obj", n, np.int16))}
     nrm = np.empty((n, 3), f4)
     _gt_kernel(_cam_args(cam), cam.R, cam.t, cam.center, dirs, hits["px"], hits["py"],
                hits["pz"], oid, prim, alb, hits["occ"][0], hits["occ"][1], mis.tri_n,
                mis.tri_d, mis.tri_off, *_proj_args(rig), _cam_args(other), other.R, other.t,
                other.center, view == "left", spp == 1, out["depth"], out["disp"], out["nonocc"],
-               out["lit"], out["col"], out["row"], nrm, out["w"], out["idx"], out["amb"])
+               out["lit"], out["col"], out["row"], nrm, out["w"], out["idx"], out["amb"],
+               out["obj"])
     if other.dist is not None:  # the kernel projected through a pinhole: redo with distortion
         valid = oid >= 0
         xs = np.tile(np.arange(w, dtype=np.float64), h)[valid]
@@ -1122,7 +1211,7 @@ def _view_gt(mis: _MiScene, rig: Rig, view: str, spp: int, hits: dict, dirs) -> 
         proj_col=out["col"].reshape(h, w),
         proj_row=out["row"].reshape(h, w),
         normals=nrm.reshape(h, w, 3),
-        object_id=oid.reshape(h, w).astype(np.int16),
+        object_id=out["obj"].reshape(h, w),
     )
     pshape = (rig.projector.height, rig.projector.width)
     proj = _proj_args(rig)[0]
@@ -1184,10 +1273,12 @@ def _sample_shortcuts(mis: _MiScene, rig: Rig, cam: Camera, spp: int, oid, prim,
     ok = np.empty(len(cand), bool)
     _candidate_samples(cand, _sub_offsets(spp), w, h, oid, prim, shadow, mis.tri_off, mis.tri_alb,
                        img, img_ok, facing, tri_scale, seam_tri, seam_scale, seam_amb, ok)
-    cls[cand[~ok]] = TRACED
-    amb[cand[ok]] = seam_amb[ok]
-    return (cls, tri, scale, coef, cand[ok], np.ascontiguousarray(seam_tri[:, ok]),
-            np.ascontiguousarray(seam_scale[:, ok]))
+    n_seam = int(np.count_nonzero(ok))
+    seam = np.empty(n_seam, np.int32)
+    kept_tri = np.empty((spp, n_seam), np.int32)
+    kept_scale = np.empty((spp, n_seam), np.float32)
+    _keep_seams(cand, ok, seam_tri, seam_scale, seam_amb, cls, amb, seam, kept_tri, kept_scale)
+    return cls, tri, scale, coef, seam, kept_tri, kept_scale
 
 
 def _view_samples(mis: _MiScene, rig: Rig, st: dict, hs: dict) -> None:
@@ -1200,7 +1291,7 @@ def _view_samples(mis: _MiScene, rig: Rig, st: dict, hs: dict) -> None:
                    np.ascontiguousarray(hs["albedo"], np.float32), hs["occ"][0],
                    mis.tri_n, mis.tri_d, mis.tri_off, *_proj_args(rig), st["s_idx"].reshape(-1),
                    st["s_w"].reshape(-1), s_amb)
-    st["amb"][st["sel"]] = s_amb.reshape(spp, -1).mean(0, dtype=np.float64)  # rounded to float32
+    _store_sample_means(s_amb, spp, st["sel"], st["amb"])
 
 
 def _view_transport(rig: Rig, st: dict):
@@ -1263,6 +1354,7 @@ class _FrameRenderer:
     """Renders frames of one scene, building the Mitsuba scene only when first needed."""
 
     def __init__(self, scene: Scene, rig: Rig, settings: RenderSettings):
+        _keep_freed_memory()
         self.scene, self.rig, self.settings = scene, rig, settings
         self.mis = None
         self.ref = None

@@ -28,9 +28,14 @@ def rig():
 
 @pytest.fixture(scope="module")
 def odd_rig(rig):
-    """Projector with 'irrational' focal and pose: no camera sample lands exactly on a
-    projector pixel boundary, so two renderers cannot round a tie differently."""
-    return replace(rig, projector=Projector(256, 192, 241.37, t=[-0.0517, -0.0031, -0.002]))
+    """Projector with 'irrational' focal and pose, cameras nudged off the scenes' round
+    coordinates: no camera sample lands exactly on a projector pixel boundary or passes exactly
+    through a mesh edge, so two renderers (or two ray packets) cannot resolve a tie
+    differently."""
+    nudge = np.array([0.000137, -0.000213, 0.000171])
+    return replace(rig, projector=Projector(256, 192, 241.37, t=[-0.0517, -0.0031, -0.002]),
+                   left=replace(rig.left, t=rig.left.t + nudge),
+                   right=replace(rig.right, t=rig.right.t + nudge))
 
 
 @pytest.fixture(scope="module")
@@ -270,8 +275,12 @@ def test_ambient_is_the_albedo_and_textures_show(rig):
 def test_pattern_and_input_validation(rig):
     with pytest.raises(ValueError, match="1024x768"):
         pattern_images(np.zeros((1, 768, 1024)), rig)
-    with pytest.raises(ValueError):
-        pattern_images(-np.ones((1, 192, 256)), rig)
+    for bad in (-1.0, np.nan, np.inf):
+        pats = np.ones((2, 192, 256), np.float32)
+        pats[1, 100, 7] = bad
+        with pytest.raises(ValueError, match="finite and >= 0"):
+            pattern_images(pats, rig)
+    assert pattern_images(np.ones((192, 256)), rig).shape == (1, 192, 256)
     with pytest.raises(ValueError):
         RenderSettings(spp=3)
     with pytest.raises(ValueError):
