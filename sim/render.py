@@ -138,6 +138,37 @@ def _count_invalid(values):  # pragma: no cover - numba
     return n
 
 
+def _binary_planes(flat: np.ndarray) -> np.ndarray:
+    """uint32 (Hp*Wp,): bit t of pixel k = pattern t of ``flat`` (T, Hp*Wp) at k, for up to
+    32 patterns of values 0.0 and 1.0 only; otherwise an empty array (lookups then gather the
+    float patterns)."""
+    planes = np.empty(flat.shape[1] if flat.shape[0] <= 32 else 0, np.uint32)
+    if len(planes) and _pack_planes(flat, planes):
+        return planes[:0]
+    return planes
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _pack_planes(flat, planes):  # pragma: no cover - numba
+    """Bits of binary patterns into ``planes``; returns how many values are not 0 or 1."""
+    n = flat.shape[1]
+    chunk = 4096
+    bad = 0
+    for c in numba.prange((n + chunk - 1) // chunk):
+        lo, hi = c * chunk, min((c + 1) * chunk, n)
+        out = planes[lo:hi]
+        for k in range(hi - lo):
+            out[k] = 0
+        for t in range(flat.shape[0]):
+            row = flat[t, lo:hi]
+            bit = np.uint32(1) << np.uint32(t)
+            for k in range(hi - lo):
+                v = row[k]
+                out[k] |= bit if v == 1.0 else np.uint32(0)
+                bad += 0 if (v == 0.0) | (v == 1.0) else 1
+    return bad
+
+
 def _blurred(pats: np.ndarray, sigma: float) -> np.ndarray:
     if sigma <= 0:
         return pats
@@ -310,8 +341,9 @@ def _gt_kernel(cam, cam_rot, cam_t, cam_c, dirs, px, py, pz, oid, prim, alb, occ
                 g[19, j] = wt * a if lt else 0.0
                 g[20, j] = _nearest_pixel(c, r, lt, pj[1], pj[2])
                 oz = b20 * qx + b21 * qy + b22 * qz + b23
-                u = of * (b00 * qx + b01 * qy + b02 * qz + b03) / oz + ocx
-                v = of * (b10 * qx + b11 * qy + b12 * qz + b13) / oz + ocy
+                foz = of / oz  # one division for both coordinates
+                u = foz * (b00 * qx + b01 * qy + b02 * qz + b03) + ocx
+                v = foz * (b10 * qx + b11 * qy + b12 * qz + b13) + ocy
                 front = valid & (oz > 0)
                 g[21, j] = (x - u if left_view else u - x) if front else np.inf
                 o_facing = ((oc0 - qx) * nx + (oc1 - qy) * ny + (oc2 - qz) * nz) > 0
@@ -635,12 +667,13 @@ def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_scale, sel, s_idx,
-                   s_w, pats, out):  # pragma: no cover - numba
+                   s_w, pats, planes, out):  # pragma: no cover - numba
     """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
     samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map
     (:func:`_plane_sample`, in blocks as in :func:`_gt_kernel` so that it vectorises),
     ``seam`` pixels through each sample's triangle (seam_tri, seam_scale: (S, K)), traced
-    pixels ``sel`` from their samples (s_idx, s_w: (S, K))."""
+    pixels ``sel`` from their samples (s_idx, s_w: (S, K)). ``planes``: the patterns' bits
+    (:func:`_binary_planes`, one gather a sample for all patterns) or empty."""
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
@@ -650,10 +683,12 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
         off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
     pf, pw, ph = proj[0], proj[1], proj[2]
     height = tri.shape[0] // width
+    binary = planes.shape[0] > 0
     for y in numba.prange(height):
         # the triangle's map and scale, a sum, the samples' weights
         g = np.empty((14 + ns, _BLOCK))
         kk = np.empty((ns, _BLOCK), np.int64)  # the samples' flat projector pixels
+        kb = np.empty((ns, _BLOCK), np.uint32)  # the samples' pattern bits
         yf = float(y)
         for x0 in range(0, width, _BLOCK):
             n = min(_BLOCK, width - x0)
@@ -672,6 +707,20 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
                     f, g[14 + s, j] = _plane_sample(q, float(x0 + j) + ox, yf + oy, g[12, j],
                                                     pf, pw, ph)
                     kk[s, j] = int(f)
+            if binary:
+                for s in range(ns):  # one gather a sample (scalar)
+                    for j in range(n):
+                        kb[s, j] = planes[kk[s, j]]
+                for t in range(n_t):
+                    bit = np.uint32(t)
+                    for j in range(n):
+                        g[13, j] = 0.0
+                    for s in range(ns):
+                        for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
+                            g[13, j] += g[14 + s, j] * np.float64((kb[s, j] >> bit) & 1)
+                    for j in range(n):
+                        out[t, i0 + j] = g[13, j] * inv_s
+                continue
             for t in range(n_t):  # pattern gathers, pixels innermost
                 pat = pats[t]
                 for j in range(n):
@@ -1082,11 +1131,16 @@ class LightTransport:
             raise ValueError(f"patterns must be (T, {self.projector_shape[0]}, "
                              f"{self.projector_shape[1]}), got {pats.shape}")
         flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
-        out = np.empty((len(pats), self.tri.shape[0]), np.float32)
+        return self._render(flat, _binary_planes(flat))
+
+    def _render(self, flat: np.ndarray, planes: np.ndarray) -> np.ndarray:
+        """:meth:`render` of C-contiguous float32 patterns ``flat`` (T, Hp*Wp) with their
+        :func:`_binary_planes`."""
+        out = np.empty((len(flat), self.tri.shape[0]), np.float32)
         _lookup_kernel(self.n_sub, self.shape[1], self.tri, self.scale, self.coef, self.proj,
                        self.seam, self.seam_tri, self.seam_scale, self.sel, self.s_idx,
-                       self.s_w, flat, out)
-        return out.reshape(len(pats), *self.shape)
+                       self.s_w, flat, planes, out)
+        return out.reshape(len(flat), *self.shape)
 
 
 def _view_cameras(rig: Rig, view: str) -> tuple[Camera, Camera]:
@@ -1375,7 +1429,9 @@ class _FrameRenderer:
             on_step()
             on_step()
         if s.method == "lookup":
-            rad = {v: views[v][0].render(src) for v in views}
+            flat = np.ascontiguousarray(src.reshape(len(src), -1))
+            planes = _binary_planes(flat)  # once for both views
+            rad = {v: views[v][0]._render(flat, planes) for v in views}
         else:
             rad = {"left": [], "right": []}
             for img in src:

@@ -1,6 +1,10 @@
 """Renderer: exact ground truth, stripe geometry, shadows, agreement with Mitsuba's own
 direct-integrator render, dynamic scenes and backend selection (160 x 120 rigs)."""
 
+import os
+import platform
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -390,3 +394,87 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
     assert (traced.tri >= 0).sum() == 0 and len(traced.seam) == 0
     np.testing.assert_allclose(lt.render(pats), traced.render(pats), atol=1e-6)
     np.testing.assert_allclose(lt.ambient, traced.ambient, atol=1e-6)
+
+
+_FAULTS_SCRIPT = """
+import resource, sys
+import numpy as np
+import sim.render as r
+r._keep_freed_memory()
+def capture_like():  # 24 arrays of 1.2 MB, written, then freed (one capture's outputs)
+    arrays = [np.empty(300_000, np.float32) for _ in range(24)]
+    for a in arrays:
+        a.fill(1.0)
+for _ in range(3):
+    capture_like()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+capture_like()
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
+                    reason="glibc's malloc only")
+def test_freed_capture_memory_is_reused_not_faulted_in_again():
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env.pop("ACTIVESTEREO_KEEP_FREED_MEMORY", None)
+    out = subprocess.run([sys.executable, "-c", _FAULTS_SCRIPT], capture_output=True, text=True,
+                         env=env, check=True)
+    pages = 24 * 300_000 * 4 // 4096
+    assert int(out.stdout.split()[-1]) < 0.05 * pages  # the freed pages came back, no new ones
+
+
+def test_keep_freed_memory_can_be_turned_off(monkeypatch):
+    import sim.render as render_mod
+
+    calls = []
+
+    class Libc:
+        def mallopt(self, param, value):
+            calls.append((param, value))
+
+    monkeypatch.setattr(render_mod.ctypes, "CDLL", lambda *a: Libc())
+    monkeypatch.setattr(render_mod.sys, "platform", "linux")
+    monkeypatch.setenv("ACTIVESTEREO_KEEP_FREED_MEMORY", "0")
+    monkeypatch.setattr(render_mod, "_memory_kept", [])
+    render_mod._keep_freed_memory()
+    assert calls == []
+    monkeypatch.setenv("ACTIVESTEREO_KEEP_FREED_MEMORY", "1")
+    monkeypatch.setattr(render_mod, "_memory_kept", [])
+    render_mod._keep_freed_memory()
+    render_mod._keep_freed_memory()  # once per process
+    assert calls == [(-3, 32 << 20), (-1, 256 << 20)]  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
+
+
+def test_gomp_spin_default_keeps_a_user_value():
+    code = "import os, sim; print(os.environ['GOMP_SPINCOUNT'])"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env.pop("GOMP_SPINCOUNT", None)
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          check=True).stdout.strip() == "30000"
+    env["GOMP_SPINCOUNT"] = "7"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          check=True).stdout.strip() == "7"
+
+
+def test_binary_pattern_bits_match_numpy():
+    from sim.render import _binary_planes
+
+    rng = np.random.default_rng(4)
+    flat = (rng.random((5, 3000)) > 0.5).astype(np.float32)
+    ref = sum((flat[t] == 1).astype(np.uint32) << t for t in range(5))
+    np.testing.assert_array_equal(_binary_planes(flat), ref)
+    grey = flat.copy()
+    grey[3, 1234] = 0.5
+    assert _binary_planes(grey).size == 0  # not binary: the lookup gathers the floats
+    assert _binary_planes(np.zeros((33, 10), np.float32)).size == 0  # more than 32 planes
+
+
+def test_lookup_is_linear_in_the_pattern_on_both_paths(odd_rig, random_patterns):
+    """Binary patterns go through their packed bits, others through the float images: half a
+    binary pattern must give exactly half its radiance."""
+    lt, _ = trace_view(scenes.load_scene("table"), odd_rig, "left", spp=4)
+    binary = lt.render(random_patterns)
+    half = lt.render(random_patterns * np.float32(0.5))
+    assert binary.max() > 0.01
+    np.testing.assert_array_equal(half, binary * np.float32(0.5))
