@@ -582,13 +582,18 @@ def _keep_seams(cand, ok, s_tri, s_scale, s_amb, cls, amb, seam, seam_tri,
         i = cand[j]
         if ok[j]:
             seam[n] = i
-            for s in range(s_tri.shape[0]):
-                seam_tri[s, n] = s_tri[s, j]
-                seam_scale[s, n] = s_scale[s, j]
             amb[i] = s_amb[j]
             n += 1
         else:
             cls[i] = TRACED
+    for s in range(s_tri.shape[0]):  # row by row: contiguous reads and writes
+        n = 0
+        row_tri, row_scale, out_tri, out_scale = s_tri[s], s_scale[s], seam_tri[s], seam_scale[s]
+        for j in range(cand.shape[0]):
+            if ok[j]:
+                out_tri[n] = row_tri[j]
+                out_scale[n] = row_scale[j]
+                n += 1
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -782,6 +787,27 @@ def _keep_freed_memory() -> None:
     mallopt(_M_TRIM_THRESHOLD, 256 << 20)
 
 
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _triangle_normals(verts, faces, tri_v, tri_n):  # pragma: no cover - numba
+    """Corners ``tri_v`` (F, 3, 3) and unit normals ``tri_n`` (F, 3) (right-handed in the
+    corner order; 0 for a degenerate triangle) of ``faces`` (F, 3) into ``verts`` (V, 3)."""
+    for k in numba.prange(faces.shape[0]):
+        for v in range(3):
+            for c in range(3):
+                tri_v[k, v, c] = verts[faces[k, v], c]
+        ax, ay, az = (tri_v[k, 1, 0] - tri_v[k, 0, 0], tri_v[k, 1, 1] - tri_v[k, 0, 1],
+                      tri_v[k, 1, 2] - tri_v[k, 0, 2])
+        bx, by, bz = (tri_v[k, 2, 0] - tri_v[k, 0, 0], tri_v[k, 2, 1] - tri_v[k, 0, 1],
+                      tri_v[k, 2, 2] - tri_v[k, 0, 2])
+        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm > 0:
+            nx, ny, nz = nx / norm, ny / norm, nz / norm
+        else:
+            nx, ny, nz = 0.0, 0.0, 0.0
+        tri_n[k, 0], tri_n[k, 1], tri_n[k, 2] = nx, ny, nz
+
+
 def _park_workers() -> None:
     """Stop drjit's idle workers spinning (they busy-wait ~20 ms after a kernel, taking a core
     from the numba kernels that follow): restarting the pool (~0.1 ms) puts them to sleep."""
@@ -909,16 +935,16 @@ class _MiScene:
     def _set_triangles(self, frame: int, verts: list) -> None:
         """The float64 triangle tables of the objects with vertices ``verts`` at ``frame``."""
         objs = self.scene_data.objects
-        tris = [v[np.asarray(o.faces)] for o, v in zip(objs, verts, strict=True)]
-        tri = np.concatenate(tris).astype(np.float64)
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        norm = np.linalg.norm(n, axis=1, keepdims=True)
-        self.tri_n = np.ascontiguousarray(np.divide(n, norm, out=np.zeros_like(n),
-                                                    where=norm > 0))
-        self.tri_d = np.ascontiguousarray(np.einsum("ij,ij->i", self.tri_n, tri[:, 0]))
-        self.tri_v = np.ascontiguousarray(tri)
-        self.tri_off = np.cumsum([0] + [len(t) for t in tris[:-1]]).astype(np.int64)
-        self.tri_alb = np.repeat(self.albedo, [len(t) for t in tris])  # of each triangle's object
+        n_faces = [len(o.faces) for o in objs]
+        v_off = np.cumsum([0] + [len(v) for v in verts[:-1]])
+        faces = np.concatenate([np.asarray(o.faces, np.int64) + off
+                                for o, off in zip(objs, v_off, strict=True)])
+        self.tri_v = np.empty((len(faces), 3, 3))
+        self.tri_n = np.empty((len(faces), 3))
+        _triangle_normals(np.concatenate(verts).astype(np.float64), faces, self.tri_v, self.tri_n)
+        self.tri_d = np.ascontiguousarray(np.einsum("ij,ij->i", self.tri_n, self.tri_v[:, 0]))
+        self.tri_off = np.cumsum([0] + n_faces[:-1]).astype(np.int64)
+        self.tri_alb = np.repeat(self.albedo, n_faces)  # of each triangle's object
         self.frame = frame
 
     def set_pattern(self, pattern: np.ndarray) -> None:
@@ -1416,6 +1442,9 @@ class _FrameRenderer:
     def render(self, pats: np.ndarray, frame: int, on_step=None) -> CleanRender:
         s = self.settings
         src = _blurred(pats, s.projector_blur)
+        if s.method == "lookup":  # packed while the patterns are still in cache
+            flat = np.ascontiguousarray(src.reshape(len(src), -1))
+            planes = _binary_planes(flat)  # once for both views
         if self.mis is None:
             if s.method == "mitsuba":  # one scene with cameras and projector serves both
                 self.ref = self.mis = _MiScene(self.scene, frame, self.rig, src[0], s.spp)
@@ -1429,8 +1458,6 @@ class _FrameRenderer:
             on_step()
             on_step()
         if s.method == "lookup":
-            flat = np.ascontiguousarray(src.reshape(len(src), -1))
-            planes = _binary_planes(flat)  # once for both views
             rad = {v: views[v][0]._render(flat, planes) for v in views}
         else:
             rad = {"left": [], "right": []}
