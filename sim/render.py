@@ -954,7 +954,9 @@ class _MiScene:
 
     def render(self, sensor: int, spp: int) -> np.ndarray:
         img = self.mi.render(self.scene, sensor=sensor, spp=spp)
-        return np.array(img, dtype=np.float32).reshape(img.shape[0], img.shape[1], -1)[..., 0]
+        out = np.array(img, dtype=np.float32).reshape(img.shape[0], img.shape[1], -1)[..., 0]
+        _park_workers()
+        return out
 
     # ---- ray casts -------------------------------------------------------------------------
 
