@@ -62,7 +62,7 @@ __all__ = [
     "RENDER_FORMAT",
 ]
 
-RENDER_FORMAT = 3  # bump when the renderer's output changes (invalidates cached renders)
+RENDER_FORMAT = 4  # bump when the renderer's output changes (invalidates cached renders)
 DEFAULT_SENSOR = SensorModel()
 METHODS = ("lookup", "mitsuba")
 
