@@ -954,9 +954,7 @@ class _MiScene:
 
     def render(self, sensor: int, spp: int) -> np.ndarray:
         img = self.mi.render(self.scene, sensor=sensor, spp=spp)
-        out = np.array(img, dtype=np.float32).reshape(img.shape[0], img.shape[1], -1)[..., 0]
-        _park_workers()
-        return out
+        return np.array(img, dtype=np.float32).reshape(img.shape[0], img.shape[1], -1)[..., 0]
 
     # ---- ray casts -------------------------------------------------------------------------
 
@@ -1467,6 +1465,7 @@ class _FrameRenderer:
                 self.ref.set_pattern(img)
                 rad["left"].append(self.ref.render(0, s.spp))
                 rad["right"].append(self.ref.render(1, s.spp))
+            _park_workers()
             rad = {v: np.stack(r) for v, r in rad.items()}
         return CleanRender(left=rad["left"], right=rad["right"],
                            ambient_left=views["left"][0].ambient,
@@ -1616,4 +1615,5 @@ def render_reference(scene: Scene, rig: Rig, patterns, *, frame: int = 0, spp: i
             ref.set_pattern(img)
         left.append(ref.render(0, spp))
         right.append(ref.render(1, spp))
+    _park_workers()  # after the renders, not between them: they share the warm pool
     return np.stack(left), np.stack(right)
