@@ -713,26 +713,20 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
                                                     pf, pw, ph)
                     kk[s, j] = int(f)
             if binary:
-                for s in range(ns):  # one gather a sample (scalar)
+                for s in range(ns):  # one gather a sample for all patterns (scalar)
                     for j in range(n):
                         kb[s, j] = planes[kk[s, j]]
-                for t in range(n_t):
-                    bit = np.uint32(t)
-                    for j in range(n):
-                        g[13, j] = 0.0
-                    for s in range(ns):
-                        for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
-                            g[13, j] += g[14 + s, j] * np.float64((kb[s, j] >> bit) & 1)
-                    for j in range(n):
-                        out[t, i0 + j] = g[13, j] * inv_s
-                continue
-            for t in range(n_t):  # pattern gathers, pixels innermost
-                pat = pats[t]
+            for t in range(n_t):  # the weighted sums, pixels innermost
+                pat, bit = pats[t], np.uint32(t)
                 for j in range(n):
                     g[13, j] = 0.0
                 for s in range(ns):
-                    for j in range(n):
-                        g[13, j] += g[14 + s, j] * pat[kk[s, j]]
+                    if binary:
+                        for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
+                            g[13, j] += g[14 + s, j] * np.float64((kb[s, j] >> bit) & 1)
+                    else:
+                        for j in range(n):  # pattern gathers (scalar)
+                            g[13, j] += g[14 + s, j] * pat[kk[s, j]]
                 for j in range(n):
                     out[t, i0 + j] = g[13, j] * inv_s
     chunk = 64
@@ -764,7 +758,7 @@ def _lookup_kernel(n_sub, width, tri, scale, coef, proj, seam, seam_tri, seam_sc
 
 ENV_KEEP_FREED_MEMORY = "ACTIVESTEREO_KEEP_FREED_MEMORY"
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters
-_memory_kept: list = []
+_memory_kept = False
 
 
 def _keep_freed_memory() -> None:
@@ -774,9 +768,10 @@ def _keep_freed_memory() -> None:
     A capture returns ~30 MB of fresh arrays (640 x 480). With glibc's defaults the freed
     arrays of the previous capture go back to the OS and every page of the next one is
     faulted in again (1.2 us a page on the reference VM: ~6 ms a capture)."""
+    global _memory_kept
     if _memory_kept or os.environ.get(ENV_KEEP_FREED_MEMORY, "1") == "0":
         return
-    _memory_kept.append(True)
+    _memory_kept = True
     if not sys.platform.startswith("linux"):
         return
     try:
@@ -1031,8 +1026,8 @@ class _MiScene:
                    for k in range(len(jobs[0][1]))]
         ray = mi.Ray3f(origin, direction)
         # coherent packets, like Mitsuba's camera rays: pixel-centre grids, and sub-samples
-        # ordered pixel by pixel (Embree may resolve a ray through a shared edge to either
-        # triangle depending on its packet; both are hits of the same surface)
+        # ordered pixel by pixel. A ray exactly through a mesh edge may land on either side
+        # depending on its packet; the packets follow from the inputs, so renders repeat.
         coherent = True
         pi = self.scene.ray_intersect_preliminary(ray, coherent)
         valid = pi.is_valid()

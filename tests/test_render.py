@@ -436,11 +436,11 @@ def test_keep_freed_memory_can_be_turned_off(monkeypatch):
     monkeypatch.setattr(render_mod.ctypes, "CDLL", lambda *a: Libc())
     monkeypatch.setattr(render_mod.sys, "platform", "linux")
     monkeypatch.setenv("ACTIVESTEREO_KEEP_FREED_MEMORY", "0")
-    monkeypatch.setattr(render_mod, "_memory_kept", [])
+    monkeypatch.setattr(render_mod, "_memory_kept", False)
     render_mod._keep_freed_memory()
     assert calls == []
     monkeypatch.setenv("ACTIVESTEREO_KEEP_FREED_MEMORY", "1")
-    monkeypatch.setattr(render_mod, "_memory_kept", [])
+    monkeypatch.setattr(render_mod, "_memory_kept", False)
     render_mod._keep_freed_memory()
     render_mod._keep_freed_memory()  # once per process
     assert calls == [(-3, 32 << 20), (-1, 256 << 20)]  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
