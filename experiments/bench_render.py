@@ -55,7 +55,7 @@ def _stats(v: list) -> dict:
     return {"min_s": min(v), "median_s": statistics.median(v), "runs": len(v)}
 
 
-def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 7,
+def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 9,
         family: str = "snb") -> dict:
     import cv2
 
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--families", nargs="+", default=["snb", "gray"],
                    help="pattern families (snb: the 3-pattern set the issue asks for)")
     p.add_argument("--scale", type=float, default=1.0)
-    p.add_argument("--repeat", type=int, default=7)
+    p.add_argument("--repeat", type=int, default=9, help="timed runs per case (min, median kept)")
     p.add_argument("--out", default=str(OUT))
     args = p.parse_args(argv)
     results = []
