@@ -13,7 +13,6 @@ import numpy as np
 from numba import njit, prange
 
 from .costs import (
-    BIG_KEY,
     accumulate,
     add_rows,
     fill_col,
@@ -23,7 +22,7 @@ from .costs import (
     stats_rows,
 )
 from .validation import check_number, check_problem
-from .winner import decode_right, finish_row, subpixel_mode, wta_row
+from .winner import row_buffers, subpixel_mode, winners_row
 
 __all__ = ["block_match", "spacetime_match", "spacetime_sequence"]
 
@@ -42,21 +41,15 @@ def _local_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp
         col = np.zeros((w, nd), np.float32)
         keys = np.empty((w, nd), np.int32)
         acc = np.empty(nd, np.float32)
-        min_r = np.empty(w + nd, np.int32)
-        arg_r = np.empty(w + nd, np.int32)
-        dl = np.empty(w, np.int32)
-        dsub = np.empty(w, np.float32)
+        min_r, arg_r, dl, dsub = row_buffers(w, nd)
         fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
         for y in range(y0, y1):
             if y > y0:
                 slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
             row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y], zil[y],
                      zsr[y], zir[y], n_inv)
-            min_r[:] = BIG_KEY
-            arg_r[:] = -1
-            wta_row(keys, rx, w - rx, rx, max_disp, pack, sub_mode, uniq, dl, dsub, min_r, arg_r)
-            decode_right(min_r, arg_r, max_disp, nd, pack)
-            finish_row(dl, dsub, arg_r, rx, w - rx, max_disp, lr, tol, out[y])
+            winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol, dl,
+                        dsub, min_r, arg_r, out[y])
     return out
 
 
@@ -175,10 +168,7 @@ def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay,
         col = np.zeros((w, nd), np.float32)
         keys = np.empty((w, nd), np.int32)
         acc = np.empty(nd, np.float32)
-        min_r = np.empty(w + nd, np.int32)
-        arg_r = np.empty(w + nd, np.int32)
-        dl = np.empty(w, np.int32)
-        dsub = np.empty(w, np.float32)
+        min_r, arg_r, dl, dsub = row_buffers(w, nd)
         zw = w if kind == 2 else 1
         zwp = right_p.shape[2] if kind == 2 else 1
         zsl = np.zeros((y1 - y0, zw), np.float32)
@@ -214,12 +204,8 @@ def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay,
                     add_rows(col, e[y + ay - r0], e[y - ay - 1 - r0], True, 0, w)
                 row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y - y0],
                          zil[y - y0], zsr[y - y0], zir[y - y0], n_inv)
-                min_r[:] = BIG_KEY
-                arg_r[:] = -1
-                wta_row(keys, rx, w - rx, rx, max_disp, pack, sub_mode, uniq, dl, dsub, min_r,
-                        arg_r)
-                decode_right(min_r, arg_r, max_disp, nd, pack)
-                finish_row(dl, dsub, arg_r, rx, w - rx, max_disp, lr, tol, out[f, y])
+                winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol,
+                            dl, dsub, min_r, arg_r, out[f, y])
     return out
 
 

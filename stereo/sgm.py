@@ -35,7 +35,7 @@ from .costs import (
     slide_col,
 )
 from .validation import check_number, check_problem
-from .winner import decode_right, finish_row, subpixel_mode, wta_row
+from .winner import both_winners, finish_row, subpixel_mode
 
 __all__ = ["sgm", "default_penalties", "release_workspace", "PATHS"]
 
@@ -314,11 +314,8 @@ def _sgm_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, 
                           hbuf[0], hbuf[1], down, vol[y], not down, not last, rx, max_disp,
                           pack)
                 if last:
-                    min_r[hh, :] = BIG_KEY
-                    arg_r[hh, :] = -1
-                    wta_row(keys, x0, x1, rx, max_disp, pack, sub_mode, uniq, dl, dsub,
-                            min_r[hh], arg_r[hh])
-                    decode_right(min_r[hh], arg_r[hh], max_disp, nd, pack)
+                    both_winners(keys, x0, x1, rx, max_disp, nd, pack, sub_mode, uniq, dl, dsub,
+                                 min_r[hh], arg_r[hh])
             if last:
                 _merge_right(min_r, arg_r)
                 finish_row(dl, dsub, arg_r[0], rx, w - rx, max_disp, lr, tol, out[y])

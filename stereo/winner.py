@@ -21,7 +21,7 @@ from numba import uint64 as u64
 from .costs import BIG_KEY, FASTMATH, INT_MAX, cost_of_key
 
 __all__ = ["SUBPIXEL_MODES", "subpixel_mode", "subpixel_offset", "wta_row", "decode_right",
-           "finish_row"]
+           "finish_row", "row_buffers", "both_winners", "winners_row"]
 
 SUBPIXEL_MODES = {"none": 0, "parabola": 1, "equiangular": 2}
 _DEFAULT_FIT = {"sad": "equiangular", "census": "equiangular", "ssd": "parabola",
@@ -121,6 +121,35 @@ def decode_right(min_r, arg_r, max_disp, nd, pack_mask):
         for i in range(min_r.shape[0]):
             k = min_r[i]
             arg_r[i] = min_disp + (k & pack_mask) if k < BIG_KEY else -1
+
+
+@njit(cache=True)
+def row_buffers(w, nd):
+    """Scratch of one row's winners: (min_r, arg_r) (W + ndisp,) int32 for the right view,
+    (dl, dsub) (W,) for the left view's winners and sub-pixel disparities."""
+    return (np.empty(w + nd, np.int32), np.empty(w + nd, np.int32), np.empty(w, np.int32),
+            np.empty(w, np.float32))
+
+
+@njit(cache=True)
+def both_winners(keys, x0, x1, rx, max_disp, nd, pack_mask, sub_mode, uniq, dl, dsub, min_r,
+                 arg_r):
+    """The left view's winners of pixels x0..x1-1 (:func:`wta_row`, from fresh right-view
+    buffers) and the right view's disparities (:func:`decode_right`)."""
+    min_r[:] = BIG_KEY
+    arg_r[:] = -1
+    wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, min_r, arg_r)
+    decode_right(min_r, arg_r, max_disp, nd, pack_mask)
+
+
+@njit(cache=True)
+def winners_row(keys, x0, x1, rx, max_disp, nd, pack_mask, sub_mode, uniq, lr, tol, dl, dsub,
+                min_r, arg_r, out_row):
+    """One row's disparities from its cost keys into out_row (NaN where none):
+    :func:`both_winners`, then :func:`finish_row` (the L/R check)."""
+    both_winners(keys, x0, x1, rx, max_disp, nd, pack_mask, sub_mode, uniq, dl, dsub, min_r,
+                 arg_r)
+    finish_row(dl, dsub, arg_r, x0, x1, max_disp, lr, tol, out_row)
 
 
 @njit(cache=True)
