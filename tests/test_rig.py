@@ -56,16 +56,23 @@ def test_options_move_projector_and_change_baseline():
     assert rig.depth_to_disparity(2.0) == pytest.approx(600 * 0.2 / 2.0)
 
 
+def _check_against_opencv(cam, pts, backproject_atol):
+    """cam.project equals cv2.projectPoints; backproject through the depth returns pts."""
+    rvec, _ = cv2.Rodrigues(cam.R)
+    ref, _ = cv2.projectPoints(pts, rvec, cam.t, cam.K, cam.distortion)
+    uv = cam.project(pts)
+    np.testing.assert_allclose(uv, ref.reshape(-1, 2), atol=1e-9)
+    z = cam.world_to_camera(pts)[:, 2]
+    np.testing.assert_allclose(cam.backproject(uv[:, 0], uv[:, 1], z), pts,
+                               atol=backproject_atol)
+    return uv
+
+
 def test_project_and_backproject_agree_with_opencv():
     rig = Rig.default()
     pts = _random_points()
     for cam in (rig.left, rig.right):
-        rvec, _ = cv2.Rodrigues(cam.R)
-        ref, _ = cv2.projectPoints(pts, rvec, cam.t, cam.K, cam.distortion)
-        uv = cam.project(pts)
-        np.testing.assert_allclose(uv, ref.reshape(-1, 2), atol=1e-9)
-        z = cam.world_to_camera(pts)[:, 2]
-        np.testing.assert_allclose(cam.backproject(uv[:, 0], uv[:, 1], z), pts, atol=1e-9)
+        _check_against_opencv(cam, pts, 1e-9)
 
 
 def test_distorted_camera_round_trip_and_opencv():
@@ -73,12 +80,7 @@ def test_distorted_camera_round_trip_and_opencv():
     rot, _ = cv2.Rodrigues(np.array([0.02, -0.05, 0.01]))
     cam = Camera(k, 640, 480, R=rot, t=[0.01, 0.02, 0.0], dist=[-0.2, 0.05, 0.001, -0.002, 0])
     pts = _random_points(seed=1)
-    rvec, _ = cv2.Rodrigues(cam.R)
-    ref, _ = cv2.projectPoints(pts, rvec, cam.t, cam.K, cam.distortion)
-    uv = cam.project(pts)
-    np.testing.assert_allclose(uv, ref.reshape(-1, 2), atol=1e-9)
-    z = cam.world_to_camera(pts)[:, 2]
-    np.testing.assert_allclose(cam.backproject(uv[:, 0], uv[:, 1], z), pts, atol=1e-7)
+    uv = _check_against_opencv(cam, pts, 1e-7)
     # ray directions point at the points
     d = cam.ray_directions(uv[:, 0], uv[:, 1])
     v = pts - cam.center
