@@ -915,6 +915,7 @@ class _MiScene:
         if frame == self.frame:
             return
         objs = self.scene_data.objects
+        verts = [o.vertices_at(frame) for o in objs]
         if self.frame is not None:
             moving = [i for i, o in enumerate(objs)
                       if not np.array_equal(o.transform(frame), o.transform(self.frame))]
@@ -923,9 +924,9 @@ class _MiScene:
                 for i in moving:
                     key = f"obj{i}.vertex_positions"
                     params[key] = type(params[key])(
-                        np.ascontiguousarray(objs[i].vertices_at(frame), np.float32).ravel())
+                        np.ascontiguousarray(verts[i], np.float32).ravel())
                 params.update()
-        self._set_triangles(frame, [o.vertices_at(frame) for o in objs])
+        self._set_triangles(frame, verts)
 
     def _set_triangles(self, frame: int, verts: list) -> None:
         """The float64 triangle tables of the objects with vertices ``verts`` at ``frame``."""
