@@ -99,13 +99,19 @@ def default_penalties(cost: str, wx: int, wy: int, wt: int) -> tuple[float, floa
     return 8.0 / 85.0 * m, 32.0 / 85.0 * m
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+# without reassoc: with it, LLVM summed the path costs in a different order when a kernel was
+# compiled fresh than when it was loaded from numba's cache (1-ulp sub-pixel differences
+# between the first run and later ones); as fast without
+_SGM_FASTMATH = FASTMATH - {"reassoc"}
+
+
+@njit(cache=True, fastmath=_SGM_FASTMATH, inline="always")
 def _cost(k):
     """Cost of an (unpacked) order key, negative costs (zncc rounding) clamped to 0."""
     return bits_float(k) if k > 0 else np.float32(0.0)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=_SGM_FASTMATH)
 def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
     """out[xo, 1:nd+1] = path costs at pixel xi from prev[xp] (padded rows, BIG at ends)."""
     nd = ckeys.shape[1]
@@ -121,14 +127,14 @@ def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
         out[xo, j + 1] = c + (m - mp)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=_SGM_FASTMATH)
 def _start(ckeys, xi, out, xo):
     """A path starts at pixel xi: out[xo, 1:nd+1] = its costs."""
     for j in range(ckeys.shape[1]):
         out[xo, j + 1] = _cost(ckeys[xi, j])
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=_SGM_FASTMATH)
 def _row_min(buf_i, xo, nd):
     best = INT_MAX
     for j in range(nd):
@@ -155,7 +161,7 @@ def _vertical(ckeys, x0, x1, x_lo, x_hi, prev, mprev, cur, cur_i, mcur, dx, firs
         mcur[x] = _row_min(cur_i, xi, nd)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=_SGM_FASTMATH)
 def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical, vprev,
            vmprev, vcur, vcur_i, vmcur, first, p1, p2):
     """One thread's share of a row, x_lo <= x < x_hi in the direction ``step`` (+-1).
@@ -207,7 +213,7 @@ def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical
             vmcur[x] = _row_min(vcur_i, xi, nd)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=_SGM_FASTMATH)
 def _sum_keys(keys, x0, x1, v0, v1, v2, mask, h0, h1, horizontal, vol_row, add_vol, store,
               rx, max_disp, pack_mask):
     """Sum of the enabled path rows (+ vol_row[x] if add_vol) for x0 <= x < x1: stored in
