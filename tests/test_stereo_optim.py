@@ -178,3 +178,32 @@ def test_sgm_lr_check_and_subpixel():
     assert not np.all(d[ok] == np.rint(d[ok]))  # refined
     ok[:, :20] = False
     assert np.mean(np.abs(d[ok] - gt[ok]) < 1) > 0.9
+
+
+_SGM_BYTES = """
+import hashlib
+import numpy as np
+from stereo import sgm
+rng = np.random.default_rng(0)
+base = rng.random((60, 136)).astype(np.float32)
+left = base[:, 20:116].copy()
+right = np.clip(base[:, 27:123] + 0.02 * rng.standard_normal((60, 96)).astype(np.float32), 0, 1)
+h = hashlib.sha256()
+for paths in (4, 5, 8):
+    h.update(sgm(left, right, 24, (5, 5), paths=paths).tobytes())
+print(h.hexdigest())
+"""
+
+
+def test_sgm_gives_the_same_bytes_compiled_fresh_and_from_numba_cache(tmp_path):
+    """The first run compiles the kernels, the second loads them from numba's cache: with
+    reassociating fastmath the two summed the path costs in different orders."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path),
+           "PYTHONPATH": os.pathsep.join(sys.path)}
+    runs = [subprocess.run([sys.executable, "-c", _SGM_BYTES], capture_output=True, text=True,
+                           env=env, check=True).stdout.strip() for _ in range(2)]
+    assert len(runs[0]) == 64 and runs[0] == runs[1]
