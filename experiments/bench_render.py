@@ -32,14 +32,9 @@ from scenes import load_scene
 from sim import backend
 from sim.formats import write_json
 from sim.patterns import pattern_set
-from sim.render import (
-    RenderSettings,
-    _MiScene,
-    _trace_view_in,
-    render_clean,
-    render_reference,
-    trace_view,
-)
+from sim.render import RenderSettings, render_clean, render_reference, trace_view
+from sim.render.mitsuba_scene import MitsubaScene
+from sim.render.views import trace_views
 from sim.rig import Rig
 
 OUT = Path(__file__).resolve().parent / "benchmarks" / "render.json"
@@ -70,9 +65,9 @@ def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 9,
 
     def reload():
         render_reference(scene, rig, pats, spp=settings.spp, reload_per_pattern=True)
-        gt_scene = _MiScene(scene)  # ground truth of both views from one more load
-        _trace_view_in(gt_scene, rig, "left", 1)
-        _trace_view_in(gt_scene, rig, "right", 1)
+        gt_scene = MitsubaScene(scene)  # ground truth of both views from one more load
+        trace_views(gt_scene, rig, ("left",), 1)
+        trace_views(gt_scene, rig, ("right",), 1)
 
     def param_update():
         render_clean(scene, rig, pats, settings=mitsuba_settings, cache=False)

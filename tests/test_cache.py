@@ -6,6 +6,7 @@ import pytest
 import scenes
 from sim import render
 from sim.cache import RenderCache, cache_key, default_cache_dir, resolve_cache
+from sim.render import frames
 from sim.rig import Rig
 
 
@@ -96,13 +97,13 @@ def test_default_folder_and_resolve(tmp_path, monkeypatch):
 def test_render_cache_hit_and_rerender_of_corrupt_entry(tmp_path, monkeypatch, small_rig,
                                                         wall_scene, stripes):
     calls = []
-    real = render._FrameRenderer.render
+    real = frames._FrameRenderer.render
 
     def counting(self, *a, **k):
         calls.append(1)
         return real(self, *a, **k)
 
-    monkeypatch.setattr(render._FrameRenderer, "render", counting)
+    monkeypatch.setattr(frames._FrameRenderer, "render", counting)
     first = render.render_clean(wall_scene, small_rig, stripes, cache=tmp_path)
     second = render.render_clean(wall_scene, small_rig, stripes, cache=tmp_path)
     assert len(calls) == 1

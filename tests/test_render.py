@@ -371,7 +371,7 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
     """Sub-samples of pixels inside one triangle are mapped through its plane, those at
     triangle seams and the image border through the neighbourhood's triangles, instead of
     being traced; tracing all of them must give the same images."""
-    import sim.render as render_mod
+    from sim.render import shortcuts
 
     scene = scenes.load_scene(name)
     pats = (np.random.default_rng(3).random((2, 192, 256)) > 0.5).astype(np.float32)
@@ -385,11 +385,11 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
 
     def trace_every_pixel(*args):  # outputs cls, tri, scale: every pixel TRACED
         cls, tri, scale = args[-3:]
-        cls.fill(render_mod.TRACED)
+        cls.fill(shortcuts.TRACED)
         tri.fill(-1)
         scale.fill(0.0)
 
-    monkeypatch.setattr(render_mod, "_pixel_classes", trace_every_pixel)
+    monkeypatch.setattr(shortcuts, "pixel_classes", trace_every_pixel)
     traced, _ = trace_view(scene, odd_rig, view, spp=4)
     assert (traced.tri >= 0).sum() == 0 and len(traced.seam) == 0
     np.testing.assert_allclose(lt.render(pats), traced.render(pats), atol=1e-6)
@@ -399,8 +399,8 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
 _FAULTS_SCRIPT = """
 import resource, sys
 import numpy as np
-import sim.render as r
-r._keep_freed_memory()
+from sim.render import tuning
+tuning.keep_freed_memory()
 def capture_like():  # 24 arrays of 1.2 MB, written, then freed (one capture's outputs)
     arrays = [np.empty(300_000, np.float32) for _ in range(24)]
     for a in arrays:
@@ -425,7 +425,7 @@ def test_freed_capture_memory_is_reused_not_faulted_in_again():
 
 
 def test_keep_freed_memory_can_be_turned_off(monkeypatch):
-    import sim.render as render_mod
+    from sim.render import tuning as render_mod
 
     calls = []
 
@@ -437,12 +437,12 @@ def test_keep_freed_memory_can_be_turned_off(monkeypatch):
     monkeypatch.setattr(render_mod.sys, "platform", "linux")
     monkeypatch.setenv("ACTIVESTEREO_KEEP_FREED_MEMORY", "0")
     monkeypatch.setattr(render_mod, "_memory_kept", False)
-    render_mod._keep_freed_memory()
+    render_mod.keep_freed_memory()
     assert calls == []
     monkeypatch.setenv("ACTIVESTEREO_KEEP_FREED_MEMORY", "1")
     monkeypatch.setattr(render_mod, "_memory_kept", False)
-    render_mod._keep_freed_memory()
-    render_mod._keep_freed_memory()  # once per process
+    render_mod.keep_freed_memory()
+    render_mod.keep_freed_memory()  # once per process
     assert calls == [(-3, 32 << 20), (-1, 256 << 20)]  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
 
 
@@ -458,16 +458,16 @@ def test_gomp_spin_default_keeps_a_user_value():
 
 
 def test_binary_pattern_bits_match_numpy():
-    from sim.render import _binary_planes
+    from sim.render.pattern_input import binary_planes
 
     rng = np.random.default_rng(4)
     flat = (rng.random((5, 3000)) > 0.5).astype(np.float32)
     ref = sum((flat[t] == 1).astype(np.uint32) << t for t in range(5))
-    np.testing.assert_array_equal(_binary_planes(flat), ref)
+    np.testing.assert_array_equal(binary_planes(flat), ref)
     grey = flat.copy()
     grey[3, 1234] = 0.5
-    assert _binary_planes(grey).size == 0  # not binary: the lookup gathers the floats
-    assert _binary_planes(np.zeros((33, 10), np.float32)).size == 0  # more than 32 planes
+    assert binary_planes(grey).size == 0  # not binary: the lookup gathers the floats
+    assert binary_planes(np.zeros((33, 10), np.float32)).size == 0  # more than 32 planes
 
 
 def test_lookup_is_linear_in_the_pattern_on_both_paths(odd_rig, random_patterns):

@@ -1,0 +1,263 @@
+"""The transport lookup: a view's pattern-independent light transport, and its kernels.
+
+A view is traced once (:mod:`sim.render.views`); every pattern image is then a lookup:
+radiance = mean over a pixel's samples of weight * pattern at the projector pixel that lights
+the sample (nearest, like Mitsuba's projector with ``filter_type='nearest'``). Units: radiance
+per unit pattern value as in ``docs/render-model.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from sim.render.optics import (
+    BLOCK,
+    nearest_pixel,
+    plane_hit,
+    plane_sample,
+    projector_frame,
+    projector_light,
+    surface_response,
+)
+from sim.render.pattern_input import binary_planes
+
+__all__ = ["LightTransport", "LookupTables", "sample_directions", "sample_lookup",
+           "store_sample_means"]
+
+
+class LookupTables(NamedTuple):
+    """The arrays of a :class:`LightTransport` as :func:`_lookup_kernel` takes them."""
+
+    tri: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    proj: np.ndarray
+    seam: np.ndarray
+    seam_tri: np.ndarray
+    seam_scale: np.ndarray
+    sel: np.ndarray
+    s_idx: np.ndarray
+    s_w: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class LightTransport:
+    """Projector lookup of one view: any pattern image is ``render(patterns)``.
+
+    Samples on a known triangle are mapped exactly through that triangle's camera ->
+    projector homography ``coef`` at render time: all samples of the pixels with ``tri`` >= 0,
+    and of the ``seam`` pixels each sample through its own triangle ``seam_tri`` (S, K) with
+    weight scale ``seam_scale`` (S, K). The other pixels (``sel``) keep their traced samples:
+    ``s_idx`` int32 (S, K) flat projector pixel (row * Wp + col) and ``s_w`` float32 (S, K)
+    radiance per unit pattern value.
+    ambient: float32 (H, W) albedo seen in each pixel (mean over the samples).
+    """
+
+    n_sub: int
+    tri: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    proj: np.ndarray
+    seam: np.ndarray
+    seam_tri: np.ndarray
+    seam_scale: np.ndarray
+    sel: np.ndarray
+    s_idx: np.ndarray
+    s_w: np.ndarray
+    ambient: np.ndarray
+    shape: tuple
+    projector_shape: tuple
+
+    @property
+    def spp(self) -> int:
+        return self.n_sub * self.n_sub
+
+    def render(self, patterns: np.ndarray) -> np.ndarray:
+        """Radiance float32 (T, H, W) of patterns (T, Hp, Wp) (or one (Hp, Wp))."""
+        pats = np.asarray(patterns, dtype=np.float32)
+        if pats.ndim == 2:
+            pats = pats[None]
+        if pats.ndim != 3 or pats.shape[1:] != tuple(self.projector_shape):
+            raise ValueError(f"patterns must be (T, {self.projector_shape[0]}, "
+                             f"{self.projector_shape[1]}), got {pats.shape}")
+        flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
+        return self._render(flat, binary_planes(flat))
+
+    def _render(self, flat: np.ndarray, planes: np.ndarray) -> np.ndarray:
+        """:meth:`render` of C-contiguous float32 patterns ``flat`` (T, Hp*Wp) with their
+        :func:`~sim.render.pattern_input.binary_planes`."""
+        out = np.empty((len(flat), self.tri.shape[0]), np.float32)
+        tables = LookupTables(self.tri, self.scale, self.coef, self.proj, self.seam,
+                              self.seam_tri, self.seam_scale, self.sel, self.s_idx, self.s_w)
+        _lookup_kernel(self.n_sub, self.shape[1], tables, flat, planes, out)
+        return out.reshape(len(flat), *self.shape)
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def sample_directions(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numba
+    """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera:
+    sample s of pixel j is row s * len(sel) + j of float64 ``d64`` and row j * S + s of its
+    float32 ``d32`` (the rays cast: a pixel's samples side by side trace faster)."""
+    width = int(cam[3])
+    n_sel = sel.shape[0]
+    for j in numba.prange(n_sel):
+        x, y = float(sel[j] % width), float(sel[j] // width)
+        for s in range(offs.shape[0]):  # the arithmetic of Camera.ray_directions
+            a, b = (x + offs[s, 0] - cam[1]) / cam[0], (y + offs[s, 1] - cam[2]) / cam[0]
+            dx = a * rot[0, 0] + b * rot[1, 0] + rot[2, 0]
+            dy = a * rot[0, 1] + b * rot[1, 1] + rot[2, 1]
+            dz = a * rot[0, 2] + b * rot[1, 2] + rot[2, 2]
+            nrm = math.sqrt(dx * dx + dy * dy + dz * dz)
+            m = s * n_sel + j
+            d64[m, 0], d64[m, 1], d64[m, 2] = dx / nrm, dy / nrm, dz / nrm
+            m32 = j * offs.shape[0] + s
+            d32[m32, 0], d32[m32, 1], d32[m32, 2] = d64[m, 0], d64[m, 1], d64[m, 2]
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def sample_lookup(o, dirs, n_s, hits, tris, proj, idx, w, amb):  # pragma: no cover - numba
+    """Projector lookup (flat pixel ``idx``, weight ``w``) and ambient ``amb`` of traced sample
+    rays (o, dirs (M, 3)) with :class:`RayHits` ``hits`` on ``tris``, lit by ``proj``
+    (:class:`ProjectorArgs`): ray i = s * K + j (sample s of pixel j, K = M / n_s) has its
+    hit in row j * n_s + s of the hits."""
+    # the tuples' fields by name, outside the prange loop (see ground_truth._gt_kernel)
+    px, py, pz, oid, prim, alb = hits.px, hits.py, hits.pz, hits.oid, hits.prim, hits.albedo
+    occ_p = hits.occ[0]
+    tri_n, tri_d, tri_off = tris.normals, tris.plane, tris.first
+    n_sel = px.shape[0] // n_s
+    pj = projector_frame(proj.intrinsics, proj.rot, proj.t, proj.center)
+    for i in numba.prange(px.shape[0]):
+        idx[i] = 0
+        w[i] = 0.0
+        amb[i] = 0.0
+        s = i // n_sel
+        h = (i - s * n_sel) * n_s + s
+        if oid[h] < 0:
+            continue
+        k = tri_off[oid[h]] + prim[h]
+        nx, ny, nz = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2]
+        ok, qx, qy, qz = plane_hit(o[0], o[1], o[2], dirs[i, 0], dirs[i, 1], dirs[i, 2], nx, ny,
+                                    nz, tri_d[k])
+        if not ok:
+            qx, qy, qz = float(px[h]), float(py[h]), float(pz[h])
+        if ((o[0] - qx) * nx + (o[1] - qy) * ny + (o[2] - qz) * nz) <= 0:
+            continue  # faces away from the camera
+        amb[i] = alb[h]
+        if occ_p[h]:
+            continue
+        sees, c, r, wt = projector_light(qx, qy, qz, nx, ny, nz, pj)
+        if sees:
+            w[i] = surface_response(alb[h], wt)
+            idx[i] = int(nearest_pixel(c, r, True, pj[1], pj[2]))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def store_sample_means(values, n_s, sel, out):  # pragma: no cover - numba
+    """out[sel[j]] = float64 mean over s of values[s * K + j] (rounded to out's float32)."""
+    n_sel = sel.shape[0]
+    for j in range(n_sel):
+        a = 0.0
+        for s in range(n_s):
+            a += values[s * n_sel + j]
+        out[sel[j]] = a / n_s
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
+    """out[t, i] = mean over samples s of ww[s] * pattern t at projector pixel kk[s]."""
+    for t in range(out.shape[0]):  # each pattern is a gather + weighted sum
+        a = 0.0
+        for s in range(ns):
+            a += ww[s] * pats[t, kk[s]]
+        out[t, i] = a * inv_s
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover - numba
+    """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
+    samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map
+    (:func:`~sim.render.optics.plane_sample`, in blocks as in the GT kernel so that it
+    vectorises),
+    ``seam`` pixels through each sample's triangle (seam_tri, seam_scale: (S, K)), traced
+    pixels ``sel`` from their samples (s_idx, s_w: (S, K)). ``planes``: the patterns' bits
+    (:func:`~sim.render.pattern_input.binary_planes`, one gather a sample for all patterns)
+    or empty. ``tables``: :class:`LookupTables`, read by name outside the prange loops."""
+    tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
+    seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
+    s_idx, s_w = tables.s_idx, tables.s_w
+    n_t = pats.shape[0]
+    ns = n_sub * n_sub
+    inv_s = 1.0 / ns
+    off_x, off_y = np.empty(ns), np.empty(ns)
+    for s in range(ns):
+        off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
+        off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
+    pf, pw, ph = proj[0], proj[1], proj[2]
+    height = tri.shape[0] // width
+    binary = planes.shape[0] > 0
+    for y in numba.prange(height):
+        # the triangle's map and scale, a sum, the samples' weights
+        g = np.empty((14 + ns, BLOCK))
+        kk = np.empty((ns, BLOCK), np.int64)  # the samples' flat projector pixels
+        kb = np.empty((ns, BLOCK), np.uint32)  # the samples' pattern bits
+        yf = float(y)
+        for x0 in range(0, width, BLOCK):
+            n = min(BLOCK, width - x0)
+            i0 = y * width + x0
+            for j in range(n):  # gathers (scalar); pixels without a triangle get weight 0
+                k = tri[i0 + j]
+                kc = max(k, 0)
+                for m in range(12):
+                    g[m, j] = coef[kc, m]
+                g[12, j] = scale[i0 + j] if k >= 0 else 0.0
+            for s in range(ns):
+                ox, oy = off_x[s], off_y[s]
+                for j in range(n):  # vectorised
+                    q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
+                         g[8, j], g[9, j], g[10, j], g[11, j])
+                    f, g[14 + s, j] = plane_sample(q, float(x0 + j) + ox, yf + oy, g[12, j],
+                                                    pf, pw, ph)
+                    kk[s, j] = int(f)
+            if binary:
+                for s in range(ns):  # one gather a sample for all patterns (scalar)
+                    for j in range(n):
+                        kb[s, j] = planes[kk[s, j]]
+            for t in range(n_t):  # the weighted sums, pixels innermost
+                pat, bit = pats[t], np.uint32(t)
+                for j in range(n):
+                    g[13, j] = 0.0
+                for s in range(ns):
+                    if binary:
+                        for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
+                            g[13, j] += g[14 + s, j] * np.float64((kb[s, j] >> bit) & 1)
+                    else:
+                        for j in range(n):  # pattern gathers (scalar)
+                            g[13, j] += g[14 + s, j] * pat[kk[s, j]]
+                for j in range(n):
+                    out[t, i0 + j] = g[13, j] * inv_s
+    chunk = 64
+    for c in numba.prange((seam.shape[0] + chunk - 1) // chunk):
+        kk = np.empty(ns, np.int64)
+        ww = np.empty(ns)
+        for j in range(c * chunk, min((c + 1) * chunk, seam.shape[0])):
+            i = seam[j]
+            y = i // width
+            x = i - y * width
+            for s in range(ns):
+                f, ww[s] = plane_sample(coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
+                                         np.float64(seam_scale[s, j]), pf, pw, ph)
+                kk[s] = int(f)
+            _store_mean(kk, ww, ns, inv_s, pats, out, i)
+    n_sel = sel.shape[0]
+    for j in numba.prange(n_sel):
+        i = sel[j]
+        for t in range(n_t):
+            a = 0.0
+            for s in range(s_idx.shape[0]):
+                a += s_w[s, j] * pats[t, s_idx[s, j]]
+            out[t, i] = a / s_idx.shape[0]
