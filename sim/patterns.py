@@ -9,7 +9,9 @@ column 0 = left as seen from the projector. Stripes are vertical (constant along
 ``j`` covers columns ``j*stripe_px .. (j+1)*stripe_px - 1`` and the stripe codes of one period
 are tiled cyclically along x (stripe ``j`` shows code ``sequence[j % period]``).
 
-Families (:data:`FAMILIES`):
+Families (:data:`FAMILIES`, a registry: name -> :class:`PatternFamily`; a new family is one
+builder returning :class:`StripeBits` plus one :func:`register_family` call, and then works in
+:func:`pattern_set`, :meth:`PatternSet.from_dict` and the ``activestereo`` commands):
 
 ``snb``
     The paper's symmetric non-recurring De Bruijn sequence SNB(2, k) (prime ``k``, default 7),
@@ -35,15 +37,26 @@ repeating down the image.
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import math
+import re
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 __all__ = [
     "FAMILIES",
     "MAX_PATTERN_BYTES",
+    "SINGLE_SHOT_FAMILY",
+    "FamilyParameter",
+    "PatternFamily",
     "PatternSet",
+    "StripeBits",
+    "get_family",
+    "register_family",
     "de_bruijn",
     "non_recurring_de_bruijn",
     "snb",
@@ -58,8 +71,6 @@ __all__ = [
     "pattern_set",
     "single_shot_snb",
 ]
-
-FAMILIES = ("snb", "gray", "random", "debruijn-separator", "xor")
 
 #: Largest pattern stack (float32 bytes) :func:`pattern_set` will allocate.
 MAX_PATTERN_BYTES = 2 * 1024**3
@@ -395,6 +406,18 @@ def xor_codes(k: int = 7, n: int = 2) -> np.ndarray:
 # projector images
 # ---------------------------------------------------------------------------------------------
 
+#: ``PatternSet.family`` of the single-shot SNB image (:func:`single_shot_snb`).
+SINGLE_SHOT_FAMILY = "snb-single-shot"
+
+
+def _array_sha256(a: np.ndarray) -> str:
+    """Hex sha256 of an array's dtype, shape and C-order bytes (as sim.render hashes images)."""
+    a = np.ascontiguousarray(a)
+    digest = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
+    digest.update(a.tobytes())
+    return digest.hexdigest()
+
+
 @dataclass(frozen=True)
 class PatternSet:
     """A set of projector images and the codes behind them.
@@ -402,7 +425,7 @@ class PatternSet:
     Attributes
     ----------
     family : str
-        One of :data:`FAMILIES`, or ``"snb-single-shot"``.
+        A name in :data:`FAMILIES`, or ``"snb-single-shot"`` (:data:`SINGLE_SHOT_FAMILY`).
     images : float32 array (T, H, W), values 0.0 or 1.0, read-only
         Projector pixels, row 0 = top, column 0 = left as seen from the projector.
     stripe_px : int
@@ -412,10 +435,14 @@ class PatternSet:
         For the single-shot image (T = 1) the columns are the y bands (plane 0 = top band).
     sequence : int64 array or None
         Stripe codes of one period (stripe j shows ``sequence[j % period]``); None for
-        untiled random planes.
+        random planes.
     params : dict
         JSON-ready description (family, width, height, stripe_px, n_planes, period_stripes,
         k, seed, code mapping ...).
+    parameters : dict
+        The keyword arguments that built the set (width, height, stripe_px and the family's
+        own, defaults filled in; None = the family's own choice): ``pattern_set(family,
+        **parameters)`` (``single_shot_snb(**parameters)`` for the single-shot image) rebuilds it.
     """
 
     family: str
@@ -424,6 +451,7 @@ class PatternSet:
     codewords: np.ndarray
     sequence: np.ndarray | None
     params: dict = field(default_factory=dict)
+    parameters: dict = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -434,6 +462,59 @@ class PatternSet:
     def n_stripes(self) -> int:
         """Number of (possibly partial) stripes across the image width."""
         return int(self.codewords.shape[0])
+
+    @cached_property
+    def sha256(self) -> str:
+        """Hex sha256 of the images' dtype, shape and bytes (the hash sim.render records)."""
+        return _array_sha256(self.images)
+
+    def to_dict(self) -> dict:
+        """JSON-ready record of the set; :meth:`from_dict` rebuilds the identical set from it.
+
+        Keys: ``family``, ``parameters`` (every argument that made it), ``sequence`` (stripe
+        codes of one period as ints, None for random planes), ``n_patterns`` (T), ``shape``
+        ([T, H, W]), ``sha256`` (of the images), ``stripe_px`` and ``params`` (the
+        description in :attr:`params`).
+        """
+        return {
+            "family": self.family,
+            "parameters": dict(self.parameters),
+            "sequence": None if self.sequence is None else [int(s) for s in self.sequence],
+            "n_patterns": self.n_frames,
+            "shape": [int(n) for n in self.images.shape],
+            "sha256": self.sha256,
+            "stripe_px": int(self.stripe_px),
+            "params": dict(self.params),
+        }
+
+    @classmethod
+    def from_dict(cls, record: Mapping) -> PatternSet:
+        """The pattern set a :meth:`to_dict` record describes, rebuilt from its parameters.
+
+        A record with a ``sha256`` must rebuild to exactly those images (else ValueError: it
+        was made by a different version of this module).
+        """
+        if not isinstance(record, Mapping) or not isinstance(record.get("family"), str) \
+                or not isinstance(record.get("parameters"), Mapping):
+            got = sorted(record) if isinstance(record, Mapping) else type(record).__name__
+            raise ValueError(f"a pattern set record needs 'family' and a 'parameters' dict, got "
+                             f"{got}; pass what PatternSet.to_dict() returns")
+        family, parameters = record["family"], dict(record["parameters"])
+        if family == SINGLE_SHOT_FAMILY:
+            allowed = set(inspect.signature(single_shot_snb).parameters)
+            unknown = sorted(set(parameters) - allowed)
+            if unknown:
+                raise ValueError(f"{family} takes no parameter(s) {', '.join(unknown)}; pass "
+                                 f"only {', '.join(sorted(allowed))}")
+            rebuilt = single_shot_snb(**parameters)
+        else:
+            rebuilt = pattern_set(family, **parameters)
+        if "sha256" in record and record["sha256"] != rebuilt.sha256:
+            raise ValueError(f"the {family} pattern set rebuilt from {parameters} has sha256 "
+                             f"{rebuilt.sha256[:12]}..., the record says "
+                             f"{str(record['sha256'])[:12]}...; it was made by another version "
+                             "of sim.patterns")
+        return rebuilt
 
 
 def _memory_limit() -> int:
@@ -492,106 +573,345 @@ def _fixed_planes(name: str, n_planes, needed: int) -> int:
     return needed
 
 
+# ---------------------------------------------------------------------------------------------
+# the family registry
+# ---------------------------------------------------------------------------------------------
+
+_COMMON_ARGUMENTS = ("width", "height", "stripe_px")
+_NAME_RE = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")
+#: Names the CLI uses for other things (``activestereo render --patterns single-shot|none``).
+_RESERVED_NAMES = ("single-shot", "none", SINGLE_SHOT_FAMILY)
+
+
+@dataclass(frozen=True)
+class StripeBits:
+    """What a family's builder returns: the stripe bits of one period, before tiling.
+
+    Attributes
+    ----------
+    planes : uint8 array (T, period), values 0 or 1
+        Bit ``t`` of stripe ``j`` of the period (plane 0 = frame 0).
+    sequence : int64 array (period,) or None
+        The stripe codes of the period (None where there is no code sequence, e.g. random).
+    params : dict
+        Family-specific JSON-ready entries of :attr:`PatternSet.params` (k, seed, code_map ...).
+    """
+
+    planes: np.ndarray
+    sequence: np.ndarray | None
+    params: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FamilyParameter:
+    """One integer keyword argument of a family's builder (also ``--flag`` of the CLI).
+
+    ``default`` None means "the builder chooses" (e.g. planes that follow from k); ``minimum``
+    is checked before the builder is called; ``help`` is one short phrase for this family.
+    """
+
+    name: str
+    default: int | None
+    help: str
+    minimum: int = 1
+    cli_flag: str = ""  # "" -> "--" + name with "_" -> "-"
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise ValueError(f"a family parameter name must be a Python identifier, got "
+                             f"{self.name!r}; pass e.g. 'n_levels'")
+        if self.name in _COMMON_ARGUMENTS or self.name == "family":
+            raise ValueError(f"parameter {self.name!r} is common to every family; declare only "
+                             "the family's own parameters")
+        if self.default is not None:
+            _int_at_least(f"default of parameter {self.name}", self.default, self.minimum)
+        if not self.cli_flag:
+            object.__setattr__(self, "cli_flag", "--" + self.name.replace("_", "-"))
+        elif not self.cli_flag.startswith("--"):
+            raise ValueError(f"cli_flag must start with '--', got {self.cli_flag!r}")
+
+
+@dataclass(frozen=True)
+class PatternFamily:
+    """One registered pattern family (see :func:`register_family`).
+
+    Attributes
+    ----------
+    name : str
+        Key in :data:`FAMILIES`, ``PatternSet.family``, the CLI's family argument.
+    build : callable
+        ``build(*, width, height, stripe_px, **parameters) -> StripeBits``; ``parameters`` are
+        this family's :attr:`parameters`, checked and with defaults filled in.
+    description : str
+        One line for help texts.
+    default_planes : int
+        Number of images T with the default parameters.
+    parameters : tuple of FamilyParameter
+        The family's own keyword arguments of :func:`pattern_set`, in builder order.
+    """
+
+    name: str
+    build: Callable[..., StripeBits]
+    description: str
+    default_planes: int
+    parameters: tuple[FamilyParameter, ...] = ()
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of the family's own keyword arguments."""
+        return tuple(p.name for p in self.parameters)
+
+
+#: The pattern families by name, in registration order; add one with :func:`register_family`.
+FAMILIES: dict[str, PatternFamily] = {}
+
+
+def register_family(
+    name: str,
+    build: Callable[..., StripeBits],
+    *,
+    description: str,
+    default_planes: int,
+    parameters: Sequence[FamilyParameter] = (),
+) -> PatternFamily:
+    """Add a pattern family to :data:`FAMILIES`; returns its record.
+
+    The family then works in :func:`pattern_set`, :meth:`PatternSet.from_dict`,
+    ``activestereo patterns|uniqueness NAME`` (one ``--flag`` per parameter) and
+    ``activestereo render --patterns NAME``. ``name``: lower case words joined by "-".
+    """
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise ValueError(f"family name must be lower-case words joined by '-', got {name!r}; "
+                         "pass e.g. 'my-code'")
+    if name in FAMILIES or name in _RESERVED_NAMES:
+        raise ValueError(f"pattern family {name!r} is already taken; pick another name")
+    if not callable(build):
+        raise ValueError(f"build of family {name} must be callable, got {build!r}")
+    if not isinstance(description, str) or not description.strip():
+        raise ValueError(f"family {name} needs a one-line description, got {description!r}")
+    default_planes = _int_at_least("default_planes", default_planes, 1,
+                                   f" (images of {name} with default parameters)")
+    parameters = tuple(parameters)
+    if not all(isinstance(p, FamilyParameter) for p in parameters):
+        raise ValueError(f"parameters of family {name} must be FamilyParameter records")
+    names = [p.name for p in parameters]
+    if len(set(names)) != len(names):
+        raise ValueError(f"family {name} declares a parameter twice: {names}")
+    for p in parameters:
+        for other in FAMILIES.values():
+            for q in other.parameters:
+                if q.name == p.name and q.cli_flag != p.cli_flag:
+                    raise ValueError(f"parameter {p.name} of {name} has flag {p.cli_flag} but "
+                                     f"{other.name} uses {q.cli_flag}; pass cli_flag="
+                                     f"{q.cli_flag!r}")
+    family = PatternFamily(name=name, build=build, description=description.strip(),
+                           default_planes=default_planes, parameters=parameters)
+    FAMILIES[name] = family
+    return family
+
+
+def get_family(name: str) -> PatternFamily:
+    """The registered :class:`PatternFamily` called ``name`` (ValueError naming the choices)."""
+    family = FAMILIES.get(name) if isinstance(name, str) else None
+    if family is None:
+        raise ValueError(f"unknown pattern family {name!r}; pass one of {', '.join(FAMILIES)}")
+    return family
+
+
+def _family_arguments(family: PatternFamily, seed, given: dict) -> dict:
+    """The family's keyword arguments: given values checked, the others at their defaults."""
+    given = {n: v for n, v in given.items() if v is not None}
+    for n in given:
+        if n not in family.parameter_names:
+            users = [f.name for f in FAMILIES.values() if n in f.parameter_names]
+            takes = ", ".join(family.parameter_names) or "no parameters of its own"
+            where = (f"{n} applies to {', '.join(users)} only" if users
+                     else f"no registered family takes {n}")
+            raise ValueError(f"{family.name} takes {takes}; {where}; leave {n} out")
+    arguments = {}
+    for p in family.parameters:
+        value = seed if p.name == "seed" else given.get(p.name)
+        if value is None:
+            value = p.default
+        else:
+            value = _int_at_least(p.name, value, p.minimum, f" ({family.name}: {p.help})")
+        arguments[p.name] = value
+    return arguments
+
+
+def _check_bits(name: str, bits) -> StripeBits:
+    """The builder's result, checked: uint8 0/1 planes (T, period), int64 codes or None."""
+    hint = ("; a family builder must return StripeBits(planes uint8 (T, period) of 0/1, "
+            "sequence int64 (period,) or None, params dict)")
+    if not isinstance(bits, StripeBits):
+        raise ValueError(f"family {name}'s builder returned {type(bits).__name__}{hint}")
+    planes = bits.planes
+    if not isinstance(planes, np.ndarray) or planes.dtype != np.uint8 or planes.ndim != 2 \
+            or 0 in planes.shape or planes.max() > 1:
+        raise ValueError(f"family {name}'s builder returned bad planes{hint}")
+    seq = bits.sequence
+    if seq is not None and (not isinstance(seq, np.ndarray) or seq.dtype != np.int64
+                            or seq.shape != (planes.shape[1],)):
+        raise ValueError(f"family {name}'s builder returned a bad sequence{hint}")
+    if not isinstance(bits.params, dict):
+        raise ValueError(f"family {name}'s builder returned params that are not a dict{hint}")
+    return bits
+
+
 def pattern_set(
     family: str,
     *,
     width: int = 1024,
     height: int = 768,
     stripe_px: int = 4,
-    seed: int = 0,
-    n_planes: int | None = None,
-    k: int = 7,
-    n_stripes: int | None = None,
+    seed: int | None = None,
+    **parameters,
 ) -> PatternSet:
-    """Build a whole pattern set for a W x H projector.
+    """Build a whole pattern set of a registered family for a W x H projector.
 
     Parameters
     ----------
     family : str
-        One of :data:`FAMILIES` (see the module docstring).
+        A name in :data:`FAMILIES` (see the module docstring).
     width, height : int
         Projector size in pixels.
     stripe_px : int
         Stripe width in projector pixels.
-    seed : int
-        Seed of the ``random`` family (ignored by the others).
-    n_planes : int, optional
-        ``random``: number of planes (default 7). ``gray``: planes, N = 2**n_planes stripes when
-        ``n_stripes`` is not given. Fixed by the code for the other families (leave it out).
-    k : int
-        Alphabet size: prime for ``snb``; symbols (``debruijn-separator``) or transition codes
-        (``xor``), at most 2**planes - 1; ``gray``'s default N = k(k-1).
-    n_stripes : int, optional
-        ``gray``: N, the stripes the code spans (then tiled); ``random``: a period to tile
-        (default: every stripe of the image gets its own random bits).
+    seed : int, optional
+        Seed of seeded families (``random``, default 0); families without random bits ignore
+        it, so one capture seed can be passed to any family.
+    **parameters
+        The family's own integer arguments (``FAMILIES[family].parameters``); None = default.
+        ``n_planes``: ``random``'s plane count (7); ``gray``'s planes, N = 2**n_planes stripes
+        when ``n_stripes`` is not given; fixed by k for the other families (leave it out).
+        ``k``: alphabet size: prime for ``snb``; symbols (``debruijn-separator``) or transition
+        codes (``xor``), at most 2**planes - 1; ``gray``'s default N = k(k-1).
+        ``n_stripes``: ``gray``'s N (then tiled); ``random``'s tiling period (default: every
+        stripe of the image gets its own random bits). A parameter the family does not take
+        is a ValueError.
 
     Returns
     -------
     PatternSet
         ``images`` float32 (T, H, W) in {0, 1}; ``codewords`` uint8 (ceil(W/stripe_px), T).
     """
-    if family not in FAMILIES:
-        raise ValueError(f"unknown pattern family {family!r}; pass one of {', '.join(FAMILIES)}")
+    record = get_family(family)
     width, height, stripe_px = _check_common(width, height, stripe_px)
-    if n_planes is not None:
-        n_planes = _int_at_least("n_planes", n_planes, 1)
-    if n_stripes is not None:
-        n_stripes = _int_at_least("n_stripes", n_stripes, 1)
-        if family not in ("gray", "random"):
-            raise ValueError(
-                f"n_stripes applies to the gray and random families only; {family}'s period "
-                "follows from k; leave n_stripes out"
-            )
-    k = _int_at_least("k", k, 1, " (alphabet size)")
+    arguments = _family_arguments(record, seed, parameters)
+    bits = _check_bits(record.name, record.build(width=width, height=height,
+                                                 stripe_px=stripe_px, **arguments))
+    planes = bits.planes
     n_img = -(-width // stripe_px)
-    params: dict = {"family": family, "width": width, "height": height, "stripe_px": stripe_px}
-    sequence: np.ndarray | None
-
-    if family == "snb":
-        sequence = snb(k)
-        n_bits = _fixed_planes("snb", n_planes, max(1, (k - 1).bit_length()))
-        planes = symbols_to_bitplanes(sequence, n_bits=n_bits)
-        params.update(k=k, code_map="symbol s -> code s (MSB in plane 0); all-ones code unused")
-    elif family == "gray":
-        if n_stripes is None:
-            n_stripes = 2**n_planes if n_planes is not None else k * (k - 1)
-        if n_stripes < 2:
-            raise ValueError("gray needs n_stripes >= 2")
-        needed = max(1, (n_stripes - 1).bit_length())
-        if n_planes is not None and n_planes != needed:
-            raise ValueError(f"a Gray code over {n_stripes} stripes has {needed} planes, got "
-                             f"n_planes={n_planes}; pass only one of n_planes / n_stripes")
-        sequence = gray_code(n_stripes)
-        planes = symbols_to_bitplanes(sequence, n_bits=needed)
-        params.update(code_map="stripe i -> i ^ (i >> 1) (binary-reflected Gray, MSB plane 0)")
-    elif family == "random":
-        n_planes = 7 if n_planes is None else n_planes
-        seed = _int_at_least("seed", seed, 0, " (random seed)")
-        period = n_img if n_stripes is None else n_stripes
-        _check_image_size(n_planes, height, width)
-        planes = random_bitplanes(period, n_planes, seed)
-        sequence = None
-        params.update(seed=int(seed), tiled=n_stripes is not None,
-                      code_map="independent fair random bit per stripe per plane")
-    else:
-        n_bits = _fixed_planes(family, n_planes, max(1, k.bit_length()))
-        if family == "debruijn-separator":
-            sequence = debruijn_separator_codes(k, 2)
-            params.update(k=k, code_map="B(2,k) symbol s -> code s+1, separator stripe code 0")
-        else:
-            sequence = xor_codes(k, 2)
-            params.update(k=k, code_map="colour c_j = c_(j-1) XOR t_j, transitions t = B(2,k)+1")
-        planes = symbols_to_bitplanes(sequence, n_bits=n_bits)
-
     n_frames = planes.shape[0]
     _check_image_size(n_frames, height, width)
     row, codewords = _stripe_planes(planes, width, stripe_px)
     images = np.empty((n_frames, height, width), dtype=np.float32)
     images[:] = row[:, None, :]
+    params: dict = {"family": record.name, "width": width, "height": height,
+                    "stripe_px": stripe_px}
+    params.update(bits.params)
     params.update(n_planes=int(n_frames), period_stripes=int(planes.shape[1]),
                   n_stripes_image=int(n_img), bit_order="plane 0 = most significant bit")
-    return PatternSet(family=family, images=_freeze(images), stripe_px=stripe_px,
-                      codewords=_freeze(codewords), sequence=sequence, params=params)
+    parameters = {"width": width, "height": height, "stripe_px": stripe_px, **arguments}
+    return PatternSet(family=record.name, images=_freeze(images), stripe_px=stripe_px,
+                      codewords=_freeze(codewords), sequence=bits.sequence, params=params,
+                      parameters=parameters)
+
+
+# ---------------------------------------------------------------------------------------------
+# the registered families (builders: see PatternFamily.build)
+# ---------------------------------------------------------------------------------------------
+
+def _fixed_planes_parameter(what: str) -> FamilyParameter:
+    return FamilyParameter("n_planes", None, f"fixed by k ({what}); leave it out",
+                           cli_flag="--planes")
+
+
+def _build_snb(*, width: int, height: int, stripe_px: int, k: int, n_planes: int | None
+               ) -> StripeBits:
+    """SNB(2, k), symbol s -> code s, ceil(log2 k) planes."""
+    sequence = snb(k)
+    n_bits = _fixed_planes("snb", n_planes, max(1, (k - 1).bit_length()))
+    planes = symbols_to_bitplanes(sequence, n_bits=n_bits)
+    return StripeBits(planes, sequence, {
+        "k": k, "code_map": "symbol s -> code s (MSB in plane 0); all-ones code unused"})
+
+
+def _build_gray(*, width: int, height: int, stripe_px: int, k: int, n_planes: int | None,
+                n_stripes: int | None) -> StripeBits:
+    """Binary-reflected Gray code over N stripes, ceil(log2 N) planes."""
+    if n_stripes is None:
+        n_stripes = 2**n_planes if n_planes is not None else k * (k - 1)
+    if n_stripes < 2:
+        raise ValueError("gray needs n_stripes >= 2")
+    needed = max(1, (n_stripes - 1).bit_length())
+    if n_planes is not None and n_planes != needed:
+        raise ValueError(f"a Gray code over {n_stripes} stripes has {needed} planes, got "
+                         f"n_planes={n_planes}; pass only one of n_planes / n_stripes")
+    sequence = gray_code(n_stripes)
+    planes = symbols_to_bitplanes(sequence, n_bits=needed)
+    return StripeBits(planes, sequence, {
+        "code_map": "stripe i -> i ^ (i >> 1) (binary-reflected Gray, MSB plane 0)"})
+
+
+def _build_random(*, width: int, height: int, stripe_px: int, seed: int, n_planes: int,
+                  n_stripes: int | None) -> StripeBits:
+    """Seeded fair random bits per stripe and plane, untiled unless n_stripes is given."""
+    period = -(-width // stripe_px) if n_stripes is None else n_stripes
+    _check_image_size(n_planes, height, width)
+    planes = random_bitplanes(period, n_planes, seed)
+    return StripeBits(planes, None, {
+        "seed": int(seed), "tiled": n_stripes is not None,
+        "code_map": "independent fair random bit per stripe per plane"})
+
+
+def _build_debruijn_separator(*, width: int, height: int, stripe_px: int, k: int,
+                              n_planes: int | None) -> StripeBits:
+    """B(2, k) symbol s -> code s + 1 with a code-0 separator stripe after each symbol."""
+    n_bits = _fixed_planes("debruijn-separator", n_planes, max(1, k.bit_length()))
+    sequence = debruijn_separator_codes(k, 2)
+    return StripeBits(symbols_to_bitplanes(sequence, n_bits=n_bits), sequence, {
+        "k": k, "code_map": "B(2,k) symbol s -> code s+1, separator stripe code 0"})
+
+
+def _build_xor(*, width: int, height: int, stripe_px: int, k: int, n_planes: int | None
+               ) -> StripeBits:
+    """XOR transition coding: colour c_j = c_(j-1) XOR t_j, transitions B(2, k) + 1."""
+    n_bits = _fixed_planes("xor", n_planes, max(1, k.bit_length()))
+    sequence = xor_codes(k, 2)
+    return StripeBits(symbols_to_bitplanes(sequence, n_bits=n_bits), sequence, {
+        "k": k, "code_map": "colour c_j = c_(j-1) XOR t_j, transitions t = B(2,k)+1"})
+
+
+register_family(
+    "snb", _build_snb, default_planes=3,
+    description="the paper's SNB(2, k): k(k-1) stripes, ceil(log2 k) planes (42 and 3 at k = 7)",
+    parameters=(FamilyParameter("k", 7, "prime alphabet size (7)"),
+                _fixed_planes_parameter("ceil(log2 k)")))
+register_family(
+    "gray", _build_gray, default_planes=6,
+    description="binary-reflected Gray code over N = k(k-1) stripes, ceil(log2 N) planes",
+    parameters=(FamilyParameter("k", 7, "default N = k(k-1) stripes (7)"),
+                FamilyParameter("n_planes", None, "planes, N = 2**planes stripes",
+                                cli_flag="--planes"),
+                FamilyParameter("n_stripes", None, "stripes N the code spans (k(k-1))")))
+register_family(
+    "random", _build_random, default_planes=7,
+    description="seeded random planes, one fair bit per stripe (untiled)",
+    parameters=(FamilyParameter("seed", 0, "seed of the random bits (0)", minimum=0),
+                FamilyParameter("n_planes", 7, "number of planes (7)", cli_flag="--planes"),
+                FamilyParameter("n_stripes", None, "tiling period in stripes (none)")))
+register_family(
+    "debruijn-separator", _build_debruijn_separator, default_planes=3,
+    description="prior work (Fig. 10c): B(2, k) with separator stripes, ceil(log2(k+1)) planes",
+    parameters=(FamilyParameter("k", 7, "symbols of B(2, k) (7)"),
+                _fixed_planes_parameter("ceil(log2(k+1))")))
+register_family(
+    "xor", _build_xor, default_planes=3,
+    description="prior work (Fig. 10d): XOR transition coding over B(2, k), ceil(log2(k+1)) "
+                "planes",
+    parameters=(FamilyParameter("k", 7, "transition codes of B(2, k) (7)"),
+                _fixed_planes_parameter("ceil(log2(k+1))")))
 
 
 def single_shot_snb(
@@ -626,5 +946,8 @@ def single_shot_snb(
         "code_map": "symbol s -> code s; bit b (MSB first) in rows of band (y // band_px) % n_bits",
         "bit_order": "band 0 (top) = most significant bit",
     }
-    return PatternSet(family="snb-single-shot", images=_freeze(images), stripe_px=stripe_px,
-                      codewords=_freeze(codewords), sequence=sequence, params=params)
+    parameters = {"width": width, "height": height, "stripe_px": stripe_px, "band_px": band_px,
+                  "k": int(k)}
+    return PatternSet(family=SINGLE_SHOT_FAMILY, images=_freeze(images), stripe_px=stripe_px,
+                      codewords=_freeze(codewords), sequence=sequence, params=params,
+                      parameters=parameters)

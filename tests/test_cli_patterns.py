@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
+from experiments.commands import render as render_command
+from sim.patterns import FAMILIES, FamilyParameter, PatternSet, StripeBits, register_family
 
 FAMILY_ARGS = {
     "snb": [],
@@ -75,6 +77,9 @@ def test_stale_planes_removed(tmp_path):
     (["patterns", "gray", "--stripe-px", "0"], "stripe_px"),
     (["patterns", "snb", "--width", "300000", "--height", "300000"], "GiB"),
     (["patterns", "gray", "--single-shot"], "snb"),
+    (["patterns", "snb", "--single-shot", "--planes", "3"], "--planes"),
+    (["patterns", "random", "--k", "3"], "--k does not apply to random"),
+    (["patterns", "xor", "--n-stripes", "3"], "gray, random"),
 ])
 def test_patterns_errors(argv, needle, tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path / "e")]) == 2
@@ -101,3 +106,79 @@ def test_uniqueness_cli(capsys):
     rep = json.loads(capsys.readouterr().out)
     assert rep["unique"] and rep["window_y"] == 6 and rep["w_t"] == 1
     assert main(["uniqueness", "snb", "--window-px", "5", "--range-stripes", "3"]) == 2
+
+
+@pytest.mark.parametrize("command", ["patterns", "uniqueness", "render"])
+def test_help_lists_every_family(command, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([command, "--help"])
+    assert e.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    for name in FAMILIES:
+        assert name in text
+    if command != "render":
+        assert "{" + ",".join(FAMILIES) + "}" in text
+        for family in FAMILIES.values():
+            for p in family.parameters:
+                assert p.cli_flag in text
+
+
+@pytest.mark.parametrize("family", list(FAMILY_ARGS))
+def test_patterns_json_rebuilds_the_set(family, tmp_path):
+    out = tmp_path / family
+    assert main(["patterns", family, "--out", str(out), "--width", "150", "--height", "10",
+                 "--stripe-px", "3", *FAMILY_ARGS[family]]) == 0
+    meta = json.loads((out / "patterns.json").read_text())
+    ps = PatternSet.from_dict(meta)
+    assert ps.sha256 == meta["sha256"] and list(ps.images.shape) == meta["shape"]
+    planes = [cv2.imread(str(out / name), cv2.IMREAD_UNCHANGED) for name in meta["planes"]]
+    assert np.array_equal(np.stack(planes), (ps.images * 255).astype(np.uint8))
+
+
+def _build_bars(*, width, height, stripe_px, phase):
+    """Toy family: one plane of alternating stripes, shifted by ``phase`` stripes."""
+    sequence = np.roll(np.array([0, 1], dtype=np.int64), -phase)
+    return StripeBits(sequence[None].astype(np.uint8), sequence, {"phase": phase})
+
+
+@pytest.fixture
+def toy_family():
+    """Registers a toy family (with a --phase option) for one test, removed afterwards."""
+    family = register_family(
+        "toy-bars", _build_bars, description="alternating bars (test)", default_planes=1,
+        parameters=(FamilyParameter("phase", 0, "bar phase in stripes (0)", minimum=0),))
+    try:
+        yield family
+    finally:
+        FAMILIES.pop("toy-bars", None)
+
+
+def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):
+    out = tmp_path / "toy"
+    assert main(["patterns", "toy-bars", "--phase", "1", "--out", str(out), "--width", "8",
+                 "--height", "2", "--stripe-px", "2"]) == 0
+    meta, planes = load(out)
+    assert meta["family"] == "toy-bars" and meta["parameters"]["phase"] == 1
+    assert len(planes) == 1 and planes[0][0].tolist() == [255, 255, 0, 0] * 2
+    assert "toy-bars" in capsys.readouterr().out
+    assert main(["uniqueness", "toy-bars", "--width", "64", "--height", "2", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["family"] == "toy-bars" and not rep["unique"]
+    assert main(["patterns", "snb", "--phase", "1", "--out", str(tmp_path / "e")]) == 2
+    assert "--phase does not apply to snb" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    assert "toy-bars" in " ".join(capsys.readouterr().out.split())
+    rig = type("Rig", (), {"projector": type("P", (), {"width": 16, "height": 4})})
+    ps = render_command._patterns("toy-bars", rig, 2, 0)
+    assert ps.family == "toy-bars" and ps.images.shape == (1, 4, 16)
+    assert "toy-bars" in render_command.pattern_choices()
+
+
+def test_render_patterns_choices():
+    assert render_command.pattern_choices() == (*FAMILIES, "single-shot", "none")
+    rig = type("Rig", (), {"projector": type("P", (), {"width": 32, "height": 4})})
+    assert render_command._patterns("none", rig, 4, 0) is None
+    assert render_command._patterns("single-shot", rig, 4, 0).family == "snb-single-shot"
+    with pytest.raises(ValueError, match="single-shot, none"):
+        render_command._patterns("nope", rig, 4, 0)

@@ -1,6 +1,8 @@
 """Pattern library: sequences checked by brute-force enumeration, images against codewords."""
 
+import hashlib
 import itertools
+import json
 import math
 from collections import Counter
 
@@ -9,12 +11,17 @@ import pytest
 
 from sim.patterns import (
     FAMILIES,
+    SINGLE_SHOT_FAMILY,
+    FamilyParameter,
+    PatternSet,
+    StripeBits,
     de_bruijn,
     debruijn_separator_codes,
     gray_bitplanes,
     non_recurring_de_bruijn,
     pattern_set,
     random_bitplanes,
+    register_family,
     single_shot_snb,
     snb,
     symbols_to_bitplanes,
@@ -112,7 +119,7 @@ def test_bad_input_raises_value_error(call):
         call()
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("family", list(FAMILIES))
 def test_too_large_pattern(family):
     with pytest.raises(ValueError, match="width"):
         pattern_set(family, width=200_000, height=100_000)
@@ -172,7 +179,7 @@ def test_xor_codes(k):
     assert len(set(pairs.values())) == 1
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("family", list(FAMILIES))
 def test_pattern_images_match_codewords(family):
     ps = pattern_set(family, width=203, height=9, stripe_px=3, seed=1)
     T = ps.images.shape[0]
@@ -212,3 +219,178 @@ def test_single_shot_bands():
             code = int(seq[(x // 2) % 42])
             assert ps.images[0, y, x] == (code >> (2 - bit)) & 1
     assert ps.codewords.shape == (60, 3)
+
+
+# ---------------------------------------------------------------------------------------------
+# the family registry and self-describing pattern sets
+# ---------------------------------------------------------------------------------------------
+
+def test_registry_in_paper_order_and_complete():
+    assert list(FAMILIES) == ["snb", "gray", "random", "debruijn-separator", "xor"]
+    for name, family in FAMILIES.items():
+        assert family.name == name and family.description.strip()
+        ps = pattern_set(name, width=64, height=2)
+        assert ps.family == name and ps.n_frames == family.default_planes
+        assert set(ps.parameters) == {"width", "height", "stripe_px", *family.parameter_names}
+        for p in family.parameters:
+            assert p.help and p.cli_flag.startswith("--")
+
+
+def test_unknown_family_lists_choices():
+    with pytest.raises(ValueError) as e:
+        pattern_set("nope")
+    assert all(name in str(e.value) for name in FAMILIES)
+
+
+@pytest.mark.parametrize("family,kwargs,needle", [
+    ("xor", {"n_stripes": 10}, "gray, random"),
+    ("random", {"k": 5}, "snb"),
+    ("snb", {"levels": 2}, "no registered family takes levels"),
+])
+def test_parameter_the_family_does_not_take(family, kwargs, needle):
+    with pytest.raises(ValueError, match=needle):
+        pattern_set(family, width=64, height=2, **kwargs)
+
+
+def test_seed_is_ignored_by_unseeded_families():
+    a = pattern_set("snb", width=64, height=2, seed=5)
+    b = pattern_set("snb", width=64, height=2)
+    assert a.images.tobytes() == b.images.tobytes() and "seed" not in a.parameters
+    assert pattern_set("random", width=64, height=2, seed=5).parameters["seed"] == 5
+
+
+ROUND_TRIP = [(f, {}) for f in FAMILIES] + [
+    ("snb", dict(width=203, height=9, stripe_px=3, k=5)),
+    ("gray", dict(width=300, height=3, n_stripes=10, stripe_px=2)),
+    ("gray", dict(width=300, height=3, n_planes=5)),
+    ("random", dict(width=300, height=3, seed=4, n_stripes=6, n_planes=4)),
+    ("random", dict(width=77, height=5, stripe_px=7, seed=9)),
+    ("debruijn-separator", dict(width=400, height=2, k=3)),
+    ("xor", dict(width=400, height=2, k=5, stripe_px=1)),
+]
+
+
+def assert_same_set(a: PatternSet, b: PatternSet):
+    assert a.family == b.family and a.stripe_px == b.stripe_px
+    assert a.images.dtype == b.images.dtype and a.images.shape == b.images.shape
+    assert a.images.tobytes() == b.images.tobytes()
+    assert a.codewords.tobytes() == b.codewords.tobytes()
+    assert (a.sequence is None) == (b.sequence is None)
+    if a.sequence is not None:
+        assert a.sequence.dtype == b.sequence.dtype
+        assert np.array_equal(a.sequence, b.sequence)
+    assert a.params == b.params and a.parameters == b.parameters
+
+
+@pytest.mark.parametrize("family,kwargs", ROUND_TRIP)
+def test_to_dict_from_dict_round_trip(family, kwargs):
+    ps = pattern_set(family, **kwargs)
+    record = json.loads(json.dumps(ps.to_dict()))  # JSON-able
+    assert record["family"] == family
+    assert record["n_patterns"] == ps.n_frames and record["shape"] == list(ps.images.shape)
+    assert record["stripe_px"] == ps.stripe_px and record["params"] == ps.params
+    for name, value in kwargs.items():
+        assert record["parameters"][name] == value
+    if ps.sequence is None:
+        assert record["sequence"] is None
+    else:
+        assert record["sequence"] == ps.sequence.tolist()
+    assert_same_set(PatternSet.from_dict(record), ps)
+
+
+@pytest.mark.parametrize("kwargs", [{}, dict(width=333, height=17, stripe_px=3, band_px=3, k=5)])
+def test_single_shot_round_trip(kwargs):
+    ps = single_shot_snb(**kwargs)
+    record = json.loads(json.dumps(ps.to_dict()))
+    assert record["family"] == SINGLE_SHOT_FAMILY and record["n_patterns"] == 1
+    assert_same_set(PatternSet.from_dict(record), ps)
+
+
+def test_sha256_is_the_hash_of_the_images():
+    ps = pattern_set("gray", width=50, height=3)
+    a = np.ascontiguousarray(ps.images)
+    digest = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
+    digest.update(a.tobytes())
+    assert ps.to_dict()["sha256"] == digest.hexdigest()
+
+
+@pytest.mark.parametrize("record,needle", [
+    ({"family": "snb"}, "parameters"),
+    ([1, 2], "to_dict"),
+    ({"family": "nope", "parameters": {}}, "snb, gray"),
+    ({"family": SINGLE_SHOT_FAMILY, "parameters": {"seed": 1}}, "seed"),
+])
+def test_from_dict_bad_records(record, needle):
+    with pytest.raises(ValueError, match=needle):
+        PatternSet.from_dict(record)
+
+
+def test_from_dict_rejects_a_changed_set():
+    record = pattern_set("snb", width=64, height=2).to_dict()
+    record["parameters"]["k"] = 5
+    with pytest.raises(ValueError, match="sha256"):
+        PatternSet.from_dict(record)
+
+
+def _build_bars(*, width, height, stripe_px, phase):
+    """Toy family: one plane of alternating stripes, shifted by ``phase`` stripes."""
+    sequence = np.roll(np.array([0, 1], dtype=np.int64), -phase)
+    return StripeBits(sequence[None].astype(np.uint8), sequence, {"phase": phase})
+
+
+@pytest.fixture
+def toy_family():
+    """Registers a toy family for one test and removes it afterwards."""
+    family = register_family(
+        "toy-bars", _build_bars, description="alternating bars (test)", default_planes=1,
+        parameters=(FamilyParameter("phase", 0, "bar phase in stripes (0)", minimum=0),))
+    try:
+        yield family
+    finally:
+        FAMILIES.pop("toy-bars", None)
+
+
+def test_register_family_works_in_pattern_set(toy_family):
+    assert list(FAMILIES)[-1] == "toy-bars"
+    ps = pattern_set("toy-bars", width=16, height=2, stripe_px=2, phase=1)
+    assert ps.n_frames == toy_family.default_planes
+    assert ps.images[0, 0].tolist() == [1, 1, 0, 0] * 4
+    assert ps.params["phase"] == 1 and ps.params["period_stripes"] == 2
+    assert_same_set(PatternSet.from_dict(json.loads(json.dumps(ps.to_dict()))), ps)
+    with pytest.raises(ValueError, match="phase"):
+        pattern_set("toy-bars", width=16, height=2, phase=-1)
+    with pytest.raises(ValueError, match="toy-bars"):
+        pattern_set("snb", phase=1)
+
+
+def test_registration_is_cleaned_up():
+    assert "toy-bars" not in FAMILIES
+
+
+@pytest.mark.parametrize("name,needle", [("snb", "taken"), ("single-shot", "taken"),
+                                         ("Bad Name", "lower-case"), ("", "lower-case")])
+def test_register_family_bad_names(name, needle):
+    with pytest.raises(ValueError, match=needle):
+        register_family(name, _build_bars, description="x", default_planes=1)
+    assert list(FAMILIES) == ["snb", "gray", "random", "debruijn-separator", "xor"]
+
+
+def test_register_family_bad_declarations():
+    with pytest.raises(ValueError, match="common"):
+        FamilyParameter("width", 1, "x")
+    with pytest.raises(ValueError, match="--planes"):
+        register_family("toy-x", _build_bars, description="x", default_planes=1,
+                        parameters=(FamilyParameter("n_planes", None, "x"),))
+    with pytest.raises(ValueError, match="description"):
+        register_family("toy-x", _build_bars, description=" ", default_planes=1)
+    assert "toy-x" not in FAMILIES
+
+
+def test_bad_builder_result_is_a_value_error():
+    register_family("toy-broken", lambda **kw: np.zeros((1, 2)), description="broken",
+                    default_planes=1)
+    try:
+        with pytest.raises(ValueError, match="StripeBits"):
+            pattern_set("toy-broken", width=8, height=1)
+    finally:
+        FAMILIES.pop("toy-broken", None)

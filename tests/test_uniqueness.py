@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from sim.patterns import pattern_set, single_shot_snb
+from sim.patterns import FAMILIES, pattern_set, single_shot_snb
 from sim.uniqueness import analyze_uniqueness
 
 
@@ -83,6 +83,14 @@ def test_pixel_unit_matches_brute_force(family, wt):
     assert rep.min_distance == min(r[1] for r in refs)
     same = analyze_uniqueness(ps, window_x=4, w_t=wt, search_range=12, unit="px")
     assert same == rep
+
+
+@pytest.mark.parametrize("family", list(FAMILIES))
+def test_every_registered_family_in_stripe_units(family):
+    ps = pattern_set(family, width=180, height=1, stripe_px=3, seed=1)
+    rep = analyze_uniqueness(ps, window_x=2, w_t=2, search_range=20, unit="stripe")
+    refs = [brute(stripe_images(ps), 2, 2, 20, t0) for t0 in range(ps.n_frames)]
+    assert rep.repeating_per_phase == tuple(r[0] for r in refs)
 
 
 def test_single_shot_needs_all_bands():

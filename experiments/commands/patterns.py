@@ -8,28 +8,56 @@ from pathlib import Path
 import numpy as np
 
 from sim.formats import write_json, write_png
-from sim.patterns import FAMILIES, PatternSet, pattern_set, single_shot_snb
+from sim.patterns import (
+    FAMILIES,
+    FamilyParameter,
+    PatternSet,
+    get_family,
+    pattern_set,
+    single_shot_snb,
+)
 
 HELP = "write a projector pattern set (binary 8-bit PNG per plane + patterns.json)"
 
 _PLANE_RE = re.compile(r"^plane_(\d+)\.png$")
 
 
+def family_parameters() -> dict[str, list[tuple[str, FamilyParameter]]]:
+    """Every registered family parameter: name -> [(family name, its declaration), ...]."""
+    by_name: dict[str, list[tuple[str, FamilyParameter]]] = {}
+    for family in FAMILIES.values():
+        for p in family.parameters:
+            by_name.setdefault(p.name, []).append((family.name, p))
+    return by_name
+
+
+def family_help() -> str:
+    """Help text of the family argument: every registered family with its description."""
+    return "pattern family: " + "; ".join(
+        f"{f.name} = {f.description}" for f in FAMILIES.values()).replace("%", "%%")
+
+
+def _parameter_help(uses: list[tuple[str, FamilyParameter]]) -> str:
+    """'fam1, fam2: help; fam3: other help' for one parameter shared by several families."""
+    by_help: dict[str, list[str]] = {}
+    for family, p in uses:
+        by_help.setdefault(p.help, []).append(family)
+    text = "; ".join(f"{', '.join(fams)}: {h}" for h, fams in by_help.items())
+    return text.replace("%", "%%")
+
+
 def add_pattern_arguments(parser) -> None:
-    """Options shared by `patterns` and `uniqueness` that choose a pattern set."""
-    parser.add_argument("family", choices=FAMILIES, help="pattern family")
+    """Options shared by `patterns` and `uniqueness` that choose a pattern set: the family,
+    the projector, and one option per registered family parameter (default: the family's)."""
+    parser.add_argument("family", choices=list(FAMILIES), help=family_help())
     parser.add_argument("--width", type=int, default=1024, help="projector width px (1024)")
     parser.add_argument("--height", type=int, default=768, help="projector height px (768)")
     parser.add_argument("--stripe-px", type=int, default=4,
                         help="stripe width in projector px (4)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random family (0)")
-    parser.add_argument("--planes", type=int, default=None,
-                        help="random: number of planes (7); gray: planes, N = 2**planes")
-    parser.add_argument("--k", type=int, default=7,
-                        help="alphabet size: prime for snb; symbols for debruijn-separator/xor "
-                             "(7); gray's default N = k(k-1)")
-    parser.add_argument("--n-stripes", type=int, default=None,
-                        help="gray: stripes N the code spans; random: tiling period")
+    for name, uses in family_parameters().items():
+        flag = uses[0][1].cli_flag
+        parser.add_argument(flag, dest=name, type=int, default=None,
+                            metavar=flag[2:].replace("-", "_").upper(), help=_parameter_help(uses))
     parser.add_argument("--single-shot", action="store_true",
                         help="snb only: one image with each stripe's bits stacked in y bands")
     parser.add_argument("--band-px", type=int, default=2,
@@ -38,16 +66,26 @@ def add_pattern_arguments(parser) -> None:
 
 def build_patterns(args) -> PatternSet:
     """The PatternSet the shared options describe."""
+    family = get_family(args.family)
+    by_name = family_parameters()
+    given = {n: getattr(args, n) for n in by_name if getattr(args, n, None) is not None}
+    flag = {n: uses[0][1].cli_flag for n, uses in by_name.items()}
     if args.single_shot:
         if args.family != "snb":
             raise ValueError(f"--single-shot is only for the snb family, not {args.family}")
-        if args.planes is not None or args.n_stripes is not None:
-            raise ValueError("--single-shot takes no --planes / --n-stripes")
+        extra = [flag[n] for n in given if n not in ("k", "seed")]
+        if extra:
+            raise ValueError(f"--single-shot takes no {' / '.join(extra)}; it takes --k and "
+                             "--band-px")
         return single_shot_snb(width=args.width, height=args.height, stripe_px=args.stripe_px,
-                               band_px=args.band_px, k=args.k)
-    return pattern_set(args.family, width=args.width, height=args.height,
-                       stripe_px=args.stripe_px, seed=args.seed, n_planes=args.planes,
-                       k=args.k, n_stripes=args.n_stripes)
+                               band_px=args.band_px, **({"k": given["k"]} if "k" in given else {}))
+    for n in given:
+        if n != "seed" and n not in family.parameter_names:
+            users = ", ".join(fam for fam, _ in by_name[n])
+            raise ValueError(f"{flag[n]} does not apply to {family.name} (only to {users}); "
+                             "leave it out")
+    return pattern_set(family.name, width=args.width, height=args.height,
+                       stripe_px=args.stripe_px, **given)
 
 
 def add_arguments(parser) -> None:
@@ -56,7 +94,7 @@ def add_arguments(parser) -> None:
 
 
 def describe(ps: PatternSet, plane_files: list[str]) -> dict:
-    """JSON-ready description of a written pattern set."""
+    """JSON-ready description of a written pattern set (``PatternSet.from_dict`` reads it)."""
     return {
         "family": ps.family,
         "params": ps.params,
@@ -67,6 +105,10 @@ def describe(ps: PatternSet, plane_files: list[str]) -> dict:
         "codeword_bits": ("y bands, top band first" if ps.params.get("single_shot")
                           else "plane_00 first"),
         "pixel_values": "0 = dark, 255 = lit",
+        "parameters": ps.parameters,
+        "n_patterns": ps.n_frames,
+        "shape": list(ps.images.shape),
+        "sha256": ps.sha256,
     }
 
 
