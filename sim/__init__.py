@@ -1,14 +1,14 @@
 """Simulated active-stereo rig: projection patterns, calibrated cameras and projector,
 Mitsuba 3 rendering with exact ground truth, and a seeded sensor model.
 
-Mitsuba and drjit are imported only by :mod:`sim.render` (and :mod:`sim.backend`);
-everything else here speaks numpy.
+Mitsuba and drjit are used only by :mod:`sim.backend` and the render package (its adapter
+:mod:`sim.render.mitsuba_scene` casts and renders; :mod:`sim.render.tuning` parks drjit's
+worker pool); everything else here speaks numpy. numba's compile and threading policy
+is :mod:`stereo.numba_policy`'s, shared with the stereo engines.
 """
 
-import os
+from stereo.numba_policy import apply_thread_policy
 
-# libgomp's workers (numba's 'omp' threading layer) spin 300 000 pause instructions (several ms
-# on recent x86) after each parallel loop, taking a core from the Mitsuba ray casts that follow
-# the renderer's numba kernels. 30 000 (about 1 ms) keeps the stereo kernels' back-to-back loops
-# as fast. Read when numba first starts its threads; a value the user set is kept.
-os.environ.setdefault("GOMP_SPINCOUNT", "30000")
+# libgomp's spinning workers would take a core from the Mitsuba ray casts that follow the
+# renderer's numba kernels; set before numba first starts its threads
+apply_thread_policy()

@@ -4,7 +4,8 @@ Order: ``$ACTIVESTEREO_VARIANT`` (forces a variant), ``cuda_ad_mono`` when drjit
 working CUDA device, ``llvm_ad_mono`` when a libLLVM that drjit accepts (16-20; 14 is too old
 and 15 aborts the process) is found, else ``scalar_rgb`` with a one-line notice on stderr.
 ``DRJIT_LIBLLVM_PATH`` is set automatically before drjit is imported (a value the user set is
-kept). This module and :mod:`sim.render` are the only ones that import mitsuba or drjit.
+kept). Only this module and the render package (:mod:`sim.render.mitsuba_scene`,
+:mod:`sim.render.tuning`) import mitsuba or drjit.
 """
 
 from __future__ import annotations

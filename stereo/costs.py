@@ -22,6 +22,7 @@ is column x + j of the padded right image (contiguous in j).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,11 +31,20 @@ from numba import njit, prange, types
 from numba import uint64 as u64
 from numba.extending import intrinsic
 
+from .numba_policy import FASTMATH
+
 __all__ = [
-    "FASTMATH",
+    "SAD",
+    "SSD",
+    "ZNCC",
+    "CENSUS",
+    "CostSpec",
+    "COSTS",
+    "cost_spec",
+    "default_penalties",
+    "worst_window_cost",
     "float_bits",
     "bits_float",
-    "KINDS",
     "Prepared",
     "prepare",
     "BIG",
@@ -53,14 +63,105 @@ __all__ = [
     "slide_col",
 ]
 
-# no nnan / ninf: kernels compare against large sentinels and must keep IEEE semantics
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
-KINDS = {"sad": 0, "ssd": 1, "zncc": 2, "census": 3}
+# kernel codes of the costs (numba kernels branch on these; see COSTS)
 SAD, SSD, ZNCC, CENSUS = 0, 1, 2, 3
 INT_MAX = np.int32(2147483647)
 BIG = np.float32(1e30)  # cost of a hypothesis outside the image (finite: sums stay finite)
 BIG_KEY = np.int32(BIG.view(np.int32))
 FLAT = 1e-6
+_SUBPIXEL_FITS = ("equiangular", "parabola")
+
+
+@dataclass(frozen=True)
+class CostSpec:
+    """Everything the engines need to know about one matching cost.
+
+    name: the ``cost=`` option; kind: its kernel code (SAD, SSD, ZNCC or CENSUS: the
+    branch of :func:`accumulate` and :func:`row_cost` that computes it).
+    worst(wx, wy, wt, grey_max): the largest window cost over a (wx, wy, wt) window of
+    integer grey levels whose range is at most grey_max, or None when the cost is not an
+    integer there (then no key bits carry the disparity, see :func:`row_cost`).
+    subpixel: the fit ``subpixel=True`` means ("equiangular" or "parabola").
+    needs_stats: the kernels take zncc window sums and inverse norms (:func:`zncc_stats`).
+    needs_census: the kernels take census codes (:func:`census_codes`); such costs are
+    already window costs, so they are not box-aggregated again.
+    penalties(wx, wy, wt): default SGM (P1, P2) in the cost's units (window sums).
+    summary: one line for help texts.
+    """
+
+    name: str
+    kind: int
+    worst: Callable[[int, int, int, int], int | None]
+    subpixel: str
+    needs_stats: bool
+    needs_census: bool
+    penalties: Callable[[int, int, int], tuple[float, float]]
+    summary: str
+
+    def __post_init__(self):
+        if self.subpixel not in _SUBPIXEL_FITS:
+            raise ValueError(f"cost {self.name!r}: subpixel={self.subpixel!r}; pass one of "
+                             f"{', '.join(_SUBPIXEL_FITS)}")
+
+
+# Default SGM penalties: SAD P1 = 8 n, P2 = 32 n for n = wx * wy * wt window pixels (OpenCV's
+# advice); the other costs take the same fractions (8/85, 32/85) of a random mismatch's
+# expected cost: SSD 255^2 / 6 per pixel (rounded to integers, like the SAD values), census
+# half the code bits per frame, zncc 1.
+
+def _sad_penalties(wx, wy, wt):
+    n = wx * wy * wt
+    return 8.0 * n, 32.0 * n
+
+
+def _ssd_penalties(wx, wy, wt):
+    m = 255.0 ** 2 / 6.0 * (wx * wy * wt)
+    return float(round(8.0 / 85.0 * m)), float(round(32.0 / 85.0 * m))
+
+
+def _zncc_penalties(wx, wy, wt):
+    m = 1.0
+    return 8.0 / 85.0 * m, 32.0 / 85.0 * m
+
+
+def _census_penalties(wx, wy, wt):
+    m = 0.5 * (wx * wy - 1) * wt
+    return 8.0 / 85.0 * m, 32.0 / 85.0 * m
+
+
+COSTS: dict[str, CostSpec] = {
+    spec.name: spec for spec in (
+        CostSpec("sad", SAD, lambda wx, wy, wt, g: g * wx * wy * wt, "equiangular", False,
+                 False, _sad_penalties, "sum of absolute differences (the paper's)"),
+        CostSpec("ssd", SSD, lambda wx, wy, wt, g: g * g * wx * wy * wt, "parabola", False,
+                 False, _ssd_penalties, "sum of squared differences"),
+        CostSpec("zncc", ZNCC, lambda wx, wy, wt, g: None, "parabola", True, False,
+                 _zncc_penalties, "1 - zero-mean normalised cross-correlation, in [0, 2]"),
+        CostSpec("census", CENSUS, lambda wx, wy, wt, g: (wx * wy - 1) * wt, "equiangular",
+                 False, True, _census_penalties,
+                 "Hamming distance of census codes, summed over frames"),
+    )
+}
+
+
+def cost_spec(name: str, engine: str = "engine") -> CostSpec:
+    """The :class:`CostSpec` of cost ``name``; ValueError listing :data:`COSTS` if unknown."""
+    spec = COSTS.get(name) if isinstance(name, str) else None
+    if spec is None:
+        raise ValueError(f"{engine}: unknown cost {name!r}; pass one of {', '.join(COSTS)}")
+    return spec
+
+
+def default_penalties(cost: str, wx: int, wy: int, wt: int) -> tuple[float, float]:
+    """Default SGM (P1, P2) of ``cost`` for a (wx, wy, wt) window, in the cost's units
+    (window sums); see :attr:`CostSpec.penalties`."""
+    return cost_spec(cost, "default_penalties").penalties(wx, wy, wt)
+
+
+def worst_window_cost(pb) -> int | None:
+    """The largest window cost of a validated problem's integer grey levels (None: the cost
+    is not an integer)."""
+    return COSTS[pb.cost].worst(pb.wx, pb.wy, pb.wt, int(np.ceil(pb.grey_range)))
 
 
 @intrinsic
@@ -389,11 +490,11 @@ class Prepared:
 
 def pack_mask_for(pb) -> int:
     """Mask of the low key bits that can carry d - min_disp exactly (0: none)."""
-    if not pb.integral or pb.cost == "zncc" or pb.ndisp < 2:
+    if not pb.integral or pb.ndisp < 2:
         return 0
-    n = pb.wx * pb.wy * pb.wt
-    g = int(np.ceil(pb.grey_range))
-    worst = {"sad": g * n, "ssd": g * g * n, "census": (pb.wx * pb.wy - 1) * pb.wt}[pb.cost]
+    worst = worst_window_cost(pb)
+    if worst is None:
+        return 0
     bits = (pb.ndisp - 1).bit_length()
     # an integer below 2^(e+1) has 23 - e zero bits at the end of its float32 mantissa
     if max(worst, 1).bit_length() - 1 <= 23 - bits:
@@ -402,23 +503,24 @@ def pack_mask_for(pb) -> int:
 
 
 def prepare(pb, *, stats=True) -> Prepared:
-    """Pad, census-code and (for zncc) window statistics of a validated problem."""
+    """Pad, census codes (costs that need them) and zncc window statistics (costs that need
+    them, unless ``stats`` is False) of a validated problem."""
     t_n, h, _ = pb.left.shape
-    kind = KINDS[pb.cost]
+    spec = COSTS[pb.cost]
     rx, ry = pb.wx // 2, pb.wy // 2
     right_p = pad_right(pb.right, pb.max_disp)
-    if kind == CENSUS:
+    if spec.needs_census:
         codes_l = census_codes(pb.left, pb.wx, pb.wy)
         codes_rp = pad_right(census_codes(pb.right, pb.wx, pb.wy), pb.max_disp)
         ax = ay = 0
     else:
         codes_l = codes_rp = np.zeros((t_n, h, 1), np.uint64)
         ax, ay = rx, ry
-    if kind == ZNCC and stats:
+    if spec.needs_stats and stats:
         zsl, zil = zncc_stats(pb.left, pb.wx, pb.wy)
         zsr, zir = zncc_stats(right_p, pb.wx, pb.wy)
     else:
         zsl = zil = zsr = zir = np.zeros((h, 1), np.float32)
-    return Prepared(pb.left, right_p, codes_l, codes_rp, zsl, zil, zsr, zir, kind, pb.ndisp,
-                    pb.max_disp, rx, ry, ax, ay, 1.0 / (pb.wx * pb.wy * pb.wt),
+    return Prepared(pb.left, right_p, codes_l, codes_rp, zsl, zil, zsr, zir, spec.kind,
+                    pb.ndisp, pb.max_disp, rx, ry, ax, ay, 1.0 / (pb.wx * pb.wy * pb.wt),
                     pack_mask_for(pb))

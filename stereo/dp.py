@@ -15,8 +15,16 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as u64
 
-from .costs import BIG, FASTMATH, cost_of_key, fill_col, prepare, row_cost, slide_col
-from .sgm import default_penalties
+from .costs import (
+    BIG,
+    cost_of_key,
+    default_penalties,
+    fill_col,
+    prepare,
+    row_cost,
+    slide_col,
+)
+from .numba_policy import FASTMATH
 from .validation import check_choice, check_number, check_problem
 from .winner import subpixel_mode, subpixel_offset
 
@@ -197,7 +205,7 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
         V(delta) = lam [delta != 0], or lam * min(|delta|, trunc) (truncated linear).
     lam : float or None
         Weight in the cost's units (window sums). None: P2 of
-        :func:`stereo.sgm.default_penalties` for potts, P1 for l1.
+        :func:`stereo.costs.default_penalties` for potts, P1 for l1.
     trunc : float or None
         Truncation of l1 in disparities; None: P2 / P1 (4) with the default lam, else no
         truncation.

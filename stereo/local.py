@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from .costs import (
+    ZNCC,
     accumulate,
     add_rows,
     fill_col,
@@ -169,8 +170,8 @@ def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay,
         keys = np.empty((w, nd), np.int32)
         acc = np.empty(nd, np.float32)
         min_r, arg_r, dl, dsub = row_buffers(w, nd)
-        zw = w if kind == 2 else 1
-        zwp = right_p.shape[2] if kind == 2 else 1
+        zw = w if kind == ZNCC else 1
+        zwp = right_p.shape[2] if kind == ZNCC else 1
         zsl = np.zeros((y1 - y0, zw), np.float32)
         zil = np.zeros((y1 - y0, zw), np.float32)
         zsr = np.zeros((y1 - y0, zwp), np.float32)
@@ -193,7 +194,7 @@ def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay,
                     accumulate(e[r], kind, left[f, y], right_p[f, y], left[o, y],
                                right_p[o, y], cl[f, y], crp[f, y], cl[o, y], crp[o, y], True,
                                0, w)
-            if kind == 2:
+            if kind == ZNCC:
                 stats_rows(left, t0, t0 + wt, rx, ry, y0, y1, zsl, zil, y0)
                 stats_rows(right_p, t0, t0 + wt, rx, ry, y0, y1, zsr, zir, y0)
             col[:, :] = 0.0

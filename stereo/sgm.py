@@ -24,16 +24,18 @@ from numba import uint64 as u64
 from .costs import (
     BIG,
     BIG_KEY,
-    FASTMATH,
     INT_MAX,
     bits_float,
+    default_penalties,
     fill_col,
     float_bits,
     pack_mask_for,
     prepare,
     row_cost,
     slide_col,
+    worst_window_cost,
 )
+from .numba_policy import FASTMATH_NO_REASSOC
 from .validation import check_number, check_problem
 from .winner import both_winners, finish_row, subpixel_mode
 
@@ -68,10 +70,7 @@ def _pack_mask(pb, p1: float, p2: float, paths: int) -> int:
     cost_mask = pack_mask_for(pb)
     if not cost_mask:
         return 0
-    n = pb.wx * pb.wy * pb.wt
-    g = int(np.ceil(pb.grey_range))
-    worst = {"sad": g * n, "ssd": g * g * n, "census": (pb.wx * pb.wy - 1) * pb.wt}[pb.cost]
-    worst = paths * (worst + int(p2))  # a path value is at most C + P2
+    worst = paths * (worst_window_cost(pb) + int(p2))  # a path value is at most C + P2
     bits = (pb.ndisp - 1).bit_length()
     return (1 << bits) - 1 if worst.bit_length() - 1 <= 23 - bits else 0
 
@@ -81,37 +80,15 @@ def release_workspace() -> None:
     _WORKSPACE.clear()
 
 
-def default_penalties(cost: str, wx: int, wy: int, wt: int) -> tuple[float, float]:
-    """Default (P1, P2) in the cost's units (window sums).
-
-    SAD: P1 = 8 n, P2 = 32 n for n = wx * wy * wt window pixels (OpenCV's advice); the other
-    costs take the same fractions (8/85, 32/85) of a random mismatch's expected cost: SSD
-    255^2 / 6 per pixel (rounded to integers, like the SAD values), census half the code
-    bits per frame, zncc 1.
-    """
-    n = wx * wy * wt
-    if cost == "sad":
-        return 8.0 * n, 32.0 * n
-    if cost == "ssd":
-        m = 255.0 ** 2 / 6.0 * n
-        return float(round(8.0 / 85.0 * m)), float(round(32.0 / 85.0 * m))
-    m = 0.5 * (wx * wy - 1) * wt if cost == "census" else 1.0
-    return 8.0 / 85.0 * m, 32.0 / 85.0 * m
-
-
-# without reassoc: with it, LLVM summed the path costs in a different order when a kernel was
-# compiled fresh than when it was loaded from numba's cache (1-ulp sub-pixel differences
-# between the first run and later ones); as fast without
-_SGM_FASTMATH = FASTMATH - {"reassoc"}
-
-
-@njit(cache=True, fastmath=_SGM_FASTMATH, inline="always")
+# the path kernels run without reassoc: their sums give the same bytes whether compiled fresh
+# or loaded from numba's cache (see stereo.numba_policy)
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC, inline="always")
 def _cost(k):
     """Cost of an (unpacked) order key, negative costs (zncc rounding) clamped to 0."""
     return bits_float(k) if k > 0 else np.float32(0.0)
 
 
-@njit(cache=True, fastmath=_SGM_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
 def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
     """out[xo, 1:nd+1] = path costs at pixel xi from prev[xp] (padded rows, BIG at ends)."""
     nd = ckeys.shape[1]
@@ -127,14 +104,14 @@ def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
         out[xo, j + 1] = c + (m - mp)
 
 
-@njit(cache=True, fastmath=_SGM_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
 def _start(ckeys, xi, out, xo):
     """A path starts at pixel xi: out[xo, 1:nd+1] = its costs."""
     for j in range(ckeys.shape[1]):
         out[xo, j + 1] = _cost(ckeys[xi, j])
 
 
-@njit(cache=True, fastmath=_SGM_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
 def _row_min(buf_i, xo, nd):
     best = INT_MAX
     for j in range(nd):
@@ -161,7 +138,7 @@ def _vertical(ckeys, x0, x1, x_lo, x_hi, prev, mprev, cur, cur_i, mcur, dx, firs
         mcur[x] = _row_min(cur_i, xi, nd)
 
 
-@njit(cache=True, fastmath=_SGM_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
 def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical, vprev,
            vmprev, vcur, vcur_i, vmcur, first, p1, p2):
     """One thread's share of a row, x_lo <= x < x_hi in the direction ``step`` (+-1).
@@ -213,7 +190,7 @@ def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical
             vmcur[x] = _row_min(vcur_i, xi, nd)
 
 
-@njit(cache=True, fastmath=_SGM_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
 def _sum_keys(keys, x0, x1, v0, v1, v2, mask, h0, h1, horizontal, vol_row, add_vol, store,
               rx, max_disp, pack_mask):
     """Sum of the enabled path rows (+ vol_row[x] if add_vol) for x0 <= x < x1: stored in

@@ -7,9 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .costs import COSTS
+from .numba_policy import FASTMATH_NO_REASSOC
+
 __all__ = ["COSTS", "Problem", "check_problem", "check_choice", "check_number"]
 
-COSTS = ("sad", "ssd", "zncc", "census")
 _DTYPES = (np.uint8, np.float32, np.float64)
 _CENSUS_BITS = 64
 
@@ -51,7 +53,7 @@ def _as_int(value, name: str) -> int:
     return int(value)
 
 
-@njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn"})
+@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
 def _grey_kernel(src, out, scale):
     n_frac = 0
     for i in range(src.shape[0]):
@@ -130,7 +132,7 @@ def check_problem(left, right, max_disp, window, *, min_disp=0, cost="sad",
     if min(t_frames, h, w) < 1:
         raise ValueError(f"{engine}: empty images {left.shape}; pass non-empty images")
 
-    if cost not in COSTS:
+    if not isinstance(cost, str) or cost not in COSTS:
         raise ValueError(f"{engine}: unknown cost {cost!r}; pass one of {', '.join(COSTS)}")
     if not isinstance(window, (tuple, list)) or len(window) not in (2, 3):
         raise ValueError(f"{engine}: window must be (wx, wy) or (wx, wy, wt), got {window!r}")
@@ -148,7 +150,7 @@ def check_problem(left, right, max_disp, window, *, min_disp=0, cost="sad",
     if wt < 1 or wt > t_frames:
         raise ValueError(f"{engine}: window of {wt} frames but the stack has {t_frames}; pass "
                          f"1 <= wt <= {t_frames}")
-    if cost == "census" and wx * wy - 1 > _CENSUS_BITS:
+    if COSTS[cost].needs_census and wx * wy - 1 > _CENSUS_BITS:
         raise ValueError(f"{engine}: census codes hold {_CENSUS_BITS} bits but a {wx}x{wy} "
                          "window needs " f"{wx * wy - 1}; pass a window of at most 65 pixels "
                          "(e.g. 7x9)")

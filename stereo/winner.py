@@ -9,7 +9,8 @@ exact equality).
 
 Sub-pixel refinement fits the costs at d - 1, d, d + 1: a parabola, or an equiangular (V)
 fit that suits L1-like costs (SAD, census). The offset is clamped to [-0.5, 0.5] and is 0 at
-the ends of the search range.
+the ends of the search range. ``subpixel=True`` picks each cost's fit (equiangular for SAD and
+census, parabola for SSD and ZNCC: :data:`stereo.costs.COSTS`).
 """
 
 from __future__ import annotations
@@ -18,20 +19,20 @@ import numpy as np
 from numba import njit
 from numba import uint64 as u64
 
-from .costs import BIG_KEY, FASTMATH, INT_MAX, cost_of_key
+from .costs import BIG_KEY, COSTS, INT_MAX, cost_of_key
+from .numba_policy import FASTMATH
 
 __all__ = ["SUBPIXEL_MODES", "subpixel_mode", "subpixel_offset", "wta_row", "decode_right",
            "finish_row", "row_buffers", "both_winners", "winners_row"]
 
 SUBPIXEL_MODES = {"none": 0, "parabola": 1, "equiangular": 2}
-_DEFAULT_FIT = {"sad": "equiangular", "census": "equiangular", "ssd": "parabola",
-                "zncc": "parabola"}
 
 
 def subpixel_mode(subpixel, cost: str, engine: str = "engine") -> int:
-    """Kernel code of a ``subpixel`` option: False, True (the cost's fit) or a fit's name."""
+    """Kernel code of a ``subpixel`` option: False, True (the cost's fit,
+    :attr:`stereo.costs.CostSpec.subpixel`) or a fit's name."""
     if subpixel is True:
-        return SUBPIXEL_MODES[_DEFAULT_FIT[cost]]
+        return SUBPIXEL_MODES[COSTS[cost].subpixel]
     if subpixel is False or subpixel is None:
         return 0
     if isinstance(subpixel, str) and subpixel in SUBPIXEL_MODES:

@@ -4,10 +4,7 @@ import numpy as np
 import pytest
 from numpy.lib.stride_tricks import sliding_window_view
 
-from stereo import block_match, spacetime_match, spacetime_sequence
-
-COSTS = ("sad", "ssd", "zncc", "census")
-
+from stereo import COSTS, block_match, spacetime_match, spacetime_sequence
 
 # ---------------------------------------------------------------------------------------------
 # Test data and the brute-force reference
@@ -50,6 +47,8 @@ def reference_costs(left, right, min_disp, max_disp, wx, wy, cost):
 
     left, right: 8-bit images as floats k / 255 (the grey levels are the integers k).
     """
+    if cost not in ("sad", "ssd", "zncc", "census"):
+        raise NotImplementedError(f"no brute-force reference for cost {cost!r}: add one here")
     left = np.rint(left.astype(np.float64) * 255)
     right = np.rint(right.astype(np.float64) * 255)
     t_n, h, w = left.shape
@@ -123,7 +122,7 @@ def as_map(dl, keep=None):
 # Winner-take-all and the L/R check against brute force
 # ---------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("cost", COSTS)
+@pytest.mark.parametrize("cost", list(COSTS))
 def test_wta_equals_brute_force(cost):
     left, right, gt = planar_pair(1)
     ref = reference_costs(left, right, 1, 17, 5, 3, cost)
@@ -137,7 +136,7 @@ def test_wta_equals_brute_force(cost):
     assert np.mean(np.abs(got[ok] - gt[ok]) <= 1) > 0.8
 
 
-@pytest.mark.parametrize("cost", COSTS)
+@pytest.mark.parametrize("cost", list(COSTS))
 def test_lr_check_equals_brute_force(cost):
     left, right, _ = planar_pair(2)
     ref = reference_costs(left, right, 0, 16, 5, 5, cost)
@@ -150,7 +149,7 @@ def test_lr_check_equals_brute_force(cost):
         assert 0.3 < keep.mean() < np.mean(dl >= 0)  # the check removes some, not all
 
 
-@pytest.mark.parametrize("cost", COSTS)
+@pytest.mark.parametrize("cost", list(COSTS))
 def test_spacetime_equals_brute_force(cost):
     left, right, _ = planar_pair(3, frames=3)
     ref = reference_costs(left[:2], right[:2], 0, 16, 3, 3, cost)

@@ -6,7 +6,7 @@ import pytest
 from test_stereo_local import planar_pair, projected_stack
 
 from stereo import block_match, opencv_bm, opencv_sgbm, sgm, spacetime_match
-from stereo.engines import ENGINES, SPACETIME_ENGINES, describe, run_engine
+from stereo.engines import ENGINES, describe, run_engine
 
 
 def direct(matcher, left, right, min_disp):
@@ -75,7 +75,7 @@ def test_registry_names_and_descriptions():
                             "opencv-sgbm"}
     assert set(describe()) == set(ENGINES)
     assert all(isinstance(v, str) and v for v in describe().values())
-    assert set(SPACETIME_ENGINES) <= set(ENGINES)
+    assert {n for n, e in ENGINES.items() if e.spacetime} == {"spacetime", "spacetime-sgm"}
 
 
 def test_every_engine_runs_on_pairs_and_stacks():

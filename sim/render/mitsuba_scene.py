@@ -4,8 +4,8 @@ float64 triangle tables.
 With a rig it also holds the cameras and the projector emitter for real renders (the
 ``direct`` integrator, the lookup's independent check). Conventions it relies on are in
 ``docs/render-model.md`` (Mitsuba's camera frame flips x and y against OpenCV's; the
-projector's ``fov`` is along x; pixel centres at integer coordinates). This module and
-:mod:`sim.backend` are the only ones that import mitsuba / drjit.
+projector's ``fov`` is along x; pixel centres at integer coordinates). Every Mitsuba scene,
+ray cast and render goes through this module.
 """
 
 from __future__ import annotations
