@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.dataset import load_dataset
 from experiments.metrics import evaluate_disparity
 from experiments.visualize import write_figure
+from sim.dataset import load_dataset
 from sim.formats import atomic_write_text
 from stereo import block_match, spacetime_match
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from sim.formats import atomic_write_bytes
 
-__all__ = ["disparity_to_points", "write_ply", "disparity_to_ply"]
+__all__ = ["disparity_to_depth", "disparity_to_points", "write_ply", "disparity_to_ply"]
 
 
 def _colours(image, shape) -> np.ndarray:
@@ -31,6 +31,31 @@ def _colours(image, shape) -> np.ndarray:
     if img.ndim != 3 or img.shape[2] < 3:
         raise ValueError(f"image must be grey (H, W) or RGB (H, W, 3), got {img.shape}")
     return img[:, :, :3]
+
+
+def _intrinsics(calib: Mapping) -> tuple[float, float, float, float, float, float]:
+    """(fx, fy, cx, cy in px, baseline in m, doffs in px) from a Middlebury calib dict."""
+    try:
+        k = np.asarray(calib["cam0"], dtype=np.float64)
+        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+        b = float(calib["baseline"]) / 1000.0
+    except (KeyError, IndexError, TypeError):
+        raise ValueError("calib needs 'cam0' (3x3 K) and 'baseline' (mm), as read_calib_txt "
+                         "returns") from None
+    return fx, fy, cx, cy, b, float(calib.get("doffs", 0.0))
+
+
+def disparity_to_depth(disparity: np.ndarray, calib: Mapping) -> np.ndarray:
+    """Depth Z = f B / (d + doffs) in metres (float64 (H, W)) of a left disparity map (px);
+    NaN where the disparity is NaN/inf or ``d + doffs <= 0``."""
+    d = np.asarray(disparity, dtype=np.float64)
+    if d.ndim != 2:
+        raise ValueError(f"disparity must be (H, W), got shape {d.shape}")
+    fx, _, _, _, b, doffs = _intrinsics(calib)
+    den = d + doffs
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.isfinite(den) & (den > 0)
+        return np.where(ok, fx * b / np.where(ok, den, 1.0), np.nan)
 
 
 def disparity_to_points(
@@ -50,27 +75,15 @@ def disparity_to_points(
     points : float64 (N, 3) in metres, left camera frame; row-major pixel order.
     colours : uint8 (N, 3) RGB, or None without ``image``.
     """
-    d = np.asarray(disparity, dtype=np.float64)
-    if d.ndim != 2:
-        raise ValueError(f"disparity must be (H, W), got shape {d.shape}")
-    try:
-        k = np.asarray(calib["cam0"], dtype=np.float64)
-        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
-        b = float(calib["baseline"]) / 1000.0
-    except (KeyError, IndexError, TypeError):
-        raise ValueError("calib needs 'cam0' (3x3 K) and 'baseline' (mm), as read_calib_txt "
-                         "returns") from None
-    doffs = float(calib.get("doffs", 0.0))
-    den = d + doffs
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ok = np.isfinite(den) & (den > 0)
-        z = np.where(ok, fx * b / np.where(ok, den, 1.0), np.nan)
+    z = disparity_to_depth(disparity, calib)
+    fx, fy, cx, cy, _, _ = _intrinsics(calib)
+    ok = np.isfinite(z)
     if max_depth is not None:
         ok &= z <= max_depth
     ys, xs = np.nonzero(ok)
     zz = z[ys, xs]
     pts = np.stack([(xs - cx) * zz / fx, (ys - cy) * zz / fy, zz], axis=1)
-    cols = None if image is None else _colours(image, d.shape)[ys, xs]
+    cols = None if image is None else _colours(image, z.shape)[ys, xs]
     return pts, cols
 
 

@@ -1,18 +1,26 @@
 """The paper's experiments in simulation: Table I, Fig. 1, Fig. 7, Fig. 8f, Fig. 9 and the
 off-baseline observation, with exact rendered ground truth instead of a hand-made mask.
 
-Every stage writes its numbers atomically to ``<out>/stages/<stage>.json`` together with a
-hash of everything that made them; a rerun (or a run resumed after an interruption) skips
-the stages whose hash matches and whose files exist. Renders are cached by :mod:`sim.cache`.
+This module computes; :mod:`experiments.report` presents (claims, Table I, figures through
+:mod:`experiments.figures`, report.html). Every setting is checked before any work
+(:func:`check_inputs`). Every stage writes its numbers atomically to
+``<out>/stages/<stage>.json`` together with a hash of everything that made them (not the
+output folder, so a copied folder resumes); a rerun (or a run resumed after an interruption)
+skips the stages whose hash matches and whose files exist. A stage that fails does not stop
+the others: the report is written for what finished and names what is missing. Renders are
+cached by :mod:`sim.cache`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from numbers import Integral
 from pathlib import Path
 
 import numpy as np
@@ -20,20 +28,34 @@ from tqdm import tqdm
 
 import scenes
 from experiments import metrics, report, visualize
-from experiments.penalty_plot import write_penalty_plot
 from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
-from experiments.visualize import write_figure
 from sim import patterns as pattern_lib
-from sim.capture import Capture, write_dataset
-from sim.formats import atomic_write_text, read_pfm, read_png, write_json, write_pfm, write_png
+from sim.capture import Capture
+from sim.dataset import DISP_LEFT, write_dataset
+from sim.formats import atomic_write_text, write_json, write_pfm, write_png
 from sim.render import render_capture
 from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match, spacetime_match, spacetime_sequence
 
-__all__ = ["ReproduceConfig", "reproduce"]
+__all__ = ["InputError", "ReproduceConfig", "ReproduceIncomplete", "check_inputs", "reproduce"]
 
 VERSION = 1  # bump when a stage's computation changes, so stale stage results are redone
+
+# The per-pixel stddev over noise trials (metrics.disparity_std_over_trials) needs two
+# captures to measure a spread.
+MIN_TRIALS = 2
+
+
+def first_scored_frame(wt_values) -> int:
+    """Index of the first scored dynamic frame: the first with a full window of the largest
+    w_t (frames 0 .. max(w_t) - 1) behind it; earlier frames only warm the window."""
+    return max(wt_values) - 1
+
+
+def min_dynamic_frames(wt_values) -> int:
+    """Fewest stop-motion frames that leave one scored frame for the largest w_t."""
+    return first_scored_frame(wt_values) + 1
 
 
 @dataclass(frozen=True)
@@ -68,18 +90,30 @@ class ReproduceConfig:
     sensor: SensorModel = field(default_factory=SensorModel)
 
     def __post_init__(self):
-        if self.trials < 2:
-            raise ValueError(f"trials must be >= 2 for a standard deviation, got {self.trials}")
+        """Check the settings that need no scene or rig (see :func:`check_inputs` for the
+        rest); ValueError naming the field and what it needs."""
+        if self.trials < MIN_TRIALS:
+            raise ValueError(f"trials must be >= {MIN_TRIALS} for a standard deviation, got "
+                             f"{self.trials}")
         if not self.wt_values or min(self.wt_values) < 1:
             raise ValueError(f"wt_values must be temporal window sizes >= 1, got "
                              f"{self.wt_values}")
-        if self.dynamic_frames < max(self.wt_values):
+        absent = sorted({w for ws in report.required_wt_values().values() for w in ws}
+                        - set(self.wt_values))
+        if absent:
+            needs = "; ".join(f"{what} w_t = {', '.join(map(str, ws))}"
+                              for what, ws in report.required_wt_values().items())
+            raise ValueError(f"wt_values must include w_t = {', '.join(map(str, absent))} "
+                             f"({needs}), got {self.wt_values}")
+        if self.dynamic_frames < min_dynamic_frames(self.wt_values):
             raise ValueError(f"dynamic_frames ({self.dynamic_frames}) must be >= the largest "
                              f"w_t ({max(self.wt_values)})")
         for name in ("snb", "random", "gray"):
             if name not in self.patterns:
                 raise ValueError(f"patterns must include {name!r} (Table I compares snb, random "
                                  f"and gray), got {self.patterns}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, Integral) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0 (numpy seeds), got {self.seed!r}")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -122,10 +156,14 @@ class _Stages:
         self.dir = out / "stages"
         self.timings: dict[str, float] = {}
         self.code = _code_fingerprint()
+        self.missing: list[dict] = []  # {"stage", "what", "reason"} of stages that did not end
+        self.interrupted = False
 
     def run(self, name: str, inputs: dict, compute: Callable[[], dict]) -> dict:
+        # The output folder is not an input: a copied or moved results folder resumes.
+        settings = {k: v for k, v in self.config.to_dict().items() if k != "out"}
         key = _hash({"stage": name, "version": VERSION, "code": self.code, "inputs": inputs,
-                     "config": self.config.to_dict()})
+                     "config": settings})
         path = self.dir / f"{name}.json"
         if path.is_file():
             try:
@@ -143,6 +181,37 @@ class _Stages:
         self.timings[name] = time.perf_counter() - t0
         write_json(path, {"key": key, "result": result, "files": sorted(files)})
         tqdm.write(f"[reproduce] {name}: done in {self.timings[name]:.1f} s")
+        return result
+
+    def attempt(self, name: str, what: str, compute: Callable[[], dict]) -> dict | None:
+        """:meth:`run`, or None when the stage fails or the run was interrupted: then
+        ``missing`` gets {"stage", "what", "reason"} and a failure's traceback goes to
+        ``stages/<name>.error.txt``. After Ctrl-C (``interrupted``) later stages are skipped."""
+        error_file = self.dir / f"{name}.error.txt"
+        if self.interrupted:
+            self.missing.append({"stage": name, "what": what,
+                                 "reason": "not run: the run was interrupted"})
+            return None
+        t0 = time.perf_counter()
+        try:
+            result = self.run(name, {}, compute)
+        except KeyboardInterrupt:
+            self.interrupted = True
+            self.missing.append({"stage": name, "what": what,
+                                 "reason": f"stage {name} interrupted (Ctrl-C)"})
+            return None
+        except Exception as exc:  # a late stage's failure must not cost the finished ones
+            atomic_write_text(error_file, traceback.format_exc())
+            first = (str(exc).strip().splitlines() or [""])[0]
+            reason = (f"stage {name} failed: {type(exc).__name__}"
+                      + (f": {first}" if first else "")
+                      + f" (traceback in {error_file.relative_to(self.out)})")
+            self.timings[name] = time.perf_counter() - t0
+            tqdm.write(f"[reproduce] {name}: FAILED after {self.timings[name]:.1f} s: "
+                       f"{type(exc).__name__}: {first}")
+            self.missing.append({"stage": name, "what": what, "reason": reason})
+            return None
+        error_file.unlink(missing_ok=True)
         return result
 
 
@@ -198,7 +267,7 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     cap = _capture(config.scene_static, rig, images, wt_max, config, seed=(config.seed, 0))
     gt, mask = _gt_arrays(cap, 0)
     ds = write_dataset(cap, out / "datasets" / f"static-{family}")
-    files = [str(ds.relative_to(out) / "disp0GT.pfm")]
+    files = [str(ds.relative_to(out) / DISP_LEFT)]
     maps = {wt: [] for wt in config.wt_values}
     for trial in tqdm(range(config.trials), desc=f"static {family}", unit="trial",
                       leave=False):
@@ -236,7 +305,7 @@ def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
                    frames=n)
     ds = write_dataset(cap, out / "datasets" / f"dynamic-{family}")
     left, right = _to_float(cap.left), _to_float(cap.right)
-    first = max(config.wt_values) - 1
+    first = first_scored_frame(config.wt_values)
     scored = list(range(first, n))
     moving = {f: _moving_mask(cap, f, first + 1) for f in scored}
     files = []
@@ -386,109 +455,113 @@ def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
 
 
 # --------------------------------------------------------------------------------------------
-# Figures
+# Checks before any work
 # --------------------------------------------------------------------------------------------
 
-def _fig9(out: Path, table: dict, rig: Rig) -> str:
-    """Fig. 9: SNB / RAND / GRAY disparity at w_t = 3, static and dynamic, and the dynamic
-    scene at the paper's windows (SNB 3, RAND 5, GRAY 7), each row beside its GT."""
-    import matplotlib
+class InputError(ValueError):
+    """A setting of :class:`ReproduceConfig` that cannot work: ``field`` names it,
+    ``problem`` says what is wrong and what would work."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    vmin, vmax = rig.disparity_range()
-    rows = [("static", {"snb": 3, "random": 3, "gray": 3}),
-            ("dynamic", {"snb": 3, "random": 3, "gray": 3}),
-            ("dynamic", {"snb": 3, "random": 5, "gray": 7})]
-    fig, axes = plt.subplots(len(rows), 4, figsize=(16, 3.2 * len(rows)),
-                             constrained_layout=True)
-    for row, (section, windows) in enumerate(rows):
-        cells = table[section]
-        first = cells["snb"]["3"]
-        ds = out / first["dataset"]
-        frame = None if section == "static" else max(int(f) for f in first["frames"])
-        suffix = "" if frame is None else f"/{frame:04d}"
-        gt = read_pfm(ds / (f"disp0GT{suffix}.pfm" if frame is not None else "disp0GT.pfm"))
-        mask = read_png(ds / (f"mask0nocc{suffix}.png" if frame is not None else
-                              "mask0nocc.png"))
-        panels = [("GT, evaluated mask",
-                   np.where(np.isfinite(gt) & (mask == 255), gt, np.nan))]
-        for p, wt in windows.items():
-            c = cells[p][str(wt)]
-            path = c["map"] if frame is None else c["frames"][str(frame)]["map"]
-            panels.append((f"{report.PATTERN_LABELS[p]}, w_t={wt}", read_pfm(out / path)))
-        for ax, (title, d) in zip(axes[row], panels, strict=True):
-            d = np.where(np.isfinite(d), d, np.nan)
-            ax.imshow(visualize.colorize_disparity(d, vmin=vmin, vmax=vmax))
-            ax.set_title(f"{section}" + ("" if frame is None else f" frame {frame}") + f": {title}")
-            ax.axis("off")
-    sm = plt.cm.ScalarMappable(cmap="turbo", norm=plt.Normalize(vmin, vmax))
-    fig.colorbar(sm, ax=axes, shrink=0.8, label="disparity (px); black = no estimate")
-    write_figure(fig, out / "figures/fig9.png", dpi=80)
-    return "figures/fig9.png"
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field}: {problem}")
+        self.field = field
+        self.problem = problem
 
 
-def _table1_plot(out: Path, table: dict) -> str:
-    """Plot of Table I: RMS and correct share against w_t, static and dynamic."""
-    import matplotlib
+def _scene_names(moving: bool) -> str:
+    """The built-in scenes that move (or do not), comma-separated."""
+    return ", ".join(n for n in scenes.builtin_names()
+                     if scenes.load_scene(n).is_dynamic == moving)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True)
-    wts = [int(w) for w in table["meta"]["wt_values"]]
-    for p in table["meta"]["patterns"]:
-        label = report.PATTERN_LABELS.get(p, p)
-        s = [table["static"][p][str(w)] for w in wts]
-        d = [table["dynamic"][p][str(w)] for w in wts]
-        axes[0].plot(wts, [report.correct_fraction(c) * 100 for c in s], "o-", label=label)
-        axes[1].plot(wts, [c["rms"] for c in s], "o-", label=label)
-        axes[2].plot(wts, [report.correct_fraction(c) * 100 for c in d], "o-", label=label)
-    axes[0].set_title("static: evaluated pixels within 1 px (%)")
-    axes[1].set_title("static: RMS error of estimates (px)")
-    axes[1].set_yscale("log")
-    axes[2].set_title("dynamic: evaluated pixels within 1 px (%)")
-    for ax in axes:
-        ax.set_xlabel("temporal window w_t (frames)")
-        ax.grid(alpha=0.3)
-        ax.legend()
-    write_figure(fig, out / "figures/table1.png", dpi=80)
-    return "figures/table1.png"
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError("out", f"{out} is a file; pass a folder (created if absent)")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError("out", f"{parent} is a file, so {out} cannot be created; pass a "
+                                "folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError("out", f"cannot write in {parent}; pass a folder you can write to")
+
+
+def check_inputs(config: ReproduceConfig) -> None:
+    """Check, before any rendering, what :func:`reproduce` will need from ``config``: a
+    writable output folder, rigs at ``scale`` whose images hold the matching windows, every
+    pattern drawable for their projector, and scenes that exist (the static one still, the
+    dynamic one moving). Raises :class:`InputError` naming the field. Takes about a second.
+    """
+    _check_out(Path(config.out))
+    rigs = []
+    for offset in ((0.0, 0.0, 0.0), config.projector_offset_off,
+                   *((0.0, -dy, 0.0) for dy in config.offset_sweep_m)):
+        try:
+            rigs.append(Rig.default(config.scale, projector_offset=offset))
+        except ValueError as exc:
+            raise InputError("scale", str(exc)) from None
+    rig = rigs[0]
+    w, h = rig.left.width, rig.left.height
+    wx = max(config.window[0], config.block_window[0])
+    wy = max(config.window[1], config.block_window[1])
+    if wx > w or wy > h:
+        raise InputError("scale", f"gives {w}x{h} images, smaller than the {wx}x{wy} matching "
+                                  "windows; pass a larger scale")
+    for family in (*config.patterns, "single-shot"):
+        if family != "single-shot" and family not in pattern_lib.FAMILIES:
+            raise InputError("patterns", f"unknown pattern family {family!r}; pass some of "
+                                         f"{', '.join(pattern_lib.FAMILIES)}")
+        try:
+            _pattern_images(family, rig, config.seed)
+        except ValueError as exc:
+            raise InputError("scale", f"the {family} pattern does not fit the "
+                                      f"{rig.projector.width}x{rig.projector.height} "
+                                      f"projector: {exc}") from None
+    loaded = {}
+    for field_name, frames in (("scene_static", None), ("scene_dynamic", config.dynamic_frames),
+                               ("scene_cloud", None), ("scene_offbaseline", None)):
+        try:
+            loaded[field_name] = scenes.load_scene(getattr(config, field_name), frames=frames)
+        except ValueError as exc:
+            raise InputError(field_name, str(exc)) from None
+    if loaded["scene_static"].is_dynamic:
+        raise InputError("scene_static", f"{config.scene_static!r} moves, but the static "
+                                         "scores and stddev need a still scene; pass one of "
+                                         f"{_scene_names(moving=False)}")
+    if not loaded["scene_dynamic"].is_dynamic:
+        raise InputError("scene_dynamic", f"{config.scene_dynamic!r} does not move, so the "
+                                          "dynamic columns would have no moving region; pass "
+                                          f"one of {_scene_names(moving=True)}")
 
 
 # --------------------------------------------------------------------------------------------
 # Driver
 # --------------------------------------------------------------------------------------------
 
-def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
-    """Run every experiment; returns {"table": ..., "claims": ..., "paths": ...}.
+class ReproduceIncomplete(RuntimeError):
+    """Some stages (or figures) did not finish; the partial report is written.
 
-    Writes into ``config.out``: table1.json, table1.md, claims.md, report.html, figures/,
-    maps/ (every disparity map as PFM), datasets/ (the rendered captures as Middlebury-style
-    folders, so ``activestereo eval`` can recompute any number), stages/ (resume state).
+    ``result``: what :func:`reproduce` returns for a full run, for the finished parts;
+    ``missing``: {"what", "reason"} of every missing part; ``report``: report.html's path;
+    ``interrupted``: the run was stopped with Ctrl-C.
     """
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    rig = Rig.default(config.scale)
-    stages = _Stages(out, config)
 
-    static, dynamic = {}, {}
-    for fam in config.patterns:
-        static[fam] = stages.run(f"static-{fam}", {},
-                                 lambda fam=fam: _stage_static(out, rig, config, fam))
-    for fam in config.patterns:
-        dynamic[fam] = stages.run(f"dynamic-{fam}", {},
-                                  lambda fam=fam: _stage_dynamic(out, rig, config, fam))
-    fig1 = stages.run("fig1", {}, lambda: _stage_fig1(out, rig, config))
-    offb = stages.run("offbaseline", {}, lambda: _stage_offbaseline(out, rig, config))
-    cloud = stages.run("fig8f", {}, lambda: _stage_cloud(out, rig, config))
+    def __init__(self, message: str, *, result: dict, missing: list[dict], report: Path,
+                 interrupted: bool):
+        super().__init__(message)
+        self.result = result
+        self.missing = missing
+        self.report = report
+        self.interrupted = interrupted
 
+
+def _table_meta(config: ReproduceConfig, rig: Rig) -> dict:
+    """Table I's ``meta``: scenes, resolution, mask, aggregation, engine and the config."""
     from sim.backend import variant
 
     wx, wy = config.window
-    meta = {
+    return {
         "scene_static": config.scene_static, "scene_dynamic": config.scene_dynamic,
         "resolution": f"{rig.left.width}x{rig.left.height}",
         "mask": "evaluated = non-occluded and lit by the projector (mask0nocc.png == 255)",
@@ -501,56 +574,62 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
         "trials": config.trials, "dynamic_frames": config.dynamic_frames,
         "mitsuba_variant": variant(), "config": config.to_dict(),
     }
-    table = {"meta": meta, "static": static, "dynamic": dynamic}
-    claims = report.compute_claims(table, fig1=fig1, offbaseline=offb)
 
-    penalty = write_penalty_plot(out / "figures")
-    fig9 = _fig9(out, table, rig)
-    t1plot = _table1_plot(out, table)
-    write_json(out / "table1.json", {**table, "fig1": fig1, "offbaseline": offb,
-                                     "fig8f": cloud, "claims": claims})
-    md = report.table1_markdown(table)
-    atomic_write_text(out / "table1.md", md)
-    atomic_write_text(out / "claims.md", report.claims_markdown(claims))
 
-    pct, num = report.format_percent, report.format_number
-    fig1_rows = [[k, pct(v["coverage"]), num(v["rms"]), pct(v["bad_1_0"]),
-                  pct(report.correct_fraction(v))] for k, v in fig1.items()]
-    entries = [("on_baseline", offb["on_baseline"]), ("off_baseline", offb["off_baseline"])]
-    entries += [("sweep", e) for e in offb["sweep"]]
-    off_rows = [[tag, f"{abs(e['projector_offset_m'][1]) * 100:.0f} cm above", kind,
-                 pct(e[kind]["coverage"]), num(e[kind]["rms"]),
-                 pct(report.correct_fraction(e[kind])), str(e["sideways_pixels"])]
-                for tag, e in entries for kind in ("single_shot", "spacetime")]
-    figures = [
-        (fig9, "Fig. 9: disparity at w_t = 3, static (top) and dynamic (middle); bottom: "
-               "dynamic at the paper's windows (SNB 3, RAND 5, GRAY 7); GT on the left"),
-        (t1plot, "Table I as curves"),
-        *[(static[p]["3"]["error_map"], f"Signed error, static {report.PATTERN_LABELS[p]}, "
-                                        "w_t = 3") for p in ("snb", "random", "gray")],
-        (fig1["passive"]["figure"], "Fig. 1a: passive block stereo (ambient light only)"),
-        (fig1["single_shot"]["figure"], "Fig. 1b: block stereo with the single-shot SNB"),
-        (fig1["single_shot"]["image"], "Left camera image with the single-shot SNB"),
-        (str(Path(penalty["png"]).relative_to(out)), "Fig. 7: penalty of each coding"),
-        (cloud["figure"], f"Fig. 8: {config.scene_cloud}, SNB w_t=3, disparity"),
-        (cloud["view"], f"Fig. 8f: its point cloud, seen from the side ({cloud['ply']})"),
-    ]
-    elapsed = time.perf_counter() - t_start
-    notes = ["Stage times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in
-                                              stages.timings.items()),
-             f"Total {elapsed:.1f} s. Mitsuba variant {meta['mitsuba_variant']}.",
-             "Every number recomputes with `activestereo eval DATASET MAP.pfm` from the "
-             "files named in table1.json (dynamic: add --frame N)."]
-    extra_tables = {
-        "Fig. 1: block stereo on the static scene": (
-            ["capture", "coverage %", "RMS px", "bad1 %", "correct %"], fig1_rows),
-        "Projector on / off the baseline (sideways wall pixels only)": (
-            ["rig", "projector", "engine", "coverage %", "RMS px", "correct %", "pixels"],
-            off_rows),
-    }
-    report.write_report_html(out / "report.html", table, claims, figures,
-                             extra_tables=extra_tables, notes=notes)
+def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
+    """Run every experiment; returns {"table", "claims", "elapsed_s" (s), "timings" (s per
+    stage), "report" (report.html's path)}.
+
+    Checks ``config`` first (:func:`check_inputs`, InputError before any work). Writes into
+    ``config.out``: table1.json, table1.md, claims.md, report.html, figures/, maps/ (every
+    disparity map as PFM), datasets/ (the rendered captures as Middlebury-style folders, so
+    ``activestereo eval`` can recompute any number), stages/ (resume state). A stage that
+    fails does not stop the others; the report is then written for what finished, names what
+    is missing and why, and :class:`ReproduceIncomplete` is raised.
+    """
+    check_inputs(config)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    rig = Rig.default(config.scale)
+    stages = _Stages(out, config)
+
+    static, dynamic = {}, {}
+    for fam in config.patterns:
+        label = report.PATTERN_LABELS.get(fam, fam)
+        result = stages.attempt(f"static-{fam}", f"Table I static {label} columns",
+                                lambda fam=fam: _stage_static(out, rig, config, fam))
+        if result is not None:
+            static[fam] = result
+    for fam in config.patterns:
+        label = report.PATTERN_LABELS.get(fam, fam)
+        result = stages.attempt(f"dynamic-{fam}", f"Table I dynamic {label} columns",
+                                lambda fam=fam: _stage_dynamic(out, rig, config, fam))
+        if result is not None:
+            dynamic[fam] = result
+    fig1 = stages.attempt("fig1", "Fig. 1 and its table", lambda: _stage_fig1(out, rig, config))
+    offb = stages.attempt("offbaseline", "the projector on / off the baseline table",
+                          lambda: _stage_offbaseline(out, rig, config))
+    cloud = stages.attempt("fig8f", "Fig. 8f (point cloud)",
+                           lambda: _stage_cloud(out, rig, config))
+
+    table = {"meta": _table_meta(config, rig), "static": static, "dynamic": dynamic}
+    written = report.write_reproduction_report(
+        out, table, fig1=fig1, offbaseline=offb, cloud=cloud,
+        disparity_range=rig.disparity_range(), timings=stages.timings, started_s=t_start,
+        missing=[{"what": m["what"], "reason": m["reason"]} for m in stages.missing])
+    result = {"table": table, "claims": written["claims"], "elapsed_s": written["elapsed_s"],
+              "timings": stages.timings, "report": written["report"]}
+    missing = written["missing"]
+    if missing:
+        tqdm.write(f"[reproduce] wrote a PARTIAL report {written['report']}: "
+                   f"{len(missing)} part(s) missing ({written['elapsed_s']:.1f} s)")
+        first = missing[0]
+        more = f" (and {len(missing) - 1} more missing parts)" if len(missing) > 1 else ""
+        raise ReproduceIncomplete(
+            f"{first['what']}: {first['reason']}{more}; wrote a partial report naming what is "
+            f"missing: {written['report']}", result=result, missing=missing,
+            report=written["report"], interrupted=stages.interrupted)
     tqdm.write(f"[reproduce] wrote {out / 'report.html'}, table1.md, table1.json "
-               f"({elapsed:.1f} s)")
-    return {"table": table, "claims": claims, "elapsed_s": elapsed,
-            "timings": stages.timings}
+               f"({written['elapsed_s']:.1f} s)")
+    return result

@@ -1,23 +1,21 @@
-"""Plain data of a render: ground truth per view, clean renders, captures, dataset folders.
+"""Plain data of a render: ground truth per view, clean renders, captures.
 
 Frames and GT are in each camera's own pixel grid. Units: depth metres (camera z), disparity
-px, radiance as in :mod:`sim.sensor`.
+px, radiance as in :mod:`sim.sensor`. Dataset folders: :mod:`sim.dataset`
+(``docs/dataset.md``).
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
-from sim.formats import atomic_write_bytes, write_json, write_pfm, write_png
 from sim.rig import Rig
 from sim.sensor import SensorModel, apply_sensor
 
-__all__ = ["ViewGroundTruth", "CleanRender", "Capture", "write_dataset", "sensor_frames",
-           "MASK_EVALUATED", "MASK_EXCLUDED", "MASK_NONE"]
+__all__ = ["ViewGroundTruth", "CleanRender", "Capture", "sensor_frames", "MASK_EVALUATED",
+           "MASK_EXCLUDED", "MASK_NONE"]
 
 MASK_EVALUATED, MASK_EXCLUDED, MASK_NONE = 255, 128, 0
 
@@ -121,7 +119,8 @@ class Capture:
         for static scenes).
     gt_left, gt_right: tuple of N ViewGroundTruth (the same object repeated for static scenes).
     pattern_index: int (N,) pattern of each frame (f % T).
-    rig, sensor, seed: what made it; meta: the JSON-able record written to capture.json.
+    rig, sensor, seed: what made it; meta: the JSON-able record of the capture
+    (written to the dataset's capture.json by :func:`sim.dataset.write_dataset`).
     """
 
     left: np.ndarray
@@ -169,92 +168,3 @@ def sensor_frames(rad_l, rad_r, amb_l, amb_r, sensor: SensorModel, seed):
     left = apply_sensor(rad_l, amb_l, sensor, base + [0])
     right = apply_sensor(rad_r, amb_r, sensor, base + [1])
     return left, right
-
-
-def _grey8(img: np.ndarray) -> np.ndarray:
-    return img if img.dtype in (np.uint8, np.uint16) else np.clip(img, 0, 255).astype(np.uint8)
-
-
-_FRAME_DIRS = ("im0", "im1", "disp0GT", "disp1GT", "depth0GT", "mask0nocc")
-
-
-def _remove_stale_frames(out: Path, n_images: int, n_gt: int) -> None:
-    """Delete NNNN.png/.pfm files a previous, longer (or dynamic) capture left behind."""
-    for name in _FRAME_DIRS:
-        keep = n_images if name in ("im0", "im1") else n_gt
-        folder = out / name
-        if not folder.is_dir():
-            continue
-        for f in folder.iterdir():
-            if f.suffix in (".png", ".pfm") and f.stem.isdigit() and int(f.stem) >= keep:
-                f.unlink()
-        if not any(folder.iterdir()):
-            folder.rmdir()
-
-
-def write_dataset(capture: Capture, out_dir: str | os.PathLike, *,
-                  progress: bool = False) -> Path:
-    """Write ``capture`` as a dataset folder (layout of ``notes/rig-contract.md``).
-
-    Files: calib.txt, rig.yaml, im0.png/im1.png (frame 0), im0/NNNN.png and im1/NNNN.png,
-    disp0GT.pfm, disp1GT.pfm, depth0GT.pfm, mask0nocc.png, mask1nocc.png, gt_points.ply,
-    capture.json; for dynamic captures also disp0GT/, disp1GT/, depth0GT/, mask0nocc/
-    with one NNNN file per frame. Frame files a previous capture left in ``out_dir`` are
-    removed. Returns the folder.
-    """
-    import trimesh
-
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a folder; pass a folder for --out")
-    out.mkdir(parents=True, exist_ok=True)
-    n = capture.n_frames
-    dynamic = len({id(g) for g in capture.gt_left}) > 1
-    _remove_stale_frames(out, n, n if dynamic else 0)
-    steps = 4 + n + (n if dynamic else 0)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=steps, desc="write", unit="file", leave=False)
-
-    def tick():
-        if bar is not None:
-            bar.update(1)
-
-    capture.rig.write_calib_txt(out / "calib.txt")
-    capture.rig.write_opencv_yaml(out / "rig.yaml")
-    tick()
-    write_png(out / "im0.png", _grey8(capture.left[0]))
-    write_png(out / "im1.png", _grey8(capture.right[0]))
-    for f in range(n):
-        write_png(out / "im0" / f"{f:04d}.png", _grey8(capture.left[f]))
-        write_png(out / "im1" / f"{f:04d}.png", _grey8(capture.right[f]))
-        tick()
-    gl, gr = capture.gt_left[0], capture.gt_right[0]
-    write_pfm(out / "disp0GT.pfm", gl.disparity)
-    write_pfm(out / "disp1GT.pfm", gr.disparity)
-    write_pfm(out / "depth0GT.pfm", gl.depth)
-    write_png(out / "mask0nocc.png", gl.mask())
-    write_png(out / "mask1nocc.png", gr.mask())
-    tick()
-    if dynamic:
-        for f in range(n):
-            gl_f, gr_f = capture.gt_left[f], capture.gt_right[f]
-            write_pfm(out / "disp0GT" / f"{f:04d}.pfm", gl_f.disparity)
-            write_pfm(out / "disp1GT" / f"{f:04d}.pfm", gr_f.disparity)
-            write_pfm(out / "depth0GT" / f"{f:04d}.pfm", gl_f.depth)
-            write_png(out / "mask0nocc" / f"{f:04d}.png", gl_f.mask())
-            tick()
-    pts = gl.points(capture.rig.left)
-    ply = trimesh.PointCloud(pts).export(file_type="ply")
-    atomic_write_bytes(out / "gt_points.ply", ply if isinstance(ply, bytes) else ply.encode())
-    tick()
-    meta = dict(capture.meta)
-    meta.update(n_frames=n, pattern_index=[int(i) for i in capture.pattern_index],
-                dynamic=dynamic, image_size=[capture.shape[1], capture.shape[0]])
-    write_json(out / "capture.json", meta)
-    tick()
-    if bar is not None:
-        bar.close()
-    return out

@@ -1,4 +1,5 @@
-"""File formats others read: PFM, Middlebury ``calib.txt``, exact PNGs, and atomic writes.
+"""File formats others read: PFM, Middlebury ``calib.txt``, exact PNGs, PLY point clouds, and
+atomic writes. Which file of a dataset folder holds what: :mod:`sim.dataset` (``docs/dataset.md``).
 
 Every writer here writes to a temporary file in the target folder and renames it into place,
 so a reader never sees a half-written file and an interrupted run leaves nothing behind.
@@ -25,6 +26,7 @@ __all__ = [
     "read_png",
     "write_calib_txt",
     "read_calib_txt",
+    "write_ply_points",
 ]
 
 
@@ -225,3 +227,42 @@ def read_calib_txt(path: str | os.PathLike) -> dict:
             raise ValueError(f"{path}: missing {key}=")
     out.setdefault("doffs", 0.0)
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# PLY point clouds
+# ---------------------------------------------------------------------------------------------
+
+def write_ply_points(path: str | os.PathLike, points: np.ndarray,
+                     colours: np.ndarray | None = None, *, comment: str | None = None) -> Path:
+    """Write points as a binary little-endian PLY (readable by trimesh, MeshLab, Open3D).
+
+    points: (N, 3), stored as float32 x, y, z. colours: uint8 (N, 3) RGB, stored as uchar red,
+    green, blue, or None. comment: one header line. Returns the path.
+    """
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must be (N, 3), got shape {pts.shape}")
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if colours is not None:
+        colours = np.asarray(colours)
+        if colours.dtype != np.uint8 or colours.shape != pts.shape:
+            raise ValueError(f"colours must be uint8 (N, 3) like the points, got "
+                             f"{colours.dtype} {colours.shape}")
+        fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    vertices = np.empty(len(pts), dtype=fields)
+    for i, axis in enumerate("xyz"):
+        vertices[axis] = pts[:, i]
+    if colours is not None:
+        for i, channel in enumerate(("red", "green", "blue")):
+            vertices[channel] = colours[:, i]
+    types = {"<f4": "float", "u1": "uchar"}
+    lines = ["ply", "format binary_little_endian 1.0"]
+    if comment:
+        if "\n" in comment:
+            raise ValueError("the PLY comment must be one line")
+        lines.append(f"comment {comment}")
+    lines.append(f"element vertex {len(pts)}")
+    lines += [f"property {types[t]} {name}" for name, t in fields]
+    header = ("\n".join(lines + ["end_header"]) + "\n").encode("ascii")
+    return atomic_write_bytes(path, header + vertices.tobytes())

@@ -422,17 +422,23 @@ class Rig:
         near, far = self.working_range
         return float(self.depth_to_disparity(far)), float(self.depth_to_disparity(near))
 
-    def calib(self) -> dict:
-        """Middlebury calib dict for :func:`sim.formats.write_calib_txt` (baseline in mm)."""
-        vmin, vmax = self.disparity_range()
+    def calib(self, vmin: float | None = None, vmax: float | None = None) -> dict:
+        """Middlebury calib dict for :func:`sim.formats.write_calib_txt` (baseline in mm).
+
+        vmin, vmax: disparity bounds in px (Middlebury: tight bounds of the scene's GT);
+        each one left None comes from :meth:`disparity_range` (the working range).
+        """
+        range_min, range_max = self.disparity_range()
         return {"cam0": self.left.K, "cam1": self.right.K, "doffs": self.doffs,
                 "baseline": self.baseline * 1000.0, "width": self.left.width,
                 "height": self.left.height, "ndisp": self.ndisp, "isint": 0,
-                "vmin": vmin, "vmax": vmax}
+                "vmin": range_min if vmin is None else float(vmin),
+                "vmax": range_max if vmax is None else float(vmax)}
 
-    def write_calib_txt(self, path: str | os.PathLike) -> Path:
-        """Write Middlebury ``calib.txt``; returns the path."""
-        return write_calib_txt(path, self.calib())
+    def write_calib_txt(self, path: str | os.PathLike, *, vmin: float | None = None,
+                        vmax: float | None = None) -> Path:
+        """Write Middlebury ``calib.txt`` (vmin/vmax as in :meth:`calib`); returns the path."""
+        return write_calib_txt(path, self.calib(vmin, vmax))
 
     def opencv_yaml(self) -> str:
         """OpenCV FileStorage YAML text: image size, K1 D1 K2 D2 R T, R1 R2 P1 P2 Q and the
@@ -440,7 +446,8 @@ class Rig:
         and brightness)."""
         import cv2
 
-        fs = cv2.FileStorage("rig.yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
+        # in memory: the name only picks the format
+        fs = cv2.FileStorage(".yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
         fs.write("image_width", self.left.width)
         fs.write("image_height", self.left.height)
         fs.write("K1", self.left.K)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 import sys
-import types
 
 import numpy as np
 import pytest
@@ -56,7 +56,7 @@ def known(tmp_path):
 
 def test_eval_known_pfm_hand_numbers(known, capsys):
     root, est = known
-    assert main(["eval", str(root), str(est)]) == 0
+    assert main(["eval", str(root), str(est), "--print-json"]) == 0
     out = json.loads(capsys.readouterr().out)
     non, all_ = out["nonocc"], out["all"]
     # nonocc: rows 1..7 x columns 1..9 = 63 pixels, one hole, one error of 1.5
@@ -83,6 +83,27 @@ def test_eval_known_pfm_hand_numbers(known, capsys):
         assert r["aggregation"] == "pooled over pixels"
         assert r["thresholds"] == [0.5, 1.0, 2.0, 4.0]
     assert out["frame"] == 0 and out["estimate"] == str(est)
+
+
+def test_eval_prints_one_summary_line_per_mask_with_the_json_numbers(known, tmp_path, capsys):
+    root, est = known
+    assert main(["eval", str(root), str(est), "--json", str(tmp_path / "r.json")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    full = json.loads((tmp_path / "r.json").read_text())
+    by_mask = {line.split(":", 1)[0]: line for line in lines if ":" in line}
+    assert {"nonocc", "all"} <= set(by_mask)
+    assert len(lines) < 6  # two summaries, the legend, "wrote": no JSON dump
+    for mask in ("nonocc", "all"):
+        r, line = full[mask], by_mask[mask]
+        assert f"{r['n_evaluated']} px evaluated" in line
+        assert f"coverage {100 * r['coverage']:.1f} %" in line
+        for t, key in ((0.5, "bad_0_5"), (1, "bad_1_0"), (2, "bad_2_0"), (4, "bad_4_0")):
+            assert f"bad-{t:g} {100 * r[key]:.1f} %" in line
+        assert f"rms {r['rms']:.3f} px" in line and f"avgerr {r['avgerr']:.3f} px" in line
+        assert f"depth rms {r['depth_rms_m']:.4f} m" in line
+    # the hand numbers: 62 of 63 estimated, one error of 1.5 px
+    assert "coverage 98.4 %" in by_mask["nonocc"] and "bad-1 1.6 %" in by_mask["nonocc"]
+    assert any("wrote" in line and "r.json" in line for line in lines)
 
 
 def test_eval_json_file_mask_and_error_map(known, tmp_path, capsys):
@@ -112,6 +133,8 @@ def test_eval_errors(known, tmp_path, capsys):
     assert main(["eval", str(root), str(tmp_path / "ok.pfm")]) == 2
     assert "disp0GT.pfm" in capsys.readouterr().err
     assert main(["eval", str(root), str(tmp_path / "ok.pfm"), "--thresholds", "x"]) == 2
+    assert main(["eval", str(root), str(tmp_path / "ok.pfm"), "--error-limit", "0"]) == 2
+    assert "--error-limit" in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------------------- match
@@ -125,22 +148,26 @@ def textured_pair(h, w, d, seed=0, frames=1):
 
 @pytest.fixture
 def fake_engines(monkeypatch):
-    """A stand-in registry that records calls (the real one is tested by the stereo helper)."""
+    """Two stand-in engines in stereo.ENGINES that record their calls (the real ones are
+    tested by the stereo helper)."""
+    from stereo.engines import Engine
+
     calls = []
 
-    def run_engine(name, left, right, *, max_disp, **options):
-        calls.append({"name": name, "left": left, "right": right, "max_disp": max_disp,
-                      "options": options})
+    def options(left, right, max_disp, *, window=None, cost=None, lr_check=True, min_disp=0,
+                P1=None):
+        """The options the fakes take."""
+
+    def fake_run(left, right, *, max_disp, **opts):
+        calls.append({"left": left, "right": right, "max_disp": max_disp, "options": opts})
         h, w = left.shape[-2:]
         out = np.full((h, w), 2.0, np.float32)
         out[0, 0] = np.nan
         return out
 
-    fake = types.ModuleType("stereo.engines")
-    fake.ENGINES = {"fake-bm": None, "spacetime-fake": None}
-    fake.run_engine = run_engine
-    monkeypatch.setitem(sys.modules, "stereo.engines", fake)
-    monkeypatch.setattr(stereo, "engines", fake, raising=False)
+    for name, spacetime in (("fake-bm", False), ("spacetime-fake", True)):
+        monkeypatch.setitem(stereo.ENGINES, name, Engine(name, fake_run, options,
+                                                         f"{name} stand-in", spacetime))
     return calls
 
 
@@ -162,6 +189,7 @@ def test_match_plumbing(tmp_path, fake_engines, capsys):
     assert out.with_suffix(".png").is_file()
     stdout = capsys.readouterr().out
     assert " ms " in stdout and "wrote" in stdout
+    assert len(fake_engines) == 2  # a warm-up call, then the timed one
 
     # space-time engine: the window's third number of frames, starting at --start
     assert main(["match", str(root), "--engine", "spacetime-fake", "--out", str(out),
@@ -187,6 +215,19 @@ def test_match_errors(tmp_path, fake_engines, capsys):
     out = str(tmp_path / "d.pfm")
     assert main(["match", str(root), "--engine", "nope", "--out", out]) == 2
     assert "fake-bm" in capsys.readouterr().err  # lists the choices
+    assert main(["match", str(root), "--engine", "fake-bm", "--cost", "nope", "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "--cost" in err and "census" in err and len(err.splitlines()) == 1
+    assert main(["match", str(root), "--engine", "fake-bm", "--max-depth", "2",
+                 "--out", out]) == 2
+    assert "--ply" in capsys.readouterr().err
+    assert main(["match", str(root), "--engine", "fake-bm", "--min-disp", "4",
+                 "--max-disp", "4", "--out", out]) == 2
+    assert "--max-disp 5" in capsys.readouterr().err
+    calls = len(fake_engines)
+    assert main(["match", str(root), "--engine", "fake-bm", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err  # a folder where the PFM goes: said before any matching
+    assert f"--out {tmp_path} is a folder" in err and len(fake_engines) == calls
     assert main(["match", str(root), "--engine", "fake-bm", "--window", "5x3x3",
                  "--out", out]) == 2
     assert "spatial" in capsys.readouterr().err
@@ -217,9 +258,107 @@ def test_match_then_eval_with_opencv_bm(tmp_path, capsys):
     est = read_pfm(out)
     assert est.shape == (h, w)
     assert main(["eval", str(root), str(out), "--json", str(tmp_path / "r.json")]) == 0
+    assert "nonocc: " in capsys.readouterr().out
     r = json.loads((tmp_path / "r.json").read_text())["nonocc"]
     # brute force: share of finite estimates within 1 px of the true shift
     finite = np.isfinite(est) & (mask == 255)
     assert r["n_estimated"] == int(finite.sum()) > 0.3 * h * w
     assert r["bad_1_0"] == pytest.approx(np.mean(np.abs(est[finite] - d) > 1))
     assert r["bad_1_0"] < 0.05
+
+
+def test_match_names_its_units_and_records_them(tmp_path, fake_engines, capsys):
+    left, right = textured_pair(12, 20, 2, frames=3)
+    root = write_dataset(tmp_path / "ds", np.full((12, 20), 2.0, np.float32),
+                         np.full((12, 20), 255, np.uint8), left, right, ndisp=8)
+    report = tmp_path / "run.json"
+    assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3x3",
+                 "--min-disp", "2", "--out", str(tmp_path / "d.pfm"), "--json",
+                 str(report)]) == 0
+    stdout = capsys.readouterr().out
+    assert "6 disparities (2..7), 3 frame(s)" in stdout
+    assert " ms per run after a warm-up call" in stdout
+    assert "hypotheses/s (W*H*disparities*frames / time)" in stdout
+    assert "first call" in stdout and "numba compile" in stdout
+    assert "GD" not in stdout
+    run = json.loads(report.read_text())
+    assert run["hypotheses"] == 20 * 12 * 6 * 3
+    assert run["hypotheses_definition"] == "W*H*disparities*frames"
+    assert run["time_s"] > 0 and run["first_call_s"] > 0
+    assert run["hypotheses_per_s"] == pytest.approx(run["hypotheses"] / run["time_s"])
+
+
+def test_match_help_lists_the_registered_engines_and_costs(capsys):
+    with pytest.raises(SystemExit):
+        main(["match", "--help"])
+    text = capsys.readouterr().out
+    for name, engine in stereo.ENGINES.items():
+        assert name in text and engine.description[:30] in text
+    for name in stereo.COSTS:
+        assert f"  {name}  " in text or f"  {name} " in text
+
+
+@pytest.fixture
+def ramp_engine(monkeypatch):
+    """Engine "ramp": disparity 1, 2, ..., 8 px across the columns (NaN in column 0)."""
+    from stereo.engines import Engine
+
+    def ramp(left, right, *, max_disp):
+        h, w = left.shape[-2:]
+        d = np.tile(1.0 + (np.arange(w) % 8), (h, 1)).astype(np.float32)
+        d[:, 0] = np.nan
+        return d
+
+    monkeypatch.setitem(stereo.ENGINES, "ramp", Engine("ramp", ramp, ramp, "a ramp"))
+
+
+def test_match_ply_clips_depth_and_colours_by_the_left_image(tmp_path, ramp_engine, capsys):
+    import trimesh
+
+    h, w = 6, 17
+    left, right = textured_pair(h, w, 2, seed=5)
+    # f B = 100 px * 0.1 m = 10 px m: depth = 10 / d; GT 2 px = 5 m
+    root = write_dataset(tmp_path / "ds", np.full((h, w), 2.0, np.float32),
+                         np.full((h, w), 255, np.uint8), left, right, ndisp=16)
+    d = np.tile(1.0 + (np.arange(w) % 8), (h, 1))
+    d[:, 0] = np.nan
+    with np.errstate(invalid="ignore"):
+        depth = 10.0 / d
+    for clip, expect_dropped in (("3", np.sum(depth > 3.0)), (None, np.sum(depth > 5.5))):
+        ply = tmp_path / f"cloud_{clip}.ply"
+        argv = ["match", str(root), "--engine", "ramp", "--out", str(tmp_path / "d.pfm"),
+                "--ply", str(ply)] + (["--max-depth", clip] if clip else [])
+        assert main(argv) == 0
+        stdout = capsys.readouterr().out
+        limit = 3.0 if clip else 5.5  # default: 1.1 x the farthest GT depth (5 m)
+        keep = np.isfinite(depth) & (depth <= limit)
+        assert expect_dropped > 0 and f"{expect_dropped} beyond {limit:.2f} m dropped" in stdout
+        if clip is None:
+            assert "disp0GT.pfm" in stdout
+        cloud = trimesh.load(ply)
+        assert len(cloud.vertices) == keep.sum()
+        assert cloud.vertices[:, 2].max() <= limit + 1e-9
+        ys, xs = np.nonzero(keep)  # row-major, as written
+        np.testing.assert_allclose(cloud.vertices[:, 2], depth[ys, xs])
+        grey = left[0][ys, xs]
+        np.testing.assert_array_equal(cloud.colors[:, :3], np.stack([grey] * 3, axis=1))
+    assert main(["match", str(root), "--engine", "ramp", "--out", str(tmp_path / "d.pfm"),
+                 "--ply", str(tmp_path / "all.ply"), "--max-depth", "inf"]) == 0
+    assert "no depth clip" in capsys.readouterr().out
+    assert len(trimesh.load(tmp_path / "all.ply").vertices) == np.isfinite(depth).sum()
+    assert main(["match", str(root), "--engine", "ramp", "--out", str(tmp_path / "d.pfm"),
+                 "--ply", str(tmp_path / "x.ply"), "--max-depth", "-1"]) == 2
+    assert "--max-depth" in capsys.readouterr().err
+
+
+def test_version_prints_the_package_version_without_importing_mitsuba():
+    from importlib.metadata import version
+
+    code = ("import sys\nfrom experiments.cli import main\ntry:\n    main(['--version'])\n"
+            "except SystemExit as exc:\n    assert exc.code in (0, None)\n"
+            "print('mitsuba imported' if 'mitsuba' in sys.modules else 'no mitsuba')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, check=True)
+    first, last = done.stdout.splitlines()[0], done.stdout.splitlines()[-1]
+    assert first.startswith(f"activestereo {version('activestereo')} (mitsuba ")
+    assert last == "no mitsuba"

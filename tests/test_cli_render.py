@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 from experiments.cli import main
-from experiments.dataset import load_dataset
+from sim.dataset import load_dataset
 from sim.formats import read_calib_txt, read_pfm, read_png
 
 

@@ -1,16 +1,37 @@
-"""experiments.dataset.load_dataset on folders written here with sim.formats."""
+"""sim.dataset: the folder contract's names, write_dataset and load_dataset.
+
+Readers are checked on folders written here with sim.formats (our layout and Middlebury 2014's),
+the writer on synthetic captures (every array round-trips) and on rendered scenes (calib.txt's
+vmin/vmax, the beyond-search-range share, the coloured gt_points.ply).
+"""
 
 from __future__ import annotations
 
+import ast
 import json
+import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from experiments.dataset import load_dataset, to_grey_float
-from sim.formats import write_calib_txt, write_pfm, write_png
+from sim import dataset as contract
+from sim.capture import Capture, ViewGroundTruth
+from sim.dataset import (
+    SearchRangeCheck,
+    check_search_range,
+    frame_file,
+    load_dataset,
+    to_grey_float,
+    write_dataset,
+)
+from sim.formats import read_calib_txt, read_pfm, read_png, write_calib_txt, write_pfm, write_png
+from sim.rig import Rig
+from sim.sensor import SensorModel
 
 H, W = 6, 9
+REPO = Path(__file__).resolve().parents[1]
 
 
 def calib(width=W, height=H, ndisp=8):
@@ -167,3 +188,298 @@ def test_frame_count_mismatch(tmp_path):
     (tmp_path / "ds" / "im1" / "0002.png").unlink()
     with pytest.raises(ValueError, match="3 left frames but 2 right"):
         load_dataset(tmp_path / "ds")
+
+
+# --------------------------------------------------------------------------- the names
+
+
+NAMES = {k: getattr(contract, k) for k in contract.__all__
+         if k.isupper() and isinstance(getattr(contract, k), str)}
+
+
+def test_frame_file_names():
+    assert frame_file(contract.DISP_LEFT, 3) == "disp0GT/0003.pfm"
+    assert frame_file(contract.MASK_LEFT, None) == contract.MASK_LEFT
+    assert frame_file(contract.LEFT_IMAGE, 12) == "im0/0012.png"
+    # each per-frame folder is its frame-0 file's name without the suffix
+    for folder, single in [(contract.LEFT_FRAMES, contract.LEFT_IMAGE),
+                           (contract.RIGHT_FRAMES, contract.RIGHT_IMAGE),
+                           (contract.DISP_LEFT_FRAMES, contract.DISP_LEFT),
+                           (contract.DISP_RIGHT_FRAMES, contract.DISP_RIGHT),
+                           (contract.DEPTH_LEFT_FRAMES, contract.DEPTH_LEFT),
+                           (contract.MASK_LEFT_FRAMES, contract.MASK_LEFT)]:
+        assert frame_file(single, 0).split("/")[0] == folder
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="frame must be"):
+            frame_file(contract.DISP_LEFT, bad)
+
+
+def _code_strings(path: Path):
+    """(line, text) of every string constant in ``path`` that is not a docstring."""
+    tree = ast.parse(path.read_text())
+    docs = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                docs.add(id(body[0].value))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
+            yield node.lineno, node.value
+
+
+def _names_a_file(text: str) -> bool:
+    """A string used as a path (no white space) with a dataset name as one of its parts; prose
+    (help texts, messages) that mentions a file is not a path."""
+    return not re.search(r"\s", text) and any(
+        part in NAMES.values() for part in re.split(r"[/\\]", text))
+
+
+def test_names_are_spelled_only_in_the_contract_module():
+    found = [f"{path.relative_to(REPO)}:{line}: {text!r}"
+             for package in ("sim", "stereo", "scenes", "experiments")
+             for path in sorted((REPO / package).rglob("*.py"))
+             if path != REPO / "sim" / "dataset.py"
+             for line, text in _code_strings(path) if _names_a_file(text)]
+    assert not found, "dataset file names spelled outside sim/dataset.py (use its constants):\n" \
+        + "\n".join(found)
+    spelled = [text for _, text in _code_strings(REPO / "sim" / "dataset.py")]
+    for key, name in NAMES.items():
+        assert spelled.count(name) == 1, f"{key} = {name!r} is spelled {spelled.count(name)} times"
+    assert len(set(NAMES.values())) == len(NAMES)
+
+
+def test_the_scan_finds_a_spelled_name():
+    assert _names_a_file("disp0GT.pfm") and _names_a_file("disp0GT") and _names_a_file("/im0")
+    assert not _names_a_file("dataset folder with disp0GT.pfm") and not _names_a_file("im00")
+
+
+# ----------------------------------------------------------------- writer, synthetic captures
+
+
+def _view(rig, rng, z0, *, empty_rows=2, no_surface=False) -> ViewGroundTruth:
+    h, w = rig.left.height, rig.left.width
+    depth = (z0 + 0.002 * np.arange(w))[None, :].repeat(h, 0).astype(np.float32)
+    depth[:empty_rows] = np.inf
+    if no_surface:
+        depth[:] = np.inf
+    valid = np.isfinite(depth)
+    disp = rig.depth_to_disparity(depth).astype(np.float32)
+    proj = np.where(valid, rng.uniform(0, 200, (h, w)), np.nan).astype(np.float32)
+    return ViewGroundTruth(depth=depth, disparity=disp, nonoccluded=rng.random((h, w)) < 0.8,
+                           lit=rng.random((h, w)) < 0.9, proj_col=proj, proj_row=proj + 1,
+                           normals=np.zeros((h, w, 3), np.float32),
+                           object_id=np.where(valid, 0, -1).astype(np.int16))
+
+
+def synthetic_capture(n=3, *, dynamic=False, bits=8, seed=0, no_surface=False) -> Capture:
+    """A Capture built by hand on the scale-0.25 rig (160 x 120, f = 150 px, B = 0.1 m)."""
+    rig = Rig.default(scale=0.25)
+    rng = np.random.default_rng(seed)
+    sensor = SensorModel(bits=bits)
+    h, w = rig.left.height, rig.left.width
+    left = rng.integers(0, sensor.max_dn + 1, (n, h, w)).astype(sensor.dtype)
+    right = rng.integers(0, sensor.max_dn + 1, (n, h, w)).astype(sensor.dtype)
+    rad = np.zeros((n, h, w), np.float32)
+    if dynamic:
+        gl = tuple(_view(rig, rng, 1.0 + 0.1 * f, no_surface=no_surface) for f in range(n))
+        gr = tuple(_view(rig, rng, 1.05 + 0.1 * f, no_surface=no_surface) for f in range(n))
+    else:
+        gl = (_view(rig, rng, 1.0, no_surface=no_surface),) * n
+        gr = (_view(rig, rng, 1.05, no_surface=no_surface),) * n
+    return Capture(left=left, right=right, radiance_left=rad, radiance_right=rad,
+                   ambient_left=rad, ambient_right=rad, gt_left=gl, gt_right=gr,
+                   pattern_index=np.arange(n) % 3, rig=rig, sensor=sensor, seed=seed,
+                   meta={"scene": "synthetic"})
+
+
+def _with_nan(a):
+    return np.where(np.isfinite(a), a, np.nan)
+
+
+@pytest.mark.parametrize("dynamic", [False, True])
+def test_written_then_read_round_trip(tmp_path, dynamic):
+    import cv2
+    import trimesh
+
+    cap = synthetic_capture(4, dynamic=dynamic)
+    out = write_dataset(cap, tmp_path / "ds")
+    assert out == tmp_path / "ds"
+    ds = load_dataset(out)
+    np.testing.assert_array_equal(ds.left, cap.left / np.float32(255))
+    np.testing.assert_array_equal(ds.right, cap.right / np.float32(255))
+    np.testing.assert_array_equal(read_png(out / contract.LEFT_IMAGE), cap.left[0])
+    np.testing.assert_array_equal(read_png(out / contract.RIGHT_IMAGE), cap.right[0])
+    gl, gr = cap.gt_left[0], cap.gt_right[0]
+    np.testing.assert_array_equal(ds.gt_disparity, _with_nan(gl.disparity))
+    np.testing.assert_array_equal(ds.gt_disparity_right, _with_nan(gr.disparity))
+    np.testing.assert_array_equal(ds.depth, _with_nan(gl.depth))
+    np.testing.assert_array_equal(ds.mask, gl.mask())
+    np.testing.assert_array_equal(read_png(out / contract.MASK_RIGHT), gr.mask())
+    for f in range(cap.n_frames):
+        np.testing.assert_array_equal(read_png(out / frame_file(contract.LEFT_IMAGE, f)),
+                                      cap.left[f])
+        np.testing.assert_array_equal(read_png(out / frame_file(contract.RIGHT_IMAGE, f)),
+                                      cap.right[f])
+    if dynamic:
+        assert ds.gt_disparity_frames.shape == (4, *cap.shape)
+        for f in range(cap.n_frames):
+            g, m = ds.gt_for_frame(f)
+            np.testing.assert_array_equal(g, _with_nan(cap.gt_left[f].disparity))
+            np.testing.assert_array_equal(m, cap.gt_left[f].mask())
+            np.testing.assert_array_equal(read_pfm(out / frame_file(contract.DISP_RIGHT, f)),
+                                          cap.gt_right[f].disparity)
+            np.testing.assert_array_equal(read_pfm(out / frame_file(contract.DEPTH_LEFT, f)),
+                                          cap.gt_left[f].depth)
+    else:
+        assert ds.gt_disparity_frames is None and ds.mask_frames is None
+        assert not (out / contract.DISP_LEFT_FRAMES).exists()
+    calib = read_calib_txt(out / contract.CALIB)
+    np.testing.assert_array_equal(calib["cam0"], cap.rig.left.K)
+    assert calib["ndisp"] == cap.rig.ndisp and calib["baseline"] == pytest.approx(100.0)
+    fs = cv2.FileStorage(str(out / contract.RIG_YAML), cv2.FILE_STORAGE_READ)
+    np.testing.assert_array_equal(fs.getNode("K2").mat(), cap.rig.right.K)
+    fs.release()
+    cloud = trimesh.load(out / contract.GT_POINTS)
+    np.testing.assert_array_equal(cloud.vertices,
+                                  gl.points(cap.rig.left).astype(np.float32))
+    assert ds.meta["scene"] == "synthetic" and ds.meta["n_frames"] == 4
+    assert ds.meta["dynamic"] is dynamic and ds.meta["pattern_index"] == [0, 1, 2, 0]
+    assert ds.meta["image_size"] == [160, 120]
+    assert ds.meta["beyond_search_range"] == check_search_range(cap).to_dict()
+
+
+def test_uint16_images_and_their_point_colours(tmp_path):
+    import trimesh
+
+    cap = synthetic_capture(3, bits=12)
+    out = write_dataset(cap, tmp_path / "ds")
+    np.testing.assert_array_equal(read_png(out / contract.LEFT_IMAGE), cap.left[0])
+    grey = cap.left[0][cap.gt_left[0].valid]
+    expected = np.rint(grey * (255.0 / 4095)).astype(np.uint8)
+    colours = trimesh.load(out / contract.GT_POINTS).colors
+    np.testing.assert_array_equal(colours[:, :3], np.repeat(expected[:, None], 3, axis=1))
+
+
+def test_no_ground_truth_falls_back_to_the_working_range(tmp_path):
+    cap = synthetic_capture(3, no_surface=True)
+    calib = read_calib_txt(write_dataset(cap, tmp_path / "ds") / contract.CALIB)
+    vmin, vmax = cap.rig.disparity_range()
+    assert calib["vmin"] == pytest.approx(vmin) and calib["vmax"] == pytest.approx(vmax)
+    check = check_search_range(cap)
+    assert check == SearchRangeCheck(0.0, None, None, cap.rig.ndisp, 0)
+    assert check.notice() is None
+    meta = json.loads((tmp_path / "ds" / contract.CAPTURE_JSON).read_text())
+    assert meta["beyond_search_range"]["share"] == 0.0
+
+
+def test_rig_calib_keeps_the_working_range_by_default(tmp_path):
+    rig = Rig.default(scale=0.25)
+    default = read_calib_txt(rig.write_calib_txt(tmp_path / "a.txt"))
+    assert (default["vmin"], default["vmax"]) == pytest.approx(rig.disparity_range())
+    given = read_calib_txt(rig.write_calib_txt(tmp_path / "b.txt", vmin=3, vmax=17))
+    assert (given["vmin"], given["vmax"]) == (3, 17) and given["ndisp"] == rig.ndisp
+
+
+def test_search_range_notice_text():
+    check = SearchRangeCheck(share=0.065, min_disparity=20.3, max_disparity=71.2, ndisp=64)
+    text = check.notice()
+    assert "\n" not in text and text.startswith("note: 6.5 % of the evaluated pixels")
+    assert "> 63 px (max 71.2)" in text and "ndisp = 64" in text and "--max-disp 73" in text
+    assert "count as errors" in text
+    assert SearchRangeCheck(0.0, 20.0, 60.0, 64).notice() is None
+
+
+# ------------------------------------------------------------------ writer, rendered scenes
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """{name: (capture, folder)} of `slanted` with a 0.15 m baseline (static; the near end of
+    its side wall is beyond the search range) and `table-moving` (3 frames), scale 0.25,
+    written by write_dataset."""
+    import scenes
+    from sim.patterns import pattern_set
+    from sim.render import render_capture
+
+    root = tmp_path_factory.mktemp("rendered")
+    out = {}
+    for name, frames, baseline in (("slanted", None, 0.15), ("table-moving", 3, 0.10)):
+        rig = Rig.default(scale=0.25, baseline=baseline)
+        pats = pattern_set("snb", width=rig.projector.width, height=rig.projector.height)
+        cap = render_capture(scenes.load_scene(name, frames=frames), rig, pats, seed=0,
+                             n_frames=frames, cache=False)
+        out[name] = cap, write_dataset(cap, root / name)
+    return out
+
+
+def _gt_frames(folder: Path, meta: dict):
+    """(disparity, mask) pairs of every frame, as read back from the files."""
+    if not meta["dynamic"]:
+        return [(read_pfm(folder / contract.DISP_LEFT), read_png(folder / contract.MASK_LEFT))]
+    return [(read_pfm(folder / frame_file(contract.DISP_LEFT, f)),
+             read_png(folder / frame_file(contract.MASK_LEFT, f))) for f in range(meta["n_frames"])]
+
+
+@pytest.mark.parametrize("name", ["slanted", "table-moving"])
+def test_calib_vmin_vmax_bound_the_ground_truth(rendered, name):
+    _, folder = rendered[name]
+    meta = json.loads((folder / contract.CAPTURE_JSON).read_text())
+    gt = np.concatenate([d[np.isfinite(d)] for d, _ in _gt_frames(folder, meta)])
+    calib = read_calib_txt(folder / contract.CALIB)
+    assert calib["vmin"] == math.floor(gt.min()) and calib["vmax"] == math.ceil(gt.max())
+    assert calib["ndisp"] == Rig.default(scale=0.25).ndisp
+    if name == "table-moving":  # the moving box's frames widen the range of frame 0 alone
+        d0 = read_pfm(folder / contract.DISP_LEFT)
+        assert gt.max() >= d0[np.isfinite(d0)].max()
+
+
+@pytest.mark.parametrize("name", ["slanted", "table-moving"])
+def test_beyond_search_range_share_counts_the_ground_truth(rendered, name):
+    cap, folder = rendered[name]
+    meta = json.loads((folder / contract.CAPTURE_JSON).read_text())
+    ndisp = read_calib_txt(folder / contract.CALIB)["ndisp"]
+    evaluated = np.concatenate([d[m == 255] for d, m in _gt_frames(folder, meta)])
+    beyond = np.count_nonzero((evaluated < 0) | (evaluated > ndisp - 1))
+    record = meta["beyond_search_range"]
+    assert record["share"] == pytest.approx(beyond / evaluated.size, abs=1e-12)
+    assert record["max_disparity"] == pytest.approx(float(evaluated.max()))
+    assert record["ndisp"] == ndisp and record["min_disp"] == 0
+    if name == "slanted":  # the side wall's near end is at d = 17.9 px, beyond d = 15
+        assert 0.01 < record["share"] < 0.2 and check_search_range(cap).notice()
+    else:
+        assert record["share"] == 0 and check_search_range(cap).notice() is None
+
+
+@pytest.mark.parametrize("name", ["slanted", "table-moving"])
+def test_gt_points_coloured_by_the_left_image(rendered, name):
+    import trimesh
+
+    cap, folder = rendered[name]
+    cloud = trimesh.load(folder / contract.GT_POINTS)
+    depth = read_pfm(folder / contract.DEPTH_LEFT)
+    ys, xs = np.nonzero(np.isfinite(depth))
+    assert len(cloud.vertices) == len(ys)
+    # each point projects back to its pixel, whose im0.png grey is its colour
+    uv = cap.rig.left.K @ cloud.vertices.T
+    np.testing.assert_allclose(uv[0] / uv[2], xs, atol=1e-3)
+    np.testing.assert_allclose(uv[1] / uv[2], ys, atol=1e-3)
+    np.testing.assert_allclose(cloud.vertices[:, 2], depth[ys, xs], rtol=1e-6)
+    grey = read_png(folder / contract.LEFT_IMAGE)[ys, xs]
+    np.testing.assert_array_equal(cloud.colors[:, :3], np.repeat(grey[:, None], 3, axis=1))
+    assert len(np.unique(grey)) > 10  # the pattern shows in the colours
+
+
+def test_render_command_prints_the_search_range_notice(tmp_path, capsys):
+    from experiments.cli import main
+
+    base = ["render", "slanted", "--patterns", "snb", "--scale", "0.25", "--spp", "1", "--quiet"]
+    assert main([*base, "--baseline", "0.15", "--out", str(tmp_path / "near")]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("note:")]
+    meta = json.loads((tmp_path / "near" / contract.CAPTURE_JSON).read_text())
+    share = meta["beyond_search_range"]["share"]
+    assert notes == [f"note: {100 * share:.1f} % of the evaluated pixels have GT disparity > 15 px "
+                     "(max 17.9), beyond the search range ndisp = 16; they count as errors. "
+                     "Match with --max-disp 19 or move the scene back"]
+    assert main([*base, "--out", str(tmp_path / "far")]) == 0  # 0.10 m: all within d <= 15
+    assert "note:" not in capsys.readouterr().err

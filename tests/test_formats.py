@@ -1,4 +1,4 @@
-"""sim.formats: PFM, PNG, Middlebury calib.txt, atomic writes."""
+"""sim.formats: PFM, PNG, Middlebury calib.txt, PLY point clouds, atomic writes."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from sim.formats import (
     write_calib_txt,
     write_json,
     write_pfm,
+    write_ply_points,
     write_png,
 )
 
@@ -172,6 +173,45 @@ def test_calib_errors(tmp_path):
     with pytest.raises(ValueError, match="ndisp"):
         read_calib_txt(tmp_path / "c.txt")
 
+
+
+# ------------------------------------------------------------------------------------- PLY
+
+
+def test_ply_points_header_and_body(tmp_path):
+    pts = np.array([[0.5, -1.0, 2.0], [1.25, 0.0, 3.5]])
+    rgb = np.array([[1, 2, 3], [250, 251, 252]], np.uint8)
+    raw = write_ply_points(tmp_path / "p.ply", pts, rgb, comment="two points").read_bytes()
+    header = (b"ply\nformat binary_little_endian 1.0\ncomment two points\nelement vertex 2\n"
+              b"property float x\nproperty float y\nproperty float z\nproperty uchar red\n"
+              b"property uchar green\nproperty uchar blue\nend_header\n")
+    assert raw.startswith(header) and len(raw) == len(header) + 2 * 15
+    body = np.frombuffer(raw[len(header):], dtype=[("p", "<f4", 3), ("c", "u1", 3)])
+    np.testing.assert_array_equal(body["p"], pts)
+    np.testing.assert_array_equal(body["c"], rgb)
+
+
+def test_ply_points_read_by_trimesh(tmp_path):
+    import trimesh
+
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(50, 3)).astype(np.float32)
+    rgb = rng.integers(0, 256, (50, 3), dtype=np.uint8)
+    cloud = trimesh.load(write_ply_points(tmp_path / "c.ply", pts, rgb))
+    np.testing.assert_array_equal(cloud.vertices, pts)
+    np.testing.assert_array_equal(cloud.colors[:, :3], rgb)
+    bare = trimesh.load(write_ply_points(tmp_path / "b.ply", pts))
+    np.testing.assert_array_equal(bare.vertices, pts)
+
+
+def test_ply_points_errors(tmp_path):
+    with pytest.raises(ValueError, match="points must be"):
+        write_ply_points(tmp_path / "a.ply", np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="colours must be uint8"):
+        write_ply_points(tmp_path / "a.ply", np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="one line"):
+        write_ply_points(tmp_path / "a.ply", np.zeros((3, 3)), comment="a\nb")
+    assert not list(tmp_path.iterdir())
 
 def test_atomic_write_leaves_no_temp_files(tmp_path):
     write_json(tmp_path / "r.json", {"a": np.float32(1.5), "b": np.arange(3)})

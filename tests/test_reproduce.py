@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from experiments import report
+from experiments import reproduce as reproduce_module
 from experiments.cli import main
-from experiments.reproduce import ReproduceConfig, reproduce
+from experiments.reproduce import ReproduceConfig, ReproduceIncomplete, reproduce
 
 
 def _cell(correct: float, coverage: float = 1.0) -> dict:
@@ -74,6 +80,68 @@ def test_config_rejects_bad_settings():
         ReproduceConfig(dynamic_frames=3)
     with pytest.raises(ValueError, match="patterns"):
         ReproduceConfig(patterns=("snb",))
+    with pytest.raises(ValueError, match="wt_values must include w_t = 5, 6, 7"):
+        ReproduceConfig(wt_values=(1, 2, 3, 4), dynamic_frames=13)
+    with pytest.raises(ValueError, match="seed"):
+        ReproduceConfig(seed=-1)
+
+
+def test_required_windows_come_from_the_claims_and_fig9():
+    from experiments.figures import FIG9_ROWS
+
+    needs = report.required_wt_values()
+    assert set(needs["the claims"]) == {report.SHORT_WT, report.GRAY_CLEAN_WT}
+    assert set(needs["Fig. 9"]) == {wt for _, row in FIG9_ROWS for wt in row.values()}
+    assert max(max(ws) for ws in needs.values()) == 7
+
+
+def test_partial_tables_leave_claims_undecided():
+    wts = range(1, 8)
+    static = {p: {w: 0.9 for w in wts} for p in ("snb", "random", "gray")}
+    table = _table(static, static)
+    del table["static"]["gray"]
+    claims, undecided = report.compute_available_claims(table, None, None)
+    assert {c["name"] for c in claims} == set(report.DYNAMIC_CLAIMS)
+    names = {n for u in undecided for n in u["names"]}
+    assert names == (set(report.STATIC_CLAIMS) | {report.FIG1_CLAIM, report.OFFBASELINE_CLAIM})
+    assert any("GRAY" in u["needs"] for u in undecided)
+    header, rows = report.table1_rows(table)
+    gray = [i for i, h in enumerate(header) if "static GRAY" in h]
+    assert gray and all(r[i] == report.MISSING_CELL for r in rows for i in gray)
+    md = report.claims_markdown(claims, undecided)
+    assert "not decided" in md and "gray_fails_wt3" in md
+
+
+@pytest.mark.parametrize("max_wt, names", [("4", "the claims and Fig. 9 need"),
+                                           ("6", "Fig. 9 needs")])
+def test_cli_refuses_too_small_max_wt_before_any_work(tmp_path, max_wt, names):
+    out = tmp_path / "paper"
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "experiments.cli", "reproduce", "--max-wt",
+                           max_wt, "--scale", "0.25", "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    seconds = time.perf_counter() - t0
+    assert done.returncode == 2 and seconds < 10, (done.returncode, seconds)
+    assert done.stderr.splitlines() == [
+        f"activestereo reproduce: error: --max-wt {max_wt} is too small: {names} w_t up to 7; "
+        "pass --max-wt 7 or more"]
+    assert done.stdout == "" and not out.exists()
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["--trials", "1"], "--trials 1 is too few"),
+    (["--frames", "6"], "pass --frames 7 or more"),
+    (["--scene", "nope"], "--scene nope: unknown scene 'nope'"),
+    (["--dynamic-scene", "wall"], "does not move"),
+    (["--scale", "0"], "--scale 0.0: scale must be > 0"),
+    (["--seed", "-2"], "--seed -2"),
+])
+def test_cli_bad_options_are_one_line(tmp_path, capsys, argv, expect):
+    out = tmp_path / "paper"
+    assert main(["reproduce", "--out", str(out), "--scale", "0.25", *argv]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and expect in err, err
+    assert not out.exists()
 
 
 @pytest.fixture(scope="module")
@@ -102,13 +170,14 @@ def test_table_numbers_recompute_with_eval(tiny_run, capsys):
     cell = table["static"]["snb"]["3"]
     assert cell["n_estimated"] > 0
     capsys.readouterr()
-    assert main(["eval", str(out / cell["dataset"]), str(out / cell["map"])]) == 0
+    assert main(["eval", str(out / cell["dataset"]), str(out / cell["map"]), "--print-json"]) == 0
     scored = json.loads(capsys.readouterr().out)["nonocc"]
     for key in ("rms", "coverage", "bad_1_0"):
         assert np.isclose(scored[key], cell[key], rtol=1e-6, equal_nan=True), key
     frame, fcell = next(iter(table["dynamic"]["gray"]["6"]["frames"].items()))
     ds = out / table["dynamic"]["gray"]["6"]["dataset"]
-    assert main(["eval", str(ds), str(out / fcell["map"]), "--frame", frame]) == 0
+    assert main(["eval", str(ds), str(out / fcell["map"]), "--frame", frame,
+                 "--print-json"]) == 0
     scored = json.loads(capsys.readouterr().out)["nonocc"]
     assert np.isclose(scored["rms"], fcell["rms"], rtol=1e-6, equal_nan=True)
 
@@ -118,3 +187,59 @@ def test_rerun_reuses_stages(tiny_run, capsys):
     second = reproduce(config)
     assert all(t == 0.0 for t in second["timings"].values())
     assert second["table"]["static"] == first["table"]["static"]
+
+
+def _copy_with_stage_forgotten(tiny_run, tmp_path, stage):
+    """A copy of the tiny run's folder with ``stage``'s result deleted, so only it reruns."""
+    out, config, _ = tiny_run
+    copy = tmp_path / "paper"
+    shutil.copytree(out, copy)
+    (copy / "stages" / f"{stage}.json").unlink()
+    return copy, replace(config, out=str(copy))
+
+
+def _boom(*args, **kwargs):
+    raise RuntimeError("forced failure\nsecond line")
+
+
+def test_failed_late_stage_leaves_a_partial_report(tiny_run, tmp_path, monkeypatch, capsys):
+    copy, config = _copy_with_stage_forgotten(tiny_run, tmp_path, "fig8f")
+    (copy / "report.html").unlink()
+    monkeypatch.setattr(reproduce_module, "_stage_cloud", _boom)
+    capsys.readouterr()
+    assert main(["reproduce", "--scale", str(config.scale), "--trials", str(config.trials),
+                 "--frames", str(config.dynamic_frames), "--out", str(copy)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("activestereo reproduce: error: Fig. 8f")
+    assert "RuntimeError: forced failure" in err[0] and "report.html" in err[0]
+    html = (copy / "report.html").read_text()
+    assert "Incomplete run" in html and "Fig. 8f" in html and "forced failure" in html
+    assert "fig9.png" in html and "fig8f_points.png" not in html
+    md = (copy / "table1.md").read_text()
+    assert md.startswith("**Incomplete run**") and "Fig. 8f" in md and "fig8f.error.txt" in md
+    assert "Traceback" in (copy / "stages" / "fig8f.error.txt").read_text()
+    table = json.loads((copy / "table1.json").read_text())
+    assert table["fig8f"] is None and table["missing"][0]["what"].startswith("Fig. 8f")
+    assert {c["name"] for c in table["claims"]} >= {"snb_beats_rand_wt3", "snb_wins_dynamic"}
+
+
+def test_failed_table_stage_marks_its_cells_and_claims(tiny_run, tmp_path, monkeypatch):
+    copy, config = _copy_with_stage_forgotten(tiny_run, tmp_path, "static-gray")
+    real = reproduce_module._stage_static
+
+    def static_without_gray(out, rig, config, family):
+        if family == "gray":
+            raise RuntimeError("forced failure")
+        return real(out, rig, config, family)
+
+    monkeypatch.setattr(reproduce_module, "_stage_static", static_without_gray)
+    with pytest.raises(ReproduceIncomplete) as exc:
+        reproduce(config)
+    assert "Table I static GRAY columns" in str(exc.value)
+    assert {m["what"] for m in exc.value.missing} == {"Table I static GRAY columns",
+                                                      "Fig. 9"}
+    md = (copy / "table1.md").read_text()
+    assert report.MISSING_CELL in md and "Fig. 9: not drawn" in md
+    claims = (copy / "claims.md").read_text()
+    assert "not decided" in claims and "gray_fails_wt3" in claims
+    assert "snb_wins_dynamic" in json.dumps(exc.value.result["claims"])

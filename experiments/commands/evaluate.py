@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 HELP = "score a disparity map (PFM, left view, px, INF = missing) against a dataset's ground truth"
@@ -20,11 +21,32 @@ def parse_thresholds(text: str) -> tuple[float, ...]:
     return ts
 
 
+def summary_line(mask_name: str, result: dict, thresholds) -> str:
+    """One line of the headline numbers of one mask's result: pixels evaluated, coverage and
+    bad-T (%, 1 decimal), rms and avgerr (px, 3 decimals), depth rms (m, 4 decimals)."""
+    from experiments.metrics import threshold_key
+
+    parts = [f"{result['n_evaluated']} px evaluated",
+             f"coverage {100 * result['coverage']:.1f} %"]
+    parts += [f"bad-{t:g} {100 * result[f'bad_{threshold_key(t)}']:.1f} %" for t in thresholds]
+    parts += [f"rms {result['rms']:.3f} px", f"avgerr {result['avgerr']:.3f} px"]
+    if "depth_rms_m" in result:
+        parts.append(f"depth rms {result['depth_rms_m']:.4f} m")
+    return f"{mask_name}: " + ", ".join(parts)
+
+
+SUMMARY_LEGEND = ("(coverage: estimated / evaluated pixels; bad-T: estimated pixels with "
+                  "|estimate - GT| > T px; rms, avgerr: over the estimated pixels; every "
+                  "metric: --print-json or --json FILE)")
+
+
 def add_arguments(parser):
     parser.add_argument("dataset", help="dataset folder with disp0GT.pfm (and mask0nocc.png)")
     parser.add_argument("estimate", help="disparity PFM of the left view, px, INF where missing")
-    parser.add_argument("--json", default=None, help="write the metrics JSON here (atomically) "
-                                                     "instead of printing it")
+    parser.add_argument("--json", default=None, metavar="FILE",
+                        help="also write every metric as JSON here (atomically)")
+    parser.add_argument("--print-json", action="store_true",
+                        help="print every metric as JSON instead of the one-line summaries")
     parser.add_argument("--mask", choices=("nonocc", "all", "both"), default="both",
                         help="nonocc: mask0nocc == 255; all: every pixel with GT (default both)")
     parser.add_argument("--frame", type=int, default=0,
@@ -40,11 +62,20 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from experiments.dataset import load_dataset
+    from experiments.commands import output_file
     from experiments.metrics import evaluate_disparity
+    from sim.dataset import MASK_LEFT, load_dataset
     from sim.formats import read_pfm, write_json
 
     thresholds = parse_thresholds(args.thresholds)
+    if args.json:
+        output_file("--json", args.json, "metrics.json")
+    if args.error_map:
+        output_file("--error-map", args.error_map, "error.png")
+    if not args.error_limit > 0:
+        raise ValueError(f"--error-limit must be > 0 px, got {args.error_limit}")
+    if args.max_disp is not None and not args.max_disp > 0:
+        raise ValueError(f"--max-disp must be > 0 px, got {args.max_disp}")
     if args.frame < 0:
         raise ValueError(f"--frame must be >= 0, got {args.frame}")
     est_path = Path(args.estimate)
@@ -63,7 +94,7 @@ def run(args) -> int:
         raise ValueError(f"{est_path}: disparity is {est.shape[1]}x{est.shape[0]} but the "
                          f"ground truth of {ds.path} is {gt.shape[1]}x{gt.shape[0]} (W x H)")
     if args.mask == "nonocc" and mask is None:
-        raise FileNotFoundError(f"{ds.path / 'mask0nocc.png'}: needed for --mask nonocc")
+        raise FileNotFoundError(f"{ds.path / MASK_LEFT}: needed for --mask nonocc")
     res = evaluate_disparity(est, gt, mask, calib=ds.calib, thresholds=thresholds,
                              max_disparity=args.max_disp)
     if args.mask != "both":
@@ -74,9 +105,14 @@ def run(args) -> int:
 
         save_error_png(args.error_map, est, gt, limit=args.error_limit,
                        title=f"{est_path.name} vs {ds.path.name} GT")
+    if args.print_json:
+        print(json.dumps(out, indent=2, sort_keys=True))
+    else:
+        for mask_name, result in res.items():
+            print(summary_line(mask_name, result, thresholds))
+        print(SUMMARY_LEGEND)
     if args.json:
         write_json(args.json, out)
-        print(f"wrote {args.json}")
-    else:
-        print(json.dumps(out, indent=2, sort_keys=True))
+        # stdout stays pure JSON with --print-json
+        print(f"wrote {args.json}", file=sys.stderr if args.print_json else sys.stdout)
     return 0

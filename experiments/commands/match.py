@@ -54,17 +54,46 @@ def _arg(parse):
     return wrapped
 
 
+# Default --max-depth: this margin times the farthest depth the dataset states.
+DEPTH_MARGIN = 1.1
+
+
+def _registries():
+    """(stereo.ENGINES, stereo.COSTS, stereo.run_engine): {name: engine record},
+    {name: cost record} and the function that runs an engine by name."""
+    import stereo
+
+    return stereo.ENGINES, stereo.COSTS, stereo.run_engine
+
+
+def _listing(records: dict) -> str:
+    """One "  name  description" line per record (its .description, else .summary)."""
+    width = max((len(n) for n in records), default=0)
+    lines = []
+    for name, record in records.items():
+        text = getattr(record, "description", None) or getattr(record, "summary", "") or ""
+        lines.append(f"  {name:<{width}}  {text}".rstrip())
+    return "\n".join(lines)
+
+
 def add_arguments(parser):
+    engines, costs, _ = _registries()
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter  # keep the lists' lines
+    parser.epilog = (f"engines (--engine):\n{_listing(engines)}\n\n"
+                     f"costs (--cost):\n{_listing(costs)}")
     parser.add_argument("dataset", help="dataset folder (calib.txt, im0/im1 images)")
-    parser.add_argument("--engine", required=True,
-                        help="engine name from stereo.engines (e.g. bm, spacetime, opencv-bm)")
+    parser.add_argument("--engine", required=True, metavar="NAME",
+                        help=f"stereo engine: {', '.join(engines)} (listed below)")
     parser.add_argument("--out", required=True, help="output PFM (NaN written as INF)")
     parser.add_argument("--max-disp", type=int, default=None,
-                        help="disparity search range (default: calib.txt ndisp)")
-    parser.add_argument("--min-disp", type=int, default=None, help="smallest disparity searched")
+                        help="disparities d < MAX are searched (default: calib.txt ndisp)")
+    parser.add_argument("--min-disp", type=int, default=None,
+                        help="smallest disparity searched (default: the engine's, 0)")
     parser.add_argument("--window", type=_arg(parse_window), default=None,
                         help="matching window, 5x5 (x by y) or 5x3x3 (x by y by frames)")
-    parser.add_argument("--cost", default=None, help="matching cost (sad, ssd, zncc, census)")
+    parser.add_argument("--cost", default=None, metavar="NAME",
+                        help=f"matching cost: {', '.join(costs)} (default: the engine's; "
+                             "listed below)")
     parser.add_argument("--no-lr-check", action="store_true",
                         help="skip the left/right consistency check")
     parser.add_argument("--frames", type=int, default=None,
@@ -76,36 +105,87 @@ def add_arguments(parser):
                         metavar="KEY=VALUE", help="extra engine option (repeatable)")
     parser.add_argument("--png", action="store_true",
                         help="also write a colour-mapped PNG beside the PFM (0..max-disp)")
-    parser.add_argument("--ply", default=None, help="also write a point cloud (PLY) here")
+    parser.add_argument("--ply", default=None,
+                        help="also write a point cloud (PLY, metres, left camera frame) here, "
+                             "each point coloured by the left image's grey level")
+    parser.add_argument("--max-depth", type=float, default=None, metavar="M",
+                        help=f"with --ply: drop points farther than M metres (default: "
+                             f"{DEPTH_MARGIN:g} x the farthest ground-truth depth, from "
+                             "depth0GT.pfm, else disp0GT.pfm, else the depth at calib.txt's "
+                             "vmin, the scene's smallest disparity; no clip without any of "
+                             "them; 'inf' keeps every point)")
+    parser.add_argument("--json", default=None, metavar="FILE",
+                        help="also write the run's settings, timing and coverage as JSON here")
 
 
-def _engines():
-    try:
-        from stereo import engines
-    except ImportError as exc:
-        raise ValueError(f"the engine registry stereo.engines is not available ({exc})") from None
-    return engines
+def default_max_depth(ds) -> tuple[float | None, str]:
+    """(default --max-depth in metres or None, where it comes from) for dataset ``ds``:
+    DEPTH_MARGIN x the farthest GT depth (depth0GT.pfm, else disp0GT.pfm), else x the depth
+    of calib.txt's vmin (Middlebury's bound on the scene's smallest disparity)."""
+    fb = ds.focal_px * ds.baseline_m
+    doffs = float(ds.calib.get("doffs", 0.0))
+    if ds.depth is not None and np.isfinite(ds.depth).any():
+        far, source = float(np.nanmax(ds.depth)), "the farthest GT depth in depth0GT.pfm"
+    elif ds.gt_disparity is not None and (np.isfinite(ds.gt_disparity)
+                                          & (ds.gt_disparity + doffs > 0)).any():
+        d = ds.gt_disparity[np.isfinite(ds.gt_disparity) & (ds.gt_disparity + doffs > 0)]
+        far, source = fb / (float(d.min()) + doffs), "the farthest GT depth in disp0GT.pfm"
+    elif ds.calib.get("vmin") is not None and float(ds.calib["vmin"]) + doffs > 0:
+        vmin = float(ds.calib["vmin"])
+        far, source = fb / (vmin + doffs), f"the depth of calib.txt's vmin = {vmin:g} px"
+    else:
+        return None, ("no depth clip: the dataset has no ground truth and calib.txt no vmin; "
+                      "pass --max-depth M")
+    return DEPTH_MARGIN * far, f"default --max-depth: {DEPTH_MARGIN:g} x {far:.2f} m, {source}"
 
 
-def is_spacetime(engines, name: str) -> bool:
-    """Whether engine ``name`` matches over a stack of frames (else frame 0 only is used)."""
-    names = getattr(engines, "SPACETIME_ENGINES", None)
-    if names is not None:
-        return name in names
-    return name.startswith("spacetime")
+def _write_ply(args, ds, disp) -> None:
+    """Write --ply (clipped at --max-depth, coloured by the left image) and say what it
+    kept."""
+    from experiments.pointcloud import disparity_to_depth, disparity_to_points, write_ply
+
+    if args.max_depth is not None:
+        max_depth, source = args.max_depth, "--max-depth"
+    else:
+        max_depth, source = default_max_depth(ds)
+    if max_depth is not None and np.isinf(max_depth):
+        max_depth, source = None, "no depth clip (--max-depth inf)"
+    points, colours = disparity_to_points(disp, ds.calib, image=ds.left[args.start],
+                                          max_depth=max_depth)
+    ply = write_ply(args.ply, points, colours)
+    if max_depth is None:
+        clip = source
+    else:
+        depth = disparity_to_depth(disp, ds.calib)
+        with np.errstate(invalid="ignore"):
+            dropped = int(np.sum(depth > max_depth))
+        clip = f"{dropped} beyond {max_depth:.2f} m dropped ({source})"
+    print(f"wrote {ply}: {len(points)} points coloured by the left image's grey level; {clip}")
 
 
 def run(args) -> int:
-    from experiments.dataset import load_dataset
-    from sim.formats import write_pfm
+    from experiments.commands import output_file
+    from sim.dataset import CALIB, load_dataset
+    from sim.formats import write_json, write_pfm
 
-    engines = _engines()
-    if args.engine not in engines.ENGINES:
-        raise ValueError(f"unknown engine {args.engine!r}; choose one of "
-                         f"{', '.join(sorted(engines.ENGINES))}")
+    engines, costs, run_engine = _registries()
+    if args.engine not in engines:
+        raise ValueError(f"unknown --engine {args.engine!r}; pass one of {', '.join(engines)}")
+    if args.cost is not None and args.cost not in costs:
+        raise ValueError(f"unknown --cost {args.cost!r}; pass one of {', '.join(costs)}")
     if args.start < 0:
         raise ValueError(f"--start must be >= 0, got {args.start}")
-    spacetime = is_spacetime(engines, args.engine)
+    output_file("--out", args.out, "disparity.pfm")
+    if args.ply:
+        output_file("--ply", args.ply, "points.ply")
+    if args.json:
+        output_file("--json", args.json, "match.json")
+    if args.max_depth is not None:
+        if not args.ply:
+            raise ValueError("--max-depth clips the point cloud: pass --ply FILE with it")
+        if not args.max_depth > 0:
+            raise ValueError(f"--max-depth must be > 0 metres (or inf), got {args.max_depth}")
+    spacetime = bool(getattr(engines[args.engine], "spacetime", False))
     window = args.window
     n_t = None
     if spacetime:
@@ -124,7 +204,8 @@ def run(args) -> int:
     ds = load_dataset(args.dataset, frames=None if (spacetime and n_t is None) else need)
     if ds.n_frames < need:
         raise ValueError(f"{ds.path}: needs frames {args.start}..{need - 1} but has "
-                         f"{ds.n_frames}")
+                         f"{ds.n_frames} (0..{ds.n_frames - 1}); pass a smaller --start or "
+                         "fewer --frames")
     if spacetime:
         stop = ds.n_frames if n_t is None else args.start + n_t
         left, right = ds.left[args.start:stop], ds.right[args.start:stop]
@@ -133,7 +214,13 @@ def run(args) -> int:
 
     max_disp = args.max_disp if args.max_disp is not None else ds.ndisp
     if max_disp is None:
-        raise ValueError(f"{ds.path / 'calib.txt'} has no ndisp=; pass --max-disp")
+        raise ValueError(f"{ds.path / CALIB} has no ndisp=; pass --max-disp")
+    min_disp = 0 if args.min_disp is None else args.min_disp
+    if args.min_disp is not None and args.min_disp < 0:
+        raise ValueError(f"--min-disp must be >= 0, got {args.min_disp}")
+    if max_disp <= min_disp:
+        raise ValueError(f"--max-disp {max_disp} leaves no disparity to search above "
+                         f"--min-disp {min_disp}; pass --max-disp {min_disp + 1} or more")
     options = dict(args.opt)
     if window is not None:
         options["window"] = window
@@ -144,8 +231,20 @@ def run(args) -> int:
     if args.min_disp is not None:
         options["min_disp"] = args.min_disp
 
+    def match():
+        try:
+            return run_engine(args.engine, left, right, max_disp=max_disp, **options)
+        except TypeError as exc:  # an --opt value of the wrong kind
+            raise ValueError(f"engine {args.engine!r} rejected its options {options}: "
+                             f"{str(exc).splitlines()[0]}") from None
+
+    # The first call pays one-time costs (numba compiling or loading its cache); the timed
+    # call after it measures the matching alone.
     t0 = time.perf_counter()
-    disp = engines.run_engine(args.engine, left, right, max_disp=max_disp, **options)
+    match()
+    first_call_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    disp = match()
     seconds = time.perf_counter() - t0
     disp = np.asarray(disp, dtype=np.float32)
     if disp.shape != ds.shape:
@@ -155,11 +254,15 @@ def run(args) -> int:
     write_pfm(out, disp)
     h, w = ds.shape
     n_frames = left.shape[0] if left.ndim == 3 else 1
-    hyp = float(w) * h * max_disp
+    n_disp = max_disp - min_disp
+    hypotheses = w * h * n_disp * n_frames
+    rate = hypotheses / seconds if seconds > 0 else float("inf")
     cov = float(np.mean(np.isfinite(disp)))
-    print(f"{args.engine}: {w}x{h}, {max_disp} disparities, {n_frames} frame(s), "
-          f"options {options}: {seconds * 1e3:.1f} ms ({seconds / (hyp * 1e-9):.3g} s/GD), "
-          f"{cov:.1%} of pixels estimated")
+    print(f"{args.engine}: {w}x{h}, {n_disp} disparities ({min_disp}..{max_disp - 1}), "
+          f"{n_frames} frame(s), options {options}; {cov:.1%} of pixels estimated")
+    print(f"time: {seconds * 1e3:.3g} ms per run after a warm-up call, {rate:.3g} hypotheses/s "
+          f"(W*H*disparities*frames / time); first call {first_call_s:.2f} s, incl. one-time "
+          "set-up (numba compile or cache load)")
     print(f"wrote {out}")
     if args.png:
         from experiments.visualize import save_disparity_png
@@ -168,8 +271,16 @@ def run(args) -> int:
                                  title=f"{args.engine} on {ds.path.name}")
         print(f"wrote {png}")
     if args.ply:
-        from experiments.pointcloud import disparity_to_ply
-
-        ply = disparity_to_ply(args.ply, disp, ds.calib, image=ds.left[args.start])
-        print(f"wrote {ply}")
+        _write_ply(args, ds, disp)
+    if args.json:
+        write_json(args.json, {
+            "engine": args.engine, "dataset": str(ds.path), "out": str(out),
+            "width": w, "height": h, "min_disp": min_disp, "max_disp": max_disp,
+            "disparities": n_disp, "frames": n_frames, "start": args.start,
+            "options": options, "time_s": seconds, "first_call_s": first_call_s,
+            "timing": "time_s: one run after a warm-up call; first_call_s: the warm-up call, "
+                      "incl. one-time set-up (numba compile or cache load)",
+            "hypotheses": hypotheses, "hypotheses_per_s": rate,
+            "hypotheses_definition": "W*H*disparities*frames", "coverage": cov})
+        print(f"wrote {args.json}")
     return 0

@@ -6,18 +6,27 @@ import sys
 
 HELP = "render a scene under a projector pattern set: dataset folder with exact ground truth"
 
+#: --patterns choices besides the registered families (sim.patterns.FAMILIES).
 EXTRA_FAMILIES = ("single-shot", "none")
 
 
+def pattern_choices() -> tuple[str, ...]:
+    """Every --patterns value: the registered families, then single-shot and none."""
+    from sim.patterns import FAMILIES
+
+    return (*FAMILIES, *EXTRA_FAMILIES)
+
+
 def add_arguments(parser):
+    from sim.patterns import FAMILIES
     from sim.sensor import SensorModel
 
     d = SensorModel()
     parser.add_argument("scene", help="built-in scene name (wall, slanted, table, hand, "
                         "table-moving, ...) or a YAML scene file")
     parser.add_argument("--patterns", required=True, metavar="FAMILY",
-                        help="snb, gray, random, debruijn-separator, xor, single-shot (the whole "
-                             "SNB in one image) or none (projector off: passive stereo)")
+                        help=f"{', '.join(FAMILIES)} (default parameters), single-shot (the "
+                             "whole SNB in one image) or none (projector off: passive stereo)")
     parser.add_argument("--frames", type=int, default=None, metavar="N",
                         help="number of frames (default: the scene's frames if it moves, else "
                              "one per pattern); frame f shows pattern f %% T")
@@ -58,6 +67,7 @@ def _offset(text: str) -> tuple[float, float, float]:
 
 
 def _patterns(family: str, rig, stripe_px: int, seed: int):
+    """The PatternSet --patterns names for ``rig``'s projector (None for "none")."""
     from sim.patterns import FAMILIES, pattern_set, single_shot_snb
 
     p = rig.projector
@@ -67,7 +77,7 @@ def _patterns(family: str, rig, stripe_px: int, seed: int):
         return single_shot_snb(width=p.width, height=p.height, stripe_px=stripe_px)
     if family not in FAMILIES:
         raise ValueError(f"unknown pattern family {family!r}; pass one of "
-                         f"{', '.join(FAMILIES + EXTRA_FAMILIES)}")
+                         f"{', '.join(pattern_choices())}")
     return pattern_set(family, width=p.width, height=p.height, stripe_px=stripe_px, seed=seed)
 
 
@@ -75,7 +85,7 @@ def run(args) -> int:
     from dataclasses import replace
 
     from scenes import load_scene
-    from sim.capture import write_dataset
+    from sim.dataset import check_search_range, write_dataset
     from sim.render import RenderSettings, render_capture
     from sim.rig import Rig
     from sim.sensor import SensorModel
@@ -98,4 +108,7 @@ def run(args) -> int:
     print(f"{scene.name}: {capture.n_frames} frames {capture.shape[1]}x{capture.shape[0]}, "
           f"patterns {args.patterns}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
           f"{gt.evaluated.mean():.0%} -> {out}", file=sys.stderr)
+    notice = check_search_range(capture).notice()
+    if notice:
+        print(notice, file=sys.stderr)
     return 0
