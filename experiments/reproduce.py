@@ -13,12 +13,8 @@ cached by :mod:`sim.cache`.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import time
-import traceback
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from numbers import Integral
 from pathlib import Path
@@ -29,10 +25,12 @@ from tqdm import tqdm
 import scenes
 from experiments import metrics, report, visualize
 from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
+from experiments.stages import StageStore, code_fingerprint
 from sim import patterns as pattern_lib
 from sim.capture import Capture
 from sim.dataset import DISP_LEFT, write_dataset
-from sim.formats import atomic_write_text, write_json, write_pfm, write_png
+from sim.formats import write_pfm, write_png
+from sim.patterns import PatternSet
 from sim.render import render_capture
 from sim.rig import Rig
 from sim.sensor import SensorModel
@@ -121,113 +119,25 @@ class ReproduceConfig:
         return d
 
 
-def _code_fingerprint() -> str:
-    """Hash of the code a stage result depends on (scenes, sim, engines, metrics, this
-    module), so a code change recomputes the stages instead of reusing stale numbers."""
-    import sim
-    import stereo
-
-    h = hashlib.sha256()
-    roots = [Path(scenes.__file__).parent, Path(sim.__file__).parent,
-             Path(stereo.__file__).parent, Path(metrics.__file__), Path(__file__)]
-    for root in roots:
-        for path in sorted(root.rglob("*.py")) if root.is_dir() else [root]:
-            h.update(path.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def _hash(obj) -> str:
-    text = json.dumps(obj, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
 def _to_float(images: np.ndarray) -> np.ndarray:
     """Sensor DN (uint8/uint16) -> float32 in [0, 1]."""
     scale = 255.0 if images.dtype == np.uint8 else 65535.0
     return images.astype(np.float32) / np.float32(scale)
 
 
-class _Stages:
-    """Resumable stages: results JSON + the files they list, keyed by a hash."""
-
-    def __init__(self, out: Path, config: ReproduceConfig):
-        self.out = out
-        self.config = config
-        self.dir = out / "stages"
-        self.timings: dict[str, float] = {}
-        self.code = _code_fingerprint()
-        self.missing: list[dict] = []  # {"stage", "what", "reason"} of stages that did not end
-        self.interrupted = False
-
-    def run(self, name: str, inputs: dict, compute: Callable[[], dict]) -> dict:
-        # The output folder is not an input: a copied or moved results folder resumes.
-        settings = {k: v for k, v in self.config.to_dict().items() if k != "out"}
-        key = _hash({"stage": name, "version": VERSION, "code": self.code, "inputs": inputs,
-                     "config": settings})
-        path = self.dir / f"{name}.json"
-        if path.is_file():
-            try:
-                saved = json.loads(path.read_text())
-                files = saved.get("files", [])
-                if saved.get("key") == key and all((self.out / f).is_file() for f in files):
-                    tqdm.write(f"[reproduce] {name}: up to date (reused)")
-                    self.timings[name] = 0.0
-                    return saved["result"]
-            except (json.JSONDecodeError, KeyError, TypeError):
-                pass  # damaged stage file: recompute
-        tqdm.write(f"[reproduce] {name} ...")
-        t0 = time.perf_counter()
-        result, files = compute()
-        self.timings[name] = time.perf_counter() - t0
-        write_json(path, {"key": key, "result": result, "files": sorted(files)})
-        tqdm.write(f"[reproduce] {name}: done in {self.timings[name]:.1f} s")
-        return result
-
-    def attempt(self, name: str, what: str, compute: Callable[[], dict]) -> dict | None:
-        """:meth:`run`, or None when the stage fails or the run was interrupted: then
-        ``missing`` gets {"stage", "what", "reason"} and a failure's traceback goes to
-        ``stages/<name>.error.txt``. After Ctrl-C (``interrupted``) later stages are skipped."""
-        error_file = self.dir / f"{name}.error.txt"
-        if self.interrupted:
-            self.missing.append({"stage": name, "what": what,
-                                 "reason": "not run: the run was interrupted"})
-            return None
-        t0 = time.perf_counter()
-        try:
-            result = self.run(name, {}, compute)
-        except KeyboardInterrupt:
-            self.interrupted = True
-            self.missing.append({"stage": name, "what": what,
-                                 "reason": f"stage {name} interrupted (Ctrl-C)"})
-            return None
-        except Exception as exc:  # a late stage's failure must not cost the finished ones
-            atomic_write_text(error_file, traceback.format_exc())
-            first = (str(exc).strip().splitlines() or [""])[0]
-            reason = (f"stage {name} failed: {type(exc).__name__}"
-                      + (f": {first}" if first else "")
-                      + f" (traceback in {error_file.relative_to(self.out)})")
-            self.timings[name] = time.perf_counter() - t0
-            tqdm.write(f"[reproduce] {name}: FAILED after {self.timings[name]:.1f} s: "
-                       f"{type(exc).__name__}: {first}")
-            self.missing.append({"stage": name, "what": what, "reason": reason})
-            return None
-        error_file.unlink(missing_ok=True)
-        return result
-
-
-def _pattern_images(family: str, rig: Rig, seed: int) -> np.ndarray:
-    """Projector images of ``family`` ("single-shot" = the one-image SNB of Fig. 6c) for
+def _patterns(family: str, rig: Rig, seed: int) -> PatternSet:
+    """The pattern set ``family`` ("single-shot" = the one-image SNB of Fig. 6c) for
     ``rig``'s projector, with the default 4-px stripes and 2-px bands scaled to its size."""
     p = rig.projector
     stripe = max(1, round(4 * p.width / 1024))
     if family == "single-shot":
         return pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
-                                           band_px=max(1, round(2 * p.width / 1024))).images
+                                           band_px=max(1, round(2 * p.width / 1024)))
     return pattern_lib.pattern_set(family, width=p.width, height=p.height, stripe_px=stripe,
-                                   seed=seed).images
+                                   seed=seed)
 
 
-def _capture(scene_name: str, rig: Rig, images: np.ndarray, n_frames: int,
+def _capture(scene_name: str, rig: Rig, images: PatternSet | None, n_frames: int,
              config: ReproduceConfig, seed, sensor: SensorModel | None = None,
              frames: int | None = None) -> Capture:
     scene = scenes.load_scene(scene_name, frames=frames)
@@ -263,7 +173,7 @@ def _match_st(left: np.ndarray, right: np.ndarray, rig: Rig, config: ReproduceCo
 def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Static scene: per w_t the trial-0 map's scores, and the stddev over trials."""
     wt_max = max(config.wt_values)
-    images = _pattern_images(family, rig, config.seed)
+    images = _patterns(family, rig, config.seed)
     cap = _capture(config.scene_static, rig, images, wt_max, config, seed=(config.seed, 0))
     gt, mask = _gt_arrays(cap, 0)
     ds = write_dataset(cap, out / "datasets" / f"static-{family}")
@@ -299,7 +209,7 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
 
 def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Dynamic scene: per w_t the pooled scores over the scored frames, and each frame's."""
-    images = _pattern_images(family, rig, config.seed)
+    images = _patterns(family, rig, config.seed)
     n = config.dynamic_frames
     cap = _capture(config.scene_dynamic, rig, images, n, config, seed=(config.seed, 1000),
                    frames=n)
@@ -356,8 +266,8 @@ def _moving_mask(cap: Capture, frame: int, span: int) -> np.ndarray:
 
 def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 1: block stereo, passive (ambient only) vs the single-shot SNB pattern."""
-    single = _pattern_images("single-shot", rig, config.seed)
-    dark = np.zeros_like(single)
+    single = _patterns("single-shot", rig, config.seed)
+    dark = None  # the projector off
     passive_sensor = replace(config.sensor, ambient=config.passive_ambient)
     results, files = {}, []
     for name, images, sensor in (("passive", dark, passive_sensor),
@@ -395,7 +305,7 @@ def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> 
     """Single-shot SNB (block stereo) and space-time SNB (w_t = 3) with the projector moved by
     ``offset`` (metres), scored on the wall facing sideways; returns (entry, files)."""
     r = Rig.default(config.scale, projector_offset=offset)
-    single = _pattern_images("single-shot", r, config.seed)
+    single = _patterns("single-shot", r, config.seed)
     entry, files = {"projector_offset_m": [float(v) for v in offset]}, []
     cap = _capture(config.scene_offbaseline, r, single, 1, config, seed=(config.seed, 3000))
     gt, _ = _gt_arrays(cap, 0)
@@ -407,7 +317,7 @@ def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> 
     write_pfm(out / name, disp)
     files.append(name)
     entry["single_shot"] = dict(_scores(disp, gt, side, r), map=name)
-    snb = _pattern_images("snb", r, config.seed)
+    snb = _patterns("snb", r, config.seed)
     cap = _capture(config.scene_offbaseline, r, snb, 3, config, seed=(config.seed, 3001))
     disp = _match_st(_to_float(cap.left), _to_float(cap.right), r, config, 3)
     name = f"maps/offbaseline/{tag}_spacetime_snb_wt3.pfm"
@@ -437,7 +347,7 @@ def _stage_offbaseline(out: Path, rig: Rig, config: ReproduceConfig):
 
 def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 8f: a point cloud of thin structures reconstructed with SNB, w_t = 3."""
-    snb = _pattern_images("snb", rig, config.seed)
+    snb = _patterns("snb", rig, config.seed)
     cap = _capture(config.scene_cloud, rig, snb, 3, config, seed=(config.seed, 4000))
     gt, mask = _gt_arrays(cap, 0)
     disp = _match_st(_to_float(cap.left), _to_float(cap.right), rig, config, 3)
@@ -513,7 +423,7 @@ def check_inputs(config: ReproduceConfig) -> None:
             raise InputError("patterns", f"unknown pattern family {family!r}; pass some of "
                                          f"{', '.join(pattern_lib.FAMILIES)}")
         try:
-            _pattern_images(family, rig, config.seed)
+            _patterns(family, rig, config.seed)
         except ValueError as exc:
             raise InputError("scale", f"the {family} pattern does not fit the "
                                       f"{rig.projector.width}x{rig.projector.height} "
@@ -592,7 +502,15 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     rig = Rig.default(config.scale)
-    stages = _Stages(out, config)
+    import sim
+    import stereo
+
+    code = code_fingerprint([Path(scenes.__file__).parent, Path(sim.__file__).parent,
+                             Path(stereo.__file__).parent, Path(metrics.__file__),
+                             Path(__file__)])
+    # the output folder is not a setting: a copied or moved results folder resumes
+    settings = {k: v for k, v in config.to_dict().items() if k != "out"}
+    stages = StageStore(out, settings, version=VERSION, code=code, label="reproduce")
 
     static, dynamic = {}, {}
     for fam in config.patterns:

@@ -9,23 +9,25 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from sim.codes import (
+    de_bruijn,
+    debruijn_separator_codes,
+    gray_bitplanes,
+    non_recurring_de_bruijn,
+    random_bitplanes,
+    snb,
+    symbols_to_bitplanes,
+    xor_codes,
+)
 from sim.patterns import (
     FAMILIES,
     SINGLE_SHOT_FAMILY,
     FamilyParameter,
     PatternSet,
     StripeBits,
-    de_bruijn,
-    debruijn_separator_codes,
-    gray_bitplanes,
-    non_recurring_de_bruijn,
     pattern_set,
-    random_bitplanes,
     register_family,
     single_shot_snb,
-    snb,
-    symbols_to_bitplanes,
-    xor_codes,
 )
 
 
