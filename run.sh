@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine. It installs what it needs, then runs the job.
 #   ./run.sh reproduce [activestereo reproduce options]   the paper's comparison (results/paper)
-#   ./run.sh test [pytest options]                          the test suite
+#   ./run.sh test [pytest options]                          the test suite (2 workers)
 #   ./run.sh setup                                          only install
 # Safe to run twice: each step checks first and says what it does.
 set -euo pipefail
@@ -68,8 +68,14 @@ case "$cmd" in
         exec "$VENV/bin/activestereo" reproduce "$@" ;;
     test)
         ensure_llvm; ensure_venv
-        say "Running the test suite: pytest $*"
-        exec "$VENV/bin/python" -m pytest "$@" ;;
+        # two workers (pytest-xdist) by default: a cold run spends most of its time in numba's
+        # compiles, and tests/conftest.py orders the files so each worker compiles different
+        # kernels; ACTIVESTEREO_TEST_WORKERS=0 runs in one process
+        workers=${ACTIVESTEREO_TEST_WORKERS:-2}
+        xdist=()
+        [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadfile --no-loadscope-reorder)
+        say "Running the test suite: pytest ${xdist[*]} $*"
+        exec "$VENV/bin/python" -m pytest "${xdist[@]}" "$@" ;;
     *)
         echo "usage: ./run.sh {reproduce|test|setup} [options]" >&2
         exit 2 ;;

@@ -16,3 +16,17 @@ def _private_render_cache(tmp_path_factory):
         os.environ.pop("ACTIVESTEREO_CACHE", None)
     else:
         os.environ["ACTIVESTEREO_CACHE"] = old
+
+
+# Test files that compile the stereo kernels first, interleaved with those that compile the
+# renderer's: with ``pytest -n 2 --dist loadfile`` (``./run.sh test``) the two workers then
+# compile different kernels at the start of a cold run instead of the same ones twice, and
+# each later finds the other's in numba's cache. Without xdist the order does not matter.
+_FIRST_FILES = ("test_cache.py", "test_stereo_opencv.py", "test_render.py", "test_stereo_optim.py",
+                "test_dataset.py", "test_stereo_registry.py", "test_reproduce.py",
+                "test_stereo_local.py", "test_cli_render.py", "test_labs.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_FIRST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable within a file
