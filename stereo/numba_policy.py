@@ -1,29 +1,23 @@
 """How this project compiles and threads its numba kernels (used by :mod:`stereo` and :mod:`sim`).
 
-Fast-math flag sets (numba takes a plain ``set``; never mutate these):
-
-- :data:`FASTMATH`: cost accumulation, box aggregation, winner-take-all and scanline DP
-  kernels (their speed was measured with it). No ``nnan`` / ``ninf``: the kernels compare
-  against large finite sentinels and need IEEE semantics. ``reassoc`` lets LLVM reorder
-  float arithmetic, and it does so differently when a kernel is compiled fresh than when it
-  is loaded from numba's cache: exact integer costs (SAD and census, SSD of 8-bit images)
-  give the same bytes either way, zncc costs and SSD of non-integer images can differ in
-  the last bit (and so in a winner or a sub-pixel fit) between a first run and later ones.
-- :data:`FASTMATH_NO_REASSOC`: SGM's path kernels (and the grey-level conversion at the
-  door). With ``reassoc``, LLVM summed SGM's path costs in a different order when a kernel
-  was compiled fresh than when it was loaded from numba's cache (1-ulp sub-pixel differences
-  between the first run and later ones, even for SAD); without it they are as fast and the
-  path sums give the same bytes every run.
+:data:`FASTMATH` is the one fast-math flag set of every stereo kernel (numba takes a plain
+``set``; never mutate it). No ``nnan`` / ``ninf``: the kernels compare against large finite
+sentinels and need IEEE semantics. No ``reassoc``: with it LLVM reordered float sums
+differently when a kernel was compiled fresh than when it was loaded from numba's cache, so
+the first run after a compile gave other bytes than later runs (SGM's path sums even for SAD,
+and every zncc cost or SSD of non-integer images, by an ulp and so sometimes in a winner or a
+sub-pixel fit). Without it the kernels were as fast (``experiments/bench_stereo.py``, every
+engine within 1 %), and fresh and cached compiles give the same bytes
+(``tests/test_stereo_optim.py``).
 """
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["FASTMATH", "FASTMATH_NO_REASSOC", "GOMP_SPINCOUNT", "apply_thread_policy"]
+__all__ = ["FASTMATH", "GOMP_SPINCOUNT", "apply_thread_policy"]
 
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
-FASTMATH_NO_REASSOC = FASTMATH - {"reassoc"}
+FASTMATH = {"nsz", "arcp", "contract", "afn"}
 
 # libgomp's workers (numba's 'omp' threading layer) spin 300 000 pause instructions (several ms
 # on recent x86) after each parallel loop, taking a core from the Mitsuba ray casts that follow

@@ -35,7 +35,7 @@ from .costs import (
     slide_col,
     worst_window_cost,
 )
-from .numba_policy import FASTMATH_NO_REASSOC
+from .numba_policy import FASTMATH
 from .validation import check_number, check_problem
 from .winner import both_winners, finish_row, subpixel_mode
 
@@ -80,15 +80,15 @@ def release_workspace() -> None:
     _WORKSPACE.clear()
 
 
-# the path kernels run without reassoc: their sums give the same bytes whether compiled fresh
-# or loaded from numba's cache (see stereo.numba_policy)
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC, inline="always")
+# the path sums give the same bytes whether compiled fresh or loaded from numba's cache because
+# FASTMATH has no reassoc (see stereo.numba_policy)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _cost(k):
     """Cost of an (unpacked) order key, negative costs (zncc rounding) clamped to 0."""
     return bits_float(k) if k > 0 else np.float32(0.0)
 
 
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
+@njit(cache=True, fastmath=FASTMATH)
 def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
     """out[xo, 1:nd+1] = path costs at pixel xi from prev[xp] (padded rows, BIG at ends)."""
     nd = ckeys.shape[1]
@@ -104,14 +104,14 @@ def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
         out[xo, j + 1] = c + (m - mp)
 
 
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
+@njit(cache=True, fastmath=FASTMATH)
 def _start(ckeys, xi, out, xo):
     """A path starts at pixel xi: out[xo, 1:nd+1] = its costs."""
     for j in range(ckeys.shape[1]):
         out[xo, j + 1] = _cost(ckeys[xi, j])
 
 
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
+@njit(cache=True, fastmath=FASTMATH)
 def _row_min(buf_i, xo, nd):
     best = INT_MAX
     for j in range(nd):
@@ -138,7 +138,7 @@ def _vertical(ckeys, x0, x1, x_lo, x_hi, prev, mprev, cur, cur_i, mcur, dx, firs
         mcur[x] = _row_min(cur_i, xi, nd)
 
 
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
+@njit(cache=True, fastmath=FASTMATH)
 def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical, vprev,
            vmprev, vcur, vcur_i, vmcur, first, p1, p2):
     """One thread's share of a row, x_lo <= x < x_hi in the direction ``step`` (+-1).
@@ -190,7 +190,7 @@ def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical
             vmcur[x] = _row_min(vcur_i, xi, nd)
 
 
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
+@njit(cache=True, fastmath=FASTMATH)
 def _sum_keys(keys, x0, x1, v0, v1, v2, mask, h0, h1, horizontal, vol_row, add_vol, store,
               rx, max_disp, pack_mask):
     """Sum of the enabled path rows (+ vol_row[x] if add_vol) for x0 <= x < x1: stored in

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from .costs import COSTS
-from .numba_policy import FASTMATH_NO_REASSOC
+from .numba_policy import FASTMATH
 
 __all__ = ["COSTS", "Problem", "check_problem", "check_choice", "check_number"]
 
@@ -53,7 +53,7 @@ def _as_int(value, name: str) -> int:
     return int(value)
 
 
-@njit(cache=True, fastmath=FASTMATH_NO_REASSOC)
+@njit(cache=True, fastmath=FASTMATH)
 def _grey_kernel(src, out, scale):
     n_frac = 0
     for i in range(src.shape[0]):

@@ -183,7 +183,7 @@ def test_sgm_lr_check_and_subpixel():
 _SGM_BYTES = """
 import hashlib
 import numpy as np
-from stereo import sgm
+from stereo import block_match, sgm
 rng = np.random.default_rng(0)
 base = rng.random((60, 136)).astype(np.float32)
 left = base[:, 20:116].copy()
@@ -191,13 +191,16 @@ right = np.clip(base[:, 27:123] + 0.02 * rng.standard_normal((60, 96)).astype(np
 h = hashlib.sha256()
 for paths in (4, 5, 8):
     h.update(sgm(left, right, 24, (5, 5), paths=paths).tobytes())
+for cost in ("ssd", "zncc"):  # float sums of non-integer grey levels
+    h.update(block_match(left, right, 24, (5, 5), cost=cost).tobytes())
 print(h.hexdigest())
 """
 
 
-def test_sgm_gives_the_same_bytes_compiled_fresh_and_from_numba_cache(tmp_path):
+def test_engines_give_the_same_bytes_compiled_fresh_and_from_numba_cache(tmp_path):
     """The first run compiles the kernels, the second loads them from numba's cache: with
-    reassociating fastmath the two summed the path costs in different orders."""
+    reassociating fastmath the two summed SGM's path costs, and the SSD and ZNCC window sums
+    of non-integer images, in different orders."""
     import os
     import subprocess
     import sys

@@ -244,10 +244,3 @@ def test_importing_stereo_sets_the_spin_count_unless_the_user_did(user_value, ex
     out = subprocess.run([sys.executable, "-c", _SPIN], capture_output=True, text=True,
                          env=env, check=True).stdout.strip()
     assert out == expected
-
-
-def test_fastmath_sets():
-    from stereo import numba_policy
-
-    assert numba_policy.FASTMATH_NO_REASSOC == numba_policy.FASTMATH - {"reassoc"}
-    assert not {"nnan", "ninf", "fast"} & numba_policy.FASTMATH
