@@ -1,6 +1,6 @@
 """Disparity error metrics against ground truth (ETH3D, Middlebury SDK and KITTI definitions).
 
-Conventions (``shared/docs/evaluation.md``):
+Conventions (``docs/evaluation.md``):
 
 - Evaluated pixels: finite ground truth; for the ``"nonocc"`` mask also ``mask == 255``
   (non-occluded and lit). ``"all"`` is every pixel with finite ground truth.

@@ -4,7 +4,7 @@ World frame = the left camera's OpenCV frame (x right, y down, z forward), metre
 world -> device: ``x_dev = R @ x_world + t``. Pixel coordinates follow OpenCV: the centre of
 pixel (column i, row j) is at (i, j); pixel i spans [i - 0.5, i + 0.5).
 
-``Rig.default()`` (the numbers of ``notes/rig-contract.md``)::
+``Rig.default()`` (the numbers of ``docs/rig.md``)::
 
     cameras    640 x 480, fx = fy = 600 px, cx = 319.5, cy = 239.5, no distortion, rectified
     baseline   B = 0.10 m (right camera at x = +0.10), doffs = 0

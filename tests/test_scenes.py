@@ -12,7 +12,7 @@ import yaml
 import scenes
 from scenes import primitives
 
-# default rig (notes/rig-contract.md): 640 x 480, f = 600, c = (319.5, 239.5), B = 0.10 m
+# default rig (docs/rig.md): 640 x 480, f = 600, c = (319.5, 239.5), B = 0.10 m
 W, H, F, CX, CY = 640, 480, 600.0, 319.5, 239.5
 CAMERA_X = (0.0, 0.10)
 
