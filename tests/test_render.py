@@ -377,11 +377,11 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
     pats = (np.random.default_rng(3).random((2, 192, 256)) > 0.5).astype(np.float32)
     lt, _ = trace_view(scene, odd_rig, view, spp=4)
     h, w = lt.shape
-    assert (lt.tri >= 0).mean() > 0.5
-    seam_y, seam_x = np.divmod(lt.seam, w)
+    assert (lt.tables.tri >= 0).mean() > 0.5
+    seam_y, seam_x = np.divmod(lt.tables.seam, w)
     on_border = (seam_x == 0) | (seam_y == 0) | (seam_x == w - 1) | (seam_y == h - 1)
     assert on_border.sum() > 100 and (~on_border).sum() > 100  # sphere / finger seams
-    assert len(lt.sel) < 0.1 * h * w
+    assert len(lt.tables.sel) < 0.1 * h * w
 
     def trace_every_pixel(*args):  # outputs cls, tri, scale: every pixel TRACED
         cls, tri, scale = args[-3:]
@@ -391,7 +391,7 @@ def test_plane_shortcut_equals_tracing_every_sample(odd_rig, monkeypatch, name, 
 
     monkeypatch.setattr(shortcuts, "pixel_classes", trace_every_pixel)
     traced, _ = trace_view(scene, odd_rig, view, spp=4)
-    assert (traced.tri >= 0).sum() == 0 and len(traced.seam) == 0
+    assert (traced.tables.tri >= 0).sum() == 0 and len(traced.tables.seam) == 0
     np.testing.assert_allclose(lt.render(pats), traced.render(pats), atol=1e-6)
     np.testing.assert_allclose(lt.ambient, traced.ambient, atol=1e-6)
 

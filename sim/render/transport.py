@@ -31,7 +31,16 @@ __all__ = ["LightTransport", "LookupTables", "sample_directions", "sample_lookup
 
 
 class LookupTables(NamedTuple):
-    """The arrays of a :class:`LightTransport` as :func:`_lookup_kernel` takes them."""
+    """The pattern-independent arrays of one view's projector lookup.
+
+    Samples on a known triangle are mapped exactly through that triangle's camera ->
+    projector homography ``coef`` (F, 13) at render time: all samples of the pixels with
+    ``tri`` >= 0 (int32 (H*W,), weight scale ``scale``), and of the ``seam`` pixels (K,) each
+    sample through its own triangle ``seam_tri`` (S, K) with weight scale ``seam_scale``
+    (S, K). The other pixels (``sel``, K') keep their traced samples: ``s_idx`` int32 (S, K')
+    flat projector pixel (row * Wp + col) and ``s_w`` float32 (S, K') radiance per unit
+    pattern value. ``proj``: the projector's (f, W, H, brightness).
+    """
 
     tri: np.ndarray
     scale: np.ndarray
@@ -49,26 +58,13 @@ class LookupTables(NamedTuple):
 class LightTransport:
     """Projector lookup of one view: any pattern image is ``render(patterns)``.
 
-    Samples on a known triangle are mapped exactly through that triangle's camera ->
-    projector homography ``coef`` at render time: all samples of the pixels with ``tri`` >= 0,
-    and of the ``seam`` pixels each sample through its own triangle ``seam_tri`` (S, K) with
-    weight scale ``seam_scale`` (S, K). The other pixels (``sel``) keep their traced samples:
-    ``s_idx`` int32 (S, K) flat projector pixel (row * Wp + col) and ``s_w`` float32 (S, K)
-    radiance per unit pattern value.
-    ambient: float32 (H, W) albedo seen in each pixel (mean over the samples).
+    n_sub: samples per pixel along x and y (spp = n_sub**2); tables: :class:`LookupTables`;
+    ambient: float32 (H, W) albedo seen in each pixel (mean over the samples); shape: (H, W);
+    projector_shape: (Hp, Wp).
     """
 
     n_sub: int
-    tri: np.ndarray
-    scale: np.ndarray
-    coef: np.ndarray
-    proj: np.ndarray
-    seam: np.ndarray
-    seam_tri: np.ndarray
-    seam_scale: np.ndarray
-    sel: np.ndarray
-    s_idx: np.ndarray
-    s_w: np.ndarray
+    tables: LookupTables
     ambient: np.ndarray
     shape: tuple
     projector_shape: tuple
@@ -91,10 +87,8 @@ class LightTransport:
     def _render(self, flat: np.ndarray, planes: np.ndarray) -> np.ndarray:
         """:meth:`render` of C-contiguous float32 patterns ``flat`` (T, Hp*Wp) with their
         :func:`~sim.render.pattern_input.binary_planes`."""
-        out = np.empty((len(flat), self.tri.shape[0]), np.float32)
-        tables = LookupTables(self.tri, self.scale, self.coef, self.proj, self.seam,
-                              self.seam_tri, self.seam_scale, self.sel, self.s_idx, self.s_w)
-        _lookup_kernel(self.n_sub, self.shape[1], tables, flat, planes, out)
+        out = np.empty((len(flat), self.shape[0] * self.shape[1]), np.float32)
+        _lookup_kernel(self.n_sub, self.shape[1], self.tables, flat, planes, out)
         return out.reshape(len(flat), *self.shape)
 
 

@@ -21,6 +21,7 @@ from sim.render.settings import RenderSettings
 from sim.render.shortcuts import TRACED, Shortcuts, sample_shortcuts
 from sim.render.transport import (
     LightTransport,
+    LookupTables,
     sample_directions,
     sample_lookup,
     store_sample_means,
@@ -56,10 +57,9 @@ class ViewState:
         """The finished :class:`LightTransport` of the view."""
         h, w = self.cam.shape
         sc = self.shortcuts
-        return LightTransport(math.isqrt(self.spp), sc.tri, sc.scale, sc.coef,
-                              projector_args(rig).intrinsics, sc.seam, sc.seam_tri,
-                              sc.seam_scale, self.sel, self.s_idx, self.s_w,
-                              self.amb.reshape(h, w), (h, w),
+        tables = LookupTables(sc.tri, sc.scale, sc.coef, projector_args(rig).intrinsics, sc.seam,
+                              sc.seam_tri, sc.seam_scale, self.sel, self.s_idx, self.s_w)
+        return LightTransport(math.isqrt(self.spp), tables, self.amb.reshape(h, w), (h, w),
                               (rig.projector.height, rig.projector.width))
 
 
@@ -73,10 +73,10 @@ def _centre_ray_transport(rig: Rig, cam: Camera, buf: GroundTruthBuffers) -> Lig
     h, w = cam.shape
     n = h * w
     lit_px = np.flatnonzero(buf.lit).astype(np.int32)
-    return LightTransport(1, np.full(n, -1, np.int32), np.zeros(n, np.float32),
-                          np.zeros((1, 13)), projector_args(rig).intrinsics, *_no_seams(1),
-                          lit_px, buf.pixel[lit_px][None], buf.weight[lit_px][None],
-                          buf.ambient.reshape(h, w), (h, w),
+    tables = LookupTables(np.full(n, -1, np.int32), np.zeros(n, np.float32), np.zeros((1, 13)),
+                          projector_args(rig).intrinsics, *_no_seams(1), lit_px,
+                          buf.pixel[lit_px][None], buf.weight[lit_px][None])
+    return LightTransport(1, tables, buf.ambient.reshape(h, w), (h, w),
                           (rig.projector.height, rig.projector.width))
 
 
