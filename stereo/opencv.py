@@ -1,9 +1,12 @@
 """OpenCV baselines (StereoBM, StereoSGBM) with this package's conventions.
 
 Both take float32 images in [0, 1] (rounded to 8 bits) or uint8, search
-d = min_disp .. max_disp - 1 (OpenCV's numDisparities = max_disp - min_disp, which OpenCV
-needs to be a multiple of 16), and return float32 disparity (OpenCV's fixed point / 16) with
-NaN where OpenCV marks a pixel invalid ((minDisparity - 1) * 16 or less).
+d = min_disp .. max_disp - 1, and return float32 disparity (OpenCV's fixed point / 16) with
+NaN where OpenCV marks a pixel invalid ((minDisparity - 1) * 16 or less). OpenCV needs
+numDisparities to be a multiple of 16: a range max_disp - min_disp that is not is searched
+rounded up to the next multiple of 16 and the result cropped to the range asked for (a winner
+at max_disp or beyond becomes NaN; OpenCV leaves its usual band of min_disp + numDisparities
+columns at the left border invalid).
 """
 
 from __future__ import annotations
@@ -37,13 +40,25 @@ def from_opencv(disp16: np.ndarray, min_disp: int) -> np.ndarray:
 
 
 def _prepare(left, right, max_disp, block_size, min_disp, engine):
+    """(problem, left uint8, right uint8, OpenCV's numDisparities: the range rounded up to a
+    multiple of 16)."""
     pb = check_problem(left, right, max_disp, (block_size, block_size), min_disp=min_disp,
                        spatial_only=True, engine=engine)
-    if pb.ndisp % 16:
-        raise ValueError(f"{engine}: OpenCV needs max_disp - min_disp = {pb.ndisp} to be a "
-                         "multiple of 16; pass e.g. max_disp = min_disp + "
-                         f"{16 * max(1, round(pb.ndisp / 16))}")
-    return pb, to_uint8(pb.left[0]), to_uint8(pb.right[0])
+    n16 = -(-pb.ndisp // 16) * 16
+    width = pb.left.shape[2]
+    if n16 != pb.ndisp and pb.min_disp + n16 >= width:
+        most = 16 * ((width - pb.min_disp - 1) // 16)
+        raise ValueError(f"{engine}: OpenCV searches multiples of 16 disparities: {pb.ndisp} "
+                         f"rounds up to {n16}, which the {width}-px wide image cannot hold; "
+                         f"pass max_disp - min_disp <= {most}")
+    return pb, to_uint8(pb.left[0]), to_uint8(pb.right[0]), n16
+
+
+def _cropped(disp: np.ndarray, pb) -> np.ndarray:
+    """``disp`` with winners outside min_disp .. max_disp - 1 (from a range rounded up to a
+    multiple of 16) set to NaN."""
+    disp[disp > pb.max_disp - 1] = np.nan
+    return disp
 
 
 def _lr(lr_tolerance, engine) -> int:
@@ -62,7 +77,8 @@ def opencv_bm(left, right, max_disp, block_size=5, *, min_disp=0, lr_tolerance=N
     left, right : ndarray, (H, W)
         float32 in [0, 1] or uint8.
     max_disp : int
-        One past the largest disparity; max_disp - min_disp a multiple of 16.
+        One past the largest disparity (OpenCV searches max_disp - min_disp rounded up to a
+        multiple of 16; winners beyond max_disp - 1 are NaN).
     block_size : int
         Odd, 5..255 (OpenCV's limits).
     lr_tolerance : int or None
@@ -78,8 +94,8 @@ def opencv_bm(left, right, max_disp, block_size=5, *, min_disp=0, lr_tolerance=N
     if not isinstance(block_size, (int, np.integer)) or not 5 <= block_size <= 255:
         raise ValueError(f"{engine}: block_size={block_size!r}; OpenCV's StereoBM needs an odd "
                          "block size between 5 and 255")
-    pb, lu, ru = _prepare(left, right, max_disp, block_size, min_disp, engine)
-    bm = cv2.StereoBM_create(numDisparities=pb.ndisp, blockSize=int(block_size))
+    pb, lu, ru, n16 = _prepare(left, right, max_disp, block_size, min_disp, engine)
+    bm = cv2.StereoBM_create(numDisparities=n16, blockSize=int(block_size))
     bm.setMinDisparity(pb.min_disp)
     bm.setDisp12MaxDiff(_lr(lr_tolerance, engine))
     bm.setUniquenessRatio(int(uniqueness_ratio))
@@ -87,7 +103,7 @@ def opencv_bm(left, right, max_disp, block_size=5, *, min_disp=0, lr_tolerance=N
     bm.setPreFilterCap(int(prefilter_cap))
     bm.setSpeckleWindowSize(int(speckle_window))
     bm.setSpeckleRange(int(speckle_range))
-    return from_opencv(bm.compute(lu, ru), pb.min_disp)
+    return _cropped(from_opencv(bm.compute(lu, ru), pb.min_disp), pb)
 
 
 def opencv_sgbm(left, right, max_disp, block_size=5, *, min_disp=0, P1=None, P2=None,
@@ -116,17 +132,17 @@ def opencv_sgbm(left, right, max_disp, block_size=5, *, min_disp=0, P1=None, P2=
     if not isinstance(block_size, (int, np.integer)) or block_size < 1 or block_size % 2 == 0:
         raise ValueError(f"{engine}: block_size={block_size!r}; pass an odd block size >= 1")
     check_choice(mode, "mode", tuple(SGBM_MODES), engine=engine)
-    pb, lu, ru = _prepare(left, right, max_disp, block_size, min_disp, engine)
+    pb, lu, ru, n16 = _prepare(left, right, max_disp, block_size, min_disp, engine)
     n = int(block_size) ** 2
     p1 = 8 * n if P1 is None else int(check_number(P1, "P1", low=0.0, engine=engine))
     p2 = 32 * n if P2 is None else int(check_number(P2, "P2", low=0.0, engine=engine))
     if p2 < p1:
         raise ValueError(f"{engine}: P2={p2} is smaller than P1={p1}; pass P2 >= P1")
-    sg = cv2.StereoSGBM_create(minDisparity=pb.min_disp, numDisparities=pb.ndisp,
+    sg = cv2.StereoSGBM_create(minDisparity=pb.min_disp, numDisparities=n16,
                                blockSize=int(block_size), P1=p1, P2=p2,
                                disp12MaxDiff=_lr(lr_tolerance, engine),
                                preFilterCap=int(prefilter_cap),
                                uniquenessRatio=int(uniqueness_ratio),
                                speckleWindowSize=int(speckle_window),
                                speckleRange=int(speckle_range), mode=SGBM_MODES[mode])
-    return from_opencv(sg.compute(lu, ru), pb.min_disp)
+    return _cropped(from_opencv(sg.compute(lu, ru), pb.min_disp), pb)

@@ -52,10 +52,28 @@ def test_opencv_sgbm_matches_opencv(mode, cv_mode):
                                               mode=mode), want)
 
 
+@pytest.mark.parametrize("engine", ["bm", "sgbm"])
+def test_opencv_range_not_a_multiple_of_16_is_rounded_up_and_cropped(engine):
+    """max_disp - min_disp = 20: OpenCV searches 32 disparities, winners >= max_disp are NaN."""
+    lu, ru, _, _ = pair_u8(23)
+    if engine == "bm":
+        m = cv2.StereoBM_create(numDisparities=32, blockSize=5)
+        m.setMinDisparity(1)
+        got = opencv_bm(lu, ru, 21, 5, min_disp=1)
+    else:
+        m = cv2.StereoSGBM_create(minDisparity=1, numDisparities=32, blockSize=5, P1=200,
+                                  P2=800)
+        got = opencv_sgbm(lu, ru, 21, 5, min_disp=1, P1=200, P2=800)
+    want = direct(m, lu, ru, 1)
+    want[want > 20] = np.nan
+    np.testing.assert_array_equal(got, want)
+    assert np.isfinite(got).mean() > 0.3 and np.nanmax(got) <= 20
+
+
 def test_opencv_rejects_what_opencv_cannot_do():
     lu, ru, _, _ = pair_u8(22)
-    with pytest.raises(ValueError, match="multiple of 16"):
-        opencv_bm(lu, ru, 20, 5)
+    with pytest.raises(ValueError, match="rounds up to 96"):
+        opencv_bm(lu, ru, 90, 5)  # 90 -> 96 disparities do not fit the 96-px image
     with pytest.raises(ValueError, match="between 5 and 255"):
         opencv_bm(lu, ru, 16, 3)
     with pytest.raises(ValueError, match="odd"):
