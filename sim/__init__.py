@@ -7,8 +7,9 @@ worker pool); everything else here speaks numpy. numba's compile and threading p
 is :mod:`stereo.numba_policy`'s, shared with the stereo engines.
 """
 
-from stereo.numba_policy import apply_thread_policy
+from stereo.numba_policy import apply_policy
 
 # libgomp's spinning workers would take a core from the Mitsuba ray casts that follow the
-# renderer's numba kernels; set before numba first starts its threads
-apply_thread_policy()
+# renderer's numba kernels, and numba's cache must be versioned by the source: both before
+# numba is imported
+apply_policy()

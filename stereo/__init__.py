@@ -7,30 +7,42 @@ Disparities searched are d = min_disp .. max_disp - 1 (``max_disp`` is OpenCV's
 minDisparity + numDisparities, Middlebury's ndisp when min_disp = 0).
 :data:`COSTS` ({name: :class:`~stereo.costs.CostSpec`}) lists the matching costs,
 :data:`ENGINES` ({name: :class:`~stereo.engines.Engine`}) the engines.
+
+The engines are imported on first use (``stereo.sgm``, ``from stereo import block_match``), so that
+importing :mod:`stereo.numba_policy` alone (as :mod:`sim` does) stays cheap.
 """
 
-from .numba_policy import apply_thread_policy
+import importlib
 
-apply_thread_policy()  # before any kernel starts numba's threads
+from .numba_policy import apply_policy, apply_thread_policy
 
-from .costs import COSTS  # noqa: E402
-from .dp import scanline_dp  # noqa: E402
-from .engines import ENGINES, register_engine, run_engine  # noqa: E402
-from .local import block_match, spacetime_match, spacetime_sequence  # noqa: E402
-from .opencv import opencv_bm, opencv_sgbm  # noqa: E402
-from .sgm import sgm  # noqa: E402
+apply_policy()  # before numba is imported and starts its threads
 
-__all__ = [
-    "COSTS",
-    "ENGINES",
-    "apply_thread_policy",
-    "register_engine",
-    "run_engine",
-    "block_match",
-    "spacetime_match",
-    "spacetime_sequence",
-    "sgm",
-    "scanline_dp",
-    "opencv_bm",
-    "opencv_sgbm",
-]
+# public name -> the submodule that defines it
+_LAZY = {
+    "COSTS": "costs",
+    "ENGINES": "engines",
+    "register_engine": "engines",
+    "run_engine": "engines",
+    "block_match": "local",
+    "spacetime_match": "local",
+    "spacetime_sequence": "local",
+    "sgm": "semiglobal",
+    "scanline_dp": "dp",
+    "opencv_bm": "opencv",
+    "opencv_sgbm": "opencv",
+}
+
+__all__ = ["apply_policy", "apply_thread_policy", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'stereo' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -366,8 +366,10 @@ def accumulate(dst, kind, la, ra, lb, rb, ca, cra, cb, crb, sub, x0, x1):
         _acc_ssd(dst, la, ra, lb, rb, sub, x0, x1)
     elif kind == ZNCC:
         _acc_prod(dst, la, ra, lb, rb, sub, x0, x1)
-    else:
+    elif kind == CENSUS:
         _acc_census(dst, ca, cra, cb, crb, sub, x0, x1)
+    # a kind without a branch adds nothing: every hypothesis ties, which the registry's
+    # brute-force test (tests/test_stereo_registry.py) catches
 
 
 @njit(cache=True, fastmath=FASTMATH)

@@ -1,4 +1,4 @@
-"""Engine registry for the command line and the harness (see notes: rig contract).
+"""Engine registry for the command line and the harness (conventions: docs/rig.md).
 
 :data:`ENGINES` maps each engine's name to its :class:`Engine` record; a new engine is one
 :func:`register_engine` call. ``run_engine(name, left, right, max_disp=..., **options)``
@@ -21,7 +21,7 @@ import numpy as np
 from .dp import scanline_dp
 from .local import block_match, spacetime_match
 from .opencv import opencv_bm, opencv_sgbm
-from .sgm import sgm
+from .semiglobal import sgm
 
 __all__ = ["Engine", "ENGINES", "register_engine", "run_engine", "options_of", "describe"]
 

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from .costs import (
-    ZNCC,
+    COSTS,
     accumulate,
     add_rows,
     fill_col,
@@ -154,8 +154,8 @@ def spacetime_match(left, right, max_disp, window=(5, 3, None), *, min_disp=0, c
 # ---------------------------------------------------------------------------------------------
 
 @njit(parallel=True, cache=True)
-def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay, wt, n_inv,
-                     pack, sub_mode, uniq, lr, tol, strip, out):
+def _sequence_kernel(left, right_p, cl, crp, kind, stats, nd, max_disp, rx, ry, ax, ay, wt,
+                     n_inv, pack, sub_mode, uniq, lr, tol, strip, out):
     n_f, h, w = left.shape
     rows = h - 2 * ry
     n_strips = (rows + strip - 1) // strip
@@ -170,8 +170,8 @@ def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay,
         keys = np.empty((w, nd), np.int32)
         acc = np.empty(nd, np.float32)
         min_r, arg_r, dl, dsub = row_buffers(w, nd)
-        zw = w if kind == ZNCC else 1
-        zwp = right_p.shape[2] if kind == ZNCC else 1
+        zw = w if stats else 1  # the cost needs window statistics (CostSpec.needs_stats)
+        zwp = right_p.shape[2] if stats else 1
         zsl = np.zeros((y1 - y0, zw), np.float32)
         zil = np.zeros((y1 - y0, zw), np.float32)
         zsr = np.zeros((y1 - y0, zwp), np.float32)
@@ -194,7 +194,7 @@ def _sequence_kernel(left, right_p, cl, crp, kind, nd, max_disp, rx, ry, ax, ay,
                     accumulate(e[r], kind, left[f, y], right_p[f, y], left[o, y],
                                right_p[o, y], cl[f, y], crp[f, y], cl[o, y], crp[o, y], True,
                                0, w)
-            if kind == ZNCC:
+            if stats:
                 stats_rows(left, t0, t0 + wt, rx, ry, y0, y1, zsl, zil, y0)
                 stats_rows(right_p, t0, t0 + wt, rx, ry, y0, y1, zsr, zir, y0)
             col[:, :] = 0.0
@@ -251,7 +251,7 @@ def spacetime_sequence(left_seq, right_seq, max_disp, window=(5, 3, 3), *, min_d
     strip = int(np.clip(1.5e6 / (4.0 * w * p.ndisp) - 2 * p.ay, 4, 32))
     strip = max(1, min(strip, -(-(h - 2 * p.ry) // (2 * numba.get_num_threads()))))
     out = np.full((n_f, h, w), np.nan, np.float32)
-    _sequence_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.kind, p.ndisp, p.max_disp,
-                     p.rx, p.ry, p.ax, p.ay, pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol,
-                     strip, out)
+    _sequence_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.kind,
+                     COSTS[pb.cost].needs_stats, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay,
+                     pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol, strip, out)
     return out

@@ -1,7 +1,7 @@
 """How this project compiles and threads its numba kernels (used by :mod:`stereo` and :mod:`sim`).
 
-:data:`FASTMATH` is the one fast-math flag set of every stereo kernel (numba takes a plain
-``set``; never mutate it). No ``nnan`` / ``ninf``: the kernels compare against large finite
+:data:`FASTMATH` is the one fast-math flag set of the stereo kernels that use one (numba takes a
+plain ``set``; never mutate it). No ``nnan`` / ``ninf``: the kernels compare against large finite
 sentinels and need IEEE semantics. No ``reassoc``: with it LLVM reordered float sums
 differently when a kernel was compiled fresh than when it was loaded from numba's cache, so
 the first run after a compile gave other bytes than later runs (SGM's path sums even for SAD,
@@ -13,9 +13,12 @@ engine within 1 %), and fresh and cached compiles give the same bytes
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
-__all__ = ["FASTMATH", "GOMP_SPINCOUNT", "apply_thread_policy"]
+__all__ = ["FASTMATH", "GOMP_SPINCOUNT", "apply_policy", "apply_thread_policy",
+           "apply_cache_policy", "numba_cache_dir"]
 
 FASTMATH = {"nsz", "arcp", "contract", "afn"}
 
@@ -34,3 +37,40 @@ def apply_thread_policy() -> None:
     kept.
     """
     os.environ.setdefault("GOMP_SPINCOUNT", GOMP_SPINCOUNT)
+
+
+def numba_cache_dir(root: Path | None = None) -> Path:
+    """Where numba caches this project's compiled kernels: a folder named after a hash of the
+    source files that define numba kernels (in :mod:`stereo` and :mod:`sim`; a kernel can only
+    call kernels), under ``$XDG_CACHE_HOME/activestereo/numba`` (default
+    ``~/.cache/activestereo/numba``).
+
+    numba keys a cached kernel on its own file only, while the kernel holds the compiled code
+    of the functions it calls from other files: after an edit or an upgrade of a callee, the
+    caller's stale cache would run the old code. One folder per source hash never mixes them.
+    ``root``: the folder holding the packages (default: this installation's).
+    """
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
+    for package in ("stereo", "sim"):
+        for path in sorted((root / package).rglob("*.py")):
+            source = path.read_bytes()
+            if b"njit" in source:
+                h.update(path.relative_to(root).as_posix().encode())
+                h.update(source)
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "activestereo" / "numba" / h.hexdigest()[:16]
+
+
+def apply_cache_policy() -> None:
+    """Point ``NUMBA_CACHE_DIR`` at :func:`numba_cache_dir` unless it is already set (a value
+    the user set is kept). numba reads it when it is first imported, so this must run before
+    (importing :mod:`stereo` or :mod:`sim` does, before they import numba)."""
+    if "NUMBA_CACHE_DIR" not in os.environ:
+        os.environ["NUMBA_CACHE_DIR"] = str(numba_cache_dir())
+
+
+def apply_policy() -> None:
+    """:func:`apply_thread_policy` and :func:`apply_cache_policy`."""
+    apply_thread_policy()
+    apply_cache_policy()

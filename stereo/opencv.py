@@ -4,9 +4,10 @@ Both take float32 images in [0, 1] (rounded to 8 bits) or uint8, search
 d = min_disp .. max_disp - 1, and return float32 disparity (OpenCV's fixed point / 16) with
 NaN where OpenCV marks a pixel invalid ((minDisparity - 1) * 16 or less). OpenCV needs
 numDisparities to be a multiple of 16: a range max_disp - min_disp that is not is searched
-rounded up to the next multiple of 16 and the result cropped to the range asked for (a winner
-at max_disp or beyond becomes NaN; OpenCV leaves its usual band of min_disp + numDisparities
-columns at the left border invalid).
+rounded up to the next multiple of 16 and the result cropped to the range asked for (an
+integer winner at max_disp or beyond becomes NaN, one at max_disp - 1 loses a sub-pixel offset
+towards max_disp; OpenCV leaves its usual band of min_disp + numDisparities columns at the
+left border invalid).
 """
 
 from __future__ import annotations
@@ -54,10 +55,16 @@ def _prepare(left, right, max_disp, block_size, min_disp, engine):
     return pb, to_uint8(pb.left[0]), to_uint8(pb.right[0]), n16
 
 
-def _cropped(disp: np.ndarray, pb) -> np.ndarray:
-    """``disp`` with winners outside min_disp .. max_disp - 1 (from a range rounded up to a
-    multiple of 16) set to NaN."""
-    disp[disp > pb.max_disp - 1] = np.nan
+def _cropped(disp: np.ndarray, pb, n16: int) -> np.ndarray:
+    """``disp`` of a range rounded up to ``n16`` disparities, cropped to min_disp ..
+    max_disp - 1: NaN where the integer winner is max_disp or more (d >= max_disp - 0.5), and
+    max_disp - 1 without its sub-pixel offset where OpenCV refined towards max_disp (our
+    engines fit no offset at the end of the range either)."""
+    if n16 == pb.ndisp:
+        return disp
+    top = np.float32(pb.max_disp - 1)
+    disp[disp >= top + np.float32(0.5)] = np.nan
+    disp[disp > top] = top
     return disp
 
 
@@ -78,7 +85,7 @@ def opencv_bm(left, right, max_disp, block_size=5, *, min_disp=0, lr_tolerance=N
         float32 in [0, 1] or uint8.
     max_disp : int
         One past the largest disparity (OpenCV searches max_disp - min_disp rounded up to a
-        multiple of 16; winners beyond max_disp - 1 are NaN).
+        multiple of 16; the result is cropped to the range, see the module docstring).
     block_size : int
         Odd, 5..255 (OpenCV's limits).
     lr_tolerance : int or None
@@ -103,7 +110,7 @@ def opencv_bm(left, right, max_disp, block_size=5, *, min_disp=0, lr_tolerance=N
     bm.setPreFilterCap(int(prefilter_cap))
     bm.setSpeckleWindowSize(int(speckle_window))
     bm.setSpeckleRange(int(speckle_range))
-    return _cropped(from_opencv(bm.compute(lu, ru), pb.min_disp), pb)
+    return _cropped(from_opencv(bm.compute(lu, ru), pb.min_disp), pb, n16)
 
 
 def opencv_sgbm(left, right, max_disp, block_size=5, *, min_disp=0, P1=None, P2=None,
@@ -145,4 +152,4 @@ def opencv_sgbm(left, right, max_disp, block_size=5, *, min_disp=0, P1=None, P2=
                                uniquenessRatio=int(uniqueness_ratio),
                                speckleWindowSize=int(speckle_window),
                                speckleRange=int(speckle_range), mode=SGBM_MODES[mode])
-    return _cropped(from_opencv(sg.compute(lu, ru), pb.min_disp), pb)
+    return _cropped(from_opencv(sg.compute(lu, ru), pb.min_disp), pb, n16)

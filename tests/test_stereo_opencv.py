@@ -54,7 +54,8 @@ def test_opencv_sgbm_matches_opencv(mode, cv_mode):
 
 @pytest.mark.parametrize("engine", ["bm", "sgbm"])
 def test_opencv_range_not_a_multiple_of_16_is_rounded_up_and_cropped(engine):
-    """max_disp - min_disp = 20: OpenCV searches 32 disparities, winners >= max_disp are NaN."""
+    """max_disp - min_disp = 20: OpenCV searches 32 disparities; integer winners >= max_disp
+    (d >= 20.5) are NaN, winners at 20 keep no offset towards 21."""
     lu, ru, _, _ = pair_u8(23)
     if engine == "bm":
         m = cv2.StereoBM_create(numDisparities=32, blockSize=5)
@@ -65,7 +66,8 @@ def test_opencv_range_not_a_multiple_of_16_is_rounded_up_and_cropped(engine):
                                   P2=800)
         got = opencv_sgbm(lu, ru, 21, 5, min_disp=1, P1=200, P2=800)
     want = direct(m, lu, ru, 1)
-    want[want > 20] = np.nan
+    want[want >= 20.5] = np.nan
+    want[want > 20] = 20
     np.testing.assert_array_equal(got, want)
     assert np.isfinite(got).mean() > 0.3 and np.nanmax(got) <= 20
 

@@ -244,3 +244,43 @@ def test_importing_stereo_sets_the_spin_count_unless_the_user_did(user_value, ex
     out = subprocess.run([sys.executable, "-c", _SPIN], capture_output=True, text=True,
                          env=env, check=True).stdout.strip()
     assert out == expected
+
+
+def test_numba_cache_folder_follows_the_kernel_sources(tmp_path):
+    """numba keys a cache on the kernel's own file only; the project's cache folder changes
+    whenever any file with kernels changes, and only then."""
+    import shutil
+    from pathlib import Path
+
+    from stereo.numba_policy import numba_cache_dir
+
+    root = Path(__file__).resolve().parent.parent
+    for package in ("stereo", "sim"):
+        shutil.copytree(root / package, tmp_path / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    first = numba_cache_dir(tmp_path)
+    assert first == numba_cache_dir(tmp_path)
+    with open(tmp_path / "sim" / "formats.py", "a") as fh:  # no kernels in it
+        fh.write("# comment\n")
+    assert numba_cache_dir(tmp_path) == first
+    with open(tmp_path / "stereo" / "costs.py", "a") as fh:  # kernels that others inline
+        fh.write("# comment\n")
+    assert numba_cache_dir(tmp_path) != first
+
+
+@pytest.mark.parametrize("preset", [None, "/somewhere/else"])
+def test_importing_sim_versions_numba_cache_unless_the_user_chose_one(preset):
+    import os
+    import subprocess
+    import sys
+
+    from stereo.numba_policy import numba_cache_dir
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    if preset:
+        env["NUMBA_CACHE_DIR"] = preset
+    code = "import sim, numba; print(numba.config.CACHE_DIR)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True).stdout.strip()
+    assert out == (preset or str(numba_cache_dir()))

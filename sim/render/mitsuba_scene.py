@@ -232,7 +232,7 @@ class MitsubaScene:
 
     # ---- ray casts -------------------------------------------------------------------------
 
-    def trace(self, origin, targets, dirs=None, pinhole=None) -> dict:
+    def trace(self, origin, targets, dirs=None, pinhole=None) -> RayHits:
         """Cast rays from ``origin``: float32 unit ``dirs`` (M, 3), or every pixel centre of
         ``pinhole`` = (width, height, f, cx, cy, R world->camera). Each hit is shadow-tested
         towards every point of ``targets``.

@@ -171,6 +171,13 @@ def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
         out[t, i] = a * inv_s
 
 
+# Rows of the lookup kernel's scratch block (BLOCK pixels): the triangle's camera -> projector
+# map (its first _MAP_COEFS coefficients, see optics.plane_sample), its weight scale, the
+# weighted sum of one pattern, then one weight per sub-sample.
+_MAP_COEFS = 12
+_SCALE, _SUM, _WEIGHT0 = _MAP_COEFS, _MAP_COEFS + 1, _MAP_COEFS + 2
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover - numba
     """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
@@ -195,8 +202,7 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
     height = tri.shape[0] // width
     binary = planes.shape[0] > 0
     for y in numba.prange(height):
-        # the triangle's map and scale, a sum, the samples' weights
-        g = np.empty((14 + ns, BLOCK))
+        g = np.empty((_WEIGHT0 + ns, BLOCK))
         kk = np.empty((ns, BLOCK), np.int64)  # the samples' flat projector pixels
         kb = np.empty((ns, BLOCK), np.uint32)  # the samples' pattern bits
         yf = float(y)
@@ -206,16 +212,16 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
             for j in range(n):  # gathers (scalar); pixels without a triangle get weight 0
                 k = tri[i0 + j]
                 kc = max(k, 0)
-                for m in range(12):
+                for m in range(_MAP_COEFS):
                     g[m, j] = coef[kc, m]
-                g[12, j] = scale[i0 + j] if k >= 0 else 0.0
+                g[_SCALE, j] = scale[i0 + j] if k >= 0 else 0.0
             for s in range(ns):
                 ox, oy = off_x[s], off_y[s]
                 for j in range(n):  # vectorised
                     q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
                          g[8, j], g[9, j], g[10, j], g[11, j])
-                    f, g[14 + s, j] = plane_sample(q, float(x0 + j) + ox, yf + oy, g[12, j],
-                                                    pf, pw, ph)
+                    f, g[_WEIGHT0 + s, j] = plane_sample(q, float(x0 + j) + ox, yf + oy,
+                                                         g[_SCALE, j], pf, pw, ph)
                     kk[s, j] = int(f)
             if binary:
                 for s in range(ns):  # one gather a sample for all patterns (scalar)
@@ -224,16 +230,16 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
             for t in range(n_t):  # the weighted sums, pixels innermost
                 pat, bit = pats[t], np.uint32(t)
                 for j in range(n):
-                    g[13, j] = 0.0
+                    g[_SUM, j] = 0.0
                 for s in range(ns):
                     if binary:
                         for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
-                            g[13, j] += g[14 + s, j] * np.float64((kb[s, j] >> bit) & 1)
+                            g[_SUM, j] += g[_WEIGHT0 + s, j] * np.float64((kb[s, j] >> bit) & 1)
                     else:
                         for j in range(n):  # pattern gathers (scalar)
-                            g[13, j] += g[14 + s, j] * pat[kk[s, j]]
+                            g[_SUM, j] += g[_WEIGHT0 + s, j] * pat[kk[s, j]]
                 for j in range(n):
-                    out[t, i0 + j] = g[13, j] * inv_s
+                    out[t, i0 + j] = g[_SUM, j] * inv_s
     chunk = 64
     for c in numba.prange((seam.shape[0] + chunk - 1) // chunk):
         kk = np.empty(ns, np.int64)

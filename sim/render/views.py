@@ -39,22 +39,26 @@ class ViewState:
     per-triangle shortcuts (:class:`~sim.render.shortcuts.Shortcuts`); sel int32 (K,) the
     pixels whose samples are traced, their lookups s_idx int32 / s_w float32 (S, K) filled by
     :func:`_finish_samples`; amb float32 (H*W,) albedo seen; dirs float64 / dirs32 float32
-    (S*K, 3) the traced samples' unit directions (None when nothing is traced).
+    (S*K, 3) the traced samples' unit directions (None when nothing is traced); finished: the
+    view's transport when it needs no sub-samples (spp 1: the centre rays).
     """
 
     cam: Camera
     gt: ViewGroundTruth
     spp: int
-    shortcuts: Shortcuts
+    shortcuts: Shortcuts | None
     sel: np.ndarray
     amb: np.ndarray
     s_idx: np.ndarray
     s_w: np.ndarray
     dirs: np.ndarray | None = None
     dirs32: np.ndarray | None = None
+    finished: LightTransport | None = None
 
     def transport(self, rig: Rig) -> LightTransport:
         """The finished :class:`LightTransport` of the view."""
+        if self.finished is not None:
+            return self.finished
         h, w = self.cam.shape
         sc = self.shortcuts
         tables = LookupTables(sc.tri, sc.scale, sc.coef, projector_args(rig).intrinsics, sc.seam,
@@ -81,15 +85,17 @@ def _centre_ray_transport(rig: Rig, cam: Camera, buf: GroundTruthBuffers) -> Lig
 
 
 def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
-                dirs: np.ndarray) -> ViewState | tuple[LightTransport, ViewGroundTruth]:
-    """Ground truth of a view from its pixel-centre hits, and what its samples need; the
-    finished (LightTransport, ViewGroundTruth) when spp is 1."""
+                dirs: np.ndarray) -> ViewState:
+    """Ground truth of a view from its pixel-centre hits, and what its samples need (with
+    spp 1 the finished transport of the centre rays)."""
     cam, _ = view_cameras(rig, view)
     h, w = cam.shape
     n = h * w
     gt, buf = view_ground_truth(mis.triangles, rig, view, spp, hits, dirs)
     if spp == 1:
-        return _centre_ray_transport(rig, cam, buf), gt
+        none = np.zeros((1, 0), np.int32)
+        return ViewState(cam, gt, 1, None, none[0], buf.ambient, none, none.astype(np.float32),
+                         finished=_centre_ray_transport(rig, cam, buf))
     if cam.dist is None:
         shortcuts = sample_shortcuts(mis.triangles, mis.textured, rig, cam, spp, hits,
                                      buf.ambient)
@@ -142,13 +148,13 @@ def trace_views(mis: MitsubaScene, rig: Rig, views, spp: int) -> list:
             dirs_all.append(dirs)
     states = [_view_state(mis, rig, view, spp, hits, dirs)
               for view, hits, dirs in zip(views, mis.trace_many(jobs), dirs_all, strict=True)]
-    sampled = [st for st in states if isinstance(st, ViewState) and st.dirs is not None]
+    sampled = [st for st in states if st.dirs is not None]
     if sampled:
         sample_hits = mis.trace_many([(st.cam.center, [rig.projector.center], st.dirs32, None)
                                       for st in sampled])
         for st, hits in zip(sampled, sample_hits, strict=True):
             _finish_samples(mis, rig, st, hits)
-    return [(st.transport(rig), st.gt) if isinstance(st, ViewState) else st for st in states]
+    return [(st.transport(rig), st.gt) for st in states]
 
 
 def trace_view(scene: Scene, rig: Rig, view: str = "left", *, frame: int = 0,
