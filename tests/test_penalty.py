@@ -79,7 +79,7 @@ def test_proposed_least_for_most_N():
     assert penalty("gray", 4) < penalty("nb", 4)
 
 
-def test_bad_input():
+def test_bad_input(tmp_path):
     with pytest.raises(ValueError):
         penalty("hamming", 10)
     with pytest.raises(ValueError):
@@ -87,7 +87,8 @@ def test_bad_input():
     with pytest.raises(ValueError):
         penalty("nb", 10, p_t=0)
     with pytest.raises(ValueError):
-        write_penalty_plot("/tmp/unused-penalty", n_max=1)
+        write_penalty_plot(tmp_path / "unused-penalty", n_max=1)
+    assert not (tmp_path / "unused-penalty").exists()
 
 
 def test_write_penalty_plot(tmp_path):
