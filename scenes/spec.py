@@ -21,11 +21,15 @@ import numpy as np
 import yaml
 
 from scenes import primitives
+from scenes.limits import check_memory, format_gib
 from scenes.scene import Scene, SceneObject
 
 DEFAULT_ALBEDO = 0.8
 DEFAULT_MOVING_FRAMES = 10
 MAX_FRAMES = 10000
+#: Nodes that YAML aliases may repeat in one scene file (each use of an anchor counts the
+#: nodes it stands for); more is refused before anything is built, as an alias bomb.
+MAX_ALIAS_NODES = 100_000
 
 TOP_KEYS = ("name", "description", "frames", "objects")
 SHAPES = ("plane", "box", "sphere", "cylinder", "mesh")
@@ -49,15 +53,55 @@ MOTION_KEYS = ("translate_per_frame", "rotate_per_frame_deg", "poses")
 TEXTURE_KEYS = ("type", "scale", "seed", "contrast", "resolution")
 TEXTURE_DEFAULT_SCALE = {"noise": 32.0, "checker": 8.0, "stripes": 16.0}
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
+_FEWER_OBJECTS = ("pass fewer or smaller objects (sphere.subdivisions, cylinder.segments, "
+                  "texture.resolution)")
 
 
 class SceneFileError(ValueError):
     """A scene file (or built-in spec) is invalid; the message is one line."""
 
 
-def _short(value) -> str:
-    text = " ".join(repr(value).split())
-    return text if len(text) <= 60 else text[:57] + "..."
+def _repr_pieces(value, path: set, depth: int):
+    """``repr(value)`` piece by piece, lazily: the caller stops when it has enough, so a huge
+    or recursive value (a YAML alias bomb) costs only the pieces read. Strings and bytes are
+    cut to their first 200 characters; containers below depth 20 show as ``[...]``."""
+    kind = type(value)
+    if kind in (str, bytes):
+        yield repr(value if len(value) <= 200 else value[:200])
+        return
+    if kind not in (list, tuple, dict):
+        yield repr(value)
+        return
+    opening, closing = {list: "[]", tuple: "()", dict: "{}"}[kind]
+    if id(value) in path or depth >= 20:
+        yield opening + "..." + closing
+        return
+    path.add(id(value))
+    yield opening
+    items = value.items() if kind is dict else ((None, v) for v in value)
+    for i, (key, item) in enumerate(items):
+        if i:
+            yield ", "
+        if kind is dict:
+            yield from _repr_pieces(key, path, depth + 1)
+            yield ": "
+        yield from _repr_pieces(item, path, depth + 1)
+    if kind is tuple and len(value) == 1:
+        yield ","
+    yield closing
+    path.discard(id(value))
+
+
+def _short(value, limit: int = 60) -> str:
+    """``repr(value)`` on one line, cut to ``limit`` characters; reads only the first pieces of
+    a large value's repr (never the whole of it)."""
+    text, raw = "", []
+    for piece in _repr_pieces(value, set(), 0):
+        raw.append(piece)
+        text = " ".join("".join(raw).split())
+        if len(text) > limit:
+            break
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 @dataclass(frozen=True)
@@ -237,7 +281,25 @@ def _shape(ctx: _Ctx, obj: dict, path: str) -> tuple[str, primitives.Mesh]:
     raise AssertionError("unreachable")
 
 
-def _texture(ctx: _Ctx, value, path: str) -> np.ndarray:
+def _texture_bytes(kind: str, width: int, height: int, scale: float) -> float:
+    """Peak bytes of primitives.procedural_texture: float64 (h, w) temporaries (about 9 per
+    texel for noise, 3 otherwise) and the noise's finest random lattice (4 * scale cells
+    across u)."""
+    if kind != "noise":
+        return 24.0 * width * height
+    lattice = (math.ceil(4 * scale * height / width) + 3) * (math.ceil(4 * scale) + 3)
+    return 72.0 * width * height + 8.0 * lattice
+
+
+def _check_scene_memory(ctx: _Ctx, path: str, nbytes: float, what: str, remedy: str) -> None:
+    try:
+        check_memory(nbytes, what, remedy)
+    except ValueError as exc:
+        ctx.fail(path, str(exc))
+
+
+def _texture(ctx: _Ctx, value, path: str, kept: float = 0.0) -> np.ndarray:
+    """The texture of mapping ``value``; ``kept``: bytes the scene already holds."""
     t = _mapping(ctx, value, path, TEXTURE_KEYS, ("type",))
     kind = t["type"]
     if kind not in primitives.TEXTURE_TYPES:
@@ -254,6 +316,11 @@ def _texture(ctx: _Ctx, value, path: str) -> np.ndarray:
         res = [_integer(ctx, r, f"{path}.resolution[{i}]", 8, 8192) for i, r in enumerate(res)]
     else:
         res = _integer(ctx, res, f"{path}.resolution", 8, 8192)
+    width, height = res if isinstance(res, list) else (res, res)
+    _check_scene_memory(ctx, path, kept + _texture_bytes(kind, width, height, scale),
+                        f"a {width} x {height} {kind} texture at scale {scale:g}"
+                        + (f" with the objects before it ({format_gib(kept)})" if kept else ""),
+                        "pass a smaller texture resolution or scale")
     return primitives.procedural_texture(kind, scale=scale, seed=seed, contrast=contrast,
                                          resolution=res)
 
@@ -336,6 +403,7 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
 
     parsed = []
     names: set[str] = set()
+    kept = 0.0  # bytes of the meshes, textures and poses built so far
     for i, obj in enumerate(objs):
         path = f"objects[{i}]"
         obj = _mapping(ctx, obj, path, OBJECT_KEYS)
@@ -350,7 +418,7 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
         albedo = _number(ctx, obj.get("albedo", DEFAULT_ALBEDO), f"{path}.albedo", lo=0.0, hi=1.0)
         texture = uv = None
         if "texture" in obj:
-            texture = _texture(ctx, obj["texture"], f"{path}.texture")
+            texture = _texture(ctx, obj["texture"], f"{path}.texture", kept)
             uv = mesh.uv if mesh.uv is not None else primitives.planar_uv(mesh.vertices)
         motion = None
         if "motion" in obj:
@@ -365,11 +433,19 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
         else:
             pose0 = _pose(ctx, obj["pose"], f"{path}.pose") if "pose" in obj else np.eye(4)
         parsed.append((path, oname, mesh, pose0, albedo, uv, texture, motion))
+        kept += mesh.vertices.nbytes + mesh.faces.nbytes + (0 if uv is None else uv.nbytes) \
+            + (0 if texture is None else texture.nbytes)
+        _check_scene_memory(ctx, path, kept, f"the meshes and textures of objects[0..{i}]",
+                            _FEWER_OBJECTS)
 
     if frames is None:
         frames = DEFAULT_MOVING_FRAMES if any(p[-1] is not None for p in parsed) else 1
     objects = []
     for path, oname, mesh, pose0, albedo, uv, texture, motion in parsed:
+        if motion is not None:
+            kept += 128 * frames  # a 4x4 float64 pose per frame
+            _check_scene_memory(ctx, path, kept, f"the meshes, textures and {frames} poses "
+                                "per moving object", f"{_FEWER_OBJECTS} or fewer frames")
         if motion is not None and motion[0] == "poses" and len(motion[1]) != frames:
             ctx.fail(f"{path}.motion.poses", f"expected {frames} poses (as many as the other "
                                              f"objects' poses), got {len(motion[1])}")
@@ -401,10 +477,67 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def _count_text(n: int) -> str:
+    return str(n) if n < 10**12 else f"about 10^{len(str(n)) - 1}"
+
+
+def _check_aliases(root: yaml.Node, source: str) -> None:
+    """Refuse (SceneFileError) a composed document whose aliases repeat more than
+    MAX_ALIAS_NODES nodes in all, or refer to a node that contains them.
+
+    An alias is the very node its anchor names, so the document is a graph; this counts the
+    nodes of the tree it expands to (one pass over the distinct nodes, nothing expanded).
+    """
+    size: dict[int, int] = {}
+    uses: dict[int, int] = {}
+    nodes: dict[int, yaml.Node] = {}
+    stack = [(root, False)]
+    while stack:  # iterative post-order: children's sizes before their parent's
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            size[key] = 1 + sum(size[id(c)] for c in _children(node))
+            continue
+        uses[key] = uses.get(key, 0) + 1
+        if key in size:
+            continue
+        if key in nodes:  # seen, size not known yet: it is its own ancestor
+            mark = node.start_mark
+            raise SceneFileError(f"{source}: the YAML anchor at line {mark.line + 1}, column "
+                                 f"{mark.column + 1} is used inside itself (a recursive "
+                                 "value); expected a scene without recursive aliases")
+        nodes[key] = node
+        stack.append((node, True))
+        stack.extend((c, False) for c in reversed(_children(node)))
+    extra = size[id(root)] - len(size)
+    if extra > MAX_ALIAS_NODES:
+        worst = max((k for k in size if uses[k] > 1), key=lambda k: size[k] * (uses[k] - 1))
+        mark = nodes[worst].start_mark
+        raise SceneFileError(
+            f"{source}: YAML aliases repeat {_count_text(extra)} nodes (the anchor at line "
+            f"{mark.line + 1}, column {mark.column + 1} alone {_count_text(size[worst])}), more "
+            f"than the {MAX_ALIAS_NODES} allowed (an alias bomb?); expected the repeated values "
+            "written out or fewer nested aliases")
+
+
+def _children(node: yaml.Node) -> list:
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
 def parse_yaml(text: str, source: str):
-    """Parse YAML text with the safe loader; SceneFileError (one line) on a syntax error."""
+    """Parse YAML text with the safe loader; SceneFileError (one line) on a syntax error, on
+    nesting too deep to parse, and on aliases that repeat more than MAX_ALIAS_NODES nodes."""
+    loader = _UniqueKeyLoader(text)
     try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_aliases(node, source)
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -412,6 +545,17 @@ def parse_yaml(text: str, source: str):
         raise SceneFileError(" ".join(
             f"{source}: invalid YAML{where}: {problem}; expected valid YAML".split())
         ) from None
+    except RecursionError:
+        raise SceneFileError(f"{source}: YAML nested too deeply to parse; expected a scene "
+                             "file nested a few levels deep") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        if isinstance(exc, SceneFileError):
+            raise
+        first = (str(exc).splitlines() or [""])[0][:120]
+        raise SceneFileError(f"{source}: invalid YAML value: {first}; expected numbers and "
+                             "strings of ordinary size") from None
+    finally:
+        loader.dispose()
 
 
 def read_scene_file(path, *, frames: int | None = None) -> Scene:

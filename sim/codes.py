@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from scenes.limits import check_memory
+
 __all__ = [
     "MAX_SEQUENCE_LENGTH",
     "de_bruijn",
@@ -46,11 +48,11 @@ def int_at_least(name: str, value, minimum: int, hint: str = "") -> int:
     return value
 
 
-def _check_length(what: str, length: int) -> None:
+def _check_length(what: str, length: int, remedy: str = "pass a smaller k or n") -> None:
     if length > MAX_SEQUENCE_LENGTH:
         raise ValueError(
             f"{what} would have {length} symbols, more than the {MAX_SEQUENCE_LENGTH} this "
-            "library builds; pass a smaller k or n"
+            f"library builds; {remedy}"
         )
 
 
@@ -233,11 +235,11 @@ def snb(k: int = 7) -> np.ndarray:
             f"snb needs a prime k >= 3, got k={k}; the nearest valid choices are 3 and 5 "
             "(k=7 gives the paper's 3-bit SNB(2,7))"
         )
+    _check_length(f"SNB(2, {k})", k * (k - 1))  # before the primality test, slow for huge k
     if not is_prime(k):
         below, above = _nearest_primes(k)
         choices = f"{below} or {above}" if below is not None else f"{above}"
         raise ValueError(f"snb needs a prime k, got k={k}; nearest primes: {choices}")
-    _check_length(f"SNB(2, {k})", k * (k - 1))
     a = np.arange(1, k, dtype=np.int64)[:, None]
     b = np.arange(k, dtype=np.int64)[None, :]
     return ((a * b) % k).ravel()
@@ -280,8 +282,11 @@ def symbols_to_bitplanes(symbols, n_bits: int | None = None) -> np.ndarray:
     n_bits = int_at_least("n_bits", n_bits, 1)
     if n_bits > 62 or top >= 2**n_bits:
         raise ValueError(f"symbol {top} does not fit in {n_bits} bits; pass more bits")
-    shifts = np.arange(n_bits - 1, -1, -1, dtype=np.int64)[:, None]
-    return ((sym.astype(np.int64)[None, :] >> shifts) & 1).astype(np.uint8)
+    sym = sym.astype(np.int64)
+    planes = np.empty((n_bits, sym.size), np.uint8)
+    for t in range(n_bits):  # one plane at a time: no (n_bits, L) int64 temporaries
+        planes[t] = (sym >> (n_bits - 1 - t)) & 1
+    return planes
 
 
 def bitplanes_to_codes(planes) -> np.ndarray:
@@ -296,6 +301,7 @@ def bitplanes_to_codes(planes) -> np.ndarray:
 def gray_code(n_stripes: int) -> np.ndarray:
     """Binary-reflected Gray code values ``i ^ (i >> 1)`` for stripes ``i = 0..N-1`` (int64)."""
     n_stripes = int_at_least("n_stripes", n_stripes, 2, " (Gray code over N stripes)")
+    _check_length("a Gray code", n_stripes, "pass fewer stripes (n_stripes)")
     i = np.arange(n_stripes, dtype=np.int64)
     return i ^ (i >> 1)
 
@@ -315,6 +321,9 @@ def random_bitplanes(n_stripes: int, n_planes: int = 7, seed: int = 0) -> np.nda
     n_stripes = int_at_least("n_stripes", n_stripes, 1)
     n_planes = int_at_least("n_planes", n_planes, 1, " (number of random planes)")
     seed = int_at_least("seed", seed, 0, " (random seed)")
+    _check_length("a random code", n_stripes, "pass fewer stripes (n_stripes)")
+    check_memory(n_planes * n_stripes, f"{n_planes} random planes of {n_stripes} stripes",
+                 "pass fewer planes or stripes")
     rng = np.random.default_rng(seed)
     return rng.integers(0, 2, size=(n_planes, n_stripes), dtype=np.uint8)
 

@@ -8,6 +8,7 @@ so a reader never sees a half-written file and an interrupted run leaves nothing
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import tempfile
@@ -16,9 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.limits import check_memory
+
 __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
+    "json_text",
     "write_json",
     "write_pfm",
     "read_pfm",
@@ -70,10 +74,45 @@ def _json_default(obj):
     raise TypeError(f"cannot write {type(obj).__name__} to JSON")
 
 
-def write_json(path: str | os.PathLike, obj, *, indent: int = 2) -> Path:
-    """Write ``obj`` as JSON atomically (sorted keys, numpy values converted)."""
-    text = json.dumps(obj, indent=indent, sort_keys=True, default=_json_default, allow_nan=True)
-    return atomic_write_text(path, text + "\n")
+def _finite_or_none(obj):
+    """``obj`` with every NaN / +-inf float (numpy values and arrays included) replaced by
+    None; other values as they are."""
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    elif isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_none(v) for v in obj]
+    return obj
+
+
+def json_text(obj, *, indent: int = 2, strict: bool = True) -> str:
+    """``obj`` as JSON text (sorted keys, numpy values converted), without a final newline.
+
+    Strict JSON (RFC 8259, what every parser reads): a NaN or infinite float becomes ``null``.
+    ``strict=False`` writes Python's ``NaN`` / ``Infinity`` tokens instead, which Python's json
+    module reads back as floats (for files only this package reads).
+    """
+    def dump(value, allow_nan):
+        return json.dumps(value, indent=indent, sort_keys=True, default=_json_default,
+                          allow_nan=allow_nan)
+
+    try:
+        return dump(obj, allow_nan=not strict)
+    except ValueError as exc:  # a non-finite float: the same text with null in its place
+        if not strict or "Circular" in str(exc):
+            raise
+        return dump(_finite_or_none(obj), allow_nan=False)
+
+
+def write_json(path: str | os.PathLike, obj, *, indent: int = 2, strict: bool = True) -> Path:
+    """Write :func:`json_text` of ``obj`` atomically: strict JSON, NaN and +-inf as ``null``
+    (``strict=False``: Python's ``NaN`` / ``Infinity`` tokens)."""
+    return atomic_write_text(path, json_text(obj, indent=indent, strict=strict) + "\n")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,37 +139,77 @@ def write_pfm(path: str | os.PathLike, image: np.ndarray) -> Path:
     return atomic_write_bytes(path, data)
 
 
-def read_pfm(path: str | os.PathLike) -> np.ndarray:
-    """Read a PFM file; returns float32 (H, W) or (H, W, 3), top row first."""
-    path = Path(path)
-    with open(path, "rb") as fh:
-        raw = fh.read()
-    tokens = []
-    pos = 0
-    # header: three whitespace-separated tokens: magic, "W H", scale (W and H are two tokens)
+_PFM_HEADER_BYTES = 256  # a PFM header is "Pf\n640 480\n-1.0\n": a few dozen bytes
+_PFM_TOKEN = re.compile(rb"\s*(\S+)")
+_PFM_LOOKS_LIKE = ("a PFM starts 'Pf' (grey) or 'PF' (colour), then width and height, then the "
+                   "scale (negative = little-endian), e.g. 'Pf\\n640 480\\n-1.0\\n'")
+
+
+def _pfm_header(head: bytes, path: Path) -> tuple[int, int, int, float, int]:
+    """(width, height, channels, scale, data offset) of a PFM's first bytes ``head``."""
+    magic = head.lstrip()[:3]
+    if magic[:2] not in (b"Pf", b"PF") or (len(magic) == 3 and not magic[2:].isspace()):
+        raise ValueError(f"{path}: not a PFM file (it starts {head[:16]!r}); {_PFM_LOOKS_LIKE}")
+    tokens, pos = [], 0
+    # four whitespace-separated tokens: magic, width, height, scale
     while len(tokens) < 4:
-        m = re.compile(rb"\s*(\S+)").match(raw, pos)
-        if m is None:
-            raise ValueError(f"{path}: truncated PFM header")
+        m = _PFM_TOKEN.match(head, pos)
+        if m is None or m.end() == len(head):  # a token cut off at the end is not whole
+            if len(head) < _PFM_HEADER_BYTES:
+                raise ValueError(f"{path}: truncated PFM header ({len(head)} bytes); "
+                                 f"{_PFM_LOOKS_LIKE}")
+            raise ValueError(f"{path}: not a PFM file (no header in its first "
+                             f"{_PFM_HEADER_BYTES} bytes, which start {head[:16]!r}); "
+                             f"{_PFM_LOOKS_LIKE}")
         tokens.append(m.group(1))
         pos = m.end()
-    pos += 1  # the single whitespace byte after the scale
-    magic, w, h, scale = tokens
-    if magic not in (b"Pf", b"PF"):
-        raise ValueError(f"{path}: not a PFM file (magic {magic!r}, expected b'Pf' or b'PF')")
+    magic, width, height, scale = tokens
     try:
-        w, h, scale = int(w), int(h), float(scale)
-    except ValueError as exc:
-        raise ValueError(f"{path}: malformed PFM header: {exc}") from None
-    channels = 3 if magic == b"PF" else 1
-    dtype = "<f4" if scale < 0 else ">f4"
-    count = w * h * channels
-    data = np.frombuffer(raw, dtype=dtype, count=count, offset=pos) if len(raw) - pos >= 4 * count \
-        else None
-    if data is None:
-        raise ValueError(f"{path}: PFM data truncated (expected {count} floats)")
-    shape = (h, w, 3) if channels == 3 else (h, w)
-    return np.ascontiguousarray(data.reshape(shape)[::-1]).astype(np.float32)
+        width, height, scale = int(width), int(height), float(scale)
+    except ValueError:
+        raise ValueError(f"{path}: malformed PFM header {head[:pos][:48]!r}: width and height "
+                         f"must be integers and the scale a number; {_PFM_LOOKS_LIKE}") from None
+    if width < 1 or height < 1:
+        raise ValueError(f"{path}: malformed PFM header: width and height must be >= 1, got "
+                         f"{width} x {height}")
+    if not (math.isfinite(scale) and scale != 0):
+        raise ValueError(f"{path}: malformed PFM header: the scale must be a non-zero finite "
+                         f"number (its sign is the byte order: negative = little-endian), got "
+                         f"{scale!r}")
+    return width, height, 3 if magic == b"PF" else 1, scale, pos + 1  # one whitespace byte
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """Read a PFM file; returns float32 (H, W) or (H, W, 3), top row first.
+
+    ValueError (one line) for a file that is not a PFM, a malformed header (size < 1, scale 0
+    or not finite), or data that does not match the header's size (checked against the file
+    size before anything is allocated).
+    """
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(_PFM_HEADER_BYTES)
+        width, height, channels, scale, offset = _pfm_header(head, path)
+        count = width * height * channels
+        found = os.fstat(fh.fileno()).st_size - offset
+        shape_text = f"{width} x {height}" + (" x 3" if channels == 3 else "")
+        if not 4 * count <= found < 4 * count + 4:
+            other = 1 if channels == 3 else 3
+            hint = (f"; the data fits {'one channel' if other == 1 else 'three channels'}: "
+                    f"should the magic be {'Pf' if other == 1 else 'PF'}?"
+                    if found == 4 * width * height * other else "")
+            what = "truncated" if found < 4 * count else "longer than its header says"
+            raise ValueError(f"{path}: PFM data {what}: the header says {shape_text} float32 "
+                             f"({4 * count} bytes), the file has {max(found, 0)} after the "
+                             f"header{hint}")
+        check_memory(8 * count, f"{path}: a PFM of {shape_text} float32",
+                     "pass a smaller image")
+        fh.seek(offset)
+        data = np.fromfile(fh, dtype="<f4" if scale < 0 else ">f4", count=count)
+    if data.size != count:
+        raise ValueError(f"{path}: PFM data truncated while reading (expected {count} floats)")
+    shape = (height, width, 3) if channels == 3 else (height, width)
+    return np.ascontiguousarray(data.reshape(shape)[::-1], dtype=np.float32)
 
 
 # ---------------------------------------------------------------------------------------------

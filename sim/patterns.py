@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,7 +45,9 @@ from functools import cached_property
 
 import numpy as np
 
+from scenes.limits import DEFAULT_MEMORY_LIMIT, check_memory
 from sim.codes import (
+    MAX_SEQUENCE_LENGTH,
     debruijn_separator_codes,
     gray_code,
     int_at_least,
@@ -68,8 +71,9 @@ __all__ = [
     "single_shot_snb",
 ]
 
-#: Largest pattern stack (float32 bytes) :func:`pattern_set` will allocate.
-MAX_PATTERN_BYTES = 2 * 1024**3
+#: Largest pattern stack (float32 bytes) :func:`pattern_set` allocates by default; the limit
+#: itself is :func:`scenes.limits.memory_limit` (``ACTIVESTEREO_MEMORY_LIMIT_GB``).
+MAX_PATTERN_BYTES = DEFAULT_MEMORY_LIMIT
 
 # ---------------------------------------------------------------------------------------------
 # projector images
@@ -83,7 +87,7 @@ def _array_sha256(a: np.ndarray) -> str:
     """Hex sha256 of an array's dtype, shape and C-order bytes (as sim.render hashes images)."""
     a = np.ascontiguousarray(a)
     digest = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
-    digest.update(a.tobytes())
+    digest.update(a)  # the buffer itself: no copy of a large stack
     return digest.hexdigest()
 
 
@@ -186,29 +190,12 @@ class PatternSet:
         return rebuilt
 
 
-def _memory_limit() -> int:
-    """MAX_PATTERN_BYTES, or the memory the OS says is available if that is less."""
-    limit = MAX_PATTERN_BYTES
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    limit = min(limit, int(line.split()[1]) * 1024)
-                    break
-    except (OSError, ValueError, IndexError):
-        pass
-    return limit
-
-
 def _check_image_size(n_frames: int, height: int, width: int) -> None:
-    nbytes = 4 * n_frames * height * width
-    limit = _memory_limit()
-    if nbytes > limit:
-        raise ValueError(
-            f"a pattern of {n_frames} x {height} x {width} float32 needs "
-            f"{nbytes / 2**30:.2f} GiB, more than the {limit / 2**30:.2f} GiB allowed; pass a "
-            "smaller width/height (the default projector is 1024 x 768) or fewer planes"
-        )
+    """Refuse (ValueError) a (T, H, W) float32 stack larger than scenes.limits allows."""
+    check_memory(4 * n_frames * height * width,
+                 f"a pattern of {n_frames} x {height} x {width} float32",
+                 "pass a smaller width/height (the default projector is 1024 x 768) or fewer "
+                 "planes")
 
 
 def _freeze(a: np.ndarray) -> np.ndarray:
@@ -276,7 +263,8 @@ class FamilyParameter:
     """One integer keyword argument of a family's builder (also ``--flag`` of the CLI).
 
     ``default`` None means "the builder chooses" (e.g. planes that follow from k); ``minimum``
-    is checked before the builder is called; ``help`` is one short phrase for this family.
+    and ``maximum`` (None: no bound; set it where the value sizes an allocation) are checked
+    before the builder is called; ``help`` is one short phrase for this family.
     """
 
     name: str
@@ -284,6 +272,7 @@ class FamilyParameter:
     help: str
     minimum: int = 1
     cli_flag: str = ""  # "" -> "--" + name with "_" -> "-"
+    maximum: int | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name.isidentifier():
@@ -292,8 +281,13 @@ class FamilyParameter:
         if self.name in _COMMON_ARGUMENTS or self.name == "family":
             raise ValueError(f"parameter {self.name!r} is common to every family; declare only "
                              "the family's own parameters")
+        if self.maximum is not None:
+            int_at_least(f"maximum of parameter {self.name}", self.maximum, self.minimum)
         if self.default is not None:
             int_at_least(f"default of parameter {self.name}", self.default, self.minimum)
+            if self.maximum is not None and self.default > self.maximum:
+                raise ValueError(f"default {self.default} of parameter {self.name} is above its "
+                                 f"maximum {self.maximum}; pass a default <= the maximum")
         if not self.cli_flag:
             object.__setattr__(self, "cli_flag", "--" + self.name.replace("_", "-"))
         elif not self.cli_flag.startswith("--"):
@@ -404,6 +398,9 @@ def _family_arguments(family: PatternFamily, seed, given: dict) -> dict:
             value = p.default
         else:
             value = int_at_least(p.name, value, p.minimum, f" ({family.name}: {p.help})")
+            if p.maximum is not None and value > p.maximum:
+                raise ValueError(f"{p.name} ({p.cli_flag}) of {family.name} must be <= "
+                                 f"{p.maximum}, got {value}; pass a value <= {p.maximum}")
         arguments[p.name] = value
     return arguments
 
@@ -491,6 +488,12 @@ def pattern_set(
 # the registered families (builders: see PatternFamily.build)
 # ---------------------------------------------------------------------------------------------
 
+#: Largest k of the k-symbol families: k(k-1) (SNB) and k**2 (B(2, k)) stripes stay within
+#: MAX_SEQUENCE_LENGTH; largest Gray plane count: 2**planes stripes within it.
+_MAX_K = math.isqrt(MAX_SEQUENCE_LENGTH)
+_MAX_PLANES = MAX_SEQUENCE_LENGTH.bit_length() - 1
+
+
 def _fixed_planes_parameter(what: str) -> FamilyParameter:
     return FamilyParameter("n_planes", None, f"fixed by k ({what}); leave it out",
                            cli_flag="--planes")
@@ -555,31 +558,35 @@ def _build_xor(*, width: int, height: int, stripe_px: int, k: int, n_planes: int
 register_family(
     "snb", _build_snb, default_planes=3,
     description="the paper's SNB(2, k): k(k-1) stripes, ceil(log2 k) planes (42 and 3 at k = 7)",
-    parameters=(FamilyParameter("k", 7, "prime alphabet size (7)"),
+    parameters=(FamilyParameter("k", 7, f"prime alphabet size <= {_MAX_K} (7)", maximum=_MAX_K),
                 _fixed_planes_parameter("ceil(log2 k)")))
 register_family(
     "gray", _build_gray, default_planes=6,
     description="binary-reflected Gray code over N = k(k-1) stripes, ceil(log2 N) planes",
-    parameters=(FamilyParameter("k", 7, "default N = k(k-1) stripes (7)"),
-                FamilyParameter("n_planes", None, "planes, N = 2**planes stripes",
-                                cli_flag="--planes"),
-                FamilyParameter("n_stripes", None, "stripes N the code spans (k(k-1))")))
+    parameters=(FamilyParameter("k", 7, f"default N = k(k-1) stripes, k <= {_MAX_K} (7)",
+                                maximum=_MAX_K),
+                FamilyParameter("n_planes", None, f"planes <= {_MAX_PLANES}, N = 2**planes "
+                                "stripes", cli_flag="--planes", maximum=_MAX_PLANES),
+                FamilyParameter("n_stripes", None, f"stripes N the code spans, <= "
+                                f"{MAX_SEQUENCE_LENGTH} (k(k-1))", maximum=MAX_SEQUENCE_LENGTH)))
 register_family(
     "random", _build_random, default_planes=7,
     description="seeded random planes, one fair bit per stripe (untiled)",
     parameters=(FamilyParameter("seed", 0, "seed of the random bits (0)", minimum=0),
                 FamilyParameter("n_planes", 7, "number of planes (7)", cli_flag="--planes"),
-                FamilyParameter("n_stripes", None, "tiling period in stripes (none)")))
+                FamilyParameter("n_stripes", None, f"tiling period in stripes, <= "
+                                f"{MAX_SEQUENCE_LENGTH} (none)", maximum=MAX_SEQUENCE_LENGTH)))
 register_family(
     "debruijn-separator", _build_debruijn_separator, default_planes=3,
     description="prior work (Fig. 10c): B(2, k) with separator stripes, ceil(log2(k+1)) planes",
-    parameters=(FamilyParameter("k", 7, "symbols of B(2, k) (7)"),
+    parameters=(FamilyParameter("k", 7, f"symbols of B(2, k), <= {_MAX_K} (7)", maximum=_MAX_K),
                 _fixed_planes_parameter("ceil(log2(k+1))")))
 register_family(
     "xor", _build_xor, default_planes=3,
     description="prior work (Fig. 10d): XOR transition coding over B(2, k), ceil(log2(k+1)) "
                 "planes",
-    parameters=(FamilyParameter("k", 7, "transition codes of B(2, k) (7)"),
+    parameters=(FamilyParameter("k", 7, f"transition codes of B(2, k), <= {_MAX_K} (7)",
+                                maximum=_MAX_K),
                 _fixed_planes_parameter("ceil(log2(k+1))")))
 
 

@@ -24,7 +24,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["SensorModel", "apply_sensor", "expected_dn", "noise_variance"]
+from scenes.limits import check_memory
+
+__all__ = ["SensorModel", "apply_sensor", "check_frames_memory", "expected_dn",
+           "noise_variance"]
+
+#: Peak bytes per pixel of :func:`apply_sensor` beyond its input: two float64 arrays and the
+#: output.
+SENSOR_BYTES_PER_PIXEL = 18
 
 
 @dataclass(frozen=True)
@@ -121,14 +128,37 @@ def apply_sensor(radiance, ambient=None, model: SensorModel = SensorModel(),
     uint8 (bits <= 8) or uint16 array, radiance's shape, DN in [0, 2**bits - 1].
     """
     rad, amb = _check(radiance, ambient)
+    check_memory(SENSOR_BYTES_PER_PIXEL * rad.size,
+                 f"the sensor model on {' x '.join(map(str, rad.shape))} px",
+                 "pass fewer frames or a smaller image")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    signal = model.exposure * rad.astype(np.float64) + model.ambient * amb
+    # in place where the arithmetic is the same: two float64 arrays alive at most
+    signal = rad.astype(np.float64)
+    signal *= model.exposure
+    signal += model.ambient * amb
     if model.noise:
-        electrons = rng.poisson(signal * model.electrons_per_dn)
+        signal *= model.electrons_per_dn
+        electrons = rng.poisson(signal)
+        del signal
         dn = electrons / model.electrons_per_dn
+        del electrons
         if model.read_noise > 0:
-            dn = dn + rng.normal(0.0, model.read_noise, size=dn.shape)
+            dn += rng.normal(0.0, model.read_noise, size=dn.shape)
     else:
-        dn = np.broadcast_to(signal, rad.shape)
-    dn = np.rint(model.gain * dn)
-    return np.clip(dn, 0, model.max_dn).astype(model.dtype)
+        dn = signal  # already radiance's shape: the ambient broadcasts to it
+    dn *= model.gain
+    np.rint(dn, out=dn)
+    np.clip(dn, 0, model.max_dn, out=dn)
+    return dn.astype(model.dtype)
+
+
+def check_frames_memory(n_frames: int, height: int, width: int,
+                        model: SensorModel = SensorModel()) -> None:
+    """Refuse (ValueError, one line) a capture of ``n_frames`` frames of ``width`` x ``height``
+    px per camera whose radiance, sensor images (both views) and sensor model (one view at a
+    time) need more than :func:`scenes.limits.memory_limit`; a lower bound of what a capture
+    holds."""
+    per_pixel = 2 * (4 + np.dtype(model.dtype).itemsize) + SENSOR_BYTES_PER_PIXEL
+    check_memory(per_pixel * n_frames * height * width,
+                 f"a capture of {n_frames} frames of {width} x {height} px",
+                 "pass fewer frames (--frames) or a smaller image (--scale)")

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from scenes.limits import check_memory, memory_limit
+
 __all__ = ["UniquenessReport", "analyze_uniqueness", "window_codewords"]
 
 
@@ -99,9 +101,13 @@ def _frame_signals(patterns, unit: str, row: int, window_y: int) -> np.ndarray:
     if arr.ndim != 3:
         raise ValueError(f"images must be (T, H, W) or (H, W), got shape {arr.shape}")
     h = arr.shape[1]
+    if window_y > h:
+        raise ValueError(f"window_y={window_y} rows (--window-y) is taller than the pattern "
+                         f"({h} rows); pass window_y <= {h}")
     if row + window_y > h:
         raise ValueError(f"rows {row}..{row + window_y - 1} do not fit in an image of height "
-                         f"{h}; pass 0 <= row <= {h - window_y} (or a smaller window_y)")
+                         f"{h}; pass 0 <= row (--row) <= {h - window_y} (or a smaller "
+                         "window_y)")
     return arr[:, row : row + window_y, :]
 
 
@@ -112,11 +118,29 @@ def _check_args(unit, window_x, w_t, window_y, row):
             _int_at_least("window_y", window_y, 1), _int_at_least("row", row, 0))
 
 
+def _check_window(sig: np.ndarray, window_x: int, w_t: int, unit: str, copies: int) -> None:
+    """Refuse (ValueError) a window wider than the row, or codewords too large for memory.
+
+    ``copies``: codeword arrays (P, w_t * C * window_x) float32 alive at once.
+    """
+    _, n_channels, n_x = sig.shape
+    if window_x > n_x:
+        raise ValueError(f"window_x={window_x} (--window-px / --window-stripes) is wider than "
+                         f"the row ({n_x} {unit}); pass window_x <= {n_x}")
+    n_positions = n_x - window_x + 1
+    bytes_per_frame = 4 * n_channels * (copies * n_positions * window_x + n_x)
+    largest_w_t = int(min(memory_limit(), 2.0**62) // bytes_per_frame)
+    extent = f"{unit} x {n_channels} row(s)" if unit == "px" else f"{unit}(s)"
+    check_memory(w_t * bytes_per_frame,
+                 f"a window of {window_x} {extent} x {w_t} frame(s) at {n_positions} positions",
+                 (f"pass w_t (--wt) <= {largest_w_t} or " if largest_w_t >= 1 else "pass ")
+                 + "a smaller window_x (--window-px / --window-stripes) or window_y "
+                 "(--window-y)")
+
+
 def _codes(sig: np.ndarray, window_x: int, w_t: int, start_frame: int, unit: str) -> np.ndarray:
     n_frames, _, n_x = sig.shape
-    if window_x > n_x:
-        raise ValueError(f"window_x={window_x} is wider than the row ({n_x} {unit}); pass a "
-                         "smaller window")
+    _check_window(sig, window_x, w_t, unit, copies=1)
     frames = (int(start_frame) + np.arange(w_t)) % n_frames
     s = sig[frames].reshape(-1, n_x)  # (w_t*C, X)
     win = np.lib.stride_tricks.sliding_window_view(s, window_x, axis=1)  # (w_t*C, P, wx)
@@ -183,6 +207,7 @@ def analyze_uniqueness(
     if not atol >= 0:
         raise ValueError(f"atol must be >= 0, got {atol}")
     sig = _frame_signals(patterns, unit, row, window_y)
+    _check_window(sig, window_x, w_t, unit, copies=2)  # the codewords and one difference
     n_frames = sig.shape[0]
 
     per_phase = []
@@ -195,8 +220,10 @@ def analyze_uniqueness(
         n_positions = codes.shape[0]
         repeating = np.zeros(n_positions, dtype=bool)
         pairs = 0
+        buffer = np.empty_like(codes)  # every shift's differences, in place
         for d in range(1, min(search_range, n_positions - 1) + 1):
-            diff = np.abs(codes[:-d] - codes[d:])
+            diff = np.subtract(codes[:-d], codes[d:], out=buffer[:-d])
+            np.abs(diff, out=diff)
             equal = diff.max(axis=1) <= atol
             repeating[:-d] |= equal
             n_eq = int(equal.sum())
@@ -210,6 +237,7 @@ def analyze_uniqueness(
                     best = (m, d)
         per_phase.append(int(repeating.sum()))
         total_pairs.append(pairs)
+        codes = diff = buffer = None  # freed before the next start frame's codewords
     worst = int(np.argmax(per_phase))
     return UniquenessReport(
         unit=unit, window_x=int(window_x), window_y=int(window_y), w_t=int(w_t),

@@ -80,11 +80,29 @@ def test_stale_planes_removed(tmp_path):
     (["patterns", "snb", "--single-shot", "--planes", "3"], "--planes"),
     (["patterns", "random", "--k", "3"], "--k does not apply to random"),
     (["patterns", "xor", "--n-stripes", "3"], "gray, random"),
+    (["patterns", "gray", "--planes", "40"], "n_planes (--planes) of gray must be <= 22, got 40"),
+    (["patterns", "gray", "--n-stripes", "100000000000"], "(--n-stripes) of gray must be <= "),
+    (["patterns", "random", "--n-stripes", "100000000000"], "(--n-stripes) of random must be"),
+    (["patterns", "random", "--planes", "100000"], "needs 292.97 GiB, more than the "),
 ])
-def test_patterns_errors(argv, needle, tmp_path, capsys):
+def test_patterns_errors(argv, needle, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("ACTIVESTEREO_MEMORY_LIMIT_GB", raising=False)
     assert main([*argv, "--out", str(tmp_path / "e")]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--window-y", "100000"], "window_y=100000 rows (--window-y) is taller than the pattern "
+                               "(768 rows); pass window_y <= 768"),
+    (["--wt", "1000000"], "x 1000000 frame(s) at 1020 positions needs 41.81 GiB, more than the "),
+    (["--window-stripes", "3", "--wt", "100000000"], "pass w_t (--wt) <= "),
+])
+def test_uniqueness_errors(argv, needle, capsys, monkeypatch):
+    monkeypatch.delenv("ACTIVESTEREO_MEMORY_LIMIT_GB", raising=False)
+    assert main(["uniqueness", "snb", *argv]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1 and "Traceback" not in err, err
 
 
 def test_uniqueness_cli(capsys):

@@ -87,6 +87,54 @@ def test_pfm_truncated_and_malformed(tmp_path):
         write_pfm(tmp_path / "bad.pfm", np.zeros((2, 2, 2), np.float32))
 
 
+def _pfm_error(tmp_path, data: bytes) -> str:
+    (tmp_path / "x.pfm").write_bytes(data)
+    with pytest.raises(ValueError) as info:
+        read_pfm(tmp_path / "x.pfm")
+    message = str(info.value)
+    assert "\n" not in message and str(tmp_path / "x.pfm") in message, message
+    return message
+
+
+def test_pfm_garbage_shows_a_short_escaped_prefix(tmp_path):
+    for garbage in (bytes(range(256)) * 8, b"\xff" * 100 + b" 2 2 -1\n", b"GIF89a" + bytes(99)):
+        message = _pfm_error(tmp_path, garbage)
+        assert "not a PFM file" in message and "'Pf' (grey) or 'PF' (colour)" in message
+        rest = message.replace(str(tmp_path / "x.pfm"), "")
+        assert len(rest) < 300 and rest.isascii() and rest.isprintable(), message
+
+
+@pytest.mark.parametrize("header,needle", [
+    (b"Pf\n-4 3\n-1.0\n", "width and height must be >= 1, got -4 x 3"),
+    (b"Pf\n4 0\n-1.0\n", "width and height must be >= 1, got 4 x 0"),
+    (b"Pf\n4 3\n0\n", "scale must be a non-zero finite number"),
+    (b"Pf\n4 3\nnan\n", "got nan"),
+    (b"Pf\n4 3\n-inf\n", "got -inf"),
+    (b"PF\n4 3\n-1.0\n", "the header says 4 x 3 x 3 float32 (144 bytes), the file has 48 after "
+                          "the header; the data fits one channel: should the magic be Pf?"),
+    (b"Pf\n2 3\n-1.0\n", "PFM data longer than its header says"),
+])
+def test_pfm_bad_headers_are_one_line(tmp_path, header, needle):
+    assert needle in _pfm_error(tmp_path, header + np.ones(12, "<f4").tobytes())
+
+
+def test_pfm_huge_declared_size_is_refused_before_allocating(tmp_path):
+    import tracemalloc
+
+    tracemalloc.start()
+    message = _pfm_error(tmp_path, b"Pf\n100000000 100000000\n-1.0\n" + bytes(64))
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert "PFM data truncated: the header says 100000000 x 100000000 float32" in message
+    assert peak < 100_000
+
+
+def test_pfm_with_a_few_trailing_bytes_still_reads(tmp_path):
+    img = np.arange(6, dtype=np.float32).reshape(2, 3)
+    (tmp_path / "t.pfm").write_bytes(write_pfm(tmp_path / "a.pfm", img).read_bytes() + b"\n")
+    np.testing.assert_array_equal(read_pfm(tmp_path / "t.pfm"), img)
+
+
 # ------------------------------------------------------------------------------------ PNG
 
 
@@ -218,6 +266,25 @@ def test_atomic_write_leaves_no_temp_files(tmp_path):
     write_pfm(tmp_path / "d.pfm", np.zeros((2, 2), np.float32))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.pfm", "r.json"]
     assert '"a": 1.5' in (tmp_path / "r.json").read_text()
+
+
+def test_json_is_strict_with_non_finite_floats_as_null(tmp_path):
+    import json
+
+    obj = {"rms": float("nan"), "inf": [1.5, float("inf")], "map": np.array([np.nan, 2.0]),
+           "f32": np.float32("-inf"), "ok": (np.int64(3), "x")}
+    text = write_json(tmp_path / "r.json", obj).read_text()
+
+    def refuse(token):
+        raise AssertionError(f"non-standard JSON token {token}")
+
+    assert json.loads(text, parse_constant=refuse) == {
+        "rms": None, "inf": [1.5, None], "map": [None, 2.0], "f32": None, "ok": [3, "x"]}
+    finite = {"a": [0.1, 2.5e-300], "b": np.arange(3) / 3}
+    assert write_json(tmp_path / "f.json", finite).read_text() == \
+        json.dumps(finite, indent=2, sort_keys=True, default=lambda a: a.tolist()) + "\n"
+    loose = write_json(tmp_path / "l.json", {"a": float("nan")}, strict=False).read_text()
+    assert "NaN" in loose
 
 
 def test_atomic_write_gives_ordinary_permissions(tmp_path):

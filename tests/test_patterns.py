@@ -396,3 +396,56 @@ def test_bad_builder_result_is_a_value_error():
             pattern_set("toy-broken", width=8, height=1)
     finally:
         FAMILIES.pop("toy-broken", None)
+
+
+# ------------------------------------------------------------------ sizes refused before work
+
+
+@pytest.mark.parametrize("family,kwargs,needle", [
+    ("gray", {"n_planes": 40}, r"n_planes \(--planes\) of gray must be <= 22, got 40"),
+    ("gray", {"n_stripes": 10**11}, r"n_stripes \(--n-stripes\) of gray must be <= 4194304"),
+    ("gray", {"k": 10**6}, r"k \(--k\) of gray must be <= 2048"),
+    ("random", {"n_stripes": 10**11}, r"n_stripes \(--n-stripes\) of random must be <= 4194304"),
+    ("random", {"n_planes": 10**6}, r"a pattern of 1000000 x 768 x 1024 float32 needs 2929\.69 "
+                                    r"GiB, more than the "),
+    ("snb", {"k": 2**61 - 1}, r"k \(--k\) of snb must be <= 2048"),  # a prime
+    ("xor", {"k": 5000}, r"k \(--k\) of xor must be <= 2048"),
+    ("debruijn-separator", {"k": 5000}, r"k \(--k\) of debruijn-separator must be <= 2048"),
+])
+def test_sizes_beyond_the_limits_are_refused_before_allocating(family, kwargs, needle,
+                                                               monkeypatch):
+    monkeypatch.delenv("ACTIVESTEREO_MEMORY_LIMIT_GB", raising=False)
+    with pytest.raises(ValueError, match=needle):
+        pattern_set(family, **kwargs)
+
+
+def test_the_largest_allowed_values_still_build():
+    assert pattern_set("gray", width=64, height=1, n_planes=22).n_frames == 22
+
+
+def test_codings_refuse_long_sequences():
+    with pytest.raises(ValueError, match="4194304"):
+        gray_bitplanes(2**40)
+    with pytest.raises(ValueError, match="4194304"):
+        random_bitplanes(10**11, 7, 0)
+    with pytest.raises(ValueError, match=r"SNB\(2, 2305843009213693951\) would have"):
+        snb(2**61 - 1)  # refused before its (slow) primality test
+
+
+def test_memory_limit_comes_from_the_environment(monkeypatch):
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.001")  # 1 MiB
+    with pytest.raises(ValueError, match=r"a pattern of 3 x 768 x 1024 float32 needs 9\.00 MiB, "
+                       r"more than the 1\.02 MiB allowed; .*ACTIVESTEREO_MEMORY_LIMIT_GB"):
+        pattern_set("snb")
+    assert pattern_set("snb", width=64, height=8).n_frames == 3
+    for bad in ("lots", "0", "-1", "nan"):
+        monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", bad)
+        with pytest.raises(ValueError, match="ACTIVESTEREO_MEMORY_LIMIT_GB must be a number"):
+            pattern_set("snb", width=64, height=8)
+
+
+def test_family_parameter_maximum_is_checked():
+    with pytest.raises(ValueError, match="above its maximum"):
+        FamilyParameter("levels", 9, "x", maximum=8)
+    with pytest.raises(ValueError, match="maximum of parameter levels"):
+        FamilyParameter("levels", None, "x", maximum=0)

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
+import time
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -457,3 +462,120 @@ def test_unknown_name_and_missing_file(tmp_path):
         scenes.load_scene("no-such-scene")
     with pytest.raises(ValueError, match="nothere.yaml"):
         scenes.load_scene(tmp_path / "nothere.yaml")
+
+
+# ---------------------------------------------------------------- alias bombs and sizes
+
+
+def _nine_level_bomb() -> str:
+    """A flow list of nine anchors, each holding nine aliases of the one before: the last
+    expands to 9**9 = 387 million strings."""
+    levels = ["&l0 [" + ", ".join(["lol"] * 9) + "]"]
+    levels += [f"&l{i} [" + ", ".join([f"*l{i - 1}"] * 9) + "]" for i in range(1, 9)]
+    return "[" + ", ".join(levels) + "]"
+
+
+ALIAS_BOMBS = {
+    "description": f"description: {_nine_level_bomb()}\nobjects: [@W]",
+    "name": f"name: {_nine_level_bomb()}\nobjects: [@W]",
+    "plane.size": f"objects: [{{name: w, plane: {{size: {_nine_level_bomb()}}}}}]",
+    "objects": f"objects: {_nine_level_bomb()}",
+    "merge keys": "description: [&m0 {a: 1, b: 2, c: 3, d: 4, e: 5, f: 6, g: 7, h: 8, i: 9}, "
+                  + ", ".join(f"&m{i} {{<<: [{', '.join([f'*m{i - 1}'] * 9)}]}}"
+                              for i in range(1, 9)) + "]\nobjects: [@W]",
+}
+
+# load each file under a memory cap (the process's size now + 512 MiB): the old _short()
+# ran repr() on the expanded value and took gigabytes
+_LOAD_EACH = """
+import json, resource, sys, time, tracemalloc
+import scenes
+size = int(open("/proc/self/statm").read().split()[0]) * resource.getpagesize()
+resource.setrlimit(resource.RLIMIT_AS, (size + 2**29, resource.getrlimit(resource.RLIMIT_AS)[1]))
+out = {}
+for path in sys.argv[1:]:
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        scenes.load_scene(path)
+        message = "accepted"
+    except MemoryError:
+        message = "MemoryError"
+    except ValueError as exc:
+        message = str(exc)
+    out[path] = [time.perf_counter() - t0, tracemalloc.get_traced_memory()[1], message]
+    tracemalloc.stop()
+print(json.dumps(out))
+"""
+
+
+def test_alias_bombs_are_refused_at_once_in_little_memory(tmp_path):
+    paths = [str(write(tmp_path, text.replace("@W", WALL), f"bomb-{i}.yaml"))
+             for i, text in enumerate(ALIAS_BOMBS.values())]
+    done = subprocess.run([sys.executable, "-c", _LOAD_EACH, *paths], capture_output=True,
+                          text=True, timeout=30)
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = json.loads(done.stdout)
+    for field, path in zip(ALIAS_BOMBS, paths, strict=True):
+        seconds, peak, message = results[path]
+        assert "alias bomb" in message and path in message and "\n" not in message, \
+            (field, message)
+        assert seconds < 0.5 and peak < 20 * 2**20, (field, seconds, peak)
+
+
+def test_small_aliases_are_fine_and_recursive_ones_refused(tmp_path):
+    scene = scenes.load_scene(write(tmp_path, (
+        "objects:\n"
+        "  - {name: a, plane: {size: &s [1.0, 1.0]}, pose: &p {translation: [0, 0, 2]}}\n"
+        "  - {name: b, plane: {size: *s}, pose: *p}\n")))
+    assert [o.name for o in scene.objects] == ["a", "b"]
+    np.testing.assert_array_equal(scene.objects[0].vertices, scene.objects[1].vertices)
+    for text in ("description: &r [*r]\nobjects: [@W]", "objects: &r [{name: x, box: *r}]"):
+        with pytest.raises(scenes.SceneFileError, match="used inside itself") as info:
+            scenes.load_scene(write(tmp_path, text.replace("@W", WALL)))
+        assert "line 1" in str(info.value)
+
+
+def test_deep_nesting_and_huge_integers_are_one_line_errors(tmp_path):
+    depth = sys.getrecursionlimit() // 2 + 100  # PyYAML composes recursively: 2 calls a level
+    for text, needle in (("description: " + "[" * depth + "]" * depth, "nested too deeply"),
+                         ("frames: " + "9" * 5000 + "\nobjects: [@W]", "invalid YAML value")):
+        with pytest.raises(scenes.SceneFileError, match=needle) as info:
+            scenes.load_scene(write(tmp_path, text.replace("@W", WALL)))
+        assert "scene.yaml" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_short_reads_only_the_start_of_a_huge_value():
+    from scenes.spec import _short
+
+    huge = ["lol"] * 9
+    for _ in range(6):  # 9**7 = 4.8 million strings behind 7 shared lists
+        huge = [huge] * 9
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    text = _short(huge)
+    seconds, peak = time.perf_counter() - t0, tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert text == "[[[[[[['lol', 'lol', 'lol', 'lol', 'lol', 'lol', 'lol', '..."
+    assert seconds < 0.05 and peak < 100_000, (seconds, peak)
+    loop: list = []
+    loop.append(loop)
+    assert _short(loop) == repr(loop) == "[[...]]"
+    for value in (1.5, "a  b\tc", (1,), {"k": [1, (2, 3)]}, list(range(30)), b"xy", None):
+        expected = " ".join(repr(value).split())
+        assert _short(value) == (expected if len(expected) <= 60 else expected[:57] + "...")
+
+
+def test_textures_and_meshes_beyond_the_memory_limit_are_refused(tmp_path, monkeypatch):
+    noisy = "objects: [{name: w, plane: {size: [1, 1]}, texture: {type: noise, scale: 1.0e+9}}]"
+    with pytest.raises(scenes.SceneFileError, match=r"objects\[0\]\.texture: a 512 x 512 noise "
+                       r"texture at scale 1e\+09 needs .* GiB, more than"):
+        scenes.load_scene(write(tmp_path, noisy))
+    spheres = "objects: [{sphere: {radius: 0.1, subdivisions: 5}}, " \
+              "{sphere: {radius: 0.1, subdivisions: 5}}]"
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.001")  # 1 MiB: one sphere fits
+    with pytest.raises(scenes.SceneFileError, match=r"objects\[1\]: the meshes and textures of "
+                       r"objects\[0\.\.1\] needs .*ACTIVESTEREO_MEMORY_LIMIT_GB"):
+        scenes.load_scene(write(tmp_path, spheres))
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.01")
+    assert len(scenes.load_scene(write(tmp_path, spheres)).objects) == 2

@@ -73,3 +73,48 @@ def test_bad_input():
         apply_sensor(np.full((4, 4), -1.0), None)
     with pytest.raises(ValueError):
         apply_sensor(np.zeros((4, 4)), np.zeros((3, 3)))
+
+
+def _sensor_as_written_first(rad, amb, model, seed):
+    """apply_sensor's arithmetic as first written (no in-place steps), the reference its
+    leaner version must match byte for byte."""
+    rng = np.random.default_rng(seed)
+    signal = model.exposure * rad.astype(np.float64) + model.ambient * amb
+    if model.noise:
+        dn = rng.poisson(signal * model.electrons_per_dn) / model.electrons_per_dn
+        if model.read_noise > 0:
+            dn = dn + rng.normal(0.0, model.read_noise, size=dn.shape)
+    else:
+        dn = np.broadcast_to(signal, rad.shape)
+    return np.clip(np.rint(model.gain * dn), 0, model.max_dn).astype(model.dtype)
+
+
+@pytest.mark.parametrize("model", [SensorModel(), SensorModel(noise=False),
+                                   SensorModel(gain=2.5, bits=12, read_noise=0.0),
+                                   SensorModel(exposure=3000.0, ambient=40.0, gain=0.7)])
+def test_in_place_sensor_gives_the_same_bytes_in_less_memory(model):
+    import tracemalloc
+
+    rng = np.random.default_rng(3)
+    rad = rng.uniform(0, 0.5, (3, 120, 160)).astype(np.float32)
+    amb = rng.uniform(0, 1, (120, 160)).astype(np.float32)
+    expected = _sensor_as_written_first(rad, amb, model, [4, 1])
+    tracemalloc.start()
+    out = apply_sensor(rad, amb, model, seed=[4, 1])
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert out.dtype == expected.dtype and out.tobytes() == expected.tobytes()
+    assert peak < 20 * rad.size  # two float64 arrays and the output (the first took 40)
+
+
+def test_frame_stacks_beyond_the_memory_limit_are_refused(monkeypatch):
+    from sim.sensor import check_frames_memory
+
+    monkeypatch.delenv("ACTIVESTEREO_MEMORY_LIMIT_GB", raising=False)
+    with pytest.raises(ValueError, match=r"a capture of 10000 frames of 640 x 480 px needs "
+                       r"80\.11 GiB, more than the .*; pass fewer frames \(--frames\)"):
+        check_frames_memory(10000, 480, 640)
+    check_frames_memory(13, 480, 640)
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.001")
+    with pytest.raises(ValueError, match=r"the sensor model on 4 x 200 x 300 px needs 4\.12 MiB"):
+        apply_sensor(np.zeros((4, 200, 300), np.float32))

@@ -5,7 +5,7 @@ import time
 import pytest
 
 from sim.patterns import FAMILIES, pattern_set, single_shot_snb
-from sim.uniqueness import analyze_uniqueness
+from sim.uniqueness import analyze_uniqueness, window_codewords
 
 
 def brute(images, wx, wt, rng, t0, wy=1, row=0):
@@ -125,3 +125,28 @@ def test_bad_arguments():
         analyze_uniqueness(ps, unit="px", row=1, window_y=2)
     with pytest.raises(ValueError):
         analyze_uniqueness(ps, search_range=0)
+
+
+def test_windows_beyond_the_memory_limit_are_refused_before_allocating(monkeypatch):
+    ps = pattern_set("snb", width=256, height=2)
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.001")  # 1 MiB
+    # 252 positions x 200 frames x 5 px x 4 bytes = 1 MB of codewords, twice in the loop,
+    # and the 200 frames' rows
+    with pytest.raises(ValueError, match=r"a window of 5 px x 1 row\(s\) x 200 frame\(s\) at 252 "
+                       r"positions needs 2\.12 MiB, more than the 1\.02 MiB allowed; pass w_t "
+                       r"\(--wt\) <= 96 or a smaller window_x"):
+        analyze_uniqueness(ps, window_x=5, w_t=200, search_range=4, unit="px")
+    assert analyze_uniqueness(ps, window_x=5, w_t=96, search_range=4, unit="px").w_t == 96
+    with pytest.raises(ValueError, match=r"x 1000 frame\(s\) at 252 positions"):
+        window_codewords(ps, window_x=5, w_t=1000)
+
+
+def test_window_taller_or_wider_than_the_pattern_says_what_fits():
+    ps = pattern_set("snb", width=64, height=8)
+    with pytest.raises(ValueError, match=r"^window_y=100000 rows \(--window-y\) is taller than "
+                       r"the pattern \(8 rows\); pass window_y <= 8$"):
+        analyze_uniqueness(ps, unit="px", window_y=100000)
+    with pytest.raises(ValueError, match=r"pass 0 <= row \(--row\) <= 5 "):
+        analyze_uniqueness(ps, unit="px", window_y=3, row=6)
+    with pytest.raises(ValueError, match=r"wider than the row \(64 px\); pass window_x <= 64"):
+        analyze_uniqueness(ps, unit="px", window_x=65)

@@ -26,7 +26,7 @@ from sim.render.settings import RENDER_FORMAT, RenderSettings
 from sim.render.tuning import keep_freed_memory, park_workers
 from sim.render.views import trace_views
 from sim.rig import Rig
-from sim.sensor import SensorModel
+from sim.sensor import SensorModel, check_frames_memory
 
 __all__ = ["render_clean", "render_capture", "render_reference"]
 
@@ -68,6 +68,7 @@ class _FrameRenderer:
     """Renders frames of one scene, building the Mitsuba scene only when first needed."""
 
     def __init__(self, scene: Scene, rig: Rig, settings: RenderSettings):
+        settings.check_for(rig)
         keep_freed_memory()
         self.scene, self.rig, self.settings = scene, rig, settings
         self.mis = None
@@ -179,6 +180,7 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
     if isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 1:
         raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
     n_frames = int(n_frames)
+    check_frames_memory(n_frames, rig.left.height, rig.left.width, sensor)
     store = resolve_cache(cache)
     renderer = _FrameRenderer(scene, rig, settings)
     pattern_index = np.arange(n_frames) % n_pat
@@ -238,7 +240,7 @@ def render_reference(scene: Scene, rig: Rig, patterns, *, frame: int = 0, spp: i
     Returns (left, right) float32 (T, H, W) radiance.
     """
     _check_inputs(scene, rig, frame)
-    RenderSettings(spp=spp)
+    RenderSettings(spp=spp).check_for(rig)
     pats = pattern_images(patterns, rig)
     left, right = [], []
     ref = None

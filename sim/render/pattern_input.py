@@ -85,6 +85,10 @@ def blurred(pats: np.ndarray, sigma: float) -> np.ndarray:
     replicated); ``pats`` itself when sigma is 0."""
     if sigma <= 0:
         return pats
+    widest = max(pats.shape[1:])
+    if not sigma <= widest:  # OpenCV's kernel is 8 sigma + 1 taps wide
+        raise ValueError(f"projector blur sigma {sigma:g} px is wider than the "
+                         f"{pats.shape[2]} x {pats.shape[1]} patterns; pass at most {widest}")
     import cv2
 
     return np.stack([cv2.GaussianBlur(p, (0, 0), sigmaX=sigma, sigmaY=sigma,
@@ -95,7 +99,7 @@ def hash_array(a: np.ndarray) -> str:
     """sha256 hex digest of ``a``'s dtype, shape and bytes."""
     a = np.ascontiguousarray(a)
     h = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
-    h.update(a.tobytes())
+    h.update(a)  # the buffer itself: no copy of a large stack
     return h.hexdigest()
 
 

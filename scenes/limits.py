@@ -1,0 +1,87 @@
+"""The memory one operation may allocate, and the one-line refusal when it would need more.
+
+Every stage uses it (scene textures and meshes, patterns, renders, the sensor, the
+experiments); it lives in :mod:`scenes`, the first stage, so that no stage imports a later one.
+
+Allocations sized by a user's numbers (image sizes, plane counts, stripes, windows, samples per
+pixel) are estimated before they are made and refused with :func:`check_memory`: "a pattern of
+6 x 768 x 1000000 float32 needs 17.17 GiB, more than the 2.00 GiB allowed; pass ...".
+
+The limit is 2 GiB, or the environment variable ``ACTIVESTEREO_MEMORY_LIMIT_GB`` (GiB, a number
+> 0, e.g. ``8`` or ``0.5``; ``inf`` for no limit of its own), and never more than the memory the
+OS reports as available (``MemAvailable`` in ``/proc/meminfo``), read at each check.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+__all__ = ["DEFAULT_MEMORY_LIMIT", "MEMORY_LIMIT_ENV", "check_memory", "format_gib",
+           "memory_limit"]
+
+#: Bytes one operation may allocate when ``ACTIVESTEREO_MEMORY_LIMIT_GB`` is not set.
+DEFAULT_MEMORY_LIMIT = 2 * 1024**3
+#: The environment variable that sets the limit, in GiB.
+MEMORY_LIMIT_ENV = "ACTIVESTEREO_MEMORY_LIMIT_GB"
+
+
+def _configured_limit() -> float:
+    """Bytes allowed by ``ACTIVESTEREO_MEMORY_LIMIT_GB`` (or the default); may be inf."""
+    text = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
+    if not text:
+        return float(DEFAULT_MEMORY_LIMIT)
+    try:
+        gib = float(text)
+    except ValueError:
+        gib = math.nan
+    if not gib > 0:
+        raise ValueError(f"{MEMORY_LIMIT_ENV} must be a number of GiB > 0 (e.g. 8), got "
+                         f"{text[:40]!r}; set it so or unset it for the default 2 GiB")
+    return gib * 2**30
+
+
+def _available_memory() -> float:
+    """Bytes the OS says are available (``MemAvailable``), or inf where it does not say."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    return math.inf
+
+
+def memory_limit() -> float:
+    """Bytes one operation may allocate: the configured limit, at most the available memory."""
+    return min(_configured_limit(), _available_memory())
+
+
+def format_gib(nbytes: float) -> str:
+    """``nbytes`` for a message: "8.58 GiB" (3 significant digits above 100000 GiB, MiB below
+    1 GiB: "9.00 MiB")."""
+    gib = nbytes / 2**30
+    if gib < 1:
+        return f"{nbytes / 2**20:.2f} MiB"
+    return f"{gib:.3g} GiB" if gib >= 1e5 else f"{gib:.2f} GiB"
+
+
+def check_memory(nbytes: float, what: str, remedy: str) -> None:
+    """Refuse (ValueError, one line) when ``what`` would need more than :func:`memory_limit`.
+
+    ``what`` names the allocation ("a pattern of 6 x 768 x 1000000 float32"); ``remedy`` says
+    what to pass instead ("pass a smaller --width"). The message reads "WHAT needs X GiB, more
+    than the Y GiB allowed; REMEDY (or raise ACTIVESTEREO_MEMORY_LIMIT_GB)", and names the
+    available memory instead when that is the bound.
+    """
+    configured = _configured_limit()
+    available = _available_memory()
+    limit = min(configured, available)
+    if nbytes <= limit:
+        return
+    if available < configured:
+        bound = f"the {format_gib(limit)} of memory available; {remedy}"
+    else:
+        bound = f"the {format_gib(limit)} allowed; {remedy} (or raise {MEMORY_LIMIT_ENV})"
+    raise ValueError(f"{what} needs {format_gib(nbytes)}, more than {bound}")
