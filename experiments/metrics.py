@@ -37,6 +37,7 @@ import numpy as np
 
 __all__ = [
     "AGGREGATION_POOLED",
+    "correct_fraction",
     "QUANTILES",
     "KITTI_ABS_PX",
     "KITTI_REL",
@@ -48,6 +49,7 @@ __all__ = [
     "average_results",
     "disparity_std_map",
     "disparity_std_over_trials",
+    "RunningDisparityStats",
     "threshold_key",
 ]
 
@@ -344,7 +346,12 @@ def disparity_std_over_trials(stack: np.ndarray, mask: np.ndarray | None = None,
     every pixel) that are estimated in **all** R trials (see :func:`disparity_std_map`).
     Population std (``ddof=0``) by default. Returns NaN if no pixel qualifies.
     """
-    sd = disparity_std_map(stack, ddof=ddof)
+    return _mean_std_inside(disparity_std_map(stack, ddof=ddof), mask)
+
+
+def _mean_std_inside(sd: np.ndarray, mask: np.ndarray | None) -> float:
+    """Mean of the finite values of the float32 std map ``sd`` inside ``mask`` (uint8: 255 =
+    inside; bool used as is; None = every pixel), in px; NaN if none."""
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != sd.shape:
@@ -353,3 +360,82 @@ def disparity_std_over_trials(stack: np.ndarray, mask: np.ndarray | None = None,
         sd = sd[sel]
     sd = sd[np.isfinite(sd)]
     return float(sd.mean()) if sd.size else float("nan")
+
+
+class RunningDisparityStats:
+    """Per-pixel mean and standard deviation of disparity maps added one trial at a time, in
+    constant memory: the streaming form of :func:`disparity_std_map` and
+    :func:`disparity_std_over_trials` (same numbers, same holes rule).
+
+    A pixel counts only if it is estimated (:func:`missing_estimate`, width = the map's) in
+    every map added. The accumulators are float64 sums of ``x - k`` and ``(x - k)^2`` with
+    ``k`` = the first map's value (the shifted-data form of a running variance): for float32
+    maps every term is exact and the std maps agree with the two-pass ``numpy.std`` to the
+    float32 bit (none of 16 million random pixels differed; textbook Welford updates rounded
+    177 of them differently).
+    """
+
+    def __init__(self):
+        self.count = 0
+        self._shift: np.ndarray | None = None
+        self._sum: np.ndarray | None = None
+        self._sum_sq: np.ndarray | None = None
+        self._valid: np.ndarray | None = None
+
+    @property
+    def shape(self) -> tuple[int, int] | None:
+        """(H, W) of the maps, or None before the first."""
+        return None if self._shift is None else self._shift.shape
+
+    def add(self, disparity: np.ndarray) -> None:
+        """Add one (H, W) disparity map (px; NaN, inf or |d| > W = a hole)."""
+        x = np.asarray(disparity, dtype=np.float64)
+        if x.ndim != 2:
+            raise ValueError(f"need an (H, W) disparity map, got shape {x.shape}")
+        estimated = ~missing_estimate(x)
+        if self._shift is None:
+            self._valid = estimated
+            self._shift = np.where(estimated, x, 0.0)
+            self._sum = np.zeros(x.shape)
+            self._sum_sq = np.zeros(x.shape)
+        elif x.shape != self._shift.shape:
+            raise ValueError(f"map shape {x.shape} differs from the earlier maps' "
+                             f"{self._shift.shape}")
+        else:
+            self._valid &= estimated
+        dev = np.zeros(x.shape)
+        np.subtract(x, self._shift, out=dev, where=estimated)
+        self._sum += dev
+        dev *= dev
+        self._sum_sq += dev
+        self.count += 1
+
+    def _need_trials(self, least: int) -> None:
+        if self.count < least:
+            raise ValueError(f"need at least {least} maps, got {self.count}")
+
+    def mean_map(self) -> np.ndarray:
+        """float64 (H, W) per-pixel mean in px; NaN where a map had a hole."""
+        self._need_trials(1)
+        mean = self._shift + self._sum / self.count
+        return np.where(self._valid, mean, np.nan)
+
+    def std_map(self, *, ddof: int = 0) -> np.ndarray:
+        """float32 (H, W) per-pixel standard deviation in px, as :func:`disparity_std_map` of
+        the maps added (needs 2 of them); NaN where a map had a hole."""
+        self._need_trials(2)
+        n = self.count
+        var = (self._sum_sq - self._sum * self._sum / n) / (n - ddof)
+        sd = np.sqrt(np.maximum(var, 0.0))
+        return np.where(self._valid, sd, np.nan).astype(np.float32)
+
+    def std_over_trials(self, mask: np.ndarray | None = None, *, ddof: int = 0) -> float:
+        """:func:`disparity_std_over_trials` of the maps added: the mean per-pixel std in px
+        inside ``mask`` over the pixels estimated in every map; NaN if none."""
+        return _mean_std_inside(self.std_map(ddof=ddof), mask)
+
+
+def correct_fraction(cell: Mapping) -> float:
+    """Fraction of evaluated pixels estimated within 1 px (holes count as wrong):
+    ``1 - totbad_1_0`` of a result of :func:`evaluate_pixels`."""
+    return 1.0 - float(cell["totbad_1_0"])

@@ -8,9 +8,16 @@ vmin/vmax, the beyond-search-range share, the coloured gt_points.ply).
 from __future__ import annotations
 
 import ast
+import errno
+import hashlib
 import json
 import math
+import os
 import re
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +28,7 @@ from sim.capture import Capture, ViewGroundTruth
 from sim.dataset import (
     SearchRangeCheck,
     check_search_range,
+    file_list,
     frame_file,
     load_dataset,
     to_grey_float,
@@ -69,7 +77,13 @@ def write_capture(root, n_frames=3, *, per_frame=True, seed=0):
             write_pfm(root / "disp0GT" / f"{i:04d}.pfm", g)
             write_png(root / "mask0nocc" / f"{i:04d}.png", np.roll(mask, i, axis=1))
     (root / "capture.json").write_text(json.dumps({"scene": "synthetic", "seed": seed}))
+    contract.write_file_list(root)
     return lefts, rights, gt, mask, gts
+
+
+def reseal(root):
+    """List the files now in ``root`` in its capture.json, as if it had been written so."""
+    contract.write_file_list(root)
 
 
 def test_load_our_layout(tmp_path):
@@ -88,7 +102,8 @@ def test_load_our_layout(tmp_path):
     np.testing.assert_array_equal(ds.gt_disparity_frames[2, 1:], gts[2][1:])
     g2, m2 = ds.gt_for_frame(2)
     np.testing.assert_array_equal(m2, np.roll(mask, 2, axis=1))
-    assert ds.meta == {"scene": "synthetic", "seed": 0}
+    assert ds.meta == json.loads((tmp_path / "ds" / "capture.json").read_text())
+    assert ds.meta["seed"] == 0 and ds.meta["files"] == file_list(tmp_path / "ds")
     assert ds.focal_px == 50.0 and ds.baseline_m == pytest.approx(0.1)
     assert ds.path == tmp_path / "ds"
     with pytest.raises(ValueError, match="out of range"):
@@ -136,6 +151,9 @@ def test_to_grey_float_uint16():
 def test_missing_files_named(tmp_path):
     write_capture(tmp_path / "ds", per_frame=False)
     (tmp_path / "ds" / "calib.txt").unlink()
+    with pytest.raises(ValueError, match="calib.txt, listed in capture.json, is missing"):
+        load_dataset(tmp_path / "ds")
+    reseal(tmp_path / "ds")
     with pytest.raises(FileNotFoundError, match="calib.txt"):
         load_dataset(tmp_path / "ds")
     with pytest.raises(FileNotFoundError, match="no such dataset"):
@@ -178,6 +196,7 @@ def test_mismatched_shapes(tmp_path):
 def test_per_frame_gt_count_must_match(tmp_path):
     write_capture(tmp_path / "ds", n_frames=3)
     (tmp_path / "ds" / "disp0GT" / "0002.pfm").unlink()
+    reseal(tmp_path / "ds")
     with pytest.raises(ValueError, match="disp0GT"):
         load_dataset(tmp_path / "ds")
     assert load_dataset(tmp_path / "ds", frames=2).gt_disparity_frames.shape == (2, H, W)
@@ -186,6 +205,7 @@ def test_per_frame_gt_count_must_match(tmp_path):
 def test_frame_count_mismatch(tmp_path):
     write_capture(tmp_path / "ds", n_frames=3, per_frame=False)
     (tmp_path / "ds" / "im1" / "0002.png").unlink()
+    reseal(tmp_path / "ds")
     with pytest.raises(ValueError, match="3 left frames but 2 right"):
         load_dataset(tmp_path / "ds")
 
@@ -367,8 +387,11 @@ def test_no_ground_truth_falls_back_to_the_working_range(tmp_path):
     vmin, vmax = cap.rig.disparity_range()
     assert calib["vmin"] == pytest.approx(vmin) and calib["vmax"] == pytest.approx(vmax)
     check = check_search_range(cap)
-    assert check == SearchRangeCheck(0.0, None, None, cap.rig.ndisp, 0)
-    assert check.notice() is None
+    assert check == SearchRangeCheck(0.0, None, None, cap.rig.ndisp, 0, in_view=False,
+                                     working_range=cap.rig.working_range)
+    assert check.notice().startswith("warning: no pixel of the left camera sees a surface")
+    assert check.to_dict() == {"share": 0.0, "min_disparity": None, "max_disparity": None,
+                               "ndisp": cap.rig.ndisp, "min_disp": 0}
     meta = json.loads((tmp_path / "ds" / contract.CAPTURE_JSON).read_text())
     assert meta["beyond_search_range"]["share"] == 0.0
 
@@ -483,3 +506,267 @@ def test_render_command_prints_the_search_range_notice(tmp_path, capsys):
                      "Match with --max-disp 19 or move the scene back"]
     assert main([*base, "--out", str(tmp_path / "far")]) == 0  # 0.10 m: all within d <= 15
     assert "note:" not in capsys.readouterr().err
+
+
+# ------------------------------------------------------ the folder as one unit, its file list
+
+def _siblings(folder: Path) -> list[str]:
+    """The temporary siblings (.NAME.tmp... / .NAME.old...) of ``folder``."""
+    return sorted(p.name for p in folder.parent.iterdir() if p.name.startswith(f".{folder.name}."))
+
+
+def test_capture_json_lists_every_file_with_size_and_sha256(tmp_path):
+    out = write_dataset(synthetic_capture(3, dynamic=True), tmp_path / "ds")
+    listed = json.loads((out / contract.CAPTURE_JSON).read_text())["files"]
+    on_disk = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert sorted(listed) == [n for n in on_disk if n != contract.CAPTURE_JSON]
+    assert contract.dataset_files(out) == on_disk
+    for name, record in listed.items():
+        data = (out / name).read_bytes()
+        assert record == {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    assert contract.verify_dataset(out, checksums=True)["files"] == listed
+    assert _siblings(out) == []
+
+
+def test_rewrite_replaces_the_folder_whole_and_keeps_other_files(tmp_path):
+    out = write_dataset(synthetic_capture(4, dynamic=True, seed=1), tmp_path / "ds")
+    (out / "notes.txt").write_text("mine")
+    write_dataset(synthetic_capture(2, seed=2), out)
+    assert sorted(p.name for p in (out / contract.LEFT_FRAMES).iterdir()) == ["0000.png",
+                                                                           "0001.png"]
+    assert not (out / contract.DISP_LEFT_FRAMES).exists()  # static now: no per-frame GT
+    assert (out / "notes.txt").read_text() == "mine"
+    assert load_dataset(out, checksums=True).n_frames == 2
+    assert _siblings(out) == []
+
+
+def test_writer_refuses_folders_it_would_clobber(tmp_path, monkeypatch):
+    cap = synthetic_capture(1)
+    other = tmp_path / "stuff"
+    other.mkdir()
+    (other / "thesis.tex").write_text("x")
+    with pytest.raises(ValueError, match=r"stuff: holds 1 other entries \(thesis.tex\) and no "
+                                         "dataset.*pass a new or empty folder"):
+        write_dataset(cap, other)
+    assert [p.name for p in other.iterdir()] == ["thesis.tex"]
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="exists and is not a folder"):
+        write_dataset(cap, tmp_path / "file")
+    ds = write_dataset(cap, tmp_path / "ds")
+    monkeypatch.chdir(ds)
+    with pytest.raises(ValueError, match="is the current folder"):
+        write_dataset(cap, ".")
+    (tmp_path / "empty").mkdir()
+    assert load_dataset(write_dataset(cap, tmp_path / "empty")).n_frames == 1
+
+
+def test_a_failed_write_leaves_the_old_dataset_and_no_sibling(tmp_path, monkeypatch):
+    out = write_dataset(synthetic_capture(2, seed=1), tmp_path / "ds")
+    before = contract.file_list(out)
+    calls = []
+
+    def disk_full(path, image):
+        calls.append(path)
+        if len(calls) > 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return write_png(path, image)
+
+    monkeypatch.setattr(contract, "write_png", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        write_dataset(synthetic_capture(3, seed=2), out)
+    assert contract.file_list(out) == before and _siblings(out) == []
+    with pytest.raises(OSError, match="No space left"):
+        write_dataset(synthetic_capture(3, seed=2), tmp_path / "new")
+    assert not (tmp_path / "new").exists() and _siblings(tmp_path / "new") == []
+
+
+def test_ctrl_c_between_the_renames_puts_the_old_folder_back(tmp_path, monkeypatch):
+    out = write_dataset(synthetic_capture(2, seed=1), tmp_path / "ds")
+    (out / "notes.txt").write_text("mine")
+    before = contract.file_list(out)
+    rename = os.rename
+
+    def interrupted(src, dst):
+        if ".tmp." in Path(src).name and Path(dst) == out and not out.exists():
+            raise KeyboardInterrupt  # after the old folder went aside, before the new one in
+        return rename(src, dst)
+
+    monkeypatch.setattr(contract.os, "rename", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(synthetic_capture(3, seed=2), out)
+    monkeypatch.setattr(contract.os, "rename", rename)
+    assert contract.file_list(out) == before and (out / "notes.txt").read_text() == "mine"
+    assert _siblings(out) == []
+
+
+_WRITER = """
+import sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+from test_dataset import synthetic_capture
+from sim.dataset import write_dataset
+out, seed, rounds, go = Path(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), Path(sys.argv[5])
+cap = synthetic_capture(3, dynamic=True, seed=seed)
+while not go.exists():
+    time.sleep(0.001)
+for _ in range(rounds):
+    write_dataset(cap, out)
+print("done", flush=True)
+"""
+
+
+def _writer(out: Path, seed: int, rounds: int, go: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", _WRITER, str(REPO / "tests"), str(out),
+                             str(seed), str(rounds), str(go)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_two_writers_at_once_leave_one_whole_dataset(tmp_path):
+    expected = {seed: contract.file_list(write_dataset(synthetic_capture(3, dynamic=True,
+                                                                        seed=seed),
+                                                      tmp_path / f"ref{seed}"))
+                for seed in (1, 2)}
+    assert expected[1] != expected[2]
+    out, go = tmp_path / "ds", tmp_path / "go"
+    writers = [_writer(out, seed, 8, go) for seed in (1, 2)]
+    time.sleep(0.5)  # both started and waiting
+    go.touch()
+    reads = 0
+    while any(w.poll() is None for w in writers):
+        try:
+            ds = load_dataset(out, checksums=True)
+        except FileNotFoundError:  # between the two renames of a swap, or not yet written
+            continue
+        except ValueError as exc:  # rewritten under the reader again and again: refused, fine
+            assert "was replaced while it was read" in str(exc), exc
+            continue
+        assert ds.meta["files"] in expected.values()
+        reads += 1
+    for w in writers:
+        stdout, stderr = w.communicate()
+        assert w.returncode == 0 and stdout == "done\n", stderr
+    assert contract.verify_dataset(out, checksums=True)["files"] in expected.values()
+    assert contract.file_list(out) in expected.values()
+    assert _siblings(out) == [] and reads > 0
+
+
+def test_kill_9_while_writing_leaves_a_whole_dataset_and_stale_siblings_are_removed(tmp_path):
+    out, go = tmp_path / "ds", tmp_path / "go"
+    go.touch()
+    expected = contract.file_list(write_dataset(synthetic_capture(3, dynamic=True, seed=1),
+                                                tmp_path / "ref"))
+    first = contract.file_list(write_dataset(synthetic_capture(3, dynamic=True, seed=2), out))
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        writer = _writer(out, 1, 1000, go)
+        time.sleep(0.6 + 0.3 * rng.random())  # start-up, then some rewrites
+        writer.send_signal(signal.SIGKILL)
+        writer.communicate()
+        if out.exists():  # absent only if killed between the two renames of a swap
+            meta = contract.verify_dataset(out, checksums=True)
+            assert meta["files"] in (expected, first)
+    write_dataset(synthetic_capture(3, dynamic=True, seed=1), out)
+    assert _siblings(out) == [] and contract.file_list(out) == expected
+
+
+def test_reader_refuses_a_folder_that_is_not_whole(tmp_path):
+    def fresh(name):
+        root = tmp_path / name
+        write_dataset(synthetic_capture(3, dynamic=True), root)
+        return root
+
+    root = fresh("no-capture")
+    (root / contract.CAPTURE_JSON).unlink()
+    with pytest.raises(ValueError, match=r"no-capture: has rig.yaml, depth0GT.pfm, "
+                                         r"gt_points.ply, disp1GT, depth0GT of an activestereo "
+                                         r"dataset but no capture.json, so it was not written "
+                                         r"completely .*render it again"):
+        load_dataset(root)
+    root = fresh("unlisted")
+    write_png(root / frame_file(contract.LEFT_IMAGE, 7), np.zeros((120, 160), np.uint8))
+    with pytest.raises(ValueError, match=r"unlisted: im0/0007.png is not in capture.json's file "
+                                         "list"):
+        load_dataset(root)
+    root = fresh("missing")
+    (root / frame_file(contract.DISP_RIGHT, 1)).unlink()
+    with pytest.raises(ValueError, match=r"missing: disp1GT/0001.pfm, listed in capture.json, "
+                                         "is missing"):
+        load_dataset(root)
+    root = fresh("short")
+    data = (root / contract.DISP_LEFT).read_bytes()
+    (root / contract.DISP_LEFT).write_bytes(data[:-7])
+    with pytest.raises(ValueError, match=rf"short: disp0GT.pfm has {len(data) - 7} bytes but "
+                                         rf"capture.json lists {len(data)}"):
+        load_dataset(root)
+    root = fresh("flipped")
+    data = bytearray((root / contract.DISP_LEFT).read_bytes())
+    data[-20] ^= 0x10  # a GT disparity changes; a PFM has no checksum of its own
+    (root / contract.DISP_LEFT).write_bytes(bytes(data))
+    load_dataset(root, checksums=False)  # same size: only the checksums see it
+    with pytest.raises(ValueError, match=r"flipped: disp0GT.pfm differs from the file "
+                                         r"capture.json lists \(sha256\)"):
+        load_dataset(root)
+    root = fresh("legacy")
+    meta = json.loads((root / contract.CAPTURE_JSON).read_text())
+    del meta["files"]
+    (root / contract.CAPTURE_JSON).write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="capture.json: lists no files"):
+        load_dataset(root)
+    root = fresh("edited")
+    meta = json.loads((root / contract.CAPTURE_JSON).read_text())
+    meta["seed"] = 7
+    (root / contract.CAPTURE_JSON).write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"edited/capture.json: changed after it was written "
+                                         r"\(its record_sha256 does not match\)"):
+        load_dataset(root)
+    for err in ("unlisted", "missing", "short", "flipped", "legacy", "edited"):
+        with pytest.raises(ValueError) as exc:
+            load_dataset(tmp_path / err, checksums=True)
+        assert len(str(exc.value).splitlines()) == 1
+
+
+def test_plain_middlebury_folders_need_no_capture_json(tmp_path):
+    root = tmp_path / "mb"
+    root.mkdir()
+    write_calib_txt(root / "calib.txt", calib())
+    for name in ("im0.png", "im1.png", "mask0nocc.png", "mask1nocc.png", "im1E.png"):
+        write_png(root / name, np.full((H, W), 200, np.uint8))
+    for name in ("disp0GT.pfm", "disp1GT.pfm", "disp0.pfm"):
+        write_pfm(root / name, np.full((H, W), 2.0, np.float32))
+    ds = load_dataset(root, checksums=True)
+    assert ds.meta == {} and ds.gt_disparity is not None
+    # our frame folders alone (a hand-made sequence) load too
+    for i in range(2):
+        write_png(root / "im0" / f"{i:04d}.png", np.zeros((H, W), np.uint8))
+        write_png(root / "im1" / f"{i:04d}.png", np.zeros((H, W), np.uint8))
+    assert load_dataset(root).n_frames == 2
+
+
+_EMPTY_SCENES = {
+    "box-far": "objects:\n  - name: box\n    box: {size: [0.3, 0.3, 0.3]}\n"
+               "    pose: {translation: [50.0, 0.0, 2.0]}\n",
+    "wall-behind": "objects:\n  - name: wall\n    plane: {size: [4.0, 3.0]}\n"
+                   "    pose: {translation: [0.0, 0.0, -2.0]}\n",
+}
+
+
+@pytest.mark.parametrize("name", sorted(_EMPTY_SCENES))
+def test_a_scene_with_nothing_in_view_renders_an_empty_dataset_with_a_warning(tmp_path, capsys,
+                                                                               name):
+    from experiments.cli import main
+
+    scene = tmp_path / f"{name}.yaml"
+    scene.write_text(f"name: {name}\n" + _EMPTY_SCENES[name])
+    out = tmp_path / "ds"
+    capsys.readouterr()
+    assert main(["render", str(scene), "--patterns", "snb", "--scale", "0.25", "--spp", "1",
+                 "--quiet", "--out", str(out)]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert warnings == ["warning: no pixel of the left camera sees a surface in any frame, so "
+                        "the dataset is empty (GT all INF, mask all 0, no GT points); move the "
+                        "objects in front of the cameras, z = 1 to 3 m"]
+    ds = load_dataset(out, checksums=True)
+    assert np.isnan(ds.gt_disparity).all() and np.isnan(ds.depth).all()
+    assert not ds.mask.any() and np.isinf(read_pfm(out / contract.DISP_LEFT)).all()
+    ply = (out / contract.GT_POINTS).read_bytes()  # a header with no vertices after it
+    assert b"\nelement vertex 0\n" in ply and ply.endswith(b"end_header\n")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from experiments.metrics import (
+    RunningDisparityStats,
     average_results,
     disparity_std_map,
     disparity_std_over_trials,
@@ -232,6 +233,61 @@ def test_std_over_trials():
     assert np.isnan(disparity_std_over_trials(np.full((3, 2, 2), np.nan)))
     with pytest.raises(ValueError, match="R >= 2"):
         disparity_std_map(stack[:1])
+
+
+def _trial_stack(rng, trials, h, w, spread):
+    """float32 (trials, h, w) sub-pixel disparities with holes (NaN, inf, |d| > w) and
+    outlier trials, as a matcher gives them."""
+    base = rng.uniform(0.5, w - 1.0, (h, w))
+    stack = (base + rng.normal(0, spread, (trials, h, w))).astype(np.float32)
+    holes = rng.random(stack.shape)
+    stack[holes < 0.05] = np.nan
+    stack[(holes >= 0.05) & (holes < 0.06)] = np.inf
+    stack[(holes >= 0.06) & (holes < 0.065)] = w + 3.0
+    outliers = (holes >= 0.065) & (holes < 0.08)
+    stack[outliers] = rng.uniform(0, w, outliers.sum()).astype(np.float32)
+    return stack
+
+
+@pytest.mark.parametrize("trials, spread", [(2, 0.3), (5, 0.01), (20, 1e-4), (20, 0.5),
+                                            (50, 2.0)])
+def test_running_stats_equal_the_two_pass_std(trials, spread):
+    rng = np.random.default_rng(trials)
+    h, w = 60, 80
+    stack = _trial_stack(rng, trials, h, w, spread)
+    stack[:, 0, 0] = 7.25  # the same value in every trial: std exactly 0
+    running = RunningDisparityStats()
+    for disparity in stack:
+        running.add(disparity)
+    assert running.count == trials and running.shape == (h, w)
+    np.testing.assert_array_equal(running.std_map(), disparity_std_map(stack))
+    np.testing.assert_array_equal(running.std_map(ddof=1), disparity_std_map(stack, ddof=1))
+    assert running.std_map()[0, 0] == 0.0
+    mask = rng.choice(np.array([0, 128, 255], np.uint8), (h, w), p=[0.1, 0.2, 0.7])
+    for m in (None, mask, mask == 128):
+        assert running.std_over_trials(m) == disparity_std_over_trials(stack, m)
+    estimated = ~missing_estimate(stack).any(axis=0)
+    mean = running.mean_map()
+    np.testing.assert_array_equal(np.isfinite(mean), estimated)
+    np.testing.assert_allclose(mean[estimated], stack[:, estimated].mean(axis=0, dtype=np.float64),
+                               rtol=1e-13)
+
+
+def test_running_stats_edge_cases():
+    running = RunningDisparityStats()
+    with pytest.raises(ValueError, match="at least 1 maps"):
+        running.mean_map()
+    running.add(np.full((2, 3), np.nan))
+    with pytest.raises(ValueError, match="at least 2 maps"):
+        running.std_map()
+    running.add(np.ones((2, 3)))
+    assert np.isnan(running.std_over_trials())  # no pixel estimated in both trials
+    with pytest.raises(ValueError, match="differs"):
+        running.add(np.ones((3, 3)))
+    with pytest.raises(ValueError, match=r"\(H, W\)"):
+        running.add(np.ones((2, 2, 3)))
+    with pytest.raises(ValueError, match="differs"):
+        running.std_over_trials(np.ones((3, 3), np.uint8))
 
 
 def test_bad_input():
