@@ -13,11 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from experiments import visualize
-from experiments.report import PATTERN_LABELS, correct_fraction
+from experiments.metrics import correct_fraction
 from sim.dataset import DISP_LEFT, MASK_LEFT, frame_file
 from sim.formats import read_pfm, read_png
 
-__all__ = ["FIG9_ROWS", "FIG9_WT_VALUES", "draw_fig9", "draw_table1_plot"]
+__all__ = ["FIG9_ROWS", "FIG9_WT_VALUES", "PATTERN_LABELS", "draw_fig9", "draw_table1_plot"]
+
+#: How the paper names each pattern family in its tables and figures.
+PATTERN_LABELS = {"snb": "SNB", "random": "RAND", "gray": "GRAY"}
 
 # Fig. 9's rows: (section of Table I, {pattern: w_t}). The first two compare the patterns at
 # w_t = 3, the last shows the dynamic scene at the paper's windows (SNB 3, RAND 5, GRAY 7).

@@ -15,10 +15,12 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from experiments import figures
+from experiments.figures import FIG9_WT_VALUES, PATTERN_LABELS
+from experiments.metrics import correct_fraction
 from experiments.penalty_plot import write_penalty_plot
 from sim.formats import atomic_write_text, write_json
 
-PATTERN_LABELS = {"snb": "SNB", "random": "RAND", "gray": "GRAY"}
 MISSING_CELL = "missing"  # a table cell whose stage did not finish
 
 # Thresholds of the claims, fixed before any run (see README "Claims"). "Correct" is the share
@@ -43,14 +45,7 @@ OFFBASELINE_CLAIM = "off_baseline_breaks_single_shot"
 def required_wt_values() -> dict[str, tuple[int, ...]]:
     """{what: the temporal windows (frames) it reads}: the claims and Fig. 9. A run must
     compute every one of them."""
-    from experiments.figures import FIG9_WT_VALUES  # imports this module: not at the top
-
     return {"the claims": tuple(CLAIM_WT_VALUES), "Fig. 9": tuple(FIG9_WT_VALUES)}
-
-
-def correct_fraction(cell: Mapping) -> float:
-    """Fraction of evaluated pixels estimated within 1 px: ``1 - totbad_1_0``."""
-    return 1.0 - float(cell["totbad_1_0"])
 
 
 def format_number(value, digits: int = 2) -> str:
@@ -448,24 +443,42 @@ def _extra_tables(fig1: Mapping | None, offbaseline: Mapping | None) -> dict:
     return tables
 
 
+def stage_times_note(timings: Mapping[str, float],
+                     computed_s: Mapping[str, float] | None = None) -> str:
+    """"Stage times (s): static-snb 12.3, fig1 reused (computed in 4.5), ...": the time each
+    stage took in this run (``timings``), and for a stage reused from an earlier run (0 in
+    ``timings``, its compute time in ``computed_s``) the time it took when computed."""
+    computed_s = computed_s or {}
+    parts = []
+    for name, seconds in timings.items():
+        original = computed_s.get(name)
+        if original is not None and seconds == 0.0 and original != seconds:
+            parts.append(f"{name} reused (computed in {original:.1f})")
+        else:
+            parts.append(f"{name} {seconds:.1f}")
+    return "Stage times (s): " + ", ".join(parts)
+
+
 def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping | None,
                               offbaseline: Mapping | None, cloud: Mapping | None,
                               disparity_range: tuple[float, float],
                               timings: Mapping[str, float], started_s: float,
-                              missing: Sequence[Mapping] = ()) -> dict:
+                              missing: Sequence[Mapping] = (),
+                              computed_s: Mapping[str, float] | None = None) -> dict:
     """Decide the claims, draw the summary figures and write the reproduction's report.
 
     ``table`` is Table I as :func:`experiments.reproduce.reproduce` builds it (a partial run
     lacks some patterns), ``fig1`` / ``offbaseline`` / ``cloud`` the other stages' results
     (None if missing), ``disparity_range`` (px) the colour scale of Fig. 9, ``timings`` the
-    stage times (s), ``started_s`` the run's ``time.perf_counter()`` start, ``missing`` the
-    parts a partial run lacks ({"what", "reason"} dicts). A figure that cannot be drawn is
+    stage times of this run (s, 0 for a reused stage), ``computed_s`` the time each finished
+    stage took when it was computed (s; shown for the reused ones), ``started_s`` the run's
+    ``time.perf_counter()`` start, ``missing`` the parts a partial run lacks ({"what",
+    "reason"} dicts). A figure that cannot be drawn is
     added to the missing parts. Writes table1.json, table1.md, claims.md, report.html and
     figures/{fig9,table1,penalty}.png under ``out``.
 
     Returns {"claims", "undecided", "missing", "elapsed_s", "report"}.
     """
-    from experiments import figures as figure_lib  # imports this module: not at the top
 
     out = Path(out)
     missing = list(missing)
@@ -475,8 +488,8 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
         "penalty": ("Fig. 7", None,
                     lambda: str(Path(write_penalty_plot(out / "figures")["png"]).relative_to(out))),
         "fig9": ("Fig. 9", None if complete else "needs every static and dynamic result",
-                 lambda: figure_lib.draw_fig9(out, table, disparity_range)),
-        "table1": ("Table I as curves", None, lambda: figure_lib.draw_table1_plot(out, table)),
+                 lambda: figures.draw_fig9(out, table, disparity_range)),
+        "table1": ("Table I as curves", None, lambda: figures.draw_table1_plot(out, table)),
     }
     drawn = {}
     for key, (what, skip, draw) in drawers.items():
@@ -497,7 +510,7 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
     atomic_write_text(out / "claims.md", claims_markdown(claims, undecided))
 
     elapsed = time.perf_counter() - started_s
-    notes = ["Stage times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()),
+    notes = [stage_times_note(timings, computed_s),
              f"Total {elapsed:.1f} s. Mitsuba variant {table['meta']['mitsuba_variant']}.",
              "Every number recomputes with `activestereo eval DATASET MAP.pfm` from the "
              "files named in table1.json (dynamic: add --frame N)."]

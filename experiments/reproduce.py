@@ -24,11 +24,12 @@ from tqdm import tqdm
 
 import scenes
 from experiments import metrics, report, visualize
+from experiments.figures import PATTERN_LABELS
 from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
 from experiments.stages import StageStore, code_fingerprint
 from sim import patterns as pattern_lib
 from sim.capture import Capture
-from sim.dataset import DISP_LEFT, write_dataset
+from sim.dataset import dataset_files, write_dataset
 from sim.formats import write_pfm, write_png
 from sim.patterns import PatternSet
 from sim.render import render_capture
@@ -66,6 +67,7 @@ class ReproduceConfig:
     temporal window, the rest are scored.
     window: spatial (wx, wy) of space-time stereo (the paper's 5 x 3); block_window: the
     square window of ordinary block stereo (Fig. 1, the paper's 5 x 5).
+    cache: read and write the render cache (:mod:`sim.cache`); False renders everything.
     """
 
     out: str = "results/paper"
@@ -86,6 +88,7 @@ class ReproduceConfig:
     passive_ambient: float = 150.0
     seed: int = 0
     sensor: SensorModel = field(default_factory=SensorModel)
+    cache: bool = True
 
     def __post_init__(self):
         """Check the settings that need no scene or rig (see :func:`check_inputs` for the
@@ -116,6 +119,7 @@ class ReproduceConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["sensor"] = self.sensor.to_dict()
+        del d["cache"]  # the same bytes with or without it: not a setting of the results
         return d
 
 
@@ -142,7 +146,7 @@ def _capture(scene_name: str, rig: Rig, images: PatternSet | None, n_frames: int
              frames: int | None = None) -> Capture:
     scene = scenes.load_scene(scene_name, frames=frames)
     return render_capture(scene, rig, images, n_frames=n_frames,
-                          sensor=sensor or config.sensor, seed=seed)
+                          sensor=sensor or config.sensor, seed=seed, cache=config.cache)
 
 
 def _scores(est: np.ndarray, gt_disp: np.ndarray, mask: np.ndarray, rig: Rig) -> dict:
@@ -157,6 +161,13 @@ def _gt_arrays(capture: Capture, frame: int) -> tuple[np.ndarray, np.ndarray]:
     g = capture.gt_left[frame]
     disp = np.where(np.isfinite(g.disparity), g.disparity, np.nan).astype(np.float32)
     return disp, g.mask()
+
+
+def _dataset_files(out: Path, dataset: Path) -> list[str]:
+    """Every file of the dataset folder ``dataset``, relative to ``out`` (a stage lists them,
+    so a damaged dataset recomputes the stage that wrote it)."""
+    rel = dataset.relative_to(out)
+    return [str(rel / name) for name in dataset_files(dataset)]
 
 
 def _match_st(left: np.ndarray, right: np.ndarray, rig: Rig, config: ReproduceConfig,
@@ -177,29 +188,32 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     cap = _capture(config.scene_static, rig, images, wt_max, config, seed=(config.seed, 0))
     gt, mask = _gt_arrays(cap, 0)
     ds = write_dataset(cap, out / "datasets" / f"static-{family}")
-    files = [str(ds.relative_to(out) / DISP_LEFT)]
-    maps = {wt: [] for wt in config.wt_values}
+    files = _dataset_files(out, ds)
+    # the trial-0 maps are scored; the spread over trials is streamed (memory does not grow
+    # with the trials)
+    first_maps, spread = {}, {wt: metrics.RunningDisparityStats() for wt in config.wt_values}
     for trial in tqdm(range(config.trials), desc=f"static {family}", unit="trial",
                       leave=False):
         c = cap if trial == 0 else cap.redraw(seed=(config.seed, trial))
         left, right = _to_float(c.left), _to_float(c.right)
         for wt in config.wt_values:
-            maps[wt].append(_match_st(left[:wt], right[:wt], rig, config, wt))
+            disp = _match_st(left[:wt], right[:wt], rig, config, wt)
+            spread[wt].add(disp)
+            first_maps.setdefault(wt, disp)
     cells = {}
     for wt in config.wt_values:
         name = f"maps/static/{family}_wt{wt}.pfm"
-        write_pfm(out / name, maps[wt][0])
+        write_pfm(out / name, first_maps[wt])
         files.append(name)
-        cell = _scores(maps[wt][0], gt, mask, rig)
-        stack = np.stack(maps[wt])
-        cell["stddev"] = metrics.disparity_std_over_trials(stack, mask == 255)
+        cell = _scores(first_maps[wt], gt, mask, rig)
+        cell["stddev"] = spread[wt].std_over_trials(mask == 255)
         cell["map"] = name
         cell["dataset"] = str(ds.relative_to(out))
         if wt == 3:
             err = f"figures/error_static_{family}_wt3.png"
             gt_eval = np.where(mask == 255, gt, np.nan)
-            visualize.save_error_png(out / err, maps[wt][0], gt_eval, limit=2.0,
-                                     title=f"static {report.PATTERN_LABELS[family]}, w_t = 3: "
+            visualize.save_error_png(out / err, first_maps[wt], gt_eval, limit=2.0,
+                                     title=f"static {PATTERN_LABELS[family]}, w_t = 3: "
                                            "estimate - GT (evaluated mask)")
             files.append(err)
             cell["error_map"] = err
@@ -218,7 +232,7 @@ def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     first = first_scored_frame(config.wt_values)
     scored = list(range(first, n))
     moving = {f: _moving_mask(cap, f, first + 1) for f in scored}
-    files = []
+    files = _dataset_files(out, ds)
     cells = {}
     for wt in tqdm(config.wt_values, desc=f"dynamic {family}", unit="w_t", leave=False):
         wx, wy = config.window
@@ -288,7 +302,7 @@ def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
                                            f"{config.block_window[0]}x{config.block_window[1]}")
         cam = f"figures/fig1_{name}_left.png"
         write_png(out / cam, cap.left[0])
-        files += [pfm, png, cam]
+        files += [pfm, png, cam, *_dataset_files(out, ds)]
         results[name] = dict(_scores(disp, gt, mask, rig), map=pfm, figure=png, image=cam,
                              dataset=str(ds.relative_to(out)))
     return results, files
@@ -488,7 +502,8 @@ def _table_meta(config: ReproduceConfig, rig: Rig) -> dict:
 
 def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     """Run every experiment; returns {"table", "claims", "elapsed_s" (s), "timings" (s per
-    stage), "report" (report.html's path)}.
+    stage in this run, 0 when reused), "computed_s" (s per stage when it was computed, also
+    for a reused one), "report" (report.html's path)}.
 
     Checks ``config`` first (:func:`check_inputs`, InputError before any work). Writes into
     ``config.out``: table1.json, table1.md, claims.md, report.html, figures/, maps/ (every
@@ -514,13 +529,13 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
 
     static, dynamic = {}, {}
     for fam in config.patterns:
-        label = report.PATTERN_LABELS.get(fam, fam)
+        label = PATTERN_LABELS.get(fam, fam)
         result = stages.attempt(f"static-{fam}", f"Table I static {label} columns",
                                 lambda fam=fam: _stage_static(out, rig, config, fam))
         if result is not None:
             static[fam] = result
     for fam in config.patterns:
-        label = report.PATTERN_LABELS.get(fam, fam)
+        label = PATTERN_LABELS.get(fam, fam)
         result = stages.attempt(f"dynamic-{fam}", f"Table I dynamic {label} columns",
                                 lambda fam=fam: _stage_dynamic(out, rig, config, fam))
         if result is not None:
@@ -535,9 +550,11 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     written = report.write_reproduction_report(
         out, table, fig1=fig1, offbaseline=offb, cloud=cloud,
         disparity_range=rig.disparity_range(), timings=stages.timings, started_s=t_start,
+        computed_s=stages.computed_s,
         missing=[{"what": m["what"], "reason": m["reason"]} for m in stages.missing])
     result = {"table": table, "claims": written["claims"], "elapsed_s": written["elapsed_s"],
-              "timings": stages.timings, "report": written["report"]}
+              "timings": stages.timings, "computed_s": stages.computed_s,
+              "report": written["report"]}
     missing = written["missing"]
     if missing:
         tqdm.write(f"[reproduce] wrote a PARTIAL report {written['report']}: "

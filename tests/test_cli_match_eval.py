@@ -189,7 +189,8 @@ def test_match_plumbing(tmp_path, fake_engines, capsys):
     assert out.with_suffix(".png").is_file()
     stdout = capsys.readouterr().out
     assert " ms " in stdout and "wrote" in stdout
-    assert len(fake_engines) == 2  # a warm-up call, then the timed one
+    assert len(fake_engines) == 2  # a warm-up call (on the top rows), then the timed one
+    assert fake_engines[0]["left"].shape == (12, 20)  # a 12-row image is its own crop
 
     # space-time engine: the window's third number of frames, starting at --start
     assert main(["match", str(root), "--engine", "spacetime-fake", "--out", str(out),
@@ -237,9 +238,7 @@ def test_match_errors(tmp_path, fake_engines, capsys):
     assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3x3",
                  "--frames", "2", "--out", out]) == 2
     assert main(["match", str(tmp_path / "nowhere"), "--engine", "fake-bm", "--out", out]) == 2
-    with pytest.raises(SystemExit) as exc:
-        main(["match", str(root), "--engine", "fake-bm", "--window", "5", "--out", out])
-    assert exc.value.code == 2
+    assert main(["match", str(root), "--engine", "fake-bm", "--window", "5", "--out", out]) == 2
     assert "5x5" in capsys.readouterr().err
 
 
@@ -279,7 +278,7 @@ def test_match_names_its_units_and_records_them(tmp_path, fake_engines, capsys):
     assert "6 disparities (2..7), 3 frame(s)" in stdout
     assert " ms per run after a warm-up call" in stdout
     assert "hypotheses/s (W*H*disparities*frames / time)" in stdout
-    assert "first call" in stdout and "numba compile" in stdout
+    assert "warm-up call on the top 12 rows" in stdout and "numba compile" in stdout
     assert "GD" not in stdout
     run = json.loads(report.read_text())
     assert run["hypotheses"] == 20 * 12 * 6 * 3

@@ -133,8 +133,8 @@ def test_cli_refuses_too_small_max_wt_before_any_work(tmp_path, max_wt, names):
     (["--frames", "6"], "pass --frames 7 or more"),
     (["--scene", "nope"], "--scene nope: unknown scene 'nope'"),
     (["--dynamic-scene", "wall"], "does not move"),
-    (["--scale", "0"], "--scale 0.0: scale must be > 0"),
-    (["--seed", "-2"], "--seed -2"),
+    (["--scale", "0"], "--scale must be a finite number > 0, got 0"),
+    (["--seed", "-2"], "--seed must be an integer >= 0, got -2"),
 ])
 def test_cli_bad_options_are_one_line(tmp_path, capsys, argv, expect):
     out = tmp_path / "paper"
@@ -186,6 +186,7 @@ def test_rerun_reuses_stages(tiny_run, capsys):
     out, config, first = tiny_run
     second = reproduce(config)
     assert all(t == 0.0 for t in second["timings"].values())
+    assert "fig1 reused (computed in " in (out / "report.html").read_text()
     assert second["table"]["static"] == first["table"]["static"]
 
 
@@ -243,3 +244,63 @@ def test_failed_table_stage_marks_its_cells_and_claims(tiny_run, tmp_path, monke
     claims = (copy / "claims.md").read_text()
     assert "not decided" in claims and "gray_fails_wt3" in claims
     assert "snb_wins_dynamic" in json.dumps(exc.value.result["claims"])
+
+
+def _stage_lines(err: str) -> dict:
+    """{stage: its progress line} of the "[reproduce] stage ..." lines that end a stage's
+    check: "up to date (reused)" or the start of its computation."""
+    lines = {}
+    for line in err.splitlines():
+        if line.startswith("[reproduce] ") and (" ..." in line or "(reused)" in line):
+            name = line.split()[1].rstrip(":")
+            lines[name] = line
+    return lines
+
+
+def test_resume_does_not_depend_on_how_out_is_spelled(tiny_run, tmp_path, monkeypatch, capsys):
+    out, config, first = tiny_run
+    shutil.copytree(out, tmp_path / "rep_c")  # a copied results folder
+    monkeypatch.chdir(tmp_path)
+    recorded = {p.stem: json.loads(p.read_text())["computed_s"]
+                for p in (out / "stages").glob("*.json")}
+    assert recorded == first["computed_s"] and all(s > 0 for s in recorded.values())
+    for spelling in ("rep_c", "./rep_c", str(tmp_path / "rep_c")):
+        capsys.readouterr()
+        again = reproduce(replace(config, out=spelling))
+        lines = _stage_lines("".join(capsys.readouterr()))
+        assert set(lines) == set(recorded), spelling
+        assert all(line.endswith("up to date (reused)") for line in lines.values()), lines
+        assert all(t == 0.0 for t in again["timings"].values())
+        assert again["computed_s"] == recorded
+        assert again["table"]["static"] == first["table"]["static"]
+
+
+def test_a_damaged_stage_file_is_recomputed_and_says_why(tiny_run, tmp_path, capsys):
+    out, config, first = tiny_run
+    copy = tmp_path / "paper"
+    shutil.copytree(out, copy)
+    cell = first["table"]["static"]["snb"]["3"]
+    pfm = copy / cell["map"]
+    good = pfm.read_bytes()
+    pfm.write_bytes(good[:100])
+    image = copy / first["table"]["dynamic"]["gray"]["3"]["dataset"] / "im0" / "0003.png"
+    image_size = image.stat().st_size
+    image.write_bytes(image.read_bytes()[:-1])
+    (copy / "stages" / "fig1.json").write_text('{"key": "')
+    capsys.readouterr()
+    again = reproduce(replace(config, out=str(copy)))
+    lines = _stage_lines("".join(capsys.readouterr()))
+    assert lines.pop("static-snb") == (
+        f"[reproduce] static-snb ... (recomputing: {cell['map']} has 100 bytes, {len(good)} "
+        "when written)")
+    assert lines.pop("dynamic-gray") == (
+        f"[reproduce] dynamic-gray ... (recomputing: {image.relative_to(copy)} has "
+        f"{image_size - 1} bytes, {image_size} when written)")
+    assert lines.pop("fig1") == ("[reproduce] fig1 ... (recomputing: stages/fig1.json is "
+                                 "damaged (JSONDecodeError))")
+    assert all(line.endswith("up to date (reused)") for line in lines.values()), lines
+    assert pfm.read_bytes() == good and image.stat().st_size == image_size
+    assert again["table"]["static"] == json.loads(json.dumps(first["table"]["static"]))
+    assert again["table"]["dynamic"] == json.loads(json.dumps(first["table"]["dynamic"]))
+    assert set(again["timings"]) == set(again["computed_s"])
+    assert all(again["timings"][s] > 0 for s in ("static-snb", "dynamic-gray", "fig1"))

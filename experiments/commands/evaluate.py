@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
+
+from experiments.commands.argument_types import non_negative_int, number, number_list
 
 HELP = "score a disparity map (PFM, left view, px, INF = missing) against a dataset's ground truth"
 
 
-def parse_thresholds(text: str) -> tuple[float, ...]:
-    """``"0.5,1,2,4"`` -> (0.5, 1.0, 2.0, 4.0)."""
-    try:
-        ts = tuple(float(t) for t in text.split(",") if t.strip())
-    except ValueError:
-        ts = ()
-    if not ts:
-        raise ValueError(f"--thresholds must be comma-separated px values like 0.5,1,2,4, "
-                         f"got {text!r}")
-    return ts
+#: --thresholds: ``"0.5,1,2,4"`` -> (0.5, 1.0, 2.0, 4.0)
+parse_thresholds = number_list(minimum=0, example="0.5,1,2,4", unit="px")
 
 
 def summary_line(mask_name: str, result: dict, thresholds) -> str:
@@ -49,46 +41,45 @@ def add_arguments(parser):
                         help="print every metric as JSON instead of the one-line summaries")
     parser.add_argument("--mask", choices=("nonocc", "all", "both"), default="both",
                         help="nonocc: mask0nocc == 255; all: every pixel with GT (default both)")
-    parser.add_argument("--frame", type=int, default=0,
+    parser.add_argument("--frame", type=non_negative_int, default=0,
                         help="frame whose ground truth is used (per-frame GT of dynamic scenes)")
-    parser.add_argument("--thresholds", default="0.5,1,2,4",
+    parser.add_argument("--thresholds", type=parse_thresholds, default=(0.5, 1.0, 2.0, 4.0),
                         help="bad-pixel thresholds in px, strict |e| > t (default 0.5,1,2,4)")
-    parser.add_argument("--max-disp", type=float, default=None,
-                        help="clip finite estimates to [0, MAX] first (Middlebury maxdisp)")
+    parser.add_argument("--max-disp", type=number(minimum=0, exclusive_minimum=True, unit="px",
+                                                  hint="(leave it out for no clip)"),
+                        default=None, metavar="MAX",
+                        help="clip finite estimates to [0, MAX] first (Middlebury maxdisp; "
+                             "default: no clip)")
     parser.add_argument("--error-map", default=None,
                         help="also write a signed error map PNG here")
-    parser.add_argument("--error-limit", type=float, default=2.0,
+    parser.add_argument("--error-limit", default=2.0,
+                        type=number(minimum=0, exclusive_minimum=True, unit="px"),
                         help="colour range of the error map, +-px (default 2)")
 
 
 def run(args) -> int:
-    from experiments.commands import output_file
+    from experiments.commands import input_file, input_folder, output_file, reading, writing
     from experiments.metrics import evaluate_disparity
     from sim.dataset import MASK_LEFT, load_dataset
-    from sim.formats import read_pfm, write_json
+    from sim.formats import json_text, read_pfm, write_json
 
-    thresholds = parse_thresholds(args.thresholds)
+    thresholds = args.thresholds
     if args.json:
         output_file("--json", args.json, "metrics.json")
     if args.error_map:
         output_file("--error-map", args.error_map, "error.png")
-    if not args.error_limit > 0:
-        raise ValueError(f"--error-limit must be > 0 px, got {args.error_limit}")
-    if args.max_disp is not None and not args.max_disp > 0:
-        raise ValueError(f"--max-disp must be > 0 px, got {args.max_disp}")
-    if args.frame < 0:
-        raise ValueError(f"--frame must be >= 0, got {args.frame}")
-    est_path = Path(args.estimate)
-    if not est_path.is_file():
-        raise FileNotFoundError(f"{est_path}: no such disparity file")
-    est = read_pfm(est_path)
+    input_folder(args.dataset, "dataset")
+    est_path = input_file(args.estimate, "disparity PFM")
+    with reading(est_path):
+        est = read_pfm(est_path)
     if est.ndim != 2:
         raise ValueError(f"{est_path}: expected a 1-channel (Pf) disparity PFM, got shape "
                          f"{est.shape}")
-    ds = load_dataset(args.dataset, frames=args.frame + 1, require_gt=True)
+    with reading(args.dataset):
+        ds = load_dataset(args.dataset, frames=args.frame + 1, require_gt=True)
     if ds.n_frames <= args.frame:
         raise ValueError(f"{ds.path}: --frame {args.frame} but the dataset has {ds.n_frames} "
-                         "frames")
+                         f"frame(s); pass --frame 0..{ds.n_frames - 1}")
     gt, mask = ds.gt_for_frame(args.frame)
     if est.shape != gt.shape:
         raise ValueError(f"{est_path}: disparity is {est.shape[1]}x{est.shape[0]} but the "
@@ -103,16 +94,18 @@ def run(args) -> int:
     if args.error_map:
         from experiments.visualize import save_error_png
 
-        save_error_png(args.error_map, est, gt, limit=args.error_limit,
-                       title=f"{est_path.name} vs {ds.path.name} GT")
+        with writing("--error-map", args.error_map):
+            save_error_png(args.error_map, est, gt, limit=args.error_limit,
+                           title=f"{est_path.name} vs {ds.path.name} GT")
     if args.print_json:
-        print(json.dumps(out, indent=2, sort_keys=True))
+        print(json_text(out))  # strict JSON: NaN and inf as null
     else:
         for mask_name, result in res.items():
             print(summary_line(mask_name, result, thresholds))
         print(SUMMARY_LEGEND)
     if args.json:
-        write_json(args.json, out)
+        with writing("--json", args.json):
+            write_json(args.json, out)
         # stdout stays pure JSON with --print-json
         print(f"wrote {args.json}", file=sys.stderr if args.print_json else sys.stdout)
     return 0

@@ -8,6 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.commands.argument_types import (
+    from_parser,
+    non_negative_int,
+    number,
+    positive_int,
+)
+
 HELP = "run a stereo engine on a dataset folder and write the left disparity map (PFM)"
 
 
@@ -19,7 +26,7 @@ def parse_window(text: str) -> tuple[int, ...]:
         parts = ()
     if len(parts) not in (2, 3) or any(p < 1 for p in parts):
         raise ValueError(f"--window must look like 5x5 (x by y) or 5x3x3 (x by y by frames), "
-                         f"got {text!r}")
+                         f"each number >= 1, got {text!r}")
     return parts
 
 
@@ -43,19 +50,9 @@ def parse_option(text: str) -> tuple[str, object]:
     return key, raw
 
 
-def _arg(parse):
-    def wrapped(text):
-        try:
-            return parse(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    wrapped.__name__ = parse.__name__
-    return wrapped
-
-
 # Default --max-depth: this margin times the farthest depth the dataset states.
 DEPTH_MARGIN = 1.1
+_WARM_UP_ROWS = 48  # rows of the warm-up call (taller than any window)
 
 
 def _registries():
@@ -85,30 +82,32 @@ def add_arguments(parser):
     parser.add_argument("--engine", required=True, metavar="NAME",
                         help=f"stereo engine: {', '.join(engines)} (listed below)")
     parser.add_argument("--out", required=True, help="output PFM (NaN written as INF)")
-    parser.add_argument("--max-disp", type=int, default=None,
+    parser.add_argument("--max-disp", type=positive_int, default=None,
                         help="disparities d < MAX are searched (default: calib.txt ndisp)")
-    parser.add_argument("--min-disp", type=int, default=None,
+    parser.add_argument("--min-disp", type=non_negative_int, default=None,
                         help="smallest disparity searched (default: the engine's, 0)")
-    parser.add_argument("--window", type=_arg(parse_window), default=None,
+    parser.add_argument("--window", type=from_parser(parse_window), default=None,
                         help="matching window, 5x5 (x by y) or 5x3x3 (x by y by frames)")
     parser.add_argument("--cost", default=None, metavar="NAME",
                         help=f"matching cost: {', '.join(costs)} (default: the engine's; "
                              "listed below)")
     parser.add_argument("--no-lr-check", action="store_true",
                         help="skip the left/right consistency check")
-    parser.add_argument("--frames", type=int, default=None,
+    parser.add_argument("--frames", type=positive_int, default=None,
                         help="frames given to a space-time engine (default: the window's "
                              "third number, else every frame)")
-    parser.add_argument("--start", type=int, default=0,
+    parser.add_argument("--start", type=non_negative_int, default=0,
                         help="first frame used (default 0)")
-    parser.add_argument("--opt", action="append", type=_arg(parse_option), default=[],
+    parser.add_argument("--opt", action="append", type=from_parser(parse_option), default=[],
                         metavar="KEY=VALUE", help="extra engine option (repeatable)")
     parser.add_argument("--png", action="store_true",
                         help="also write a colour-mapped PNG beside the PFM (0..max-disp)")
     parser.add_argument("--ply", default=None,
                         help="also write a point cloud (PLY, metres, left camera frame) here, "
                              "each point coloured by the left image's grey level")
-    parser.add_argument("--max-depth", type=float, default=None, metavar="M",
+    parser.add_argument("--max-depth", default=None, metavar="M",
+                        type=number(minimum=0, exclusive_minimum=True, allow_inf=True,
+                                    unit="metres", hint="(inf keeps every point)"),
                         help=f"with --ply: drop points farther than M metres (default: "
                              f"{DEPTH_MARGIN:g} x the farthest ground-truth depth, from "
                              "depth0GT.pfm, else disp0GT.pfm, else the depth at calib.txt's "
@@ -164,7 +163,7 @@ def _write_ply(args, ds, disp) -> None:
 
 
 def run(args) -> int:
-    from experiments.commands import output_file
+    from experiments.commands import input_folder, output_file, reading, writing
     from sim.dataset import CALIB, load_dataset
     from sim.formats import write_json, write_pfm
 
@@ -173,8 +172,7 @@ def run(args) -> int:
         raise ValueError(f"unknown --engine {args.engine!r}; pass one of {', '.join(engines)}")
     if args.cost is not None and args.cost not in costs:
         raise ValueError(f"unknown --cost {args.cost!r}; pass one of {', '.join(costs)}")
-    if args.start < 0:
-        raise ValueError(f"--start must be >= 0, got {args.start}")
+    input_folder(args.dataset, "dataset")
     output_file("--out", args.out, "disparity.pfm")
     if args.ply:
         output_file("--ply", args.ply, "points.ply")
@@ -183,8 +181,6 @@ def run(args) -> int:
     if args.max_depth is not None:
         if not args.ply:
             raise ValueError("--max-depth clips the point cloud: pass --ply FILE with it")
-        if not args.max_depth > 0:
-            raise ValueError(f"--max-depth must be > 0 metres (or inf), got {args.max_depth}")
     spacetime = bool(getattr(engines[args.engine], "spacetime", False))
     window = args.window
     n_t = None
@@ -194,18 +190,17 @@ def run(args) -> int:
             raise ValueError(f"--frames {args.frames} disagrees with --window's {wt} frames; "
                              "pass one of them")
         n_t = args.frames if args.frames is not None else wt
-        if n_t is not None and n_t < 1:
-            raise ValueError(f"--frames must be >= 1, got {n_t}")
     elif args.frames not in (None, 1) or (window is not None and len(window) == 3):
         raise ValueError(f"engine {args.engine!r} is spatial: it matches one frame; drop "
                          "--frames and pass a 2-number --window such as 5x5")
 
     need = args.start + (n_t if (spacetime and n_t) else 1)
-    ds = load_dataset(args.dataset, frames=None if (spacetime and n_t is None) else need)
+    with reading(args.dataset):
+        ds = load_dataset(args.dataset, frames=None if (spacetime and n_t is None) else need)
     if ds.n_frames < need:
         raise ValueError(f"{ds.path}: needs frames {args.start}..{need - 1} but has "
                          f"{ds.n_frames} (0..{ds.n_frames - 1}); pass a smaller --start or "
-                         "fewer --frames")
+                         "fewer frames (--frames, or --window's third number)")
     if spacetime:
         stop = ds.n_frames if n_t is None else args.start + n_t
         left, right = ds.left[args.start:stop], ds.right[args.start:stop]
@@ -216,11 +211,14 @@ def run(args) -> int:
     if max_disp is None:
         raise ValueError(f"{ds.path / CALIB} has no ndisp=; pass --max-disp")
     min_disp = 0 if args.min_disp is None else args.min_disp
-    if args.min_disp is not None and args.min_disp < 0:
-        raise ValueError(f"--min-disp must be >= 0, got {args.min_disp}")
     if max_disp <= min_disp:
         raise ValueError(f"--max-disp {max_disp} leaves no disparity to search above "
                          f"--min-disp {min_disp}; pass --max-disp {min_disp + 1} or more")
+    width = ds.shape[1]
+    if max_disp >= width:
+        source = "--max-disp" if args.max_disp is not None else f"{ds.path / CALIB} ndisp ="
+        raise ValueError(f"{source} {max_disp} is not less than the image width {width}; pass "
+                         f"--max-disp {width - 1} or less")
     options = dict(args.opt)
     if window is not None:
         options["window"] = window
@@ -231,27 +229,30 @@ def run(args) -> int:
     if args.min_disp is not None:
         options["min_disp"] = args.min_disp
 
-    def match():
+    def match(lft, rgt):
         try:
-            return run_engine(args.engine, left, right, max_disp=max_disp, **options)
+            return run_engine(args.engine, lft, rgt, max_disp=max_disp, **options)
         except TypeError as exc:  # an --opt value of the wrong kind
             raise ValueError(f"engine {args.engine!r} rejected its options {options}: "
                              f"{str(exc).splitlines()[0]}") from None
 
-    # The first call pays one-time costs (numba compiling or loading its cache); the timed
-    # call after it measures the matching alone.
+    # The first call pays one-time costs (numba compiling or loading its cache): it runs on a
+    # crop of the top rows (same dtype, width and frames, so the same compiled kernels), and
+    # the timed call after it measures the matching alone.
+    rows = min(ds.shape[0], _WARM_UP_ROWS)
     t0 = time.perf_counter()
-    match()
+    match(np.ascontiguousarray(left[..., :rows, :]), np.ascontiguousarray(right[..., :rows, :]))
     first_call_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    disp = match()
+    disp = match(left, right)
     seconds = time.perf_counter() - t0
     disp = np.asarray(disp, dtype=np.float32)
     if disp.shape != ds.shape:
         raise ValueError(f"engine {args.engine!r} returned shape {disp.shape}, expected {ds.shape}")
 
     out = Path(args.out)
-    write_pfm(out, disp)
+    with writing("--out", out):
+        write_pfm(out, disp)
     h, w = ds.shape
     n_frames = left.shape[0] if left.ndim == 3 else 1
     n_disp = max_disp - min_disp
@@ -261,26 +262,31 @@ def run(args) -> int:
     print(f"{args.engine}: {w}x{h}, {n_disp} disparities ({min_disp}..{max_disp - 1}), "
           f"{n_frames} frame(s), options {options}; {cov:.1%} of pixels estimated")
     print(f"time: {seconds * 1e3:.3g} ms per run after a warm-up call, {rate:.3g} hypotheses/s "
-          f"(W*H*disparities*frames / time); first call {first_call_s:.2f} s, incl. one-time "
-          "set-up (numba compile or cache load)")
+          f"(W*H*disparities*frames / time); warm-up call on the top {rows} rows "
+          f"{first_call_s:.2f} s, incl. one-time set-up (numba compile or cache load)")
     print(f"wrote {out}")
     if args.png:
         from experiments.visualize import save_disparity_png
 
-        png = save_disparity_png(out.with_suffix(".png"), disp, vmin=0, vmax=max_disp,
-                                 title=f"{args.engine} on {ds.path.name}")
+        with writing("--png", out.with_suffix(".png")):
+            png = save_disparity_png(out.with_suffix(".png"), disp, vmin=0, vmax=max_disp,
+                                     title=f"{args.engine} on {ds.path.name}")
         print(f"wrote {png}")
     if args.ply:
-        _write_ply(args, ds, disp)
+        with writing("--ply", args.ply):
+            _write_ply(args, ds, disp)
     if args.json:
-        write_json(args.json, {
+        record = {
             "engine": args.engine, "dataset": str(ds.path), "out": str(out),
             "width": w, "height": h, "min_disp": min_disp, "max_disp": max_disp,
             "disparities": n_disp, "frames": n_frames, "start": args.start,
             "options": options, "time_s": seconds, "first_call_s": first_call_s,
-            "timing": "time_s: one run after a warm-up call; first_call_s: the warm-up call, "
-                      "incl. one-time set-up (numba compile or cache load)",
+            "timing": f"time_s: one run after a warm-up call; first_call_s: the warm-up call on "
+                      f"the top {rows} rows, incl. one-time set-up (numba compile or cache "
+                      "load)",
             "hypotheses": hypotheses, "hypotheses_per_s": rate,
-            "hypotheses_definition": "W*H*disparities*frames", "coverage": cov})
+            "hypotheses_definition": "W*H*disparities*frames", "coverage": cov}
+        with writing("--json", args.json):
+            write_json(args.json, record)
         print(f"wrote {args.json}")
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 
@@ -113,21 +112,22 @@ def describe(ps: PatternSet, plane_files: list[str]) -> dict:
 
 
 def run(args) -> int:
+    from experiments.commands import output_folder, writing
+
+    out = output_folder("--out", args.out)
     ps = build_patterns(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a folder; pass a folder path")
-    out.mkdir(parents=True, exist_ok=True)
-    files = []
-    for t, img in enumerate(ps.images):
-        name = f"plane_{t:02d}.png"
-        write_png(out / name, (img > 0.5).astype(np.uint8) * np.uint8(255))
-        files.append(name)
-    stale = [p for p in out.iterdir()
-             if (m := _PLANE_RE.match(p.name)) and int(m.group(1)) >= len(files)]
-    for p in stale:
-        p.unlink()
-    write_json(out / "patterns.json", describe(ps, files))
+    with writing("--out", out, whole=False):  # plane by plane: Ctrl-C is said to leave a mix
+        out.mkdir(parents=True, exist_ok=True)
+        files = []
+        for t, img in enumerate(ps.images):
+            name = f"plane_{t:02d}.png"
+            write_png(out / name, (img > 0.5).astype(np.uint8) * np.uint8(255))
+            files.append(name)
+        stale = [p for p in out.iterdir()
+                 if (m := _PLANE_RE.match(p.name)) and int(m.group(1)) >= len(files)]
+        for p in stale:
+            p.unlink()
+        write_json(out / "patterns.json", describe(ps, files))
     h, w = ps.images.shape[1:]
     period = ps.params.get("period_stripes")
     print(f"wrote {len(files)} plane(s) {files[0]}..{files[-1]} ({ps.family}, {w}x{h} px, "

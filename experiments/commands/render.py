@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
+
+from experiments.commands.argument_types import (
+    non_negative_number,
+    number_list,
+    positive_int,
+    positive_number,
+    seed,
+)
 
 HELP = "render a scene under a projector pattern set: dataset folder with exact ground truth"
 
@@ -27,43 +37,47 @@ def add_arguments(parser):
     parser.add_argument("--patterns", required=True, metavar="FAMILY",
                         help=f"{', '.join(FAMILIES)} (default parameters), single-shot (the "
                              "whole SNB in one image) or none (projector off: passive stereo)")
-    parser.add_argument("--frames", type=int, default=None, metavar="N",
+    parser.add_argument("--frames", type=positive_int, default=None, metavar="N",
                         help="number of frames (default: the scene's frames if it moves, else "
                              "one per pattern); frame f shows pattern f %% T")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and of "
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise and of "
                         "random patterns (default 0)")
-    parser.add_argument("--scale", type=float, default=1.0, metavar="F",
+    parser.add_argument("--scale", type=positive_number, default=1.0, metavar="F",
                         help="scale every resolution and focal length of the default rig "
                              "(1 = 640x480 cameras, 1024x768 projector)")
     parser.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write")
-    parser.add_argument("--stripe-px", type=int, default=4,
+    parser.add_argument("--stripe-px", type=positive_int, default=4,
                         help="stripe width in projector px (default 4 = 2.5 camera px)")
-    parser.add_argument("--baseline", type=float, default=0.10, help="baseline in metres")
-    parser.add_argument("--projector-offset", default="0,0,0", metavar="DX,DY,DZ",
+    parser.add_argument("--baseline", type=positive_number, default=0.10,
+                        help="baseline in metres (default 0.1)")
+    parser.add_argument("--projector-offset", default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
+                        type=number_list(3, example="0,-0.08,0", unit="metres"),
                         help="projector offset from the baseline midpoint, metres "
                              "(e.g. 0,-0.08,0: 8 cm above the baseline)")
-    parser.add_argument("--spp", type=int, default=4,
+    parser.add_argument("--spp", type=perfect_square, default=4,
                         help="samples per pixel for the images (perfect square; default 4)")
-    parser.add_argument("--blur", type=float, default=0.0,
+    parser.add_argument("--blur", type=non_negative_number, default=0.0,
                         help="projector defocus: Gaussian sigma in projector px (default 0)")
-    parser.add_argument("--exposure", type=float, default=d.exposure,
+    parser.add_argument("--exposure", type=non_negative_number, default=d.exposure,
                         help=f"DN per unit radiance (default {d.exposure:g})")
-    parser.add_argument("--ambient", type=float, default=d.ambient,
+    parser.add_argument("--ambient", type=non_negative_number, default=d.ambient,
                         help=f"ambient light, DN per unit albedo (default {d.ambient:g})")
     parser.add_argument("--no-noise", action="store_true", help="no photon or read noise")
     parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _offset(text: str) -> tuple[float, float, float]:
+def perfect_square(text: str) -> int:
+    """--spp: a perfect square >= 1 (the sampler's strata form a square grid)."""
     try:
-        vals = tuple(float(v) for v in text.split(","))
+        value = int(text.strip())
     except ValueError:
-        vals = ()
-    if len(vals) != 3:
-        raise ValueError(f"--projector-offset must be three comma-separated numbers in metres "
-                         f"(DX,DY,DZ), got {text!r}")
-    return vals
+        raise argparse.ArgumentTypeError(f"must be a perfect square >= 1 (1, 4, 9, 16, ...), "
+                                         f"got {text!r}") from None
+    if value < 1 or math.isqrt(value) ** 2 != value:
+        raise argparse.ArgumentTypeError(f"must be a perfect square >= 1 (1, 4, 9, 16, ...), "
+                                         f"got {value}")
+    return value
 
 
 def _patterns(family: str, rig, stripe_px: int, seed: int):
@@ -84,16 +98,16 @@ def _patterns(family: str, rig, stripe_px: int, seed: int):
 def run(args) -> int:
     from dataclasses import replace
 
+    from experiments.commands import output_folder, writing
     from scenes import load_scene
     from sim.dataset import check_search_range, write_dataset
     from sim.render import RenderSettings, render_capture
     from sim.rig import Rig
     from sim.sensor import SensorModel
 
-    if args.frames is not None and args.frames < 1:
-        raise ValueError(f"--frames must be >= 1, got {args.frames}")
+    out = output_folder("--out", args.out)
     rig = Rig.default(args.scale, baseline=args.baseline,
-                      projector_offset=_offset(args.projector_offset))
+                      projector_offset=args.projector_offset)
     scene = load_scene(args.scene, frames=args.frames)
     patterns = _patterns(args.patterns, rig, args.stripe_px, args.seed)
     settings = RenderSettings(spp=args.spp, projector_blur=args.blur)
@@ -103,7 +117,9 @@ def run(args) -> int:
     capture = render_capture(scene, rig, patterns, n_frames=args.frames, sensor=sensor,
                              seed=args.seed, settings=settings, cache=not args.no_cache,
                              progress=progress)
-    out = write_dataset(capture, args.out, progress=progress)
+    # one unit (a temporary sibling folder renamed into place): nothing half-written is left
+    with writing("--out", out):
+        out = write_dataset(capture, out, progress=progress)
     gt = capture.gt_left[0]
     print(f"{scene.name}: {capture.n_frames} frames {capture.shape[1]}x{capture.shape[0]}, "
           f"patterns {args.patterns}; GT on {gt.valid.mean():.0%} of pixels, evaluated "

@@ -1,0 +1,123 @@
+"""Argument types shared by the subcommands: argparse ``type=`` functions that refuse what an
+option cannot mean (NaN, inf, negatives, zero) while the command line is parsed.
+
+Each type's message starts with "must", so the parser (:class:`experiments.cli.CommandParser`)
+prints it as ``--option must be ..., got VALUE``. Use them as ``type=integer(minimum=1)`` or
+with the ready-made ones below.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+__all__ = ["integer", "number", "number_list", "non_negative_int", "positive_int",
+           "positive_number", "non_negative_number", "finite_number", "seed", "from_parser"]
+
+
+def _text(value) -> str:
+    """12 -> "12", 0.5 -> "0.5", 1e-9 -> "1e-09"."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
+def _bounds_text(kind: str, minimum, maximum, exclusive: bool) -> str:
+    """"an integer >= 0", "a finite number > 0", "an integer 1..16", ..."""
+    if minimum is not None and maximum is not None:
+        return (f"{kind} > {_text(minimum)} and <= {_text(maximum)}" if exclusive
+                else f"{kind} {_text(minimum)}..{_text(maximum)}")
+    if minimum is not None:
+        return f"{kind} {'>' if exclusive else '>='} {_text(minimum)}"
+    if maximum is not None:
+        return f"{kind} <= {_text(maximum)}"
+    return kind
+
+
+def integer(minimum: int | None = None, maximum: int | None = None, *,
+            unit: str = "") -> Callable[[str], int]:
+    """An argparse type: a whole number within [minimum, maximum] (either may be None)."""
+    wanted = _bounds_text("an integer", minimum, maximum, exclusive=False) + (
+        f" {unit}" if unit else "")
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}") from None
+        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def number(minimum: float | None = None, maximum: float | None = None, *,
+           exclusive_minimum: bool = False, allow_inf: bool = False,
+           unit: str = "", hint: str = "") -> Callable[[str], float]:
+    """An argparse type: a float within the bounds (``exclusive_minimum``: > minimum); NaN is
+    always refused, +-inf unless ``allow_inf`` (then only inf above the minimum). ``hint`` is
+    added to the message (e.g. "or inf for no clip")."""
+    kind = "a number" if allow_inf else "a finite number"
+    wanted = _bounds_text(kind, minimum, maximum, exclusive_minimum) + (
+        f" {unit}" if unit else "") + (f" {hint}" if hint else "")
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}") from None
+        low = minimum is not None and (value <= minimum if exclusive_minimum
+                                       else value < minimum)
+        high = maximum is not None and value > maximum
+        if math.isnan(value) or (math.isinf(value) and not allow_inf) or low or high:
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text.strip()}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def number_list(count: int | None = None, *, minimum: float | None = None,
+                example: str = "0.5,1,2", unit: str = "") -> Callable[[str], tuple[float, ...]]:
+    """An argparse type: comma-separated finite numbers (``count`` of them if given, each
+    >= ``minimum`` if given), e.g. ``"0.5,1,2,4"`` -> (0.5, 1.0, 2.0, 4.0)."""
+    how_many = f"{count} " if count else ""
+    bound = f" >= {minimum:g}" if minimum is not None else ""
+    wanted = (f"{how_many}comma-separated finite numbers{bound}{f' ({unit})' if unit else ''} "
+              f"like {example}")
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(part) for part in text.split(",") if part.strip())
+        except ValueError:
+            values = ()
+        if (not values or (count is not None and len(values) != count)
+                or not all(math.isfinite(v) for v in values)
+                or (minimum is not None and min(values) < minimum)):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}")
+        return values
+
+    parse.__name__ = "number_list"
+    return parse
+
+
+def from_parser(parse: Callable[[str], object]) -> Callable[[str], object]:
+    """An argparse type from a parser that raises ValueError with a full message."""
+    def wrapped(text: str):
+        try:
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    wrapped.__name__ = parse.__name__
+    return wrapped
+
+
+non_negative_int = integer(minimum=0)
+positive_int = integer(minimum=1)
+positive_number = number(minimum=0, exclusive_minimum=True)
+non_negative_number = number(minimum=0)
+finite_number = number()
+#: numpy seeds: any integer >= 0
+seed = integer(minimum=0)
