@@ -259,11 +259,12 @@ def test_names_are_spelled_only_in_the_contract_module():
     found = [f"{path.relative_to(REPO)}:{line}: {text!r}"
              for package in ("sim", "stereo", "scenes", "experiments")
              for path in sorted((REPO / package).rglob("*.py"))
-             if path != REPO / "sim" / "dataset.py"
+             if path != REPO / "sim" / "dataset" / "names.py"
              for line, text in _code_strings(path) if _names_a_file(text)]
-    assert not found, "dataset file names spelled outside sim/dataset.py (use its constants):\n" \
+    assert not found, "dataset file names spelled outside sim/dataset/names.py (use its " \
+        "constants):\n" \
         + "\n".join(found)
-    spelled = [text for _, text in _code_strings(REPO / "sim" / "dataset.py")]
+    spelled = [text for _, text in _code_strings(REPO / "sim" / "dataset" / "names.py")]
     for key, name in NAMES.items():
         assert spelled.count(name) == 1, f"{key} = {name!r} is spelled {spelled.count(name)} times"
     assert len(set(NAMES.values())) == len(NAMES)
@@ -571,7 +572,7 @@ def test_a_failed_write_leaves_the_old_dataset_and_no_sibling(tmp_path, monkeypa
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         return write_png(path, image)
 
-    monkeypatch.setattr(contract, "write_png", disk_full)
+    monkeypatch.setattr(contract.writer, "write_png", disk_full)
     with pytest.raises(OSError, match="No space left"):
         write_dataset(synthetic_capture(3, seed=2), out)
     assert contract.file_list(out) == before and _siblings(out) == []
@@ -591,10 +592,10 @@ def test_ctrl_c_between_the_renames_puts_the_old_folder_back(tmp_path, monkeypat
             raise KeyboardInterrupt  # after the old folder went aside, before the new one in
         return rename(src, dst)
 
-    monkeypatch.setattr(contract.os, "rename", interrupted)
+    monkeypatch.setattr(contract.writer.os, "rename", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_dataset(synthetic_capture(3, seed=2), out)
-    monkeypatch.setattr(contract.os, "rename", rename)
+    monkeypatch.setattr(contract.writer.os, "rename", rename)
     assert contract.file_list(out) == before and (out / "notes.txt").read_text() == "mine"
     assert _siblings(out) == []
 

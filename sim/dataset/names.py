@@ -1,0 +1,55 @@
+"""The dataset folder's file and folder names, spelled here and nowhere else, and the
+names of per-frame files (``docs/dataset.md``)."""
+
+from __future__ import annotations
+
+from pathlib import PurePosixPath
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    pass
+
+
+CALIB = "calib.txt"
+RIG_YAML = "rig.yaml"
+LEFT_IMAGE = "im0.png"
+RIGHT_IMAGE = "im1.png"
+LEFT_FRAMES = "im0"
+RIGHT_FRAMES = "im1"
+DISP_LEFT = "disp0GT.pfm"
+DISP_RIGHT = "disp1GT.pfm"
+DEPTH_LEFT = "depth0GT.pfm"
+MASK_LEFT = "mask0nocc.png"
+MASK_RIGHT = "mask1nocc.png"
+DISP_LEFT_FRAMES = "disp0GT"
+DISP_RIGHT_FRAMES = "disp1GT"
+DEPTH_LEFT_FRAMES = "depth0GT"
+MASK_LEFT_FRAMES = "mask0nocc"
+GT_POINTS = "gt_points.ply"
+CAPTURE_JSON = "capture.json"
+
+FRAME_DIGITS = 4  # per-frame files are NNNN.png / NNNN.pfm
+
+#: the per-frame folders and the top-level files a dataset of ours may hold
+FRAME_FOLDERS = (LEFT_FRAMES, RIGHT_FRAMES, DISP_LEFT_FRAMES, DISP_RIGHT_FRAMES,
+                 DEPTH_LEFT_FRAMES, MASK_LEFT_FRAMES)
+DATASET_FILES = (CALIB, RIG_YAML, LEFT_IMAGE, RIGHT_IMAGE, DISP_LEFT, DISP_RIGHT, DEPTH_LEFT,
+                 MASK_LEFT, MASK_RIGHT, GT_POINTS)
+OUR_NAMES = frozenset((*DATASET_FILES, *FRAME_FOLDERS, CAPTURE_JSON))
+# written by write_dataset and by no Middlebury, ETH3D or hand-made folder: with one of these
+# and no capture.json, the folder is one of ours that was not written completely
+WRITER_ONLY = (RIG_YAML, DEPTH_LEFT, GT_POINTS, DISP_RIGHT_FRAMES, DEPTH_LEFT_FRAMES)
+
+
+def frame_file(name: str, frame: int | None = None) -> str:
+    """Relative path of frame ``frame`` of the file ``name``, as a '/'-separated string.
+
+    ``frame_file(DISP_LEFT, 3) == "disp0GT/0003.pfm"``; ``frame=None`` gives ``name`` itself
+    (the frame-0 or static file).
+    """
+    if frame is None:
+        return name
+    if isinstance(frame, bool) or int(frame) != frame or frame < 0:
+        raise ValueError(f"frame must be an integer >= 0 or None, got {frame!r}")
+    p = PurePosixPath(name)
+    return str(p.with_suffix("") / f"{int(frame):0{FRAME_DIGITS}d}{p.suffix}")
