@@ -101,6 +101,7 @@ def draw_table1_plot(out: Path, table: Mapping) -> str:
     for ax in axes:
         ax.set_xlabel("temporal window w_t (frames)")
         ax.grid(alpha=0.3)
-        ax.legend()
+        if ax.get_legend_handles_labels()[1]:  # nothing to label when every stage failed
+            ax.legend()
     visualize.write_figure(fig, out / "figures/table1.png", dpi=80)
     return "figures/table1.png"

@@ -12,6 +12,8 @@ computation changes, and the source of the code the numbers depend on.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
 import math
@@ -24,6 +26,9 @@ from tqdm import tqdm
 
 from sim.dataset import file_record, sealed_json_intact, write_sealed_json
 from sim.formats import atomic_write_text
+
+#: errors of the disk itself: after one, the remaining stages are not run
+_FATAL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS})
 
 __all__ = ["StageStore", "code_fingerprint", "settings_hash"]
 
@@ -65,6 +70,7 @@ class StageStore:
         self.computed_s: dict[str, float] = {}
         self.missing: list[dict] = []
         self.interrupted = False
+        self.stopped = ""  # why later stages are not run (a full or read-only disk)
 
     def _say(self, text: str) -> None:
         tqdm.write(f"[{self.label}] {text}")
@@ -138,9 +144,9 @@ class StageStore:
         ``missing`` gets {"stage", "what", "reason"} and a failure's traceback goes to
         ``stages/<name>.error.txt``. After Ctrl-C (``interrupted``) later stages are skipped."""
         error_file = self.dir / f"{name}.error.txt"
-        if self.interrupted:
+        if self.interrupted or self.stopped:
             self.missing.append({"stage": name, "what": what,
-                                 "reason": "not run: the run was interrupted"})
+                                 "reason": f"not run: {self.stopped or 'the run was interrupted'}"})
             return None
         t0 = time.perf_counter()
         try:
@@ -151,7 +157,11 @@ class StageStore:
                                  "reason": f"stage {name} interrupted (Ctrl-C)"})
             return None
         except Exception as exc:  # a late stage's failure must not cost the finished ones
-            atomic_write_text(error_file, traceback.format_exc())
+            if isinstance(exc, OSError) and exc.errno in _FATAL_ERRNOS:
+                # the disk, not the stage: every later stage would fail the same way
+                self.stopped = f"stage {name} could not write: {exc.strerror or exc}"
+            with contextlib.suppress(OSError):
+                atomic_write_text(error_file, traceback.format_exc())
             first = (str(exc).strip().splitlines() or [""])[0]
             reason = (f"stage {name} failed: {type(exc).__name__}"
                       + (f": {first}" if first else "")

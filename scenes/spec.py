@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from scenes import primitives
-from scenes.limits import check_memory, format_gib
+from scenes.limits import check_memory, format_gib, memory_limit
 from scenes.scene import Scene, SceneObject
 
 DEFAULT_ALBEDO = 0.8
@@ -143,7 +143,8 @@ def _number(ctx: _Ctx, value, path: str, *, lo=None, hi=None, positive=False,
         if isinstance(value, str):
             try:
                 float(value)
-                hint = " (a string: YAML reads 1e-3 as text, write 1.0e-3)"
+                hint = (" (a string: YAML reads 1e-3 and 1.0e9 as text; write 1.0e-3 or 1.0e+9, "
+                        "a dot and a signed exponent)")
             except ValueError:
                 pass
         ctx.fail(path, f"expected {what}, got {_short(value)}{hint}")
@@ -292,6 +293,7 @@ def _texture_bytes(kind: str, width: int, height: int, scale: float) -> float:
 
 
 def _check_scene_memory(ctx: _Ctx, path: str, nbytes: float, what: str, remedy: str) -> None:
+    memory_limit()  # a bad ACTIVESTEREO_MEMORY_LIMIT_GB is the environment's, not the scene's
     try:
         check_memory(nbytes, what, remedy)
     except ValueError as exc:

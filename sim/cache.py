@@ -70,12 +70,14 @@ _TEMPORARY = re.compile(r"\.[0-9a-f]{64}\..+\.tmp")
 _HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
 
 # per process: (folder, topic) of the notices given once, folders that cannot be read
-# (the cache is off there) or written (no more writes), and when each folder was first used
-# (its temporaries swept then; entries used since then are this run's)
+# (the cache is off there) or written (no more writes), when each folder was first used (its
+# temporaries swept then), and the entries this process read or stored in each folder (this
+# run's: another process's use of the folder does not make an entry this run's)
 _reported: set[tuple[str, str]] = set()
 _unreadable: set[str] = set()
 _unwritable: set[str] = set()
 _opened: dict[str, float] = {}
+_mine: dict[str, set[str]] = {}
 
 
 def default_cache_dir() -> Path:
@@ -301,9 +303,9 @@ class RenderCache:
         folder, least recently used first; then this run's own, newest first (a run that needs
         more than the cap keeps its first renders, which its rerun asks for first, instead of
         evicting each entry just before it is asked for again)."""
-        since = _opened.get(str(self.root), math.inf)
-        earlier = sorted((f for f in entries if f.mtime < since), key=lambda f: f.mtime)
-        this_run = sorted((f for f in entries if f.mtime >= since), key=lambda f: -f.mtime)
+        mine = _mine.get(str(self.root), set())
+        earlier = sorted((f for f in entries if f.path.name not in mine), key=lambda f: f.mtime)
+        this_run = sorted((f for f in entries if f.path.name in mine), key=lambda f: -f.mtime)
         return earlier + this_run
 
     def get(self, key: str) -> dict[str, np.ndarray] | None:
@@ -335,6 +337,7 @@ class RenderCache:
             return None
         with contextlib.suppress(OSError):
             os.utime(path)  # its last use, for the least-recently-used eviction
+        _mine.setdefault(str(self.root), set()).add(path.name)
         return arrays
 
     def _discard(self, path: Path, reason: str, stat: os.stat_result | None) -> None:
@@ -373,8 +376,9 @@ class RenderCache:
                                "stored", once="too large")
             return None
         try:
+            mine = _mine.get(str(self.root), set())
             this_run = [f for f in self.files() if f.kind != "temporary" and f.path != path
-                        and f.mtime >= _opened[str(self.root)]]
+                        and f.path.name in mine]
         except OSError:
             this_run = []  # the write below tells
         if sum(f.size for f in this_run) + len(data) > self.max_bytes:
@@ -392,6 +396,7 @@ class RenderCache:
             _notice(self.root, f"cannot write to {self.root} ({where}{exc.strerror or exc}); "
                                "rendering goes on without storing renders", once="unusable")
             return None
+        _mine.setdefault(str(self.root), set()).add(path.name)
         try:
             self.evict()
         except OSError as exc:
@@ -454,13 +459,16 @@ class RenderCache:
                     removed.append(f)
         return removed
 
-    def evict(self, max_bytes: float | None = None, *,
-              older_than_s: float | None = None) -> list[CacheFile]:
+    def evict(self, max_bytes: float | None = None, *, older_than_s: float | None = None,
+              keep_this_run: bool = True) -> list[CacheFile]:
         """Remove entries until they total at most ``max_bytes`` (default the cap): the least
         recently used first, then (only when this run's own exceed it) this run's newest; and
-        every entry unused for more than ``older_than_s`` seconds. Returns those removed."""
+        every entry unused for more than ``older_than_s`` seconds. ``keep_this_run=False``:
+        plain least-recently-used order. Returns those removed."""
         cap = self.max_bytes if max_bytes is None else max_bytes
-        entries = self._eviction_order([f for f in self.files() if f.kind != "temporary"])
+        entries = [f for f in self.files() if f.kind != "temporary"]
+        entries = (self._eviction_order(entries) if keep_this_run
+                   else sorted(entries, key=lambda f: f.mtime))
         total = sum(f.size for f in entries)
         cutoff = -math.inf if older_than_s is None else time.time() - older_than_s
         removed = []
@@ -481,7 +489,7 @@ class RenderCache:
         if older_than_s is None and max_bytes is None:
             return removed + self.evict(0)
         return removed + self.evict(math.inf if max_bytes is None else max_bytes,
-                                    older_than_s=older_than_s)
+                                    older_than_s=older_than_s, keep_this_run=False)
 
 
 def _write_atomic(path: Path, data: bytes) -> None:

@@ -45,7 +45,7 @@ from functools import cached_property
 
 import numpy as np
 
-from scenes.limits import DEFAULT_MEMORY_LIMIT, check_memory
+from scenes.limits import check_memory
 from sim.codes import (
     MAX_SEQUENCE_LENGTH,
     debruijn_separator_codes,
@@ -70,7 +70,6 @@ from sim.pattern_families import (
 
 __all__ = [
     "FAMILIES",
-    "MAX_PATTERN_BYTES",
     "SINGLE_SHOT_FAMILY",
     "FamilyParameter",
     "PatternFamily",
@@ -81,16 +80,6 @@ __all__ = [
     "pattern_set",
     "single_shot_snb",
 ]
-
-#: Largest pattern stack (float32 bytes) :func:`pattern_set` allocates by default; the limit
-#: itself is :func:`scenes.limits.memory_limit` (``ACTIVESTEREO_MEMORY_LIMIT_GB``).
-MAX_PATTERN_BYTES = DEFAULT_MEMORY_LIMIT
-
-# ---------------------------------------------------------------------------------------------
-# projector images
-# ---------------------------------------------------------------------------------------------
-
-
 
 def _array_sha256(a: np.ndarray) -> str:
     """Hex sha256 of an array's dtype, shape and C-order bytes (as sim.render hashes images)."""

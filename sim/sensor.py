@@ -138,6 +138,12 @@ def apply_sensor(radiance, ambient=None, model: SensorModel = SensorModel(),
     signal += model.ambient * amb
     if model.noise:
         signal *= model.electrons_per_dn
+        peak = float(signal.max()) if signal.size else 0.0
+        if not peak < _POISSON_MAX:  # numpy's Poisson draw refuses larger means
+            raise ValueError(f"the sensor's brightest pixel would collect {peak:.3g} electrons, "
+                             f"more than the {_POISSON_MAX:.3g} a photon-noise draw can take; "
+                             "pass a smaller exposure (--exposure), ambient (--ambient) or "
+                             "electrons_per_dn")
         electrons = rng.poisson(signal)
         del signal
         dn = electrons / model.electrons_per_dn
@@ -152,13 +158,23 @@ def apply_sensor(radiance, ambient=None, model: SensorModel = SensorModel(),
     return dn.astype(model.dtype)
 
 
+# Bytes per camera pixel of one frame's ground truth and albedo image, both views, which a
+# dynamic capture holds for every frame (depth, disparity, projector column and row 4 each,
+# normals 12, masks 2, object id 2, albedo 4)
+DYNAMIC_GT_BYTES_PER_PIXEL = 2 * (4 * 4 + 12 + 2 + 2 + 4)
+
+
+_POISSON_MAX = 1e18  # numpy's Generator.poisson: lam must be below about 9.2e18
+
+
 def check_frames_memory(n_frames: int, height: int, width: int,
-                        model: SensorModel = SensorModel()) -> None:
+                        model: SensorModel = SensorModel(), *, dynamic: bool = False) -> None:
     """Refuse (ValueError, one line) a capture of ``n_frames`` frames of ``width`` x ``height``
-    px per camera whose radiance, sensor images (both views) and sensor model (one view at a
-    time) need more than :func:`scenes.limits.memory_limit`; a lower bound of what a capture
-    holds."""
+    px per camera whose radiance, sensor images (both views), sensor model (one view at a
+    time) and, for a ``dynamic`` scene, per-frame ground truth need more than
+    :func:`scenes.limits.memory_limit`; a lower bound of what a capture holds."""
     per_pixel = 2 * (4 + np.dtype(model.dtype).itemsize) + SENSOR_BYTES_PER_PIXEL
+    per_pixel += DYNAMIC_GT_BYTES_PER_PIXEL if dynamic else 0
     check_memory(per_pixel * n_frames * height * width,
                  f"a capture of {n_frames} frames of {width} x {height} px",
                  "pass fewer frames (--frames) or a smaller image (--scale)")

@@ -29,6 +29,7 @@ def _fresh_process_state(monkeypatch):
     for name in ("_reported", "_unreadable", "_unwritable"):
         monkeypatch.setattr(cache_module, name, set())
     monkeypatch.setattr(cache_module, "_opened", {})
+    monkeypatch.setattr(cache_module, "_mine", {})
     monkeypatch.delenv("ACTIVESTEREO_CACHE_MAX_GB", raising=False)
 
 
@@ -220,6 +221,7 @@ def test_least_recently_used_entries_are_evicted_after_a_put(tmp_path):
     for i, key in enumerate(keys[:3]):
         cache.put(key, _arrays())
         os.utime(cache.path(key), (1000 + i, 1000 + i))  # put in this order, long ago
+    cache_module._mine.clear()  # ... by another process
     assert cache.get(keys[0]) is not None  # a hit makes it the most recently used
     cache.put(keys[3], _arrays())
     assert [k in cache for k in keys[:4]] == [True, False, True, True]
@@ -240,6 +242,7 @@ def test_a_run_larger_than_the_cap_keeps_its_first_renders_for_its_rerun(tmp_pat
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "full of this run's renders" in err[0]
     monkeypatch.setattr(cache_module, "_opened", {})  # the rerun, another process
+    monkeypatch.setattr(cache_module, "_mine", {})
     time.sleep(0.01)
     hits = [cache.get(key) is not None for key in keys]
     for key, hit in zip(keys, hits, strict=True):
@@ -479,3 +482,32 @@ def test_cache_clean_removes_stale_compiled_kernels_only(tmp_path, monkeypatch, 
     assert main(["cache", "clean"]) == 0
     assert "compiled kernels of 1 other code versions" in capsys.readouterr().out
     assert current.is_dir() and other.is_dir() and not stale.exists()
+
+
+_OTHER_PROCESS = """
+import sys
+import numpy as np
+from sim.cache import RenderCache, cache_key
+cache = RenderCache(sys.argv[1], max_bytes=float(sys.argv[2]))
+rng = np.random.default_rng(0)
+for i in range(6):
+    cache.put(cache_key({"other": i}), {"a": rng.random((30, 40)).astype(np.float32),
+                                        "b": np.arange(10, dtype=np.int16)})
+"""
+
+
+def test_another_process_s_entries_are_not_this_run_s(tmp_path, capsys):
+    """Entries another process stored meanwhile are evicted before this run's own, and never
+    count as this run's: this process keeps storing its renders."""
+    size = _entry_bytes(tmp_path)
+    root = tmp_path / "c"
+    cache = RenderCache(root, max_bytes=4.5 * size)
+    mine = [cache_key({"mine": i}) for i in range(4)]
+    cache.put(mine[0], _arrays())
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    subprocess.run([sys.executable, "-c", _OTHER_PROCESS, str(root), str(4.5 * size)],
+                   env=env, check=True)
+    for key in mine[1:]:  # (the other process may have evicted mine[0], its oldest)
+        assert cache.put(key, _arrays()) is not None
+    assert all(key in cache for key in mine[1:])  # the other's entries went first
+    assert "full of this run's renders" not in capsys.readouterr().err

@@ -118,6 +118,7 @@ def test_damaged_entries_are_rerendered_never_returned(tiny, tmp_path, monkeypat
     for name in ("_reported", "_unreadable", "_unwritable"):
         monkeypatch.setattr(cache_module, name, set())
     monkeypatch.setattr(cache_module, "_opened", {})
+    monkeypatch.setattr(cache_module, "_mine", {})
     reference = render_capture(scene, rig, patterns, seed=3, cache=False)
     want = _capture_bytes(reference)
 

@@ -91,3 +91,20 @@ def test_rewriting_a_folder_drops_stale_frames(tmp_path):
     ds = load_dataset(out)
     assert ds.n_frames == 3 and ds.gt_disparity_frames is None
     np.testing.assert_allclose(ds.depth, 1.5, rtol=1e-5)
+
+
+def test_render_refuses_a_folder_of_other_files_before_rendering(tmp_path, monkeypatch, capsys):
+    import sim.render
+    from experiments.cli import main
+
+    def no_render(*args, **kwargs):
+        raise AssertionError("rendered before checking --out")
+
+    monkeypatch.setattr(sim.render, "render_capture", no_render)
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "thesis.tex").write_text("mine")
+    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.25", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds 1 other entry (thesis.tex)" in err[0]
+    assert (out / "thesis.tex").read_text() == "mine"

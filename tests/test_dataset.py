@@ -546,7 +546,7 @@ def test_writer_refuses_folders_it_would_clobber(tmp_path, monkeypatch):
     other = tmp_path / "stuff"
     other.mkdir()
     (other / "thesis.tex").write_text("x")
-    with pytest.raises(ValueError, match=r"stuff: holds 1 other entries \(thesis.tex\) and no "
+    with pytest.raises(ValueError, match=r"stuff: holds 1 other entry \(thesis.tex\) and no "
                                          "dataset.*pass a new or empty folder"):
         write_dataset(cap, other)
     assert [p.name for p in other.iterdir()] == ["thesis.tex"]
@@ -639,7 +639,7 @@ def test_two_writers_at_once_leave_one_whole_dataset(tmp_path):
         except FileNotFoundError:  # between the two renames of a swap, or not yet written
             continue
         except ValueError as exc:  # rewritten under the reader again and again: refused, fine
-            assert "was replaced while it was read" in str(exc), exc
+            assert "was replaced again and again while it was read" in str(exc), exc
             continue
         assert ds.meta["files"] in expected.values()
         reads += 1

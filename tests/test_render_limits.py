@@ -17,22 +17,39 @@ def _default_limit(monkeypatch):
 
 
 def test_spp_is_bounded_by_the_image_size(monkeypatch):
+    """Up front: what every pixel may hold (16 bytes a sub-sample, both views)."""
     full, quarter = Rig.default(), Rig.default(0.25)
     with pytest.raises(ValueError, match=r"^RenderSettings\.spp \(--spp\) = 100000000 samples per "
-                       r"pixel at 640 x 480 px \(both views, every sample traced\) needs "
-                       r"5\.49e\+06 GiB, more than the "):
+                       r"pixel at 640 x 480 px \(both views\) needs 9\.16e\+05 GiB, more than "
+                       r"the 2\.00 GiB allowed; pass spp <= 196 "):
         RenderSettings(spp=100_000_000).check_for(full)
-    RenderSettings(spp=16).check_for(full)
-    RenderSettings(spp=256).check_for(quarter)  # 16 x fewer pixels
-    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.5")  # 9.1 x 96 bytes x 2 x 640 x 480
-    RenderSettings(spp=16).check_for(full)  # most scenes trace a tenth of the samples
-    with pytest.raises(ValueError, match=r"pass spp <= 16 \(or raise ACTIVESTEREO_MEMORY_LIMIT_GB"):
-        RenderSettings(spp=25).check_for(full)
-    RenderSettings(spp=144).check_for(quarter)  # 144 x 96 bytes x 2 x 160 x 120 = 506 MiB
-    with pytest.raises(ValueError, match=r"needs 594\.14 MiB, more than the 512\.00 MiB allowed; "
-                       r"pass spp <= 144 \("):
-        RenderSettings(spp=169).check_for(quarter)
-    RenderSettings(spp=4).check_for(Rig.default(4))  # 2560 x 1920: the default spp still renders
+    RenderSettings(spp=49).check_for(full)  # 49 x 16 bytes x 2 x 640 x 480 = 459 MiB
+    RenderSettings(spp=4).check_for(Rig.default(4))  # 2560 x 1920: the default spp renders
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.5")
+    RenderSettings(spp=529).check_for(quarter)  # 529 x 16 x 2 x 160 x 120 = 310 MiB
+    with pytest.raises(ValueError, match=r"pass spp <= 841 \("):
+        RenderSettings(spp=900).check_for(quarter)
+
+
+def test_traced_samples_are_bounded_once_their_count_is_known(monkeypatch):
+    """Once the pixel classes are known: the traced sub-samples (96 bytes each, both views)."""
+    from sim.render.settings import check_traced_samples
+
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.5")
+    check_traced_samples(16, 30_000, (480, 640))  # a scene with few edges: 88 MiB
+    with pytest.raises(ValueError, match=r"^RenderSettings\.spp \(--spp\) = 16 samples per "
+                       r"pixel, traced at 307200 of the 640 x 480 px of each view .* needs "
+                       r"900\.00 MiB, more than the 512\.00 MiB allowed; pass spp <= 9 "):
+        check_traced_samples(16, 307_200, (480, 640))  # every pixel traced: 900 MiB
+    # a textured scene traces every sample: refused where an untextured one renders
+    rig = Rig.default(0.25)
+    monkeypatch.delenv("ACTIVESTEREO_MEMORY_LIMIT_GB")
+    wall, textured = scenes.load_scene("wall"), scenes.load_scene("wall-textured")
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.05")  # 51.2 MiB
+    settings = RenderSettings(spp=36)  # 36 x 96 x 2 x 19200 = 126.6 MiB if all traced
+    render_clean(wall, rig, None, settings=settings)
+    with pytest.raises(ValueError, match=r"traced at 19200 of the 160 x 120 px"):
+        render_clean(textured, rig, None, settings=settings)
 
 
 def test_blur_wider_than_the_projector_is_refused():

@@ -304,3 +304,28 @@ def test_a_damaged_stage_file_is_recomputed_and_says_why(tiny_run, tmp_path, cap
     assert again["table"]["dynamic"] == json.loads(json.dumps(first["table"]["dynamic"]))
     assert set(again["timings"]) == set(again["computed_s"])
     assert all(again["timings"][s] > 0 for s in ("static-snb", "dynamic-gray", "fig1"))
+
+
+def test_a_full_disk_stops_the_later_stages(tmp_path):
+    """A stage that cannot write because the disk is full: the later stages are not run (they
+    would fail the same way), and each says why."""
+    import errno
+
+    from experiments.stages import StageStore
+
+    stages = StageStore(tmp_path, {}, version=1, code="x")
+    calls = []
+
+    def full():
+        calls.append("full")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def later():
+        calls.append("later")
+        return {}, []
+
+    assert stages.attempt("first", "the first part", full) is None
+    assert stages.attempt("second", "the second part", later) is None
+    assert calls == ["full"]
+    assert [m["stage"] for m in stages.missing] == ["first", "second"]
+    assert "could not write: No space left on device" in stages.missing[1]["reason"]

@@ -101,11 +101,13 @@ def run(args) -> int:
     from experiments.commands import output_folder, writing
     from scenes import load_scene
     from sim.dataset import check_search_range, write_dataset
+    from sim.dataset.writer import check_replaceable
     from sim.render import RenderSettings, render_capture
     from sim.rig import Rig
     from sim.sensor import SensorModel
 
     out = output_folder("--out", args.out)
+    check_replaceable(out)  # before the render: a folder of other files is not replaced
     rig = Rig.default(args.scale, baseline=args.baseline,
                       projector_offset=args.projector_offset)
     scene = load_scene(args.scene, frames=args.frames)

@@ -4,11 +4,6 @@ names of per-frame files (``docs/dataset.md``)."""
 from __future__ import annotations
 
 from pathlib import PurePosixPath
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    pass
-
 
 CALIB = "calib.txt"
 RIG_YAML = "rig.yaml"

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,14 +35,12 @@ from sim.dataset.records import (
     read_capture_json,
     sealed_json_intact,
 )
+from sim.dataset.writer import SIBLING
 from sim.formats import (
     read_calib_txt,
     read_pfm,
     read_png,
 )
-
-if TYPE_CHECKING:
-    pass
 
 
 @dataclass(frozen=True)
@@ -286,11 +284,14 @@ def load_dataset(path: str | os.PathLike, *, frames: int | None = None,
     again.
     """
     root = Path(path)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: no such dataset folder")
     if frames is not None and frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
-    for _ in range(3):
+    deadline = time.monotonic() + _REPLACE_WAIT_S
+    while True:
+        while not root.is_dir() and _being_replaced(root) and time.monotonic() < deadline:
+            time.sleep(0.01)  # between a writer's two renames
+        if not root.is_dir():
+            raise FileNotFoundError(f"{root}: no such dataset folder")
         before = _stamp(root / CAPTURE_JSON)
         try:
             meta = verify_dataset(root)
@@ -298,13 +299,28 @@ def load_dataset(path: str | os.PathLike, *, frames: int | None = None,
             ds = _load_files(root, frames, require_gt, meta,
                              lambda file, listed=listed: _check_sha256(root, listed, [file]))
         except (OSError, ValueError):
-            if _stamp(root / CAPTURE_JSON) == before:
+            replaced = _stamp(root / CAPTURE_JSON) != before or _being_replaced(root)
+            if not replaced or time.monotonic() > deadline:
                 raise
             continue  # replaced while being read: read the new folder
         if _stamp(root / CAPTURE_JSON) == before:
             return ds
-    raise ValueError(f"{root}: was replaced while it was read, three times; try again when "
-                     "the render that writes it has ended")
+        if time.monotonic() > deadline:
+            raise ValueError(f"{root}: was replaced again and again while it was read; try "
+                             "again when the render that writes it has ended")
+
+
+#: how long a reader waits for a dataset folder that a writer is replacing (s)
+_REPLACE_WAIT_S = 5.0
+
+
+def _being_replaced(root: Path) -> bool:
+    """A writer's sibling of ``root`` exists: ``root`` is being written or swapped."""
+    try:
+        return any(m is not None and m["name"] == root.name
+                   for m in (SIBLING.match(e.name) for e in os.scandir(root.parent or ".")))
+    except OSError:
+        return False
 
 
 def _check_sha256(root: Path, listed: dict, files: list[Path]) -> None:

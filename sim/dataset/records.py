@@ -7,7 +7,6 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from sim.dataset.names import (
     CAPTURE_JSON,
@@ -17,9 +16,6 @@ from sim.dataset.names import (
 from sim.formats import (
     write_json,
 )
-
-if TYPE_CHECKING:
-    pass
 
 
 def file_record(path: str | os.PathLike) -> dict:

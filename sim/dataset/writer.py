@@ -149,8 +149,9 @@ def _point_colours(image: np.ndarray, valid: np.ndarray, max_dn: int) -> np.ndar
 
 
 _HOST = re.sub(r"[^A-Za-z0-9.-]", "_", socket.gethostname()) or "host"
-_SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)\.[0-9a-f]{8}\."
-                      r"(?P<pid>\d+)@(?P<host>.+)$")
+#: a writer's hidden sibling of dataset folder ``name``: the new folder (tmp) or the old one
+SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)\.[0-9a-f]{8}\."
+                     r"(?P<pid>\d+)@(?P<host>.+)$")
 
 
 def _sibling(target: Path, kind: str) -> Path:
@@ -176,13 +177,13 @@ def _remove_stale_siblings(target: Path) -> None:
     except OSError:
         return
     for entry in entries:
-        m = _SIBLING.match(entry.name)
+        m = SIBLING.match(entry.name)
         if (m and m["name"] == target.name and m["host"] == _HOST
                 and not _process_alive(int(m["pid"]))):
             shutil.rmtree(entry, ignore_errors=True)
 
 
-def _check_replaceable(target: Path) -> None:
+def check_replaceable(target: Path) -> None:
     """ValueError unless ``target`` is absent, an empty folder or a dataset folder (one with a
     file this contract names): a folder of other files is not replaced."""
     if not target.exists():
@@ -199,9 +200,9 @@ def _check_replaceable(target: Path) -> None:
     entries = sorted(p.name for p in target.iterdir())
     if entries and not OUR_NAMES.intersection(entries):
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
-        raise ValueError(f"{target}: holds {len(entries)} other entries ({shown}) and no "
-                         "dataset, and a dataset folder is replaced as a whole; pass a new or "
-                         "empty folder")
+        what = "1 other entry" if len(entries) == 1 else f"{len(entries)} other entries"
+        raise ValueError(f"{target}: holds {what} ({shown}) and no dataset, and a dataset "
+                         "folder is replaced as a whole; pass a new or empty folder")
 
 
 def _move_other_entries(source: Path, dest: Path) -> None:
@@ -261,7 +262,7 @@ def write_dataset(capture: Capture, out_dir: str | os.PathLike, *,
     """
     out = Path(out_dir)
     target = out.resolve() if out.is_symlink() else out
-    _check_replaceable(target)
+    check_replaceable(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_siblings(target)
     tmp = _sibling(target, "tmp")

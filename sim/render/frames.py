@@ -180,7 +180,7 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
     if isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 1:
         raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
     n_frames = int(n_frames)
-    check_frames_memory(n_frames, rig.left.height, rig.left.width, sensor)
+    check_frames_memory(n_frames, rig.left.height, rig.left.width, sensor, dynamic=dynamic)
     store = resolve_cache(cache)
     renderer = _FrameRenderer(scene, rig, settings)
     pattern_index = np.arange(n_frames) % n_pat

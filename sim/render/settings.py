@@ -9,18 +9,30 @@ import numpy as np
 
 from scenes.limits import check_memory, memory_limit
 
-__all__ = ["RenderSettings", "METHODS", "RENDER_FORMAT", "SAMPLE_BYTES", "SPP_ALWAYS_ALLOWED"]
+__all__ = ["RenderSettings", "METHODS", "RENDER_FORMAT", "SAMPLE_BYTES", "SEAM_SAMPLE_BYTES",
+           "check_traced_samples"]
 
 RENDER_FORMAT = 4  # bump when the renderer's output changes (invalidates cached renders)
 METHODS = ("lookup", "mitsuba")
 #: Bytes per traced sub-sample of one view: its float64 and float32 directions, projector
 #: index, weight and ambient, and Mitsuba's ray and hit (about 90 measured on a textured scene,
-#: where every sample is traced).
+#: where every sample is traced). :func:`check_traced_samples` bounds them once the number of
+#: traced pixels is known.
 SAMPLE_BYTES = 96
-#: spp that :meth:`RenderSettings.check_for` always lets through: most scenes trace few
-#: sub-samples (an untextured one about a tenth of them), so the worst case would refuse the
-#: default spp at 2560 x 1920.
-SPP_ALWAYS_ALLOWED = 16
+#: Bytes per sub-sample that every pixel may hold whatever is traced (a seam pixel's triangle
+#: and weight scale, both views): the bound :meth:`RenderSettings.check_for` applies up front.
+SEAM_SAMPLE_BYTES = 16
+
+
+def check_traced_samples(spp: int, n_pixels: int, shape: tuple[int, int]) -> None:
+    """Refuse (ValueError, one line) tracing ``spp`` sub-samples of ``n_pixels`` pixels of a
+    view of ``shape`` (H, W) (object and shadow edges, textures) when both views' samples would
+    need more than :func:`scenes.limits.memory_limit`."""
+    need = 2.0 * SAMPLE_BYTES * spp * n_pixels
+    fits = math.isqrt(int(min(memory_limit(), 2.0**62) // max(2.0 * SAMPLE_BYTES * n_pixels, 1)))
+    check_memory(need, f"RenderSettings.spp (--spp) = {spp} samples per pixel, traced at "
+                       f"{n_pixels} of the {shape[1]} x {shape[0]} px of each view (object and "
+                       "shadow edges, textures)", f"pass spp <= {max(fits, 1) ** 2}")
 
 
 @dataclass(frozen=True)
@@ -53,19 +65,17 @@ class RenderSettings:
                              f"{self.projector_blur!r}")
 
     def check_for(self, rig) -> None:
-        """Refuse (ValueError, one line) what ``rig`` cannot render: ``spp`` above
-        SPP_ALWAYS_ALLOWED whose sub-samples of both views, all traced (the worst case, a
-        textured scene), need more memory than :func:`scenes.limits.memory_limit`, and a
-        ``projector_blur`` wider than the projector (its image would be flat; OpenCV's kernel
-        is 8 sigma + 1 wide)."""
+        """Refuse (ValueError, one line) what ``rig`` cannot render, before any work: an
+        ``spp`` whose sub-samples every pixel may hold need more memory than
+        :func:`scenes.limits.memory_limit` (the traced ones are checked once known:
+        :func:`check_traced_samples`), and a ``projector_blur`` wider than the projector (its
+        image would be flat; OpenCV's kernel is 8 sigma + 1 wide)."""
         height, width = rig.left.height, rig.left.width
-        per_spp = SAMPLE_BYTES * 2 * height * width
+        per_spp = SEAM_SAMPLE_BYTES * 2 * height * width
         fits = math.isqrt(int(min(memory_limit(), 2.0**62) // per_spp)) ** 2
-        if self.spp > SPP_ALWAYS_ALLOWED:
-            check_memory(per_spp * self.spp,
-                         f"RenderSettings.spp (--spp) = {self.spp} samples per pixel at {width} "
-                         f"x {height} px (both views, every sample traced)",
-                         f"pass spp <= {max(fits, SPP_ALWAYS_ALLOWED)}")
+        check_memory(per_spp * self.spp,
+                     f"RenderSettings.spp (--spp) = {self.spp} samples per pixel at {width} x "
+                     f"{height} px (both views)", f"pass spp <= {fits}")
         projector = rig.projector
         widest = max(projector.width, projector.height)
         if self.projector_blur > widest:

@@ -17,7 +17,7 @@ from sim.capture import ViewGroundTruth
 from sim.render.ground_truth import GroundTruthBuffers, view_ground_truth
 from sim.render.mitsuba_scene import MitsubaScene, RayHits
 from sim.render.optics import camera_args, projector_args, sub_offsets, view_cameras
-from sim.render.settings import RenderSettings
+from sim.render.settings import RenderSettings, check_traced_samples
 from sim.render.shortcuts import TRACED, Shortcuts, sample_shortcuts
 from sim.render.transport import (
     LightTransport,
@@ -103,6 +103,7 @@ def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
         shortcuts = Shortcuts(np.full(n, TRACED, np.int8), np.full(n, -1, np.int32),
                               np.zeros(n, np.float32), np.zeros((1, 13)), *_no_seams(spp))
     sel = np.flatnonzero(shortcuts.cls == TRACED).astype(np.int32)
+    check_traced_samples(spp, len(sel), (h, w))
     st = ViewState(cam, gt, spp, shortcuts, sel, buf.ambient,
                    np.zeros((spp, len(sel)), np.int32), np.zeros((spp, len(sel)), np.float32))
     if len(sel):
