@@ -114,7 +114,7 @@ CASES = [
     ("patterns nope --out {out}", 2, "invalid choice: 'nope'"),
     ("patterns snb", 2, "--out", "--help"),
     # ----------------------------------------------------------------------- uniqueness
-    ("uniqueness snb --wt 0", 2, "w_t"),
+    ("uniqueness snb --wt 0", 2, "--wt must be an integer >= 1"),
     ("uniqueness snb --wt 1000000", 2, "GiB"),
     ("uniqueness snb --window-px -5", 2, "window"),
     ("uniqueness snb --row 100000", 2, "row"),

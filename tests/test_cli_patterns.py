@@ -74,7 +74,7 @@ def test_stale_planes_removed(tmp_path):
 @pytest.mark.parametrize("argv,needle", [
     (["patterns", "snb", "--k", "9"], "7 or 11"),
     (["patterns", "snb", "--k", "2"], "k >= 3"),
-    (["patterns", "gray", "--stripe-px", "0"], "stripe_px"),
+    (["patterns", "gray", "--stripe-px", "0"], "--stripe-px must be an integer >= 1"),
     (["patterns", "snb", "--width", "300000", "--height", "300000"], "GiB"),
     (["patterns", "gray", "--single-shot"], "snb"),
     (["patterns", "snb", "--single-shot", "--planes", "3"], "--planes"),

@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 
+from experiments.commands.argument_types import integer, positive_int
 from sim.formats import write_json, write_png
 from sim.patterns import (
     FAMILIES,
@@ -49,17 +50,20 @@ def add_pattern_arguments(parser) -> None:
     """Options shared by `patterns` and `uniqueness` that choose a pattern set: the family,
     the projector, and one option per registered family parameter (default: the family's)."""
     parser.add_argument("family", choices=list(FAMILIES), help=family_help())
-    parser.add_argument("--width", type=int, default=1024, help="projector width px (1024)")
-    parser.add_argument("--height", type=int, default=768, help="projector height px (768)")
-    parser.add_argument("--stripe-px", type=int, default=4,
+    parser.add_argument("--width", type=positive_int, default=1024,
+                        help="projector width px (1024)")
+    parser.add_argument("--height", type=positive_int, default=768,
+                        help="projector height px (768)")
+    parser.add_argument("--stripe-px", type=positive_int, default=4,
                         help="stripe width in projector px (4)")
     for name, uses in family_parameters().items():
         flag = uses[0][1].cli_flag
-        parser.add_argument(flag, dest=name, type=int, default=None,
+        minimum = min(p.minimum for _, p in uses)  # a family's own maximum is its check's
+        parser.add_argument(flag, dest=name, type=integer(minimum=minimum), default=None,
                             metavar=flag[2:].replace("-", "_").upper(), help=_parameter_help(uses))
     parser.add_argument("--single-shot", action="store_true",
                         help="snb only: one image with each stripe's bits stacked in y bands")
-    parser.add_argument("--band-px", type=int, default=2,
+    parser.add_argument("--band-px", type=positive_int, default=2,
                         help="single-shot: rows per bit band (2)")
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from experiments.commands.argument_types import non_negative_int, positive_int
 from experiments.commands.patterns import add_pattern_arguments, build_patterns
 from sim.uniqueness import analyze_uniqueness
 
@@ -12,21 +13,22 @@ HELP = "count window codewords that repeat within a disparity range (and the min
 
 def add_arguments(parser) -> None:
     add_pattern_arguments(parser)
-    parser.add_argument("--window-px", type=int, default=None,
+    parser.add_argument("--window-px", type=positive_int, default=None,
                         help="window width in projector px (default 5)")
-    parser.add_argument("--range-px", type=int, default=None,
+    parser.add_argument("--range-px", type=positive_int, default=None,
                         help="search range in projector px (default 64)")
-    parser.add_argument("--window-stripes", type=int, default=None,
+    parser.add_argument("--window-stripes", type=positive_int, default=None,
                         help="window width in stripes (switches to stripe units; default 2)")
-    parser.add_argument("--range-stripes", type=int, default=None,
+    parser.add_argument("--range-stripes", type=positive_int, default=None,
                         help="search range in stripes (stripe units; default range-px/stripe)")
-    parser.add_argument("--wt", type=int, default=None,
+    parser.add_argument("--wt", type=positive_int, default=None,
                         help="temporal window in frames, cycling through the set "
                              "(default 3; 1 for --single-shot)")
-    parser.add_argument("--window-y", type=int, default=None,
+    parser.add_argument("--window-y", type=positive_int, default=None,
                         help="window rows (px units; default 1, or 6 = all bands for "
                              "--single-shot with --band-px 2)")
-    parser.add_argument("--row", type=int, default=0, help="first image row analysed (0)")
+    parser.add_argument("--row", type=non_negative_int, default=0,
+                        help="first image row analysed (0)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
