@@ -80,8 +80,11 @@ def check_memory(nbytes: float, what: str, remedy: str) -> None:
     limit = min(configured, available)
     if nbytes <= limit:
         return
+    need, have = format_gib(nbytes), format_gib(limit)
+    if need == have:  # just above the limit: show the bytes
+        need, have = f"{int(nbytes)} bytes", f"{int(limit)} bytes"
     if available < configured:
-        bound = f"the {format_gib(limit)} of memory available; {remedy}"
+        bound = f"the {have} of memory available; {remedy}"
     else:
-        bound = f"the {format_gib(limit)} allowed; {remedy} (or raise {MEMORY_LIMIT_ENV})"
-    raise ValueError(f"{what} needs {format_gib(nbytes)}, more than {bound}")
+        bound = f"the {have} allowed; {remedy} (or raise {MEMORY_LIMIT_ENV})"
+    raise ValueError(f"{what} needs {need}, more than {bound}")

@@ -81,9 +81,12 @@ _mine: dict[str, set[str]] = {}
 
 
 def default_cache_dir() -> Path:
-    """``$ACTIVESTEREO_CACHE`` if set, else ``~/.cache/activestereo``."""
+    """``$ACTIVESTEREO_CACHE`` if set, else ``$XDG_CACHE_HOME/activestereo`` (default
+    ``~/.cache/activestereo``), beside numba's kernels (``numba/`` in it)."""
     env = os.environ.get(ENV_CACHE)
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "activestereo"
+    if env:
+        return Path(env).expanduser()
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "activestereo"
 
 
 def default_max_bytes() -> float:

@@ -192,6 +192,9 @@ def test_cache_key_depends_on_every_part():
 
 
 def test_default_folder_cap_and_resolve(tmp_path, monkeypatch):
+    monkeypatch.delenv("ACTIVESTEREO_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert default_cache_dir() == tmp_path / "xdg" / "activestereo"  # beside numba's kernels
     monkeypatch.setenv("ACTIVESTEREO_CACHE", str(tmp_path / "c"))
     assert default_cache_dir() == tmp_path / "c"
     assert resolve_cache(True).root == tmp_path / "c"

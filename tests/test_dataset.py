@@ -771,3 +771,19 @@ def test_a_scene_with_nothing_in_view_renders_an_empty_dataset_with_a_warning(tm
     assert not ds.mask.any() and np.isinf(read_pfm(out / contract.DISP_LEFT)).all()
     ply = (out / contract.GT_POINTS).read_bytes()  # a header with no vertices after it
     assert b"\nelement vertex 0\n" in ply and ply.endswith(b"end_header\n")
+
+
+def test_eval_of_an_empty_dataset_warns_that_its_scores_are_undefined(tmp_path, capsys):
+    from experiments.cli import main
+
+    scene = tmp_path / "far.yaml"
+    scene.write_text("name: far\n" + _EMPTY_SCENES["box-far"])
+    out = tmp_path / "ds"
+    assert main(["render", str(scene), "--patterns", "snb", "--scale", "0.25", "--spp", "1",
+                 "--quiet", "--out", str(out)]) == 0
+    estimate = tmp_path / "est.pfm"
+    write_pfm(estimate, np.full((120, 160), 3.0, np.float32))
+    capsys.readouterr()
+    assert main(["eval", str(out), str(estimate)]) == 0
+    err = capsys.readouterr().err
+    assert "no pixel of the nonocc / all mask has ground truth" in err

@@ -76,3 +76,12 @@ def test_renders_refuse_before_any_work():
                        r"\d+\.\d\d GiB, more than the .*\(--frames\)"):
         render_capture(scene, rig, None, n_frames=1_000_000, cache=False)
     assert time.perf_counter() - t0 < 1.0  # no Mitsuba scene was built
+
+
+def test_a_refusal_just_above_the_limit_shows_the_bytes():
+    from scenes.limits import check_memory
+
+    check_memory(2**31, "a block", "pass less")  # exactly the default 2 GiB fits
+    with pytest.raises(ValueError, match=r"^a block needs 2147483653 bytes, more than the "
+                       r"2147483648 bytes allowed; pass less"):
+        check_memory(2**31 + 5, "a block", "pass less")

@@ -97,6 +97,11 @@ def run(args) -> int:
         with writing("--error-map", args.error_map):
             save_error_png(args.error_map, est, gt, limit=args.error_limit,
                            title=f"{est_path.name} vs {ds.path.name} GT")
+    empty = [m for m, r in res.items() if r["n_evaluated"] == 0]
+    if empty:  # rates over no pixel are undefined: say so instead of printing bare NaNs
+        print(f"warning: {ds.path}: no pixel of the {' / '.join(empty)} mask has ground truth, "
+              "so its scores are undefined (NaN); the scene shows nothing the cameras see",
+              file=sys.stderr)
     if args.print_json:
         print(json_text(out))  # strict JSON: NaN and inf as null
     else:
