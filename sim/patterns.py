@@ -75,14 +75,16 @@ __all__ = [
     "PatternFamily",
     "PatternSet",
     "StripeBits",
+    "array_sha256",
     "get_family",
     "register_family",
     "pattern_set",
     "single_shot_snb",
 ]
 
-def _array_sha256(a: np.ndarray) -> str:
-    """Hex sha256 of an array's dtype, shape and C-order bytes (as sim.render hashes images)."""
+def array_sha256(a: np.ndarray) -> str:
+    """Hex sha256 of an array's dtype, shape and C-order bytes (how the render cache and
+    ``capture.json`` identify pattern images)."""
     a = np.ascontiguousarray(a)
     digest = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
     digest.update(a)  # the buffer itself: no copy of a large stack
@@ -137,7 +139,7 @@ class PatternSet:
     @cached_property
     def sha256(self) -> str:
         """Hex sha256 of the images' dtype, shape and bytes (the hash sim.render records)."""
-        return _array_sha256(self.images)
+        return array_sha256(self.images)
 
     def to_dict(self) -> dict:
         """JSON-ready record of the set; :meth:`from_dict` rebuilds the identical set from it.

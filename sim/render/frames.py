@@ -14,11 +14,11 @@ from scenes.scene import Scene
 from sim import backend
 from sim.cache import cache_key, resolve_cache
 from sim.capture import Capture, CleanRender, sensor_frames
+from sim.patterns import array_sha256
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.pattern_input import (
     binary_planes,
     blurred,
-    hash_array,
     pattern_images,
     patterns_meta,
 )
@@ -47,7 +47,7 @@ def _key(scene: Scene, rig: Rig, pats: np.ndarray, frame: int, settings: RenderS
     mi = backend.mitsuba()
     return cache_key({
         "kind": "clean", "format": RENDER_FORMAT, "scene": scene.fingerprint(),
-        "rig": rig.fingerprint(), "patterns": hash_array(pats), "frame": int(frame),
+        "rig": rig.fingerprint(), "patterns": array_sha256(pats), "frame": int(frame),
         "settings": settings.to_dict(), "package": _package_version(),
         "variant": backend.variant(), "mitsuba": mi.__version__,
     })

@@ -4,15 +4,13 @@ binary sets, projector defocus, and the record of a set in ``capture.json``.
 
 from __future__ import annotations
 
-import hashlib
-
 import numba
 import numpy as np
 
-from sim.patterns import PatternSet
+from sim.patterns import PatternSet, array_sha256
 from sim.rig import Rig
 
-__all__ = ["pattern_images", "binary_planes", "blurred", "hash_array", "patterns_meta"]
+__all__ = ["pattern_images", "binary_planes", "blurred", "patterns_meta"]
 
 
 def pattern_images(patterns, rig: Rig) -> np.ndarray:
@@ -95,21 +93,13 @@ def blurred(pats: np.ndarray, sigma: float) -> np.ndarray:
                                       borderType=cv2.BORDER_REPLICATE) for p in pats])
 
 
-def hash_array(a: np.ndarray) -> str:
-    """sha256 hex digest of ``a``'s dtype, shape and bytes."""
-    a = np.ascontiguousarray(a)
-    h = hashlib.sha256(f"{a.dtype}{a.shape}".encode())
-    h.update(a)  # the buffer itself: no copy of a large stack
-    return h.hexdigest()
-
-
 def patterns_meta(patterns, pats: np.ndarray) -> dict:
     """The ``capture.json`` record of a pattern set: a :class:`~sim.patterns.PatternSet`'s own
     record (family, parameters, sequence, ...: ``PatternSet.from_dict`` rebuilds it), else the
     sha256 and shape of the validated images ``pats`` (family 'none' for the projector off)."""
     if isinstance(patterns, PatternSet):
         return patterns.to_dict()
-    meta = {"sha256": hash_array(pats), "shape": list(pats.shape)}
+    meta = {"sha256": array_sha256(pats), "shape": list(pats.shape)}
     if patterns is None:
         meta["family"] = "none"
     for name in ("family", "stripe_px", "params"):
