@@ -37,7 +37,6 @@ import os
 import re
 import secrets
 import shutil
-import socket
 import sys
 import time
 from collections.abc import Mapping
@@ -45,6 +44,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from sim.formats import HOST, atomic_write_bytes, process_running
 
 __all__ = ["CACHE_FORMAT", "DEFAULT_MAX_GB", "ENV_CACHE", "ENV_CACHE_MAX_GB", "CacheFile",
            "CacheUsage", "RenderCache", "cache_key", "default_cache_dir", "default_max_bytes",
@@ -67,7 +68,6 @@ _KEY = re.compile(r"[0-9a-f]{64}")  # a sha256 hex digest
 _CURRENT_ENTRY = re.compile(r"[0-9a-f]{64}" + re.escape(ENTRY_SUFFIX))
 _OTHER_ENTRY = re.compile(r"[0-9a-f]{64}(\.v[0-9]+\.entry|\.npz)")
 _TEMPORARY = re.compile(r"\.[0-9a-f]{64}\..+\.tmp")
-_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
 
 # per process: (folder, topic) of the notices given once, folders that cannot be read
 # (the cache is off there) or written (no more writes), when each folder was first used (its
@@ -213,29 +213,11 @@ def _remove(path: Path) -> bool:
     return True
 
 
-def _pid_running(pid: int) -> bool:
-    """Whether process ``pid`` of this host exists and is not a zombie."""
-    if pid <= 0:
-        return False
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # another user's process
-    with contextlib.suppress(OSError, IndexError):
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        return stat.rsplit(")", 1)[1].split()[0] != "Z"
-    return True
-
-
 def _temporary_is_stale(name: str, age_s: float) -> bool:
     """Whether a temporary file (its name and age in s) was left by a writer that is gone."""
     parts = name.split(".")  # "", key, host, pid, token, "tmp"
-    if len(parts) == 6 and parts[2] == _HOST and parts[3].isdigit():
-        return age_s > STALE_TEMP_OWN_HOST_S or not _pid_running(int(parts[3]))
+    if len(parts) == 6 and parts[2] == HOST and parts[3].isdigit():
+        return age_s > STALE_TEMP_OWN_HOST_S or not process_running(int(parts[3]))
     return age_s > STALE_TEMP_S  # another host's, or another writer's naming
 
 
@@ -496,22 +478,11 @@ class RenderCache:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file named after this host and process
-    in the same folder, then ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write ``data`` to ``path`` atomically through a temporary named after this host and
+    process (``.KEY.HOST.PID.TOKEN.tmp``: :func:`_temporary_is_stale` reads it back)."""
     key = path.name.split(".", 1)[0]
-    tmp = path.parent / f".{key}.{_HOST}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    atomic_write_bytes(path, data,
+                       tmp_name=f".{key}.{HOST}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
 
 
 def resolve_cache(cache) -> RenderCache | None:

@@ -7,10 +7,12 @@ so a reader never sees a half-written file and an interrupted run leaves nothing
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import re
+import socket
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,6 +22,8 @@ import numpy as np
 from scenes.limits import check_memory
 
 __all__ = [
+    "HOST",
+    "process_running",
     "atomic_write_bytes",
     "atomic_write_text",
     "json_text",
@@ -38,13 +42,43 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+#: this host's name as it goes into the names of temporaries (letters, digits and '-' only)
+HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
+
+
+def process_running(pid: int) -> bool:
+    """Whether process ``pid`` of this host exists and is not a zombie (the writer of a
+    temporary named after it may still finish it)."""
+    if pid <= 0:
+        return False
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # another user's process, or a pid beyond this system's range
+    with contextlib.suppress(OSError, IndexError):
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[0] != "Z"
+    return True
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, *,
+                       tmp_name: str | None = None) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, then
+    rename). ``tmp_name``: the temporary's file name (created exclusively; e.g. one naming this
+    host and process, so that a sweeper can tell a killed writer's), else a random one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
+    if tmp_name is None:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
+    else:
+        tmp = path.parent / tmp_name
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
+    try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -53,7 +87,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     except BaseException:
         try:
             os.unlink(tmp)
-        except FileNotFoundError:
+        except OSError:  # gone already, or the disk refuses: the first error is the one
             pass
         raise
     return path

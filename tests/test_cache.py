@@ -289,7 +289,7 @@ def test_left_over_temporaries_are_swept_when_the_cache_is_opened(tmp_path):
     key = cache_key({"x": 9})
     folder = tmp_path / key[:2]
     folder.mkdir()
-    host, old = cache_module._HOST, time.time() - 3600
+    host, old = cache_module.HOST, time.time() - 3600
     names = {
         "dead": f".{key}.{host}.{_gone_pid()}.0a1b.tmp",  # kill -9: its writer is gone
         "alive": f".{key}.{host}.{os.getpid()}.0a1c.tmp",  # a write in progress

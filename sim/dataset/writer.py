@@ -9,7 +9,6 @@ import os
 import re
 import secrets
 import shutil
-import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -36,6 +35,8 @@ from sim.dataset.records import (
     write_sealed_json,
 )
 from sim.formats import (
+    HOST,
+    process_running,
     write_pfm,
     write_ply_points,
     write_png,
@@ -148,7 +149,6 @@ def _point_colours(image: np.ndarray, valid: np.ndarray, max_dn: int) -> np.ndar
     return np.repeat(grey[:, None], 3, axis=1)
 
 
-_HOST = re.sub(r"[^A-Za-z0-9.-]", "_", socket.gethostname()) or "host"
 #: a writer's hidden sibling of dataset folder ``name``: the new folder (tmp) or the old one
 SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)\.[0-9a-f]{8}\."
                      r"(?P<pid>\d+)@(?P<host>.+)$")
@@ -157,17 +157,7 @@ SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)\.[0-9a-f]{8}\."
 def _sibling(target: Path, kind: str) -> Path:
     """A fresh hidden sibling of ``target``: ``.NAME.tmp.TOKEN.PID@HOST`` (the folder being
     written) or ``.NAME.old...`` (the folder it replaces, removed after the swap)."""
-    return target.with_name(f".{target.name}.{kind}.{secrets.token_hex(4)}.{os.getpid()}@{_HOST}")
-
-
-def _process_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError):
-        return True
-    return True
+    return target.with_name(f".{target.name}.{kind}.{secrets.token_hex(4)}.{os.getpid()}@{HOST}")
 
 
 def _remove_stale_siblings(target: Path) -> None:
@@ -178,8 +168,8 @@ def _remove_stale_siblings(target: Path) -> None:
         return
     for entry in entries:
         m = SIBLING.match(entry.name)
-        if (m and m["name"] == target.name and m["host"] == _HOST
-                and not _process_alive(int(m["pid"]))):
+        if (m and m["name"] == target.name and m["host"] == HOST
+                and not process_running(int(m["pid"]))):
             shutil.rmtree(entry, ignore_errors=True)
 
 
