@@ -13,9 +13,7 @@ from sim.dataset.names import (
     DATASET_FILES,
     FRAME_FOLDERS,
 )
-from sim.formats import (
-    write_json,
-)
+from sim.formats import json_text, write_json
 
 
 def file_record(path: str | os.PathLike) -> dict:
@@ -70,9 +68,7 @@ def write_sealed_json(path: str | os.PathLike, record: dict, *, strict: bool = T
     """Write the mapping ``record`` as JSON (:func:`sim.formats.write_json`, ``strict`` as
     there) with one more key, ``record_sha256``: the sha256 of the rest as read back
     (:func:`sealed_json_intact` checks it). Returns the path."""
-    path = Path(path)
-    write_json(path, record, strict=strict)
-    loaded = json.loads(path.read_bytes())
+    loaded = json.loads(json_text(record, strict=strict))  # the record as it reads back
     loaded[RECORD_KEY] = _json_sha256(loaded)
     return write_json(path, loaded, strict=strict)
 
