@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 import pytest
 
 
@@ -30,3 +31,26 @@ _FIRST_FILES = ("test_cache.py", "test_stereo_opencv.py", "test_render.py", "tes
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(_FIRST_FILES)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable within a file
+
+
+def build_bars(*, width, height, stripe_px, phase):
+    """Toy pattern family: one plane of alternating stripes, shifted by ``phase`` stripes."""
+    from sim.patterns import StripeBits
+
+    sequence = np.roll(np.array([0, 1], dtype=np.int64), -phase)
+    return StripeBits(sequence[None].astype(np.uint8), sequence, {"phase": phase})
+
+
+@pytest.fixture
+def toy_family():
+    """Registers a toy pattern family "toy-bars" (with a --phase option) for one test, and
+    removes it afterwards."""
+    from sim.patterns import FAMILIES, FamilyParameter, register_family
+
+    family = register_family(
+        "toy-bars", build_bars, description="alternating bars (test)", default_planes=1,
+        parameters=(FamilyParameter("phase", 0, "bar phase in stripes (0)", minimum=0),))
+    try:
+        yield family
+    finally:
+        FAMILIES.pop("toy-bars", None)

@@ -8,7 +8,7 @@ import pytest
 
 from experiments.cli import main
 from experiments.commands import render as render_command
-from sim.patterns import FAMILIES, FamilyParameter, PatternSet, StripeBits, register_family
+from sim.patterns import FAMILIES, PatternSet
 
 FAMILY_ARGS = {
     "snb": [],
@@ -151,24 +151,6 @@ def test_patterns_json_rebuilds_the_set(family, tmp_path):
     assert ps.sha256 == meta["sha256"] and list(ps.images.shape) == meta["shape"]
     planes = [cv2.imread(str(out / name), cv2.IMREAD_UNCHANGED) for name in meta["planes"]]
     assert np.array_equal(np.stack(planes), (ps.images * 255).astype(np.uint8))
-
-
-def _build_bars(*, width, height, stripe_px, phase):
-    """Toy family: one plane of alternating stripes, shifted by ``phase`` stripes."""
-    sequence = np.roll(np.array([0, 1], dtype=np.int64), -phase)
-    return StripeBits(sequence[None].astype(np.uint8), sequence, {"phase": phase})
-
-
-@pytest.fixture
-def toy_family():
-    """Registers a toy family (with a --phase option) for one test, removed afterwards."""
-    family = register_family(
-        "toy-bars", _build_bars, description="alternating bars (test)", default_planes=1,
-        parameters=(FamilyParameter("phase", 0, "bar phase in stripes (0)", minimum=0),))
-    try:
-        yield family
-    finally:
-        FAMILIES.pop("toy-bars", None)
 
 
 def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):

@@ -8,6 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from conftest import build_bars
 
 from sim.codes import (
     de_bruijn,
@@ -24,7 +25,6 @@ from sim.patterns import (
     SINGLE_SHOT_FAMILY,
     FamilyParameter,
     PatternSet,
-    StripeBits,
     pattern_set,
     register_family,
     single_shot_snb,
@@ -334,24 +334,6 @@ def test_from_dict_rejects_a_changed_set():
         PatternSet.from_dict(record)
 
 
-def _build_bars(*, width, height, stripe_px, phase):
-    """Toy family: one plane of alternating stripes, shifted by ``phase`` stripes."""
-    sequence = np.roll(np.array([0, 1], dtype=np.int64), -phase)
-    return StripeBits(sequence[None].astype(np.uint8), sequence, {"phase": phase})
-
-
-@pytest.fixture
-def toy_family():
-    """Registers a toy family for one test and removes it afterwards."""
-    family = register_family(
-        "toy-bars", _build_bars, description="alternating bars (test)", default_planes=1,
-        parameters=(FamilyParameter("phase", 0, "bar phase in stripes (0)", minimum=0),))
-    try:
-        yield family
-    finally:
-        FAMILIES.pop("toy-bars", None)
-
-
 def test_register_family_works_in_pattern_set(toy_family):
     assert list(FAMILIES)[-1] == "toy-bars"
     ps = pattern_set("toy-bars", width=16, height=2, stripe_px=2, phase=1)
@@ -373,7 +355,7 @@ def test_registration_is_cleaned_up():
                                          ("Bad Name", "lower-case"), ("", "lower-case")])
 def test_register_family_bad_names(name, needle):
     with pytest.raises(ValueError, match=needle):
-        register_family(name, _build_bars, description="x", default_planes=1)
+        register_family(name, build_bars, description="x", default_planes=1)
     assert list(FAMILIES) == ["snb", "gray", "random", "debruijn-separator", "xor"]
 
 
@@ -381,10 +363,10 @@ def test_register_family_bad_declarations():
     with pytest.raises(ValueError, match="common"):
         FamilyParameter("width", 1, "x")
     with pytest.raises(ValueError, match="--planes"):
-        register_family("toy-x", _build_bars, description="x", default_planes=1,
+        register_family("toy-x", build_bars, description="x", default_planes=1,
                         parameters=(FamilyParameter("n_planes", None, "x"),))
     with pytest.raises(ValueError, match="description"):
-        register_family("toy-x", _build_bars, description=" ", default_planes=1)
+        register_family("toy-x", build_bars, description=" ", default_planes=1)
     assert "toy-x" not in FAMILIES
 
 
