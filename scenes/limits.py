@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 
 __all__ = ["DEFAULT_MEMORY_LIMIT", "MEMORY_LIMIT_ENV", "check_memory", "format_gib",
-           "memory_limit"]
+           "memory_limit", "positive_env_number"]
 
 #: Bytes one operation may allocate when ``ACTIVESTEREO_MEMORY_LIMIT_GB`` is not set.
 DEFAULT_MEMORY_LIMIT = 2 * 1024**3
@@ -26,19 +27,28 @@ DEFAULT_MEMORY_LIMIT = 2 * 1024**3
 MEMORY_LIMIT_ENV = "ACTIVESTEREO_MEMORY_LIMIT_GB"
 
 
+def positive_env_number(name: str, refusal: Callable[[str], str]) -> float | None:
+    """The number > 0 (inf allowed) that environment variable ``name`` holds, or None when it
+    is unset or blank; ValueError with ``refusal(text)`` for anything else."""
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0:
+        raise ValueError(refusal(text))
+    return value
+
+
 def _configured_limit() -> float:
     """Bytes allowed by ``ACTIVESTEREO_MEMORY_LIMIT_GB`` (or the default); may be inf."""
-    text = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
-    if not text:
-        return float(DEFAULT_MEMORY_LIMIT)
-    try:
-        gib = float(text)
-    except ValueError:
-        gib = math.nan
-    if not gib > 0:
-        raise ValueError(f"{MEMORY_LIMIT_ENV} must be a number of GiB > 0 (e.g. 8), got "
-                         f"{text[:40]!r}; set it so or unset it for the default 2 GiB")
-    return gib * 2**30
+    gib = positive_env_number(
+        MEMORY_LIMIT_ENV, lambda text: f"{MEMORY_LIMIT_ENV} must be a number of GiB > 0 (e.g. "
+                                       f"8), got {text[:40]!r}; set it so or unset it for the "
+                                       "default 2 GiB")
+    return float(DEFAULT_MEMORY_LIMIT) if gib is None else gib * 2**30
 
 
 def _available_memory() -> float:

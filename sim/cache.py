@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.limits import positive_env_number
 from sim.formats import HOST, atomic_write_bytes, process_running
 
 __all__ = ["CACHE_FORMAT", "DEFAULT_MAX_GB", "ENV_CACHE", "ENV_CACHE_MAX_GB", "CacheFile",
@@ -92,18 +93,11 @@ def default_cache_dir() -> Path:
 def default_max_bytes() -> float:
     """The size cap in bytes: ``$ACTIVESTEREO_CACHE_MAX_GB`` x 10^9 (``inf``: no cap), else
     4 GB; ValueError (one line) for a value that is not a number > 0."""
-    text = os.environ.get(ENV_CACHE_MAX_GB, "").strip()
-    if not text:
-        return DEFAULT_MAX_GB * 1e9
-    try:
-        gb = float(text)
-    except ValueError:
-        gb = math.nan
-    if not gb > 0:
-        raise ValueError(f"{ENV_CACHE_MAX_GB}={text!r} is not a size: set it to a number of "
-                         f"gigabytes > 0 (e.g. 4, or inf for no cap), or unset it for "
-                         f"{DEFAULT_MAX_GB:g} GB")
-    return gb * 1e9
+    gb = positive_env_number(
+        ENV_CACHE_MAX_GB, lambda text: f"{ENV_CACHE_MAX_GB}={text!r} is not a size: set it to a "
+                                       "number of gigabytes > 0 (e.g. 4, or inf for no cap), or "
+                                       f"unset it for {DEFAULT_MAX_GB:g} GB")
+    return DEFAULT_MAX_GB * 1e9 if gb is None else gb * 1e9
 
 
 def format_size(n_bytes: float) -> str:
