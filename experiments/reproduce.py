@@ -528,18 +528,14 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     stages = StageStore(out, settings, version=VERSION, code=code, label="reproduce")
 
     static, dynamic = {}, {}
-    for fam in config.patterns:
-        label = PATTERN_LABELS.get(fam, fam)
-        result = stages.attempt(f"static-{fam}", f"Table I static {label} columns",
-                                lambda fam=fam: _stage_static(out, rig, config, fam))
-        if result is not None:
-            static[fam] = result
-    for fam in config.patterns:
-        label = PATTERN_LABELS.get(fam, fam)
-        result = stages.attempt(f"dynamic-{fam}", f"Table I dynamic {label} columns",
-                                lambda fam=fam: _stage_dynamic(out, rig, config, fam))
-        if result is not None:
-            dynamic[fam] = result
+    for kind, cells, stage in (("static", static, _stage_static),
+                               ("dynamic", dynamic, _stage_dynamic)):
+        for fam in config.patterns:
+            label = PATTERN_LABELS.get(fam, fam)
+            result = stages.attempt(f"{kind}-{fam}", f"Table I {kind} {label} columns",
+                                    lambda fam=fam, stage=stage: stage(out, rig, config, fam))
+            if result is not None:
+                cells[fam] = result
     fig1 = stages.attempt("fig1", "Fig. 1 and its table", lambda: _stage_fig1(out, rig, config))
     offb = stages.attempt("offbaseline", "the projector on / off the baseline table",
                           lambda: _stage_offbaseline(out, rig, config))
