@@ -25,6 +25,8 @@ COMMANDS = {
     "eval": "evaluate",
     "reproduce": "reproduce",
     "cache": "cache",
+    "bench": "bench",
+    "compare": "compare",
 }
 
 

@@ -23,9 +23,10 @@ import numpy as np
 from tqdm import tqdm
 
 import scenes
-from experiments import metrics, report, visualize
+from experiments import metrics, report, runner, visualize
 from experiments.figures import PATTERN_LABELS
 from experiments.pointcloud import disparity_to_ply, disparity_to_points, render_points
+from experiments.runner import gt_arrays, moving_mask, patterns_for_rig, sideways_mask, to_float
 from experiments.stages import StageStore, code_fingerprint
 from sim import patterns as pattern_lib
 from sim.capture import Capture
@@ -123,24 +124,6 @@ class ReproduceConfig:
         return d
 
 
-def _to_float(images: np.ndarray) -> np.ndarray:
-    """Sensor DN (uint8/uint16) -> float32 in [0, 1]."""
-    scale = 255.0 if images.dtype == np.uint8 else 65535.0
-    return images.astype(np.float32) / np.float32(scale)
-
-
-def _patterns(family: str, rig: Rig, seed: int) -> PatternSet:
-    """The pattern set ``family`` ("single-shot" = the one-image SNB of Fig. 6c) for
-    ``rig``'s projector, with the default 4-px stripes and 2-px bands scaled to its size."""
-    p = rig.projector
-    stripe = max(1, round(4 * p.width / 1024))
-    if family == "single-shot":
-        return pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
-                                           band_px=max(1, round(2 * p.width / 1024)))
-    return pattern_lib.pattern_set(family, width=p.width, height=p.height, stripe_px=stripe,
-                                   seed=seed)
-
-
 def _capture(scene_name: str, rig: Rig, images: PatternSet | None, n_frames: int,
              config: ReproduceConfig, seed, sensor: SensorModel | None = None,
              frames: int | None = None) -> Capture:
@@ -155,12 +138,6 @@ def _scores(est: np.ndarray, gt_disp: np.ndarray, mask: np.ndarray, rig: Rig) ->
     keep = ("coverage", "rms", "avgerr", "bad_0_5", "bad_1_0", "bad_2_0", "bad_4_0",
             "invalid", "totbad_1_0", "a90", "d1", "depth_rms_m", "n_evaluated", "n_estimated")
     return {k: res[k] for k in keep if k in res}
-
-
-def _gt_arrays(capture: Capture, frame: int) -> tuple[np.ndarray, np.ndarray]:
-    g = capture.gt_left[frame]
-    disp = np.where(np.isfinite(g.disparity), g.disparity, np.nan).astype(np.float32)
-    return disp, g.mask()
 
 
 def _dataset_files(out: Path, dataset: Path) -> list[str]:
@@ -184,9 +161,9 @@ def _match_st(left: np.ndarray, right: np.ndarray, rig: Rig, config: ReproduceCo
 def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Static scene: per w_t the trial-0 map's scores, and the stddev over trials."""
     wt_max = max(config.wt_values)
-    images = _patterns(family, rig, config.seed)
+    images = patterns_for_rig(family, rig, seed=config.seed)
     cap = _capture(config.scene_static, rig, images, wt_max, config, seed=(config.seed, 0))
-    gt, mask = _gt_arrays(cap, 0)
+    gt, mask = gt_arrays(cap, 0)
     ds = write_dataset(cap, out / "datasets" / f"static-{family}")
     files = _dataset_files(out, ds)
     # the trial-0 maps are scored; the spread over trials is streamed (memory does not grow
@@ -195,7 +172,7 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     for trial in tqdm(range(config.trials), desc=f"static {family}", unit="trial",
                       leave=False):
         c = cap if trial == 0 else cap.redraw(seed=(config.seed, trial))
-        left, right = _to_float(c.left), _to_float(c.right)
+        left, right = to_float(c.left), to_float(c.right)
         for wt in config.wt_values:
             disp = _match_st(left[:wt], right[:wt], rig, config, wt)
             spread[wt].add(disp)
@@ -223,15 +200,15 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
 
 def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Dynamic scene: per w_t the pooled scores over the scored frames, and each frame's."""
-    images = _patterns(family, rig, config.seed)
+    images = patterns_for_rig(family, rig, seed=config.seed)
     n = config.dynamic_frames
     cap = _capture(config.scene_dynamic, rig, images, n, config, seed=(config.seed, 1000),
                    frames=n)
     ds = write_dataset(cap, out / "datasets" / f"dynamic-{family}")
-    left, right = _to_float(cap.left), _to_float(cap.right)
+    left, right = to_float(cap.left), to_float(cap.right)
     first = first_scored_frame(config.wt_values)
     scored = list(range(first, n))
-    moving = {f: _moving_mask(cap, f, first + 1) for f in scored}
+    moving = {f: moving_mask(cap, f, first + 1) for f in scored}
     files = _dataset_files(out, ds)
     cells = {}
     for wt in tqdm(config.wt_values, desc=f"dynamic {family}", unit="w_t", leave=False):
@@ -241,7 +218,7 @@ def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
         per_frame = {}
         ests, gts, masks = [], [], []
         for f in scored:
-            gt, mask = _gt_arrays(cap, f)
+            gt, mask = gt_arrays(cap, f)
             name = f"maps/dynamic/{family}_wt{wt}/{f:04d}.pfm"
             write_pfm(out / name, seq[f])
             files.append(name)
@@ -264,23 +241,9 @@ def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     return cells, files
 
 
-def _moving_mask(cap: Capture, frame: int, span: int) -> np.ndarray:
-    """Mask (255 = scored) of evaluated pixels of ``frame`` whose GT disparity differs by more
-    than 0.5 px (or appears / disappears) in any of the ``span`` frames ending at ``frame``:
-    where a temporal window of that length sees the scene move."""
-    gt, mask = _gt_arrays(cap, frame)
-    changed = np.zeros(gt.shape, bool)
-    for g in range(max(0, frame - span + 1), frame):
-        other, _ = _gt_arrays(cap, g)
-        both = np.isfinite(gt) & np.isfinite(other)
-        changed |= (np.isfinite(gt) != np.isfinite(other))
-        changed[both] |= np.abs(gt[both] - other[both]) > 0.5
-    return np.where((mask == 255) & changed, 255, 0).astype(np.uint8)
-
-
 def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 1: block stereo, passive (ambient only) vs the single-shot SNB pattern."""
-    single = _patterns("single-shot", rig, config.seed)
+    single = patterns_for_rig("single-shot", rig, seed=config.seed)
     dark = None  # the projector off
     passive_sensor = replace(config.sensor, ambient=config.passive_ambient)
     results, files = {}, []
@@ -288,8 +251,8 @@ def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
                                  ("single_shot", single, config.sensor)):
         cap = _capture(config.scene_static, rig, images, 1, config, seed=(config.seed, 2000),
                        sensor=sensor)
-        gt, mask = _gt_arrays(cap, 0)
-        left, right = _to_float(cap.left[0]), _to_float(cap.right[0])
+        gt, mask = gt_arrays(cap, 0)
+        left, right = to_float(cap.left[0]), to_float(cap.right[0])
         disp = block_match(left, right, rig.ndisp, window=config.block_window, lr_check=True,
                            lr_tolerance=config.lr_tolerance, subpixel=True)
         ds = write_dataset(cap, out / "datasets" / f"fig1-{name}")
@@ -308,32 +271,25 @@ def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
     return results, files
 
 
-def _sideways_mask(cap: Capture) -> np.ndarray:
-    """Mask (255 = evaluated) of the pixels on surfaces facing sideways (|n_x| > 0.8)."""
-    g = cap.gt_left[0]
-    side = np.abs(g.normals[..., 0]) > 0.8
-    return np.where(g.evaluated & side, 255, 0).astype(np.uint8)
-
-
 def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> tuple:
     """Single-shot SNB (block stereo) and space-time SNB (w_t = 3) with the projector moved by
     ``offset`` (metres), scored on the wall facing sideways; returns (entry, files)."""
     r = Rig.default(config.scale, projector_offset=offset)
-    single = _patterns("single-shot", r, config.seed)
+    single = patterns_for_rig("single-shot", r, seed=config.seed)
     entry, files = {"projector_offset_m": [float(v) for v in offset]}, []
     cap = _capture(config.scene_offbaseline, r, single, 1, config, seed=(config.seed, 3000))
-    gt, _ = _gt_arrays(cap, 0)
-    side = _sideways_mask(cap)
-    disp = block_match(_to_float(cap.left[0]), _to_float(cap.right[0]), r.ndisp,
+    gt, _ = gt_arrays(cap, 0)
+    side = sideways_mask(cap)
+    disp = block_match(to_float(cap.left[0]), to_float(cap.right[0]), r.ndisp,
                        window=config.block_window, lr_check=True,
                        lr_tolerance=config.lr_tolerance, subpixel=True)
     name = f"maps/offbaseline/{tag}_single_shot.pfm"
     write_pfm(out / name, disp)
     files.append(name)
     entry["single_shot"] = dict(_scores(disp, gt, side, r), map=name)
-    snb = _patterns("snb", r, config.seed)
+    snb = patterns_for_rig("snb", r, seed=config.seed)
     cap = _capture(config.scene_offbaseline, r, snb, 3, config, seed=(config.seed, 3001))
-    disp = _match_st(_to_float(cap.left), _to_float(cap.right), r, config, 3)
+    disp = _match_st(to_float(cap.left), to_float(cap.right), r, config, 3)
     name = f"maps/offbaseline/{tag}_spacetime_snb_wt3.pfm"
     write_pfm(out / name, disp)
     files.append(name)
@@ -361,10 +317,10 @@ def _stage_offbaseline(out: Path, rig: Rig, config: ReproduceConfig):
 
 def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 8f: a point cloud of thin structures reconstructed with SNB, w_t = 3."""
-    snb = _patterns("snb", rig, config.seed)
+    snb = patterns_for_rig("snb", rig, seed=config.seed)
     cap = _capture(config.scene_cloud, rig, snb, 3, config, seed=(config.seed, 4000))
-    gt, mask = _gt_arrays(cap, 0)
-    disp = _match_st(_to_float(cap.left), _to_float(cap.right), rig, config, 3)
+    gt, mask = gt_arrays(cap, 0)
+    disp = _match_st(to_float(cap.left), to_float(cap.right), rig, config, 3)
     pfm, ply, png = "maps/fig8f_snb_wt3.pfm", "figures/fig8f_points.ply", "figures/fig8f.png"
     write_pfm(out / pfm, disp)
     disparity_to_ply(out / ply, disp, rig.calib(), image=cap.left[0])
@@ -437,7 +393,7 @@ def check_inputs(config: ReproduceConfig) -> None:
             raise InputError("patterns", f"unknown pattern family {family!r}; pass some of "
                                          f"{', '.join(pattern_lib.FAMILIES)}")
         try:
-            _patterns(family, rig, config.seed)
+            patterns_for_rig(family, rig, seed=config.seed)
         except ValueError as exc:
             raise InputError("scale", f"the {family} pattern does not fit the "
                                       f"{rig.projector.width}x{rig.projector.height} "
@@ -522,7 +478,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
 
     code = code_fingerprint([Path(scenes.__file__).parent, Path(sim.__file__).parent,
                              Path(stereo.__file__).parent, Path(metrics.__file__),
-                             Path(__file__)])
+                             Path(runner.__file__), Path(__file__)])
     # the output folder is not a setting: a copied or moved results folder resumes
     settings = {k: v for k, v in config.to_dict().items() if k != "out"}
     stages = StageStore(out, settings, version=VERSION, code=code, label="reproduce")

@@ -311,14 +311,16 @@ class Rig:
 
     @classmethod
     def default(cls, scale: float = 1.0, *, baseline: float = 0.10,
-                projector_offset=(0.0, 0.0, 0.0), brightness: float = 1.0,
-                ndisp: int | None = None) -> Rig:
+                projector_offset=(0.0, 0.0, 0.0), projector_roll_deg: float = 0.0,
+                brightness: float = 1.0, ndisp: int | None = None) -> Rig:
         """The contract's rig (see the module docstring), optionally scaled or modified.
 
         scale: multiplies every resolution and focal length (0.25 -> 160 x 120 cameras,
         256 x 192 projector); ndisp scales with it unless given. baseline: metres, right camera
         at (+baseline, 0, 0). projector_offset: (dx, dy, dz) metres added to the projector's
         position (baseline / 2, 0, 0); (0, -0.08, 0) puts it 8 cm above the baseline.
+        projector_roll_deg: turns the projector about its optical axis (degrees, from +x
+        towards +y: positive turns its stripes clockwise as the cameras see them).
         """
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"scale must be > 0, got {scale!r}")
@@ -337,8 +339,18 @@ class Rig:
         k = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
         left = Camera(k, w, h, name="left")
         right = Camera(k, w, h, t=np.array([-baseline, 0.0, 0.0]), name="right")
+        if not np.isfinite(projector_roll_deg):
+            raise ValueError(f"projector_roll_deg must be a finite angle in degrees, got "
+                             f"{projector_roll_deg!r}")
         pos = np.array([baseline / 2, 0.0, 0.0]) + off
-        proj = Projector(wp, hp, 960.0 * scale, t=-pos, brightness=brightness)
+        if projector_roll_deg == 0:
+            proj = Projector(wp, hp, 960.0 * scale, t=-pos, brightness=brightness)
+        else:
+            a = math.radians(projector_roll_deg)
+            # world -> projector: the projector's x axis is the world's turned by +a about z
+            r = np.array([[math.cos(a), math.sin(a), 0.0], [-math.sin(a), math.cos(a), 0.0],
+                          [0.0, 0.0, 1.0]])
+            proj = Projector(wp, hp, 960.0 * scale, R=r, t=-r @ pos, brightness=brightness)
         if ndisp is None:
             ndisp = max(2, math.ceil(64 * scale))
         return cls(left, right, proj, ndisp=ndisp)

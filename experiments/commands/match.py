@@ -79,8 +79,17 @@ def add_arguments(parser):
     parser.epilog = (f"engines (--engine):\n{_listing(engines)}\n\n"
                      f"costs (--cost):\n{_listing(costs)}")
     parser.add_argument("dataset", help="dataset folder (calib.txt, im0/im1 images)")
-    parser.add_argument("--engine", required=True, metavar="NAME",
-                        help=f"stereo engine: {', '.join(engines)} (listed below)")
+    parser.add_argument("--engine", default=None, metavar="NAME",
+                        help=f"stereo engine: {', '.join(engines)} (listed below), or "
+                             "module:function, a function of your own: fn(left, right, "
+                             "max_disp, **options) with float32 (T, H, W) stacks in [0, 1], "
+                             "returning (H, W) disparity with NaN where none")
+    parser.add_argument("--engine-cmd", default=None, metavar="COMMAND",
+                        help="an external program instead of --engine, run as COMMAND with "
+                             "{left} {right} (PNG of the first frame), {left_dir} {right_dir} "
+                             "(folders of every frame), {out} (the PFM it must write), "
+                             "{max_disp}, {calib}, {frames} filled in; e.g. "
+                             "\"./my_stereo {left} {right} {out}\"")
     parser.add_argument("--out", required=True, help="output PFM (NaN written as INF)")
     parser.add_argument("--max-disp", type=positive_int, default=None,
                         help="disparities d < MAX are searched (default: calib.txt ndisp)")
@@ -164,12 +173,18 @@ def _write_ply(args, ds, disp) -> None:
 
 def run(args) -> int:
     from experiments.commands import input_folder, output_file, reading, writing
+    from experiments.external_engines import COMMAND_PREFIX, resolve_engine
     from sim.dataset import CALIB, load_dataset
     from sim.formats import write_json, write_pfm
 
-    engines, costs, run_engine = _registries()
-    if args.engine not in engines:
-        raise ValueError(f"unknown --engine {args.engine!r}; pass one of {', '.join(engines)}")
+    engines, costs, _ = _registries()
+    if (args.engine is None) == (args.engine_cmd is None):
+        raise ValueError("pass --engine NAME (or module:function) or --engine-cmd COMMAND, "
+                         "one of them")
+    engine_name = args.engine or COMMAND_PREFIX + args.engine_cmd
+    if args.engine is not None and ":" not in args.engine and args.engine not in engines:
+        raise ValueError(f"unknown --engine {args.engine!r}; pass one of {', '.join(engines)} "
+                         "or module:function")
     if args.cost is not None and args.cost not in costs:
         raise ValueError(f"unknown --cost {args.cost!r}; pass one of {', '.join(costs)}")
     input_folder(args.dataset, "dataset")
@@ -181,22 +196,27 @@ def run(args) -> int:
     if args.max_depth is not None:
         if not args.ply:
             raise ValueError("--max-depth clips the point cloud: pass --ply FILE with it")
-    spacetime = bool(getattr(engines[args.engine], "spacetime", False))
+    engine = resolve_engine(engine_name)
+    spacetime = engine.spacetime is not False  # external engines take the frames given
     window = args.window
     n_t = None
-    if spacetime:
+    if engine.spacetime is None and args.frames is None and (window is None or len(window) == 2):
+        n_t = 1  # an external engine gets one frame unless told more
+    elif spacetime:
         wt = window[2] if window is not None and len(window) == 3 else None
         if args.frames is not None and wt is not None and args.frames != wt:
             raise ValueError(f"--frames {args.frames} disagrees with --window's {wt} frames; "
                              "pass one of them")
         n_t = args.frames if args.frames is not None else wt
     elif args.frames not in (None, 1) or (window is not None and len(window) == 3):
-        raise ValueError(f"engine {args.engine!r} is spatial: it matches one frame; drop "
+        raise ValueError(f"engine {engine.name!r} is spatial: it matches one frame; drop "
                          "--frames and pass a 2-number --window such as 5x5")
 
     need = args.start + (n_t if (spacetime and n_t) else 1)
     with reading(args.dataset):
         ds = load_dataset(args.dataset, frames=None if (spacetime and n_t is None) else need)
+    if engine.name.startswith(COMMAND_PREFIX):
+        engine = resolve_engine(engine_name, calib=ds.calib)
     if ds.n_frames < need:
         raise ValueError(f"{ds.path}: needs frames {args.start}..{need - 1} but has "
                          f"{ds.n_frames} (0..{ds.n_frames - 1}); pass a smaller --start or "
@@ -229,11 +249,17 @@ def run(args) -> int:
     if args.min_disp is not None:
         options["min_disp"] = args.min_disp
 
+    if engine.options is not None:
+        for key in options:
+            if key not in engine.options:
+                raise ValueError(f"engine {engine.name!r} has no option {key!r}; it takes "
+                                 f"{', '.join(engine.options)}")
+
     def match(lft, rgt):
         try:
-            return run_engine(args.engine, lft, rgt, max_disp=max_disp, **options)
+            return engine.run(lft, rgt, max_disp=max_disp, **options)
         except TypeError as exc:  # an --opt value of the wrong kind
-            raise ValueError(f"engine {args.engine!r} rejected its options {options}: "
+            raise ValueError(f"engine {engine.name!r} rejected its options {options}: "
                              f"{str(exc).splitlines()[0]}") from None
 
     # The first call pays one-time costs (numba compiling or loading its cache): it runs on a
@@ -248,7 +274,8 @@ def run(args) -> int:
     seconds = time.perf_counter() - t0
     disp = np.asarray(disp, dtype=np.float32)
     if disp.shape != ds.shape:
-        raise ValueError(f"engine {args.engine!r} returned shape {disp.shape}, expected {ds.shape}")
+        raise ValueError(f"engine {engine.name!r} returned shape {disp.shape}, expected "
+                         f"{ds.shape}")
 
     out = Path(args.out)
     with writing("--out", out):
@@ -259,7 +286,7 @@ def run(args) -> int:
     hypotheses = w * h * n_disp * n_frames
     rate = hypotheses / seconds if seconds > 0 else float("inf")
     cov = float(np.mean(np.isfinite(disp)))
-    print(f"{args.engine}: {w}x{h}, {n_disp} disparities ({min_disp}..{max_disp - 1}), "
+    print(f"{engine.name}: {w}x{h}, {n_disp} disparities ({min_disp}..{max_disp - 1}), "
           f"{n_frames} frame(s), options {options}; {cov:.1%} of pixels estimated")
     print(f"time: {seconds * 1e3:.3g} ms per run after a warm-up call, {rate:.3g} hypotheses/s "
           f"(W*H*disparities*frames / time); warm-up call on the top {rows} rows "
@@ -270,14 +297,14 @@ def run(args) -> int:
 
         with writing("--png", out.with_suffix(".png")):
             png = save_disparity_png(out.with_suffix(".png"), disp, vmin=0, vmax=max_disp,
-                                     title=f"{args.engine} on {ds.path.name}")
+                                     title=f"{engine.name} on {ds.path.name}")
         print(f"wrote {png}")
     if args.ply:
         with writing("--ply", args.ply):
             _write_ply(args, ds, disp)
     if args.json:
         record = {
-            "engine": args.engine, "dataset": str(ds.path), "out": str(out),
+            "engine": engine.name, "dataset": str(ds.path), "out": str(out),
             "width": w, "height": h, "min_disp": min_disp, "max_disp": max_disp,
             "disparities": n_disp, "frames": n_frames, "start": args.start,
             "options": options, "time_s": seconds, "first_call_s": first_call_s,

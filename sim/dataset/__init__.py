@@ -23,8 +23,19 @@ written one. ``capture.json`` lists every other file with its size and sha256;
 
 Formats (PFM, PNG, calib.txt, PLY, JSON) are in :mod:`sim.formats`. :func:`load_dataset` also
 reads plain Middlebury 2014 folders (``im0.png``, ``im1.png``, ``calib.txt``, ...).
+:mod:`~sim.dataset.foreign` reads the ground truth alone, for scoring, from our folders,
+MiddEval3, Middlebury 2014 and KITTI (:func:`load_ground_truth`), and KITTI's 16-bit PNGs.
 """
 
+from sim.dataset.foreign import (
+    GroundTruth,
+    ground_truth_layout,
+    kitti_png_values,
+    load_ground_truth,
+    read_estimate,
+    read_kitti_disparity,
+    write_kitti_disparity,
+)
 from sim.dataset.names import (
     CALIB,
     CAPTURE_JSON,
@@ -69,5 +80,7 @@ __all__ = [
     "FRAME_DIGITS", "frame_file", "SearchRangeCheck", "check_search_range",
     "gt_disparity_bounds", "write_dataset", "Dataset", "load_dataset", "to_grey_float",
     "file_record", "dataset_files", "file_list", "verify_dataset", "write_file_list",
-    "write_sealed_json", "sealed_json_intact",
+    "write_sealed_json", "sealed_json_intact", "GroundTruth", "load_ground_truth",
+    "ground_truth_layout", "read_estimate", "read_kitti_disparity", "write_kitti_disparity",
+    "kitti_png_values",
 ]

@@ -1,0 +1,260 @@
+"""Compare two benchmark results (``activestereo bench`` JSON): every change, and whether
+any is a regression beyond its tolerance.
+
+Accuracy metrics are compared per (case, engine, region) against absolute tolerances (a rate
+as a fraction, an error in px); speed as the ratio of an engine's minimum time to OpenCV's on
+the same case (``timing.ratio_min_to``; ``statistic: median`` for ``ratio_to``), against a
+looser relative tolerance, and only when both
+runs come from machines with the same number of cores (other machines: shown, never a
+failure). A (case, engine) of the baseline missing from the new run is a regression.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["DEFAULT_TOLERANCES", "Change", "load_results", "load_tolerances", "compare",
+           "changes_markdown", "changes_text"]
+
+#: metric -> +1 if higher is better, -1 if lower is better
+DIRECTION = {"correct": +1, "coverage": +1, "bad_0_5": -1, "bad_1_0": -1, "bad_2_0": -1,
+             "bad_4_0": -1, "invalid": -1, "totbad_1_0": -1, "rms": -1, "avgerr": -1, "a90": -1,
+             "d1": -1, "depth_rms_m": -1}
+
+DEFAULT_TOLERANCES = {
+    # absolute: fractions (0.005 = half a percentage point), px, metres
+    "accuracy": {"correct": 0.005, "coverage": 0.005, "bad_1_0": 0.005, "bad_2_0": 0.005,
+                 "rms": 0.05, "avgerr": 0.02, "depth_rms_m": 0.002},
+    "regions": ["nonocc", "all", "moving", "sideways"],
+    # relative: the new ratio to the reference may be up to this fraction larger
+    # the ratio of the minimum times: a busy machine slows single runs, rarely all of them
+    "speed": {"ratio": 0.5, "references": ["opencv-sgbm"], "statistic": "min"},
+}
+
+
+@dataclass(frozen=True)
+class Change:
+    """One compared number: ``kind`` "accuracy" or "speed"; ``verdict`` "regression",
+    "improvement", "within tolerance", "unchanged", "missing", "new" or "not compared"."""
+
+    case: str
+    engine: str
+    region: str
+    metric: str
+    base: float | None
+    new: float | None
+    tolerance: float | None
+    kind: str
+    verdict: str
+
+    @property
+    def regression(self) -> bool:
+        return self.verdict in ("regression", "missing")
+
+
+def load_results(path: str | Path) -> dict:
+    """A bench results JSON, checked to have ``results`` with case / engine / metrics."""
+    import json
+
+    path = Path(path)
+    try:
+        record = json.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: not JSON ({exc}); pass a file written by activestereo "
+                         "bench") from None
+    results = record.get("results") if isinstance(record, dict) else None
+    if not isinstance(results, list) or not all(
+            isinstance(r, dict) and {"case", "engine", "metrics"} <= set(r) for r in results):
+        raise ValueError(f"{path}: not a bench result (no 'results' list of case / engine / "
+                         "metrics entries); pass a file written by activestereo bench")
+    return record
+
+
+def load_tolerances(path: str | Path | None) -> dict:
+    """:data:`DEFAULT_TOLERANCES` updated by the YAML or JSON file ``path`` (its
+    ``accuracy`` / ``speed`` mappings merge into the defaults; ``regions`` replaces them)."""
+    tol = {"accuracy": dict(DEFAULT_TOLERANCES["accuracy"]),
+           "regions": list(DEFAULT_TOLERANCES["regions"]),
+           "speed": dict(DEFAULT_TOLERANCES["speed"])}
+    if path is None:
+        return tol
+    from scenes.spec import parse_yaml
+
+    path = Path(path)
+    try:
+        data = parse_yaml(path.read_text(), str(path))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if not isinstance(data, Mapping) or set(data) - {"accuracy", "speed", "regions"}:
+        raise ValueError(f"{path}: tolerances are a mapping with accuracy, speed and regions")
+    for metric, value in (data.get("accuracy") or {}).items():
+        if metric not in DIRECTION:
+            raise ValueError(f"{path}: accuracy: unknown metric {metric!r}; known: "
+                             f"{', '.join(DIRECTION)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+            raise ValueError(f"{path}: accuracy.{metric}: expected a number >= 0, got "
+                             f"{value!r}")
+        tol["accuracy"][metric] = float(value)
+    speed = data.get("speed") or {}
+    if "ratio" in speed:
+        v = speed["ratio"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
+            raise ValueError(f"{path}: speed.ratio: expected a number >= 0, got {v!r}")
+        tol["speed"]["ratio"] = float(v)
+    if "statistic" in speed:
+        if speed["statistic"] not in ("min", "median"):
+            raise ValueError(f"{path}: speed.statistic: expected min or median, got "
+                             f"{speed['statistic']!r}")
+        tol["speed"]["statistic"] = speed["statistic"]
+    if "references" in speed:
+        tol["speed"]["references"] = [str(r) for r in speed["references"]]
+    if "regions" in data:
+        tol["regions"] = [str(r) for r in data["regions"]]
+    return tol
+
+
+def _number(v) -> float | None:
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+
+def _accuracy(case, engine, region, metric, base, new, tol) -> Change:
+    b, n = _number(base), _number(new)
+    if b is None and n is None:
+        verdict = "unchanged"
+    elif b is None or n is None:
+        verdict = "regression" if n is None else "improvement"
+    else:
+        worse = (b - n) * DIRECTION[metric]  # > 0: the new run is worse
+        if worse == 0:
+            verdict = "unchanged"
+        elif worse > tol + 1e-12:
+            verdict = "regression"
+        elif -worse > tol + 1e-12:
+            verdict = "improvement"
+        else:
+            verdict = "within tolerance"
+    return Change(case, engine, region, metric, b, n, tol, "accuracy", verdict)
+
+
+def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> list[Change]:
+    """Every compared number of ``new`` against ``base`` (records of :func:`load_results`),
+    in the baseline's order, then what only the new run has."""
+    tol = tolerances or load_tolerances(None)
+    new_by = {(r["case"], r["engine"]): r for r in new["results"]}
+    base_keys = {(r["case"], r["engine"]) for r in base["results"]}
+    same_machine = (new.get("machine", {}).get("cores") == base.get("machine", {}).get("cores"))
+    changes = []
+    for b in base["results"]:
+        key = (b["case"], b["engine"])
+        n = new_by.get(key)
+        if n is None:
+            changes.append(Change(*key, "-", "-", None, None, None, "accuracy", "missing"))
+            continue
+        for region in tol["regions"]:
+            if region not in b["metrics"]:
+                continue
+            if region not in n["metrics"]:
+                changes.append(Change(*key, region, "-", None, None, None, "accuracy",
+                                      "missing"))
+                continue
+            for metric, t in tol["accuracy"].items():
+                if metric in b["metrics"][region]:
+                    changes.append(_accuracy(*key, region, metric, b["metrics"][region][metric],
+                                             n["metrics"][region].get(metric), t))
+        field = "ratio_min_to" if tol["speed"].get("statistic", "min") == "min" else "ratio_to"
+        for ref in tol["speed"]["references"]:
+            br = b.get("timing", {}).get(field, {}).get(ref)
+            nr = n.get("timing", {}).get(field, {}).get(ref)
+            if br is None or nr is None or b["engine"] == ref:
+                continue
+            limit = tol["speed"]["ratio"]
+            if not same_machine:
+                verdict = "not compared"
+            elif nr > br * (1 + limit):
+                verdict = "regression"
+            elif nr < br / (1 + limit):
+                verdict = "improvement"
+            else:
+                verdict = "within tolerance" if nr != br else "unchanged"
+            stat = "min time" if field == "ratio_min_to" else "time"
+            changes.append(Change(*key, "-", f"{stat} / {ref}", br, nr, limit, "speed",
+                                  verdict))
+    for key in new_by:
+        if key not in base_keys:
+            changes.append(Change(*key, "-", "-", None, None, None, "accuracy", "new"))
+    return changes
+
+
+def _fmt(change: Change, value: float | None) -> str:
+    if value is None:
+        return "-"
+    if change.kind == "speed":
+        return f"{value:.2f}x"
+    if change.metric in ("rms", "avgerr", "a90"):
+        return f"{value:.3f} px"
+    if change.metric == "depth_rms_m":
+        return f"{value * 1000:.1f} mm"
+    return f"{100 * value:.2f} %"
+
+
+def _tol(change: Change) -> str:
+    if change.tolerance is None:
+        return "-"
+    if change.kind == "speed":
+        return f"x{1 + change.tolerance:g}"
+    if change.metric in ("rms", "avgerr", "a90"):
+        return f"{change.tolerance:g} px"
+    if change.metric == "depth_rms_m":
+        return f"{change.tolerance * 1000:g} mm"
+    return f"{100 * change.tolerance:g} pt"
+
+
+def _shown(changes, everything: bool) -> list[Change]:
+    """The changes worth a line: every accuracy number that moved, and speed beyond its
+    tolerance (timings always move a little); all with ``everything``."""
+    quiet = ("unchanged",)
+    return [c for c in changes if everything or (
+        c.verdict not in quiet and not (c.kind == "speed" and c.verdict in (
+            "within tolerance", "not compared")))]
+
+
+def changes_markdown(changes: list[Change], *, new_name: str = "new",
+                     base_name: str = "baseline", everything: bool = False) -> str:
+    """A Markdown report for a pull request: the verdict, then a table of every changed
+    number (every number with ``everything``)."""
+    bad = [c for c in changes if c.regression]
+    head = (f"**{len(bad)} regression(s)** of {new_name} against {base_name}" if bad
+            else f"No regression of {new_name} against {base_name}")
+    shown = _shown(changes, everything)
+    lines = [head + f" ({len(changes)} numbers compared, {len(shown)} shown: accuracy that "
+                    "changed, speed beyond its tolerance).", ""]
+    if shown:
+        lines += ["| case | engine | region | metric | baseline | new | tolerance | verdict |",
+                  "|---|---|---|---|---:|---:|---:|---|"]
+        for c in shown:
+            verdict = f"**{c.verdict}**" if c.regression else c.verdict
+            lines.append(f"| {c.case} | {c.engine} | {c.region} | {c.metric} | "
+                         f"{_fmt(c, c.base)} | {_fmt(c, c.new)} | {_tol(c)} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
+def changes_text(changes: list[Change], *, everything: bool = False) -> str:
+    """A plain-text table of the changed numbers (all with ``everything``) and a verdict."""
+    shown = _shown(changes, everything)
+    rows = [(c.case, c.engine, c.region, c.metric, _fmt(c, c.base), _fmt(c, c.new), _tol(c),
+             c.verdict.upper() if c.regression else c.verdict) for c in shown]
+    header = ("case", "engine", "region", "metric", "baseline", "new", "tolerance", "verdict")
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *rows, strict=True)]
+    lines = ["  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
+             for row in (header, *rows)] if rows else []
+    bad = sum(c.regression for c in changes)
+    lines.append(f"{bad} regression(s), {sum(c.verdict == 'improvement' for c in changes)} "
+                 f"improvement(s), {len(changes)} numbers compared"
+                 + ("" if everything else f", {len(shown)} shown (accuracy that changed, "
+                                          "speed beyond its tolerance)"))
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,322 @@
+"""The point runner, external engines, `bench` and `compare`, on tiny renders."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import scenes
+import stereo
+from experiments import bench, compare, runner
+from experiments.cli import main
+from experiments.metrics import evaluate_disparity, evaluate_frames
+from sim.render import render_capture
+from sim.rig import Rig
+
+TINY = 0.2  # 128 x 96 cameras
+
+
+# ---- points ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("params, words", [
+    ({"stripe": 3}, "unknown parameter 'stripe'"),
+    ({"wt": "x"}, "wt: expected an integer"),
+    ({"wt": 2.5}, "wt: expected an integer"),
+    ({"scale": 0}, "scale: expected a number > 0"),
+    ({"noise": 1}, "noise: expected true or false"),
+    ({"projector_offset": [0, 1]}, "projector_offset: expected a list of 3 numbers"),
+    ({"pattern": "zebra"}, "pattern: unknown family 'zebra'"),
+    ({"cost": "xor"}, "cost: unknown cost 'xor'"),
+    ({"engine": "nope"}, "unknown engine 'nope'"),
+    ({"engine": "bm", "wt": 3}, "wt: engine 'bm' matches one frame"),
+    ({"engine": "bm", "engine_options": {"window": [3, 3]}}, "engine_options"),
+    ({"spp": 3}, "spp: expected a perfect square"),
+    ({"scene": "table", "wall_slant_deg": 10}, "only for scene 'wall'"),
+    ({"frames": 2, "wt": 3}, "frames: 2 frames cannot fill a window of wt = 3"),
+])
+def test_check_point_refuses_with_one_line(params, words):
+    with pytest.raises(ValueError) as err:
+        runner.check_point(params)
+    assert words in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_check_point_fills_defaults_and_keys_are_stable():
+    p = runner.check_point({"engine": "bm"})
+    assert p["wt"] == 1 and p["window"] == [5, 5]
+    q = runner.check_point({})
+    assert q["wt"] == runner.SPACETIME_DEFAULT_WT and q["window"] == [5, 3]
+    assert list(p) == list(runner.PARAMETERS)
+    assert runner.point_key({"engine": "bm"}) == runner.point_key({"engine": "bm", "wt": 1})
+    assert runner.point_key({"engine": "bm"}) != runner.point_key({"engine": "sgm"})
+
+
+def test_run_point_equals_the_hand_pipeline():
+    """run_point's scores = render_capture + spacetime_match + evaluate_disparity by hand."""
+    row = runner.run_point({"scene": "table", "scale": TINY, "pattern": "snb", "wt": 3})
+    rig = Rig.default(TINY)
+    pats = runner.patterns_for_rig("snb", rig, seed=0)
+    cap = render_capture(scenes.load_scene("table"), rig, pats, n_frames=3, seed=0)
+    left, right = (c.astype(np.float32) / 255 for c in (cap.left, cap.right))
+    disp = stereo.spacetime_match(left, right, rig.ndisp, window=(5, 3, 3))
+    g = cap.gt_left[0]
+    gt = np.where(np.isfinite(g.disparity), g.disparity, np.nan).astype(np.float32)
+    ref = evaluate_disparity(disp, gt, g.mask(), calib=rig.calib())
+    for region in ("nonocc", "all"):
+        for key in ("coverage", "bad_1_0", "rms", "n_evaluated"):
+            assert row["metrics"][region][key] == pytest.approx(ref[region][key], rel=1e-12)
+        assert row["metrics"][region]["correct"] == pytest.approx(
+            1 - ref[region]["totbad_1_0"], rel=1e-12)
+    assert row["frames"] == [0] and row["status"] == "ok"
+    json.dumps(row, allow_nan=True)  # plain data
+
+
+def test_run_point_dynamic_pools_the_scored_frames():
+    """A moving scene: frames score_from.. each matched over its trailing window, pooled."""
+    p = {"scene": "table-moving", "scale": TINY, "pattern": "random", "wt": 2, "frames": 5,
+         "score_from": 3}
+    row = runner.run_point(p)
+    assert row["frames"] == [3, 4]
+    assert "moving" in row["metrics"]
+    rig = Rig.default(TINY)
+    cap = render_capture(scenes.load_scene("table-moving", frames=5), rig,
+                         runner.patterns_for_rig("random", rig, seed=0), n_frames=5, seed=0)
+    left, right = (c.astype(np.float32) / 255 for c in (cap.left, cap.right))
+    ests = np.stack([stereo.spacetime_match(left[f - 1:f + 1], right[f - 1:f + 1], rig.ndisp,
+                                            window=(5, 3, 2)) for f in (3, 4)])
+    gts = np.stack([np.where(np.isfinite(cap.gt_left[f].disparity), cap.gt_left[f].disparity,
+                             np.nan) for f in (3, 4)]).astype(np.float32)
+    masks = np.stack([cap.gt_left[f].mask() for f in (3, 4)])
+    ref = evaluate_frames(ests, gts, masks, calib=rig.calib())["nonocc"]
+    assert row["metrics"]["nonocc"]["bad_1_0"] == pytest.approx(ref["bad_1_0"], rel=1e-12)
+    assert row["metrics"]["nonocc"]["n_evaluated"] == ref["n_evaluated"]
+
+
+def test_projector_roll_turns_the_stripes():
+    """Rolled 90 degrees, the projector's vertical stripes light the wall in horizontal bands:
+    the image varies along y instead of x. The projector stays where it was."""
+    rolled = Rig.default(TINY, projector_roll_deg=90)
+    plain = Rig.default(TINY)
+    centre = lambda p: -p.R.T @ p.t  # noqa: E731
+    np.testing.assert_allclose(centre(rolled.projector), centre(plain.projector), atol=1e-12)
+    for rig, along, across in ((plain, 1, 0), (rolled, 0, 1)):
+        pats = runner.patterns_for_rig("snb", rig)
+        cap = render_capture(scenes.load_scene("wall"), rig, pats, n_frames=1)
+        img = cap.radiance_left[0][10:-10, 10:-10]
+        assert np.abs(np.diff(img, axis=along)).mean() > 5 * np.abs(
+            np.diff(img, axis=across)).mean()
+
+
+def test_slanted_wall_depth_follows_the_slant():
+    """wall_slant_deg turns the wall about the vertical through (x, z) = (0.137, 1.5) m: GT
+    depth along the centre row lies on z = 1.5 - (x - 0.137) tan(slant)."""
+    slant = math.radians(30)
+    p = runner.check_point({"scale": TINY, "wall_slant_deg": 30})
+    _, rig, cap = runner.render_point(p)
+    row = cap.gt_left[0].depth[cap.shape[0] // 2]
+    cx, f = rig.left.K[0, 2], rig.left.K[0, 0]
+    a = (np.arange(row.size) - cx) / f  # the ray x = a z
+    z = (1.5 + 0.137 * math.tan(slant)) / (1 + a * math.tan(slant))
+    ok = np.isfinite(row)
+    assert ok.sum() > 0.8 * row.size
+    np.testing.assert_allclose(row[ok], z[ok], rtol=1e-4)
+
+
+# ---- external engines -----------------------------------------------------------------------
+
+ENGINE_MODULE = """
+import numpy as np
+import stereo
+
+def match(left, right, max_disp, window=(5, 5), lr_check=True):
+    return stereo.block_match(left[0], right[0], max_disp, window=tuple(window[:2]),
+                              lr_check=lr_check)
+"""
+
+ENGINE_SCRIPT = """
+import sys
+import numpy as np
+import cv2
+import stereo
+from sim.formats import write_pfm
+
+left, right, out, ndisp = sys.argv[1:5]
+l = cv2.imread(left, cv2.IMREAD_UNCHANGED).astype(np.float32) / 255
+r = cv2.imread(right, cv2.IMREAD_UNCHANGED).astype(np.float32) / 255
+write_pfm(out, stereo.block_match(l, r, int(ndisp), window=(5, 5)))
+"""
+
+
+@pytest.fixture
+def external(tmp_path, monkeypatch):
+    (tmp_path / "my_engine.py").write_text(textwrap.dedent(ENGINE_MODULE))
+    (tmp_path / "my_engine_cli.py").write_text(textwrap.dedent(ENGINE_SCRIPT))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delitem(sys.modules, "my_engine", raising=False)
+    return tmp_path
+
+
+def test_external_engines_score_like_the_builtin(external):
+    """module:function and cmd: engines running block_match give the bm engine's scores."""
+    base = {"scene": "slanted", "scale": TINY, "pattern": "single-shot", "window": [5, 5]}
+    ref = runner.run_point({**base, "engine": "bm"})
+    fn = runner.run_point({**base, "engine": "my_engine:match"})
+    cmd = runner.run_point({**base, "engine": f"cmd:{sys.executable} my_engine_cli.py {{left}} "
+                                              "{right} {out} {max_disp}"})
+    no_lr = runner.run_point({**base, "engine": "my_engine:match", "lr_check": False})
+    assert no_lr["metrics"]["nonocc"]["coverage"] > ref["metrics"]["nonocc"]["coverage"]
+    for row in (fn, cmd):
+        for key in ("coverage", "bad_1_0", "rms", "n_estimated"):
+            assert row["metrics"]["nonocc"][key] == ref["metrics"]["nonocc"][key]
+
+
+def test_match_with_external_engines_then_eval_equals_builtin(external, capsys):
+    """`match --engine module:function` and `--engine-cmd` write the PFM that `match --engine
+    bm` writes (same options), so `eval` scores them the same."""
+    ds = external / "ds"
+    assert main(["render", "slanted", "--patterns", "single-shot", "--scale", str(TINY),
+                 "--out", str(ds), "--quiet"]) == 0
+    runs = {"bm": ["--engine", "bm", "--window", "5x5"],
+            "fn": ["--engine", "my_engine:match"],
+            "cmd": ["--engine-cmd", f"{sys.executable} my_engine_cli.py {{left}} {{right}} "
+                                    "{out} {max_disp}"]}
+    scores = {}
+    for name, opts in runs.items():
+        out = external / f"{name}.pfm"
+        assert main(["match", str(ds), "--out", str(out), *opts]) == 0
+        capsys.readouterr()
+        assert main(["eval", str(ds), str(out), "--print-json"]) == 0
+        scores[name] = json.loads(capsys.readouterr().out)["nonocc"]
+    assert scores["fn"] == scores["bm"] == scores["cmd"]
+
+
+@pytest.mark.parametrize("engine, words", [
+    ("no_such_module:fn", "cannot import 'no_such_module'"),
+    ("my_engine:nothing", "has no 'nothing'"),
+    ("cmd:prog {left} {right}", "has no {out}"),
+    ("cmd:prog {lft} {out}", "unknown placeholder"),
+])
+def test_external_engine_errors_are_one_line(external, engine, words):
+    with pytest.raises(ValueError) as err:
+        runner.check_point({"engine": engine})
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_failing_command_engine_names_the_status(external):
+    p = {"scene": "wall", "scale": TINY, "engine": f"cmd:{sys.executable} -c "
+         "\"import sys; sys.exit('no luck')\" {out}"}
+    with pytest.raises(ValueError, match="exited with status 1: no luck"):
+        runner.run_point(p)
+
+
+# ---- bench and compare ----------------------------------------------------------------------
+
+SUITE = """
+name: tiny
+description: two cases, three engines
+repeats: 2
+defaults: {scale: 0.2}
+cases:
+  - {name: wall-snb, scene: wall, pattern: snb}
+  - {name: slanted-single-shot, scene: slanted, pattern: single-shot}
+engines:
+  - {name: st, engine: spacetime, window: [5, 3]}
+  - {name: bm, engine: bm, window: [5, 5]}
+  - {name: opencv-bm, engine: opencv-bm, window: [5, 5]}
+  - {name: opencv-sgbm, engine: opencv-sgbm, window: [5, 5]}
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny_results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bench")
+    (root / "tiny.yaml").write_text(SUITE)
+    out = root / "results.json"
+    assert main(["bench", str(root / "tiny.yaml"), "--out", str(out), "--quiet",
+                 "--history", str(root / "history.jsonl")]) == 0
+    return root, out
+
+
+def test_bench_scores_each_engine_like_run_point(tiny_results):
+    _, out = tiny_results
+    record = json.loads(out.read_text())
+    assert {(r["case"], r["engine"]) for r in record["results"]} == {
+        (c, e) for c in ("wall-snb", "slanted-single-shot")
+        for e in ("st", "bm", "opencv-bm", "opencv-sgbm")}
+    for r in record["results"]:
+        row = runner.run_point(r["params"])
+        assert r["metrics"] == json.loads(json.dumps(row["metrics"]).replace("NaN", "null"))
+        t = r["timing"]
+        assert len(t["ms_all"]) == 2 and t["ms_min"] <= t["ms_median"]
+        assert t["ratio_to"]["opencv-sgbm"] == pytest.approx(
+            t["ms_median"] / next(q["timing"]["ms_median"] for q in record["results"]
+                                  if q["case"] == r["case"] and q["engine"] == "opencv-sgbm"))
+    assert record["suite"] == "tiny" and record["mitsuba_variant"]
+    assert record["machine"]["cores"] >= 1
+
+
+def test_bench_history_is_appended_and_plotted(tiny_results):
+    root, _ = tiny_results
+    lines = (root / "history.jsonl").read_text().splitlines()
+    assert len(lines) == 1
+    assert "wall-snb/st" in json.loads(lines[0])["results"]
+    assert (root / "history.png").stat().st_size > 1000
+
+
+def test_compare_passes_identical_and_fails_worse(tiny_results, tmp_path, capsys):
+    _, out = tiny_results
+    assert main(["compare", str(out), str(out)]) == 0
+    record = json.loads(out.read_text())
+    record["results"][1]["metrics"]["nonocc"]["correct"] -= 0.02  # 2 points worse
+    worse = tmp_path / "worse.json"
+    worse.write_text(json.dumps(record))
+    capsys.readouterr()
+    assert main(["compare", str(worse), str(out), "--markdown", str(tmp_path / "c.md")]) == 1
+    text = capsys.readouterr().out
+    assert "REGRESSION" in text and record["results"][1]["engine"] in text
+    assert "**1 regression(s)**" in (tmp_path / "c.md").read_text()
+    # a looser tolerance lets it pass
+    (tmp_path / "tol.yaml").write_text("accuracy: {correct: 0.03}\n")
+    assert main(["compare", str(worse), str(out), "--tolerances", str(tmp_path / "tol.yaml")]) == 0
+
+
+def test_compare_speed_rule():
+    def record(ratio, cores=2):
+        return {"machine": {"cores": cores}, "results": [
+            {"case": "c", "engine": "e", "metrics": {"nonocc": {"correct": 0.9}},
+             "timing": {"ratio_min_to": {"opencv-sgbm": ratio}}}]}
+
+    def verdict(new, base):
+        return [c.verdict for c in compare.compare(new, base) if c.kind == "speed"][0]
+
+    assert verdict(record(1.4), record(1.0)) == "within tolerance"
+    assert verdict(record(1.6), record(1.0)) == "regression"
+    assert verdict(record(0.6), record(1.0)) == "improvement"
+    assert verdict(record(3.0, cores=16), record(1.0)) == "not compared"
+
+
+@pytest.mark.parametrize("text, words", [
+    ("name: x\ncases: []\nengines: [{name: a, engine: bm}]\n", "'cases' must be a non-empty"),
+    ("cases: [{name: a}]\nengines: [{name: b, engine: nope}]\n", "unknown engine 'nope'"),
+    ("cases: [{name: a, stripe: 2}]\nengines: [{name: b}]\n", "unknown parameter 'stripe'"),
+    ("cases: [{name: a}, {name: a}]\nengines: [{name: b}]\n", "used twice"),
+    ("kases: []\n", "unknown key 'kases'"),
+])
+def test_bad_suites_refused_before_any_work(tmp_path, capsys, text, words):
+    (tmp_path / "s.yaml").write_text(text)
+    assert main(["bench", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_shipped_suites_load():
+    for name in bench.suite_names():
+        suite = bench.load_suite(name)
+        assert len(suite["points"]) == len(suite["cases"]) * len(suite["engines"])
+        assert {"opencv-bm", "opencv-sgbm"} <= {e["engine"] for e in suite["engines"]}
