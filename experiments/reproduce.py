@@ -456,6 +456,25 @@ def _table_meta(config: ReproduceConfig, rig: Rig) -> dict:
     }
 
 
+PAIRS_FILE = "pairs.txt"
+
+
+def write_pairs_file(out: Path, static: dict, dynamic: dict, fig1: dict | None) -> Path:
+    """Write ``out/pairs.txt``: each dataset of the run with its maps, relative to ``out``,
+    so ``activestereo eval --pairs out/pairs.txt`` rescores them (docs/evaluation.md)."""
+    from sim.formats import atomic_write_text
+
+    lines = ["# activestereo eval --pairs pairs.txt --mask nonocc: each dataset, then its maps"]
+    for kind, cells in (("static", static), ("dynamic", dynamic)):
+        for family in cells:
+            maps = (f"maps/static/{family}_wt*.pfm" if kind == "static"
+                    else f"maps/dynamic/{family}_wt*")
+            lines.append(f"datasets/{kind}-{family} {maps}")
+    for name in (fig1 or {}):
+        lines.append(f"datasets/fig1-{name} maps/fig1/{name}.pfm")
+    return atomic_write_text(out / PAIRS_FILE, "\n".join(lines) + "\n")
+
+
 def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     """Run every experiment; returns {"table", "claims", "elapsed_s" (s), "timings" (s per
     stage in this run, 0 when reused), "computed_s" (s per stage when it was computed, also
@@ -464,7 +483,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     Checks ``config`` first (:func:`check_inputs`, InputError before any work). Writes into
     ``config.out``: table1.json, table1.md, claims.md, report.html, figures/, maps/ (every
     disparity map as PFM), datasets/ (the rendered captures as Middlebury-style folders, so
-    ``activestereo eval`` can recompute any number), stages/ (resume state). A stage that
+    ``activestereo eval`` can recompute any number; pairs.txt lists them with their maps for
+    ``eval --pairs``), stages/ (resume state). A stage that
     fails does not stop the others; the report is then written for what finished, names what
     is missing and why, and :class:`ReproduceIncomplete` is raised.
     """
@@ -499,6 +519,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
                            lambda: _stage_cloud(out, rig, config))
 
     table = {"meta": _table_meta(config, rig), "static": static, "dynamic": dynamic}
+    write_pairs_file(out, static, dynamic, fig1)
     written = report.write_reproduction_report(
         out, table, fig1=fig1, offbaseline=offb, cloud=cloud,
         disparity_range=rig.disparity_range(), timings=stages.timings, started_s=t_start,

@@ -182,6 +182,32 @@ def test_table_numbers_recompute_with_eval(tiny_run, capsys):
     assert np.isclose(scored["rms"], fcell["rms"], rtol=1e-6, equal_nan=True)
 
 
+def test_pairs_file_rescores_every_table_cell(tiny_run, capsys):
+    """`eval --pairs pairs.txt` recomputes each static cell and each pooled dynamic cell."""
+    out, _, _ = tiny_run
+    table = json.loads((out / "table1.json").read_text())
+    capsys.readouterr()
+    assert main(["eval", "--pairs", str(out / "pairs.txt"), "--mask", "nonocc",
+                 "--print-json"]) == 0
+    scored = json.loads(capsys.readouterr().out)
+    by_map = {m["estimate"]: m["nonocc"] for m in scored["maps"]}
+    pooled = {p["estimate"].rstrip("/"): p["nonocc"] for p in scored["pooled"]}
+    checked = 0
+    for family, cells in table["static"].items():
+        for wt, cell in cells.items():
+            got = next(v for k, v in by_map.items() if k.endswith(cell["map"]))
+            assert np.isclose(got["rms"], cell["rms"], rtol=1e-9), (family, wt)
+            checked += 1
+    for family, cells in table["dynamic"].items():
+        for wt, cell in cells.items():
+            folder = f"maps/dynamic/{family}_wt{wt}"
+            got = next(v for k, v in pooled.items() if k.endswith(folder))
+            assert np.isclose(got["bad_1_0"], cell["bad_1_0"], rtol=1e-9), (family, wt)
+            assert got["n_evaluated"] == cell["n_evaluated"]
+            checked += 1
+    assert checked == sum(len(c) for c in table["static"].values()) * 2
+
+
 def test_rerun_reuses_stages(tiny_run, capsys):
     out, config, first = tiny_run
     second = reproduce(config)
