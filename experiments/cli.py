@@ -23,10 +23,13 @@ COMMANDS = {
     "render": "render",
     "match": "match",
     "eval": "evaluate",
-    "reproduce": "reproduce",
-    "cache": "cache",
     "bench": "bench",
     "compare": "compare",
+    "sweep": "sweep",
+    "plot": "plot",
+    "reproduce": "reproduce",
+    "lab": "lab",
+    "cache": "cache",
 }
 
 

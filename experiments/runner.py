@@ -150,6 +150,24 @@ def _engine_record(name: str):
     return engine.spacetime, engine.options
 
 
+def _check_scene(name: str) -> None:
+    """ValueError unless ``name`` is a built-in scene or a scene file that exists (its
+    contents are checked when it is loaded)."""
+    import os
+
+    import scenes
+
+    if name in scenes.builtin_names():
+        return
+    if name.endswith((".yaml", ".yml")) or os.sep in name:
+        if not os.path.isfile(name):
+            raise ValueError(f"scene: no scene file {name!r}; pass a built-in scene "
+                             f"({', '.join(scenes.builtin_names())}) or a YAML file")
+        return
+    raise ValueError(f"scene: unknown scene {name!r}; pass one of "
+                     f"{', '.join(scenes.builtin_names())} or a YAML scene file")
+
+
 def check_point(params: Mapping) -> dict:
     """A validated copy of ``params`` with every parameter filled in (derived defaults
     resolved), in :data:`PARAMETERS` order. ValueError with one line naming the key. No
@@ -165,6 +183,7 @@ def check_point(params: Mapping) -> dict:
     from sim.patterns import FAMILIES
     from stereo import COSTS
 
+    _check_scene(p["scene"])
     if p["pattern"] not in (*FAMILIES, "single-shot", "none"):
         raise ValueError(f"pattern: unknown family '{p['pattern']}'; pass one of "
                          f"{', '.join((*FAMILIES, 'single-shot', 'none'))}")

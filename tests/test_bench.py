@@ -25,6 +25,8 @@ TINY = 0.2  # 128 x 96 cameras
 
 @pytest.mark.parametrize("params, words", [
     ({"stripe": 3}, "unknown parameter 'stripe'"),
+    ({"scene": "tabel"}, "scene: unknown scene 'tabel'"),
+    ({"scene": "nowhere/room.yaml"}, "scene: no scene file"),
     ({"wt": "x"}, "wt: expected an integer"),
     ({"wt": 2.5}, "wt: expected an integer"),
     ({"scale": 0}, "scale: expected a number > 0"),

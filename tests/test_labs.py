@@ -1,13 +1,19 @@
-"""experiments.labs: the window and temporal sweeps on a small synthetic dataset."""
+"""experiments.labs.sweeps and `activestereo lab sweep`: the window and temporal sweeps on
+small synthetic datasets whose right view is the left shifted by a known disparity."""
 
 from __future__ import annotations
 
 import csv
+import time
 
 import numpy as np
+import pytest
 
-from experiments.labs import main, temporal_sweep, window_sweep
-from sim.formats import write_calib_txt, write_pfm, write_png
+from experiments.cli import main
+from experiments.labs import sweeps
+from experiments.labs.__main__ import main as module_main
+from experiments.labs.sweeps import sweep_title, temporal_sweep, window_sweep
+from sim.formats import read_png, write_calib_txt, write_pfm, write_png
 
 
 def _dataset(root, shift=4, h=40, w=64, frames=3, seed=0):
@@ -30,23 +36,104 @@ def _dataset(root, shift=4, h=40, w=64, frames=3, seed=0):
 
 def test_window_sweep_finds_the_shift(tmp_path):
     ds = _dataset(tmp_path / "ds")
-    rows = window_sweep(ds, windows=(3, 5, 9), costs=("sad", "census"))
-    by = {(r["cost"], r["window"]): r for r in rows}
+    sweep = window_sweep(ds, windows=(3, 5, 9), costs=("sad", "census"))
+    by = {(r["cost"], r["window"]): r for r in sweep.rows}
     assert ("census", 9) not in by  # 81 bits do not fit a census code: skipped
     assert by[("sad", 5)]["bad_1_0"] == 0.0
     assert by[("sad", 5)]["coverage"] > 0.8
     # bigger windows lose the image border: coverage cannot grow with the window
     assert by[("sad", 9)]["coverage"] <= by[("sad", 5)]["coverage"] <= by[("sad", 3)]["coverage"]
+    # one map per setting: the shift wherever it is estimated in the evaluated part
+    d = sweep.maps[("sad", 5)][:, 6:]
+    assert sweep.maps[("sad", 5)].shape == (40, 64)
+    assert np.allclose(d[np.isfinite(d)], 4.0, atol=0.5)
+    assert all(r["dataset"] == "ds" for r in sweep.rows)
 
 
-def test_temporal_sweep_and_cli_files(tmp_path, capsys):
+def test_timings_leave_the_first_call_out(tmp_path, monkeypatch):
+    """A matcher whose first call takes 0.4 s (as numba's compile does) must not show in
+    any row's time: each setting is timed after a warm-up call with the same settings."""
     ds = _dataset(tmp_path / "ds")
-    rows = temporal_sweep(ds, max_wt=5)
-    assert [r["wt"] for r in rows] == [1, 2, 3]  # only 3 frames in the dataset
-    assert all(r["bad_1_0"] == 0.0 for r in rows)
-    assert main(["window", str(ds), "--out", str(tmp_path / "out"), "--windows", "3,5",
-                 "--costs", "sad"]) == 0
-    with open(tmp_path / "out" / "window_sweep.csv") as fh:
+    real = sweeps.block_match
+    calls = []
+
+    def slow_first(*args, **kwargs):
+        calls.append(args[0].shape)
+        if len(calls) == 1:
+            time.sleep(0.4)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sweeps, "block_match", slow_first)
+    sweep = window_sweep(ds, windows=(3, 5), costs=("sad",))
+    assert len(calls) == 4  # a warm-up and a timed call per setting
+    assert all(r["ms"] < 200 for r in sweep.rows), [r["ms"] for r in sweep.rows]
+
+
+def test_temporal_sweep_refuses_a_window_beyond_the_frames(tmp_path):
+    ds = _dataset(tmp_path / "ds")
+    sweep = temporal_sweep(ds, max_wt=3)
+    assert [r["wt"] for r in sweep.rows] == [1, 2, 3]
+    assert all(r["bad_1_0"] == 0.0 for r in sweep.rows)
+    with pytest.raises(ValueError, match="up to 5 frames needs 5 frames, but the dataset has 3"):
+        temporal_sweep(ds, max_wt=5)
+
+
+def test_cli_temporal_max_wt_beyond_frames_is_one_line(tmp_path, capsys):
+    ds = _dataset(tmp_path / "ds")
+    out = tmp_path / "out"
+    status = main(["lab", "sweep", "temporal", str(ds), "--out", str(out), "--max-wt", "7"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1
+    assert "--max-wt 7 needs 7 frames" in err and "has 3" in err and "--max-wt 3" in err
+    assert not (out / "temporal_sweep.csv").exists()
+
+
+def test_cli_window_sweep_overlays_two_datasets(tmp_path, capsys):
+    a = _dataset(tmp_path / "shift4", shift=4)
+    b = _dataset(tmp_path / "shift6", shift=6, seed=1)
+    out = tmp_path / "out"
+    assert main(["lab", "sweep", "window", str(a), str(b), "--out", str(out), "--windows", "3,5",
+                 "--costs", "sad,zncc"]) == 0
+    with open(out / "window_sweep.csv") as fh:
         table = list(csv.DictReader(fh))
-    assert [int(r["window"]) for r in table] == [3, 5]
-    assert (tmp_path / "out" / "window_sweep.png").stat().st_size > 0
+    assert {(r["dataset"], r["cost"], int(r["window"])) for r in table} == {
+        (d, c, w) for d in ("shift4", "shift6") for c in ("sad", "zncc") for w in (3, 5)}
+    assert all(float(r["bad_1_0"]) == 0.0 for r in table if r["window"] == "5")
+    for name in ("window_sweep.png", "window_sweep_maps.png"):
+        image = read_png(out / name)
+        assert image.ndim == 3 and min(image.shape[:2]) > 100
+    assert "warm-up" in capsys.readouterr().out
+
+
+def test_sweep_title_names_datasets_and_fixed_settings(tmp_path):
+    a = window_sweep(_dataset(tmp_path / "snb-data"), windows=(3,), costs=("sad",))
+    b = window_sweep(_dataset(tmp_path / "gray-data"), windows=(3,), costs=("sad",))
+    title = sweep_title([a, b])
+    assert "snb-data" in title and "gray-data" in title
+    assert "L/R check 1 px" in title and "16 disparities" in title and "frame 0" in title
+    t = temporal_sweep(_dataset(tmp_path / "st"), max_wt=2, window=(5, 3))
+    assert "5x3xw_t" in sweep_title([t]) and "st" in sweep_title([t])
+
+
+def test_cli_sweep_bad_options(tmp_path, capsys):
+    ds = _dataset(tmp_path / "ds")
+    assert main(["lab", "sweep", "window", str(ds), "--out", str(tmp_path / "o"),
+                 "--windows", "4"]) == 2
+    assert "odd window sizes" in capsys.readouterr().err
+    assert main(["lab", "sweep", "window", str(ds), "--out", str(tmp_path / "o"),
+                 "--costs", "ncc"]) == 2
+    assert "unknown --costs 'ncc'" in capsys.readouterr().err
+    assert main(["lab", "sweep", "temporal", str(tmp_path / "missing"), "--out",
+                 str(tmp_path / "o")]) == 2
+    assert "no such dataset folder" in capsys.readouterr().err
+
+
+def test_python_m_experiments_labs_still_runs_the_sweeps(tmp_path, capsys):
+    ds = _dataset(tmp_path / "ds")
+    out = tmp_path / "out"
+    assert module_main(["temporal", str(ds), "--out", str(out), "--max-wt", "2"]) == 0
+    with open(out / "temporal_sweep.csv") as fh:
+        assert [int(r["wt"]) for r in csv.DictReader(fh)] == [1, 2]
+    assert module_main(["list"]) == 0
+    assert "Pixel vs window matching" in capsys.readouterr().out
