@@ -29,6 +29,7 @@ COMMANDS = {
     "plot": "plot",
     "reproduce": "reproduce",
     "lab": "lab",
+    "pipeline": "pipeline",
     "cache": "cache",
 }
 

@@ -174,3 +174,21 @@ def test_rig_dict_round_trip_and_fingerprint():
 def test_bad_input_raises_value_error(make):
     with pytest.raises(ValueError):
         make()
+
+
+def test_verged_distorted_rig_rectifies_and_q_reprojects_into_the_left_camera():
+    rig = Rig.verged_default()
+    assert not rig.is_rectified
+    r = rig.stereo_rectify()
+    pts = _random_points(seed=5)
+    ql, qr = rig.left.project(pts), rig.right.project(pts)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    a = cv2.undistortPoints(ql.reshape(-1, 1, 2), rig.left.K, rig.left.dist, R=r["R1"],
+                            P=r["P1"], criteria=crit).reshape(-1, 2)
+    b = cv2.undistortPoints(qr.reshape(-1, 1, 2), rig.right.K, rig.right.dist, R=r["R2"],
+                            P=r["P2"], criteria=crit).reshape(-1, 2)
+    np.testing.assert_allclose(a[:, 1], b[:, 1], atol=1e-6)
+    xyz = cv2.perspectiveTransform(np.c_[a, a[:, 0] - b[:, 0]].reshape(-1, 1, 3),
+                                   r["Q"]).reshape(-1, 3)
+    # Q gives the rectified left frame; R1^T turns it back into the (verged) left camera's
+    np.testing.assert_allclose(xyz @ r["R1"], rig.left.world_to_camera(pts), atol=1e-9)

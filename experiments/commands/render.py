@@ -42,15 +42,19 @@ def add_arguments(parser):
                              "one per pattern); frame f shows pattern f %% T")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise and of "
                         "random patterns (default 0)")
-    parser.add_argument("--scale", type=positive_number, default=1.0, metavar="F",
+    parser.add_argument("--rig", default=None, metavar="RIG.yaml",
+                        help="a rig file (OpenCV YAML, docs/rig.md 'Rig files': verged, "
+                             "distorted cameras, any projector pose) instead of the default "
+                             "rig; --scale, --baseline and --projector-offset then do not apply")
+    parser.add_argument("--scale", type=positive_number, default=None, metavar="F",
                         help="scale every resolution and focal length of the default rig "
-                             "(1 = 640x480 cameras, 1024x768 projector)")
+                             "(default 1 = 640x480 cameras, 1024x768 projector)")
     parser.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write")
     parser.add_argument("--stripe-px", type=positive_int, default=4,
                         help="stripe width in projector px (default 4 = 2.5 camera px)")
-    parser.add_argument("--baseline", type=positive_number, default=0.10,
+    parser.add_argument("--baseline", type=positive_number, default=None,
                         help="baseline in metres (default 0.1)")
-    parser.add_argument("--projector-offset", default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
+    parser.add_argument("--projector-offset", default=None, metavar="DX,DY,DZ",
                         type=number_list(3, example="0,-0.08,0", unit="metres"),
                         help="projector offset from the baseline midpoint, metres "
                              "(e.g. 0,-0.08,0: 8 cm above the baseline)")
@@ -95,6 +99,28 @@ def _patterns(family: str, rig, stripe_px: int, seed: int):
     return pattern_set(family, width=p.width, height=p.height, stripe_px=stripe_px, seed=seed)
 
 
+def _rig(args):
+    """The rig of --rig (a rig file), else the default rig of --scale, --baseline and
+    --projector-offset."""
+    from experiments.commands import CommandError, input_file, reading
+    from sim.rig import Rig
+
+    if args.rig is None:
+        return Rig.default(1.0 if args.scale is None else args.scale,
+                           baseline=0.10 if args.baseline is None else args.baseline,
+                           projector_offset=args.projector_offset or (0.0, 0.0, 0.0))
+    given = [name for name, value in (("--scale", args.scale), ("--baseline", args.baseline),
+                                      ("--projector-offset", args.projector_offset))
+             if value is not None]
+    if given:
+        them = "it" if len(given) == 1 else "them"
+        raise CommandError(f"--rig {args.rig} fixes the rig, so {' and '.join(given)} cannot "
+                           f"change it; drop {them}, or edit the rig file")
+    path = input_file(args.rig, "rig YAML")
+    with reading(path, option="--rig"):
+        return Rig.from_opencv_yaml(path)
+
+
 def run(args) -> int:
     from dataclasses import replace
 
@@ -103,13 +129,11 @@ def run(args) -> int:
     from sim.dataset import check_search_range, write_dataset
     from sim.dataset.writer import check_replaceable
     from sim.render import RenderSettings, render_capture
-    from sim.rig import Rig
     from sim.sensor import SensorModel
 
     out = output_folder("--out", args.out)
     check_replaceable(out)  # before the render: a folder of other files is not replaced
-    rig = Rig.default(args.scale, baseline=args.baseline,
-                      projector_offset=args.projector_offset)
+    rig = _rig(args)
     scene = load_scene(args.scene, frames=args.frames)
     patterns = _patterns(args.patterns, rig, args.stripe_px, args.seed)
     settings = RenderSettings(spp=args.spp, projector_blur=args.blur)
@@ -129,4 +153,9 @@ def run(args) -> int:
     notice = check_search_range(capture).notice()
     if notice:
         print(notice, file=sys.stderr)
+    if not rig.is_rectified:
+        print("note: the rig is not rectified (verged, distorted or offset cameras): the images "
+              "and disp0GT are in the raw pixel grids, disp0GT = x_left - x_right of the raw "
+              "projections, whose rows differ; rectify before matching (activestereo "
+              "pipeline, docs/rig.md)", file=sys.stderr)
     return 0
