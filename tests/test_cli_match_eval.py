@@ -361,3 +361,20 @@ def test_version_prints_the_package_version_without_importing_mitsuba():
     first, last = done.stdout.splitlines()[0], done.stdout.splitlines()[-1]
     assert first.startswith(f"activestereo {version('activestereo')} (mitsuba ")
     assert last == "no mitsuba"
+
+
+def test_match_warns_on_a_dataset_of_an_unrectified_rig(tmp_path, capsys):
+    """A dataset rendered through a verged, distorted rig gets a warning from `match` (its rows
+    do not correspond); one of the default, rectified rig does not."""
+    from sim.rig import Rig
+
+    Rig.verged_default(0.2).write_opencv_yaml(tmp_path / "verged.yaml")
+    for name, rig_args in (("verged", ["--rig", str(tmp_path / "verged.yaml")]),
+                           ("plain", ["--scale", "0.2"])):
+        ds = tmp_path / name
+        assert main(["render", "wall", "--patterns", "snb", "--out", str(ds), "--quiet",
+                     *rig_args]) == 0
+        capsys.readouterr()
+        assert main(["match", str(ds), "--engine", "bm", "--out", str(tmp_path / "d.pfm")]) == 0
+        err = capsys.readouterr().err
+        assert ("unrectified rig" in err) == (name == "verged"), err

@@ -171,6 +171,26 @@ def _write_ply(args, ds, disp) -> None:
     print(f"wrote {ply}: {len(points)} points coloured by the left image's grey level; {clip}")
 
 
+def _warn_if_unrectified(ds) -> None:
+    """A line on stderr when the dataset's capture.json describes a rig that is not rectified
+    (rows of the two views do not correspond, so matching along rows is meaningless)."""
+    import sys
+
+    from sim.rig import Rig
+
+    rig = ds.meta.get("rig") if isinstance(ds.meta, dict) else None
+    if not rig:
+        return
+    try:
+        rectified = Rig.from_dict(rig).is_rectified
+    except (KeyError, TypeError, ValueError):
+        return
+    if not rectified:
+        print(f"warning: {ds.path} was rendered through an unrectified rig (verged, distorted or "
+              "offset cameras): its rows do not correspond; rectify it first (activestereo "
+              "pipeline writes a rectified dataset, docs/rig.md)", file=sys.stderr)
+
+
 def run(args) -> int:
     from experiments.commands import input_folder, output_file, reading, writing
     from experiments.external_engines import COMMAND_PREFIX, resolve_engine
@@ -217,6 +237,7 @@ def run(args) -> int:
         ds = load_dataset(args.dataset, frames=None if (spacetime and n_t is None) else need)
     if engine.name.startswith(COMMAND_PREFIX):
         engine = resolve_engine(engine_name, calib=ds.calib)
+    _warn_if_unrectified(ds)
     if ds.n_frames < need:
         raise ValueError(f"{ds.path}: needs frames {args.start}..{need - 1} but has "
                          f"{ds.n_frames} (0..{ds.n_frames - 1}); pass a smaller --start or "
