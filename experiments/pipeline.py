@@ -40,6 +40,7 @@ from experiments.calibration import (
     calibration_errors,
     render_board_views,
 )
+from sim.dataset.names import CALIB, LEFT_FRAMES, RIGHT_FRAMES
 from sim.rig import Rig
 
 __all__ = [
@@ -678,20 +679,20 @@ def write_pipeline(result: PipelineResult, out: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     counts = {"board": len(result.board_views), "rectified": len(result.rectified[0])}
     for folder, n in counts.items():  # frames of an earlier, longer run would be stale
-        for view in ("im0", "im1"):
+        for view in (LEFT_FRAMES, RIGHT_FRAMES):
             for old in (out / folder / view).glob("[0-9][0-9][0-9][0-9].png"):
                 if int(old.stem) >= n:
                     old.unlink()
     atomic_write_text(out / "calibration.yaml", calibration_yaml(result))
     result.rig.write_opencv_yaml(out / "rig_true.yaml")
     for k, (a, b) in enumerate(result.board_views):
-        write_png(out / "board" / "im0" / f"{k:04d}.png", a)
-        write_png(out / "board" / "im1" / f"{k:04d}.png", b)
-    for view, stack in zip(("im0", "im1"), result.rectified, strict=True):
+        write_png(out / "board" / LEFT_FRAMES / f"{k:04d}.png", a)
+        write_png(out / "board" / RIGHT_FRAMES / f"{k:04d}.png", b)
+    for view, stack in zip((LEFT_FRAMES, RIGHT_FRAMES), result.rectified, strict=True):
         for k, img in enumerate(stack):
             write_png(out / "rectified" / view / f"{k:04d}.png",
                       np.clip(np.round(img * 255), 0, 255).astype(np.uint8))
-    write_calib_txt(out / "rectified" / "calib.txt",
+    write_calib_txt(out / "rectified" / CALIB,
                     result.rectification.calib(result.settings["max_disp"]))
     write_pfm(out / "disparity.pfm", result.disparity)
     save_disparity_png(out / "disparity.png", result.disparity, vmin=0,

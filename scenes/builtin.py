@@ -4,8 +4,9 @@ Each builder returns the same mapping a YAML scene file holds (so every built-in
 the one validating loader, and ``yaml.safe_dump(builtin_spec(name))`` is a valid scene file).
 All scenes sit in the left camera's OpenCV frame (x right, y down, z forward, metres) of the
 default rig, between z = 1.0 and 3.0 m, in view of both cameras. Textureless (uniform albedo)
-except ``wall-textured``. Large planes are placed off-centre so that no triangle diagonal runs
-through either optical axis (Mitsuba issue 1149: rays exactly on a shared edge can leak).
+except ``wall-textured``; matte except ``materials`` (which needs ``transport='path'``).
+Large planes are placed off-centre so that no triangle diagonal runs through either optical
+axis (Mitsuba issue 1149: rays exactly on a shared edge can leak).
 """
 
 from __future__ import annotations
@@ -153,6 +154,65 @@ def hand_moving() -> dict:
             "frames": 10, "objects": objects}
 
 
+CORNER_X, CORNER_Z = 0.0503, 1.8  # the corner line: on the projector axis, a hair off-centre
+
+
+def _corner_walls(albedo: float = WALL_ALBEDO, x: float = CORNER_X, z: float = CORNER_Z,
+                  width: float = 1.13, height: float = 2.4) -> list[dict]:
+    """Two walls of ``width`` x ``height`` m meeting at 90 degrees in a vertical line at
+    (x, z), concave towards the cameras, each at 45 degrees to the view axis (the bisector is
+    the projector's axis, so both walls get the same light at the corner line); their near
+    ends at z - width / sqrt(2) (1.0 m for the defaults), beyond both views' edges. Each runs
+    2 mm past the line, behind the other wall, so that no ray slips through the seam."""
+    over = 0.002
+    h = math.sqrt(0.5)
+    reach = h * (width - over) / 2  # centre offset from the line, along x and along z
+    size = [width + over, height]
+    return [_plane("wall-left", size, (round(x - reach, 9), 0.031, round(z - reach, 9)),
+                   (0, -45, 0), albedo=albedo),
+            _plane("wall-right", size, (round(x + reach, 9), 0.031, round(z - reach, 9)),
+                   (0, 45, 0), albedo=albedo)]
+
+
+def corner() -> dict:
+    """Two albedo-0.8 walls meeting at 90 degrees 1.8 m away, concave (interreflections)."""
+    return {"name": "corner",
+            "description": "two albedo-0.8 walls meeting at 90 degrees at 1.8 m, concave "
+                           "towards the cameras (interreflections)",
+            "objects": _corner_walls()}
+
+
+def materials() -> dict:
+    """A matte box, a glossy plastic sphere, a brushed-metal cylinder (rough aluminium, GGX
+    alpha 0.2, isotropic: the primitives have no brushing direction) and a glass cube on a
+    table in front of a corner (needs the ``path`` transport)."""
+    top = 0.25  # table-top height, y down
+    return {"name": "materials",
+            "description": "matte box, glossy plastic sphere, rough aluminium cylinder and "
+                           "glass cube on a table before a corner (path transport)",
+            "objects": [
+                *_corner_walls(x=CORNER_X, z=2.3, width=1.8, height=2.6),
+                {"name": "table-top", "box": {"size": [1.0, 0.04, 0.6]}, "albedo": 0.6,
+                 "pose": {"translation": [0.05, top + 0.02, 1.5]}},
+                {"name": "matte-box", "box": {"size": [0.14, 0.14, 0.14]}, "albedo": 0.7,
+                 "pose": {"translation": [-0.33, top - 0.07, 1.5],
+                          "rotation_deg": [0, 25, 0]}},
+                {"name": "plastic-sphere", "sphere": {"radius": 0.08, "subdivisions": 4},
+                 "material": {"type": "roughplastic", "albedo": 0.35, "specular": 1.0,
+                              "roughness": 0.05, "ior": 1.49},
+                 "pose": {"translation": [-0.1, top - 0.08, 1.4]}},
+                {"name": "metal-cylinder",
+                 "cylinder": {"radius": 0.06, "height": 0.2, "segments": 48},
+                 "material": {"type": "roughconductor", "metal": "Al", "roughness": 0.2},
+                 "pose": {"translation": [0.14, top - 0.1, 1.45],
+                          "rotation_deg": [90, 0, 0]}},
+                {"name": "glass-cube", "box": {"size": [0.12, 0.12, 0.12]},
+                 "material": {"type": "dielectric", "ior": 1.5},
+                 "pose": {"translation": [0.38, top - 0.06, 1.5],
+                          "rotation_deg": [0, -20, 0]}},
+            ]}
+
+
 BUILDERS = {
     "wall": wall,
     "slanted": slanted,
@@ -161,6 +221,8 @@ BUILDERS = {
     "table-moving": table_moving,
     "hand-moving": hand_moving,
     "wall-textured": wall_textured,
+    "corner": corner,
+    "materials": materials,
 }
 
 

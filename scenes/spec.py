@@ -2,8 +2,8 @@
 
 A scene file is a mapping with ``objects`` (a non-empty list) and optional ``name``,
 ``description`` and ``frames``. Each object has a ``name``, exactly one shape key (``plane``,
-``box``, ``sphere``, ``cylinder``, ``mesh``), and optional ``albedo``, ``texture``, ``pose``
-and ``motion``. Positions are metres in the left camera's OpenCV frame (x right, y down,
+``box``, ``sphere``, ``cylinder``, ``mesh``), and optional ``albedo``, ``texture``, ``material``,
+``pose`` and ``motion``. Positions are metres in the left camera's OpenCV frame (x right, y down,
 z forward). Any problem raises :class:`SceneFileError` (a ValueError) with a one-line message
 naming the file, the key path (``objects[2].sphere.radius``) and what was expected.
 The full format is documented in the README ("Scene files").
@@ -22,7 +22,7 @@ import yaml
 
 from scenes import primitives
 from scenes.limits import check_memory, format_gib, memory_limit
-from scenes.scene import Scene, SceneObject
+from scenes.scene import MATERIAL_TYPES, Material, Scene, SceneObject
 
 DEFAULT_ALBEDO = 0.8
 DEFAULT_MOVING_FRAMES = 10
@@ -33,7 +33,7 @@ MAX_ALIAS_NODES = 100_000
 
 TOP_KEYS = ("name", "description", "frames", "objects")
 SHAPES = ("plane", "box", "sphere", "cylinder", "mesh")
-OBJECT_KEYS = ("name", *SHAPES, "albedo", "texture", "pose", "motion")
+OBJECT_KEYS = ("name", *SHAPES, "albedo", "texture", "material", "pose", "motion")
 SHAPE_KEYS = {
     "plane": ("size",),
     "box": ("size",),
@@ -52,6 +52,35 @@ POSE_KEYS = ("translation", "rotation_deg", "axis", "angle_deg", "matrix")
 MOTION_KEYS = ("translate_per_frame", "rotate_per_frame_deg", "poses")
 TEXTURE_KEYS = ("type", "scale", "seed", "contrast", "resolution")
 TEXTURE_DEFAULT_SCALE = {"noise": 32.0, "checker": 8.0, "stripes": 16.0}
+#: Named metals of ``roughconductor`` (Mitsuba's measured conductor data, turned into the mono
+#: variant's eta and k when the scene is loaded).
+METALS = ("Ag", "Al", "Au", "Be", "Cr", "Cu", "Hg", "Ir", "K", "Li", "Mo", "Na_palik", "Nb",
+          "Ni_palik", "Rh", "Ta", "TiN", "V_palik", "W", "none")
+_UNIT = (0.0, 1.0)
+_ALPHA = (0.001, 1.0)  # Mitsuba's microfacet alpha: 0 would be a smooth (delta) surface
+_IOR = (1.001, 4.0)
+#: material type -> {key: (range (lo, hi) or "metal", default or None, unit)}; every key but
+#: ``type``. Defaults are written into the material, so capture.json records every value.
+MATERIAL_PARAMS = {
+    "diffuse": {"albedo": (_UNIT, None, "diffuse reflectance")},
+    "roughplastic": {"albedo": (_UNIT, 0.5, "diffuse reflectance"),
+                     "specular": (_UNIT, 1.0, "specular reflectance"),
+                     "roughness": (_ALPHA, 0.1, "Mitsuba's GGX alpha"),
+                     "ior": (_IOR, 1.49, "interior index of refraction")},
+    "roughconductor": {"metal": ("metal", None, "a named metal"),
+                       "eta": ((0.01, 20.0), None, "real part of the index of refraction"),
+                       "k": ((0.0, 50.0), None, "imaginary part of the index of refraction"),
+                       "roughness": (_ALPHA, 0.1, "Mitsuba's GGX alpha")},
+    "dielectric": {"ior": (_IOR, 1.5, "interior index of refraction")},
+    "thindielectric": {"ior": (_IOR, 1.5, "interior index of refraction")},
+    "principled": {"base_color": (_UNIT, 0.5, "base colour"), "metallic": (_UNIT, 0.0, ""),
+                   "roughness": (_UNIT, 0.5, "principled roughness"),
+                   "specular": (_UNIT, 0.5, ""), "spec_tint": (_UNIT, 0.0, ""),
+                   "spec_trans": (_UNIT, 0.0, "specular transmission"),
+                   "sheen": (_UNIT, 0.0, ""), "clearcoat": (_UNIT, 0.0, ""),
+                   "clearcoat_gloss": (_UNIT, 0.0, ""),
+                   "ior": (_IOR, None, "index of refraction (overrides specular)")},
+}
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 _FEWER_OBJECTS = ("pass fewer or smaller objects (sphere.subdivisions, cylinder.segments, "
                   "texture.resolution)")
@@ -327,6 +356,66 @@ def _texture(ctx: _Ctx, value, path: str, kept: float = 0.0) -> np.ndarray:
                                          resolution=res)
 
 
+# ---------------------------------------------------------------- materials
+
+
+def _material(ctx: _Ctx, value, path: str, obj: dict) -> tuple[Material | None, float | None]:
+    """(the object's Material, None for a matte one; the albedo a diffuse material sets) of
+    the mapping (or bare type name) ``value`` at ``path``; ``obj`` is the object's mapping."""
+    types = ", ".join(MATERIAL_TYPES)
+    if isinstance(value, str):
+        value = {"type": value}
+    if not isinstance(value, dict):
+        ctx.fail(path, f"expected a material type ({types}) or a mapping with 'type', got "
+                       f"{_short(value)}")
+    kind = value.get("type")
+    if kind is None:
+        ctx.fail(f"{path}.type", f"missing; expected one of {types}")
+    if not isinstance(kind, str) or kind not in MATERIAL_TYPES:
+        ctx.fail(f"{path}.type", f"expected one of {types}, got {_short(kind)}")
+    spec = MATERIAL_PARAMS[kind]
+    _mapping(ctx, value, path, ("type", *spec))
+    params = {}
+    for key, (bounds, default, unit) in spec.items():
+        if key not in value:
+            if default is not None:
+                params[key] = default
+            continue
+        if bounds == "metal":
+            metal = value[key]
+            if not isinstance(metal, str) or metal not in METALS:
+                ctx.fail(f"{path}.{key}", f"expected one of {', '.join(METALS)}, got "
+                                          f"{_short(metal)}")
+            params[key] = metal
+        else:
+            params[key] = _number(ctx, value[key], f"{path}.{key}", lo=bounds[0], hi=bounds[1],
+                                  unit=unit)
+    if kind == "roughconductor":
+        given = [k for k in ("eta", "k") if k in params]
+        if "metal" in params and given:
+            ctx.fail(f"{path}.{given[0]}", "not allowed together with 'metal'; expected a named "
+                                           "metal or both eta and k")
+        if len(given) == 1:
+            missing = "k" if given == ["eta"] else "eta"
+            ctx.fail(f"{path}.{missing}", f"missing; expected both eta and k (or a named metal), "
+                                          f"got only {given[0]}")
+        if not given and "metal" not in params:
+            params["metal"] = "Al"
+    if "texture" in obj and kind != "diffuse":
+        ctx.fail(path.rsplit(".", 1)[0] + ".texture",
+                 f"not allowed with material {kind}; expected a texture on a diffuse object only")
+    if kind == "diffuse":
+        if "albedo" in params and "albedo" in obj:
+            ctx.fail(f"{path}.albedo", "given twice (also the object's albedo); expected one "
+                                       "albedo")
+        return None, params.get("albedo")
+    if "albedo" in obj:
+        ctx.fail(path.rsplit(".", 1)[0] + ".albedo",
+                 f"not used by material {kind}; expected its own keys "
+                 f"({', '.join(spec)}) inside 'material'")
+    return Material(kind, tuple(params.items())), None
+
+
 # ---------------------------------------------------------------- motion
 
 
@@ -418,6 +507,11 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
             ctx.fail(f"{path}.name", f"expected a unique object name, {oname!r} is used twice")
         names.add(oname)
         albedo = _number(ctx, obj.get("albedo", DEFAULT_ALBEDO), f"{path}.albedo", lo=0.0, hi=1.0)
+        material = None
+        if "material" in obj:
+            material, matte_albedo = _material(ctx, obj["material"], f"{path}.material", obj)
+            albedo = 0.0 if material is not None else (
+                albedo if matte_albedo is None else matte_albedo)
         texture = uv = None
         if "texture" in obj:
             texture = _texture(ctx, obj["texture"], f"{path}.texture", kept)
@@ -434,16 +528,16 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
                 frames = len(motion[1])
         else:
             pose0 = _pose(ctx, obj["pose"], f"{path}.pose") if "pose" in obj else np.eye(4)
-        parsed.append((path, oname, mesh, pose0, albedo, uv, texture, motion))
+        parsed.append((path, oname, mesh, pose0, albedo, uv, texture, motion, material))
         kept += mesh.vertices.nbytes + mesh.faces.nbytes + (0 if uv is None else uv.nbytes) \
             + (0 if texture is None else texture.nbytes)
         _check_scene_memory(ctx, path, kept, f"the meshes and textures of objects[0..{i}]",
                             _FEWER_OBJECTS)
 
     if frames is None:
-        frames = DEFAULT_MOVING_FRAMES if any(p[-1] is not None for p in parsed) else 1
+        frames = DEFAULT_MOVING_FRAMES if any(p[7] is not None for p in parsed) else 1
     objects = []
-    for path, oname, mesh, pose0, albedo, uv, texture, motion in parsed:
+    for path, oname, mesh, pose0, albedo, uv, texture, motion, material in parsed:
         if motion is not None:
             kept += 128 * frames  # a 4x4 float64 pose per frame
             _check_scene_memory(ctx, path, kept, f"the meshes, textures and {frames} poses "
@@ -460,6 +554,7 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
             uv=None if uv is None else np.ascontiguousarray(uv, dtype=np.float64),
             texture=texture,
             motion=() if motion is None else _motion(*motion, pose0, frames),
+            material=material,
         ))
     return Scene(name=name, objects=tuple(objects), n_frames=frames)
 

@@ -62,6 +62,17 @@ def add_arguments(parser):
                         help="samples per pixel for the images (perfect square; default 4)")
     parser.add_argument("--blur", type=non_negative_number, default=0.0,
                         help="projector defocus: Gaussian sigma in projector px (default 0)")
+    parser.add_argument("--transport", choices=("direct", "path"), default=None,
+                        help="light transport: direct (one bounce, exact, matte scenes) or path "
+                             "(global illumination: interreflections, gloss, glass; Monte Carlo "
+                             "seeded by --seed). Default: direct, or path for a scene with "
+                             "non-diffuse materials (with a notice)")
+    parser.add_argument("--max-depth", type=positive_int, default=None, metavar="N",
+                        help="--transport path: longest path in segments, 2 = direct light only "
+                             "(default 5: up to three interreflections)")
+    parser.add_argument("--path-spp", type=positive_int, default=None, metavar="N",
+                        help="--transport path: Monte Carlo paths per pixel of the "
+                             "path-traced term (default 64; noise falls as 1/sqrt(N))")
     parser.add_argument("--exposure", type=non_negative_number, default=d.exposure,
                         help=f"DN per unit radiance (default {d.exposure:g})")
     parser.add_argument("--ambient", type=non_negative_number, default=d.ambient,
@@ -121,6 +132,39 @@ def _rig(args):
         return Rig.from_opencv_yaml(path)
 
 
+def _settings(args, scene, settings_type):
+    """RenderSettings of --spp, --blur and the transport options for ``scene``: --transport
+    as given, else 'path' (with a one-line notice) for a scene with non-diffuse materials."""
+    from experiments.commands import CommandError
+
+    transport = args.transport
+    if transport is None and not scene.is_matte:
+        transport = "path"
+        odd = ", ".join(f"{o.name} ({o.material.type})" for o in scene.objects if not o.is_matte)
+        print(f"note: scene {scene.name!r} has non-diffuse materials ({odd}), which the direct "
+              f"transport cannot render: rendering with --transport path; pass --transport to "
+              f"choose", file=sys.stderr)
+    if transport != "path":
+        given = [o for o, v in (("--max-depth", args.max_depth), ("--path-spp", args.path_spp))
+                 if v is not None]
+        if given:
+            verb, them = ("apply", "them") if len(given) > 1 else ("applies", "it")
+            raise CommandError(f"{' and '.join(given)} {verb} to --transport path only; add "
+                               f"--transport path or drop {them}")
+        return settings_type(spp=args.spp, projector_blur=args.blur)
+    extra = {"max_depth": args.max_depth, "path_spp": args.path_spp}
+    try:
+        return settings_type(spp=args.spp, projector_blur=args.blur, transport="path",
+                             path_seed=args.seed % 2**32,
+                             **{k: v for k, v in extra.items() if v is not None})
+    except ValueError as exc:
+        option = {"max_depth": "--max-depth", "path_spp": "--path-spp"}
+        text = str(exc)
+        for field, flag in option.items():
+            text = text.replace(f"RenderSettings.{field}", flag)
+        raise CommandError(text) from None
+
+
 def run(args) -> int:
     from dataclasses import replace
 
@@ -136,7 +180,7 @@ def run(args) -> int:
     rig = _rig(args)
     scene = load_scene(args.scene, frames=args.frames)
     patterns = _patterns(args.patterns, rig, args.stripe_px, args.seed)
-    settings = RenderSettings(spp=args.spp, projector_blur=args.blur)
+    settings = _settings(args, scene, RenderSettings)
     sensor = replace(SensorModel(), exposure=args.exposure, ambient=args.ambient,
                      noise=not args.no_noise)
     progress = not args.quiet

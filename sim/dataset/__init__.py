@@ -52,6 +52,8 @@ from sim.dataset.names import (
     MASK_LEFT,
     MASK_LEFT_FRAMES,
     MASK_RIGHT,
+    MATERIAL_LEFT,
+    MATERIAL_LEFT_FRAMES,
     RIG_YAML,
     RIGHT_FRAMES,
     RIGHT_IMAGE,
@@ -76,7 +78,8 @@ from sim.dataset.writer import (
 __all__ = [
     "CALIB", "RIG_YAML", "LEFT_IMAGE", "RIGHT_IMAGE", "LEFT_FRAMES", "RIGHT_FRAMES",
     "DISP_LEFT", "DISP_RIGHT", "DEPTH_LEFT", "MASK_LEFT", "MASK_RIGHT", "DISP_LEFT_FRAMES",
-    "DISP_RIGHT_FRAMES", "DEPTH_LEFT_FRAMES", "MASK_LEFT_FRAMES", "GT_POINTS", "CAPTURE_JSON",
+    "DISP_RIGHT_FRAMES", "DEPTH_LEFT_FRAMES", "MASK_LEFT_FRAMES", "MATERIAL_LEFT",
+    "MATERIAL_LEFT_FRAMES", "GT_POINTS", "CAPTURE_JSON",
     "FRAME_DIGITS", "frame_file", "SearchRangeCheck", "check_search_range",
     "gt_disparity_bounds", "write_dataset", "Dataset", "load_dataset", "to_grey_float",
     "file_record", "dataset_files", "file_list", "verify_dataset", "write_file_list",

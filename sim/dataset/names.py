@@ -16,10 +16,12 @@ DISP_RIGHT = "disp1GT.pfm"
 DEPTH_LEFT = "depth0GT.pfm"
 MASK_LEFT = "mask0nocc.png"
 MASK_RIGHT = "mask1nocc.png"
+MATERIAL_LEFT = "material0.png"
 DISP_LEFT_FRAMES = "disp0GT"
 DISP_RIGHT_FRAMES = "disp1GT"
 DEPTH_LEFT_FRAMES = "depth0GT"
 MASK_LEFT_FRAMES = "mask0nocc"
+MATERIAL_LEFT_FRAMES = "material0"
 GT_POINTS = "gt_points.ply"
 CAPTURE_JSON = "capture.json"
 
@@ -27,13 +29,14 @@ FRAME_DIGITS = 4  # per-frame files are NNNN.png / NNNN.pfm
 
 #: the per-frame folders and the top-level files a dataset of ours may hold
 FRAME_FOLDERS = (LEFT_FRAMES, RIGHT_FRAMES, DISP_LEFT_FRAMES, DISP_RIGHT_FRAMES,
-                 DEPTH_LEFT_FRAMES, MASK_LEFT_FRAMES)
+                 DEPTH_LEFT_FRAMES, MASK_LEFT_FRAMES, MATERIAL_LEFT_FRAMES)
 DATASET_FILES = (CALIB, RIG_YAML, LEFT_IMAGE, RIGHT_IMAGE, DISP_LEFT, DISP_RIGHT, DEPTH_LEFT,
-                 MASK_LEFT, MASK_RIGHT, GT_POINTS)
+                 MASK_LEFT, MASK_RIGHT, MATERIAL_LEFT, GT_POINTS)
 OUR_NAMES = frozenset((*DATASET_FILES, *FRAME_FOLDERS, CAPTURE_JSON))
 # written by write_dataset and by no Middlebury, ETH3D or hand-made folder: with one of these
 # and no capture.json, the folder is one of ours that was not written completely
-WRITER_ONLY = (RIG_YAML, DEPTH_LEFT, GT_POINTS, DISP_RIGHT_FRAMES, DEPTH_LEFT_FRAMES)
+WRITER_ONLY = (RIG_YAML, DEPTH_LEFT, GT_POINTS, DISP_RIGHT_FRAMES, DEPTH_LEFT_FRAMES,
+               MATERIAL_LEFT, MATERIAL_LEFT_FRAMES)
 
 
 def frame_file(name: str, frame: int | None = None) -> str:

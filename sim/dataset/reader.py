@@ -23,6 +23,8 @@ from sim.dataset.names import (
     LEFT_IMAGE,
     MASK_LEFT,
     MASK_LEFT_FRAMES,
+    MATERIAL_LEFT,
+    MATERIAL_LEFT_FRAMES,
     RIGHT_FRAMES,
     RIGHT_IMAGE,
     WRITER_ONLY,
@@ -58,6 +60,9 @@ class Dataset:
     mask : uint8 (H, W) 255 = evaluated, 128 = occluded/unlit, 0 = no GT; or None.
     gt_disparity_frames : float32 (F, H, W) per-frame left GT (dynamic scenes) or None.
     mask_frames : uint8 (F, H, W) per-frame masks or None.
+    material : uint8 (H, W) left material class of each pixel of frame 0 (0 = no surface; the
+        class names are ``meta["materials"]["classes"]``) or None.
+    material_frames : uint8 (F, H, W) per-frame material maps (dynamic scenes) or None.
     calib : Middlebury calib dict (``cam0``/``cam1`` 3x3, ``baseline`` mm, ``doffs`` px, ...).
     meta : ``capture.json`` contents, or {} if absent.
     """
@@ -73,6 +78,8 @@ class Dataset:
     gt_disparity_frames: np.ndarray | None = None
     mask_frames: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    material: np.ndarray | None = None
+    material_frames: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -173,6 +180,14 @@ def _read_mask(path: Path) -> np.ndarray:
         m = m[:, :, 0]
     if m.dtype != np.uint8:
         raise ValueError(f"{path}: mask must be an 8-bit PNG (255/128/0), got {m.dtype}")
+    return m
+
+
+def _read_material(path: Path) -> np.ndarray:
+    m = read_png(path)
+    if m.ndim != 2 or m.dtype != np.uint8:
+        raise ValueError(f"{path}: a material map must be a 1-channel 8-bit PNG of class ids, "
+                         f"got {m.dtype} with shape {m.shape}")
     return m
 
 
@@ -367,6 +382,7 @@ def _load_files(root: Path, frames: int | None, require_gt: bool, meta: dict,
     gt_right = optional(DISP_RIGHT, _read_disp)
     depth = optional(DEPTH_LEFT, _read_disp)
     mask = optional(MASK_LEFT, _read_mask)
+    material = optional(MATERIAL_LEFT, _read_material)
 
     n = left.shape[0]
 
@@ -386,6 +402,8 @@ def _load_files(root: Path, frames: int | None, require_gt: bool, meta: dict,
 
     gt_frames = per_frame(DISP_LEFT_FRAMES, ".pfm", _read_disp)
     mask_frames = per_frame(MASK_LEFT_FRAMES, ".png", _read_mask)
+    material_frames = per_frame(MATERIAL_LEFT_FRAMES, ".png", _read_material)
     return Dataset(path=root, left=left, right=right, calib=calib, gt_disparity=gt,
                    gt_disparity_right=gt_right, depth=depth, mask=mask,
-                   gt_disparity_frames=gt_frames, mask_frames=mask_frames, meta=meta)
+                   gt_disparity_frames=gt_frames, mask_frames=mask_frames, meta=meta,
+                   material=material, material_frames=material_frames)

@@ -25,6 +25,7 @@ from sim.dataset.names import (
     LEFT_IMAGE,
     MASK_LEFT,
     MASK_RIGHT,
+    MATERIAL_LEFT,
     OUR_NAMES,
     RIG_YAML,
     RIGHT_IMAGE,
@@ -134,6 +135,19 @@ def check_search_range(capture: Capture) -> SearchRangeCheck:
     if evaluated == 0:
         return SearchRangeCheck(0.0, None, None, ndisp, min_disp, **view)
     return SearchRangeCheck(outside / evaluated, lo, hi, ndisp, min_disp, **view)
+
+
+def material_map(capture: Capture, gt) -> np.ndarray | None:
+    """uint8 (H, W) material class of each pixel of the view ``gt`` (``ViewGroundTruth``):
+    ``capture.meta["materials"]["objects"][object_id]``, 0 where no surface (the classes are
+    ``capture.meta["materials"]["classes"]``); None for a capture whose record has no
+    materials (one built by hand)."""
+    record = capture.meta.get("materials")
+    if not isinstance(record, dict) or "objects" not in record:
+        return None
+    table = np.zeros(len(record["objects"]) + 1, np.uint8)
+    table[1:] = record["objects"]
+    return table[gt.object_id.astype(np.int64) + 1]
 
 
 def _grey8(img: np.ndarray) -> np.ndarray:
@@ -299,6 +313,9 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
     write_pfm(out / DEPTH_LEFT, gl.depth)
     write_png(out / MASK_LEFT, gl.mask())
     write_png(out / MASK_RIGHT, gr.mask())
+    materials = material_map(capture, gl)
+    if materials is not None:
+        write_png(out / MATERIAL_LEFT, materials)
     tick()
     if dynamic:
         for f in range(n):
@@ -307,6 +324,8 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
             write_pfm(out / frame_file(DISP_RIGHT, f), gr_f.disparity)
             write_pfm(out / frame_file(DEPTH_LEFT, f), gl_f.depth)
             write_png(out / frame_file(MASK_LEFT, f), gl_f.mask())
+            if materials is not None:
+                write_png(out / frame_file(MATERIAL_LEFT, f), material_map(capture, gl_f))
             tick()
     colours = _point_colours(capture.left[0], gl.valid, capture.sensor.max_dn)
     write_ply_points(out / GT_POINTS, gl.points(capture.rig.left), colours,

@@ -16,11 +16,15 @@ rendered:
    only samples at object and shadow edges are traced.
 3. Any pattern image is then a lookup (:class:`LightTransport`): radiance = mean over samples
    of weight * pattern at the nearest projector pixel.
+4. Under ``RenderSettings(transport='path')`` a path-traced term (:mod:`sim.render.path`:
+   interreflections, non-matte materials through Mitsuba's BSDFs) is added, traced once per
+   view for all the patterns; ``transport='direct'`` (the default) refuses non-matte scenes.
 
 Rooms: :mod:`~sim.render.settings`, :mod:`~sim.render.pattern_input`,
 :mod:`~sim.render.optics`, :mod:`~sim.render.mitsuba_scene` (the Mitsuba adapter),
 :mod:`~sim.render.ground_truth`, :mod:`~sim.render.shortcuts`, :mod:`~sim.render.transport`,
-:mod:`~sim.render.views`, :mod:`~sim.render.frames` (public renders and cache),
+:mod:`~sim.render.views`, :mod:`~sim.render.path` (the path-traced term),
+:mod:`~sim.render.frames` (public renders and cache),
 :mod:`~sim.render.tuning` (process tuning).
 
 Units: radiance is Mitsuba's (projector brightness 1 = ``scale`` 1; a white pattern on a

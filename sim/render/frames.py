@@ -2,20 +2,23 @@
 
 A scene is built in Mitsuba once per capture; moving objects are updated in place per frame.
 ``RenderSettings(method='mitsuba')`` instead renders each pattern with Mitsuba's ``direct``
-integrator, swapping ``proj.irradiance.data`` without reloading (same GT); it and
-:func:`render_reference` are the independent check of the lookup.
+integrator (``path`` under ``transport='path'``), swapping ``proj.irradiance.data`` without
+reloading (same GT); it and :func:`render_reference` are the independent check of the lookup.
+``transport='path'`` with the lookup adds the path-traced term of :mod:`sim.render.path`
+(traced once per view for all patterns) to the exact direct lookup.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from scenes.scene import Scene
+from scenes.scene import MATERIAL_CLASSES, Scene
 from sim import backend
 from sim.cache import cache_key, resolve_cache
 from sim.capture import Capture, CleanRender, sensor_frames
 from sim.patterns import array_sha256
 from sim.render.mitsuba_scene import MitsubaScene
+from sim.render.path import path_term
 from sim.render.pattern_input import (
     binary_planes,
     blurred,
@@ -69,6 +72,7 @@ class _FrameRenderer:
 
     def __init__(self, scene: Scene, rig: Rig, settings: RenderSettings):
         settings.check_for(rig)
+        settings.check_scene(scene)
         keep_freed_memory()
         self.scene, self.rig, self.settings = scene, rig, settings
         self.mis = None
@@ -80,9 +84,18 @@ class _FrameRenderer:
         if s.method == "lookup":  # packed while the patterns are still in cache
             flat = np.ascontiguousarray(src.reshape(len(src), -1))
             planes = binary_planes(flat)  # once for both views
+        path = s.transport == "path"
         if self.mis is None:
-            if s.method == "mitsuba":  # one scene with cameras and projector serves both
+            if s.method == "mitsuba" and path:  # Mitsuba's path integrator, Monte Carlo
+                self.ref = self.mis = MitsubaScene(
+                    self.scene, frame, self.rig, src[0], s.path_spp,
+                    integrator=_path_integrator(s.max_depth),
+                    sampler="independent")
+            elif s.method == "mitsuba":  # one scene with cameras and projector serves both
                 self.ref = self.mis = MitsubaScene(self.scene, frame, self.rig, src[0], s.spp)
+            elif path:  # the path tracer connects to a white projector
+                white = np.ones(src.shape[1:], np.float32)
+                self.mis = MitsubaScene(self.scene, frame, self.rig, white, 1)
             else:
                 self.mis = MitsubaScene(self.scene, frame)
         self.mis.set_frame(frame)
@@ -92,20 +105,39 @@ class _FrameRenderer:
         if on_step:
             on_step()
             on_step()
+        ambient = {v: views[v][0].ambient for v in views}
         if s.method == "lookup":
             rad = {v: views[v][0]._render(flat, planes) for v in views}
         else:
             rad = {"left": [], "right": []}
+            spp = s.path_spp if path else s.spp
             for img in src:
                 self.ref.set_pattern(img)
-                rad["left"].append(self.ref.render(0, s.spp))
-                rad["right"].append(self.ref.render(1, s.spp))
+                for i, v in enumerate(("left", "right")):
+                    seed = (2 * s.path_seed + i) % 2**32 if path else 0
+                    rad[v].append(self.ref.render(i, spp, seed))
             park_workers()
             rad = {v: np.stack(r) for v, r in rad.items()}
+        if path:  # the path-traced term (lookup), and the ambient of non-matte surfaces
+            if s.method != "lookup":
+                flat = np.zeros((1, src[0].size), np.float32)
+                planes = flat[0, :0].astype(np.uint32)
+            terms = path_term(self.mis, self.rig, tuple(views), flat, planes, s.max_depth,
+                              s.path_spp, s.path_seed)
+            for v, (extra, amb, odd) in zip(views, terms, strict=True):
+                if s.method == "lookup":
+                    rad[v] = rad[v] + extra
+                if odd.any():  # pixels that see a non-matte surface: the paths' ambient
+                    ambient[v] = np.where(odd, amb, ambient[v])
         return CleanRender(left=rad["left"], right=rad["right"],
-                           ambient_left=views["left"][0].ambient,
-                           ambient_right=views["right"][0].ambient,
+                           ambient_left=ambient["left"], ambient_right=ambient["right"],
                            gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
+
+
+def _path_integrator(max_depth: int) -> dict:
+    """Mitsuba's ``path`` integrator as the reference uses it: ``max_depth`` segments, no
+    Russian roulette (like :mod:`sim.render.path`); Mitsuba picks its passes."""
+    return {"type": "path", "max_depth": int(max_depth), "rr_depth": int(max_depth)}
 
 
 def _cached_frame(renderer: _FrameRenderer, store, pats, frame, on_step=None) -> CleanRender:
@@ -213,8 +245,10 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
     meta = {
         "scene": {"name": scene.name, "fingerprint": scene.fingerprint(),
                   "n_frames": scene.n_frames, "dynamic": dynamic,
-                  "objects": [{"name": o.name, "albedo": float(o.albedo)}
-                              for o in scene.objects]},
+                  "objects": [{"name": o.name, "albedo": float(o.albedo),
+                               "material": o.material_dict()} for o in scene.objects]},
+        "materials": {"classes": list(MATERIAL_CLASSES),
+                      "objects": [o.material_class for o in scene.objects]},
         "rig": rig.to_dict(),
         "patterns": patterns_meta(patterns, pats),
         "pattern_index": pattern_index.tolist(),
@@ -232,24 +266,40 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
 
 
 def render_reference(scene: Scene, rig: Rig, patterns, *, frame: int = 0, spp: int = 1,
-                     reload_per_pattern: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Real Mitsuba renders (``direct`` integrator, projector emitter) of every pattern.
+                     reload_per_pattern: bool = False, integrator: str = "direct",
+                     max_depth: int = 5, seed: int = 0,
+                     sampler: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Real Mitsuba renders (projector emitter) of every pattern.
 
     The independent check of the lookup, and the benchmark's baseline: with
     ``reload_per_pattern`` the Mitsuba scene is rebuilt and reloaded for each pattern.
+    ``integrator``: 'direct' (``emitter_samples=1, bsdf_samples=0``) or 'path' (``max_depth``
+    segments, no Russian roulette); ``sampler``: 'grid' (default for 'direct': exact sub-pixel
+    grid, ``spp`` a perfect square) or 'independent' (default for 'path'), Monte Carlo
+    ``seed`` (the same for both cameras and every pattern). The same ``seed`` and sampler
+    give both integrators the same first hits, so path - direct is the indirect light alone.
     Returns (left, right) float32 (T, H, W) radiance.
     """
     _check_inputs(scene, rig, frame)
-    RenderSettings(spp=spp).check_for(rig)
+    if integrator not in ("direct", "path"):
+        raise ValueError(f"integrator must be 'direct' or 'path', got {integrator!r}")
+    sampler = sampler or ("grid" if integrator == "direct" else "independent")
+    if sampler not in ("grid", "independent"):
+        raise ValueError(f"sampler must be 'grid' or 'independent', got {sampler!r}")
+    if sampler == "grid":
+        RenderSettings(spp=spp).check_for(rig)
+    if integrator == "path":
+        RenderSettings(transport="path", max_depth=max_depth).check_for(rig)
+    integ = _path_integrator(max_depth) if integrator == "path" else None
     pats = pattern_images(patterns, rig)
     left, right = [], []
     ref = None
     for img in pats:
         if ref is None or reload_per_pattern:
-            ref = MitsubaScene(scene, frame, rig, img, spp)
+            ref = MitsubaScene(scene, frame, rig, img, spp, integrator=integ, sampler=sampler)
         else:
             ref.set_pattern(img)
-        left.append(ref.render(0, spp))
-        right.append(ref.render(1, spp))
+        left.append(ref.render(0, spp, seed))
+        right.append(ref.render(1, spp, seed))
     park_workers()  # after the renders, not between them: they share the warm pool
     return np.stack(left), np.stack(right)

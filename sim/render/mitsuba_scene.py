@@ -2,7 +2,9 @@
 float64 triangle tables.
 
 With a rig it also holds the cameras and the projector emitter for real renders (the
-``direct`` integrator, the lookup's independent check). Conventions it relies on are in
+``direct`` integrator, the lookup's independent check, or ``path``). Matte objects are
+Mitsuba's ``diffuse``; the others are the Mitsuba BSDF their :class:`~scenes.scene.Material`
+names (:func:`bsdf_dict`). Conventions it relies on are in
 ``docs/render-model.md`` (Mitsuba's camera frame flips x and y against OpenCV's; the
 projector's ``fov`` is along x; pixel centres at integer coordinates). Every Mitsuba scene,
 ray cast and render goes through this module.
@@ -21,7 +23,10 @@ from sim import backend
 from sim.render.tuning import park_workers
 from sim.rig import Camera, Rig
 
-__all__ = ["MitsubaScene", "RayHits", "Triangles", "bsdf_dict", "sensor_dict", "to_world"]
+__all__ = ["MitsubaScene", "RayHits", "Triangles", "bsdf_dict", "sensor_dict", "to_world",
+           "ambient_albedo", "AIR_IOR"]
+
+AIR_IOR = 1.000277  # Mitsuba's default exterior index of refraction
 
 
 class RayHits(NamedTuple):
@@ -89,7 +94,11 @@ def to_world(mi, R: np.ndarray, t: np.ndarray):
     return mi.ScalarTransform4f(np.linalg.inv(m) @ np.diag([-1.0, -1.0, 1.0, 1.0]))
 
 
-def sensor_dict(cam: Camera, spp: int) -> dict:
+def sensor_dict(cam: Camera, spp: int, sampler: str = "grid") -> dict:
+    """Mitsuba ``perspective`` sensor of ``cam`` (OpenCV axes and principal point) with ``spp``
+    samples per pixel: ``sampler`` 'grid' (``stratified`` without jitter: exact sub-pixel
+    grid positions, the lookup's; biased for ``path``, whose bounce directions it also puts
+    on a grid) or 'independent' (Mitsuba's default Monte Carlo sampler)."""
     if cam.dist is not None:
         raise ValueError(f"{cam.name} camera has lens distortion: Mitsuba's perspective sensor "
                          f"cannot render it; use RenderSettings(method='lookup')")
@@ -104,7 +113,8 @@ def sensor_dict(cam: Camera, spp: int) -> dict:
         "near_clip": 1e-3,
         "far_clip": 1e4,
         "to_world": to_world(mi, cam.R, cam.t),
-        "sampler": {"type": "stratified", "sample_count": spp, "jitter": False},
+        "sampler": ({"type": "stratified", "sample_count": spp, "jitter": False}
+                    if sampler == "grid" else {"type": "independent", "sample_count": spp}),
         "film": {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"},
                  "pixel_format": "luminance", "sample_border": False},
     }
@@ -112,8 +122,12 @@ def sensor_dict(cam: Camera, spp: int) -> dict:
 
 def bsdf_dict(mi, obj) -> dict:
     """Mitsuba BSDF of scene object ``obj``: matte (``diffuse``) with its albedo, or its albedo
-    texture scaled by the albedo (bilinear, repeating). The lookup kernels' counterpart is
-    :func:`sim.render.optics.surface_response`."""
+    texture scaled by the albedo (bilinear, repeating); else the plugin its material names
+    (``roughplastic``, ``roughconductor``, ``dielectric``, ``thindielectric``, ``principled``;
+    microfacets are GGX, the exterior is air). The lookup kernels' counterpart of the matte
+    BSDF is :func:`sim.render.optics.surface_response`."""
+    if obj.material is not None:
+        return _material_dict(obj.material)
     albedo = float(obj.albedo)
     if obj.texture is not None and obj.uv is not None:
         tex = (albedo * np.asarray(obj.texture, np.float32))[..., None]
@@ -124,11 +138,68 @@ def bsdf_dict(mi, obj) -> dict:
     return {"type": "diffuse", "reflectance": refl}
 
 
+def _uniform(value: float) -> dict:
+    return {"type": "uniform", "value": float(value)}
+
+
+def _material_dict(m) -> dict:
+    """The Mitsuba BSDF dict of a :class:`~scenes.scene.Material` (keys: ``scenes.spec``)."""
+    p = dict(m.params)
+    if m.type == "roughplastic":
+        return {"type": "roughplastic", "distribution": "ggx", "alpha": p["roughness"],
+                "int_ior": p["ior"], "ext_ior": AIR_IOR, "nonlinear": False,
+                "diffuse_reflectance": _uniform(p["albedo"]),
+                "specular_reflectance": _uniform(p["specular"])}
+    if m.type == "roughconductor":
+        d = {"type": "roughconductor", "distribution": "ggx", "alpha": p["roughness"]}
+        if "metal" in p:
+            d["material"] = p["metal"]
+        else:
+            d["eta"], d["k"] = _uniform(p["eta"]), _uniform(p["k"])
+        return d
+    if m.type in ("dielectric", "thindielectric"):
+        return {"type": m.type, "int_ior": p["ior"], "ext_ior": AIR_IOR}
+    if m.type == "principled":
+        d = {"type": "principled", "base_color": _uniform(p["base_color"])}
+        for key in ("metallic", "roughness", "specular", "spec_tint", "spec_trans", "sheen",
+                    "clearcoat", "clearcoat_gloss"):
+            d[key] = float(p[key])
+        if "ior" in p:
+            d["eta"] = float(p["ior"])
+        return d
+    raise ValueError(f"no Mitsuba BSDF for material type {m.type!r}")
+
+
+def ambient_albedo(mi, bsdf) -> float:
+    """Directional albedo of ``bsdf`` seen head-on: the radiance it returns towards a viewer
+    along its normal under uniform unit light from every direction (transmission included:
+    glass in a uniform room shows the room: the transmitted share is counted without the
+    radiance scaling of one interface, which a closed object's second interface undoes).
+    From Mitsuba's own BSDF sampling on a fixed 128 x 128 stratified grid (no randomness), to
+    about 1e-3."""
+    import drjit as dr
+
+    n = 128
+    i = dr.arange(mi.UInt32, n * n)
+    u2 = mi.Point2f((mi.Float(i % n) + 0.5) / n, (mi.Float(i // n) + 0.5) / n)
+    u1 = dr.fma(mi.Float(i), 0.6180339887498949, 0.5)
+    u1 = u1 - dr.floor(u1)
+    si = dr.zeros(mi.SurfaceInteraction3f, n * n)
+    si.n = mi.Normal3f(0, 0, 1)
+    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+    si.wi = mi.Vector3f(0, 0, 1)
+    _, weight = bsdf.sample(mi.BSDFContext(mi.TransportMode.Importance), si, u1, u2)
+    value = float(dr.mean(mi.Float(weight[0]))[0] if dr.width(weight[0]) else 0.0)
+    park_workers()
+    return value
+
+
 class MitsubaScene:
     """A Scene in Mitsuba (optionally with the rig's cameras and projector for real renders)."""
 
     def __init__(self, scene: Scene, frame: int = 0, rig: Rig | None = None,
-                 pattern: np.ndarray | None = None, spp: int = 1):
+                 pattern: np.ndarray | None = None, spp: int = 1, integrator: dict | None = None,
+                 sampler: str = "grid"):
         if not isinstance(scene, Scene):
             raise ValueError(f"expected a scenes.scene.Scene, got {type(scene).__name__}")
         if not scene.objects:
@@ -139,15 +210,18 @@ class MitsubaScene:
         verts = [o.vertices_at(frame) for o in scene.objects]
         self.meshes = [self._mesh(i, o, v) for i, (o, v) in enumerate(zip(scene.objects, verts,
                                                                           strict=True))]
-        self.albedo = np.array([float(o.albedo) for o in scene.objects], np.float32)
+        # the lookup's albedo: a non-matte object's light all comes from the path tracer
+        self.albedo = np.array([float(o.albedo) if o.is_matte else 0.0
+                                for o in scene.objects], np.float32)
+        self.matte = np.array([o.is_matte for o in scene.objects], bool)
         self.textured = np.array([o.texture is not None and o.uv is not None
                                   for o in scene.objects], bool)
         d = {"type": "scene"}
         for i, m in enumerate(self.meshes):
             d[f"obj{i}"] = m
         if rig is not None:
-            d["cam0"] = sensor_dict(rig.left, spp)
-            d["cam1"] = sensor_dict(rig.right, spp)
+            d["cam0"] = sensor_dict(rig.left, spp, sampler)
+            d["cam1"] = sensor_dict(rig.right, spp, sampler)
             p = rig.projector
             d["proj"] = {
                 "type": "projector",
@@ -158,11 +232,23 @@ class MitsubaScene:
                 "fov_axis": "x",
                 "to_world": to_world(mi, p.R, p.t),
             }
-            d["integrator"] = {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
+            d["integrator"] = integrator or {"type": "direct", "emitter_samples": 1,
+                                             "bsdf_samples": 0}
         self.scene = mi.load_dict(d, optimize=False)
         self.jit = not mi.variant().startswith("scalar")
+        self._ambient = None
         self.frame = None
         self._set_triangles(frame, verts)
+
+    def ambient_albedos(self) -> np.ndarray:
+        """float32 (O,) per object: its albedo when matte, else :func:`ambient_albedo` of its
+        BSDF (computed once)."""
+        if self._ambient is None:
+            self._ambient = np.array(
+                [float(o.albedo) if o.is_matte else ambient_albedo(self.mi, m.bsdf())
+                 for o, m in zip(self.scene_data.objects, self.meshes, strict=True)],
+                np.float32)
+        return self._ambient
 
     def _mesh(self, i, obj, verts):
         mi = self.mi
@@ -226,8 +312,10 @@ class MitsubaScene:
         params["proj.irradiance.data"] = self.mi.TensorXf(np.ascontiguousarray(pattern[..., None]))
         params.update()
 
-    def render(self, sensor: int, spp: int) -> np.ndarray:
-        img = self.mi.render(self.scene, sensor=sensor, spp=spp)
+    def render(self, sensor: int, spp: int, seed: int = 0) -> np.ndarray:
+        """float32 (H, W) radiance of camera ``sensor`` (0 left, 1 right) with the scene's
+        integrator at ``spp`` samples per pixel, Monte Carlo ``seed``."""
+        img = self.mi.render(self.scene, sensor=sensor, spp=spp, seed=seed)
         return np.array(img, dtype=np.float32).reshape(img.shape[0], img.shape[1], -1)[..., 0]
 
     # ---- ray casts -------------------------------------------------------------------------

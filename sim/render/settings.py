@@ -9,11 +9,17 @@ import numpy as np
 
 from scenes.limits import check_memory, memory_limit
 
-__all__ = ["RenderSettings", "METHODS", "RENDER_FORMAT", "SAMPLE_BYTES", "SEAM_SAMPLE_BYTES",
-           "check_traced_samples"]
+__all__ = ["RenderSettings", "METHODS", "TRANSPORTS", "RENDER_FORMAT", "SAMPLE_BYTES",
+           "SEAM_SAMPLE_BYTES", "check_traced_samples"]
 
 RENDER_FORMAT = 4  # bump when the renderer's output changes (invalidates cached renders)
 METHODS = ("lookup", "mitsuba")
+TRANSPORTS = ("direct", "path")
+#: the fields that only ``transport='path'`` uses (absent from ``to_dict`` under ``direct``,
+#: so that a direct render's record and cache key are those of before ``path`` existed)
+PATH_FIELDS = ("max_depth", "path_spp", "path_seed")
+MAX_PATH_DEPTH = 64
+MAX_PATH_SPP = 1 << 16
 #: Bytes per traced sub-sample of one view: its float64 and float32 directions, projector
 #: index, weight and ambient, and Mitsuba's ray and hit (about 90 measured on a textured scene,
 #: where every sample is traced). :func:`check_traced_samples` bounds them once the number of
@@ -42,15 +48,30 @@ class RenderSettings:
     spp: samples per pixel for the pattern and ambient images, a perfect square (n x n regular
         sub-pixel grid, box filter); 1 = the pixel-centre ray only. The default 4 integrates
         2.5-px stripes over the pixel like a sensor does.
-    method: 'lookup' (traced light transport, fast) or 'mitsuba' (Mitsuba's direct integrator
+    method: 'lookup' (traced light transport, fast) or 'mitsuba' (Mitsuba's own integrator
         with the projector emitter, pattern swapped by parameter update).
     projector_blur: Gaussian sigma of projector defocus in projector px, applied to every
         pattern before projection (0 = in focus).
+    transport: 'direct' (one bounce, projector -> surface -> camera, matte scenes only: the
+        exact lookup) or 'path' (global illumination: interreflections, glossy reflection,
+        refraction; Monte Carlo, seeded). With method 'lookup', 'path' is the exact direct
+        lookup plus a path-traced term recorded once per view for all patterns
+        (:mod:`sim.render.path`); with 'mitsuba' it is Mitsuba's ``path`` integrator per
+        pattern.
+    max_depth: longest path in segments, Mitsuba's convention (2 = direct light only, 5 = up
+        to three interreflections); 'path' only.
+    path_spp: Monte Carlo samples per pixel of the path-traced term (any integer >= 1); noise
+        falls as 1 / sqrt(path_spp). 'path' only.
+    path_seed: seed of the path tracer's samples (same inputs, same bytes). 'path' only.
     """
 
     spp: int = 4
     method: str = "lookup"
     projector_blur: float = 0.0
+    transport: str = "direct"
+    max_depth: int = 5
+    path_spp: int = 64
+    path_seed: int = 0
 
     def __post_init__(self):
         n = math.isqrt(int(self.spp)) if isinstance(self.spp, (int, np.integer)) else 0
@@ -63,6 +84,21 @@ class RenderSettings:
         if not (np.isfinite(self.projector_blur) and self.projector_blur >= 0):
             raise ValueError(f"RenderSettings.projector_blur must be >= 0 projector px, got "
                              f"{self.projector_blur!r}")
+        if self.transport not in TRANSPORTS:
+            raise ValueError(f"RenderSettings.transport must be one of {TRANSPORTS}, got "
+                             f"{self.transport!r}")
+        for name, lo, hi in (("max_depth", 2, MAX_PATH_DEPTH), ("path_spp", 1, MAX_PATH_SPP),
+                             ("path_seed", 0, 2**32 - 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise ValueError(f"RenderSettings.{name} must be an integer in {lo}..{hi}, got "
+                                 f"{v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.transport == "direct":
+            changed = [f for f in PATH_FIELDS if getattr(self, f) != _PATH_DEFAULTS[f]]
+            if changed:
+                raise ValueError(f"RenderSettings.{changed[0]} applies to transport='path' "
+                                 f"only; pass transport='path' or leave it at its default")
 
     def check_for(self, rig) -> None:
         """Refuse (ValueError, one line) what ``rig`` cannot render, before any work: an
@@ -76,6 +112,12 @@ class RenderSettings:
         check_memory(per_spp * self.spp,
                      f"RenderSettings.spp (--spp) = {self.spp} samples per pixel at {width} x "
                      f"{height} px (both views)", f"pass spp <= {fits}")
+        if self.transport == "path":
+            for cam in (rig.left, rig.right):
+                if cam.dist is not None:
+                    raise ValueError(f"the {cam.name} camera has lens distortion, which "
+                                     "transport 'path' does not trace; pass a rig without "
+                                     "distortion or transport='direct'")
         projector = rig.projector
         widest = max(projector.width, projector.height)
         if self.projector_blur > widest:
@@ -84,5 +126,25 @@ class RenderSettings:
                              f"{projector.height} projector (the pattern would be flat); pass "
                              f"at most {widest}")
 
+    def check_scene(self, scene) -> None:
+        """Refuse (ValueError, one line) a scene this transport would render wrong: under
+        'direct' every object must be matte (a non-diffuse material needs 'path'); 'path'
+        needs pinhole cameras (checked in :meth:`check_for`)."""
+        if self.transport == "direct" and not scene.is_matte:
+            odd = [f"{o.name} ({o.material.type})" for o in scene.objects if not o.is_matte]
+            more = f" and {len(odd) - 2} more" if len(odd) > 2 else ""
+            raise ValueError(f"scene {scene.name!r} has non-diffuse materials ({', '.join(odd[:2])}"
+                             f"{more}) that transport 'direct' cannot render (its lookup is "
+                             f"matte); pass transport='path' (--transport path)")
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The settings as a JSON-able dict: under 'direct' without the path-only fields (as
+        written before 'path' existed: the same record and cache key for the same images)."""
+        d = asdict(self)
+        if self.transport == "direct":
+            for f in ("transport", *PATH_FIELDS):
+                del d[f]
+        return d
+
+
+_PATH_DEFAULTS = {f: RenderSettings.__dataclass_fields__[f].default for f in PATH_FIELDS}
