@@ -112,6 +112,11 @@ def load_suite(name_or_path: str) -> dict:
                 points[case["name"], engine["name"]] = _engine_point(defaults, case, engine)
             except ValueError as exc:
                 raise ValueError(f"{where}: {exc}") from None
+    for ref in REFERENCES:
+        if not any(e.get("engine") == ref for e in engines):
+            raise ValueError(f"{path}: engines: no {ref} entry; add {{name: {ref}, engine: {ref}, "
+                             f"window: [5, 5]}}: OpenCV is timed in every run as the speed "
+                             "reference")
     return {"name": str(suite.get("name", path.stem)), "description": suite.get("description", ""),
             "repeats": repeats, "defaults": dict(defaults), "cases": cases, "engines": engines,
             "source": str(path), "points": points}
@@ -201,6 +206,8 @@ def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -
                 times[e].append((time.perf_counter() - t) / len(maps[e]))
         medians = {e: statistics.median(times[e]) for e in engines}
         minima = {e: min(times[e]) for e in engines}
+        # each reference engine's first entry (the suite may name it as it likes)
+        ref_entry = {r: next(e for e in engines if points[e]["engine"] == r) for r in REFERENCES}
         for e in engines:
             p, capture = points[e], capture_of[e]
             h, w = capture.shape
@@ -208,11 +215,10 @@ def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -
             timing = {"ms_median": 1e3 * medians[e], "ms_min": 1e3 * min(times[e]),
                       "ms_all": [1e3 * t for t in times[e]],
                       "hypotheses_per_s": w * h * n_disp * p["wt"] / medians[e],
-                      "ratio_to": {r: medians[e] / medians[r] for r in REFERENCES if r in medians},
-                      "ratio_min_to": {r: minima[e] / minima[r] for r in REFERENCES
-                                       if r in minima}}
+                      "ratio_to": {r: medians[e] / medians[ref_entry[r]] for r in REFERENCES},
+                      "ratio_min_to": {r: minima[e] / minima[ref_entry[r]] for r in REFERENCES}}
             results.append({"case": case["name"], "engine": e, "params": p,
-                            "metrics": runner.score_maps(capture, maps[e]),
+                            "metrics": runner.score_maps(capture, maps[e], p["wt"]),
                             "frames": sorted(maps[e]), "timing": timing})
             if progress:
                 nonocc = results[-1]["metrics"]["nonocc"]

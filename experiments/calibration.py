@@ -473,6 +473,13 @@ def _rotation_angle_deg(r: np.ndarray) -> float:
     return math.degrees(math.acos(float(np.clip((np.trace(r) - 1) / 2, -1, 1))))
 
 
+def padded_distortion(coefficients) -> np.ndarray:
+    """OpenCV distortion coefficients as a float64 vector of at least 5 (k1, k2, p1, p2, k3,
+    then any rational / thin-prism / tilt terms): a 4-vector gets k3 = 0."""
+    d = np.asarray(coefficients, dtype=np.float64).ravel()
+    return np.concatenate([d, np.zeros(max(0, 5 - d.size))])
+
+
 def calibration_errors(calib: StereoCalibration, rig: Rig) -> dict:
     """The calibration against the rig's truth (estimate - truth unless said otherwise).
 
@@ -488,8 +495,8 @@ def calibration_errors(calib: StereoCalibration, rig: Rig) -> dict:
     out = {}
     for name, cal, cam in (("left", calib.left, rig.left), ("right", calib.right, rig.right)):
         f_est = 0.5 * (cal.K[0, 0] + cal.K[1, 1])
-        dist_true = np.zeros(5) if cam.dist is None else np.resize(cam.distortion, 5)
-        dist_est = np.resize(cal.dist, 5)
+        dist_true = padded_distortion(cam.distortion)
+        dist_est = padded_distortion(cal.dist)
         # the largest shift the distortion error causes, over a grid of the image
         ys, xs = np.mgrid[0:cam.height:8, 0:cam.width:8].astype(np.float64)
         xn, yn = cam.normalized(xs.ravel(), ys.ravel())
@@ -506,8 +513,8 @@ def calibration_errors(calib: StereoCalibration, rig: Rig) -> dict:
                                              float(cal.K[1, 2]) - cam.cy]},
             "principal_point_error_px": math.hypot(cal.K[0, 2] - cam.cx, cal.K[1, 2] - cam.cy),
             "distortion": {k: {"true": float(t), "estimated": float(e), "error": float(e - t)}
-                           for k, t, e in zip(("k1", "k2", "p1", "p2", "k3"), dist_true,
-                                              dist_est, strict=True)},
+                           for k, t, e in zip(("k1", "k2", "p1", "p2", "k3"), dist_true[:5],
+                                              dist_est[:5], strict=True)},
             "distortion_shift_px": float(np.linalg.norm(a - b, axis=-1).max()),
             "rms_px": cal.rms,
         }

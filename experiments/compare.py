@@ -69,7 +69,11 @@ def load_results(path: str | Path) -> dict:
                          "bench") from None
     results = record.get("results") if isinstance(record, dict) else None
     if not isinstance(results, list) or not all(
-            isinstance(r, dict) and {"case", "engine", "metrics"} <= set(r) for r in results):
+            isinstance(r, dict) and {"case", "engine", "metrics"} <= set(r)
+            and isinstance(r["metrics"], dict)
+            and all(isinstance(m, dict) for m in r["metrics"].values())
+            and isinstance(r.get("timing", {}), dict) for r in results) \
+            or not isinstance(record.get("machine", {}), dict):
         raise ValueError(f"{path}: not a bench result (no 'results' list of case / engine / "
                          "metrics entries); pass a file written by activestereo bench")
     return record
@@ -92,6 +96,20 @@ def load_tolerances(path: str | Path | None) -> dict:
         raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
     if not isinstance(data, Mapping) or set(data) - {"accuracy", "speed", "regions"}:
         raise ValueError(f"{path}: tolerances are a mapping with accuracy, speed and regions")
+    for key, kind in (("accuracy", Mapping), ("speed", Mapping), ("regions", list)):
+        if data.get(key) is not None and not isinstance(data[key], kind):
+            what = "a mapping" if kind is Mapping else "a list of region names"
+            raise ValueError(f"{path}: {key}: expected {what}, got {data[key]!r}")
+    speed = data.get("speed") or {}
+    unknown = set(speed) - {"ratio", "references", "statistic"}
+    if unknown:
+        raise ValueError(f"{path}: speed: unknown key {sorted(unknown)[0]!r}; a speed tolerance "
+                         "has ratio, references and statistic")
+    refs = speed.get("references")
+    if refs is not None and (not isinstance(refs, list) or not refs
+                             or not all(isinstance(r, str) for r in refs)):
+        raise ValueError(f"{path}: speed.references: expected a list of engine names such as "
+                         f"[opencv-sgbm], got {refs!r}")
     for metric, value in (data.get("accuracy") or {}).items():
         if metric not in DIRECTION:
             raise ValueError(f"{path}: accuracy: unknown metric {metric!r}; known: "
@@ -100,7 +118,6 @@ def load_tolerances(path: str | Path | None) -> dict:
             raise ValueError(f"{path}: accuracy.{metric}: expected a number >= 0, got "
                              f"{value!r}")
         tol["accuracy"][metric] = float(value)
-    speed = data.get("speed") or {}
     if "ratio" in speed:
         v = speed["ratio"]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
@@ -170,7 +187,7 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
         for ref in tol["speed"]["references"]:
             br = b.get("timing", {}).get(field, {}).get(ref)
             nr = n.get("timing", {}).get(field, {}).get(ref)
-            if br is None or nr is None or b["engine"] == ref:
+            if br is None or nr is None or b.get("params", {}).get("engine", b["engine"]) == ref:
                 continue
             limit = tol["speed"]["ratio"]
             if not same_machine:

@@ -136,14 +136,13 @@ def _function_engine(spec: str) -> EngineHandle:
                         (inspect.getdoc(fn) or "").split("\n")[0])
 
 
-def _write_frames(folder: Path, stack: np.ndarray, bits: int) -> None:
+def _write_frames(folder: Path, stack: np.ndarray) -> None:
+    """Write the float32 (T, H, W) stack in [0, 1] as 8-bit grey ``0000.png``, ... files."""
     from sim.formats import write_png
 
     folder.mkdir()
-    top = 255 if bits == 8 else 65535
-    dtype = np.uint8 if bits == 8 else np.uint16
     for f, img in enumerate(stack):
-        write_png(folder / f"{f:04d}.png", np.clip(np.rint(img * top), 0, top).astype(dtype))
+        write_png(folder / f"{f:04d}.png", np.clip(np.rint(img * 255), 0, 255).astype(np.uint8))
 
 
 def _command_engine(spec: str, template: str, calib: dict | None,
@@ -164,7 +163,7 @@ def _command_engine(spec: str, template: str, calib: dict | None,
         raise ValueError(f"engine command {template!r} has no {{out}}: it must write the "
                          "disparity PFM there")
 
-    def run(left, right, *, max_disp, bits: int = 8, **_options):
+    def run(left, right, *, max_disp, **_options):
         from sim.dataset.names import CALIB, LEFT_FRAMES, RIGHT_FRAMES
         from sim.formats import read_pfm, write_calib_txt
 
@@ -172,13 +171,13 @@ def _command_engine(spec: str, template: str, calib: dict | None,
         with tempfile.TemporaryDirectory(prefix="activestereo-engine-") as tmp:
             root = Path(tmp)
             left_dir, right_dir = root / LEFT_FRAMES, root / RIGHT_FRAMES
-            _write_frames(left_dir, left, bits)
-            _write_frames(right_dir, right, bits)
+            _write_frames(left_dir, left)
+            _write_frames(right_dir, right)
             out = root / "estimate.pfm"
             values = {"left": left_dir / "0000.png", "right": right_dir / "0000.png",
                       "left_dir": left_dir, "right_dir": right_dir, "out": out,
                       "out_pfm": out, "max_disp": int(max_disp), "frames": len(left),
-                      "calib": root / CALIB}
+                      "calib": root / CALIB if calib is not None else ""}
             if calib is not None:
                 write_calib_txt(root / CALIB, calib)
             argv = [w.format(**{k: str(v) for k, v in values.items()}) for w in words]

@@ -38,6 +38,7 @@ from experiments.calibration import (
     board_poses,
     calibrate_rig,
     calibration_errors,
+    padded_distortion,
     render_board_views,
 )
 from sim.dataset.names import CALIB, LEFT_FRAMES, RIGHT_FRAMES
@@ -317,7 +318,7 @@ def _hybrid(rig: Rig, calib: StereoCalibration, group: str) -> tuple:
     """(K1, D1, K2, D2, R, T, size): the truth with ``group`` taken from the estimate."""
     k1, d1, k2, d2, r, t, size = _pair(rig)
     k1, k2 = np.array(k1), np.array(k2)
-    d1, d2 = np.resize(np.asarray(d1, float), 5), np.resize(np.asarray(d2, float), 5)
+    d1, d2 = padded_distortion(d1), padded_distortion(d2)
     e = _pair(calib)
     if group == "all":
         return e
@@ -327,7 +328,7 @@ def _hybrid(rig: Rig, calib: StereoCalibration, group: str) -> tuple:
     elif group == "principal_point":
         k1[:2, 2], k2[:2, 2] = e[0][:2, 2], e[2][:2, 2]
     elif group == "distortion":
-        d1, d2 = np.resize(e[1], 5), np.resize(e[3], 5)
+        d1, d2 = padded_distortion(e[1]), padded_distortion(e[3])
     elif group == "baseline":
         t = t / np.linalg.norm(t) * np.linalg.norm(e[5])
     elif group == "translation_direction":

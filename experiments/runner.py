@@ -7,8 +7,9 @@ sensor, engine); :func:`check_point` validates one and fills in its defaults wit
 the exact ground truth. Static scenes are matched on their first ``wt`` frames; dynamic scenes
 on every frame from ``score_from`` on, each over its trailing ``wt`` frames, and the scores are
 pooled over those frames. Regions scored: ``nonocc`` (the evaluated mask, docs/evaluation.md),
-``all`` (every pixel with GT), ``moving`` (dynamic scenes: where the window sees the scene
-move) and ``sideways`` (surfaces facing sideways, |n_x| > 0.8, where the scene has some).
+``all`` (every pixel with GT), ``moving`` (dynamic scenes: where the GT changes within the
+max(wt, score_from + 1) frames ending at a scored frame, :func:`score_maps`) and
+``sideways`` (surfaces facing sideways, |n_x| > 0.8, where the scene has some).
 """
 
 from __future__ import annotations
@@ -216,6 +217,18 @@ def check_point(params: Mapping) -> dict:
         if not -80 <= p["wall_slant_deg"] <= 80:
             raise ValueError(f"wall_slant_deg: expected an angle in -80..80 degrees, got "
                              f"{p['wall_slant_deg']:g}")
+    for axis, size in zip("xy", p["window"], strict=True):
+        if size % 2 == 0:
+            raise ValueError(f"window: the {axis} size {size} is even; pass odd sizes (a window "
+                             "has a centre pixel), e.g. [5, 3]")
+    width = round(640 * p["scale"])
+    if p["max_disp"] is not None and p["max_disp"] >= width:
+        raise ValueError(f"max_disp: {p['max_disp']} is not less than the image width {width} "
+                         f"at scale {p['scale']:g}; pass max_disp <= {width - 1}")
+    if p["frames"] is not None and p["score_from"] is not None \
+            and p["score_from"] >= p["frames"]:
+        raise ValueError(f"score_from: frame {p['score_from']} but only {p['frames']} frames "
+                         f"are rendered; pass score_from <= {p['frames'] - 1}")
     if p["frames"] is not None and p["frames"] < p["wt"]:
         raise ValueError(f"frames: {p['frames']} frames cannot fill a window of wt = "
                          f"{p['wt']}; pass frames >= wt")
@@ -224,9 +237,21 @@ def check_point(params: Mapping) -> dict:
 
 
 def point_key(params: Mapping) -> str:
-    """A stable 16-hex-digit id of the point (sha256 of its filled-in parameters)."""
-    text = json.dumps(check_point(params), sort_keys=True, separators=(",", ":"))
+    """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters and, for a
+    scene file, of the file's bytes (an edited scene file is a new point; an external engine's
+    code is not part of the key)."""
+    p = check_point(params)
+    keyed = dict(p)
+    if p["scene"] not in _builtin_scene_names():
+        keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
+    text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _builtin_scene_names() -> tuple[str, ...]:
+    import scenes
+
+    return scenes.builtin_names()
 
 
 # --------------------------------------------------------------------------------------------
@@ -433,9 +458,13 @@ def scored_frames(p: dict, capture) -> list[int]:
     return list(range(first, capture.n_frames))
 
 
-def score_maps(capture, maps: Mapping[int, np.ndarray]) -> dict:
+def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1) -> dict:
     """{region: scores} of the disparity maps ``maps`` ({frame: float32 (H, W), NaN = none})
-    against ``capture``'s ground truth, pooled over the frames (:func:`region_scores`)."""
+    against ``capture``'s ground truth, pooled over the frames (:func:`region_scores`). The
+    ``moving`` region of a dynamic capture: where the GT changes within the ``max(wt, first
+    scored frame + 1)`` frames ending at each scored frame (with the default ``score_from``,
+    the frames its window sees; with a later one, the same span for every wt, as in
+    ``reproduce``)."""
     from experiments import metrics
 
     frames = sorted(maps)
@@ -445,8 +474,9 @@ def score_maps(capture, maps: Mapping[int, np.ndarray]) -> dict:
     calib = capture.rig.calib()
     pooled = metrics.evaluate_frames(est, gts, masks, calib=calib)
     regions = {"nonocc": region_scores(pooled["nonocc"]), "all": region_scores(pooled["all"])}
-    if capture.meta["scene"]["dynamic"]:  # every scored window reaches back to frame 0 at most
-        moving = np.stack([moving_mask(capture, f, frames[0] + 1) for f in frames])
+    if capture.meta["scene"]["dynamic"]:
+        span = max(wt, frames[0] + 1)
+        moving = np.stack([moving_mask(capture, f, span) for f in frames])
         regions["moving"] = region_scores(
             metrics.evaluate_frames(est, gts, moving, calib=calib)["nonocc"])
     side = np.stack([sideways_mask(capture, f) for f in frames])
@@ -475,6 +505,6 @@ def run_point(params: Mapping, *, cache=True) -> dict:
     t1 = time.perf_counter()
     maps = match_point(p, capture)
     t2 = time.perf_counter()
-    return {"key": point_key(p), "params": p, "metrics": score_maps(capture, maps),
+    return {"key": point_key(p), "params": p, "metrics": score_maps(capture, maps, p["wt"]),
             "frames": sorted(maps), "timing": {"render_s": t1 - t0, "match_s": t2 - t1},
             "status": "ok"}

@@ -604,6 +604,7 @@ class PoolExecutor:
     def __init__(self, jobs: int, threads: int | None = 1):
         self.jobs, self.threads = int(jobs), threads
         self._pool = None
+        self._depth = 0  # nested ``with``: the outermost one opens and closes the pool
 
     def describe(self) -> dict:
         """What sweep.json records of this executor."""
@@ -619,11 +620,15 @@ class PoolExecutor:
                                    initargs=(self.threads, os.getpid()))
 
     def __enter__(self):
-        self._pool = self._new_pool()
+        if self._pool is None:
+            self._pool = self._new_pool()
+        self._depth += 1
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.close(kill=exc_type is not None)
+        self._depth -= 1
+        if self._depth == 0 or exc_type is not None:
+            self.close(kill=exc_type is not None)
         return False
 
     def submit(self, fn, *args):

@@ -40,12 +40,30 @@ TINY = 0.2  # 128 x 96 cameras
     ({"spp": 3}, "spp: expected a perfect square"),
     ({"scene": "table", "wall_slant_deg": 10}, "only for scene 'wall'"),
     ({"frames": 2, "wt": 3}, "frames: 2 frames cannot fill a window of wt = 3"),
+    ({"window": [4, 3]}, "window: the x size 4 is even"),
+    ({"scale": 0.1, "max_disp": 64}, "max_disp: 64 is not less than the image width 64"),
+    ({"frames": 5, "score_from": 5}, "score_from: frame 5 but only 5 frames"),
 ])
 def test_check_point_refuses_with_one_line(params, words):
     with pytest.raises(ValueError) as err:
         runner.check_point(params)
     assert words in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_point_key_follows_the_scene_file(tmp_path):
+    """An edited scene file is a new point (a resumed sweep must not keep its old rows)."""
+    import yaml
+
+    from scenes.builtin import builtin_spec
+
+    path = tmp_path / "room.yaml"
+    path.write_text(yaml.safe_dump(builtin_spec("wall")))
+    before = runner.point_key({"scene": str(path)})
+    spec = builtin_spec("wall")
+    spec["objects"][0]["albedo"] = 0.5
+    path.write_text(yaml.safe_dump(spec))
+    assert runner.point_key({"scene": str(path)}) != before
 
 
 def test_check_point_fills_defaults_and_keys_are_stable():
@@ -229,8 +247,8 @@ cases:
 engines:
   - {name: st, engine: spacetime, window: [5, 3]}
   - {name: bm, engine: bm, window: [5, 5]}
-  - {name: opencv-bm, engine: opencv-bm, window: [5, 5]}
-  - {name: opencv-sgbm, engine: opencv-sgbm, window: [5, 5]}
+  - {name: cv-bm, engine: opencv-bm, window: [5, 5]}
+  - {name: sgbm, engine: opencv-sgbm, window: [5, 5]}
 """
 
 
@@ -249,7 +267,7 @@ def test_bench_scores_each_engine_like_run_point(tiny_results):
     record = json.loads(out.read_text())
     assert {(r["case"], r["engine"]) for r in record["results"]} == {
         (c, e) for c in ("wall-snb", "slanted-single-shot")
-        for e in ("st", "bm", "opencv-bm", "opencv-sgbm")}
+        for e in ("st", "bm", "cv-bm", "sgbm")}
     for r in record["results"]:
         row = runner.run_point(r["params"])
         assert r["metrics"] == json.loads(json.dumps(row["metrics"]).replace("NaN", "null"))
@@ -257,7 +275,19 @@ def test_bench_scores_each_engine_like_run_point(tiny_results):
         assert len(t["ms_all"]) == 2 and t["ms_min"] <= t["ms_median"]
         assert t["ratio_to"]["opencv-sgbm"] == pytest.approx(
             t["ms_median"] / next(q["timing"]["ms_median"] for q in record["results"]
-                                  if q["case"] == r["case"] and q["engine"] == "opencv-sgbm"))
+                                  if q["case"] == r["case"] and q["engine"] == "sgbm"))
+    # independent of the runner: the bm entry on the wall by hand (render, block_match, score)
+    bm = next(r for r in record["results"] if r["case"] == "wall-snb" and r["engine"] == "bm")
+    rig = Rig.default(TINY)
+    cap = render_capture(scenes.load_scene("wall"), rig, runner.patterns_for_rig("snb", rig),
+                         n_frames=1, seed=0)
+    disp = stereo.block_match(cap.left[0].astype(np.float32) / 255,
+                              cap.right[0].astype(np.float32) / 255, rig.ndisp, window=(5, 5))
+    g = cap.gt_left[0]
+    ref = evaluate_disparity(disp, np.where(np.isfinite(g.disparity), g.disparity, np.nan)
+                             .astype(np.float32), g.mask(), calib=rig.calib())["nonocc"]
+    assert bm["metrics"]["nonocc"]["bad_1_0"] == pytest.approx(ref["bad_1_0"], rel=1e-12)
+    assert bm["metrics"]["nonocc"]["n_estimated"] == ref["n_estimated"]
     assert record["suite"] == "tiny" and record["mitsuba_variant"]
     assert record["machine"]["cores"] >= 1
 
@@ -287,6 +317,37 @@ def test_compare_passes_identical_and_fails_worse(tiny_results, tmp_path, capsys
     assert main(["compare", str(worse), str(out), "--tolerances", str(tmp_path / "tol.yaml")]) == 0
 
 
+def test_compare_lower_is_better_metrics():
+    """rms and bad-1 regress when they grow, improve when they shrink, beyond tolerance."""
+    def record(rms, bad):
+        return {"machine": {"cores": 2}, "results": [
+            {"case": "c", "engine": "e", "metrics": {"nonocc": {"rms": rms, "bad_1_0": bad}}}]}
+
+    def verdicts(new, base):
+        return {c.metric: c.verdict for c in compare.compare(new, base)}
+
+    assert verdicts(record(0.60, 0.020), record(0.50, 0.010)) == {
+        "rms": "regression", "bad_1_0": "regression"}
+    assert verdicts(record(0.40, 0.004), record(0.50, 0.010)) == {
+        "rms": "improvement", "bad_1_0": "improvement"}
+    assert verdicts(record(0.52, 0.012), record(0.50, 0.010)) == {
+        "rms": "within tolerance", "bad_1_0": "within tolerance"}
+
+
+@pytest.mark.parametrize("text, words", [
+    ("speed: {references: opencv-sgbm}\n", "speed.references: expected a list"),
+    ("speed: [1]\n", "speed: expected a mapping"),
+    ("accuracy: [correct]\n", "accuracy: expected a mapping"),
+    ("accuracy: {correct: -1}\n", "accuracy.correct: expected a number >= 0"),
+    ("speed: {ratios: 1}\n", "speed: unknown key 'ratios'"),
+])
+def test_bad_tolerances_are_one_line(tmp_path, text, words):
+    (tmp_path / "t.yaml").write_text(text)
+    with pytest.raises(ValueError) as err:
+        compare.load_tolerances(tmp_path / "t.yaml")
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
 def test_compare_speed_rule():
     def record(ratio, cores=2):
         return {"machine": {"cores": cores}, "results": [
@@ -308,6 +369,7 @@ def test_compare_speed_rule():
     ("cases: [{name: a, stripe: 2}]\nengines: [{name: b}]\n", "unknown parameter 'stripe'"),
     ("cases: [{name: a}, {name: a}]\nengines: [{name: b}]\n", "used twice"),
     ("kases: []\n", "unknown key 'kases'"),
+    ("cases: [{name: a}]\nengines: [{name: b, engine: bm}]\n", "no opencv-bm entry"),
 ])
 def test_bad_suites_refused_before_any_work(tmp_path, capsys, text, words):
     (tmp_path / "s.yaml").write_text(text)

@@ -1,62 +1,20 @@
-"""Labs 1, 3, 4, 7 run headless at the test size (`activestereo lab run N --size test`), pass
-their checks and write their figures; their student versions stop at an exercise with the
-message that names it. The labs are split over two files so that the suite's two
-pytest-xdist workers (--dist loadfile) share them."""
+"""Labs 1, 3, 4, 7 run headless at the test size and their student versions stop at an exercise
+(the checks: tests/lab_script_checks.py). The labs are split over two files so that the
+suite's two pytest-xdist workers (--dist loadfile) share them."""
 
 from __future__ import annotations
 
-import json
-import re
-import subprocess
-
 import pytest
-
-from experiments.cli import main
-from experiments.commands.lab import lab_environment, lab_process_args
-from experiments.labs import get_lab
-from experiments.labs.common import RECORD
-from experiments.labs.source import solution_blocks
-from sim.formats import read_png
+from lab_script_checks import check_lab_runs_headless, check_student_version_stops
 
 NUMBERS = (1, 3, 4, 7)
 
 
 @pytest.mark.parametrize("number", NUMBERS)
 def test_lab_runs_headless_and_writes_its_figures(number, tmp_path, capsys):
-    info = get_lab(number)
-    out = tmp_path / "out"
-    status = main(["lab", "run", str(number), "--size", "test", "--out", str(out)])
-    printed = capsys.readouterr()
-    assert status == 0, printed.err
-    record = json.loads((out / RECORD).read_text(encoding="utf-8"))
-    assert record["status"] == "passed" and record["size"] == "test"
-    assert sorted(record["figures"]) == sorted(info.figures)
-    for name in info.figures:
-        image = read_png(out / name)
-        assert image.ndim == 3 and min(image.shape[:2]) >= 100, name
-    # every check of the source ran (some run once per item of a loop)
-    sites = info.path.read_text(encoding="utf-8").count("lab.check(")
-    passed = record["checks_passed"]
-    assert sites >= 3 and len(passed) >= sites
-    assert f"lab {number} passed: all {len(passed)} checks" in printed.out
-    assert (out / "run.log").read_text(encoding="utf-8").count("check passed:") == len(passed)
+    check_lab_runs_headless(number, tmp_path, capsys)
 
 
 @pytest.mark.parametrize("number", NUMBERS)
 def test_student_version_stops_at_an_exercise(number, tmp_path):
-    info = get_lab(number)
-    text = info.path.read_text(encoding="utf-8")
-    exercises = {re.search(r"unanswered\('(\w+)'\)", p).group(1)
-                 for b in solution_blocks(text) for p in b.placeholder}
-    script = tmp_path / f"{info.slug}_student.py"
-    assert main(["lab", "export", str(number), "--student", "--out", str(script)]) == 0
-    out = tmp_path / "out"
-    proc = subprocess.run(lab_process_args(script), env=lab_environment("test", out),
-                          capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 1, proc.stderr
-    last = proc.stderr.strip().splitlines()[-1]
-    m = re.match(r"experiments\.labs\.common\.ExerciseNotAnswered: exercise '(\w+)' is not "
-                 r"answered yet: write your code where the lab says '# YOUR CODE HERE'", last)
-    assert m and m.group(1) in exercises, last
-    record = json.loads((out / RECORD).read_text(encoding="utf-8"))
-    assert record["status"] == "failed" and "not answered yet" in record["error"]
+    check_student_version_stops(number, tmp_path)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
-from experiments.labs import LABS, get_lab
+from experiments.labs import LABS, LabInfo, get_lab
 from experiments.labs.common import ENV_OUT, ENV_SIZE, ExerciseNotAnswered, Lab, LabCheckFailed
 from experiments.labs.source import (
     BEGIN,
@@ -213,13 +213,27 @@ def test_in_a_notebook_figures_stay_open_and_no_hook_is_set(tmp_path, monkeypatc
     plt.close(fig)
 
 
-def test_cli_list_shows_lab_9_as_not_available(capsys):
+@pytest.fixture
+def unavailable_lab(monkeypatch):
+    """A lab 10 waiting for a command that does not exist, added to LABS for one test."""
+    import experiments.labs as labs_package
+
+    future = LabInfo(10, "lab10_future", "The future", "what comes next",
+                     needs="`activestereo future`")
+    monkeypatch.setattr(labs_package, "LABS", (*LABS, future))
+    return future
+
+
+def test_cli_list_shows_every_lab_and_the_ones_not_yet_available(capsys, unavailable_lab):
+    assert get_lab(9).available and get_lab(9).path.is_file()
     assert main(["lab", "list"]) == 0
     out = capsys.readouterr().out
+    lines = {int(ln.split()[0]): ln for ln in out.splitlines() if ln[:3].strip().isdigit()}
+    assert sorted(lines) == [info.number for info in (*LABS, unavailable_lab)]
     for info in AVAILABLE:
-        assert f"{info.number:>3}  {info.title}" in out
-    nine = next(line for line in out.splitlines() if line.lstrip().startswith("9 "))
-    assert "not yet available (needs `activestereo pipeline`)" in nine
+        assert f"{info.number:>3}  {info.title}" in lines[info.number]
+        assert "not yet available" not in lines[info.number]
+    assert "not yet available (needs `activestereo future`)" in lines[10]
 
 
 def test_cli_export_notebook_and_script(tmp_path, capsys):
@@ -237,15 +251,16 @@ def test_cli_export_notebook_and_script(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["lab", "export", "9"], "lab 9 (The pipeline) is not yet available: it needs "
-                             "`activestereo pipeline`"),
-    (["lab", "run", "9", "--size", "test"], "is not yet available"),
+    (["lab", "export", "10"], "lab 10 (The future) is not yet available: it needs "
+                              "`activestereo future`; run one of 1, 2, 3, 4, 5, 6, 7, 8, 9"),
+    (["lab", "run", "10", "--size", "test"], "is not yet available"),
     (["lab", "run", "0"], "--number"),
     (["lab", "export", "12"], "there is no lab 12"),
     (["lab", "export", "1", "--out", "lab.txt"], "pass a file ending in .ipynb"),
     (["lab", "run", "1", "--size", "huge"], "invalid choice: 'huge'"),
 ])
-def test_cli_refusals_are_one_line(argv, message, capsys, tmp_path, monkeypatch):
+def test_cli_refusals_are_one_line(argv, message, capsys, tmp_path, monkeypatch,
+                                   unavailable_lab):
     monkeypatch.chdir(tmp_path)
     status = main(argv)
     err = capsys.readouterr().err.strip()

@@ -51,7 +51,7 @@ def test_window_sweep_finds_the_shift(tmp_path):
 
 
 def test_timings_leave_the_first_call_out(tmp_path, monkeypatch):
-    """A matcher whose first call takes 0.4 s (as numba's compile does) must not show in
+    """A matcher whose first call takes 1 s (as numba's compile does) must not show in
     any row's time: each setting is timed after a warm-up call with the same settings."""
     ds = _dataset(tmp_path / "ds")
     real = sweeps.block_match
@@ -60,13 +60,14 @@ def test_timings_leave_the_first_call_out(tmp_path, monkeypatch):
     def slow_first(*args, **kwargs):
         calls.append(args[0].shape)
         if len(calls) == 1:
-            time.sleep(0.4)
+            time.sleep(1.0)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(sweeps, "block_match", slow_first)
     sweep = window_sweep(ds, windows=(3, 5), costs=("sad",))
     assert len(calls) == 4  # a warm-up and a timed call per setting
-    assert all(r["ms"] < 200 for r in sweep.rows), [r["ms"] for r in sweep.rows]
+    # the 1 s of the first call is in no row (a timed call takes well under 0.5 s here)
+    assert all(r["ms"] < 500 for r in sweep.rows), [r["ms"] for r in sweep.rows]
 
 
 def test_temporal_sweep_refuses_a_window_beyond_the_frames(tmp_path):

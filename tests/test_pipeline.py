@@ -213,13 +213,22 @@ def test_pipeline_command_bad_input_is_one_line(tmp_path, capsys, args, says):
     assert len(err.splitlines()) == 1 and says in err, err
 
 
-def test_calibration_errors_of_the_truth_are_zero():
+@pytest.mark.parametrize("n_coefficients", [5, 4])
+def test_calibration_errors_of_the_truth_are_zero(n_coefficients):
+    """A perfect calibration has no error, also for a rig file's 4-coefficient distortion
+    (k1 k2 p1 p2: k3 is 0, not k1 repeated)."""
+    from dataclasses import replace
+
     from experiments.calibration import CameraCalibration, StereoCalibration
 
     rig = Rig.verged_default(0.5)
+    if n_coefficients == 4:
+        rig = replace(rig, left=replace(rig.left, dist=rig.left.distortion[:4]),
+                      right=replace(rig.right, dist=rig.right.distortion[:4]))
 
-    def cal(cam):
-        return CameraCalibration(cam.K, cam.distortion, 0.0, np.zeros(3), (), ())
+    def cal(cam):  # OpenCV's calibrateCamera returns 5 coefficients
+        d = np.concatenate([cam.distortion, np.zeros(5 - cam.distortion.size)])
+        return CameraCalibration(cam.K, d, 0.0, np.zeros(3), (), ())
 
     truth = StereoCalibration(cal(rig.left), cal(rig.right), rig.R, rig.T, 0.0, rig.left.size,
                               (0, 1, 2), "joint")

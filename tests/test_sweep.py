@@ -594,3 +594,17 @@ def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster
     assert pool == reference_rows(config, sweep.runner_api())
     assert len(pool) == 4 and all(0.2 < r["metrics"]["nonocc"]["correct"] <= 1 for r in pool)
     assert pool[0]["params"] == json.loads(json.dumps(run_point(pool[0]["params"])["params"]))
+
+
+def test_pool_executor_nested_with_keeps_one_pool():
+    """A caller that opens the pool (bench_sweep warms its workers) and run_sweep's own
+    ``with`` share one pool, which the outermost ``with`` closes."""
+    from experiments import sweep as sweep_module
+
+    ex = sweep_module.PoolExecutor(1)
+    with ex:
+        pool = ex._pool
+        with ex:
+            assert ex._pool is pool
+        assert ex._pool is pool
+    assert ex._pool is None

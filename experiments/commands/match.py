@@ -106,7 +106,9 @@ def add_arguments(parser):
                         help="frames given to a space-time engine (default: the window's "
                              "third number, else every frame)")
     parser.add_argument("--start", type=non_negative_int, default=0,
-                        help="first frame used (default 0)")
+                        help="first frame used (default 0); a space-time map of frames "
+                             "START..START+wt-1 belongs to the last of them (name it "
+                             "NNNN.pfm by that frame for eval; --json records it as frame)")
     parser.add_argument("--opt", action="append", type=from_parser(parse_option), default=[],
                         metavar="KEY=VALUE", help="extra engine option (repeatable)")
     parser.add_argument("--png", action="store_true",
@@ -328,6 +330,7 @@ def run(args) -> int:
             "engine": engine.name, "dataset": str(ds.path), "out": str(out),
             "width": w, "height": h, "min_disp": min_disp, "max_disp": max_disp,
             "disparities": n_disp, "frames": n_frames, "start": args.start,
+            "frame": args.start + n_frames - 1,
             "options": options, "time_s": seconds, "first_call_s": first_call_s,
             "timing": f"time_s: one run after a warm-up call; first_call_s: the warm-up call on "
                       f"the top {rows} rows, incl. one-time set-up (numba compile or cache "

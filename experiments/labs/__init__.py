@@ -70,8 +70,9 @@ LABS: tuple[LabInfo, ...] = (
             "Z = fB/d, the depth error against Z and the baseline, point clouds",
             ("lab08_depth_error.png", "lab08_baseline.png", "lab08_points.png")),
     LabInfo(9, "lab09_pipeline", "The pipeline",
-            "calibration, rectification and what calibration errors cost",
-            needs="`activestereo pipeline`"),
+            "corners vs their true projection, calibration vs the truth, rectified rows, "
+            "triangulation from Q; what calibration errors cost in depth",
+            ("lab09_board.png", "lab09_rectified.png", "lab09_depth.png", "lab09_budget.png")),
 )
 
 
