@@ -3,7 +3,7 @@ description: >-
   The regression suite CI runs: the paper's patterns on the static and moving table, the wall,
   and the single-shot SNB on the corridor's sideways wall, at half resolution (320 x 240
   cameras), every engine, with OpenCV StereoBM / StereoSGBM as the speed reference.
-  About 20 s on a 2-core machine with a warm render cache, 30 s cold.
+  Under 10 s on a 2-core machine with a warm render cache, under a minute cold.
 repeats: 5
 defaults:
   scale: 0.5
