@@ -40,7 +40,6 @@ SUITES_DIR = Path(__file__).resolve().parent / "benchmarks" / "suites"
 FORMAT = 1  # of the results JSON
 REFERENCES = ("opencv-bm", "opencv-sgbm")  # engine names timed as the speed reference
 SUITE_KEYS = ("name", "description", "repeats", "defaults", "cases", "engines")
-WARM_UP_ROWS = 48
 
 
 def suite_names() -> list[str]:
@@ -198,7 +197,7 @@ def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -
         maps, times = {}, {e: [] for e in engines}
         for e in engines:  # the first call compiles (numba) or loads caches: not timed
             cap = capture_of[e]
-            runner.match_point(points[e], cap, rows=min(cap.shape[0], WARM_UP_ROWS))
+            runner.match_point(points[e], cap, rows=min(cap.shape[0], runner.WARM_UP_ROWS))
         for _ in range(suite["repeats"]):  # rounds interleave the engines
             for e in engines:
                 t = time.perf_counter()

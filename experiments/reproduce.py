@@ -33,7 +33,7 @@ from sim.capture import Capture
 from sim.dataset import dataset_files, write_dataset
 from sim.formats import write_pfm, write_png
 from sim.patterns import PatternSet
-from sim.render import render_capture
+from sim.render import RenderSettings, render_capture
 from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match, spacetime_match, spacetime_sequence
@@ -69,6 +69,8 @@ class ReproduceConfig:
     window: spatial (wx, wy) of space-time stereo (the paper's 5 x 3); block_window: the
     square window of ordinary block stereo (Fig. 1, the paper's 5 x 5).
     cache: read and write the render cache (:mod:`sim.cache`); False renders everything.
+    optics: the renders' thin-lens optics (:class:`sim.render.lens.Optics`), None = sharp
+        (ideal pinholes: the paper reproduction of ``experiments/reference/``).
     """
 
     out: str = "results/paper"
@@ -90,6 +92,7 @@ class ReproduceConfig:
     seed: int = 0
     sensor: SensorModel = field(default_factory=SensorModel)
     cache: bool = True
+    optics: object = None
 
     def __post_init__(self):
         """Check the settings that need no scene or rig (see :func:`check_inputs` for the
@@ -120,6 +123,9 @@ class ReproduceConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["sensor"] = self.sensor.to_dict()
+        del d["optics"]
+        if self.optics is not None:  # absent when sharp: the settings of before optics existed
+            d["optics"] = self.optics.to_dict()
         del d["cache"]  # the same bytes with or without it: not a setting of the results
         return d
 
@@ -129,7 +135,8 @@ def _capture(scene_name: str, rig: Rig, images: PatternSet | None, n_frames: int
              frames: int | None = None) -> Capture:
     scene = scenes.load_scene(scene_name, frames=frames)
     return render_capture(scene, rig, images, n_frames=n_frames,
-                          sensor=sensor or config.sensor, seed=seed, cache=config.cache)
+                          sensor=sensor or config.sensor, seed=seed, cache=config.cache,
+                          settings=RenderSettings(optics=config.optics))
 
 
 def _scores(est: np.ndarray, gt_disp: np.ndarray, mask: np.ndarray, rig: Rig) -> dict:

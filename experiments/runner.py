@@ -41,6 +41,9 @@ class Parameter:
 
 
 SPACETIME_DEFAULT_WT = 3
+#: rows of a warm-up call (taller than any window): the first call of a kernel compiles it
+#: (numba) or loads its cache, so timings start with a call on the top rows of the images
+WARM_UP_ROWS = 48
 
 PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("scene", "str", "wall", "built-in scene name or YAML scene file"),

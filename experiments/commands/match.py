@@ -52,7 +52,6 @@ def parse_option(text: str) -> tuple[str, object]:
 
 # Default --max-depth: this margin times the farthest depth the dataset states.
 DEPTH_MARGIN = 1.1
-_WARM_UP_ROWS = 48  # rows of the warm-up call (taller than any window)
 
 
 def _registries():
@@ -288,7 +287,9 @@ def run(args) -> int:
     # The first call pays one-time costs (numba compiling or loading its cache): it runs on a
     # crop of the top rows (same dtype, width and frames, so the same compiled kernels), and
     # the timed call after it measures the matching alone.
-    rows = min(ds.shape[0], _WARM_UP_ROWS)
+    from experiments.runner import WARM_UP_ROWS
+
+    rows = min(ds.shape[0], WARM_UP_ROWS)
     t0 = time.perf_counter()
     match(np.ascontiguousarray(left[..., :rows, :]), np.ascontiguousarray(right[..., :rows, :]))
     first_call_s = time.perf_counter() - t0

@@ -62,6 +62,12 @@ def add_arguments(parser):
                         help="samples per pixel for the images (perfect square; default 4)")
     parser.add_argument("--blur", type=non_negative_number, default=0.0,
                         help="projector defocus: Gaussian sigma in projector px (default 0)")
+    lens = parser.add_mutually_exclusive_group()
+    lens.add_argument("--sharp", action="store_true",
+                      help="ideal pinhole optics, sharp at every depth (the default today)")
+    lens.add_argument("--optics", action="store_true",
+                      help="thin-lens optics: cameras f/4 and projector f/2 focused at 1.5 m, "
+                           "projector PSF sigma 2.5 px (docs/render-model.md, 'Optics')")
     parser.add_argument("--transport", choices=("direct", "path"), default=None,
                         help="light transport: direct (one bounce, exact, matte scenes) or path "
                              "(global illumination: interreflections, gloss, glass; Monte Carlo "
@@ -151,11 +157,11 @@ def _settings(args, scene, settings_type):
             verb, them = ("apply", "them") if len(given) > 1 else ("applies", "it")
             raise CommandError(f"{' and '.join(given)} {verb} to --transport path only; add "
                                f"--transport path or drop {them}")
-        return settings_type(spp=args.spp, projector_blur=args.blur)
+        return settings_type(spp=args.spp, projector_blur=args.blur, **_optics(args))
     extra = {"max_depth": args.max_depth, "path_spp": args.path_spp}
     try:
         return settings_type(spp=args.spp, projector_blur=args.blur, transport="path",
-                             path_seed=args.seed % 2**32,
+                             path_seed=args.seed % 2**32, **_optics(args),
                              **{k: v for k, v in extra.items() if v is not None})
     except ValueError as exc:
         option = {"max_depth": "--max-depth", "path_spp": "--path-spp"}
@@ -163,6 +169,16 @@ def _settings(args, scene, settings_type):
         for field, flag in option.items():
             text = text.replace(f"RenderSettings.{field}", flag)
         raise CommandError(text) from None
+
+
+def _optics(args) -> dict:
+    """RenderSettings keywords of --optics / --sharp: {} (the default, sharp) or the thin-lens
+    defaults."""
+    if not getattr(args, "optics", False):
+        return {}
+    from sim.render.lens import Optics
+
+    return {"optics": Optics()}
 
 
 def run(args) -> int:

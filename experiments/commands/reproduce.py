@@ -49,6 +49,13 @@ def add_arguments(parser):
                         help="seed of every random choice, >= 0 (default: %(default)s)")
     parser.add_argument("--no-cache", action="store_true",
                         help="render everything, without reading or writing the render cache")
+    lens = parser.add_mutually_exclusive_group()
+    lens.add_argument("--sharp", action="store_true",
+                      help="ideal pinhole optics, sharp at every depth (the default today; the "
+                           "paper reproduction of experiments/reference/)")
+    lens.add_argument("--optics", action="store_true",
+                      help="thin-lens optics: cameras f/4 and projector f/2 focused at 1.5 m, "
+                           "projector PSF sigma 2.5 px (docs/render-model.md, 'Optics')")
 
 
 def check_options(args) -> None:
@@ -99,6 +106,15 @@ def _check_dynamic_memory(scale: float, setting: str, frames: int, remedy: str) 
                  f"{w}x{h} (about {each} each)", remedy)
 
 
+def _optics(args):
+    """The Optics of --optics (the thin-lens defaults), None for --sharp or neither."""
+    if not getattr(args, "optics", False):
+        return None
+    from sim.render.lens import Optics
+
+    return Optics()
+
+
 def run(args) -> int:
     from experiments.commands import (
         ENVIRONMENT,
@@ -121,7 +137,8 @@ def run(args) -> int:
                              dynamic_frames=args.frames,
                              wt_values=tuple(range(1, args.max_wt + 1)),
                              scene_static=args.scene, scene_dynamic=args.dynamic_scene,
-                             seed=args.seed, cache=not args.no_cache)
+                             seed=args.seed, cache=not args.no_cache,
+                             optics=_optics(args))
     try:
         with writing("--out", args.out):
             result = reproduce(config)

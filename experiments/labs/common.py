@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.runner import to_float  # noqa: F401 - the labs take it from here
 from sim.formats import atomic_write_bytes, write_json
 
 ENV_SIZE = "ACTIVESTEREO_LAB_SIZE"
@@ -185,12 +186,6 @@ class Lab:
 # helpers the labs share
 # ---------------------------------------------------------------------------------------------
 
-def to_float(images: np.ndarray) -> np.ndarray:
-    """Sensor DN (uint8 / uint16) as float32 in [0, 1]."""
-    scale = 255.0 if images.dtype == np.uint8 else 65535.0
-    return images.astype(np.float32) / np.float32(scale)
-
-
 def textured_scene(name: str, *, cells: float = 40.0, contrast: float = 0.8, seed: int = 0):
     """The built-in scene ``name`` with a seeded noise albedo texture on every object (for
     passive stereo); ``cells``: the noise's finest cells across each object (more = finer;
@@ -209,21 +204,16 @@ def projector_patterns(rig, family: str, *, seed: int = 0):
     """The pattern set ``family`` for ``rig``'s projector with 4-px stripes (2.5 camera px at
     every depth) at any scale; "single-shot" is the one-image SNB (paper Fig. 6c) with
     bands of 2 projector px per bit."""
-    from sim import patterns as pattern_lib
+    from experiments.runner import patterns_for_rig
 
-    p = rig.projector
-    if family == "single-shot":
-        return pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=4,
-                                           band_px=2)
-    return pattern_lib.pattern_set(family, width=p.width, height=p.height, stripe_px=4,
-                                   seed=seed)
+    return patterns_for_rig(family, rig, stripe_px=4, band_px=2, seed=seed)
 
 
 def score(disparity: np.ndarray, gt, rig) -> dict:
     """ETH3D / Middlebury numbers (docs/evaluation.md) of a left disparity map (px) against
     the ground truth ``gt`` (a :class:`sim.capture.ViewGroundTruth`) over its evaluated
     mask; rates are fractions, ``correct`` = share of evaluated pixels within 1 px."""
-    from experiments.metrics import evaluate_disparity
+    from experiments.metrics import correct_fraction, evaluate_disparity
 
     res = evaluate_disparity(disparity, gt.disparity, gt.mask(), calib=rig.calib())["nonocc"]
-    return {**res, "correct": 1.0 - res["totbad_1_0"]}
+    return {**res, "correct": correct_fraction(res)}

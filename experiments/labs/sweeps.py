@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.metrics import evaluate_disparity
+from experiments.runner import WARM_UP_ROWS
 from experiments.visualize import colorize_disparity, write_figure
 from sim.dataset import load_dataset
 from sim.formats import atomic_write_text
@@ -34,7 +35,6 @@ from stereo import block_match, spacetime_match
 
 COLUMNS = ("coverage", "bad_1_0", "bad_2_0", "rms", "avgerr", "totbad_1_0")
 LR_TOLERANCE = 1.0  # px, the engines' default
-_WARM_UP_ROWS = 48
 
 
 @dataclass
@@ -116,7 +116,7 @@ def window_sweep(dataset, windows: Sequence[int] = (3, 5, 7, 9, 11, 15),
                 return block_match(lft, rgt, nd, window=(w, w), cost=cost,
                                    lr_tolerance=LR_TOLERANCE)
             try:
-                disp, ms = timed(match, left, right, max(_WARM_UP_ROWS, w + 8))
+                disp, ms = timed(match, left, right, max(WARM_UP_ROWS, w + 8))
             except ValueError as exc:  # e.g. census codes hold at most 64 bits
                 print(f"skipped {cost} {w}x{w}: {exc}", file=sys.stderr)
                 continue
@@ -156,7 +156,7 @@ def temporal_sweep(dataset, max_wt: int = 7, window: tuple[int, int] = (5, 3), *
         def match(lft, rgt, wt=wt):
             return spacetime_match(lft, rgt, nd, window=(wx, wy, wt), cost=cost,
                                    lr_tolerance=LR_TOLERANCE)
-        disp, ms = timed(match, ds.left[:wt], ds.right[:wt], max(_WARM_UP_ROWS, wy + 8))
+        disp, ms = timed(match, ds.left[:wt], ds.right[:wt], max(WARM_UP_ROWS, wy + 8))
         s = _score(disp, ds, 0)
         sweep.rows.append({"dataset": sweep.dataset, "cost": cost, "wt": wt, "ms": ms,
                            **{k: s[k] for k in COLUMNS}})
