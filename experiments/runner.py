@@ -8,8 +8,9 @@ the exact ground truth. Static scenes are matched on their first ``wt`` frames; 
 on every frame from ``score_from`` on, each over its trailing ``wt`` frames, and the scores are
 pooled over those frames. Regions scored: ``nonocc`` (the evaluated mask, docs/evaluation.md),
 ``all`` (every pixel with GT), ``moving`` (dynamic scenes: where the GT changes within the
-max(wt, score_from + 1) frames ending at a scored frame, :func:`score_maps`) and
-``sideways`` (surfaces facing sideways, |n_x| > 0.8, where the scene has some).
+max(wt, score_from + 1) frames ending at a scored frame, :func:`score_maps`),
+``sideways`` (surfaces facing sideways, |n_x| > 0.8, where the scene has some) and
+``material:<class>`` (each material class, where the scene shows more than one).
 """
 
 from __future__ import annotations
@@ -81,6 +82,11 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("spp", "int", 4, "samples per pixel (a perfect square)", minimum=1),
     Parameter("blur", "float", 0.0, "projector defocus, Gaussian sigma in projector px",
               minimum=0),
+    Parameter("transport", "str", None, "light transport: direct or path (default: direct "
+              "for a matte scene, path for one with other materials)"),
+    Parameter("max_depth", "int", 5, "transport path: longest path in segments (2 = direct "
+              "light only)", minimum=2),
+    Parameter("path_spp", "int", 64, "transport path: Monte Carlo paths per pixel", minimum=1),
     Parameter("frames", "int", None, "frames rendered (default: wt for a static scene, the "
               "scene's frames for a moving one)", minimum=1),
     Parameter("score_from", "int", None, "moving scenes: first scored frame (default wt - 1, "
@@ -211,6 +217,8 @@ def check_point(params: Mapping) -> dict:
                                  f"'{key}' (window, cost, lr_check, lr_tolerance and subpixel "
                                  f"are parameters of the point); it takes "
                                  f"{', '.join(o for o in options if o not in POINT_OPTIONS)}")
+    if p["transport"] not in (None, "direct", "path"):
+        raise ValueError(f"transport: expected direct or path, got '{p['transport']}'")
     if p["spp"] != math.isqrt(p["spp"]) ** 2:
         raise ValueError(f"spp: expected a perfect square (1, 4, 9, ...), got {p['spp']}")
     if p["wall_slant_deg"] is not None:
@@ -316,7 +324,8 @@ def _rig(p: dict):
 #: the parameters that decide a point's capture (the rest decide its matching)
 RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "noise", "ambient", "exposure",
                      "scale", "baseline", "projector_offset", "projector_roll_deg",
-                     "wall_slant_deg", "spp", "blur", "frames", "seed")
+                     "wall_slant_deg", "spp", "blur", "transport", "max_depth", "path_spp",
+                     "frames", "seed")
 
 
 def render_key(p: dict) -> str:
@@ -345,10 +354,15 @@ def render_point(p: dict, *, cache=True):
                      ambient=d.ambient if p["ambient"] is None else p["ambient"],
                      exposure=d.exposure if p["exposure"] is None else p["exposure"])
     n_frames = p["frames"] or (None if scene.is_dynamic else p["wt"])
+    transport = p["transport"] or ("direct" if scene.is_matte else "path")
+    if transport == "path":
+        settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"], transport="path",
+                                  max_depth=p["max_depth"], path_spp=p["path_spp"],
+                                  path_seed=p["seed"] % 2**32)
+    else:
+        settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"])
     capture = render_capture(scene, rig, images, n_frames=n_frames, sensor=sensor,
-                             seed=p["seed"],
-                             settings=RenderSettings(spp=p["spp"], projector_blur=p["blur"]),
-                             cache=cache)
+                             seed=p["seed"], settings=settings, cache=cache)
     return scene, rig, capture
 
 
@@ -486,7 +500,32 @@ def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1) -> dict:
     if side.any():
         regions["sideways"] = region_scores(
             metrics.evaluate_frames(est, gts, side, calib=calib)["nonocc"])
+    regions.update(_material_regions(capture, frames, est, gts, masks, calib))
     return regions
+
+
+def _material_regions(capture, frames, est, gts, masks, calib) -> dict:
+    """{"material:<class>": scores} over the evaluated pixels of each material class, for a
+    capture whose evaluated pixels show more than one class (else {})."""
+    from experiments import metrics
+    from sim.dataset.writer import material_map
+
+    classes = (capture.meta.get("materials") or {}).get("classes")
+    if not classes:
+        return {}
+    maps = [material_map(capture, capture.gt_left[f]) for f in frames]
+    if any(m is None for m in maps):
+        return {}
+    ids = np.stack(maps)
+    present = sorted(set(np.unique(ids[masks == 255]).tolist()) - {0})
+    if len(present) < 2:
+        return {}
+    out = {}
+    for cid in present:
+        mask = np.where((masks == 255) & (ids == cid), 255, 0).astype(np.uint8)
+        out[f"material:{classes[cid]}"] = region_scores(
+            metrics.evaluate_frames(est, gts, mask, calib=calib)["nonocc"])
+    return out
 
 
 def match_point(p: dict, capture, *, rows: int | None = None) -> dict[int, np.ndarray]:

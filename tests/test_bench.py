@@ -384,3 +384,16 @@ def test_shipped_suites_load():
         suite = bench.load_suite(name)
         assert len(suite["points"]) == len(suite["cases"]) * len(suite["engines"])
         assert {"opencv-bm", "opencv-sgbm"} <= {e["engine"] for e in suite["engines"]}
+
+
+def test_run_point_scores_each_material_class():
+    """A scene of several materials renders with path transport (chosen for it) and is scored
+    per material class; the classes partition the evaluated pixels."""
+    row = runner.run_point({"scene": "materials", "scale": TINY, "pattern": "snb",
+                            "path_spp": 4})
+    classes = {k: v for k, v in row["metrics"].items() if k.startswith("material:")}
+    assert {"material:diffuse", "material:dielectric"} <= set(classes)
+    assert sum(v["n_evaluated"] for v in classes.values()) == \
+        row["metrics"]["nonocc"]["n_evaluated"]
+    with pytest.raises(ValueError, match="transport 'direct' cannot render"):
+        runner.run_point({"scene": "materials", "scale": TINY, "transport": "direct"})

@@ -1,0 +1,172 @@
+"""Thin-lens optics (sim.render.lens): the CoC formula, sharp at focus, an edge's analytic
+profile on a fronto-parallel wall, and the camera blur against Mitsuba's thinlens sensor."""
+
+import math
+
+import numpy as np
+import pytest
+
+from experiments.subpixel import subpixel_metrics
+from scenes import load_scene
+from sim.render import RenderSettings, render_clean
+from sim.render.lens import Lens, Optics, coc_px, disk_kernel
+from sim.rig import Rig
+
+PINHOLE = Lens(f_number=math.inf)
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return Rig.default(0.25)
+
+
+def test_coc_thin_lens_formula():
+    # independent: image distances 1/v = 1/F - 1/z; CoC = A |v - v_s| / v_s on the sensor
+    lens = Lens(f_number=2.8, focus_m=1.2, sensor_mm=3.84)
+    f_px, w = 600.0, 640
+    big_f = f_px * 3.84e-3 / w
+    a = big_f / 2.8
+    for z in (0.4, 1.2, 3.0):
+        v, vs = 1 / (1 / big_f - 1 / z), 1 / (1 / big_f - 1 / 1.2)
+        want = a * abs(v - vs) / v / (3.84e-3 / w)
+        assert coc_px(lens, f_px, w, z) == pytest.approx(want, rel=1e-9)
+    assert coc_px(lens, f_px, w, 1.2) == 0.0
+    assert coc_px(PINHOLE, f_px, w, 0.5) == 0.0
+
+
+def test_disk_kernel_area_and_second_moment():
+    k = disk_kernel(6.0)
+    assert k.sum() == pytest.approx(1.0, abs=1e-6)
+    n = k.shape[0] // 2
+    x = np.arange(-n, n + 1)
+    # a uniform disk of radius r has E[x^2] = r^2 / 4 (plus 1/12 of the pixel integration)
+    assert (k.sum(0) * x**2).sum() == pytest.approx(9.0 / 4 + 1 / 12, rel=0.02)
+    assert disk_kernel(0.01).shape == (1, 1)
+
+
+def test_in_focus_without_psf_is_byte_identical_to_sharp(rig):
+    scene = load_scene("wall")  # exactly at z = 1.5 m, the focus distance
+    p = rig.projector
+    pats = (np.indices((p.height, p.width))[1] // 4 % 2).astype(np.float32)
+    sharp = render_clean(scene, rig, pats)
+    o = Optics(camera=Lens(focus_m=1.5), projector=Lens(f_number=2.0, focus_m=1.5,
+                                                         sensor_mm=7.78))
+    lens = render_clean(scene, rig, pats, settings=RenderSettings(optics=o))
+    assert np.array_equal(sharp.left, lens.left) and np.array_equal(sharp.right, lens.right)
+    out = render_clean(scene, rig, pats, settings=RenderSettings(
+        optics=Optics(camera=Lens(f_number=0.25, focus_m=0.7), projector=PINHOLE)))
+    assert not np.allclose(out.left, sharp.left, atol=1e-3)
+
+
+def _disk_edge(u):
+    """Share of a unit-radius disk at x < u (the profile of a step blurred by it)."""
+    u = np.clip(u, -1, 1)
+    return 0.5 + (u * np.sqrt(1 - u * u) + np.arcsin(u)) / np.pi
+
+
+def test_camera_defocus_edge_profile_matches_analytic_coc(rig):
+    """A vertical step in the pattern on the wall at 1.5 m, camera focused at 0.6 m: each row's
+    profile is the disk-blurred step of the analytic CoC (pixel box of 8 x 8 samples)."""
+    scene = load_scene("wall")
+    p, cam = rig.projector, rig.left
+    k = p.width // 2
+    pats = (np.arange(p.width)[None, :] >= k).astype(np.float32).repeat(p.height, 0)
+    lens = Lens(f_number=0.1, focus_m=0.6)
+    c = float(coc_px(lens, cam.f, cam.width, 1.5))
+    assert 4 < c < 8
+    img = render_clean(scene, rig, pats, settings=RenderSettings(
+        spp=64, optics=Optics(camera=lens, projector=PINHOLE))).left[0]
+    white = render_clean(scene, rig, np.ones_like(pats), settings=RenderSettings(spp=64)).left[0]
+    # the edge: projector column k - 0.5 on the wall plane z = 1.5, seen by the left camera
+    zp = 1.5 - p.t[2]
+    x_world = (k - 0.5 - (p.width - 1) / 2) / p.focal * zp - p.t[0]
+    x_edge = cam.f * x_world / 1.5 + cam.cx
+    xs = np.arange(cam.width)
+    sub = (np.arange(8) + 0.5) / 8 - 0.5
+    want = _disk_edge((xs[:, None] + sub[None, :] - x_edge) / (c / 2)).mean(1)
+    row = cam.height // 2
+    got = img[row] / white[row]
+    near = np.abs(xs - x_edge) < c + 2
+    assert np.abs(got[near] - want[near]).max() < 0.06
+    # the same step with a CoC 30 % wider or narrower fits clearly worse
+    for f in (0.7, 1.3):
+        other = _disk_edge((xs[:, None] + sub[None, :] - x_edge) / (f * c / 2)).mean(1)
+        assert np.abs(got[near] - other[near]).max() > 0.06
+
+
+def test_projector_defocus_grows_away_from_focus(rig):
+    """Projector stripes on the wall: their contrast falls as the focus moves away from the
+    wall, and at the wall it is that of the PSF alone (cv2.GaussianBlur of the pattern)."""
+    import cv2
+
+    scene = load_scene("wall")
+    p = rig.projector
+    pats = (np.indices((p.height, p.width))[1] // 2 % 2).astype(np.float32)
+    row = rig.left.height // 2
+
+    def contrast(optics, blur=0.0):
+        img = render_clean(scene, rig, pats, settings=RenderSettings(
+            optics=optics, projector_blur=blur)).left[0, row, 20:-20]
+        return img.max() - img.min()
+
+    def proj(focus, psf=0.0):
+        return Optics(camera=PINHOLE, projector=Lens(f_number=0.5, focus_m=focus, psf_px=psf,
+                                                     sensor_mm=7.78))
+
+    values = [contrast(proj(f)) for f in (1.5, 1.0, 0.7, 0.5)]
+    assert values[0] == pytest.approx(contrast(None), rel=1e-6)
+    assert all(a > b for a, b in zip(values, values[1:], strict=False))
+    assert contrast(proj(1.5, psf=1.5)) == pytest.approx(contrast(None, blur=1.5), rel=1e-5)
+    assert cv2 is not None
+
+
+def test_camera_defocus_matches_mitsuba_thinlens(rig):
+    from sim.render.mitsuba_scene import MitsubaScene
+
+    scene = load_scene("wall")
+    p = rig.projector
+    pats = (np.indices((p.height, p.width))[1] // 4 % 2).astype(np.float32)
+    lens = Lens(f_number=0.25, focus_m=0.6)  # CoC 2.2 px at the wall
+    ours = render_clean(scene, rig, pats, settings=RenderSettings(
+        spp=16, optics=Optics(camera=lens, projector=PINHOLE))).left[0]
+    sharp = render_clean(scene, rig, pats, settings=RenderSettings(spp=16)).left[0]
+    ref = MitsubaScene(scene, 0, rig, pats, 512, sampler="independent", camera_lens=lens)
+    mi = ref.render(0, 512, 0)
+    m = np.s_[4:-4, 4:-4]
+    err = np.abs(ours - mi)[m].mean() / mi[m].mean()
+    err_sharp = np.abs(sharp - mi)[m].mean() / mi[m].mean()
+    # measured: 6.6 % (Mitsuba's noise at 512 spp about 1.7 %) against 15 % for sharp optics
+    assert err < 0.08 and err_sharp > 2 * err
+
+
+def test_subpixel_metrics_against_brute_force():
+    rng = np.random.default_rng(0)
+    gt = rng.uniform(10, 20, (40, 50))
+    est = gt + rng.normal(0, 0.1, gt.shape)
+    est[0, :5] = np.nan
+    est[1, :5] = gt[1, :5] + 3
+    mask = np.ones(gt.shape, bool)
+    r = subpixel_metrics(est.astype(np.float32), gt.astype(np.float32), mask)
+    e = est.astype(np.float32).astype(np.float64) - gt.astype(np.float32)
+    ok = np.isfinite(e) & (np.abs(e) <= 1)
+    assert r["within_1px"] == pytest.approx(ok.mean())
+    assert r["mean_abs_within_1px"] == pytest.approx(np.abs(e[ok]).mean(), rel=1e-6)
+    g = gt.astype(np.float32)[ok]
+    b3 = (g % 1 >= 0.3) & (g % 1 < 0.4)
+    assert r["bias_per_bin"][3] == pytest.approx(e[ok][b3].mean(), rel=1e-6)
+    assert 1.0 <= r["flatness"] < 1.5  # the truth is uniform and the errors unbiased
+    locked = subpixel_metrics(np.round(gt).astype(np.float32), gt.astype(np.float32), mask)
+    assert locked["flatness"] == math.inf and locked["max_abs_bias"] > 0.4
+
+
+def test_bad_optics_one_line_errors():
+    for kw, text in (({"f_number": 0}, "f_number"), ({"focus_m": -1}, "focus_m"),
+                     ({"psf_px": float("nan")}, "psf_px")):
+        with pytest.raises(ValueError, match=text):
+            Lens(**kw)
+    with pytest.raises(ValueError, match="optics must be"):
+        RenderSettings(optics="f/4")
+    with pytest.raises(ValueError, match="method 'lookup' only"):
+        RenderSettings(method="mitsuba", optics=Optics())
+    assert "optics" not in RenderSettings().to_dict()
+    assert RenderSettings(optics=Optics()).to_dict()["optics"]["projector"]["f_number"] == 2.0
