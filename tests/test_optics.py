@@ -85,8 +85,9 @@ def test_camera_defocus_edge_profile_matches_analytic_coc(rig):
     sub = (np.arange(8) + 0.5) / 8 - 0.5
     want = _disk_edge((xs[:, None] + sub[None, :] - x_edge) / (c / 2)).mean(1)
     row = cam.height // 2
-    got = img[row] / white[row]
-    near = np.abs(xs - x_edge) < c + 2
+    near = np.abs(xs - x_edge) < c + 2  # lit by the white pattern there
+    assert (white[row][near] > 0).all()
+    got = np.divide(img[row], white[row], out=np.zeros(cam.width), where=white[row] > 0)
     assert np.abs(got[near] - want[near]).max() < 0.06
     # the same step with a CoC 30 % wider or narrower fits clearly worse
     for f in (0.7, 1.3):

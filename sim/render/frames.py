@@ -17,7 +17,9 @@ from sim import backend
 from sim.cache import cache_key, resolve_cache
 from sim.capture import Capture, CleanRender, sensor_frames
 from sim.patterns import array_sha256
+from sim.render import lens
 from sim.render.mitsuba_scene import MitsubaScene
+from sim.render.optics import view_cameras
 from sim.render.path import path_term
 from sim.render.pattern_input import (
     binary_planes,
@@ -106,7 +108,9 @@ class _FrameRenderer:
             on_step()
             on_step()
         ambient = {v: views[v][0].ambient for v in views}
-        if s.method == "lookup":
+        if s.method == "lookup" and s.optics is not None:
+            rad = _projector_defocus(views, self.rig, src, s.optics.projector)
+        elif s.method == "lookup":
             rad = {v: views[v][0]._render(flat, planes) for v in views}
         else:
             rad = {"left": [], "right": []}
@@ -129,9 +133,43 @@ class _FrameRenderer:
                     rad[v] = rad[v] + extra
                 if odd.any():  # pixels that see a non-matte surface: the paths' ambient
                     ambient[v] = np.where(odd, amb, ambient[v])
+        if s.optics is not None:  # the camera lens blurs everything it sees
+            cam_lens = s.optics.camera
+            for v in views:
+                cam = view_cameras(self.rig, v)[0]
+                diam = lens.camera_diameters(cam_lens, cam, views[v][1].depth)
+                rad[v] = lens.blur_by_diameter(rad[v], diam, cam_lens.psf_px)
+                ambient[v] = lens.blur_by_diameter(ambient[v][None], diam, cam_lens.psf_px)[0]
         return CleanRender(left=rad["left"], right=rad["right"],
                            ambient_left=ambient["left"], ambient_right=ambient["right"],
                            gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
+
+
+def _projector_defocus(views: dict, rig: Rig, src: np.ndarray, plens) -> dict:
+    """float32 (T, H, W) lookup radiance per view under a thin-lens projector ``plens``: the
+    patterns ``src`` convolved with the CoC disk (and PSF) of each level of projector depth,
+    every level looked up, each pixel interpolating between the two levels around the
+    projector depth of its centre's surface point."""
+    p = rig.projector
+    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
+        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
+    weights = {v: lens.level_weights(diam[v], levels) for v in views}
+    rad = {}
+    for j, d in enumerate(levels):
+        pats = lens.blur_images(src, d, plens.psf_px)
+        flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
+        planes = binary_planes(flat)
+        for v in views:
+            k, t = weights[v]
+            w = (np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)).astype(np.float32)
+            if len(levels) > 1 and not w.any():
+                continue
+            img = views[v][0]._render(flat, planes)
+            rad[v] = img * w if v not in rad else rad[v] + img * w
+            if len(levels) == 1:
+                rad[v] = img
+    return rad
 
 
 def _path_integrator(max_depth: int) -> dict:

@@ -94,16 +94,28 @@ def to_world(mi, R: np.ndarray, t: np.ndarray):
     return mi.ScalarTransform4f(np.linalg.inv(m) @ np.diag([-1.0, -1.0, 1.0, 1.0]))
 
 
-def sensor_dict(cam: Camera, spp: int, sampler: str = "grid") -> dict:
+def sensor_dict(cam: Camera, spp: int, sampler: str = "grid", lens=None) -> dict:
     """Mitsuba ``perspective`` sensor of ``cam`` (OpenCV axes and principal point) with ``spp``
     samples per pixel: ``sampler`` 'grid' (``stratified`` without jitter: exact sub-pixel
     grid positions, the lookup's; biased for ``path``, whose bounce directions it also puts
-    on a grid) or 'independent' (Mitsuba's default Monte Carlo sampler)."""
+    on a grid) or 'independent' (Mitsuba's default Monte Carlo sampler). With ``lens`` (a
+    :class:`sim.render.lens.Lens`) a ``thinlens`` sensor of its aperture and focus instead
+    (centred principal point only; the optics' independent check)."""
     if cam.dist is not None:
         raise ValueError(f"{cam.name} camera has lens distortion: Mitsuba's perspective sensor "
                          f"cannot render it; use RenderSettings(method='lookup')")
     mi = backend.mitsuba()
     w, h = cam.width, cam.height
+    if lens is not None:
+        d = sensor_dict(cam, spp, sampler)
+        if d.pop("principal_point_offset_x") or d.pop("principal_point_offset_y"):
+            raise ValueError(f"{cam.name} camera's principal point is off centre: Mitsuba's "
+                             f"thinlens sensor cannot render it; centre it")
+        s, big_f = lens.focus_m, lens.focal_m(cam.f, w)
+        # the CoC of sim.render.lens.coc_px: diameter A s / (s - F) on the lens plane
+        d.update(type="thinlens", focus_distance=s,
+                 aperture_radius=0.5 * lens.aperture_m(cam.f, w) * s / (s - big_f))
+        return d
     return {
         "type": "perspective",
         "fov": math.degrees(2 * math.atan(w / (2 * cam.f))),
@@ -199,7 +211,7 @@ class MitsubaScene:
 
     def __init__(self, scene: Scene, frame: int = 0, rig: Rig | None = None,
                  pattern: np.ndarray | None = None, spp: int = 1, integrator: dict | None = None,
-                 sampler: str = "grid"):
+                 sampler: str = "grid", camera_lens=None):
         if not isinstance(scene, Scene):
             raise ValueError(f"expected a scenes.scene.Scene, got {type(scene).__name__}")
         if not scene.objects:
@@ -220,8 +232,8 @@ class MitsubaScene:
         for i, m in enumerate(self.meshes):
             d[f"obj{i}"] = m
         if rig is not None:
-            d["cam0"] = sensor_dict(rig.left, spp, sampler)
-            d["cam1"] = sensor_dict(rig.right, spp, sampler)
+            d["cam0"] = sensor_dict(rig.left, spp, sampler, camera_lens)
+            d["cam1"] = sensor_dict(rig.right, spp, sampler, camera_lens)
             p = rig.projector
             d["proj"] = {
                 "type": "projector",

@@ -63,6 +63,9 @@ class RenderSettings:
     path_spp: Monte Carlo samples per pixel of the path-traced term (any integer >= 1); noise
         falls as 1 / sqrt(path_spp). 'path' only.
     path_seed: seed of the path tracer's samples (same inputs, same bytes). 'path' only.
+    optics: thin-lens defocus and PSF of the cameras and the projector
+        (:class:`sim.render.lens.Optics`), or None (ideal pinhole optics, sharp at every
+        depth: the renders of before optics existed, byte for byte). Method 'lookup' only.
     """
 
     spp: int = 4
@@ -72,6 +75,7 @@ class RenderSettings:
     max_depth: int = 5
     path_spp: int = 64
     path_seed: int = 0
+    optics: object = None
 
     def __post_init__(self):
         n = math.isqrt(int(self.spp)) if isinstance(self.spp, (int, np.integer)) else 0
@@ -94,6 +98,16 @@ class RenderSettings:
                 raise ValueError(f"RenderSettings.{name} must be an integer in {lo}..{hi}, got "
                                  f"{v!r}")
             object.__setattr__(self, name, int(v))
+        if self.optics is not None:
+            from sim.render.lens import Optics
+
+            if not isinstance(self.optics, Optics):
+                raise ValueError(f"RenderSettings.optics must be a sim.render.lens.Optics or None "
+                                 f"(sharp), got {type(self.optics).__name__}")
+            if self.method != "lookup":
+                raise ValueError("RenderSettings.optics (thin-lens defocus, PSF) applies to "
+                                 "method 'lookup' only; pass optics=None (--sharp) with method "
+                                 "'mitsuba'")
         if self.transport == "direct":
             changed = [f for f in PATH_FIELDS if getattr(self, f) != _PATH_DEFAULTS[f]]
             if changed:
@@ -138,9 +152,13 @@ class RenderSettings:
                              f"matte); pass transport='path' (--transport path)")
 
     def to_dict(self) -> dict:
-        """The settings as a JSON-able dict: under 'direct' without the path-only fields (as
-        written before 'path' existed: the same record and cache key for the same images)."""
+        """The settings as a JSON-able dict: under 'direct' without the path-only fields, and
+        without ``optics`` when sharp (as written before 'path' and optics existed: the same
+        record and cache key for the same images)."""
         d = asdict(self)
+        del d["optics"]
+        if self.optics is not None:  # absent when sharp: the record of before optics existed
+            d["optics"] = self.optics.to_dict()
         if self.transport == "direct":
             for f in ("transport", *PATH_FIELDS):
                 del d[f]

@@ -1,0 +1,225 @@
+"""Thin-lens optics of the cameras and the projector: defocus that grows away from the focal
+plane, plus an optional Gaussian PSF.
+
+The circle of confusion (CoC) of a thin lens of focal length F (m), f-number N (aperture
+A = F / N) focused at s (m), for a point at depth z (m) along its axis, is the disk of diameter
+
+    c = f_px * A * |1/z - 1/s| * s / (s - F)   px,   F = f_px * pitch
+
+(f_px the focal length in px, pitch = sensor width / image width). The projector is the same
+lens run backwards: a projector pixel lights a disk of diameter c projector px at depth z.
+Mitsuba's ``thinlens`` sensor with ``aperture_radius = A s / (2 (s - F))`` and
+``focus_distance = s`` has exactly this CoC.
+
+How the renderer applies it (``docs/render-model.md``, "Optics"): the projector's defocus is
+exact per depth level (each pattern convolved with the CoC disk and the projector PSF, a
+small stack of levels, each camera pixel interpolating between the two levels around its
+point's projector depth); the camera's is a depth-dependent blur of the rendered image by the
+CoC at each pixel's GT depth, then its PSF (exact on a surface of one depth, approximate at
+depth edges, where a real lens also sees around the occluder).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_by_diameter"]
+
+#: Diameter step (px) between the pre-blurred levels, and the most levels per image stack
+#: (past it the step grows).
+LEVEL_STEP = 0.5
+MAX_LEVELS = 16
+
+
+def _positive(value, name: str, allow_inf: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    v = float(value) if ok else math.nan
+    if not (v > 0 and (allow_inf or math.isfinite(v))) or math.isnan(v):
+        more = " (inf = pinhole)" if allow_inf else ""
+        raise ValueError(f"{name} must be a number > 0{more}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Lens:
+    """One device's lens. f_number: N (inf = pinhole, no defocus); focus_m: focus distance s in
+    metres along the device axis; psf_px: Gaussian PSF sigma in the device's own px (0 = none);
+    sensor_mm: width of the sensor (camera) or light modulator (projector) in mm, which with the
+    image width gives the pixel pitch."""
+
+    f_number: float = 4.0
+    focus_m: float = 1.5
+    psf_px: float = 0.0
+    sensor_mm: float = 3.84
+
+    def __post_init__(self):
+        object.__setattr__(self, "f_number", _positive(self.f_number, "Lens.f_number", True))
+        object.__setattr__(self, "focus_m", _positive(self.focus_m, "Lens.focus_m"))
+        object.__setattr__(self, "sensor_mm", _positive(self.sensor_mm, "Lens.sensor_mm"))
+        p = self.psf_px
+        if isinstance(p, bool) or not isinstance(p, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(p) and p >= 0):
+            raise ValueError(f"Lens.psf_px must be a Gaussian sigma >= 0 px, got {p!r}")
+        object.__setattr__(self, "psf_px", float(p))
+
+    def focal_m(self, focal_px: float, width_px: int) -> float:
+        """Focal length F in metres of a device of ``focal_px`` px and ``width_px`` px wide."""
+        return focal_px * self.sensor_mm * 1e-3 / width_px
+
+    def aperture_m(self, focal_px: float, width_px: int) -> float:
+        """Aperture diameter A = F / N in metres (0 for a pinhole)."""
+        return self.focal_m(focal_px, width_px) / self.f_number
+
+    def to_dict(self) -> dict:
+        """JSON-able fields (f_number inf written as the string 'inf')."""
+        d = asdict(self)
+        if math.isinf(d["f_number"]):
+            d["f_number"] = "inf"
+        return d
+
+
+@dataclass(frozen=True)
+class Optics:
+    """Lenses of the rig: ``camera`` (both cameras) and ``projector``. Defaults: cameras f/4
+    focused at 1.5 m, no PSF, 3.84 mm sensor (6 um pixels at 640 px: f = 600 px is 3.6 mm);
+    projector f/2 focused at 1.5 m, Gaussian PSF sigma 2.5 projector px, 7.78 mm modulator
+    (7.6 um pixels at 1024 px: f = 960 px is 7.3 mm). See ``docs/render-model.md``."""
+
+    camera: Lens = field(default_factory=Lens)
+    projector: Lens = field(default_factory=lambda: Lens(f_number=2.0, psf_px=2.5,
+                                                         sensor_mm=7.78))
+
+    def __post_init__(self):
+        for name in ("camera", "projector"):
+            if not isinstance(getattr(self, name), Lens):
+                raise ValueError(f"Optics.{name} must be a sim.render.lens.Lens, got "
+                                 f"{type(getattr(self, name)).__name__}")
+
+    def to_dict(self) -> dict:
+        """JSON-able record (part of the render settings and cache key)."""
+        return {"camera": self.camera.to_dict(), "projector": self.projector.to_dict()}
+
+
+def coc_px(lens: Lens, focal_px: float, width_px: int, depth) -> np.ndarray:
+    """float64 CoC diameter in px of points at ``depth`` (m, along the device axis; inf allowed)
+    for ``lens`` on a device of ``focal_px`` px, ``width_px`` px wide; 0 at the focus distance,
+    NaN where depth is not > 0."""
+    z = np.asarray(depth, dtype=np.float64)
+    big_f = lens.focal_m(focal_px, width_px)
+    s = lens.focus_m
+    if not s > big_f:
+        raise ValueError(f"Lens.focus_m = {s:g} m is inside the focal length {big_f * 1e3:.3g} mm; "
+                         f"pass a focus distance > {big_f:g} m")
+    a = lens.aperture_m(focal_px, width_px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = focal_px * a * np.abs(1.0 / z - 1.0 / s) * s / (s - big_f)
+    return np.where(z > 0, c, np.nan)
+
+
+def disk_kernel(diameter: float, sub: int = 16) -> np.ndarray:
+    """float32 (k, k) kernel, sum 1: the area of a uniform disk of ``diameter`` px over each
+    pixel (``sub`` x ``sub`` point samples per pixel); [[1]] below 1/sub px."""
+    r = 0.5 * float(diameter)
+    if r * sub < 0.5:
+        return np.ones((1, 1), np.float32)
+    half = int(math.ceil(r + 0.5))
+    o = (np.arange(sub) + 0.5) / sub - 0.5
+    x = (np.arange(-half, half + 1)[:, None] + o[None, :]).reshape(-1)
+    inside = (x[:, None] ** 2 + x[None, :] ** 2 <= r * r).astype(np.float64)
+    n = 2 * half + 1
+    k = inside.reshape(n, sub, n, sub).sum(axis=(1, 3))
+    return (k / k.sum()).astype(np.float32)
+
+
+def defocus_levels(diameters: np.ndarray) -> np.ndarray:
+    """float64 (K,) increasing CoC diameters (px) of the pre-blurred levels that cover the
+    finite values of ``diameters``: from their smallest to their largest in equal steps of at
+    most :data:`LEVEL_STEP` px (more when that would exceed :data:`MAX_LEVELS`); one level, the
+    exact diameter, where they are all equal."""
+    d = np.asarray(diameters, np.float64)
+    d = d[np.isfinite(d)]
+    if not d.size:
+        return np.zeros(1)
+    lo, hi = float(d.min()), float(d.max())
+    n = min(int(math.ceil((hi - lo) / LEVEL_STEP - 1e-9)) + 1, MAX_LEVELS)
+    return np.linspace(lo, hi, n) if n > 1 else np.array([lo])
+
+
+def blur_images(images: np.ndarray, diameter: float, psf: float) -> np.ndarray:
+    """float32 (T, H, W) ``images`` convolved with the CoC disk of ``diameter`` px and a
+    Gaussian of sigma ``psf`` px (edges replicated); the input itself when both are 0."""
+    import cv2
+
+    k = disk_kernel(diameter)
+    if k.shape == (1, 1) and psf <= 0:
+        return images
+    out = []
+    for img in images:
+        if k.shape != (1, 1):
+            img = cv2.filter2D(img, -1, k, borderType=cv2.BORDER_REPLICATE)
+        if psf > 0:
+            img = cv2.GaussianBlur(img, (0, 0), sigmaX=psf, sigmaY=psf,
+                                   borderType=cv2.BORDER_REPLICATE)
+        out.append(img)
+    return np.stack(out).astype(np.float32, copy=False)
+
+
+def level_weights(diam: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index k (H, W) int, weight of level k + 1 (H, W) float32) interpolating linearly in
+    diameter between the two levels around each pixel's ``diam`` (clamped to the ends; NaN ->
+    level 0)."""
+    d = np.nan_to_num(np.asarray(diam, np.float64), nan=levels[0])
+    if len(levels) == 1:
+        return np.zeros(d.shape, np.int64), np.zeros(d.shape, np.float32)
+    k = np.clip(np.searchsorted(levels, d, side="right") - 1, 0, len(levels) - 2)
+    t = np.clip((d - levels[k]) / (levels[k + 1] - levels[k]), 0.0, 1.0)
+    return k, t.astype(np.float32)
+
+
+def blend_levels(stack: list, k: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """float32 (T, H, W) per-pixel blend of ``stack`` (K arrays (T, H, W), one per level):
+    (1 - t) level k + t level k + 1."""
+    if len(stack) == 1:
+        return stack[0]
+    out = np.zeros_like(stack[0])
+    for j, img in enumerate(stack):
+        w = np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)
+        if w.any():
+            out += img * w.astype(np.float32)
+    return out
+
+
+def blur_by_diameter(images: np.ndarray, diam: np.ndarray, psf: float) -> np.ndarray:
+    """float32 (T, H, W): each pixel of ``images`` (T, H, W) blurred by the CoC disk of its own
+    ``diam`` (H, W) px (levels interpolated) and then by a Gaussian PSF of sigma ``psf`` px;
+    ``images`` unchanged (the same array) where every diameter and ``psf`` are 0."""
+    import cv2
+
+    levels = defocus_levels(diam)
+    if levels[-1] * 16 >= 1:  # some disk wider than the kernel's sub-samples
+        k, t = level_weights(diam, levels)
+        images = blend_levels([blur_images(images, d, 0.0) for d in levels], k, t)
+    if psf > 0:
+        images = np.stack([cv2.GaussianBlur(img, (0, 0), sigmaX=psf, sigmaY=psf,
+                                            borderType=cv2.BORDER_REPLICATE)
+                           for img in images]).astype(np.float32, copy=False)
+    return images
+
+
+def camera_diameters(lens: Lens, cam, depth: np.ndarray) -> np.ndarray:
+    """float64 (H, W) camera CoC diameter (px) of each pixel's GT ``depth`` (camera z, m)."""
+    return coc_px(lens, cam.f, cam.width, depth)
+
+
+def projector_depths(cam, projector, depth: np.ndarray) -> np.ndarray:
+    """float64 (H, W) projector-axis depth (m) of the surface point seen at each pixel centre
+    of ``cam`` (GT camera-z ``depth``; inf where none)."""
+    h, w = depth.shape
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    z = np.where(np.isfinite(depth), depth, 1.0).astype(np.float64)
+    pts = cam.backproject(xs, ys, z)
+    zp = pts @ projector.R[2] + projector.t[2]
+    return np.where(np.isfinite(depth), zp, np.inf)
