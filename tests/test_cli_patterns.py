@@ -1,6 +1,7 @@
 """`activestereo patterns` / `uniqueness` run in-process; PNGs decoded back to the JSON."""
 
 import json
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -17,6 +18,12 @@ FAMILY_ARGS = {
     "debruijn-separator": ["--k", "3"],
     "xor": [],
 }
+
+
+def render_patterns(family, rig, stripe_px):
+    """`render --patterns FAMILY --stripe-px N` (seed 0, bands 2 px) for ``rig``."""
+    args = SimpleNamespace(patterns=family, stripe_px=stripe_px, band_px=2, seed=0)
+    return render_command._patterns(args, rig)
 
 
 def load(out):
@@ -170,7 +177,7 @@ def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):
         main(["render", "--help"])
     assert "toy-bars" in " ".join(capsys.readouterr().out.split())
     rig = type("Rig", (), {"projector": type("P", (), {"width": 16, "height": 4})})
-    ps = render_command._patterns("toy-bars", rig, 2, 0)
+    ps = render_patterns("toy-bars", rig, 2)
     assert ps.family == "toy-bars" and ps.images.shape == (1, 4, 16)
     assert "toy-bars" in render_command.pattern_choices()
 
@@ -178,7 +185,7 @@ def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):
 def test_render_patterns_choices():
     assert render_command.pattern_choices() == (*FAMILIES, "single-shot", "none")
     rig = type("Rig", (), {"projector": type("P", (), {"width": 32, "height": 4})})
-    assert render_command._patterns("none", rig, 4, 0) is None
-    assert render_command._patterns("single-shot", rig, 4, 0).family == "snb-single-shot"
+    assert render_patterns("none", rig, 4) is None
+    assert render_patterns("single-shot", rig, 4).family == "snb-single-shot"
     with pytest.raises(ValueError, match="single-shot, none"):
-        render_command._patterns("nope", rig, 4, 0)
+        render_patterns("nope", rig, 4)

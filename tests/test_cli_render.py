@@ -108,3 +108,21 @@ def test_render_refuses_a_folder_of_other_files_before_rendering(tmp_path, monke
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "holds 1 other entry (thesis.tex)" in err[0]
     assert (out / "thesis.tex").read_text() == "mine"
+
+
+def test_render_projector_roll(tmp_path, capsys):
+    """--projector-roll-deg turns the projector (capture.json's rig), and a rig file refuses it."""
+    import json
+
+    from sim.rig import Rig
+
+    out = tmp_path / "rolled"
+    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.2", "--quiet",
+                 "--projector-roll-deg", "90", "--out", str(out)]) == 0
+    r = np.array(json.loads((out / "capture.json").read_text())["rig"]["projector"]["R"])
+    np.testing.assert_allclose(r, [[0, 1, 0], [-1, 0, 0], [0, 0, 1]], atol=1e-12)
+    Rig.default(0.2).write_opencv_yaml(tmp_path / "rig.yaml")
+    capsys.readouterr()
+    assert main(["render", "wall", "--patterns", "snb", "--rig", str(tmp_path / "rig.yaml"),
+                 "--projector-roll-deg", "5", "--out", str(tmp_path / "x")]) == 2
+    assert "--projector-roll-deg cannot change it" in capsys.readouterr().err

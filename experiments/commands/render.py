@@ -51,13 +51,19 @@ def add_arguments(parser):
                              "(default 1 = 640x480 cameras, 1024x768 projector)")
     parser.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write")
     parser.add_argument("--stripe-px", type=positive_int, default=4,
-                        help="stripe width in projector px (default 4 = 2.5 camera px)")
+                        help="stripe width in projector px (default 4 = 2.5 camera px at any "
+                             "--scale)")
+    parser.add_argument("--band-px", type=positive_int, default=2,
+                        help="single-shot: band height per bit in projector px (default 2)")
     parser.add_argument("--baseline", type=positive_number, default=None,
                         help="baseline in metres (default 0.1)")
     parser.add_argument("--projector-offset", default=None, metavar="DX,DY,DZ",
                         type=number_list(3, example="0,-0.08,0", unit="metres"),
                         help="projector offset from the baseline midpoint, metres "
                              "(e.g. 0,-0.08,0: 8 cm above the baseline)")
+    parser.add_argument("--projector-roll-deg", type=float_degrees, default=None, metavar="DEG",
+                        help="turn the projector about its optical axis by DEG degrees "
+                             "(default 0)")
     parser.add_argument("--spp", type=perfect_square, default=4,
                         help="samples per pixel for the images (perfect square; default 4)")
     parser.add_argument("--blur", type=non_negative_number, default=0.0,
@@ -101,19 +107,27 @@ def perfect_square(text: str) -> int:
     return value
 
 
-def _patterns(family: str, rig, stripe_px: int, seed: int):
-    """The PatternSet --patterns names for ``rig``'s projector (None for "none")."""
-    from sim.patterns import FAMILIES, pattern_set, single_shot_snb
+def float_degrees(text: str) -> float:
+    """--projector-roll-deg: a finite angle in degrees."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite angle in degrees, got {text!r}")
+    return value
 
-    p = rig.projector
-    if family == "none":
-        return None
-    if family == "single-shot":
-        return single_shot_snb(width=p.width, height=p.height, stripe_px=stripe_px)
-    if family not in FAMILIES:
-        raise ValueError(f"unknown pattern family {family!r}; pass one of "
+
+def _patterns(args, rig):
+    """The PatternSet --patterns names for ``rig``'s projector (None for "none")."""
+    from experiments.runner import patterns_for_rig
+    from sim.patterns import FAMILIES
+
+    if args.patterns not in (*FAMILIES, *EXTRA_FAMILIES):
+        raise ValueError(f"unknown pattern family {args.patterns!r}; pass one of "
                          f"{', '.join(pattern_choices())}")
-    return pattern_set(family, width=p.width, height=p.height, stripe_px=stripe_px, seed=seed)
+    return patterns_for_rig(args.patterns, rig, stripe_px=args.stripe_px,
+                            band_px=args.band_px, seed=args.seed)
 
 
 def _rig(args):
@@ -125,9 +139,11 @@ def _rig(args):
     if args.rig is None:
         return Rig.default(1.0 if args.scale is None else args.scale,
                            baseline=0.10 if args.baseline is None else args.baseline,
-                           projector_offset=args.projector_offset or (0.0, 0.0, 0.0))
+                           projector_offset=args.projector_offset or (0.0, 0.0, 0.0),
+                           projector_roll_deg=args.projector_roll_deg or 0.0)
     given = [name for name, value in (("--scale", args.scale), ("--baseline", args.baseline),
-                                      ("--projector-offset", args.projector_offset))
+                                      ("--projector-offset", args.projector_offset),
+                                      ("--projector-roll-deg", args.projector_roll_deg))
              if value is not None]
     if given:
         them = "it" if len(given) == 1 else "them"
@@ -195,7 +211,7 @@ def run(args) -> int:
     check_replaceable(out)  # before the render: a folder of other files is not replaced
     rig = _rig(args)
     scene = load_scene(args.scene, frames=args.frames)
-    patterns = _patterns(args.patterns, rig, args.stripe_px, args.seed)
+    patterns = _patterns(args, rig)
     settings = _settings(args, scene, RenderSettings)
     sensor = replace(SensorModel(), exposure=args.exposure, ambient=args.ambient,
                      noise=not args.no_noise)
