@@ -1,6 +1,6 @@
 """The stereo pipeline on an unrectified rig: calibrate, rectify, match, triangulate, score.
 
-:func:`run_pipeline` renders a checkerboard at seeded poses through the rig
+:func:`run_pipeline` renders a checkerboard (or a ChArUco board) at seeded poses through the rig
 (:mod:`experiments.calibration`), calibrates both cameras and the pair with OpenCV, rectifies
 (``cv2.stereoRectify``, ``cv2.initUndistortRectifyMap``, ``cv2.remap``), renders the scene
 under a projector pattern through the same unrectified rig, matches the rectified images with
@@ -33,8 +33,11 @@ import numpy as np
 
 from experiments.calibration import (
     CALIBRATION_SENSOR,
-    CheckerBoard,
+    CALIBRATION_TARGETS,
+    CHARUCO_MIN_CORNERS,
+    CharucoTarget,
     StereoCalibration,
+    Target,
     board_poses,
     calibrate_rig,
     calibration_errors,
@@ -457,8 +460,21 @@ def _engine_options(engine: str, wt: int) -> dict:
     return {"window": (5, 3, wt)} if ENGINES[engine].spacetime else {}
 
 
+def _target_name(board: Target) -> str:
+    return next(k for k, v in CALIBRATION_TARGETS.items() if isinstance(board, v))
+
+
+def _board_settings(board: Target) -> dict:
+    """The board's geometry for the report (corners, square and marker in metres)."""
+    out = {"cols": board.cols, "rows": board.rows, "square_m": board.square}
+    if isinstance(board, CharucoTarget):
+        out |= {"marker_m": board.marker * board.square, "dictionary": board.dictionary}
+    return out
+
+
 def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 1.0,
-                 n_poses: int = 20, seed: int = 0, board: CheckerBoard | None = None,
+                 n_poses: int = 20, seed: int = 0, target: str = "checkerboard",
+                 board: Target | None = None,
                  patterns: str = "snb", engine: str = "spacetime", wt: int = 3,
                  alpha: float = 0.0, mode: str = "joint", spp: int = 4,
                  board_spp: int = 1, cache=True, progress: bool = False) -> PipelineResult:
@@ -467,6 +483,8 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     scene: a name or path for ``scenes.load_scene``, or a Scene. rig: the unrectified rig
     (default ``Rig.verged_default(scale)``; ``scale`` only applies to it). n_poses, seed:
     board poses (:func:`experiments.calibration.board_poses`) and the noise of every render.
+    target: "checkerboard" or "charuco" (``CALIBRATION_TARGETS``), its default board; or
+    ``board``, a CheckerBoard or CharucoTarget (then ``target`` must name its kind).
     patterns: a ``sim.patterns`` family; its first ``wt`` frames are matched with ``engine``
     (a space-time engine gets a 5 x 3 x wt window). alpha: ``cv2.stereoRectify``'s. mode:
     :func:`experiments.calibration.calibrate_rig`'s. spp, board_spp: samples per pixel of the
@@ -480,7 +498,14 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     from stereo.engines import run_engine
 
     rig = Rig.verged_default(scale) if rig is None else rig
-    board = CheckerBoard() if board is None else board
+    if target not in CALIBRATION_TARGETS:
+        raise ValueError(f"unknown calibration target {target!r}; pass one of "
+                         f"{', '.join(CALIBRATION_TARGETS)}")
+    if board is None:
+        board = CALIBRATION_TARGETS[target]()
+    elif not isinstance(board, CALIBRATION_TARGETS[target]):
+        raise ValueError(f"board is a {type(board).__name__}, not a {target} target; pass "
+                         f"target={_target_name(board)!r}")
     if isinstance(wt, bool) or int(wt) != wt or wt < 1:
         raise ValueError(f"wt must be an integer >= 1, got {wt!r}")
     options = _engine_options(engine, int(wt))
@@ -497,6 +522,9 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     views = render_board_views(rig, board, poses, seed=seed, spp=board_spp, cache=cache)
     say("pipeline: calibrating")
     calib = calibrate_rig(views, board, mode=mode)
+    if calib.too_few:
+        say(f"pipeline: {len(calib.too_few)} of {n_poses} views dropped: fewer than "
+            f"{CHARUCO_MIN_CORNERS} ChArUco corners found in both images")
     errors = calibration_errors(calib, rig)
     rect = rectify_pair(calib, alpha=alpha)
 
@@ -521,9 +549,9 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     budget = error_budget(rig, calib, alpha=alpha)
     settings = {"scene": scene.name, "rig": rig.to_dict(), "n_poses": int(n_poses),
                 "views_used": len(calib.views), "views_rejected": len(calib.rejected),
-                "views_found": len(calib.views) + len(calib.rejected), "seed": int(seed),
-                "board": {
-                    "cols": board.cols, "rows": board.rows, "square_m": board.square},
+                "views_found": len(calib.views) + len(calib.rejected),
+                "views_too_few_corners": len(calib.too_few), "seed": int(seed),
+                "target": _target_name(board), "board": _board_settings(board),
                 "patterns": patterns, "stripe_px": 4, "engine": engine,
                 "engine_options": {k: list(v) for k, v in options.items()}, "wt": int(wt),
                 "max_disp": max_disp, "alpha": float(alpha), "mode": mode, "spp": int(spp),
@@ -575,10 +603,15 @@ def report_markdown(result: PipelineResult) -> str:
     lines = [f"# Stereo pipeline on an unrectified rig: {s['scene']}", ""]
     solve = ("with CALIB_FIX_INTRINSIC" if s["mode"] == "fix-intrinsic"
              else "refining intrinsics, distortion, R and T together")
-    lines += [f"Board {s['board']['cols']} x {s['board']['rows']} inner corners, "
-              f"{1000 * s['board']['square_m']:g} mm squares, {s['n_poses']} seeded poses "
-              f"(seed {s['seed']}), found in both images in {s['views_found']}, "
-              f"{s['views_rejected']} of them dropped as outliers; calibration "
+    b = s["board"]
+    kind = (f"ChArUco board ({b['dictionary']}, {1000 * b['marker_m']:g} mm markers) "
+            if "dictionary" in b else "Board ")
+    few = s.get("views_too_few_corners", 0)
+    lines += [f"{kind}{b['cols']} x {b['rows']} inner corners, "
+              f"{1000 * b['square_m']:g} mm squares, {s['n_poses']} seeded poses "
+              f"(seed {s['seed']}), found in both images in {s['views_found']}"
+              + (f" ({few} more with too few corners in both)" if few else "")
+              + f", {s['views_rejected']} of them dropped as outliers; calibration "
               f"mode `{s['mode']}` (calibrateCamera: fx = fy, k1 k2 p1 p2, k3 = 0; then "
               f"stereoCalibrate {solve}); rectified with alpha {s['alpha']:g}; "
               f"{s['patterns']} patterns, "

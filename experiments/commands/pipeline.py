@@ -6,7 +6,8 @@ import sys
 
 from experiments.commands.argument_types import number, positive_int, positive_number, seed
 
-HELP = ("calibrate an unrectified rig from rendered checkerboards (OpenCV), rectify, match, "
+HELP = ("calibrate an unrectified rig from rendered checkerboards or ChArUco boards (OpenCV), "
+        "rectify, match, "
         "triangulate and score the calibration and the depth against the truth")
 
 
@@ -24,8 +25,12 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, metavar="DIR", help="folder to write")
     parser.add_argument("--scale", type=positive_number, default=None, metavar="F",
                         help="scale of the default rig (default 1: 640x480 cameras)")
+    parser.add_argument("--target", default="checkerboard", choices=("checkerboard", "charuco"),
+                        help="calibration target: a 9 x 6 checkerboard (default) or a ChArUco "
+                             "board, 7 x 5 inner corners, DICT_5X5_100 markers (docs/rig.md "
+                             "'The pipeline')")
     parser.add_argument("--poses", type=positive_int, default=20, metavar="N",
-                        help="checkerboard poses rendered for the calibration (default 20)")
+                        help="board poses rendered for the calibration (default 20)")
     parser.add_argument("--seed", type=seed, default=0,
                         help="seed of the board poses and of every render's noise (default 0)")
     parser.add_argument("--patterns", default="snb", choices=tuple(FAMILIES), metavar="FAMILY",
@@ -65,16 +70,17 @@ def run(args) -> int:
     else:
         rig = Rig.verged_default(1.0 if args.scale is None else args.scale)
     scene = load_scene(args.scene)
-    result = run_pipeline(scene, rig, n_poses=args.poses, seed=args.seed,
+    result = run_pipeline(scene, rig, n_poses=args.poses, seed=args.seed, target=args.target,
                           patterns=args.patterns, engine=args.engine, wt=args.wt,
                           alpha=args.alpha, mode=args.mode, spp=args.spp,
                           cache=not args.no_cache, progress=not args.quiet)
     with writing("--out", out, whole=False):
         write_pipeline(result, out)
     e, o, t = result.errors, result.depth["overall"], result.targets
-    print(f"{scene.name}: calibrated from {len(result.calibration.views)} of {args.poses} board "
-          f"views (rms {e['rms_stereo_px']:.3f} px): focal {e['left']['focal_error_percent']:+.3f}"
-          f" % / {e['right']['focal_error_percent']:+.3f} %, baseline "
+    print(f"{scene.name}: calibrated from {len(result.calibration.views)} of {args.poses} "
+          f"{args.target} views (rms {e['rms_stereo_px']:.3f} px): focal "
+          f"{e['left']['focal_error_percent']:+.3f} % / {e['right']['focal_error_percent']:+.3f} %"
+          f", baseline "
           f"{e['baseline_error_percent']:+.3f} %, rotation {e['rotation_error_deg']:.4f} deg; "
           f"depth rms {1000 * o['measured_depth_rms_m']:.1f} mm vs "
           f"{1000 * o['predicted_depth_rms_m']:.1f} mm predicted by the {o['disparity_rms_px']:.3f}"
