@@ -17,6 +17,7 @@ Keys of one result (one mask):
 ``bad_T``           #(|e| > T) / n_estimated (ETH3D); 1 when nothing is estimated
 ``avgerr``          mean |e| over estimated pixels (px); inf when nothing is estimated
 ``rms``             sqrt(mean e^2) over estimated pixels (px); inf when nothing is estimated
+``bias``            mean e (signed: estimate - gt) over estimated pixels (px); NaN when none
 ``aQ``              sorted |e| at index floor(n_estimated * Q / 100), clamped to n - 1 (px)
 ``invalid``         n_missing / n_evaluated (Middlebury ``invalid``)
 ``bad_all_T``       #(|e| > T) / n_evaluated (Middlebury ``bad``, holes not counted)
@@ -178,12 +179,14 @@ def evaluate_pixels(
     if n_est:
         out["avgerr"] = float(abs_err.mean())
         out["rms"] = float(np.sqrt(np.mean(err * err)))
+        out["bias"] = float(err.mean())
         srt = np.sort(abs_err)
         for q in QUANTILES:
             out[f"a{q}"] = float(srt[min(n_est * q // 100, n_est - 1)])
     else:
         out["avgerr"] = inf
         out["rms"] = inf
+        out["bias"] = nan
         for q in QUANTILES:
             out[f"a{q}"] = inf
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -10,7 +10,9 @@ pooled over those frames. Regions scored: ``nonocc`` (the evaluated mask, docs/e
 ``all`` (every pixel with GT), ``moving`` (dynamic scenes: where the GT changes within the
 max(wt, score_from + 1) frames ending at a scored frame, :func:`score_maps`),
 ``sideways`` (surfaces facing sideways, |n_x| > 0.8, where the scene has some) and
-``material:<class>`` (each material class, where the scene shows more than one).
+``material:<class>`` (each material class, where the scene shows more than one) and, with
+``depth_bands``, ``depth:<lo>-<hi>`` (the evaluated pixels whose GT camera-z depth lies in
+[lo, hi) metres).
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Parameter", "PARAMETERS", "REGION_KEYS", "check_point", "point_key", "run_point",
-           "patterns_for_rig", "moving_mask", "sideways_mask", "to_float"]
+           "patterns_for_rig", "moving_mask", "sideways_mask", "depth_band_masks",
+           "to_float"]
 
 
 @dataclass(frozen=True)
@@ -92,10 +95,12 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("score_from", "int", None, "moving scenes: first scored frame (default wt - 1, "
               "the first with a full window)", minimum=0),
     Parameter("seed", "int", 0, "seed of the sensor noise and of random patterns", minimum=0),
+    Parameter("depth_bands", "floats", None, "band edges in metres (camera z, increasing): "
+              "also score regions depth:<lo>-<hi> over [lo, hi) (default none)", minimum=0),
 )}
 
 #: the numbers kept per region (ETH3D / Middlebury metrics of experiments.metrics)
-REGION_KEYS = ("coverage", "rms", "avgerr", "bad_0_5", "bad_1_0", "bad_2_0", "bad_4_0",
+REGION_KEYS = ("coverage", "rms", "avgerr", "bias", "bad_0_5", "bad_1_0", "bad_2_0", "bad_4_0",
                "invalid", "totbad_1_0", "a90", "d1", "depth_rms_m", "n_evaluated",
                "n_estimated")
 
@@ -240,6 +245,11 @@ def check_point(params: Mapping) -> dict:
             and p["score_from"] >= p["frames"]:
         raise ValueError(f"score_from: frame {p['score_from']} but only {p['frames']} frames "
                          f"are rendered; pass score_from <= {p['frames'] - 1}")
+    bands = p["depth_bands"]
+    if bands is not None and (len(bands) < 2 or bands[0] <= 0
+                              or any(b <= a for a, b in zip(bands, bands[1:], strict=False))):
+        raise ValueError(f"depth_bands: expected at least 2 increasing depths > 0 m (band "
+                         f"edges), e.g. [1.0, 1.4, 1.8], got {bands}")
     if p["frames"] is not None and p["frames"] < p["wt"]:
         raise ValueError(f"frames: {p['frames']} frames cannot fill a window of wt = "
                          f"{p['wt']}; pass frames >= wt")
@@ -253,6 +263,8 @@ def point_key(params: Mapping) -> str:
     code is not part of the key)."""
     p = check_point(params)
     keyed = dict(p)
+    if keyed["depth_bands"] is None:  # points from before depth_bands keep their keys
+        del keyed["depth_bands"]
     if p["scene"] not in _builtin_scene_names():
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
@@ -475,13 +487,15 @@ def scored_frames(p: dict, capture) -> list[int]:
     return list(range(first, capture.n_frames))
 
 
-def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1) -> dict:
+def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1,
+               depth_bands=None) -> dict:
     """{region: scores} of the disparity maps ``maps`` ({frame: float32 (H, W), NaN = none})
     against ``capture``'s ground truth, pooled over the frames (:func:`region_scores`). The
     ``moving`` region of a dynamic capture: where the GT changes within the ``max(wt, first
     scored frame + 1)`` frames ending at each scored frame (with the default ``score_from``,
     the frames its window sees; with a later one, the same span for every wt, as in
-    ``reproduce``)."""
+    ``reproduce``). ``depth_bands`` (edges in metres) adds the :func:`depth_band_masks`
+    regions."""
     from experiments import metrics
 
     frames = sorted(maps)
@@ -501,7 +515,23 @@ def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1) -> dict:
         regions["sideways"] = region_scores(
             metrics.evaluate_frames(est, gts, side, calib=calib)["nonocc"])
     regions.update(_material_regions(capture, frames, est, gts, masks, calib))
+    if depth_bands is not None:
+        depth = np.stack([capture.gt_left[f].depth for f in frames])
+        for name, mask in depth_band_masks(depth, masks, depth_bands).items():
+            regions[name] = region_scores(
+                metrics.evaluate_frames(est, gts, mask, calib=calib)["nonocc"])
     return regions
+
+
+def depth_band_masks(depth: np.ndarray, masks: np.ndarray, edges) -> dict:
+    """{"depth:<lo>-<hi>": uint8 mask (255 = scored)} of the evaluated pixels (``masks`` ==
+    255) whose GT camera-z ``depth`` (metres, inf = none) lies in [lo, hi), for consecutive
+    ``edges``."""
+    out = {}
+    for lo, hi in zip(edges, edges[1:], strict=False):
+        inside = (masks == 255) & (depth >= lo) & (depth < hi)
+        out[f"depth:{lo:g}-{hi:g}"] = np.where(inside, 255, 0).astype(np.uint8)
+    return out
 
 
 def _material_regions(capture, frames, est, gts, masks, calib) -> dict:
@@ -547,6 +577,7 @@ def run_point(params: Mapping, *, cache=True) -> dict:
     t1 = time.perf_counter()
     maps = match_point(p, capture)
     t2 = time.perf_counter()
-    return {"key": point_key(p), "params": p, "metrics": score_maps(capture, maps, p["wt"]),
+    scores = score_maps(capture, maps, p["wt"], p["depth_bands"])
+    return {"key": point_key(p), "params": p, "metrics": scores,
             "frames": sorted(maps), "timing": {"render_s": t1 - t0, "match_s": t2 - t1},
             "status": "ok"}
