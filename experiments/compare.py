@@ -207,16 +207,27 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
     return changes
 
 
+#: accuracy metrics in px (the others: fractions, shown in %, and depth_rms_m, shown in mm)
+_PX_METRICS = ("rms", "avgerr", "a90")
+
+
+def _display(change: Change) -> tuple[float, int, str, str]:
+    """How an accuracy change's numbers are shown: (factor, decimals, unit of a value, unit of
+    a tolerance)."""
+    if change.metric in _PX_METRICS:
+        return 1.0, 3, " px", " px"
+    if change.metric == "depth_rms_m":
+        return 1000.0, 1, " mm", " mm"
+    return 100.0, 2, " %", " pt"
+
+
 def _fmt(change: Change, value: float | None) -> str:
     if value is None:
         return "-"
     if change.kind == "speed":
         return f"{value:.2f}x"
-    if change.metric in ("rms", "avgerr", "a90"):
-        return f"{value:.3f} px"
-    if change.metric == "depth_rms_m":
-        return f"{value * 1000:.1f} mm"
-    return f"{100 * value:.2f} %"
+    factor, digits, unit, _ = _display(change)
+    return f"{value * factor:.{digits}f}{unit}"
 
 
 def _tol(change: Change) -> str:
@@ -224,11 +235,8 @@ def _tol(change: Change) -> str:
         return "-"
     if change.kind == "speed":
         return f"x{1 + change.tolerance:g}"
-    if change.metric in ("rms", "avgerr", "a90"):
-        return f"{change.tolerance:g} px"
-    if change.metric == "depth_rms_m":
-        return f"{change.tolerance * 1000:g} mm"
-    return f"{100 * change.tolerance:g} pt"
+    factor, _, _, unit = _display(change)
+    return f"{change.tolerance * factor:g}{unit}"
 
 
 def _shown(changes, everything: bool) -> list[Change]:
