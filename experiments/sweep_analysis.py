@@ -453,18 +453,27 @@ def draw_claims(analysis: Mapping, path: str | Path, title: str = "claims") -> P
     return write_figure(fig, path, dpi=90)
 
 
-def write_claims_analysis(folder: str | Path, out: str | Path | None = None) -> dict:
-    """Read a claims sweep's rows from ``folder``, write ``claims.md`` and ``claims.png`` into
-    ``out`` (default ``folder/analysis``); returns {"markdown", "figure", "analysis"}."""
+def _analysis_inputs(folder, out, analyse, is_empty, missing: str):
+    """(the sweep's name, ``analyse(rows)``, the output folder) of the sweep in ``folder``;
+    ``out`` defaults to ``folder/analysis``. ValueError ``folder: missing`` when
+    ``is_empty(result)``."""
     from experiments.sweep import read_rows, read_summary
 
     summary = read_summary(folder)
-    analysis = claims_by_group(read_rows(folder))
-    if not analysis["groups"]:
-        raise ValueError(f"{folder}: no finished point to analyse; run the sweep first")
-    out = Path(out) if out is not None else Path(folder) / "analysis"
-    md = atomic_write_text(out / "claims.md", claims_markdown(analysis, summary["name"]))
-    fig = draw_claims(analysis, out / "claims.png", summary["name"])
+    result = analyse(read_rows(folder))
+    if is_empty(result):
+        raise ValueError(f"{folder}: {missing}")
+    return summary["name"], result, Path(out) if out is not None else Path(folder) / "analysis"
+
+
+def write_claims_analysis(folder: str | Path, out: str | Path | None = None) -> dict:
+    """Read a claims sweep's rows from ``folder``, write ``claims.md`` and ``claims.png`` into
+    ``out`` (default ``folder/analysis``); returns {"markdown", "figure", "analysis"}."""
+    name, analysis, out = _analysis_inputs(
+        folder, out, claims_by_group, lambda a: not a["groups"],
+        "no finished point to analyse; run the sweep first")
+    md = atomic_write_text(out / "claims.md", claims_markdown(analysis, name))
+    fig = draw_claims(analysis, out / "claims.png", name)
     return {"markdown": md, "figure": fig, "analysis": analysis}
 
 
@@ -653,15 +662,11 @@ def write_offbaseline_analysis(folder: str | Path, out: str | Path | None = None
     """Read an off-baseline sweep's rows from ``folder``, write ``offbaseline.md`` and
     ``offbaseline.png`` into ``out`` (default ``folder/analysis``); returns {"markdown",
     "figure", "table"}."""
-    from experiments.sweep import read_rows, read_summary
-
-    summary = read_summary(folder)
-    table = offbaseline_table(read_rows(folder))
-    if not table["entries"]:
-        raise ValueError(f"{folder}: no finished point to analyse; run the sweep first")
-    out = Path(out) if out is not None else Path(folder) / "analysis"
-    md = atomic_write_text(out / "offbaseline.md", offbaseline_markdown(table, summary["name"]))
-    fig = draw_offbaseline(table, out / "offbaseline.png", summary["name"])
+    name, table, out = _analysis_inputs(
+        folder, out, offbaseline_table, lambda t: not t["entries"],
+        "no finished point to analyse; run the sweep first")
+    md = atomic_write_text(out / "offbaseline.md", offbaseline_markdown(table, name))
+    fig = draw_offbaseline(table, out / "offbaseline.png", name)
     return {"markdown": md, "figure": fig, "table": table}
 
 
@@ -992,22 +997,17 @@ def write_materials_analysis(folder: str | Path, out: str | Path | None = None, 
     """Read a materials sweep's rows from ``folder``, write ``materials.md``, ``materials.png``
     and (``error_maps``) one error map per method into ``out`` (default ``folder/analysis``);
     returns {"markdown", "figure", "table", "verdicts", "error_maps"}."""
-    from experiments.sweep import read_rows, read_summary
-
-    summary = read_summary(folder)
-    table = materials_table(read_rows(folder))
-    if not table["classes"] and not table["bands"]:
-        raise ValueError(f"{folder}: no finished point with material or depth-band regions; "
-                         "run a materials sweep (experiments/sweeps/materials.yaml) first")
-    out = Path(out) if out is not None else Path(folder) / "analysis"
+    name, table, out = _analysis_inputs(
+        folder, out, materials_table, lambda t: not t["classes"] and not t["bands"],
+        "no finished point with material or depth-band regions; run a materials sweep "
+        "(experiments/sweeps/materials.yaml) first")
     verdicts = materials_verdicts(table)
     maps = write_material_error_maps(table, out) if error_maps else []
     md = atomic_write_text(out / "materials.md", materials_markdown(
-        table, verdicts, summary["name"], [p.name for p in maps]))
-    fig = draw_materials(table, out / "materials.png", summary["name"])
+        table, verdicts, name, [p.name for p in maps]))
+    fig = draw_materials(table, out / "materials.png", name)
     return {"markdown": md, "figure": fig, "table": table, "verdicts": verdicts,
             "error_maps": maps}
-
 
 #: name -> the analysis that ``activestereo plot DIR --analysis NAME`` writes
 ANALYSES = {"claims": write_claims_analysis, "offbaseline": write_offbaseline_analysis,
