@@ -261,20 +261,16 @@ def point_key(params: Mapping) -> str:
     """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters and, for a
     scene file, of the file's bytes (an edited scene file is a new point; an external engine's
     code is not part of the key)."""
+    import scenes
+
     p = check_point(params)
     keyed = dict(p)
     if keyed["depth_bands"] is None:  # points from before depth_bands keep their keys
         del keyed["depth_bands"]
-    if p["scene"] not in _builtin_scene_names():
+    if p["scene"] not in scenes.builtin_names():
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _builtin_scene_names() -> tuple[str, ...]:
-    import scenes
-
-    return scenes.builtin_names()
 
 
 # --------------------------------------------------------------------------------------------
