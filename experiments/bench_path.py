@@ -35,6 +35,7 @@ import platform
 import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -59,8 +60,8 @@ def noise_dn(scene, rig, pats, settings: RenderSettings, seeds=(101, 102)) -> fl
     """rms Monte Carlo noise of one render in DN (default exposure): (a - b) / sqrt(2) of two
     renders that differ only in their path seed, over both views and every pattern."""
     exposure = SensorModel().exposure
-    runs = [render_clean(scene, rig, pats, settings=RenderSettings(
-        **{**settings.to_dict(), "path_seed": s})) for s in seeds]
+    runs = [render_clean(scene, rig, pats, settings=replace(settings, path_seed=s))
+            for s in seeds]
     d = np.concatenate([(runs[0].left - runs[1].left).ravel(),
                         (runs[0].right - runs[1].right).ravel()]).astype(np.float64)
     return float(exposure * np.sqrt(np.mean(d ** 2) / 2))
@@ -72,12 +73,12 @@ def find_spp(scene, rig, pats, target: float, max_depth: int, pilot: int = 16) -
     the measurement agrees."""
     tried = []
     base = noise_dn(scene, rig, pats, RenderSettings(transport="path", path_spp=pilot,
-                                                     max_depth=max_depth))
+                                                     max_depth=max_depth, optics=None))
     tried.append((pilot, base))
     spp = max(16, 16 * math.ceil(pilot * (base / target) ** 2 / 16))
     while True:
         got = noise_dn(scene, rig, pats, RenderSettings(transport="path", path_spp=spp,
-                                                        max_depth=max_depth))
+                                                        max_depth=max_depth, optics=None))
         tried.append((spp, got))
         if got < target or spp >= 1 << 15:
             return spp, got, tried
@@ -85,7 +86,7 @@ def find_spp(scene, rig, pats, target: float, max_depth: int, pilot: int = 16) -
 
 
 def run(scale: float, spp: int | None, target: float, repeat: int, families, max_depth: int,
-        scene_name: str = "corner", timing_spp: int | None = None) -> dict:
+        scene_name: str = "corner", timing_spp: int | None = None, warm_up: bool = True) -> dict:
     rig = Rig.default(scale)
     scene = load_scene(scene_name)
     p = rig.projector
@@ -96,11 +97,13 @@ def run(scale: float, spp: int | None, target: float, repeat: int, families, max
                                      target, max_depth)
     else:
         noise = noise_dn(scene, rig, sets.get("snb", next(iter(sets.values()))),
-                         RenderSettings(transport="path", path_spp=spp, max_depth=max_depth))
+                         RenderSettings(transport="path", path_spp=spp, max_depth=max_depth,
+                                        optics=None))
         tried = [(spp, noise)]
     calibration_s = time.perf_counter() - t0
     timed_spp = timing_spp or spp
-    ours = RenderSettings(transport="path", path_spp=timed_spp, max_depth=max_depth)
+    ours = RenderSettings(transport="path", path_spp=timed_spp, max_depth=max_depth,
+                          optics=None)  # sharp, as Mitsuba's pinhole projector
     ref = RenderSettings(transport="path", path_spp=timed_spp, max_depth=max_depth,
                          method="mitsuba")
     first = next(iter(sets.values()))
@@ -110,8 +113,9 @@ def run(scale: float, spp: int | None, target: float, repeat: int, families, max
     for family, pats in sets.items():
         cases = {"path": ours, "mitsuba_path": ref}
         times = {k: [] for k in cases}
-        for s in cases.values():  # warm-up: kernels compiled
-            render_clean(scene, rig, pats, settings=s)
+        if warm_up:  # kernels compiled (the noise renders above already ran both, same size)
+            for s in cases.values():
+                render_clean(scene, rig, pats, settings=s)
         for _ in range(repeat):
             for k, s in cases.items():
                 t = time.perf_counter()
@@ -132,7 +136,7 @@ def run(scale: float, spp: int | None, target: float, repeat: int, families, max
         "scene": scene_name, "resolution": list(rig.left.size),
         "projector": [p.width, p.height], "max_depth": max_depth,
         "target_noise_dn": target, "path_spp_for_target": spp, "noise_dn_at_target_spp": noise,
-        "timed_path_spp": timed_spp, "noise_dn": timed_noise,
+        "timed_path_spp": timed_spp, "noise_dn": timed_noise, "warm_up_render": warm_up,
         "noise_dn_mitsuba_path": ref_noise,
         "noise_note": "rms of (a - b) / sqrt(2) over both views and every pattern of two "
                       "renders with different path seeds, DN at the default exposure "
@@ -159,10 +163,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-depth", type=int, default=5)
     p.add_argument("--families", nargs="+", default=["snb", "gray"])
     p.add_argument("--repeat", type=int, default=3, help="timed runs per case (min, median)")
+    p.add_argument("--no-warm-up", action="store_true",
+                   help="skip the untimed render of each case before timing (the noise "
+                        "renders, which run both renderers at the same size, compile the "
+                        "kernels; saves a full round at 640 x 480)")
     p.add_argument("--out", default=str(OUT))
     args = p.parse_args(argv)
     r = run(args.scale, args.spp, args.target_dn, args.repeat, args.families, args.max_depth,
-            timing_spp=args.timing_spp)
+            timing_spp=args.timing_spp, warm_up=not args.no_warm_up)
     print(f"corner {r['resolution'][0]}x{r['resolution'][1]}: {r['path_spp_for_target']} paths "
           f"per pixel for {r['noise_dn_at_target_spp']:.2f} DN (target {args.target_dn:g}); "
           f"timed at {r['timed_path_spp']}: noise {r['noise_dn']:.2f} DN (Mitsuba's path "

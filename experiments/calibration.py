@@ -391,16 +391,17 @@ def board_scene(board: Target, pose: BoardPose, name: str = "checkerboard") -> S
 
 def render_board_views(rig: Rig, board: Target, poses, *, seed: int = 0,
                        sensor: SensorModel = CALIBRATION_SENSOR, spp: int = 1,
-                       cache=True) -> list[tuple[np.ndarray, np.ndarray]]:
+                       cache=True, optics="default") -> list[tuple[np.ndarray, np.ndarray]]:
     """[(left, right)] sensor images (uint8 DN, (H, W)) of the board at each pose, projector
-    off; pose k's noise streams are seeded with (seed, k)."""
+    off; pose k's noise streams are seeded with (seed, k). ``optics``: the render's
+    (:class:`sim.render.lens.Optics`, None = sharp; default the package default's)."""
     from sim.render import RenderSettings, render_capture
 
     views = []
     for k, pose in enumerate(poses):
         cap = render_capture(board_scene(board, pose), rig, None, n_frames=1, sensor=sensor,
-                             seed=(int(seed), k), settings=RenderSettings(spp=spp),
-                             cache=cache)
+                             seed=(int(seed), k),
+                             settings=RenderSettings(spp=spp, optics=optics), cache=cache)
         views.append((cap.left[0], cap.right[0]))
     return views
 

@@ -477,7 +477,8 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
                  board: Target | None = None,
                  patterns: str = "snb", engine: str = "spacetime", wt: int = 3,
                  alpha: float = 0.0, mode: str = "joint", spp: int = 4,
-                 board_spp: int = 1, cache=True, progress: bool = False) -> PipelineResult:
+                 board_spp: int = 1, optics="default", cache=True,
+                 progress: bool = False) -> PipelineResult:
     """Calibrate, rectify, match, triangulate and score (see the module docstring).
 
     scene: a name or path for ``scenes.load_scene``, or a Scene. rig: the unrectified rig
@@ -488,7 +489,8 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     patterns: a ``sim.patterns`` family; its first ``wt`` frames are matched with ``engine``
     (a space-time engine gets a 5 x 3 x wt window). alpha: ``cv2.stereoRectify``'s. mode:
     :func:`experiments.calibration.calibrate_rig`'s. spp, board_spp: samples per pixel of the
-    scene and board renders.
+    scene and board renders. optics: the lenses of every render (:class:`sim.render.lens.Optics`,
+    None = sharp; default the package default's).
     """
     from scenes import load_scene
     from scenes.scene import Scene
@@ -519,7 +521,8 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
 
     say(f"pipeline: rendering the board at {n_poses} poses")
     poses = board_poses(rig, board, n_poses, seed=seed)
-    views = render_board_views(rig, board, poses, seed=seed, spp=board_spp, cache=cache)
+    views = render_board_views(rig, board, poses, seed=seed, spp=board_spp, cache=cache,
+                               optics=optics)
     say("pipeline: calibrating")
     calib = calibrate_rig(views, board, mode=mode)
     if calib.too_few:
@@ -533,7 +536,8 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     n_frames = max(int(wt), 1)
     say(f"pipeline: rendering {scene.name} under {patterns}")
     cap = render_capture(scene, rig, pats, n_frames=n_frames, sensor=SensorModel(),
-                         seed=(int(seed), 1000), settings=RenderSettings(spp=spp), cache=cache,
+                         seed=(int(seed), 1000), settings=RenderSettings(spp=spp, optics=optics),
+                         cache=cache,
                          progress=progress)
     full = float(cap.sensor.max_dn)
     left = rect.rectify_images(cap.left.astype(np.float32) / full, "left")

@@ -310,6 +310,31 @@ def claims_markdown(claims: Sequence[Mapping], undecided: Sequence[Mapping] = ()
     return "\n".join(lines) + "\n"
 
 
+def claim_changes(claims: Sequence[Mapping], other: Sequence[Mapping]) -> list[str]:
+    """Names of the claims decided in both ``claims`` and ``other`` whose verdicts differ."""
+    theirs = {c["name"]: c["held"] for c in other}
+    return [c["name"] for c in claims if c["name"] in theirs and theirs[c["name"]] != c["held"]]
+
+
+def comparison_markdown(claims: Sequence[Mapping], comparison: Mapping) -> str:
+    """The claims of this run against those of ``comparison`` (a second run of the same
+    reproduction, {"label", "folder", "claims"}) as a markdown table, changed verdicts
+    marked."""
+    theirs = {c["name"]: c for c in comparison["claims"]}
+    lines = [f"## Against {comparison['label']} (`{comparison['folder']}/`)", "",
+             "| claim | this run | " + comparison["label"] + " | |", "|---|---|---|---|"]
+    for c in claims:
+        o = theirs.get(c["name"])
+        verdict = "held" if c["held"] else "did not hold"
+        other = "-" if o is None else ("held" if o["held"] else "did not hold")
+        changed = "**changed**" if o is not None and o["held"] != c["held"] else ""
+        lines.append(f"| {c['statement']} | {verdict} | {other} | {changed} |")
+    changed = claim_changes(claims, comparison["claims"])
+    lines += ["", (f"{len(changed)} of {len(claims)} claims change: {', '.join(changed)}."
+                   if changed else f"No claim changes ({len(claims)} compared).")]
+    return "\n".join(lines) + "\n"
+
+
 def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join(
@@ -333,12 +358,15 @@ pre { background: #f6f6f6; padding: 0.5em; overflow-x: auto; }
 def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping],
                       figures: Sequence[tuple[str, str]], extra_tables: Mapping | None = None,
                       notes: Sequence[str] = (), missing: Sequence[Mapping] = (),
-                      undecided: Sequence[Mapping] = ()) -> Path:
+                      undecided: Sequence[Mapping] = (),
+                      comparison: Mapping | None = None) -> Path:
     """Write ``report.html``: Table I, the claims, extra tables and the figures.
 
     ``figures`` are (relative image path, caption) pairs, relative to the report's folder, so
     the page opens from disk with no server. A partial run names its ``missing`` parts
-    ({"what", "reason"}) at the top and its ``undecided`` claims in the claims list.
+    ({"what", "reason"}) at the top and its ``undecided`` claims in the claims list. A
+    ``comparison`` ({"label", "folder", "table", "claims"}: the same reproduction under other
+    settings) adds its claims beside these and its Table I.
     """
     meta = table["meta"]
     header, rows = table1_rows(table)
@@ -372,6 +400,20 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
     parts.append("<p>Evaluated pixels within 1 px of the GT (%, holes count as wrong); "
                  "'moving' = pixels whose GT changes within the largest temporal window.</p>")
     parts.append(_html_table(*correct_rows(table)))
+    if comparison is not None:
+        theirs = {c["name"]: c for c in comparison["claims"]}
+        label, folder = html.escape(comparison["label"]), html.escape(comparison["folder"])
+        parts.append(f"<h2>Against {label} (<a href='{folder}/report.html'>{folder}/</a>)</h2>")
+        rows = []
+        for c in claims:
+            o = theirs.get(c["name"])
+            rows.append([c["statement"], "held" if c["held"] else "did not hold",
+                         "-" if o is None else ("held" if o["held"] else "did not hold"),
+                         "changed" if o is not None and o["held"] != c["held"] else ""])
+        parts.append(_html_table(["claim", "this run", comparison["label"], ""], rows))
+        parts.append(f"<p>Table I with {label}:</p>")
+        parts.append(_html_table(*table1_rows(comparison["table"])))
+        parts.append(_html_table(*correct_rows(comparison["table"])))
     for title, (thead, trows) in (extra_tables or {}).items():
         parts.append(f"<h2>{html.escape(title)}</h2>")
         parts.append(_html_table(thead, trows))
@@ -464,7 +506,8 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
                               disparity_range: tuple[float, float],
                               timings: Mapping[str, float], started_s: float,
                               missing: Sequence[Mapping] = (),
-                              computed_s: Mapping[str, float] | None = None) -> dict:
+                              computed_s: Mapping[str, float] | None = None,
+                              comparison: Mapping | None = None) -> dict:
     """Decide the claims, draw the summary figures and write the reproduction's report.
 
     ``table`` is Table I as :func:`experiments.reproduce.reproduce` builds it (a partial run
@@ -473,7 +516,9 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
     stage times of this run (s, 0 for a reused stage), ``computed_s`` the time each finished
     stage took when it was computed (s; shown for the reused ones), ``started_s`` the run's
     ``time.perf_counter()`` start, ``missing`` the parts a partial run lacks ({"what",
-    "reason"} dicts). A figure that cannot be drawn is
+    "reason"} dicts), ``comparison`` the same reproduction under other settings
+    ({"label", "folder", "table", "claims"}: sharp optics), whose claims and Table I the
+    report, claims.md and table1.md show beside these. A figure that cannot be drawn is
     added to the missing parts. Writes table1.json, table1.md, claims.md, report.html and
     figures/{fig9,table1,penalty}.png under ``out``.
 
@@ -505,9 +550,18 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
                 "claims": claims}
     if missing or undecided:
         document.update(missing=missing, undecided_claims=undecided)
+    table_md, claims_md = table1_markdown(table, missing), claims_markdown(claims, undecided)
+    if comparison is not None:
+        document["comparison"] = {
+            "label": comparison["label"], "folder": comparison["folder"],
+            "claims": list(comparison["claims"]),
+            "changed_claims": claim_changes(claims, comparison["claims"])}
+        claims_md += "\n" + comparison_markdown(claims, comparison)
+        table_md += (f"\n## Table I with {comparison['label']} (`{comparison['folder']}/`)\n\n"
+                     + table1_markdown(comparison["table"]))
     write_json(out / "table1.json", document)
-    atomic_write_text(out / "table1.md", table1_markdown(table, missing))
-    atomic_write_text(out / "claims.md", claims_markdown(claims, undecided))
+    atomic_write_text(out / "table1.md", table_md)
+    atomic_write_text(out / "claims.md", claims_md)
 
     elapsed = time.perf_counter() - started_s
     notes = [stage_times_note(timings, computed_s),
@@ -517,6 +571,6 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
     report = write_report_html(out / "report.html", table, claims,
                                _figure_list(out, table, fig1, cloud, drawn),
                                extra_tables=_extra_tables(fig1, offbaseline), notes=notes,
-                               missing=missing, undecided=undecided)
+                               missing=missing, undecided=undecided, comparison=comparison)
     return {"claims": claims, "undecided": undecided, "missing": missing, "elapsed_s": elapsed,
             "report": report}

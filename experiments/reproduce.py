@@ -34,6 +34,7 @@ from sim.dataset import dataset_files, write_dataset
 from sim.formats import write_pfm, write_png
 from sim.patterns import PatternSet
 from sim.render import RenderSettings, render_capture
+from sim.render.lens import Optics
 from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match, spacetime_match, spacetime_sequence
@@ -69,8 +70,11 @@ class ReproduceConfig:
     window: spatial (wx, wy) of space-time stereo (the paper's 5 x 3); block_window: the
     square window of ordinary block stereo (Fig. 1, the paper's 5 x 5).
     cache: read and write the render cache (:mod:`sim.cache`); False renders everything.
-    optics: the renders' thin-lens optics (:class:`sim.render.lens.Optics`), None = sharp
-        (ideal pinholes: the paper reproduction of ``experiments/reference/``).
+    optics: the renders' thin-lens optics (:class:`sim.render.lens.Optics`; default the rig's
+        lenses), None = sharp (ideal pinholes, ``experiments/reference/sharp/``).
+    sharp_comparison: with thin-lens ``optics``, also run the whole reproduction with sharp
+        optics into ``out/sharp/``; the report, claims.md and table1.md show its claims and
+        Table I beside these (the claims that change are named).
     """
 
     out: str = "results/paper"
@@ -92,7 +96,8 @@ class ReproduceConfig:
     seed: int = 0
     sensor: SensorModel = field(default_factory=SensorModel)
     cache: bool = True
-    optics: object = None
+    optics: object = field(default_factory=Optics)
+    sharp_comparison: bool = True
 
     def __post_init__(self):
         """Check the settings that need no scene or rig (see :func:`check_inputs` for the
@@ -127,6 +132,7 @@ class ReproduceConfig:
         if self.optics is not None:  # absent when sharp: the settings of before optics existed
             d["optics"] = self.optics.to_dict()
         del d["cache"]  # the same bytes with or without it: not a setting of the results
+        del d["sharp_comparison"]  # a second run beside this one, not a setting of its stages
         return d
 
 
@@ -482,6 +488,28 @@ def write_pairs_file(out: Path, static: dict, dynamic: dict, fig1: dict | None) 
     return atomic_write_text(out / PAIRS_FILE, "\n".join(lines) + "\n")
 
 
+SHARP_FOLDER = "sharp"
+
+
+def _sharp_comparison(out: Path, config: ReproduceConfig, stages: StageStore) -> dict | None:
+    """The same reproduction with sharp optics in ``out/sharp/`` (its own stages, reused when
+    done): {"label", "folder", "table", "claims"} for the report, or None (noted among the
+    missing parts of ``stages``) when it did not finish."""
+    tqdm.write(f"[reproduce] the same run with sharp optics, for comparison: "
+               f"{out / SHARP_FOLDER}")
+    sharp = replace(config, out=str(out / SHARP_FOLDER), optics=None, sharp_comparison=False)
+    try:
+        result = reproduce(sharp)
+    except ReproduceIncomplete as exc:
+        stages.missing.append({"stage": SHARP_FOLDER, "what": "the comparison with sharp optics",
+                               "reason": f"incomplete: {exc}"})
+        if exc.interrupted:
+            stages.interrupted = True
+        return None
+    return {"label": "sharp optics", "folder": SHARP_FOLDER, "table": result["table"],
+            "claims": result["claims"]}
+
+
 def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
     """Run every experiment; returns {"table", "claims", "elapsed_s" (s), "timings" (s per
     stage in this run, 0 when reused), "computed_s" (s per stage when it was computed, also
@@ -527,10 +555,13 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> dict:
 
     table = {"meta": _table_meta(config, rig), "static": static, "dynamic": dynamic}
     write_pairs_file(out, static, dynamic, fig1)
+    comparison = None
+    if config.optics is not None and config.sharp_comparison and not stages.interrupted:
+        comparison = _sharp_comparison(out, config, stages)
     written = report.write_reproduction_report(
         out, table, fig1=fig1, offbaseline=offb, cloud=cloud,
         disparity_range=rig.disparity_range(), timings=stages.timings, started_s=t_start,
-        computed_s=stages.computed_s,
+        computed_s=stages.computed_s, comparison=comparison,
         missing=[{"what": m["what"], "reason": m["reason"]} for m in stages.missing])
     result = {"table": table, "claims": written["claims"], "elapsed_s": written["elapsed_s"],
               "timings": stages.timings, "computed_s": stages.computed_s,

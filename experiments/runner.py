@@ -85,6 +85,18 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("spp", "int", 4, "samples per pixel (a perfect square)", minimum=1),
     Parameter("blur", "float", 0.0, "projector defocus, Gaussian sigma in projector px",
               minimum=0),
+    Parameter("optics", "str", "thin-lens", "thin-lens (the rig's lenses: defocus and PSF, "
+              "docs/render-model.md 'Optics') or sharp (ideal pinholes)"),
+    Parameter("camera_psf", "float", None, "optics thin-lens: camera PSF, Gaussian sigma in "
+              "camera px (default the Optics default's)", minimum=0),
+    Parameter("projector_psf", "float", None, "optics thin-lens: projector PSF, Gaussian sigma "
+              "in projector px (default the Optics default's)", minimum=0),
+    Parameter("camera_f_number", "float", None, "optics thin-lens: the cameras' f-number "
+              "(default the Optics default's)", minimum=0),
+    Parameter("projector_f_number", "float", None, "optics thin-lens: the projector's "
+              "f-number (default the Optics default's)", minimum=0),
+    Parameter("focus_m", "float", None, "optics thin-lens: focus distance of the cameras and "
+              "the projector, metres (default the Optics default's)", minimum=0),
     Parameter("transport", "str", None, "light transport: direct or path (default: direct "
               "for a matte scene, path for one with other materials)"),
     Parameter("max_depth", "int", 5, "transport path: longest path in segments (2 = direct "
@@ -98,6 +110,15 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("depth_bands", "floats", None, "band edges in metres (camera z, increasing): "
               "also score regions depth:<lo>-<hi> over [lo, hi) (default none)", minimum=0),
 )}
+
+#: the lens parameters of ``optics: thin-lens`` (None = the Optics default's value)
+LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_f_number",
+                   "focus_m")
+#: parameters added after sweep rows were first written, with the value every older row had:
+#: a row without them was computed so (sweep rows are read with them filled in), and a point
+#: at these values keeps the key it had before they existed (:func:`point_key`)
+LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp",
+                    **{name: None for name in LENS_PARAMETERS}}
 
 #: the numbers kept per region (ETH3D / Middlebury metrics of experiments.metrics)
 REGION_KEYS = ("coverage", "rms", "avgerr", "bias", "bad_0_5", "bad_1_0", "bad_2_0", "bad_4_0",
@@ -222,6 +243,14 @@ def check_point(params: Mapping) -> dict:
                                  f"'{key}' (window, cost, lr_check, lr_tolerance and subpixel "
                                  f"are parameters of the point); it takes "
                                  f"{', '.join(o for o in options if o not in POINT_OPTIONS)}")
+    if p["optics"] not in ("thin-lens", "sharp"):
+        raise ValueError(f"optics: expected thin-lens or sharp, got '{p['optics']}'")
+    lens_set = [k for k in LENS_PARAMETERS if p[k] is not None]
+    if p["optics"] == "sharp" and lens_set:
+        raise ValueError(f"{lens_set[0]}: applies to optics thin-lens; leave it out with "
+                         "optics sharp (ideal pinholes)")
+    if p["optics"] == "thin-lens":
+        optics_of(p)  # a bad lens (f-number 0, focus inside the focal length) fails here
     if p["transport"] not in (None, "direct", "path"):
         raise ValueError(f"transport: expected direct or path, got '{p['transport']}'")
     if p["spp"] != math.isqrt(p["spp"]) ** 2:
@@ -265,8 +294,9 @@ def point_key(params: Mapping) -> str:
 
     p = check_point(params)
     keyed = dict(p)
-    if keyed["depth_bands"] is None:  # points from before depth_bands keep their keys
-        del keyed["depth_bands"]
+    for name, before in LATER_PARAMETERS.items():  # points of before them keep their keys
+        if keyed[name] == before:
+            del keyed[name]
     if p["scene"] not in scenes.builtin_names():
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
@@ -296,7 +326,7 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
                                    seed=seed)
 
 
-def _slanted_wall(slant_deg: float):
+def slanted_wall(slant_deg: float):
     """The built-in ``wall`` turned by ``slant_deg`` about the vertical through its centre
     (x = 0.137 m, z = 1.5 m; positive turns its right side towards the cameras), widened to
     fill both views."""
@@ -317,8 +347,39 @@ def _scene(p: dict):
     import scenes
 
     if p["wall_slant_deg"] is not None:
-        return _slanted_wall(p["wall_slant_deg"])
+        return slanted_wall(p["wall_slant_deg"])
     return scenes.load_scene(p["scene"], frames=p["frames"])
+
+
+def optics_of(p: dict):
+    """The :class:`sim.render.lens.Optics` of the checked point ``p`` (None for optics sharp):
+    the default lenses with the point's lens parameters put in. ValueError (one line, naming
+    the key) for a lens that cannot work."""
+    from dataclasses import replace
+
+    from sim.render.lens import Optics
+
+    if p["optics"] == "sharp":
+        return None
+    base = Optics()
+    cam, proj = {}, {}
+    for key, target, field_name in (("camera_psf", cam, "psf_px"),
+                                    ("projector_psf", proj, "psf_px"),
+                                    ("camera_f_number", cam, "f_number"),
+                                    ("projector_f_number", proj, "f_number"),
+                                    ("focus_m", cam, "focus_m"), ("focus_m", proj, "focus_m")):
+        if p[key] is not None:
+            target[field_name] = p[key]
+    try:
+        optics = Optics(camera=replace(base.camera, **cam),
+                        projector=replace(base.projector, **proj))
+        from sim.rig import Rig
+
+        optics.check_for(Rig.default(p["scale"]))
+    except ValueError as exc:
+        key = next((k for k in LENS_PARAMETERS if p[k] is not None), "optics")
+        raise ValueError(f"{key}: {exc}") from None
+    return optics
 
 
 def _rig(p: dict):
@@ -332,8 +393,8 @@ def _rig(p: dict):
 #: the parameters that decide a point's capture (the rest decide its matching)
 RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "noise", "ambient", "exposure",
                      "scale", "baseline", "projector_offset", "projector_roll_deg",
-                     "wall_slant_deg", "spp", "blur", "transport", "max_depth", "path_spp",
-                     "frames", "seed")
+                     "wall_slant_deg", "spp", "blur", "optics", *LENS_PARAMETERS, "transport",
+                     "max_depth", "path_spp", "frames", "seed")
 
 
 def render_key(p: dict) -> str:
@@ -363,12 +424,13 @@ def render_point(p: dict, *, cache=True):
                      exposure=d.exposure if p["exposure"] is None else p["exposure"])
     n_frames = p["frames"] or (None if scene.is_dynamic else p["wt"])
     transport = p["transport"] or ("direct" if scene.is_matte else "path")
+    optics = optics_of(p)
     if transport == "path":
         settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"], transport="path",
                                   max_depth=p["max_depth"], path_spp=p["path_spp"],
-                                  path_seed=p["seed"] % 2**32)
+                                  path_seed=p["seed"] % 2**32, optics=optics)
     else:
-        settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"])
+        settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"], optics=optics)
     capture = render_capture(scene, rig, images, n_frames=n_frames, sensor=sensor,
                              seed=p["seed"], settings=settings, cache=cache)
     return scene, rig, capture

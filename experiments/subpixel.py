@@ -1,8 +1,9 @@
 """Sub-pixel accuracy of space-time SNB: is the disparity pixel-locked?
 
-``python -m experiments.subpixel --scene slanted [--sharp] [--scale 1]`` renders the 3-pattern
-SNB set (default sensor, seed 0), matches it with space-time SAD 5x3x3 (L/R check, sub-pixel)
-and prints, over the evaluated pixels (non-occluded, lit):
+``python -m experiments.subpixel --scene slanted [--wall-slant-deg D] [--sharp | lens options]
+[--scale 1]`` renders the 3-pattern SNB set (default sensor, seed 0), matches it with
+space-time SAD 5x3x3 (L/R check, sub-pixel) and prints, over the evaluated pixels
+(non-occluded, lit):
 
 - the share of estimates within 1 px of the truth and their mean |e| (px);
 - the mean error (bias, px) in 10 bins of the fractional part of the true disparity;
@@ -10,7 +11,8 @@ and prints, over the evaluated pixels (non-occluded, lit):
   large = pixel-locked).
 
 Issue 12's targets with default optics: mean |e| <= 0.1 px, every bin's bias within +-0.05 px,
-flatness <= 1.5 (the last two on ``slanted``, whose disparity sweeps every sub-pixel position).
+flatness <= 1.5 (on a slanted plane, whose disparity sweeps every sub-pixel position; the
+built-in ``slanted`` also has a fronto-parallel back wall at one disparity).
 """
 
 from __future__ import annotations
@@ -55,9 +57,12 @@ def subpixel_metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> dict:
     }
 
 
-def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0) -> dict:
-    """:func:`subpixel_metrics` of space-time SNB 5x3x3 on ``scene_name`` rendered with
+def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0,
+            wall_slant_deg: float | None = None) -> dict:
+    """:func:`subpixel_metrics` of space-time SNB 5x3x3 on ``scene_name`` (or the built-in
+    ``wall`` turned by ``wall_slant_deg`` about the vertical: one slanted plane) rendered with
     ``settings`` (RenderSettings; default the package default) on ``Rig.default(scale)``."""
+    from experiments.runner import slanted_wall
     from scenes import load_scene
     from sim.patterns import pattern_set
     from sim.render import RenderSettings, render_capture
@@ -66,7 +71,8 @@ def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0) -
 
     rig = Rig.default(scale)
     pats = pattern_set("snb", width=rig.projector.width, height=rig.projector.height)
-    cap = render_capture(load_scene(scene_name), rig, pats, seed=seed,
+    scene = load_scene(scene_name) if wall_slant_deg is None else slanted_wall(wall_slant_deg)
+    cap = render_capture(scene, rig, pats, seed=seed,
                          settings=settings or RenderSettings(), cache=False)
     left, right = (np.asarray(x, np.float32) for x in (cap.left, cap.right))
     est = spacetime_match(left, right, rig.ndisp, window=(5, 3, 3), lr_check=True,
@@ -76,24 +82,31 @@ def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0) -
 
 
 def main(argv=None) -> int:
+    from experiments.commands.lens_options import add_lens_options, optics_from_args
     from sim.render import RenderSettings
-    from sim.render.lens import Optics
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="slanted", help="built-in scene (default slanted)")
+    ap.add_argument("--scene", default="slanted",
+                    help="built-in scene or YAML scene file (default slanted)")
     ap.add_argument("--scale", type=float, default=1.0, help="rig scale (default 1)")
-    ap.add_argument("--optics", choices=("default", "sharp", "on"), default="default",
-                    help="render optics: the package default, sharp (ideal), or on (the "
-                         "default thin-lens Optics())")
+    ap.add_argument("--wall-slant-deg", type=float, default=None, metavar="DEG",
+                    help="instead of --scene: the built-in wall turned DEG degrees about the "
+                         "vertical (one slanted plane at 1.5 m)")
     ap.add_argument("--json", action="store_true", help="print JSON")
+    add_lens_options(ap)
     args = ap.parse_args(argv)
-    settings = {"default": RenderSettings(), "sharp": RenderSettings(optics=None),
-                "on": RenderSettings(optics=Optics())}[args.optics]
-    res = measure(args.scene, settings, args.scale)
+    try:
+        settings = RenderSettings(optics=optics_from_args(args))
+    except ValueError as exc:
+        ap.error(str(exc))
+    label = "sharp" if settings.optics is None else "thin-lens"
+    res = measure(args.scene, settings, args.scale, wall_slant_deg=args.wall_slant_deg)
+    if args.wall_slant_deg is not None:
+        args.scene = f"wall turned {args.wall_slant_deg:g} deg"
     if args.json:
         print(json.dumps(res))
         return 0
-    print(f"{args.scene} (optics {args.optics}): {res['pixels']} px, within 1 px "
+    print(f"{args.scene} (optics {label}): {res['pixels']} px, within 1 px "
           f"{res['within_1px']:.1%}, mean |e| within 1 px {res['mean_abs_within_1px']:.3f} px, "
           f"largest |bias| {res['max_abs_bias']:.3f} px, flatness {res['flatness']:.2f} (truth "
           f"{res['flatness_truth']:.2f}, relative {res['flatness_relative']:.2f})")

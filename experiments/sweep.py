@@ -417,6 +417,12 @@ def _parse_row(line: bytes) -> dict | None:
         return None
     if not isinstance(row, dict) or not isinstance(row.get("key"), str) or "status" not in row:
         return None
+    params = row.get("params")
+    if isinstance(params, dict) and "scene" in params and "engine" in params:
+        from experiments.runner import LATER_PARAMETERS  # a point of before some of them
+
+        for name, before in LATER_PARAMETERS.items():
+            params.setdefault(name, before)
     return row
 
 

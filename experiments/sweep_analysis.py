@@ -467,13 +467,15 @@ def _analysis_inputs(folder, out, analyse, is_empty, missing: str):
 
 
 def write_claims_analysis(folder: str | Path, out: str | Path | None = None) -> dict:
-    """Read a claims sweep's rows from ``folder``, write ``claims.md`` and ``claims.png`` into
-    ``out`` (default ``folder/analysis``); returns {"markdown", "figure", "analysis"}."""
+    """Read a claims sweep's rows from ``folder``, write ``<name>.md`` and ``<name>.png`` into
+    ``out`` (default ``folder/analysis``; name: the sweep's, so claims.yaml writes claims.md
+    and optics.yaml optics.md); returns {"markdown", "figure", "analysis"}."""
     name, analysis, out = _analysis_inputs(
         folder, out, claims_by_group, lambda a: not a["groups"],
         "no finished point to analyse; run the sweep first")
-    md = atomic_write_text(out / "claims.md", claims_markdown(analysis, name))
-    fig = draw_claims(analysis, out / "claims.png", name)
+    stem = name if name and name.replace("-", "").replace("_", "").isalnum() else "claims"
+    md = atomic_write_text(out / f"{stem}.md", claims_markdown(analysis, name))
+    fig = draw_claims(analysis, out / f"{stem}.png", name)
     return {"markdown": md, "figure": fig, "analysis": analysis}
 
 

@@ -43,6 +43,10 @@ TINY = 0.2  # 128 x 96 cameras
     ({"window": [4, 3]}, "window: the x size 4 is even"),
     ({"scale": 0.1, "max_disp": 64}, "max_disp: 64 is not less than the image width 64"),
     ({"frames": 5, "score_from": 5}, "score_from: frame 5 but only 5 frames"),
+    ({"optics": "blurry"}, "optics: expected thin-lens or sharp"),
+    ({"optics": "sharp", "camera_psf": 0.5}, "camera_psf: applies to optics thin-lens"),
+    ({"projector_psf": -1}, "projector_psf: expected a finite number >= 0"),
+    ({"focus_m": 0.001}, "focus_m: Optics.camera.focus_m = 0.001 m is inside"),
 ])
 def test_check_point_refuses_with_one_line(params, words):
     with pytest.raises(ValueError) as err:
@@ -74,6 +78,32 @@ def test_check_point_fills_defaults_and_keys_are_stable():
     assert list(p) == list(runner.PARAMETERS)
     assert runner.point_key({"engine": "bm"}) == runner.point_key({"engine": "bm", "wt": 1})
     assert runner.point_key({"engine": "bm"}) != runner.point_key({"engine": "sgm"})
+
+
+def test_sharp_points_keep_their_keys_and_lens_parameters_reach_the_render():
+    """optics sharp is how every point was rendered before thin lenses: its key is the old
+    one (the parameters added since left out); thin-lens lens settings render other images."""
+    import hashlib
+
+    p = runner.check_point({"optics": "sharp"})
+    legacy = {k: v for k, v in p.items() if k not in runner.LATER_PARAMETERS}
+    text = json.dumps(legacy, sort_keys=True, separators=(",", ":"))
+    assert runner.point_key({"optics": "sharp"}) == hashlib.sha256(text.encode()).hexdigest()[:16]
+    assert runner.point_key({}) != runner.point_key({"optics": "sharp"})
+    assert runner.point_key({"projector_psf": 0.5}) != runner.point_key({})
+    optics = runner.optics_of(runner.check_point({"projector_psf": 0.5, "focus_m": 2.0}))
+    assert optics.projector.psf_px == 0.5 and optics.camera.focus_m == 2.0 == \
+        optics.projector.focus_m
+    assert runner.optics_of(runner.check_point({"optics": "sharp"})) is None
+    base = {"scene": "wall", "scale": TINY, "noise": False}
+    images = {}
+    for extra in ({"optics": "sharp"}, {}, {"projector_psf": 3.0}):
+        _, _, cap = runner.render_point(runner.check_point({**base, **extra}), cache=False)
+        images[json.dumps(extra)] = cap.left.astype(np.int32)
+    a, b, c = images.values()
+    assert not np.array_equal(a, b) and not np.array_equal(b, c)
+    # a wider projector PSF lowers the stripes' contrast
+    assert np.std(c) < np.std(b)
 
 
 def test_run_point_equals_the_hand_pipeline():

@@ -68,8 +68,11 @@ def test_charuco_corners_are_found_where_the_distorted_rig_projects_them(one_vie
     # the lens moves these corners by more than a pixel, ten times the tolerance below
     assert np.linalg.norm(truth[0] - pinhole, axis=1).max() > 1
     clean = dataclasses.replace(CALIBRATION_SENSOR, noise=False)
+    # sharp optics: the detector against the truth; the default lenses' 0.5-px PSF widens the
+    # edges, so noise moves the corners more (measured 0.13 px mean with noise)
     for sensor, mean_px, worst_px in ((clean, 0.05, 0.15), (CALIBRATION_SENSOR, 0.1, 0.25)):
-        (left, right), = render_board_views(rig, board, [pose], seed=1, sensor=sensor)
+        (left, right), = render_board_views(rig, board, [pose], seed=1, sensor=sensor,
+                                            optics=None)
         for image, true in zip((left, right), truth, strict=True):
             ids, found = detect_charuco(image, board)
             assert len(ids) >= 0.8 * board.cols * board.rows

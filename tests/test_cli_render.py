@@ -76,6 +76,9 @@ def test_bad_scene_file_gives_one_clear_error_line(tmp_path, capsys):
     (["--patterns", "stripes"], "unknown pattern family"),
     (["--patterns", "snb", "--projector-offset", "1,2"], "--projector-offset"),
     (["--patterns", "snb", "--spp", "3"], "perfect square"),
+    (["--patterns", "snb", "--sharp", "--camera-psf", "0.5"], "--camera-psf sets a thin lens"),
+    (["--patterns", "snb", "--focus-m", "0.001"], "focus_m = 0.001 m is inside"),
+    (["--patterns", "snb", "--projector-psf", "-1"], "--projector-psf must be"),
 ])
 def test_bad_options(tmp_path, capsys, args, text):
     assert main(["render", "wall", "--scale", "0.25", "--out", str(tmp_path / "o"), *args]) == 2
@@ -126,3 +129,24 @@ def test_render_projector_roll(tmp_path, capsys):
     assert main(["render", "wall", "--patterns", "snb", "--rig", str(tmp_path / "rig.yaml"),
                  "--projector-roll-deg", "5", "--out", str(tmp_path / "x")]) == 2
     assert "--projector-roll-deg cannot change it" in capsys.readouterr().err
+
+
+def test_render_records_its_optics(tmp_path):
+    """Thin lenses by default, each lens option in capture.json; --sharp records none."""
+    import json
+
+    base = ["render", "wall", "--patterns", "snb", "--scale", "0.2", "--quiet"]
+    assert main([*base, "--out", str(tmp_path / "d")]) == 0
+    assert main([*base, "--projector-psf", "0.25", "--camera-f-number", "8", "--out",
+                 str(tmp_path / "o")]) == 0
+    assert main([*base, "--sharp", "--out", str(tmp_path / "s")]) == 0
+    record = {k: json.loads((tmp_path / k / "capture.json").read_text())["render"]
+              for k in "dos"}
+    from sim.render.lens import Optics
+
+    assert record["d"]["optics"] == Optics().to_dict()
+    assert record["o"]["optics"]["projector"]["psf_px"] == 0.25
+    assert record["o"]["optics"]["camera"]["f_number"] == 8.0
+    assert "optics" not in record["s"]
+    images = [read_png(tmp_path / k / "im0.png").astype(int) for k in "dos"]
+    assert not np.array_equal(images[0], images[2]) and not np.array_equal(images[0], images[1])

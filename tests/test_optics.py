@@ -42,13 +42,16 @@ def test_disk_kernel_area_and_second_moment():
     # a uniform disk of radius r has E[x^2] = r^2 / 4 (plus 1/12 of the pixel integration)
     assert (k.sum(0) * x**2).sum() == pytest.approx(9.0 / 4 + 1 / 12, rel=0.02)
     assert disk_kernel(0.01).shape == (1, 1)
+    for d in np.linspace(0.0, 0.3, 61):  # small disks: never empty (NaN), always sum 1
+        k = disk_kernel(d)
+        assert np.isfinite(k).all() and k.sum() == pytest.approx(1.0, abs=1e-6), d
 
 
 def test_in_focus_without_psf_is_byte_identical_to_sharp(rig):
     scene = load_scene("wall")  # exactly at z = 1.5 m, the focus distance
     p = rig.projector
     pats = (np.indices((p.height, p.width))[1] // 4 % 2).astype(np.float32)
-    sharp = render_clean(scene, rig, pats)
+    sharp = render_clean(scene, rig, pats, settings=RenderSettings(optics=None))
     o = Optics(camera=Lens(focus_m=1.5), projector=Lens(f_number=2.0, focus_m=1.5,
                                                          sensor_mm=7.78))
     lens = render_clean(scene, rig, pats, settings=RenderSettings(optics=o))
@@ -130,7 +133,7 @@ def test_camera_defocus_matches_mitsuba_thinlens(rig):
     lens = Lens(f_number=0.25, focus_m=0.6)  # CoC 2.2 px at the wall
     ours = render_clean(scene, rig, pats, settings=RenderSettings(
         spp=16, optics=Optics(camera=lens, projector=PINHOLE))).left[0]
-    sharp = render_clean(scene, rig, pats, settings=RenderSettings(spp=16)).left[0]
+    sharp = render_clean(scene, rig, pats, settings=RenderSettings(spp=16, optics=None)).left[0]
     ref = MitsubaScene(scene, 0, rig, pats, 512, sampler="independent", camera_lens=lens)
     mi = ref.render(0, 512, 0)
     m = np.s_[4:-4, 4:-4]
@@ -169,5 +172,88 @@ def test_bad_optics_one_line_errors():
         RenderSettings(optics="f/4")
     with pytest.raises(ValueError, match="method 'lookup' only"):
         RenderSettings(method="mitsuba", optics=Optics())
-    assert "optics" not in RenderSettings().to_dict()
+    assert "optics" not in RenderSettings(optics=None).to_dict()  # sharp: the old record
     assert RenderSettings(optics=Optics()).to_dict()["optics"]["projector"]["f_number"] == 2.0
+    with pytest.raises(ValueError, match="inside the camera's focal length"):
+        RenderSettings(optics=Optics(camera=Lens(focus_m=0.001))).check_for(Rig.default(0.25))
+
+
+def test_default_optics_thin_lens_and_records_round_trip():
+    d = RenderSettings()
+    assert d.optics == Optics() and d.optics.camera.f_number < math.inf
+    assert RenderSettings(method="mitsuba").optics is None  # Mitsuba's projector: a pinhole
+    for s in (d, RenderSettings(optics=None), RenderSettings(transport="path", path_spp=9),
+              RenderSettings(optics=Optics(camera=PINHOLE, projector=Lens(psf_px=0.7)))):
+        assert RenderSettings.from_dict(s.to_dict()) == s
+
+
+def test_default_optics_meet_the_subpixel_targets_on_a_slanted_plane_file(tmp_path):
+    """Issue 12's check: a plane from a scene file, turned 50 degrees, rendered with the
+    default settings and matched by space-time SNB 5x3x3: mean |e| <= 0.1 px, every sub-pixel
+    bin's bias within 0.05 px, flat fractional parts; the same plane with sharp optics is
+    pixel-locked (its biases and flatness fail the same bounds)."""
+    import yaml
+
+    from experiments.runner import slanted_wall
+    from scenes.builtin import builtin_spec
+    from sim.patterns import pattern_set
+    from sim.render import render_capture
+    from stereo import spacetime_match
+
+    spec = builtin_spec("wall")
+    wall = spec["objects"][0]
+    wall["plane"]["size"] = [4.0 / math.cos(math.radians(50)), 3.0]
+    wall["pose"]["rotation_deg"] = [0, 50, 0]
+    spec["name"] = "plane50"
+    path = tmp_path / "plane50.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    scene = load_scene(str(path))
+    assert scene.objects[0].vertices_at(0).tolist() == \
+        slanted_wall(50.0).objects[0].vertices_at(0).tolist()
+    rig = Rig.default(1.0)
+    pats = pattern_set("snb", width=rig.projector.width, height=rig.projector.height)
+    results = {}
+    for name, settings in (("default", RenderSettings()), ("sharp", RenderSettings(optics=None))):
+        cap = render_capture(scene, rig, pats, seed=0, settings=settings, cache=False)
+        left, right = (np.asarray(x, np.float32) for x in (cap.left, cap.right))
+        est = spacetime_match(left, right, rig.ndisp, window=(5, 3, 3), lr_check=True,
+                              subpixel=True)
+        g = cap.gt_left[0]
+        results[name] = subpixel_metrics(est, g.disparity, g.evaluated)
+    d, s = results["default"], results["sharp"]
+    assert d["within_1px"] > 0.95 and d["mean_abs_within_1px"] <= 0.1
+    assert d["max_abs_bias"] <= 0.05 and d["flatness"] <= 1.5
+    assert s["max_abs_bias"] > 0.1 and s["flatness"] > 3
+
+
+def test_blurred_step_matches_the_analytic_irradiance(rig):
+    """A step between projector columns 127 and 128 blurred by a Gaussian of sigma 1 px, on the
+    wall at 1.5 m: the light at projector coordinate c is Phi((c - 127.5) / sigma), so each
+    camera pixel (spp 16) is the mean of that over its area (the wall maps camera x to
+    projector c linearly). A staircase of projector pixels (the nearest pixel of the blurred
+    pattern) misses it by up to 0.1; the interpolated render is within 0.01."""
+    from math import erf, sqrt
+
+    p = rig.projector
+    pat = np.zeros((p.height, p.width), np.float32)
+    pat[:, 128:] = 1
+    pats = np.stack([pat, np.ones_like(pat)])
+    sigma = 1.0
+    c = render_clean(load_scene("wall"), rig, pats, settings=RenderSettings(
+        spp=16, optics=None, projector_blur=sigma))
+    row = rig.left.height // 2
+    white = c.left[1, row]
+    ratio = np.divide(c.left[0, row], white, out=np.zeros_like(white), where=white > 0)
+    # camera x -> wall X = (x - cx) z / f -> projector c = f_p (X - 0.05) / z + (W - 1) / 2
+    z = 1.5
+
+    def proj_col(x):
+        return p.focal * ((x - rig.left.cx) * z / rig.left.f - 0.05) / z + (p.width - 1) / 2
+
+    phi = np.vectorize(lambda t: 0.5 * (1 + erf(t / sqrt(2))))
+    xs = np.arange(rig.left.width)
+    sub = (np.arange(64) + 0.5) / 64 - 0.5
+    want = phi((proj_col(xs[:, None] + sub[None, :]) - 127.5) / sigma).mean(axis=1)
+    near = np.abs(proj_col(xs) - 127.5) < 4  # the ramp, where the two can differ
+    assert near.sum() >= 4
+    np.testing.assert_allclose(ratio[near], want[near], atol=0.01)

@@ -36,7 +36,9 @@ SCALE, POSES = 0.5, 8
 
 @pytest.fixture(scope="module")
 def small():
-    return run_pipeline("slanted", Rig.verged_default(SCALE), n_poses=POSES, seed=0)
+    # sharp optics: the targets are those of an ideal lens (the default lenses' blur doubles the
+    # corner noise, and the calibration error then shows in the depth bands: README, pipeline)
+    return run_pipeline("slanted", Rig.verged_default(SCALE), n_poses=POSES, seed=0, optics=None)
 
 
 def _true_correspondences(rig, depths=(1.0, 1.7, 3.0)):
@@ -163,7 +165,7 @@ def test_pipeline_command_writes_its_folder(small, tmp_path, capsys):
     out = tmp_path / "run"
     # the same settings as the fixture: its renders come from the cache
     assert main(["pipeline", "slanted", "--scale", str(SCALE), "--poses", str(POSES),
-                 "--quiet", "--out", str(out)]) == 0
+                 "--quiet", "--sharp", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "slanted: calibrated from" in err and "warning" not in err
     for name in ("calibration.yaml", "rig_true.yaml", "disparity.pfm", "disparity.png",

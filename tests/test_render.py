@@ -199,7 +199,8 @@ def test_lookup_agrees_with_mitsuba_direct_render(odd_rig, name, spp):
     scene = scenes.load_scene(name)
     rng = np.random.default_rng(2)
     pats = (rng.random((2, 192, 256)) > 0.5).astype(np.float32) * 0.7 + 0.1
-    c = render_clean(scene, odd_rig, pats, settings=RenderSettings(spp=spp))
+    # sharp: Mitsuba's projector and cameras are pinholes
+    c = render_clean(scene, odd_rig, pats, settings=RenderSettings(spp=spp, optics=None))
     ref_l, ref_r = render_reference(scene, odd_rig, pats, spp=spp)
     for mine, ref in ((c.left, ref_l), (c.right, ref_r)):
         diff = np.abs(mine - ref)
@@ -219,7 +220,7 @@ def test_supersampling_integrates_over_the_pixel(rig):
     pat = np.zeros((p.height, p.width), np.float32)
     pat[:, 128:] = 1
     c = render_clean(scenes.load_scene("wall"), rig, np.stack([pat, np.ones_like(pat)]),
-                     settings=RenderSettings(spp=16))
+                     settings=RenderSettings(spp=16, optics=None))  # no lens blur
     ratio = np.divide(c.left[0], c.left[1], out=np.zeros_like(c.left[0]),
                       where=c.left[1] > 0)[rig.left.height // 2]
     x = (edge_col - (p.width - 1) / 2) * 1.5 / p.focal + 0.05
@@ -261,7 +262,8 @@ def test_static_capture_cycles_patterns_with_fresh_noise(rig, random_patterns):
 
 
 def test_ambient_is_the_albedo_and_textures_show(rig):
-    c = render_clean(scenes.load_scene("slanted"), rig, None)
+    sharp = RenderSettings(optics=None)  # the lens would blur the albedo across edges
+    c = render_clean(scenes.load_scene("slanted"), rig, None, settings=sharp)
     gt = c.gt_left
     albedo = np.array([o.albedo for o in scenes.load_scene("slanted").objects])
     interior = np.zeros_like(gt.valid)
@@ -272,7 +274,7 @@ def test_ambient_is_the_albedo_and_textures_show(rig):
     inner = interior & gt.valid
     np.testing.assert_allclose(c.ambient_left[inner], albedo[gt.object_id[inner]], rtol=1e-6)
     assert np.all(c.left == 0)  # projector off
-    tex = render_clean(scenes.load_scene("wall-textured"), rig, None).ambient_left
+    tex = render_clean(scenes.load_scene("wall-textured"), rig, None, settings=sharp).ambient_left
     assert tex.std() > 0.02 and tex.max() <= 0.8 + 1e-6
 
 

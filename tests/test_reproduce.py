@@ -164,6 +164,32 @@ def test_reproduce_writes_everything(tiny_run):
     assert result["table"]["meta"]["resolution"] == "160x120"
 
 
+def test_sharp_comparison_beside_the_thin_lens_run(tiny_run):
+    """The default run renders with thin lenses and repeats itself with sharp optics in
+    sharp/; the report names every claim whose verdict differs between the two."""
+    out, _, result = tiny_run
+    from sim.render.lens import Optics
+
+    main_capture = json.loads((out / "datasets/static-snb/capture.json").read_text())
+    sharp_capture = json.loads((out / "sharp/datasets/static-snb/capture.json").read_text())
+    assert main_capture["render"]["optics"] == Optics().to_dict()
+    assert "optics" not in sharp_capture["render"]
+    table = json.loads((out / "table1.json").read_text())
+    sharp = json.loads((out / "sharp/table1.json").read_text())
+    assert table["comparison"]["claims"] == sharp["claims"]
+    verdict = {c["name"]: c["held"] for c in sharp["claims"]}
+    changed = [c["name"] for c in table["claims"] if verdict[c["name"]] != c["held"]]
+    assert table["comparison"]["changed_claims"] == changed
+    assert sharp["static"]["snb"]["3"]["rms"] != table["static"]["snb"]["3"]["rms"]
+    claims_md = (out / "claims.md").read_text()
+    assert "## Against sharp optics (`sharp/`)" in claims_md
+    assert claims_md.count("**changed**") == len(changed)
+    assert "## Table I with sharp optics" in (out / "table1.md").read_text()
+    html = (out / "report.html").read_text()
+    assert "Against sharp optics" in html and "sharp/report.html" in html
+    assert "comparison" not in sharp and not (out / "sharp" / "sharp").exists()
+
+
 def test_table_numbers_recompute_with_eval(tiny_run, capsys):
     out, _, _ = tiny_run
     table = json.loads((out / "table1.json").read_text())
@@ -274,9 +300,12 @@ def test_failed_table_stage_marks_its_cells_and_claims(tiny_run, tmp_path, monke
 
 def _stage_lines(err: str) -> dict:
     """{stage: its progress line} of the "[reproduce] stage ..." lines that end a stage's
-    check: "up to date (reused)" or the start of its computation."""
+    check: "up to date (reused)" or the start of its computation (the main run's, not its
+    sharp comparison's)."""
     lines = {}
     for line in err.splitlines():
+        if line.startswith("[reproduce] the same run with sharp optics"):
+            break  # the sharp comparison's stages follow: not this run's
         if line.startswith("[reproduce] ") and (" ..." in line or "(reused)" in line):
             name = line.split()[1].rstrip(":")
             lines[name] = line

@@ -608,3 +608,23 @@ def test_pool_executor_nested_with_keeps_one_pool():
             assert ex._pool is pool
         assert ex._pool is pool
     assert ex._pool is None
+
+
+def test_shipped_sweeps_expand_into_valid_points_and_state_their_optics():
+    """Every sweep in experiments/sweeps/ expands into points the runner accepts; the sweeps
+    whose shipped results were computed with sharp optics say so (their keys are the old
+    ones), and the optics sweep renders through thin lenses."""
+    from pathlib import Path
+
+    from experiments import runner
+    from experiments.sweep import expand, load_sweep
+
+    folder = Path(__file__).resolve().parent.parent / "experiments" / "sweeps"
+    optics = {}
+    for path in sorted(folder.glob("*.yaml")):
+        points = expand(load_sweep(path))
+        assert points, path.name
+        checked = [runner.check_point(p) for p in points]
+        optics[path.stem] = {p["optics"] for p in checked}
+    assert optics["claims"] == optics["offbaseline"] == optics["materials"] == {"sharp"}
+    assert optics["optics"] == {"thin-lens"}

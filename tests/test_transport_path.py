@@ -40,8 +40,12 @@ def white(rig):
     return np.ones((1, rig.projector.height, rig.projector.width), np.float32)
 
 
+#: transport is tested through ideal optics: Mitsuba's reference projector is a pinhole
+SHARP = RenderSettings(optics=None)
+
+
 def _path(**kw):
-    return RenderSettings(transport="path", **kw)
+    return RenderSettings(transport="path", optics=None, **kw)
 
 
 def _blocks(a, b=8):
@@ -88,7 +92,7 @@ def test_convex_scenes_get_exactly_the_direct_light(rig, snb, name):
              "pose": {"translation": [0.03, 0.02, 1.4], "rotation_deg": [20, 30, 0]}}]})
     else:
         scene = scenes.load_scene(name)
-    direct = render_clean(scene, rig, snb)
+    direct = render_clean(scene, rig, snb, settings=SHARP)
     path = render_clean(scene, rig, snb, settings=_path(path_spp=16, max_depth=6))
     assert direct.left.max() > 0.1
     for view in ("left", "right"):
@@ -104,7 +108,7 @@ def test_interreflections_match_mitsubas_path_integrator(rig, snb):
     # Mitsuba's = path - direct integrators with the same seed and sampler (the same first
     # hits and direct samples, so they cancel)
     scene, pat = scenes.load_scene("corner"), snb[:1]
-    direct = render_clean(scene, rig, pat).left[0]
+    direct = render_clean(scene, rig, pat, settings=SHARP).left[0]
     ours = np.stack([render_clean(scene, rig, pat, settings=_path(path_spp=32, path_seed=s))
                      .left[0] - direct for s in range(4)])
     ref = []
@@ -166,7 +170,7 @@ def test_gloss_metal_and_glass_match_mitsubas_path_integrator(rig, white):
 def test_corner_approaches_the_two_infinite_walls_limit(rig, white):
     scene = scenes.load_scene("corner")
     albedo = scene.objects[0].albedo
-    direct = render_clean(scene, rig, white).left[0]
+    direct = render_clean(scene, rig, white, settings=SHARP).left[0]
     col = rig.left.f * scenes.builtin.CORNER_X / scenes.builtin.CORNER_Z + rig.left.cx
     c, rows = int(np.floor(col + 0.5)), slice(20, 100)  # the pixel column on the corner line
     lit = direct[rows] > 0
@@ -274,7 +278,7 @@ def test_noise_is_seeded_and_falls_with_the_samples(rig, snb):
 
 
 def test_settings_records_and_cache_keys(rig, snb):
-    direct = RenderSettings()
+    direct = SHARP
     assert "transport" not in direct.to_dict() and "path_spp" not in direct.to_dict()
     path = _path(path_spp=8, max_depth=4, path_seed=2)
     assert path.to_dict() == {**direct.to_dict(), "transport": "path", "max_depth": 4,

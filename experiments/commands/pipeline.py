@@ -51,6 +51,9 @@ def add_arguments(parser):
                         help="samples per pixel of the scene render (default 4)")
     parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    from experiments.commands.lens_options import add_lens_options
+
+    add_lens_options(parser)
 
 
 def run(args) -> int:
@@ -69,11 +72,17 @@ def run(args) -> int:
             rig = Rig.from_opencv_yaml(path)
     else:
         rig = Rig.verged_default(1.0 if args.scale is None else args.scale)
+    from experiments.commands.lens_options import optics_from_args
+
+    try:
+        optics = optics_from_args(args)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     scene = load_scene(args.scene)
     result = run_pipeline(scene, rig, n_poses=args.poses, seed=args.seed, target=args.target,
                           patterns=args.patterns, engine=args.engine, wt=args.wt,
                           alpha=args.alpha, mode=args.mode, spp=args.spp,
-                          cache=not args.no_cache, progress=not args.quiet)
+                          optics=optics, cache=not args.no_cache, progress=not args.quiet)
     with writing("--out", out, whole=False):
         write_pipeline(result, out)
     e, o, t = result.errors, result.depth["overall"], result.targets

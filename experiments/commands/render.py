@@ -13,6 +13,7 @@ from experiments.commands.argument_types import (
     positive_number,
     seed,
 )
+from experiments.commands.lens_options import add_lens_options, optics_from_args
 
 HELP = "render a scene under a projector pattern set: dataset folder with exact ground truth"
 
@@ -68,12 +69,6 @@ def add_arguments(parser):
                         help="samples per pixel for the images (perfect square; default 4)")
     parser.add_argument("--blur", type=non_negative_number, default=0.0,
                         help="projector defocus: Gaussian sigma in projector px (default 0)")
-    lens = parser.add_mutually_exclusive_group()
-    lens.add_argument("--sharp", action="store_true",
-                      help="ideal pinhole optics, sharp at every depth (the default today)")
-    lens.add_argument("--optics", action="store_true",
-                      help="thin-lens optics: cameras f/4 and projector f/2 focused at 1.5 m, "
-                           "projector PSF sigma 2.5 px (docs/render-model.md, 'Optics')")
     parser.add_argument("--transport", choices=("direct", "path"), default=None,
                         help="light transport: direct (one bounce, exact, matte scenes) or path "
                              "(global illumination: interreflections, gloss, glass; Monte Carlo "
@@ -85,6 +80,7 @@ def add_arguments(parser):
     parser.add_argument("--path-spp", type=positive_int, default=None, metavar="N",
                         help="--transport path: Monte Carlo paths per pixel of the "
                              "path-traced term (default 64; noise falls as 1/sqrt(N))")
+    add_lens_options(parser)
     parser.add_argument("--exposure", type=non_negative_number, default=d.exposure,
                         help=f"DN per unit radiance (default {d.exposure:g})")
     parser.add_argument("--ambient", type=non_negative_number, default=d.ambient,
@@ -188,13 +184,13 @@ def _settings(args, scene, settings_type):
 
 
 def _optics(args) -> dict:
-    """RenderSettings keywords of --optics / --sharp: {} (the default, sharp) or the thin-lens
-    defaults."""
-    if not getattr(args, "optics", False):
-        return {}
-    from sim.render.lens import Optics
+    """RenderSettings keywords of the lens options: {"optics": Optics or None (--sharp)}."""
+    try:
+        return {"optics": optics_from_args(args)}
+    except ValueError as exc:
+        from experiments.commands import CommandError
 
-    return {"optics": Optics()}
+        raise CommandError(str(exc)) from None
 
 
 def run(args) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from experiments.commands.argument_types import positive_int, positive_number, seed
+from experiments.commands.lens_options import add_lens_options
 
 HELP = "reproduce the paper's pattern comparison (Table I, Figs. 1/7/8/9) into a folder"
 
@@ -49,13 +50,11 @@ def add_arguments(parser):
                         help="seed of every random choice, >= 0 (default: %(default)s)")
     parser.add_argument("--no-cache", action="store_true",
                         help="render everything, without reading or writing the render cache")
-    lens = parser.add_mutually_exclusive_group()
-    lens.add_argument("--sharp", action="store_true",
-                      help="ideal pinhole optics, sharp at every depth (the default today; the "
-                           "paper reproduction of experiments/reference/)")
-    lens.add_argument("--optics", action="store_true",
-                      help="thin-lens optics: cameras f/4 and projector f/2 focused at 1.5 m, "
-                           "projector PSF sigma 2.5 px (docs/render-model.md, 'Optics')")
+    parser.add_argument("--no-sharp-comparison", action="store_true",
+                        help="with thin-lens optics (the default), skip the second run with "
+                             "sharp optics into OUT/sharp/ that the report compares the claims "
+                             "and Table I with")
+    add_lens_options(parser)
 
 
 def check_options(args) -> None:
@@ -107,12 +106,10 @@ def _check_dynamic_memory(scale: float, setting: str, frames: int, remedy: str) 
 
 
 def _optics(args):
-    """The Optics of --optics (the thin-lens defaults), None for --sharp or neither."""
-    if not getattr(args, "optics", False):
-        return None
-    from sim.render.lens import Optics
+    """The Optics of the lens options (None for --sharp)."""
+    from experiments.commands.lens_options import optics_from_args
 
-    return Optics()
+    return optics_from_args(args)
 
 
 def run(args) -> int:
@@ -138,7 +135,8 @@ def run(args) -> int:
                              wt_values=tuple(range(1, args.max_wt + 1)),
                              scene_static=args.scene, scene_dynamic=args.dynamic_scene,
                              seed=args.seed, cache=not args.no_cache,
-                             optics=_optics(args))
+                             optics=_optics(args),
+                             sharp_comparison=not args.no_sharp_comparison)
     try:
         with writing("--out", args.out):
             result = reproduce(config)

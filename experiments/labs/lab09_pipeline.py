@@ -68,11 +68,15 @@ SCALE = lab.pick(test=0.5, classroom=1.0)
 POSES = lab.pick(test=8, classroom=20)  # board poses of the calibration
 CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)  # for undistortion
 DEPTHS = (1.0, 1.5, 2.0, 2.5, 3.0)  # m, the rig's working range
+# Ideal lenses (sharp optics). With the default lenses (OPTICS = "default": camera PSF
+# 0.5 px) the blurred corners move more under noise, the calibration error about doubles and
+# its share of the depth error passes the 1.2 target in one band: try it.
+OPTICS = None
 
 rig = Rig.verged_default(SCALE)  # the truth, which only a simulator knows
 board = CheckerBoard()  # 9 x 6 inner corners, 60 mm squares
 poses = board_poses(rig, board, POSES, seed=0)
-views = render_board_views(rig, board, poses, seed=0)  # [(left, right)] uint8, projector off
+views = render_board_views(rig, board, poses, seed=0, optics=OPTICS)  # [(left, right)] uint8
 W, H = rig.left.size
 print(f"{W} x {H} px, {len(views)} board views; true f = {rig.left.f:.1f} / "
       f"{rig.right.f:.1f} px, B = {rig.baseline * 1000:.1f} mm")
@@ -380,7 +384,7 @@ lab.save(fig, "lab09_rectified")
 
 # %%
 cap = render_capture(scenes.load_scene("slanted"), rig, projector_patterns(rig, "snb"),
-                     n_frames=3, seed=(0, 1000), settings=RenderSettings(spp=4))
+                     n_frames=3, seed=(0, 1000), settings=RenderSettings(spp=4, optics=OPTICS))
 left = rect.rectify_images(to_float(cap.left), "left")  # float32 (3, H, W)
 right = rect.rectify_images(to_float(cap.right), "right")
 f_r, b_r = rect.focal, rect.baseline  # of the rectified pair: px, m

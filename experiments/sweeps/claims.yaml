@@ -6,7 +6,10 @@ description: >-
   Static: the first w_t frames of one 7-frame capture of `table` (as reproduce). Dynamic:
   `table-moving`, 13 frames, frames 6..12 scored, pooled (as reproduce); the moving region is
   where the GT changes within 7 frames.
+  Sharp optics (ideal pinholes): the shipped results were computed so, before thin-lens
+  optics became the default.
 fixed:
+  optics: sharp
   seed: 0
 points:
   - {scene: table, frames: 7}

@@ -10,7 +10,10 @@ description: >-
   (no interreflection) as the control. Scale 0.5 with 4-px stripes (2.5 camera px, as the
   full-size rig's defaults). experiments.sweep_analysis (`--analysis materials`) tabulates and
   decides.
+  Sharp optics (ideal pinholes): the shipped results were computed so, before thin-lens
+  optics became the default.
 fixed:
+  optics: sharp
   scale: 0.5
   stripe_px: 4
   max_depth: 5

@@ -8,7 +8,10 @@ description: >-
   control. Scale 0.5 with 4-px stripes: stripes and bands have the camera-pixel sizes of the
   full-size rig's defaults (2.5 and 1.25 camera px at stripe_px 4 and band_px 2).
   experiments.sweep_analysis scores the sideways-facing surfaces.
+  Sharp optics (ideal pinholes): the shipped results were computed so, before thin-lens
+  optics became the default.
 fixed:
+  optics: sharp
   scale: 0.5
   stripe_px: 4
   seed: 0

@@ -19,13 +19,14 @@ from sim.capture import Capture, CleanRender, sensor_frames
 from sim.patterns import array_sha256
 from sim.render import lens
 from sim.render.mitsuba_scene import MitsubaScene
-from sim.render.optics import view_cameras
+from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
 from sim.render.path import path_term
 from sim.render.pattern_input import (
     binary_planes,
     blurred,
     pattern_images,
     patterns_meta,
+    upsampled,
 )
 from sim.render.settings import RENDER_FORMAT, RenderSettings
 from sim.render.tuning import keep_freed_memory, park_workers
@@ -109,7 +110,14 @@ class _FrameRenderer:
             on_step()
         ambient = {v: views[v][0].ambient for v in views}
         if s.method == "lookup" and s.optics is not None:
-            rad = _projector_defocus(views, self.rig, src, s.optics.projector)
+            rad = _projector_defocus(views, self.rig, pats, s.projector_blur,
+                                     s.optics.projector)
+        elif s.method == "lookup" and s.projector_blur > 0:  # continuous: on the fine grid
+            up = SMOOTH_UPSAMPLE
+            fine = blurred(upsampled(pats, up), up * s.projector_blur)
+            fine = np.ascontiguousarray(fine.reshape(len(fine), -1))
+            empty = np.zeros(0, np.uint32)
+            rad = {v: views[v][0]._render(fine, empty, up) for v in views}
         elif s.method == "lookup":
             rad = {v: views[v][0]._render(flat, planes) for v in views}
         else:
@@ -145,27 +153,35 @@ class _FrameRenderer:
                            gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
 
 
-def _projector_defocus(views: dict, rig: Rig, src: np.ndarray, plens) -> dict:
+def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens) -> dict:
     """float32 (T, H, W) lookup radiance per view under a thin-lens projector ``plens``: the
-    patterns ``src`` convolved with the CoC disk (and PSF) of each level of projector depth,
-    every level looked up, each pixel interpolating between the two levels around the
-    projector depth of its centre's surface point."""
+    patterns ``pats`` (after ``blur``, RenderSettings.projector_blur) convolved with the CoC
+    disk (and PSF) of each level of projector depth on a grid :data:`SMOOTH_UPSAMPLE` times
+    finer than the projector's, every level looked up (interpolated), each pixel blending the
+    two levels around the projector depth of its centre's surface point. A level with no blur
+    at all is the sharp pattern, looked up exactly."""
     p = rig.projector
+    up = SMOOTH_UPSAMPLE
     diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
         view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
     levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
     weights = {v: lens.level_weights(diam[v], levels) for v in views}
+    fine_src = blurred(upsampled(pats, up), up * blur)
     rad = {}
     for j, d in enumerate(levels):
-        pats = lens.blur_images(src, d, plens.psf_px)
-        flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
-        planes = binary_planes(flat)
+        fine = lens.blur_images(fine_src, up * d, up * plens.psf_px)
+        if fine is fine_src and blur <= 0:  # no blur: the sharp patterns, exactly
+            flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
+            planes, level_up = binary_planes(flat), 0
+        else:
+            flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
+            planes, level_up = np.zeros(0, np.uint32), up
         for v in views:
             k, t = weights[v]
             w = (np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)).astype(np.float32)
             if len(levels) > 1 and not w.any():
                 continue
-            img = views[v][0]._render(flat, planes)
+            img = views[v][0]._render(flat, planes, level_up)
             rad[v] = img * w if v not in rad else rad[v] + img * w
             if len(levels) == 1:
                 rad[v] = img

@@ -80,16 +80,25 @@ class Lens:
             d["f_number"] = "inf"
         return d
 
+    @classmethod
+    def from_dict(cls, record: dict) -> Lens:
+        """The lens of a :meth:`to_dict` record."""
+        d = dict(record)
+        if d.get("f_number") == "inf":
+            d["f_number"] = math.inf
+        return cls(**d)
+
 
 @dataclass(frozen=True)
 class Optics:
     """Lenses of the rig: ``camera`` (both cameras) and ``projector``. Defaults: cameras f/4
-    focused at 1.5 m, no PSF, 3.84 mm sensor (6 um pixels at 640 px: f = 600 px is 3.6 mm);
-    projector f/2 focused at 1.5 m, Gaussian PSF sigma 2.5 projector px, 7.78 mm modulator
-    (7.6 um pixels at 1024 px: f = 960 px is 7.3 mm). See ``docs/render-model.md``."""
+    focused at 1.5 m, Gaussian PSF sigma 0.5 camera px (a machine-vision lens: MTF50 near 0.3
+    cycles/px), 3.84 mm sensor (6 um pixels at 640 px: f = 600 px is 3.6 mm); projector f/2
+    focused at 1.5 m, PSF sigma 1 projector px, 7.78 mm modulator (7.6 um pixels at 1024 px:
+    f = 960 px is 7.3 mm). See ``docs/render-model.md``."""
 
-    camera: Lens = field(default_factory=Lens)
-    projector: Lens = field(default_factory=lambda: Lens(f_number=2.0, psf_px=2.5,
+    camera: Lens = field(default_factory=lambda: Lens(psf_px=0.5))
+    projector: Lens = field(default_factory=lambda: Lens(f_number=2.0, psf_px=1.0,
                                                          sensor_mm=7.78))
 
     def __post_init__(self):
@@ -101,6 +110,23 @@ class Optics:
     def to_dict(self) -> dict:
         """JSON-able record (part of the render settings and cache key)."""
         return {"camera": self.camera.to_dict(), "projector": self.projector.to_dict()}
+
+    def check_for(self, rig) -> None:
+        """Refuse (ValueError, one line) lenses ``rig`` cannot have: a focus distance inside
+        a device's focal length."""
+        for name, lens, device in (("camera", self.camera, rig.left),
+                                   ("projector", self.projector, rig.projector)):
+            big_f = lens.focal_m(device.focal if name == "projector" else device.f, device.width)
+            if not lens.focus_m > big_f:
+                raise ValueError(f"Optics.{name}.focus_m = {lens.focus_m:g} m is inside the "
+                                 f"{name}'s focal length {big_f * 1e3:.3g} mm; pass a focus "
+                                 f"distance > {big_f:g} m")
+
+    @classmethod
+    def from_dict(cls, record: dict) -> Optics:
+        """The optics of a :meth:`to_dict` record."""
+        return cls(camera=Lens.from_dict(record["camera"]),
+                   projector=Lens.from_dict(record["projector"]))
 
 
 def coc_px(lens: Lens, focal_px: float, width_px: int, depth) -> np.ndarray:
@@ -121,7 +147,8 @@ def coc_px(lens: Lens, focal_px: float, width_px: int, depth) -> np.ndarray:
 
 def disk_kernel(diameter: float, sub: int = 16) -> np.ndarray:
     """float32 (k, k) kernel, sum 1: the area of a uniform disk of ``diameter`` px over each
-    pixel (``sub`` x ``sub`` point samples per pixel); [[1]] below 1/sub px."""
+    pixel (``sub`` x ``sub`` point samples per pixel); [[1]] for a disk that holds none of
+    the samples (below about 1.4 / sub px)."""
     r = 0.5 * float(diameter)
     if r * sub < 0.5:
         return np.ones((1, 1), np.float32)
@@ -129,6 +156,8 @@ def disk_kernel(diameter: float, sub: int = 16) -> np.ndarray:
     o = (np.arange(sub) + 0.5) / sub - 0.5
     x = (np.arange(-half, half + 1)[:, None] + o[None, :]).reshape(-1)
     inside = (x[:, None] ** 2 + x[None, :] ** 2 <= r * r).astype(np.float64)
+    if not inside.any():  # a disk between the point samples: smaller than they resolve
+        return np.ones((1, 1), np.float32)
     n = 2 * half + 1
     k = inside.reshape(n, sub, n, sub).sum(axis=(1, 3))
     return (k / k.sum()).astype(np.float32)

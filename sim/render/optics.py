@@ -139,12 +139,21 @@ def projector_light(qx, qy, qz, nx, ny, nz, pj):  # pragma: no cover - numba
     return sees, c, r, pj[3] * ln * iz * iz * iz
 
 
+#: Projector px added before rounding to the nearest pixel. On a plane at a "round" depth the
+#: rig's rational pixel ratios put sample points exactly on pixel boundaries, where the two
+#: views' float64 rounding (errors ~1e-12 px) would pick different pixels and so see different
+#: patterns at the same point (a 0.06-px disparity bias with blurred patterns); the offset
+#: makes every such tie fall the same way in every view (1e-7 px is 0.2 nm at 1.5 m).
+TIE_BREAK_PX = 1e-7
+
+
 @numba.njit(inline="always", error_model="numpy")
 def nearest_pixel(col, row, ok, pw, ph):  # pragma: no cover - numba
     """Flat index (row * W + col, exact in float64) of the projector pixel nearest to
-    (col, row), like the projector's ``filter_type='nearest'``; 0 where not ``ok``."""
-    cf = min(max(math.floor(col + 0.5) if ok else 0.0, 0.0), pw - 1)
-    rf = min(max(math.floor(row + 0.5) if ok else 0.0, 0.0), ph - 1)
+    (col, row), like the projector's ``filter_type='nearest'`` (ties broken upwards, the same
+    way in every view: :data:`TIE_BREAK_PX`); 0 where not ``ok``."""
+    cf = min(max(math.floor(col + 0.5 + TIE_BREAK_PX) if ok else 0.0, 0.0), pw - 1)
+    rf = min(max(math.floor(row + 0.5 + TIE_BREAK_PX) if ok else 0.0, 0.0), ph - 1)
     return rf * pw + cf
 
 
@@ -154,13 +163,57 @@ def plane_sample(q, sx, sy, sc, pf, pw, ph):  # pragma: no cover - numba
     triangle with map ``q`` (its first 12 coefficients, :func:`triangle_maps`) and weight
     scale ``sc``, branch-free; weight 0 outside the projector image, behind it, or where sc
     is 0."""
+    col, row, inside, w = plane_coords(q, sx, sy, sc, pf, pw, ph)
+    return nearest_pixel(col, row, inside, pw, ph), w
+
+
+@numba.njit(inline="always", error_model="numpy")
+def plane_coords(q, sx, sy, sc, pf, pw, ph):  # pragma: no cover - numba
+    """(col, row, inside, weight) of camera sample (sx, sy) on the plane of a triangle with
+    map ``q`` and weight scale ``sc`` (:func:`plane_sample`): its continuous projector
+    coordinates (px, centres at integers), whether the projector lights it, and its weight;
+    (0, 0, False, 0) where it does not."""
     inv = 1.0 / (q[6] * sx + q[7] * sy + q[8])
     col = pf * (q[0] * sx + q[1] * sy + q[2]) * inv + (pw - 1) * 0.5
     row = pf * (q[3] * sx + q[4] * sy + q[5]) * inv + (ph - 1) * 0.5
     r = (q[9] * sx + q[10] * sy + q[11]) * inv  # 1 / projector depth
     inside = ((sc != 0.0) & (r > 0) & (col >= -0.5) & (col < pw - 0.5) & (row >= -0.5)
               & (row < ph - 0.5))
-    return nearest_pixel(col, row, inside, pw, ph), (sc * r * r * r if inside else 0.0)
+    if not inside:  # (0, 0): a safe place to read (NaN or far-off coordinates are not)
+        return 0.0, 0.0, inside, 0.0
+    return col, row, inside, sc * r * r * r
+
+
+#: A blurred pattern is blurred and interpolated on a grid this many times finer than the
+#: projector's (each projector pixel split into UP x UP): bilinear interpolation adds a
+#: triangle of one grid pixel to the blur (sigma 0.41 grid px), 0.2 projector px here.
+SMOOTH_UPSAMPLE = 2
+
+
+@numba.njit(inline="always", error_model="numpy")
+def fine_bilinear(pat, col, row, pw, ph, up):  # pragma: no cover - numba
+    """Pattern ``pat`` (flat, up*Hp x up*Wp: the projector's pixels split ``up`` x ``up``) at
+    projector coordinates (col, row), interpolated bilinearly between its pixel centres: a
+    blurred pattern's irradiance is continuous on the surface."""
+    return bilinear(pat, up * col + (up - 1) * 0.5, up * row + (up - 1) * 0.5, up * pw,
+                    up * ph)
+
+
+@numba.njit(inline="always", error_model="numpy")
+def bilinear(pat, col, row, pw, ph):  # pragma: no cover - numba
+    """Pattern ``pat`` (flat, ph x pw) interpolated bilinearly between pixel centres at
+    (col, row) (clamped to the edge pixels)."""
+    c = min(max(col, 0.0), pw - 1.0)
+    r = min(max(row, 0.0), ph - 1.0)
+    c0 = min(math.floor(c), pw - 2.0) if pw > 1 else 0.0
+    r0 = min(math.floor(r), ph - 2.0) if ph > 1 else 0.0
+    fc, fr = c - c0, r - r0
+    i = int(r0 * pw + c0)
+    dc = 1 if pw > 1 else 0
+    dr = int(pw) if ph > 1 else 0
+    top = pat[i] * (1.0 - fc) + pat[i + dc] * fc
+    bottom = pat[i + dr] * (1.0 - fc) + pat[i + dr + dc] * fc
+    return top * (1.0 - fr) + bottom * fr
 
 
 

@@ -93,6 +93,12 @@ def blurred(pats: np.ndarray, sigma: float) -> np.ndarray:
                                       borderType=cv2.BORDER_REPLICATE) for p in pats])
 
 
+def upsampled(pats: np.ndarray, up: int) -> np.ndarray:
+    """float32 (T, up*Hp, up*Wp): each projector pixel of ``pats`` (T, Hp, Wp) split into up x
+    up equal ones (the same image on a finer grid)."""
+    return np.repeat(np.repeat(np.asarray(pats, np.float32), up, axis=1), up, axis=2)
+
+
 def patterns_meta(patterns, pats: np.ndarray) -> dict:
     """The ``capture.json`` record of a pattern set: a :class:`~sim.patterns.PatternSet`'s own
     record (family, parameters, sequence, ...: ``PatternSet.from_dict`` rebuilds it), else the

@@ -12,7 +12,9 @@ from scenes.limits import check_memory, memory_limit
 __all__ = ["RenderSettings", "METHODS", "TRANSPORTS", "RENDER_FORMAT", "SAMPLE_BYTES",
            "SEAM_SAMPLE_BYTES", "check_traced_samples"]
 
-RENDER_FORMAT = 4  # bump when the renderer's output changes (invalidates cached renders)
+#: what ``RenderSettings.optics`` left out means: ``Optics()`` for 'lookup', None for 'mitsuba'
+DEFAULT_OPTICS = "default"
+RENDER_FORMAT = 5  # bump when the renderer's output changes (invalidates cached renders)
 METHODS = ("lookup", "mitsuba")
 TRANSPORTS = ("direct", "path")
 #: the fields that only ``transport='path'`` uses (absent from ``to_dict`` under ``direct``,
@@ -65,7 +67,10 @@ class RenderSettings:
     path_seed: seed of the path tracer's samples (same inputs, same bytes). 'path' only.
     optics: thin-lens defocus and PSF of the cameras and the projector
         (:class:`sim.render.lens.Optics`), or None (ideal pinhole optics, sharp at every
-        depth: the renders of before optics existed, byte for byte). Method 'lookup' only.
+        depth, ``--sharp``: the renders of before optics existed, byte for byte). Left out it
+        is ``Optics()`` (the default rig's lenses, docs/render-model.md "Optics") for method
+        'lookup' and None for 'mitsuba', whose projector is a pinhole: compare the two with
+        ``optics=None``.
     """
 
     spp: int = 4
@@ -75,7 +80,7 @@ class RenderSettings:
     max_depth: int = 5
     path_spp: int = 64
     path_seed: int = 0
-    optics: object = None
+    optics: object = DEFAULT_OPTICS
 
     def __post_init__(self):
         n = math.isqrt(int(self.spp)) if isinstance(self.spp, (int, np.integer)) else 0
@@ -98,6 +103,10 @@ class RenderSettings:
                 raise ValueError(f"RenderSettings.{name} must be an integer in {lo}..{hi}, got "
                                  f"{v!r}")
             object.__setattr__(self, name, int(v))
+        if isinstance(self.optics, str) and self.optics == DEFAULT_OPTICS:
+            from sim.render.lens import Optics
+
+            object.__setattr__(self, "optics", Optics() if self.method == "lookup" else None)
         if self.optics is not None:
             from sim.render.lens import Optics
 
@@ -126,6 +135,8 @@ class RenderSettings:
         check_memory(per_spp * self.spp,
                      f"RenderSettings.spp (--spp) = {self.spp} samples per pixel at {width} x "
                      f"{height} px (both views)", f"pass spp <= {fits}")
+        if self.optics is not None:
+            self.optics.check_for(rig)
         if self.transport == "path":
             for cam in (rig.left, rig.right):
                 if cam.dist is not None:
@@ -150,6 +161,17 @@ class RenderSettings:
             raise ValueError(f"scene {scene.name!r} has non-diffuse materials ({', '.join(odd[:2])}"
                              f"{more}) that transport 'direct' cannot render (its lookup is "
                              f"matte); pass transport='path' (--transport path)")
+
+    @classmethod
+    def from_dict(cls, record: dict) -> RenderSettings:
+        """The settings of a :meth:`to_dict` record (one with no ``optics`` is sharp, as it was
+        written)."""
+        from sim.render.lens import Optics
+
+        d = dict(record)
+        d.setdefault("transport", "direct")
+        d["optics"] = Optics.from_dict(d["optics"]) if d.get("optics") is not None else None
+        return cls(**d)
 
     def to_dict(self) -> dict:
         """The settings as a JSON-able dict: under 'direct' without the path-only fields, and

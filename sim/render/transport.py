@@ -17,7 +17,9 @@ import numpy as np
 
 from sim.render.optics import (
     BLOCK,
+    fine_bilinear,
     nearest_pixel,
+    plane_coords,
     plane_hit,
     plane_sample,
     projector_frame,
@@ -84,11 +86,20 @@ class LightTransport:
         flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
         return self._render(flat, binary_planes(flat))
 
-    def _render(self, flat: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    def _render(self, flat: np.ndarray, planes: np.ndarray, up: int = 0) -> np.ndarray:
         """:meth:`render` of C-contiguous float32 patterns ``flat`` (T, Hp*Wp) with their
-        :func:`~sim.render.pattern_input.binary_planes`."""
+        :func:`~sim.render.pattern_input.binary_planes`, each sample lit by its nearest
+        projector pixel. With ``up`` > 0 the patterns are blurred ones on a grid ``up`` times
+        finer (T, up*Hp * up*Wp; ``planes`` empty), whose irradiance is continuous: samples on
+        planes and seams interpolate them bilinearly (traced samples, at object and shadow
+        edges and on textures, take the fine pixel nearest to them)."""
         out = np.empty((len(flat), self.shape[0] * self.shape[1]), np.float32)
-        _lookup_kernel(self.n_sub, self.shape[1], self.tables, flat, planes, out)
+        if up:
+            hp, wp = self.projector_shape
+            if planes.shape[0] or flat.shape[1] != up * up * hp * wp:
+                raise ValueError(f"fine patterns must be float (T, {up * hp} x {up * wp}), got "
+                                 f"{flat.shape[1]} values per pattern")
+        _lookup_kernel(self.n_sub, self.shape[1], self.tables, flat, planes, int(up), out)
         return out.reshape(len(flat), *self.shape)
 
 
@@ -162,6 +173,17 @@ def store_sample_means(values, n_s, sel, out):  # pragma: no cover - numba
 
 
 @numba.njit(inline="always", error_model="numpy")
+def _store_smooth_mean(cc, rr, ww, ns, inv_s, pats, pw, ph, up, out, i):  # pragma: no cover
+    """out[t, i] = mean over samples s of ww[s] * fine pattern t interpolated at (cc[s],
+    rr[s]) (projector px)."""
+    for t in range(out.shape[0]):
+        a = 0.0
+        for s in range(ns):
+            a += ww[s] * fine_bilinear(pats[t], cc[s], rr[s], pw, ph, up)
+        out[t, i] = a * inv_s
+
+
+@numba.njit(inline="always", error_model="numpy")
 def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
     """out[t, i] = mean over samples s of ww[s] * pattern t at projector pixel kk[s]."""
     for t in range(out.shape[0]):  # each pattern is a gather + weighted sum
@@ -179,7 +201,7 @@ _SCALE, _SUM, _WEIGHT0 = _MAP_COEFS, _MAP_COEFS + 1, _MAP_COEFS + 2
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover - numba
+def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no cover
     """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
     samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map
     (:func:`~sim.render.optics.plane_sample`, in blocks as in the GT kernel so that it
@@ -187,7 +209,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
     ``seam`` pixels through each sample's triangle (seam_tri, seam_scale: (S, K)), traced
     pixels ``sel`` from their samples (s_idx, s_w: (S, K)). ``planes``: the patterns' bits
     (:func:`~sim.render.pattern_input.binary_planes`, one gather a sample for all patterns)
-    or empty. ``tables``: :class:`LookupTables`, read by name outside the prange loops."""
+    or empty. ``up`` > 0: the patterns are blurred ones on a grid ``up`` times finer, which
+    PLANE and seam samples interpolate bilinearly (:func:`~sim.render.optics.fine_bilinear`)
+    and traced samples read at their nearest fine pixel.
+    ``tables``: :class:`LookupTables`, read by name outside the prange loops."""
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
     s_idx, s_w = tables.s_idx, tables.s_w
@@ -201,10 +226,13 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
     pf, pw, ph = proj[0], proj[1], proj[2]
     height = tri.shape[0] // width
     binary = planes.shape[0] > 0
+    smooth = up > 0
     for y in numba.prange(height):
         g = np.empty((_WEIGHT0 + ns, BLOCK))
         kk = np.empty((ns, BLOCK), np.int64)  # the samples' flat projector pixels
         kb = np.empty((ns, BLOCK), np.uint32)  # the samples' pattern bits
+        sc_col = np.empty((ns if smooth else 0, BLOCK))  # the samples' projector coordinates
+        sc_row = np.empty((ns if smooth else 0, BLOCK))
         yf = float(y)
         for x0 in range(0, width, BLOCK):
             n = min(BLOCK, width - x0)
@@ -217,6 +245,14 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
                 g[_SCALE, j] = scale[i0 + j] if k >= 0 else 0.0
             for s in range(ns):
                 ox, oy = off_x[s], off_y[s]
+                if smooth:
+                    for j in range(n):
+                        q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j],
+                             g[7, j], g[8, j], g[9, j], g[10, j], g[11, j])
+                        c, r, _, g[_WEIGHT0 + s, j] = plane_coords(
+                            q, float(x0 + j) + ox, yf + oy, g[_SCALE, j], pf, pw, ph)
+                        sc_col[s, j], sc_row[s, j] = c, r
+                    continue
                 for j in range(n):  # vectorised
                     q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
                          g[8, j], g[9, j], g[10, j], g[11, j])
@@ -235,6 +271,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
                     if binary:
                         for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
                             g[_SUM, j] += g[_WEIGHT0 + s, j] * np.float64((kb[s, j] >> bit) & 1)
+                    elif smooth:
+                        for j in range(n):
+                            g[_SUM, j] += g[_WEIGHT0 + s, j] * fine_bilinear(
+                                pat, sc_col[s, j], sc_row[s, j], pw, ph, up)
                     else:
                         for j in range(n):  # pattern gathers (scalar)
                             g[_SUM, j] += g[_WEIGHT0 + s, j] * pat[kk[s, j]]
@@ -244,20 +284,40 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, out):  # pragma: no cover
     for c in numba.prange((seam.shape[0] + chunk - 1) // chunk):
         kk = np.empty(ns, np.int64)
         ww = np.empty(ns)
+        cc, rr = np.empty(ns), np.empty(ns)
         for j in range(c * chunk, min((c + 1) * chunk, seam.shape[0])):
             i = seam[j]
             y = i // width
             x = i - y * width
             for s in range(ns):
-                f, ww[s] = plane_sample(coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
-                                         np.float64(seam_scale[s, j]), pf, pw, ph)
-                kk[s] = int(f)
-            _store_mean(kk, ww, ns, inv_s, pats, out, i)
+                if smooth:
+                    cc[s], rr[s], _, ww[s] = plane_coords(
+                        coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
+                        np.float64(seam_scale[s, j]), pf, pw, ph)
+                else:
+                    f, ww[s] = plane_sample(coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
+                                            np.float64(seam_scale[s, j]), pf, pw, ph)
+                    kk[s] = int(f)
+            if smooth:
+                _store_smooth_mean(cc, rr, ww, ns, inv_s, pats, pw, ph, up, out, i)
+            else:
+                _store_mean(kk, ww, ns, inv_s, pats, out, i)
     n_sel = sel.shape[0]
+    wpi, upi = int(pw), max(up, 1)
+    inv_block = 1.0 / (upi * upi)
     for j in numba.prange(n_sel):
         i = sel[j]
         for t in range(n_t):
             a = 0.0
             for s in range(s_idx.shape[0]):
-                a += s_w[s, j] * pats[t, s_idx[s, j]]
+                if smooth:  # the mean of the projector pixel's up x up fine pixels
+                    k = s_idx[s, j]
+                    r0, c0 = (k // wpi) * upi, (k % wpi) * upi
+                    v = 0.0
+                    for dr in range(upi):
+                        for dc in range(upi):
+                            v += pats[t, (r0 + dr) * wpi * upi + c0 + dc]
+                    a += s_w[s, j] * v * inv_block
+                else:
+                    a += s_w[s, j] * pats[t, s_idx[s, j]]
             out[t, i] = a / s_idx.shape[0]
