@@ -1,11 +1,14 @@
-"""Render benchmark: the 3-pattern SNB set, both cameras, 640 x 480, default settings, warm.
+"""Render benchmark: the 3-pattern SNB set, both cameras, 640 x 480, sharp optics, warm.
 
 ``python -m experiments.bench_render`` writes ``experiments/benchmarks/render.json``.
 
 Compared in the same run (each timed ``--repeat`` times, interleaved; min and median kept):
 
-- ``lookup``: :func:`sim.render.render_clean` (the default: scene loaded once, each view traced
-  once, ground truth, every pattern a lookup), cache off.
+- ``lookup``: :func:`sim.render.render_clean` with sharp optics (``optics=None``, as Mitsuba's
+  pinhole projector and cameras: the same images; scene loaded once, each view traced once,
+  ground truth, every pattern a lookup), cache off.
+- ``lookup_optics``: the same with the default thin-lens optics (not comparable with Mitsuba's
+  images: the cost of the lenses).
 - ``reload``: the naive pipeline: for every pattern the Mitsuba scene is rebuilt and reloaded
   with that pattern and both views are rendered (``direct`` integrator, same spp), plus the
   ground truth of both views traced once from one more load (so both produce the same
@@ -57,11 +60,15 @@ def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 9,
     rig = Rig.default(scale)
     scene = load_scene(scene_name)
     pats = pattern_set(family, width=rig.projector.width, height=rig.projector.height)
-    settings = RenderSettings()
+    settings = RenderSettings(optics=None)  # sharp: the images Mitsuba renders
+    optics_settings = RenderSettings()
     mitsuba_settings = RenderSettings(method="mitsuba")
 
     def lookup():
         render_clean(scene, rig, pats, settings=settings, cache=False)
+
+    def lookup_optics():
+        render_clean(scene, rig, pats, settings=optics_settings, cache=False)
 
     def reload():
         render_reference(scene, rig, pats, spp=settings.spp, reload_per_pattern=True)
@@ -85,8 +92,9 @@ def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 9,
     def opencv_bm():
         bm.compute(left, right)
 
-    cases = {"lookup": lookup, "reload": reload, "param_update": param_update,
-             "lookup_only": lookup_only, "opencv_stereobm": opencv_bm}
+    cases = {"lookup": lookup, "lookup_optics": lookup_optics, "reload": reload,
+             "param_update": param_update, "lookup_only": lookup_only,
+             "opencv_stereobm": opencv_bm}
     times = {k: [] for k in cases}
     for fn in cases.values():  # warm: JIT kernels and numba compiled, caches filled
         fn()
@@ -106,6 +114,7 @@ def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 9,
         "projector": [rig.projector.width, rig.projector.height],
         "n_patterns": int(len(pats.images)),
         "settings": settings.to_dict(),
+        "optics_settings": optics_settings.to_dict(),
         "variant": backend.variant(),
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "python": sys.version.split()[0]},
@@ -114,6 +123,7 @@ def run(scene_name: str = "table", scale: float = 1.0, repeat: int = 9,
         "speedup_vs_reload_median": ratio_med,
         "speedup_vs_param_update_min": res["param_update"]["min_s"] / res["lookup"]["min_s"],
         "lookup_per_pattern_per_view_s": res["lookup_only"]["min_s"] / (2 * len(pats.images)),
+        "optics_cost_ratio_min": res["lookup_optics"]["min_s"] / res["lookup"]["min_s"],
     }
 
 

@@ -91,10 +91,10 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "camera px (default the Optics default's)", minimum=0),
     Parameter("projector_psf", "float", None, "optics thin-lens: projector PSF, Gaussian sigma "
               "in projector px (default the Optics default's)", minimum=0),
-    Parameter("camera_f_number", "float", None, "optics thin-lens: the cameras' f-number "
+    Parameter("camera_f_number", "float", None, "optics thin-lens: the cameras' f-number, > 0 "
               "(default the Optics default's)", minimum=0),
     Parameter("projector_f_number", "float", None, "optics thin-lens: the projector's "
-              "f-number (default the Optics default's)", minimum=0),
+              "f-number, > 0 (default the Optics default's)", minimum=0),
     Parameter("focus_m", "float", None, "optics thin-lens: focus distance of the cameras and "
               "the projector, metres (default the Optics default's)", minimum=0),
     Parameter("transport", "str", None, "light transport: direct or path (default: direct "
@@ -287,15 +287,20 @@ def check_point(params: Mapping) -> dict:
 
 
 def point_key(params: Mapping) -> str:
-    """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters and, for a
-    scene file, of the file's bytes (an edited scene file is a new point; an external engine's
-    code is not part of the key)."""
+    """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters (with
+    thin-lens optics the lenses themselves, defaults resolved, so a lens default that changes
+    is a new point) and, for a scene file, of the file's bytes (an edited scene file is a new
+    point; an external engine's code and the renderer's version are not part of the key)."""
     import scenes
 
     p = check_point(params)
     keyed = dict(p)
+    if keyed["optics"] == "thin-lens":  # keyed by the lenses themselves, defaults resolved
+        keyed["lenses"] = optics_of(p).to_dict()
+        for name in LENS_PARAMETERS:
+            del keyed[name]
     for name, before in LATER_PARAMETERS.items():  # points of before them keep their keys
-        if keyed[name] == before:
+        if name in keyed and keyed[name] == before:
             del keyed[name]
     if p["scene"] not in scenes.builtin_names():
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
@@ -377,8 +382,15 @@ def optics_of(p: dict):
 
         optics.check_for(Rig.default(p["scale"]))
     except ValueError as exc:
-        key = next((k for k in LENS_PARAMETERS if p[k] is not None), "optics")
-        raise ValueError(f"{key}: {exc}") from None
+        text = str(exc)
+        field_of = {"camera_psf": "camera.psf_px", "projector_psf": "projector.psf_px",
+                    "camera_f_number": "f_number", "projector_f_number": "f_number",
+                    "focus_m": "focus_m"}
+        given = [k for k in LENS_PARAMETERS if p[k] is not None]
+        named = [k for k in given if field_of[k].split(".")[-1] in text
+                 and (k.split("_")[0] in text or "." not in field_of[k])]
+        key = (named or given or ["optics"])[0]
+        raise ValueError(f"{key}: {text}") from None
     return optics
 
 

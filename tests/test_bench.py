@@ -91,6 +91,11 @@ def test_sharp_points_keep_their_keys_and_lens_parameters_reach_the_render():
     assert runner.point_key({"optics": "sharp"}) == hashlib.sha256(text.encode()).hexdigest()[:16]
     assert runner.point_key({}) != runner.point_key({"optics": "sharp"})
     assert runner.point_key({"projector_psf": 0.5}) != runner.point_key({})
+    from sim.render.lens import Optics  # a thin-lens point is keyed by its lenses, resolved
+
+    d = Optics()
+    assert runner.point_key({"camera_psf": d.camera.psf_px,
+                             "projector_psf": d.projector.psf_px}) == runner.point_key({})
     optics = runner.optics_of(runner.check_point({"projector_psf": 0.5, "focus_m": 2.0}))
     assert optics.projector.psf_px == 0.5 and optics.camera.focus_m == 2.0 == \
         optics.projector.focus_m

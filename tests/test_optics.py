@@ -185,6 +185,9 @@ def test_default_optics_thin_lens_and_records_round_trip():
     for s in (d, RenderSettings(optics=None), RenderSettings(transport="path", path_spp=9),
               RenderSettings(optics=Optics(camera=PINHOLE, projector=Lens(psf_px=0.7)))):
         assert RenderSettings.from_dict(s.to_dict()) == s
+    assert RenderSettings(**d.to_dict()) == d  # a thin-lens record's optics dict is read
+    with pytest.raises(ValueError, match="not an Optics record"):
+        RenderSettings(optics={"camera": {}})
 
 
 def test_default_optics_meet_the_subpixel_targets_on_a_slanted_plane_file(tmp_path):

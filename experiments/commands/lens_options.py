@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
-from experiments.commands.argument_types import non_negative_number, positive_number
+from experiments.commands.argument_types import non_negative_number, number, positive_number
+
+#: an f-number: > 0, inf for a pinhole
+f_number = number(minimum=0, exclusive_minimum=True, allow_inf=True, hint="(inf = pinhole)")
 
 #: option -> (lens, Lens field)
 LENS_OPTIONS = {"--camera-psf": ("camera", "psf_px"), "--projector-psf": ("projector", "psf_px"),
@@ -25,8 +28,7 @@ def add_lens_options(parser) -> None:
         "optics", "thin-lens cameras and projector (docs/render-model.md, 'Optics')")
     kind = group.add_mutually_exclusive_group()
     kind.add_argument("--sharp", action="store_true",
-                      help="ideal pinhole optics, sharp at every depth (the renders of before "
-                           "optics existed)")
+                      help="ideal pinhole optics, sharp at every depth")
     kind.add_argument("--optics", action="store_true",
                       help=f"thin-lens optics, the default: cameras f/{d.camera.f_number:g}, "
                            f"PSF sigma {d.camera.psf_px:g} px; projector "
@@ -38,11 +40,12 @@ def add_lens_options(parser) -> None:
     group.add_argument("--projector-psf", type=non_negative_number, default=None, metavar="PX",
                        help=f"projector PSF, Gaussian sigma in projector px (default "
                             f"{d.projector.psf_px:g})")
-    group.add_argument("--camera-f-number", type=positive_number, default=None, metavar="N",
+    group.add_argument("--camera-f-number", type=f_number, default=None, metavar="N",
                        help=f"the cameras' f-number (default {d.camera.f_number:g}; inf = "
                             "pinhole, no defocus)")
-    group.add_argument("--projector-f-number", type=positive_number, default=None, metavar="N",
-                       help=f"the projector's f-number (default {d.projector.f_number:g})")
+    group.add_argument("--projector-f-number", type=f_number, default=None, metavar="N",
+                       help=f"the projector's f-number (default {d.projector.f_number:g}; inf = "
+                            "pinhole, no defocus)")
     group.add_argument("--focus-m", type=positive_number, default=None, metavar="M",
                        help=f"focus distance of the cameras and the projector, metres (default "
                             f"{d.camera.focus_m:g})")

@@ -53,7 +53,7 @@ def add_arguments(parser):
     parser.add_argument("--no-sharp-comparison", action="store_true",
                         help="with thin-lens optics (the default), skip the second run with "
                              "sharp optics into OUT/sharp/ that the report compares the claims "
-                             "and Table I with")
+                             "and Table I with (--sharp runs only the sharp reproduction)")
     add_lens_options(parser)
 
 

@@ -341,9 +341,9 @@ def render_reference(scene: Scene, rig: Rig, patterns, *, frame: int = 0, spp: i
     if sampler not in ("grid", "independent"):
         raise ValueError(f"sampler must be 'grid' or 'independent', got {sampler!r}")
     if sampler == "grid":
-        RenderSettings(spp=spp).check_for(rig)
+        RenderSettings(spp=spp, optics=None).check_for(rig)  # Mitsuba's pinholes
     if integrator == "path":
-        RenderSettings(transport="path", max_depth=max_depth).check_for(rig)
+        RenderSettings(transport="path", max_depth=max_depth, optics=None).check_for(rig)
     integ = _path_integrator(max_depth) if integrator == "path" else None
     pats = pattern_images(patterns, rig)
     left, right = [], []

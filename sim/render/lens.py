@@ -115,6 +115,7 @@ class Optics:
         """Refuse (ValueError, one line) lenses ``rig`` cannot have: a focus distance inside
         a device's focal length."""
         for name, lens, device in (("camera", self.camera, rig.left),
+                                   ("camera", self.camera, rig.right),
                                    ("projector", self.projector, rig.projector)):
             big_f = lens.focal_m(device.focal if name == "projector" else device.f, device.width)
             if not lens.focus_m > big_f:

@@ -67,10 +67,12 @@ class RenderSettings:
     path_seed: seed of the path tracer's samples (same inputs, same bytes). 'path' only.
     optics: thin-lens defocus and PSF of the cameras and the projector
         (:class:`sim.render.lens.Optics`), or None (ideal pinhole optics, sharp at every
-        depth, ``--sharp``: the renders of before optics existed, byte for byte). Left out it
+        depth, ``--sharp``). Left out it
         is ``Optics()`` (the default rig's lenses, docs/render-model.md "Optics") for method
         'lookup' and None for 'mitsuba', whose projector is a pinhole: compare the two with
-        ``optics=None``.
+        ``optics=None``. A :meth:`to_dict` record's ``optics`` dict is read back; a record
+        without one is sharp, so rebuild records with :meth:`from_dict` (``RenderSettings(
+        **record)`` would give a sharp record the default lenses).
     """
 
     spp: int = 4
@@ -107,6 +109,14 @@ class RenderSettings:
             from sim.render.lens import Optics
 
             object.__setattr__(self, "optics", Optics() if self.method == "lookup" else None)
+        elif isinstance(self.optics, dict):  # a to_dict() record's
+            from sim.render.lens import Optics
+
+            try:
+                object.__setattr__(self, "optics", Optics.from_dict(self.optics))
+            except (KeyError, TypeError) as exc:
+                raise ValueError(f"RenderSettings.optics: not an Optics record ({exc}); pass "
+                                 "sim.render.lens.Optics(...) or None") from None
         if self.optics is not None:
             from sim.render.lens import Optics
 

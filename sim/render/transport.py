@@ -91,8 +91,8 @@ class LightTransport:
         :func:`~sim.render.pattern_input.binary_planes`, each sample lit by its nearest
         projector pixel. With ``up`` > 0 the patterns are blurred ones on a grid ``up`` times
         finer (T, up*Hp * up*Wp; ``planes`` empty), whose irradiance is continuous: samples on
-        planes and seams interpolate them bilinearly (traced samples, at object and shadow
-        edges and on textures, take the fine pixel nearest to them)."""
+        planes and seams interpolate them bilinearly; traced samples (object and shadow edges,
+        textures), which store only their projector pixel, take the mean of its fine pixels."""
         out = np.empty((len(flat), self.shape[0] * self.shape[1]), np.float32)
         if up:
             hp, wp = self.projector_shape
@@ -211,7 +211,7 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no c
     (:func:`~sim.render.pattern_input.binary_planes`, one gather a sample for all patterns)
     or empty. ``up`` > 0: the patterns are blurred ones on a grid ``up`` times finer, which
     PLANE and seam samples interpolate bilinearly (:func:`~sim.render.optics.fine_bilinear`)
-    and traced samples read at their nearest fine pixel.
+    and traced samples take the mean of their projector pixel's up x up fine pixels.
     ``tables``: :class:`LookupTables`, read by name outside the prange loops."""
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel

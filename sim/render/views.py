@@ -165,6 +165,6 @@ def trace_view(scene: Scene, rig: Rig, view: str = "left", *, frame: int = 0,
     Returns (LightTransport, ViewGroundTruth): the pattern-independent lookup of the view and
     its exact ground truth. ``view`` is 'left' or 'right'; ``spp`` a perfect square.
     """
-    RenderSettings(spp=spp)
+    RenderSettings(spp=spp, optics=None)  # checks spp (the lookup itself has no lens)
     view_cameras(rig, view)
     return trace_views(MitsubaScene(scene, frame), rig, (view,), spp)[0]
