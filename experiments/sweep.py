@@ -660,11 +660,20 @@ class PoolExecutor:
         todo = list(reversed(points))
         running = {}
         while todo or running:
+            broken = False
             while todo and len(running) < self.jobs:
                 p = todo.pop()
-                running[self._pool.submit(execute_point, run, p, self.threads)] = p
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
-            finished, broken = [], False
+                try:
+                    running[self._pool.submit(execute_point, run, p, self.threads)] = p
+                except BrokenProcessPool:  # a worker died since the last wait: not p's fault
+                    todo.append(p)
+                    broken = True
+                    break
+            finished = []
+            if broken:  # collect what finished before the pool broke; the rest died with it
+                done = {fut for fut in running if fut.done()}
+            else:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
             for fut in done:
                 p = running.pop(fut)
                 try:

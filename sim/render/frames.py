@@ -167,9 +167,11 @@ def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, ple
     levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
     weights = {v: lens.level_weights(diam[v], levels) for v in views}
     fine_src = blurred(upsampled(pats, up), up * blur)
+    # the PSF once (convolutions commute), then each level's disk
+    fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
     rad = {}
     for j, d in enumerate(levels):
-        fine = lens.blur_images(fine_src, up * d, up * plens.psf_px)
+        fine = lens.blur_images(fine_psf, up * d, 0.0)
         if fine is fine_src and blur <= 0:  # no blur: the sharp patterns, exactly
             flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
             planes, level_up = binary_planes(flat), 0
@@ -181,7 +183,7 @@ def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, ple
             w = (np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)).astype(np.float32)
             if len(levels) > 1 and not w.any():
                 continue
-            img = views[v][0]._render(flat, planes, level_up)
+            img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
             rad[v] = img * w if v not in rad else rad[v] + img * w
             if len(levels) == 1:
                 rad[v] = img

@@ -86,20 +86,24 @@ class LightTransport:
         flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
         return self._render(flat, binary_planes(flat))
 
-    def _render(self, flat: np.ndarray, planes: np.ndarray, up: int = 0) -> np.ndarray:
+    def _render(self, flat: np.ndarray, planes: np.ndarray, up: int = 0,
+                skip: np.ndarray | None = None) -> np.ndarray:
         """:meth:`render` of C-contiguous float32 patterns ``flat`` (T, Hp*Wp) with their
         :func:`~sim.render.pattern_input.binary_planes`, each sample lit by its nearest
         projector pixel. With ``up`` > 0 the patterns are blurred ones on a grid ``up`` times
         finer (T, up*Hp * up*Wp; ``planes`` empty), whose irradiance is continuous: samples on
         planes and seams interpolate them bilinearly; traced samples (object and shadow edges,
-        textures), which store only their projector pixel, take the mean of its fine pixels."""
+        textures), which store only their projector pixel, take the mean of its fine pixels.
+        ``skip`` (bool (H, W), with ``up`` > 0): pixels left 0, not looked up."""
         out = np.empty((len(flat), self.shape[0] * self.shape[1]), np.float32)
         if up:
             hp, wp = self.projector_shape
             if planes.shape[0] or flat.shape[1] != up * up * hp * wp:
                 raise ValueError(f"fine patterns must be float (T, {up * hp} x {up * wp}), got "
                                  f"{flat.shape[1]} values per pattern")
-        _lookup_kernel(self.n_sub, self.shape[1], self.tables, flat, planes, int(up), out)
+        skip = (np.zeros(0, np.uint8) if skip is None or not up
+                else np.ascontiguousarray(skip.reshape(-1), np.uint8))
+        _lookup_kernel(self.n_sub, self.shape[1], self.tables, flat, planes, int(up), skip, out)
         return out.reshape(len(flat), *self.shape)
 
 
@@ -201,7 +205,7 @@ _SCALE, _SUM, _WEIGHT0 = _MAP_COEFS, _MAP_COEFS + 1, _MAP_COEFS + 2
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no cover
+def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma: no cover
     """Radiance (T, N) of patterns (T, Hp*Wp), the mean over each pixel's n_sub x n_sub
     samples: PLANE pixels (tri >= 0) through their triangle's camera -> projector map
     (:func:`~sim.render.optics.plane_sample`, in blocks as in the GT kernel so that it
@@ -211,7 +215,8 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no c
     (:func:`~sim.render.pattern_input.binary_planes`, one gather a sample for all patterns)
     or empty. ``up`` > 0: the patterns are blurred ones on a grid ``up`` times finer, which
     PLANE and seam samples interpolate bilinearly (:func:`~sim.render.optics.fine_bilinear`)
-    and traced samples take the mean of their projector pixel's up x up fine pixels.
+    and traced samples take the mean of their projector pixel's up x up fine pixels. ``skip``:
+    uint8 (H*W), pixels (of a blurred lookup) left 0; empty for none.
     ``tables``: :class:`LookupTables`, read by name outside the prange loops."""
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
@@ -249,8 +254,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no c
                     for j in range(n):
                         q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j],
                              g[7, j], g[8, j], g[9, j], g[10, j], g[11, j])
-                        c, r, _, g[_WEIGHT0 + s, j] = plane_coords(
+                        c, r, _, w = plane_coords(
                             q, float(x0 + j) + ox, yf + oy, g[_SCALE, j], pf, pw, ph)
+                        g[_WEIGHT0 + s, j] = w if skip.shape[0] == 0 or skip[i0 + j] == 0 \
+                            else 0.0
                         sc_col[s, j], sc_row[s, j] = c, r
                     continue
                 for j in range(n):  # vectorised
@@ -272,9 +279,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no c
                         for j in range(n):  # vectorised: weight * (0.0 or 1.0), exact
                             g[_SUM, j] += g[_WEIGHT0 + s, j] * np.float64((kb[s, j] >> bit) & 1)
                     elif smooth:
-                        for j in range(n):
-                            g[_SUM, j] += g[_WEIGHT0 + s, j] * fine_bilinear(
-                                pat, sc_col[s, j], sc_row[s, j], pw, ph, up)
+                        for j in range(n):  # weight-0 samples (unlit, skipped) read nothing
+                            if g[_WEIGHT0 + s, j] != 0.0:
+                                g[_SUM, j] += g[_WEIGHT0 + s, j] * fine_bilinear(
+                                    pat, sc_col[s, j], sc_row[s, j], pw, ph, up)
                     else:
                         for j in range(n):  # pattern gathers (scalar)
                             g[_SUM, j] += g[_WEIGHT0 + s, j] * pat[kk[s, j]]
@@ -287,6 +295,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no c
         cc, rr = np.empty(ns), np.empty(ns)
         for j in range(c * chunk, min((c + 1) * chunk, seam.shape[0])):
             i = seam[j]
+            if skip.shape[0] and skip[i]:
+                for t in range(n_t):
+                    out[t, i] = 0.0
+                continue
             y = i // width
             x = i - y * width
             for s in range(ns):
@@ -307,6 +319,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, out):  # pragma: no c
     inv_block = 1.0 / (upi * upi)
     for j in numba.prange(n_sel):
         i = sel[j]
+        if skip.shape[0] and skip[i]:
+            for t in range(n_t):
+                out[t, i] = 0.0
+            continue
         for t in range(n_t):
             a = 0.0
             for s in range(s_idx.shape[0]):
