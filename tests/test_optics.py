@@ -260,3 +260,24 @@ def test_blurred_step_matches_the_analytic_irradiance(rig):
     near = np.abs(proj_col(xs) - 127.5) < 4  # the ramp, where the two can differ
     assert near.sum() >= 4
     np.testing.assert_allclose(ratio[near], want[near], atol=0.01)
+
+
+def test_traced_samples_interpolate_blurred_patterns_like_the_plane_shortcut(rig):
+    """Every sample of a camera with (negligible) distortion is traced through Mitsuba; on
+    `slanted` they must light like the plane shortcut's samples, blurred patterns included
+    (a traced sample that took its projector pixel's value instead would be a staircase, up
+    to 0.03 of a 0.045 signal here)."""
+    import dataclasses
+
+    tiny = np.array([1e-12, 0, 0, 0, 0])
+    traced = dataclasses.replace(rig, left=dataclasses.replace(rig.left, dist=tiny),
+                                 right=dataclasses.replace(rig.right, dist=tiny))
+    p = rig.projector
+    x = np.indices((p.height, p.width))[1]
+    pats = np.stack([x // 4 % 2, x // 7 % 2]).astype(np.float32)
+    scene = load_scene("slanted")
+    for settings in (RenderSettings(optics=None, projector_blur=1.0), RenderSettings()):
+        a = render_clean(scene, rig, pats, settings=settings)
+        b = render_clean(scene, traced, pats, settings=settings)
+        np.testing.assert_allclose(b.left, a.left, atol=1e-4)
+        np.testing.assert_allclose(b.right, a.right, atol=1e-4)

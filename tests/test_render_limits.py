@@ -32,21 +32,21 @@ def test_spp_is_bounded_by_the_image_size(monkeypatch):
 
 
 def test_traced_samples_are_bounded_once_their_count_is_known(monkeypatch):
-    """Once the pixel classes are known: the traced sub-samples (96 bytes each, both views)."""
+    """Once the pixel classes are known: the traced sub-samples (104 bytes each, both views)."""
     from sim.render.settings import check_traced_samples
 
     monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.5")
-    check_traced_samples(16, 30_000, (480, 640))  # a scene with few edges: 88 MiB
+    check_traced_samples(16, 30_000, (480, 640))  # a scene with few edges: 95 MiB
     with pytest.raises(ValueError, match=r"^RenderSettings\.spp \(--spp\) = 16 samples per "
                        r"pixel, traced at 307200 of the 640 x 480 px of each view .* needs "
-                       r"900\.00 MiB, more than the 512\.00 MiB allowed; pass spp <= 9 "):
-        check_traced_samples(16, 307_200, (480, 640))  # every pixel traced: 900 MiB
+                       r"975\.00 MiB, more than the 512\.00 MiB allowed; pass spp <= 4 "):
+        check_traced_samples(16, 307_200, (480, 640))  # every pixel traced: 975 MiB
     # a textured scene traces every sample: refused where an untextured one renders
     rig = Rig.default(0.25)
     monkeypatch.delenv("ACTIVESTEREO_MEMORY_LIMIT_GB")
     wall, textured = scenes.load_scene("wall"), scenes.load_scene("wall-textured")
     monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.05")  # 51.2 MiB
-    settings = RenderSettings(spp=36)  # 36 x 96 x 2 x 19200 = 126.6 MiB if all traced
+    settings = RenderSettings(spp=36)  # 36 x 104 x 2 x 19200 = 137 MiB if all traced
     render_clean(wall, rig, None, settings=settings)
     with pytest.raises(ValueError, match=r"traced at 19200 of the 160 x 120 px"):
         render_clean(textured, rig, None, settings=settings)

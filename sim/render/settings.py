@@ -23,10 +23,10 @@ PATH_FIELDS = ("max_depth", "path_spp", "path_seed")
 MAX_PATH_DEPTH = 64
 MAX_PATH_SPP = 1 << 16
 #: Bytes per traced sub-sample of one view: its float64 and float32 directions, projector
-#: index, weight and ambient, and Mitsuba's ray and hit (about 90 measured on a textured scene,
-#: where every sample is traced). :func:`check_traced_samples` bounds them once the number of
-#: traced pixels is known.
-SAMPLE_BYTES = 96
+#: index, coordinates, weight and ambient, and Mitsuba's ray and hit (about 98 measured on a
+#: textured scene, where every sample is traced). :func:`check_traced_samples` bounds them
+#: once the number of traced pixels is known.
+SAMPLE_BYTES = 104
 #: Bytes per sub-sample that every pixel may hold whatever is traced (a seam pixel's triangle
 #: and weight scale, both views): the bound :meth:`RenderSettings.check_for` applies up front.
 SEAM_SAMPLE_BYTES = 16

@@ -40,8 +40,9 @@ class LookupTables(NamedTuple):
     ``tri`` >= 0 (int32 (H*W,), weight scale ``scale``), and of the ``seam`` pixels (K,) each
     sample through its own triangle ``seam_tri`` (S, K) with weight scale ``seam_scale``
     (S, K). The other pixels (``sel``, K') keep their traced samples: ``s_idx`` int32 (S, K')
-    flat projector pixel (row * Wp + col) and ``s_w`` float32 (S, K') radiance per unit
-    pattern value. ``proj``: the projector's (f, W, H, brightness).
+    flat projector pixel (row * Wp + col), ``s_w`` float32 (S, K') radiance per unit pattern
+    value, and ``s_col`` / ``s_row`` float32 (S, K') their continuous projector coordinates
+    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness).
     """
 
     tri: np.ndarray
@@ -54,6 +55,8 @@ class LookupTables(NamedTuple):
     sel: np.ndarray
     s_idx: np.ndarray
     s_w: np.ndarray
+    s_col: np.ndarray
+    s_row: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,8 +95,7 @@ class LightTransport:
         :func:`~sim.render.pattern_input.binary_planes`, each sample lit by its nearest
         projector pixel. With ``up`` > 0 the patterns are blurred ones on a grid ``up`` times
         finer (T, up*Hp * up*Wp; ``planes`` empty), whose irradiance is continuous: samples on
-        planes and seams interpolate them bilinearly; traced samples (object and shadow edges,
-        textures), which store only their projector pixel, take the mean of its fine pixels.
+        planes, seams and traced samples interpolate them bilinearly.
         ``skip`` (bool (H, W), with ``up`` > 0): pixels left 0, not looked up."""
         out = np.empty((len(flat), self.shape[0] * self.shape[1]), np.float32)
         if up:
@@ -129,8 +131,9 @@ def sample_directions(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numb
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def sample_lookup(o, dirs, n_s, hits, tris, proj, idx, w, amb):  # pragma: no cover - numba
-    """Projector lookup (flat pixel ``idx``, weight ``w``) and ambient ``amb`` of traced sample
+def sample_lookup(o, dirs, n_s, hits, tris, proj, idx, w, amb, col, row):  # pragma: no cover
+    """Projector lookup (flat pixel ``idx``, weight ``w``, continuous projector coordinates
+    ``col`` / ``row``, 0 where unlit) and ambient ``amb`` of traced sample
     rays (o, dirs (M, 3)) with :class:`RayHits` ``hits`` on ``tris``, lit by ``proj``
     (:class:`ProjectorArgs`): ray i = s * K + j (sample s of pixel j, K = M / n_s) has its
     hit in row j * n_s + s of the hits."""
@@ -144,6 +147,8 @@ def sample_lookup(o, dirs, n_s, hits, tris, proj, idx, w, amb):  # pragma: no co
         idx[i] = 0
         w[i] = 0.0
         amb[i] = 0.0
+        col[i] = 0.0
+        row[i] = 0.0
         s = i // n_sel
         h = (i - s * n_sel) * n_s + s
         if oid[h] < 0:
@@ -163,6 +168,7 @@ def sample_lookup(o, dirs, n_s, hits, tris, proj, idx, w, amb):  # pragma: no co
         if sees:
             w[i] = surface_response(alb[h], wt)
             idx[i] = int(nearest_pixel(c, r, True, pj[1], pj[2]))
+            col[i], row[i] = c, r
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -215,12 +221,12 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
     (:func:`~sim.render.pattern_input.binary_planes`, one gather a sample for all patterns)
     or empty. ``up`` > 0: the patterns are blurred ones on a grid ``up`` times finer, which
     PLANE and seam samples interpolate bilinearly (:func:`~sim.render.optics.fine_bilinear`)
-    and traced samples take the mean of their projector pixel's up x up fine pixels. ``skip``:
+    and traced samples at their stored coordinates. ``skip``:
     uint8 (H*W), pixels (of a blurred lookup) left 0; empty for none.
     ``tables``: :class:`LookupTables`, read by name outside the prange loops."""
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
-    s_idx, s_w = tables.s_idx, tables.s_w
+    s_idx, s_w, s_col, s_row = tables.s_idx, tables.s_w, tables.s_col, tables.s_row
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
@@ -315,8 +321,6 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
             else:
                 _store_mean(kk, ww, ns, inv_s, pats, out, i)
     n_sel = sel.shape[0]
-    wpi, upi = int(pw), max(up, 1)
-    inv_block = 1.0 / (upi * upi)
     for j in numba.prange(n_sel):
         i = sel[j]
         if skip.shape[0] and skip[i]:
@@ -326,14 +330,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
         for t in range(n_t):
             a = 0.0
             for s in range(s_idx.shape[0]):
-                if smooth:  # the mean of the projector pixel's up x up fine pixels
-                    k = s_idx[s, j]
-                    r0, c0 = (k // wpi) * upi, (k % wpi) * upi
-                    v = 0.0
-                    for dr in range(upi):
-                        for dc in range(upi):
-                            v += pats[t, (r0 + dr) * wpi * upi + c0 + dc]
-                    a += s_w[s, j] * v * inv_block
+                if smooth:
+                    if s_w[s, j] != 0.0:
+                        a += s_w[s, j] * fine_bilinear(pats[t], np.float64(s_col[s, j]),
+                                                       np.float64(s_row[s, j]), pw, ph, up)
                 else:
                     a += s_w[s, j] * pats[t, s_idx[s, j]]
             out[t, i] = a / s_idx.shape[0]

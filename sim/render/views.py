@@ -54,6 +54,8 @@ class ViewState:
     dirs: np.ndarray | None = None
     dirs32: np.ndarray | None = None
     finished: LightTransport | None = None
+    s_col: np.ndarray | None = None  # float32 (S, K): the samples' projector coordinates
+    s_row: np.ndarray | None = None
 
     def transport(self, rig: Rig) -> LightTransport:
         """The finished :class:`LightTransport` of the view."""
@@ -62,7 +64,8 @@ class ViewState:
         h, w = self.cam.shape
         sc = self.shortcuts
         tables = LookupTables(sc.tri, sc.scale, sc.coef, projector_args(rig).intrinsics, sc.seam,
-                              sc.seam_tri, sc.seam_scale, self.sel, self.s_idx, self.s_w)
+                              sc.seam_tri, sc.seam_scale, self.sel, self.s_idx, self.s_w,
+                              self.s_col, self.s_row)
         return LightTransport(math.isqrt(self.spp), tables, self.amb.reshape(h, w), (h, w),
                               (rig.projector.height, rig.projector.width))
 
@@ -79,7 +82,9 @@ def _centre_ray_transport(rig: Rig, cam: Camera, buf: GroundTruthBuffers) -> Lig
     lit_px = np.flatnonzero(buf.lit).astype(np.int32)
     tables = LookupTables(np.full(n, -1, np.int32), np.zeros(n, np.float32), np.zeros((1, 13)),
                           projector_args(rig).intrinsics, *_no_seams(1), lit_px,
-                          buf.pixel[lit_px][None], buf.weight[lit_px][None])
+                          buf.pixel[lit_px][None], buf.weight[lit_px][None],
+                          np.nan_to_num(buf.proj_col[lit_px][None]).astype(np.float32),
+                          np.nan_to_num(buf.proj_row[lit_px][None]).astype(np.float32))
     return LightTransport(1, tables, buf.ambient.reshape(h, w), (h, w),
                           (rig.projector.height, rig.projector.width))
 
@@ -105,7 +110,9 @@ def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
     sel = np.flatnonzero(shortcuts.cls == TRACED).astype(np.int32)
     check_traced_samples(spp, len(sel), (h, w))
     st = ViewState(cam, gt, spp, shortcuts, sel, buf.ambient,
-                   np.zeros((spp, len(sel)), np.int32), np.zeros((spp, len(sel)), np.float32))
+                   np.zeros((spp, len(sel)), np.int32), np.zeros((spp, len(sel)), np.float32),
+                   s_col=np.zeros((spp, len(sel)), np.float32),
+                   s_row=np.zeros((spp, len(sel)), np.float32))
     if len(sel):
         offs = sub_offsets(spp)
         if cam.dist is None:
@@ -126,7 +133,8 @@ def _finish_samples(mis: MitsubaScene, rig: Rig, st: ViewState, hits: RayHits) -
     """Projector lookup of a view's traced sub-samples (their ``hits``), into ``st``."""
     s_amb = np.empty(len(st.dirs), np.float32)
     sample_lookup(st.cam.center, st.dirs, st.spp, hits, mis.triangles, projector_args(rig),
-                  st.s_idx.reshape(-1), st.s_w.reshape(-1), s_amb)
+                  st.s_idx.reshape(-1), st.s_w.reshape(-1), s_amb, st.s_col.reshape(-1),
+                  st.s_row.reshape(-1))
     store_sample_means(s_amb, st.spp, st.sel, st.amb)
 
 
