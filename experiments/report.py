@@ -316,19 +316,28 @@ def claim_changes(claims: Sequence[Mapping], other: Sequence[Mapping]) -> list[s
     return [c["name"] for c in claims if c["name"] in theirs and theirs[c["name"]] != c["held"]]
 
 
+def comparison_rows(claims: Sequence[Mapping], other: Sequence[Mapping]) -> list[list[str]]:
+    """[statement, this run's verdict, ``other``'s verdict ("-" if it has not decided it),
+    "changed" or ""] of each of ``claims``."""
+    theirs = {c["name"]: c["held"] for c in other}
+
+    def verdict(held):
+        return "-" if held is None else ("held" if held else "did not hold")
+
+    return [[c["statement"], verdict(c["held"]), verdict(theirs.get(c["name"])),
+             "changed" if c["name"] in theirs and theirs[c["name"]] != c["held"] else ""]
+            for c in claims]
+
+
 def comparison_markdown(claims: Sequence[Mapping], comparison: Mapping) -> str:
     """The claims of this run against those of ``comparison`` (a second run of the same
     reproduction, {"label", "folder", "claims"}) as a markdown table, changed verdicts
     marked."""
-    theirs = {c["name"]: c for c in comparison["claims"]}
     lines = [f"## Against {comparison['label']} (`{comparison['folder']}/`)", "",
              "| claim | this run | " + comparison["label"] + " | |", "|---|---|---|---|"]
-    for c in claims:
-        o = theirs.get(c["name"])
-        verdict = "held" if c["held"] else "did not hold"
-        other = "-" if o is None else ("held" if o["held"] else "did not hold")
-        changed = "**changed**" if o is not None and o["held"] != c["held"] else ""
-        lines.append(f"| {c['statement']} | {verdict} | {other} | {changed} |")
+    for statement, verdict, other, changed in comparison_rows(claims, comparison["claims"]):
+        mark = f"**{changed}**" if changed else ""
+        lines.append(f"| {statement} | {verdict} | {other} | {mark} |")
     changed = claim_changes(claims, comparison["claims"])
     lines += ["", (f"{len(changed)} of {len(claims)} claims change: {', '.join(changed)}."
                    if changed else f"No claim changes ({len(claims)} compared).")]
@@ -401,16 +410,10 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
                  "'moving' = pixels whose GT changes within the largest temporal window.</p>")
     parts.append(_html_table(*correct_rows(table)))
     if comparison is not None:
-        theirs = {c["name"]: c for c in comparison["claims"]}
         label, folder = html.escape(comparison["label"]), html.escape(comparison["folder"])
         parts.append(f"<h2>Against {label} (<a href='{folder}/report.html'>{folder}/</a>)</h2>")
-        rows = []
-        for c in claims:
-            o = theirs.get(c["name"])
-            rows.append([c["statement"], "held" if c["held"] else "did not hold",
-                         "-" if o is None else ("held" if o["held"] else "did not hold"),
-                         "changed" if o is not None and o["held"] != c["held"] else ""])
-        parts.append(_html_table(["claim", "this run", comparison["label"], ""], rows))
+        parts.append(_html_table(["claim", "this run", comparison["label"], ""],
+                                 comparison_rows(claims, comparison["claims"])))
         parts.append(f"<p>Table I with {label}:</p>")
         parts.append(_html_table(*table1_rows(comparison["table"])))
         parts.append(_html_table(*correct_rows(comparison["table"])))

@@ -111,7 +111,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "also score regions depth:<lo>-<hi> over [lo, hi) (default none)", minimum=0),
 )}
 
-#: the lens parameters of ``optics: thin-lens`` (None = the Optics default's value)
+#: the lens parameters of ``optics: thin-lens`` (None = the Optics default's value): the
+#: settings of :meth:`sim.render.lens.Optics.adjusted`
 LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_f_number",
                    "focus_m")
 #: parameters added after sweep rows were first written, with the value every older row had:
@@ -360,37 +361,16 @@ def optics_of(p: dict):
     """The :class:`sim.render.lens.Optics` of the checked point ``p`` (None for optics sharp):
     the default lenses with the point's lens parameters put in. ValueError (one line, naming
     the key) for a lens that cannot work."""
-    from dataclasses import replace
-
     from sim.render.lens import Optics
+    from sim.rig import Rig
 
     if p["optics"] == "sharp":
         return None
-    base = Optics()
-    cam, proj = {}, {}
-    for key, target, field_name in (("camera_psf", cam, "psf_px"),
-                                    ("projector_psf", proj, "psf_px"),
-                                    ("camera_f_number", cam, "f_number"),
-                                    ("projector_f_number", proj, "f_number"),
-                                    ("focus_m", cam, "focus_m"), ("focus_m", proj, "focus_m")):
-        if p[key] is not None:
-            target[field_name] = p[key]
+    optics = Optics().adjusted(**{k: p[k] for k in LENS_PARAMETERS})
     try:
-        optics = Optics(camera=replace(base.camera, **cam),
-                        projector=replace(base.projector, **proj))
-        from sim.rig import Rig
-
         optics.check_for(Rig.default(p["scale"]))
-    except ValueError as exc:
-        text = str(exc)
-        field_of = {"camera_psf": "camera.psf_px", "projector_psf": "projector.psf_px",
-                    "camera_f_number": "f_number", "projector_f_number": "f_number",
-                    "focus_m": "focus_m"}
-        given = [k for k in LENS_PARAMETERS if p[k] is not None]
-        named = [k for k in given if field_of[k].split(".")[-1] in text
-                 and (k.split("_")[0] in text or "." not in field_of[k])]
-        key = (named or given or ["optics"])[0]
-        raise ValueError(f"{key}: {text}") from None
+    except ValueError as exc:  # only a focus distance can be wrong for the rig
+        raise ValueError(f"focus_m: {exc}") from None
     return optics
 
 

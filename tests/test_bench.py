@@ -91,7 +91,9 @@ def test_sharp_points_keep_their_keys_and_lens_parameters_reach_the_render():
     assert runner.point_key({"optics": "sharp"}) == hashlib.sha256(text.encode()).hexdigest()[:16]
     assert runner.point_key({}) != runner.point_key({"optics": "sharp"})
     assert runner.point_key({"projector_psf": 0.5}) != runner.point_key({})
-    from sim.render.lens import Optics  # a thin-lens point is keyed by its lenses, resolved
+    from sim.render.lens import LENS_SETTINGS, Optics  # thin-lens points: keyed by the lenses
+
+    assert runner.LENS_PARAMETERS == tuple(LENS_SETTINGS)  # the parameters are the settings
 
     d = Optics()
     assert runner.point_key({"camera_psf": d.camera.psf_px,

@@ -8,15 +8,10 @@ from experiments.commands.argument_types import non_negative_number, number, pos
 #: an f-number: > 0, inf for a pinhole
 f_number = number(minimum=0, exclusive_minimum=True, allow_inf=True, hint="(inf = pinhole)")
 
-#: option -> (lens, Lens field)
-LENS_OPTIONS = {"--camera-psf": ("camera", "psf_px"), "--projector-psf": ("projector", "psf_px"),
-                "--camera-f-number": ("camera", "f_number"),
-                "--projector-f-number": ("projector", "f_number"),
-                "--focus-m": (("camera", "projector"), "focus_m")}
 
-
-def _dest(option: str) -> str:
-    return option.lstrip("-").replace("-", "_")
+def _option(setting: str) -> str:
+    """The command-line option of a lens setting: camera_psf -> --camera-psf."""
+    return "--" + setting.replace("_", "-")
 
 
 def add_lens_options(parser) -> None:
@@ -54,21 +49,13 @@ def add_lens_options(parser) -> None:
 def optics_from_args(args):
     """The Optics of the parsed lens options (None for --sharp); ValueError (one line) for a
     lens setting given with --sharp."""
-    from dataclasses import replace
+    from sim.render.lens import LENS_SETTINGS, Optics
 
-    from sim.render.lens import Optics
-
-    given = [o for o in LENS_OPTIONS if getattr(args, _dest(o), None) is not None]
+    settings = {name: getattr(args, name, None) for name in LENS_SETTINGS}
+    given = [_option(name) for name, value in settings.items() if value is not None]
     if getattr(args, "sharp", False):
         if given:
             raise ValueError(f"{given[0]} sets a thin lens, which --sharp (ideal pinholes) has "
                              f"not; drop --sharp or {given[0]}")
         return None
-    base = Optics()
-    changes = {"camera": {}, "projector": {}}
-    for option in given:
-        devices, name = LENS_OPTIONS[option]
-        for device in (devices if isinstance(devices, tuple) else (devices,)):
-            changes[device][name] = getattr(args, _dest(option))
-    return Optics(camera=replace(base.camera, **changes["camera"]),
-                  projector=replace(base.projector, **changes["projector"]))
+    return Optics().adjusted(**settings)

@@ -10,6 +10,8 @@ reloading (same GT); it and :func:`render_reference` are the independent check o
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from scenes.scene import MATERIAL_CLASSES, Scene
@@ -109,15 +111,9 @@ class _FrameRenderer:
             on_step()
             on_step()
         ambient = {v: views[v][0].ambient for v in views}
-        if s.method == "lookup" and s.optics is not None:
-            rad = _projector_defocus(views, self.rig, pats, s.projector_blur,
-                                     s.optics.projector)
-        elif s.method == "lookup" and s.projector_blur > 0:  # continuous: on the fine grid
-            up = SMOOTH_UPSAMPLE
-            fine = blurred(upsampled(pats, up), up * s.projector_blur)
-            fine = np.ascontiguousarray(fine.reshape(len(fine), -1))
-            empty = np.zeros(0, np.uint32)
-            rad = {v: views[v][0]._render(fine, empty, up) for v in views}
+        if s.method == "lookup" and (s.optics is not None or s.projector_blur > 0):
+            plens = s.optics.projector if s.optics is not None else PINHOLE
+            rad = _projector_defocus(views, self.rig, pats, s.projector_blur, plens)
         elif s.method == "lookup":
             rad = {v: views[v][0]._render(flat, planes) for v in views}
         else:
@@ -151,6 +147,10 @@ class _FrameRenderer:
         return CleanRender(left=rad["left"], right=rad["right"],
                            ambient_left=ambient["left"], ambient_right=ambient["right"],
                            gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
+
+
+#: the projector lens of sharp optics (``projector_blur`` alone blurs its patterns)
+PINHOLE = lens.Lens(f_number=math.inf)
 
 
 def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens) -> dict:

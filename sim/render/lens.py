@@ -22,7 +22,7 @@ depth edges, where a real lens also sees around the occluder).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -73,6 +73,17 @@ class Lens:
         """Aperture diameter A = F / N in metres (0 for a pinhole)."""
         return self.focal_m(focal_px, width_px) / self.f_number
 
+    def check_focus(self, focal_px: float, width_px: int, what: str = "Lens",
+                    device: str = "") -> float:
+        """The focal length F (m) of the device (``device``: its name for the message);
+        ValueError (one line, naming ``what``) when the focus distance lies inside it."""
+        big_f = self.focal_m(focal_px, width_px)
+        if not self.focus_m > big_f:
+            whose = f"{device}'s " if device else ""
+            raise ValueError(f"{what}.focus_m = {self.focus_m:g} m is inside the {whose}focal "
+                             f"length {big_f * 1e3:.3g} mm; pass a focus distance > {big_f:g} m")
+        return big_f
+
     def to_dict(self) -> dict:
         """JSON-able fields (f_number inf written as the string 'inf')."""
         d = asdict(self)
@@ -114,14 +125,29 @@ class Optics:
     def check_for(self, rig) -> None:
         """Refuse (ValueError, one line) lenses ``rig`` cannot have: a focus distance inside
         a device's focal length."""
-        for name, lens, device in (("camera", self.camera, rig.left),
-                                   ("camera", self.camera, rig.right),
-                                   ("projector", self.projector, rig.projector)):
-            big_f = lens.focal_m(device.focal if name == "projector" else device.f, device.width)
-            if not lens.focus_m > big_f:
-                raise ValueError(f"Optics.{name}.focus_m = {lens.focus_m:g} m is inside the "
-                                 f"{name}'s focal length {big_f * 1e3:.3g} mm; pass a focus "
-                                 f"distance > {big_f:g} m")
+        for name, lens, focal, width in (
+                ("camera", self.camera, rig.left.f, rig.left.width),
+                ("camera", self.camera, rig.right.f, rig.right.width),
+                ("projector", self.projector, rig.projector.focal, rig.projector.width)):
+            lens.check_focus(focal, width, f"Optics.{name}", name)
+
+    def adjusted(self, **settings) -> Optics:
+        """A copy with the :data:`LENS_SETTINGS` given (a None value keeps the lens's own);
+        ValueError ``"<setting>: ..."`` (one line) for a value a lens cannot take."""
+        lenses = {"camera": self.camera, "projector": self.projector}
+        for name, value in settings.items():
+            if name not in LENS_SETTINGS:
+                raise TypeError(f"unknown lens setting {name!r}; known: "
+                                f"{', '.join(LENS_SETTINGS)}")
+            if value is None:
+                continue
+            devices, field_name = LENS_SETTINGS[name]
+            try:
+                for device in devices:
+                    lenses[device] = replace(lenses[device], **{field_name: value})
+            except ValueError as exc:
+                raise ValueError(f"{name}: {exc}") from None
+        return Optics(**lenses)
 
     @classmethod
     def from_dict(cls, record: dict) -> Optics:
@@ -130,16 +156,22 @@ class Optics:
                    projector=Lens.from_dict(record["projector"]))
 
 
+#: the settings of :meth:`Optics.adjusted` (the lens options of the commands, the runner's lens
+#: parameters): name -> (the lenses it sets, their :class:`Lens` field)
+LENS_SETTINGS = {"camera_psf": (("camera",), "psf_px"),
+                 "projector_psf": (("projector",), "psf_px"),
+                 "camera_f_number": (("camera",), "f_number"),
+                 "projector_f_number": (("projector",), "f_number"),
+                 "focus_m": (("camera", "projector"), "focus_m")}
+
+
 def coc_px(lens: Lens, focal_px: float, width_px: int, depth) -> np.ndarray:
     """float64 CoC diameter in px of points at ``depth`` (m, along the device axis; inf allowed)
     for ``lens`` on a device of ``focal_px`` px, ``width_px`` px wide; 0 at the focus distance,
     NaN where depth is not > 0."""
     z = np.asarray(depth, dtype=np.float64)
-    big_f = lens.focal_m(focal_px, width_px)
+    big_f = lens.check_focus(focal_px, width_px)
     s = lens.focus_m
-    if not s > big_f:
-        raise ValueError(f"Lens.focus_m = {s:g} m is inside the focal length {big_f * 1e3:.3g} mm; "
-                         f"pass a focus distance > {big_f:g} m")
     a = lens.aperture_m(focal_px, width_px)
     with np.errstate(divide="ignore", invalid="ignore"):
         c = focal_px * a * np.abs(1.0 / z - 1.0 / s) * s / (s - big_f)

@@ -179,9 +179,10 @@ def plane_coords(q, sx, sy, sc, pf, pw, ph):  # pragma: no cover - numba
     r = (q[9] * sx + q[10] * sy + q[11]) * inv  # 1 / projector depth
     inside = ((sc != 0.0) & (r > 0) & (col >= -0.5) & (col < pw - 0.5) & (row >= -0.5)
               & (row < ph - 0.5))
-    if not inside:  # (0, 0): a safe place to read (NaN or far-off coordinates are not)
-        return 0.0, 0.0, inside, 0.0
-    return col, row, inside, sc * r * r * r
+    # unlit: (0, 0), a safe place to read (NaN or far-off coordinates are not); selects, not
+    # branches, so that the callers' loops still vectorise
+    return ((col if inside else 0.0), (row if inside else 0.0), inside,
+            (sc * r * r * r if inside else 0.0))
 
 
 #: A blurred pattern is blurred and interpolated on a grid this many times finer than the
