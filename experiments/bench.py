@@ -261,7 +261,7 @@ def history_entry(record: Mapping) -> dict:
 def append_history(path: str | os.PathLike, record: Mapping) -> Path:
     """Append :func:`history_entry` of ``record`` as one JSON line to ``path`` (fsynced; a
     torn last line of an earlier crash is dropped first). Returns the path."""
-    from sim.formats import atomic_write_text, json_text
+    from sim.io import atomic_write_text, json_text
 
     path = Path(path)
     lines = read_history_lines(path)

@@ -42,10 +42,10 @@ import numpy as np
 
 from scenes import load_scene
 from sim import backend
-from sim.formats import write_json
+from sim.geometry import Rig
+from sim.io import write_json
 from sim.patterns import pattern_set
 from sim.render import RenderSettings, render_clean
-from sim.rig import Rig
 from sim.sensor import SensorModel
 
 OUT = Path(__file__).resolve().parent / "benchmarks" / "path.json"

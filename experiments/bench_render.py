@@ -33,12 +33,12 @@ import numpy as np
 
 from scenes import load_scene
 from sim import backend
-from sim.formats import write_json
+from sim.geometry import Rig
+from sim.io import write_json
 from sim.patterns import pattern_set
 from sim.render import RenderSettings, render_clean, render_reference, trace_view
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.views import trace_views
-from sim.rig import Rig
 
 OUT = Path(__file__).resolve().parent / "benchmarks" / "render.json"
 

@@ -28,7 +28,7 @@ import cv2
 import numba
 import numpy as np
 
-from sim.formats import write_json
+from sim.io import write_json
 from stereo import (
     block_match,
     opencv_bm,

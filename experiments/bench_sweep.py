@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from experiments import sweep
-from sim.formats import write_json
+from sim.io import write_json
 
 DEFAULT_OUT = Path("experiments/benchmarks/sweep.json")
 TARGET_RATIO = 1.6

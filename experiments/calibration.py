@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from scenes.scene import Scene, SceneObject
-from sim.rig import Camera, Rig
+from sim.geometry import Camera, Rig
 from sim.sensor import SensorModel
 
 __all__ = [
@@ -549,7 +549,7 @@ class StereoCalibration:
         return float(np.linalg.norm(self.T))
 
     def cameras(self) -> tuple[Camera, Camera]:
-        """(left, right) as ``sim.rig.Camera`` in the calibrated left camera's frame; fx and fy
+        """(left, right) as ``sim.geometry.Camera`` in the calibrated left camera's frame; fx and fy
         are averaged (the renderer's camera has one focal length)."""
         w, h = self.image_size
         out = []

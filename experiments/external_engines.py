@@ -138,7 +138,7 @@ def _function_engine(spec: str) -> EngineHandle:
 
 def _write_frames(folder: Path, stack: np.ndarray) -> None:
     """Write the float32 (T, H, W) stack in [0, 1] as 8-bit grey ``0000.png``, ... files."""
-    from sim.formats import write_png
+    from sim.io import write_png
 
     folder.mkdir()
     for f, img in enumerate(stack):
@@ -165,7 +165,7 @@ def _command_engine(spec: str, template: str, calib: dict | None,
 
     def run(left, right, *, max_disp, **_options):
         from sim.dataset.names import CALIB, LEFT_FRAMES, RIGHT_FRAMES
-        from sim.formats import read_pfm, write_calib_txt
+        from sim.io import read_pfm, write_calib_txt
 
         left, right = _stack(left), _stack(right)
         with tempfile.TemporaryDirectory(prefix="activestereo-engine-") as tmp:

@@ -15,7 +15,7 @@ import numpy as np
 from experiments import visualize
 from experiments.metrics import correct_fraction
 from sim.dataset import DISP_LEFT, MASK_LEFT, frame_file
-from sim.formats import read_pfm, read_png
+from sim.io import read_pfm, read_png
 
 __all__ = ["FIG9_ROWS", "FIG9_WT_VALUES", "PATTERN_LABELS", "draw_fig9", "draw_table1_plot"]
 

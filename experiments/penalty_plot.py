@@ -3,7 +3,7 @@
 ``python -m experiments.penalty_plot --out DIR`` writes ``DIR/penalty.png`` and
 ``DIR/penalty.csv``. Solid lines use whole bit planes (integer exponents), dashed lines the
 paper's real-valued formulas; which exponents are reconstructed is printed on the figure and
-documented in :mod:`sim.penalty`.
+documented in :mod:`sim.patterns.penalty`.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from experiments.visualize import write_figure
-from sim.formats import atomic_write_text
-from sim.penalty import CODINGS, LABELS, exponents, penalty
+from sim.io import atomic_write_text
+from sim.patterns.penalty import CODINGS, LABELS, exponents, penalty
 
 __all__ = ["penalty_table", "write_penalty_plot", "main"]
 

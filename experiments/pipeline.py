@@ -45,7 +45,7 @@ from experiments.calibration import (
     render_board_views,
 )
 from sim.dataset.names import CALIB, LEFT_FRAMES, RIGHT_FRAMES
-from sim.rig import Rig
+from sim.geometry import Rig
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -153,7 +153,7 @@ class Rectification:
         return cv2.undistortPoints(pts, k, d, R=r, P=p, criteria=_criteria()).reshape(-1, 2)
 
     def calib(self, ndisp: int) -> dict:
-        """Middlebury calib dict of the rectified pair (``sim.formats.write_calib_txt``):
+        """Middlebury calib dict of the rectified pair (``sim.io.write_calib_txt``):
         doffs 0 (CALIB_ZERO_DISPARITY), baseline in mm."""
         w, h = self.image_size
         k = np.array(self.P1[:, :3], dtype=np.float64)
@@ -704,12 +704,12 @@ def write_pipeline(result: PipelineResult, out: str | Path) -> Path:
     """Write the pipeline folder (``docs/rig.md``, "The pipeline"); returns ``out``. Every
     file is written atomically; the folder is written file by file."""
     from experiments.visualize import save_disparity_png
-    from sim.formats import (
+    from sim.io import (
         atomic_write_text,
         write_calib_txt,
         write_json,
         write_pfm,
-        write_ply_points,
+        write_ply,
         write_png,
     )
 
@@ -737,7 +737,7 @@ def write_pipeline(result: PipelineResult, out: str | Path) -> Path:
                        vmax=result.settings["max_disp"], title="rectified disparity [px]")
     ok = np.isfinite(result.points).all(-1)
     grey = np.clip(np.round(result.rectified[0][0] * 255), 0, 255).astype(np.uint8)[ok]
-    write_ply_points(out / "points.ply", result.points[ok], np.repeat(grey[:, None], 3, 1),
+    write_ply(out / "points.ply", result.points[ok], np.repeat(grey[:, None], 3, 1),
                      comment="rectified left camera frame of the estimated calibration, metres")
     write_json(out / "report.json", result.report())
     atomic_write_text(out / "report.md", report_markdown(result))

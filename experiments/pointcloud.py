@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.formats import atomic_write_bytes
+from sim.io import atomic_write_bytes
 
 __all__ = ["disparity_to_depth", "disparity_to_points", "write_ply", "disparity_to_ply"]
 

@@ -19,7 +19,7 @@ from experiments import figures
 from experiments.figures import FIG9_WT_VALUES, PATTERN_LABELS
 from experiments.metrics import correct_fraction
 from experiments.penalty_plot import write_penalty_plot
-from sim.formats import atomic_write_text, write_json
+from sim.io import atomic_write_text, write_json
 
 MISSING_CELL = "missing"  # a table cell whose stage did not finish
 

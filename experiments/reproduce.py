@@ -31,11 +31,11 @@ from experiments.stages import StageStore, code_fingerprint
 from sim import patterns as pattern_lib
 from sim.capture import Capture
 from sim.dataset import dataset_files, write_dataset
-from sim.formats import write_pfm, write_png
+from sim.geometry import Rig
+from sim.io import write_pfm, write_png
 from sim.patterns import PatternSet
 from sim.render import RenderSettings, render_capture
 from sim.render.lens import Optics
-from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match, spacetime_match, spacetime_sequence
 
@@ -475,7 +475,7 @@ PAIRS_FILE = "pairs.txt"
 def write_pairs_file(out: Path, static: dict, dynamic: dict, fig1: dict | None) -> Path:
     """Write ``out/pairs.txt``: each dataset of the run with its maps, relative to ``out``,
     so ``activestereo eval --pairs out/pairs.txt`` rescores them (docs/evaluation.md)."""
-    from sim.formats import atomic_write_text
+    from sim.io import atomic_write_text
 
     lines = ["# activestereo eval --pairs pairs.txt --mask nonocc: each dataset, then its maps"]
     for kind, cells in (("static", static), ("dynamic", dynamic)):

@@ -361,8 +361,8 @@ def optics_of(p: dict):
     """The :class:`sim.render.lens.Optics` of the checked point ``p`` (None for optics sharp):
     the default lenses with the point's lens parameters put in. ValueError (one line, naming
     the key) for a lens that cannot work."""
+    from sim.geometry import Rig
     from sim.render.lens import Optics
-    from sim.rig import Rig
 
     if p["optics"] == "sharp":
         return None
@@ -375,7 +375,7 @@ def optics_of(p: dict):
 
 
 def _rig(p: dict):
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     return Rig.default(p["scale"], baseline=p["baseline"],
                        projector_offset=tuple(p["projector_offset"]),

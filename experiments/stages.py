@@ -25,7 +25,7 @@ from pathlib import Path, PurePosixPath
 from tqdm import tqdm
 
 from sim.dataset import file_record, sealed_json_intact, write_sealed_json
-from sim.formats import atomic_write_text
+from sim.io import atomic_write_text
 
 #: errors of the disk itself: after one, the remaining stages are not run
 _FATAL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS})

@@ -64,9 +64,9 @@ def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0,
     ``settings`` (RenderSettings; default the package default) on ``Rig.default(scale)``."""
     from experiments.runner import slanted_wall
     from scenes import load_scene
+    from sim.geometry import Rig
     from sim.patterns import pattern_set
     from sim.render import RenderSettings, render_capture
-    from sim.rig import Rig
     from stereo import spacetime_match
 
     rig = Rig.default(scale)

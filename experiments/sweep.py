@@ -43,7 +43,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 
-from sim.formats import atomic_write_bytes, json_text, write_json
+from sim.io import atomic_write_bytes, json_text, write_json
 
 __all__ = ["ROWS_FILE", "SUMMARY_FILE", "SweepConfigError", "SweepBusy", "SchedulerError",
            "SweepInterrupted", "SweepConfig", "Point", "PointAPI", "runner_api", "parse_sweep",

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from experiments import report
 from experiments.figures import PATTERN_LABELS
-from sim.formats import atomic_write_text
+from sim.io import atomic_write_text
 
 __all__ = ["parse_axis", "axis_value", "is_fraction", "line_series", "draw_lines",
            "claims_by_group", "claims_markdown", "draw_claims", "write_claims_analysis",

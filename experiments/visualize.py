@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.formats import atomic_write_bytes
+from sim.io import atomic_write_bytes
 
 __all__ = [
     "write_figure",

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.limits import positive_env_number
-from sim.formats import HOST, atomic_write_bytes, process_running
+from sim.io import HOST, atomic_write_bytes, process_running
 
 __all__ = ["CACHE_FORMAT", "DEFAULT_MAX_GB", "ENV_CACHE", "ENV_CACHE_MAX_GB", "CacheFile",
            "CacheUsage", "RenderCache", "cache_key", "default_cache_dir", "default_max_bytes",

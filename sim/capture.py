@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sim.rig import Rig
+from sim.geometry import Rig
 from sim.sensor import SensorModel, apply_sensor
 
 __all__ = ["ViewGroundTruth", "CleanRender", "Capture", "sensor_frames", "MASK_EVALUATED",

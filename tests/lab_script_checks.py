@@ -14,7 +14,7 @@ from experiments.commands.lab import lab_environment, lab_process_args
 from experiments.labs import get_lab
 from experiments.labs.common import RECORD
 from experiments.labs.source import solution_blocks
-from sim.formats import read_png
+from sim.io import read_png
 
 
 def check_lab_runs_headless(number, tmp_path, capsys):

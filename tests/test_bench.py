@@ -15,8 +15,8 @@ import stereo
 from experiments import bench, compare, runner
 from experiments.cli import main
 from experiments.metrics import evaluate_disparity, evaluate_frames
+from sim.geometry import Rig
 from sim.render import render_capture
-from sim.rig import Rig
 
 TINY = 0.2  # 128 x 96 cameras
 
@@ -200,7 +200,7 @@ import sys
 import numpy as np
 import cv2
 import stereo
-from sim.formats import write_pfm
+from sim.io import write_pfm
 
 left, right, out, ndisp = sys.argv[1:5]
 l = cv2.imread(left, cv2.IMREAD_UNCHANGED).astype(np.float32) / 255

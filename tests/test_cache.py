@@ -19,8 +19,8 @@ from experiments.cli import main
 from sim import cache as cache_module
 from sim import render
 from sim.cache import RenderCache, cache_key, default_cache_dir, default_max_bytes, resolve_cache
+from sim.geometry import Rig
 from sim.render import frames
-from sim.rig import Rig
 
 
 @pytest.fixture(autouse=True)
@@ -295,7 +295,7 @@ def test_left_over_temporaries_are_swept_when_the_cache_is_opened(tmp_path):
         "alive": f".{key}.{host}.{os.getpid()}.0a1c.tmp",  # a write in progress
         "old_other_host": f".{key}.elsewhere.12.0a1d.tmp",
         "new_other_host": f".{key}.elsewhere.13.0a1d.tmp",
-        "old_format_1": f".{key}.npz.k2j4xx.tmp",  # sim.formats' naming, format 1
+        "old_format_1": f".{key}.npz.k2j4xx.tmp",  # sim.io' naming, format 1
         "not_ours": "notes.txt",
     }
     for what, name in names.items():

@@ -14,9 +14,9 @@ import pytest
 import scenes
 from sim import cache as cache_module
 from sim.cache import RenderCache
+from sim.geometry import Rig
 from sim.patterns import pattern_set
 from sim.render import frames, render_capture
-from sim.rig import Rig
 
 N_CASES = 300
 SEED = 15

@@ -19,7 +19,7 @@ from experiments.calibration import (
 )
 from experiments.cli import main
 from experiments.pipeline import run_pipeline
-from sim.rig import Camera, Rig
+from sim.geometry import Camera, Rig
 
 # the small run: half size, 12 board poses (a ChArUco view gives 35 corners, each noisier than
 # a checkerboard corner, so 4 more than the checkerboard's test). Over seeds 0..7 its

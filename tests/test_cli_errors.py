@@ -16,7 +16,7 @@ import pytest
 
 import stereo
 from experiments.cli import main
-from sim.formats import write_calib_txt, write_pfm, write_png
+from sim.io import write_calib_txt, write_pfm, write_png
 
 H, W = 16, 24
 
@@ -339,9 +339,9 @@ def test_read_only_folder_for_real(inputs, tmp_path, capsys):
     (IsADirectoryError(errno.EISDIR, "Is a directory"), 2, "pass a file path"),
 ])
 def test_unreadable_estimate(exc, status, text, inputs, monkeypatch, capsys):
-    import sim.formats
+    import sim.io
 
-    monkeypatch.setattr(sim.formats, "read_pfm", _raise(exc))
+    monkeypatch.setattr(sim.io, "read_pfm", _raise(exc))
     got, lines = run_cli(["eval", inputs["ds"], inputs["est"]], capsys)
     assert_one_error_line(lines, "eval", got, status, str(inputs["est"]), "cannot read", text)
 

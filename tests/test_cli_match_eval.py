@@ -12,7 +12,7 @@ import pytest
 
 import stereo
 from experiments.cli import main
-from sim.formats import read_pfm, write_calib_txt, write_pfm, write_png
+from sim.io import read_pfm, write_calib_txt, write_pfm, write_png
 
 
 def write_dataset(root, gt, mask, left, right, *, f=100.0, ndisp=16):
@@ -366,7 +366,7 @@ def test_version_prints_the_package_version_without_importing_mitsuba():
 def test_match_warns_on_a_dataset_of_an_unrectified_rig(tmp_path, capsys):
     """A dataset rendered through a verged, distorted rig gets a warning from `match` (its rows
     do not correspond); one of the default, rectified rig does not."""
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     Rig.verged_default(0.2).write_opencv_yaml(tmp_path / "verged.yaml")
     for name, rig_args in (("verged", ["--rig", str(tmp_path / "verged.yaml")]),

@@ -7,7 +7,7 @@ import trimesh
 
 from experiments.cli import main
 from sim.dataset import load_dataset
-from sim.formats import read_calib_txt, read_pfm, read_png
+from sim.io import read_calib_txt, read_pfm, read_png
 
 
 @pytest.fixture(autouse=True)
@@ -117,7 +117,7 @@ def test_render_projector_roll(tmp_path, capsys):
     """--projector-roll-deg turns the projector (capture.json's rig), and a rig file refuses it."""
     import json
 
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     out = tmp_path / "rolled"
     assert main(["render", "wall", "--patterns", "snb", "--scale", "0.2", "--quiet",

@@ -1,6 +1,6 @@
 """sim.dataset: the folder contract's names, write_dataset and load_dataset.
 
-Readers are checked on folders written here with sim.formats (our layout and Middlebury 2014's),
+Readers are checked on folders written here with sim.io (our layout and Middlebury 2014's),
 the writer on synthetic captures (every array round-trips) and on rendered scenes (calib.txt's
 vmin/vmax, the beyond-search-range share, the coloured gt_points.ply).
 """
@@ -34,8 +34,8 @@ from sim.dataset import (
     to_grey_float,
     write_dataset,
 )
-from sim.formats import read_calib_txt, read_pfm, read_png, write_calib_txt, write_pfm, write_png
-from sim.rig import Rig
+from sim.geometry import Rig
+from sim.io import read_calib_txt, read_pfm, read_png, write_calib_txt, write_pfm, write_png
 from sim.sensor import SensorModel
 
 H, W = 6, 9

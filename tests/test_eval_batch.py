@@ -16,7 +16,7 @@ from test_dataset import synthetic_capture
 
 from experiments.cli import main
 from sim.dataset import write_dataset, write_kitti_disparity
-from sim.formats import write_calib_txt, write_pfm, write_png
+from sim.io import write_calib_txt, write_pfm, write_png
 
 THRESHOLDS = (0.5, 1.0, 2.0, 4.0)
 
@@ -264,7 +264,7 @@ def test_maps_that_cannot_be_scored_get_one_line_each(static, tmp_path, capsys):
     assert holes["nonocc"]["coverage"] == 0.0 and holes["nonocc"]["rms"] is None  # inf
     for m in r["maps"]:
         if m["estimate"].endswith("algo0.pfm"):
-            from sim.formats import read_pfm
+            from sim.io import read_pfm
 
             est = read_pfm(maps / "algo0.pfm")
             assert_matches(m["nonocc"], reference([est], [gt], [static["mask"] == 255]))

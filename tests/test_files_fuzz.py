@@ -20,7 +20,7 @@ import pytest
 
 from experiments.stages import StageStore
 from sim import dataset as contract
-from sim.formats import atomic_write_text, write_pfm
+from sim.io import atomic_write_text, write_pfm
 
 SEED = 15
 STAGE_CASES = 200
@@ -161,9 +161,9 @@ def test_damaged_stage_files_are_recomputed(stage_run, tmp_path, capsys):
 def dataset_fixture(tmp_path_factory):
     """A dynamic 3-frame capture at scale 0.1 (64 x 48), written once, and its loaded data."""
     import scenes
+    from sim.geometry import Rig
     from sim.patterns import pattern_set
     from sim.render import render_capture
-    from sim.rig import Rig
 
     rig = Rig.default(scale=0.1)
     p = rig.projector

@@ -21,7 +21,7 @@ from sim.dataset import (
     write_dataset,
     write_kitti_disparity,
 )
-from sim.formats import write_calib_txt, write_pfm, write_png
+from sim.io import write_calib_txt, write_pfm, write_png
 
 H, W = 5, 7
 

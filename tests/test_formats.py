@@ -1,11 +1,11 @@
-"""sim.formats: PFM, PNG, Middlebury calib.txt, PLY point clouds, atomic writes."""
+"""sim.io: PFM, PNG, Middlebury calib.txt, PLY point clouds, atomic writes."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sim.formats import (
+from sim.io import (
     atomic_write_text,
     read_calib_txt,
     read_pfm,
@@ -13,7 +13,7 @@ from sim.formats import (
     write_calib_txt,
     write_json,
     write_pfm,
-    write_ply_points,
+    write_ply,
     write_png,
 )
 
@@ -229,7 +229,7 @@ def test_calib_errors(tmp_path):
 def test_ply_points_header_and_body(tmp_path):
     pts = np.array([[0.5, -1.0, 2.0], [1.25, 0.0, 3.5]])
     rgb = np.array([[1, 2, 3], [250, 251, 252]], np.uint8)
-    raw = write_ply_points(tmp_path / "p.ply", pts, rgb, comment="two points").read_bytes()
+    raw = write_ply(tmp_path / "p.ply", pts, rgb, comment="two points").read_bytes()
     header = (b"ply\nformat binary_little_endian 1.0\ncomment two points\nelement vertex 2\n"
               b"property float x\nproperty float y\nproperty float z\nproperty uchar red\n"
               b"property uchar green\nproperty uchar blue\nend_header\n")
@@ -245,20 +245,20 @@ def test_ply_points_read_by_trimesh(tmp_path):
     rng = np.random.default_rng(3)
     pts = rng.normal(size=(50, 3)).astype(np.float32)
     rgb = rng.integers(0, 256, (50, 3), dtype=np.uint8)
-    cloud = trimesh.load(write_ply_points(tmp_path / "c.ply", pts, rgb))
+    cloud = trimesh.load(write_ply(tmp_path / "c.ply", pts, rgb))
     np.testing.assert_array_equal(cloud.vertices, pts)
     np.testing.assert_array_equal(cloud.colors[:, :3], rgb)
-    bare = trimesh.load(write_ply_points(tmp_path / "b.ply", pts))
+    bare = trimesh.load(write_ply(tmp_path / "b.ply", pts))
     np.testing.assert_array_equal(bare.vertices, pts)
 
 
 def test_ply_points_errors(tmp_path):
     with pytest.raises(ValueError, match="points must be"):
-        write_ply_points(tmp_path / "a.ply", np.zeros((3, 2)))
+        write_ply(tmp_path / "a.ply", np.zeros((3, 2)))
     with pytest.raises(ValueError, match="colours must be uint8"):
-        write_ply_points(tmp_path / "a.ply", np.zeros((3, 3)), np.zeros((3, 3)))
+        write_ply(tmp_path / "a.ply", np.zeros((3, 3)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="one line"):
-        write_ply_points(tmp_path / "a.ply", np.zeros((3, 3)), comment="a\nb")
+        write_ply(tmp_path / "a.ply", np.zeros((3, 3)), comment="a\nb")
     assert not list(tmp_path.iterdir())
 
 def test_atomic_write_leaves_no_temp_files(tmp_path):

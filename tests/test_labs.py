@@ -13,7 +13,7 @@ from experiments.cli import main
 from experiments.labs import sweeps
 from experiments.labs.__main__ import main as module_main
 from experiments.labs.sweeps import sweep_title, temporal_sweep, window_sweep
-from sim.formats import read_png, write_calib_txt, write_pfm, write_png
+from sim.io import read_png, write_calib_txt, write_pfm, write_png
 
 
 def _dataset(root, shift=4, h=40, w=64, frames=3, seed=0):

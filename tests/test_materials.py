@@ -14,10 +14,10 @@ from scenes.scene import MATERIAL_CLASSES, Material
 from scenes.spec import SceneFileError, read_scene_file, scene_from_spec
 from sim import backend
 from sim.dataset import load_dataset, write_dataset
-from sim.formats import read_png
+from sim.geometry import Rig
+from sim.io import read_png
 from sim.render import RenderSettings, render_capture, trace_view
 from sim.render.mitsuba_scene import ambient_albedo, bsdf_dict
-from sim.rig import Rig
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,9 @@ import pytest
 
 from experiments.subpixel import subpixel_metrics
 from scenes import load_scene
+from sim.geometry import Rig
 from sim.render import RenderSettings, render_clean
 from sim.render.lens import Lens, Optics, coc_px, disk_kernel
-from sim.rig import Rig
 
 PINHOLE = Lens(f_number=math.inf)
 

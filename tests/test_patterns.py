@@ -10,16 +10,6 @@ import numpy as np
 import pytest
 from conftest import build_bars
 
-from sim.codes import (
-    de_bruijn,
-    debruijn_separator_codes,
-    gray_bitplanes,
-    non_recurring_de_bruijn,
-    random_bitplanes,
-    snb,
-    symbols_to_bitplanes,
-    xor_codes,
-)
 from sim.patterns import (
     FAMILIES,
     SINGLE_SHOT_FAMILY,
@@ -28,6 +18,16 @@ from sim.patterns import (
     pattern_set,
     register_family,
     single_shot_snb,
+)
+from sim.patterns.codes import (
+    de_bruijn,
+    debruijn_separator_codes,
+    gray_bitplanes,
+    non_recurring_de_bruijn,
+    random_bitplanes,
+    snb,
+    symbols_to_bitplanes,
+    xor_codes,
 )
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from experiments.penalty_plot import write_penalty_plot
-from sim.penalty import CODINGS, alphabet_size, exponents, penalty
+from sim.patterns.penalty import CODINGS, alphabet_size, exponents, penalty
 
 RAYS = list(range(2, 300)) + [1000, 4096, 10007]
 

@@ -25,7 +25,7 @@ from experiments.pipeline import (
     triangulate,
     write_pipeline,
 )
-from sim.rig import Camera, Rig
+from sim.geometry import Camera, Rig
 from sim.sensor import SensorModel
 
 # the small run: half size, 8 board poses. Over seeds 0..7 its calibration errors were at most
@@ -184,7 +184,7 @@ def test_pipeline_command_writes_its_folder(small, tmp_path, capsys):
     np.testing.assert_allclose(_same.right.R, small.rig.right.R, atol=1e-12)
     # the rectified folder is a dataset `activestereo match` reads
     from sim.dataset import load_dataset
-    from sim.formats import read_pfm
+    from sim.io import read_pfm
 
     ds = load_dataset(out / "rectified")
     assert ds.left.shape == (3, 240, 320)

@@ -12,7 +12,8 @@ import pytest
 
 import scenes
 from sim import backend
-from sim.formats import read_calib_txt
+from sim.geometry import Projector, Rig
+from sim.io import read_calib_txt
 from sim.render import (
     RenderSettings,
     pattern_images,
@@ -21,7 +22,6 @@ from sim.render import (
     render_reference,
     trace_view,
 )
-from sim.rig import Projector, Rig
 from sim.sensor import SensorModel
 
 

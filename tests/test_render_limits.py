@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import scenes
+from sim.geometry import Rig
 from sim.render import RenderSettings, render_capture, render_clean
 from sim.render.pattern_input import blurred
-from sim.rig import Rig
 
 
 @pytest.fixture(autouse=True)

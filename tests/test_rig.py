@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.formats import read_calib_txt
-from sim.rig import Camera, Projector, Rig, depth_to_disparity, disparity_to_depth
+from sim.geometry import Camera, Projector, Rig, depth_to_disparity, disparity_to_depth
+from sim.io import read_calib_txt
 
 
 def _random_points(n=200, seed=0):

@@ -1,4 +1,4 @@
-"""Rig files (sim.rig.Rig.from_opencv_yaml, docs/rig.md 'Rig files') and `render --rig`."""
+"""Rig files (sim.geometry.Rig.from_opencv_yaml, docs/rig.md 'Rig files') and `render --rig`."""
 
 import json
 import math
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
-from sim.rig import Rig, RigFileError, yaw_rotation
+from sim.geometry import Rig, RigFileError, yaw_rotation
 
 
 @pytest.fixture(autouse=True)
@@ -185,7 +185,7 @@ def test_render_with_a_rig_file_uses_that_rig(tmp_path, capsys):
     _same_rig(rig, Rig.from_dict(meta["rig"]))
     # the GT is the raw one: the wall's true depth at every pixel through the verged,
     # distorted left camera (wall plane z = 1.5 m)
-    from sim.formats import read_pfm
+    from sim.io import read_pfm
 
     depth = read_pfm(out / "depth0GT.pfm")
     ys, xs = np.mgrid[0:120, 0:160]

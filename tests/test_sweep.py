@@ -21,7 +21,7 @@ import pytest
 
 from experiments import sweep, sweep_analysis
 from experiments.cli import main
-from sim.formats import json_text
+from sim.io import json_text
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -432,7 +432,7 @@ def test_cli_sweep_and_plot(tmp_path, capsys, monkeypatch):
     png = tmp_path / "p.png"
     assert main(["plot", str(out), "--x", "a", "--y", "correct", "--hue", "c[1]",
                  "--out", str(png)]) == 0
-    from sim.formats import read_png
+    from sim.io import read_png
 
     image = read_png(png)
     assert image.shape[0] > 100 and image.shape[1] > 100

@@ -16,10 +16,10 @@ import scenes
 from experiments.cli import main
 from scenes.spec import scene_from_spec
 from sim.dataset import load_dataset
+from sim.geometry import Rig
 from sim.patterns import pattern_set
 from sim.render import RenderSettings, render_clean, render_reference
 from sim.render.frames import _key
-from sim.rig import Rig
 
 EXPOSURE = 500  # DN per unit radiance (the default sensor)
 

@@ -5,7 +5,7 @@ import time
 import pytest
 
 from sim.patterns import FAMILIES, pattern_set, single_shot_snb
-from sim.uniqueness import analyze_uniqueness, window_codewords
+from sim.patterns.uniqueness import analyze_uniqueness, window_codewords
 
 
 def brute(images, wx, wt, rng, t0, wy=1, row=0):

@@ -16,7 +16,7 @@ from experiments.visualize import (
     save_disparity_png,
     save_error_png,
 )
-from sim.formats import read_png
+from sim.io import read_png
 
 
 def mpl_rgb(cmap, x):

@@ -60,7 +60,7 @@ _OS_ERRORS = {
 #: errnos that mean the path passed was wrong (exit 2); every other one is the environment's
 _BAD_PATH_ERRNOS = {errno.EISDIR, errno.ENOTDIR, errno.ENOENT, errno.ENAMETOOLONG, errno.ELOOP,
                     errno.EEXIST}
-# the temporary name of sim.formats.atomic_write_bytes: ".<name>.<8 random chars>.tmp"
+# the temporary name of sim.io.atomic_write_bytes: ".<name>.<8 random chars>.tmp"
 _TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
 
 

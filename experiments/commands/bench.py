@@ -32,7 +32,7 @@ def run(args) -> int:
 
     from experiments import bench
     from experiments.commands import output_file, writing
-    from sim.formats import atomic_write_text, write_json
+    from sim.io import atomic_write_text, write_json
 
     if args.list:
         for name in bench.suite_names():

@@ -23,7 +23,7 @@ def add_arguments(parser):
 def run(args) -> int:
     from experiments import compare as cmp
     from experiments.commands import input_file, output_file, writing
-    from sim.formats import atomic_write_text
+    from sim.io import atomic_write_text
 
     new_path = input_file(args.new, "results JSON")
     base_path = input_file(args.baseline, "baseline results JSON")

@@ -447,7 +447,7 @@ def summary_paths(prefix: str) -> tuple[Path, Path]:
 def write_summary(paths: tuple[Path, Path], scored: list[Scored], thresholds) -> None:
     """Write the CSV and Markdown tables atomically."""
     from experiments.commands import writing
-    from sim.formats import atomic_write_text
+    from sim.io import atomic_write_text
 
     for path, text in zip(paths, (summary_csv(scored, thresholds),
                                   summary_markdown(scored, thresholds)), strict=True):
@@ -479,7 +479,7 @@ def run(args) -> int:
 
 def _write_outputs(args, out: dict, scored: list[Scored], tables) -> None:
     from experiments.commands import writing
-    from sim.formats import write_json
+    from sim.io import write_json
 
     # stdout stays pure JSON with --print-json
     say = sys.stderr if args.print_json else sys.stdout
@@ -495,7 +495,7 @@ def _write_outputs(args, out: dict, scored: list[Scored], tables) -> None:
 def run_one(args, job: Job, tables) -> int:
     """One map against one dataset: one line per mask (or the JSON), as before batches."""
     from experiments.commands import writing
-    from sim.formats import json_text
+    from sim.io import json_text
 
     gt = load_truth(job, args)
     path = job.maps[0]
@@ -537,7 +537,7 @@ def run_batch(args, jobs: list[Job], tables) -> int:
     per-frame maps of a dynamic dataset, then the JSON and summary files; a map that cannot be
     scored gets one "skipped:" line and the exit status says so at the end."""
     from experiments.commands import BAD_INPUT, CommandError
-    from sim.formats import json_text
+    from sim.io import json_text
 
     scored: list[Scored] = []
     per_map: list[Scored] = []

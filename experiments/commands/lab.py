@@ -217,7 +217,7 @@ def _last_error_line(text: str) -> str:
 
 def _run(args) -> int:
     from experiments.labs.common import RECORD
-    from sim.formats import atomic_write_text
+    from sim.io import atomic_write_text
 
     info = _available_lab(args.number)
     out = output_folder("--out", args.out or Path("lab-output") / info.slug)
@@ -267,7 +267,7 @@ def _run(args) -> int:
 
 def _export(args) -> int:
     from experiments.labs.source import notebook_json, student_text, teacher_text
-    from sim.formats import atomic_write_text
+    from sim.io import atomic_write_text
 
     info = _available_lab(args.number)
     default = f"{info.slug}{'_student' if args.student else ''}.ipynb"

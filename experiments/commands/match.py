@@ -177,7 +177,7 @@ def _warn_if_unrectified(ds) -> None:
     (rows of the two views do not correspond, so matching along rows is meaningless)."""
     import sys
 
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     rig = ds.meta.get("rig") if isinstance(ds.meta, dict) else None
     if not rig:
@@ -196,7 +196,7 @@ def run(args) -> int:
     from experiments.commands import input_folder, output_file, reading, writing
     from experiments.external_engines import COMMAND_PREFIX, resolve_engine
     from sim.dataset import CALIB, load_dataset
-    from sim.formats import write_json, write_pfm
+    from sim.io import write_json, write_pfm
 
     engines, costs, _ = _registries()
     if (args.engine is None) == (args.engine_cmd is None):

@@ -7,7 +7,7 @@ import re
 import numpy as np
 
 from experiments.commands.argument_types import integer, positive_int
-from sim.formats import write_json, write_png
+from sim.io import write_json, write_png
 from sim.patterns import (
     FAMILIES,
     FamilyParameter,

@@ -60,7 +60,7 @@ def run(args) -> int:
     from experiments.commands import CommandError, input_file, output_folder, reading, writing
     from experiments.pipeline import run_pipeline, write_pipeline
     from scenes import load_scene
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     out = output_folder("--out", args.out)
     if args.rig is not None:

@@ -130,7 +130,7 @@ def _rig(args):
     """The rig of --rig (a rig file), else the default rig of --scale, --baseline and
     --projector-offset."""
     from experiments.commands import CommandError, input_file, reading
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     if args.rig is None:
         return Rig.default(1.0 if args.scale is None else args.scale,

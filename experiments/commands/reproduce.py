@@ -92,7 +92,7 @@ def _check_dynamic_memory(scale: float, setting: str, frames: int, remedy: str) 
     stop-motion frames at ``scale`` would need more memory than one operation may take
     (:mod:`scenes.limits`); ``remedy``: what to pass instead."""
     from scenes.limits import check_memory, format_gib
-    from sim.rig import Rig
+    from sim.geometry import Rig
 
     try:
         rig = Rig.default(scale)

@@ -6,7 +6,7 @@ import json
 
 from experiments.commands.argument_types import non_negative_int, positive_int
 from experiments.commands.patterns import add_pattern_arguments, build_patterns
-from sim.uniqueness import analyze_uniqueness
+from sim.patterns.uniqueness import analyze_uniqueness
 
 HELP = "count window codewords that repeat within a disparity range (and the min distance)"
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.runner import to_float  # noqa: F401 - the labs take it from here
-from sim.formats import atomic_write_bytes, write_json
+from sim.io import atomic_write_bytes, write_json
 
 ENV_SIZE = "ACTIVESTEREO_LAB_SIZE"
 ENV_OUT = "ACTIVESTEREO_LAB_OUT"

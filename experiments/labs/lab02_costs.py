@@ -39,8 +39,8 @@ import numpy as np
 
 from experiments.labs.common import Lab, score, textured_scene
 from experiments.visualize import colorize_disparity
+from sim.geometry import Rig
 from sim.render import render_capture
-from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match
 

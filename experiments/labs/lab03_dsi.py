@@ -34,8 +34,8 @@ import numpy as np
 
 import scenes
 from experiments.labs.common import Lab, projector_patterns
+from sim.geometry import Rig
 from sim.render import render_capture
-from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match
 

@@ -35,8 +35,8 @@ import numpy as np
 import scenes
 from experiments.labs.common import Lab, projector_patterns, score
 from experiments.visualize import colorize_disparity, colorize_error
+from sim.geometry import Rig
 from sim.render import render_capture
-from sim.rig import Rig
 from sim.sensor import SensorModel
 from stereo import block_match
 

@@ -44,11 +44,10 @@ import numpy as np
 import scenes
 from experiments.labs.common import Lab, projector_patterns, score
 from experiments.visualize import colorize_disparity
-from sim import codes
-from sim.patterns import pattern_set
+from sim.geometry import Rig
+from sim.patterns import codes, pattern_set
+from sim.patterns.uniqueness import analyze_uniqueness, window_codewords
 from sim.render import render_capture
-from sim.rig import Rig
-from sim.uniqueness import analyze_uniqueness, window_codewords
 from stereo import spacetime_match
 
 lab = Lab("lab06_patterns")
@@ -185,9 +184,9 @@ full = {name: pattern_set(fam, seed=0) for name, fam in FAMILIES.items()}  # 102
 for name, ps in full.items():
     cw = window_codewords(ps, window_x=5, w_t=3, start_frame=0, unit="px")
     rep = analyze_uniqueness(ps, window_x=5, w_t=3, search_range=RANGE, unit="px")
-    lab.check(f"count_repeats agrees with sim.uniqueness for {name} (5 px x 3 frames)",
+    lab.check(f"count_repeats agrees with sim.patterns.uniqueness for {name} (5 px x 3 frames)",
               count_repeats(cw, RANGE) == rep.repeating_per_phase[0],
-              f"yours {count_repeats(cw, RANGE)}, sim.uniqueness {rep.repeating_per_phase[0]}")
+              f"yours {count_repeats(cw, RANGE)}, sim.patterns.uniqueness {rep.repeating_per_phase[0]}")
 
 repeats = {name: [analyze_uniqueness(ps, window_x=5, w_t=wt, search_range=RANGE,
                                      unit="px").n_repeating for wt in range(1, 8)]

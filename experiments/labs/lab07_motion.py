@@ -34,8 +34,8 @@ import numpy as np
 import scenes
 from experiments.labs.common import Lab, projector_patterns
 from experiments.visualize import colorize_disparity, colorize_error
+from sim.geometry import Rig
 from sim.render import render_capture
-from sim.rig import Rig
 from stereo import spacetime_sequence
 
 lab = Lab("lab07_motion")

@@ -37,8 +37,8 @@ import scenes
 from experiments.labs.common import Lab, projector_patterns, score
 from experiments.metrics import disparity_std_map
 from experiments.pointcloud import disparity_to_points, render_points, write_ply
+from sim.geometry import Rig
 from sim.render import render_capture
-from sim.rig import Rig
 from stereo import spacetime_match
 
 lab = Lab("lab08_depth")

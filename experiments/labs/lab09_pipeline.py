@@ -57,8 +57,8 @@ from experiments.pipeline import (
     triangulate,
 )
 from experiments.visualize import colorize_disparity, colorize_error
+from sim.geometry import Rig
 from sim.render import RenderSettings, render_capture
-from sim.rig import Rig
 from stereo import spacetime_match
 
 lab = Lab("lab09_pipeline")

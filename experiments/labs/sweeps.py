@@ -30,7 +30,7 @@ from experiments.metrics import evaluate_disparity
 from experiments.runner import WARM_UP_ROWS
 from experiments.visualize import colorize_disparity, write_figure
 from sim.dataset import load_dataset
-from sim.formats import atomic_write_text
+from sim.io import atomic_write_text
 from stereo import block_match, spacetime_match
 
 COLUMNS = ("coverage", "bad_1_0", "bad_2_0", "rms", "avgerr", "totbad_1_0")

@@ -21,7 +21,7 @@ folder is renamed aside and removed), so a reader never sees a mix of two captur
 written one. ``capture.json`` lists every other file with its size and sha256;
 :func:`load_dataset` refuses a folder of ours whose files do not match that list.
 
-Formats (PFM, PNG, calib.txt, PLY, JSON) are in :mod:`sim.formats`. :func:`load_dataset` also
+Formats (PFM, PNG, calib.txt, PLY, JSON) are in :mod:`sim.io`. :func:`load_dataset` also
 reads plain Middlebury 2014 folders (``im0.png``, ``im1.png``, ``calib.txt``, ...).
 :mod:`~sim.dataset.foreign` reads the ground truth alone, for scoring, from our folders,
 MiddEval3, Middlebury 2014 and KITTI (:func:`load_ground_truth`), and KITTI's 16-bit PNGs.

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim import formats
+from sim import io as sim_io
 from sim.dataset.names import (
     CALIB,
     CAPTURE_JSON,
@@ -92,7 +92,7 @@ def write_kitti_disparity(path: str | os.PathLike, disparity: np.ndarray) -> Pat
     d = np.asarray(disparity)
     if d.ndim != 2:
         raise ValueError(f"a KITTI disparity PNG holds an (H, W) map, got shape {d.shape}")
-    return formats.write_png(path, kitti_png_values(d))
+    return sim_io.write_png(path, kitti_png_values(d))
 
 
 def read_kitti_disparity(path: str | os.PathLike) -> np.ndarray:
@@ -122,7 +122,7 @@ def read_estimate(path: str | os.PathLike) -> np.ndarray:
     path = Path(path)
     if path.suffix.lower() == ".png":
         return read_kitti_disparity(path)
-    d = formats.read_pfm(path)
+    d = sim_io.read_pfm(path)
     if d.ndim != 2:
         raise ValueError(f"{path}: expected a 1-channel (Pf) disparity PFM, got shape {d.shape}")
     return d
@@ -270,7 +270,7 @@ def _read_calib(root: Path, shape: tuple[int, int]) -> dict | None:
     file = root / CALIB
     if not file.is_file():
         return None
-    calib = formats.read_calib_txt(file)
+    calib = sim_io.read_calib_txt(file)
     cw, ch = calib.get("width"), calib.get("height")
     if cw is not None and ch is not None and (int(ch), int(cw)) != shape:
         raise ValueError(f"{file}: width={cw} height={ch} but the ground truth is "

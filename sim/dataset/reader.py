@@ -38,7 +38,7 @@ from sim.dataset.records import (
     sealed_json_intact,
 )
 from sim.dataset.writer import SIBLING
-from sim.formats import (
+from sim.io import (
     read_calib_txt,
     read_pfm,
     read_png,

@@ -13,7 +13,7 @@ from sim.dataset.names import (
     DATASET_FILES,
     FRAME_FOLDERS,
 )
-from sim.formats import json_text, write_json
+from sim.io import json_text, write_json
 
 
 def file_record(path: str | os.PathLike) -> dict:
@@ -65,7 +65,7 @@ def _json_sha256(record: dict) -> str:
 
 
 def write_sealed_json(path: str | os.PathLike, record: dict, *, strict: bool = True) -> Path:
-    """Write the mapping ``record`` as JSON (:func:`sim.formats.write_json`, ``strict`` as
+    """Write the mapping ``record`` as JSON (:func:`sim.io.write_json`, ``strict`` as
     there) with one more key, ``record_sha256``: the sha256 of the rest as read back
     (:func:`sealed_json_intact` checks it). Returns the path."""
     loaded = json.loads(json_text(record, strict=strict))  # the record as it reads back

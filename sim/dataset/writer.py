@@ -35,11 +35,11 @@ from sim.dataset.records import (
     file_list,
     write_sealed_json,
 )
-from sim.formats import (
+from sim.io import (
     HOST,
     process_running,
     write_pfm,
-    write_ply_points,
+    write_ply,
     write_png,
 )
 
@@ -328,7 +328,7 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
                 write_png(out / frame_file(MATERIAL_LEFT, f), material_map(capture, gl_f))
             tick()
     colours = _point_colours(capture.left[0], gl.valid, capture.sensor.max_dn)
-    write_ply_points(out / GT_POINTS, gl.points(capture.rig.left), colours,
+    write_ply(out / GT_POINTS, gl.points(capture.rig.left), colours,
                      comment=f"activestereo GT of frame 0, left camera frame, metres, "
                              f"coloured by {LEFT_IMAGE}")
     tick()

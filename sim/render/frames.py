@@ -18,6 +18,7 @@ from scenes.scene import MATERIAL_CLASSES, Scene
 from sim import backend
 from sim.cache import cache_key, resolve_cache
 from sim.capture import Capture, CleanRender, sensor_frames
+from sim.geometry import Rig
 from sim.patterns import array_sha256
 from sim.render import lens
 from sim.render.mitsuba_scene import MitsubaScene
@@ -33,7 +34,6 @@ from sim.render.pattern_input import (
 from sim.render.settings import RENDER_FORMAT, RenderSettings
 from sim.render.tuning import keep_freed_memory, park_workers
 from sim.render.views import trace_views
-from sim.rig import Rig
 from sim.sensor import SensorModel, check_frames_memory
 
 __all__ = ["render_clean", "render_capture", "render_reference"]
@@ -66,7 +66,7 @@ def _check_inputs(scene, rig, frame):
         raise ValueError(f"scene must be a scenes.scene.Scene (use scenes.load_scene(name)), got "
                          f"{type(scene).__name__}")
     if not isinstance(rig, Rig):
-        raise ValueError(f"rig must be a sim.rig.Rig (e.g. Rig.default()), got "
+        raise ValueError(f"rig must be a sim.geometry.Rig (e.g. Rig.default()), got "
                          f"{type(rig).__name__}")
     if isinstance(frame, bool) or int(frame) != frame or frame < 0:
         raise ValueError(f"frame must be an integer >= 0, got {frame!r}")
@@ -219,7 +219,7 @@ def render_clean(scene: Scene, rig: Rig, patterns, frame: int = 0, *,
     Parameters
     ----------
     scene : scenes.scene.Scene.
-    rig : sim.rig.Rig.
+    rig : sim.geometry.Rig.
     patterns : PatternSet, (T, Hp, Wp) / (Hp, Wp) float array at the projector's resolution
         (values >= 0, 1 = full brightness), or None (projector off).
     frame : scene frame (dynamic scenes).

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from sim.capture import ViewGroundTruth
+from sim.geometry import Rig
 from sim.render.mitsuba_scene import RayHits, Triangles
 from sim.render.optics import (
     BLOCK,
@@ -26,7 +27,6 @@ from sim.render.optics import (
     surface_response,
     view_cameras,
 )
-from sim.rig import Rig
 
 __all__ = ["GroundTruthBuffers", "view_ground_truth"]
 

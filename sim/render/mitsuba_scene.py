@@ -20,8 +20,8 @@ import numpy as np
 
 from scenes.scene import Scene
 from sim import backend
+from sim.geometry import Camera, Rig
 from sim.render.tuning import park_workers
-from sim.rig import Camera, Rig
 
 __all__ = ["MitsubaScene", "RayHits", "Triangles", "bsdf_dict", "sensor_dict", "to_world",
            "ambient_albedo", "AIR_IOR"]

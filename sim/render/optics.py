@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from sim.rig import Camera, Rig
+from sim.geometry import Camera, Rig
 
 
 class CameraArgs(NamedTuple):

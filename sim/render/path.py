@@ -22,9 +22,9 @@ import math
 
 import numpy as np
 
+from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.tuning import park_workers
-from sim.rig import Camera, Rig
 
 __all__ = ["CHUNK_LANES", "MAX_SPLIT", "first_hit_split", "lattice_generator", "path_term"]
 

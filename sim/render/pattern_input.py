@@ -7,8 +7,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from sim.geometry import Rig
 from sim.patterns import PatternSet, array_sha256
-from sim.rig import Rig
 
 __all__ = ["pattern_images", "binary_planes", "blurred", "patterns_meta"]
 

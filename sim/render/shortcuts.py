@@ -14,9 +14,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import RayHits, Triangles
 from sim.render.optics import camera_args, sub_offsets, surface_response, triangle_maps
-from sim.rig import Camera, Rig
 
 __all__ = ["PLANE", "CANDIDATES", "TRACED", "TriangleTables", "Shortcuts", "sample_shortcuts",
            "pixel_classes", "triangle_tables", "candidate_samples", "keep_seams"]

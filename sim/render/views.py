@@ -14,6 +14,7 @@ import numpy as np
 
 from scenes.scene import Scene
 from sim.capture import ViewGroundTruth
+from sim.geometry import Camera, Rig
 from sim.render.ground_truth import GroundTruthBuffers, view_ground_truth
 from sim.render.mitsuba_scene import MitsubaScene, RayHits
 from sim.render.optics import camera_args, projector_args, sub_offsets, view_cameras
@@ -26,7 +27,6 @@ from sim.render.transport import (
     sample_lookup,
     store_sample_means,
 )
-from sim.rig import Camera, Rig
 
 __all__ = ["ViewState", "trace_views", "trace_view"]
 

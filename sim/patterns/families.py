@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.codes import int_at_least
+from sim.patterns.codes import int_at_least
 
 #: ``PatternSet.family`` of the single-shot SNB image (``sim.patterns.single_shot_snb``).
 SINGLE_SHOT_FAMILY = "snb-single-shot"

@@ -1,13 +1,13 @@
-"""Projection patterns: projector images of the codings in :mod:`sim.codes`, the registry of
+"""Projection patterns: projector images of the codings in :mod:`sim.patterns.codes`, the registry of
 pattern families, and pattern sets that describe themselves.
 
 Projector images are float32 ``(T, H, W)`` in ``[0, 1]``: projector pixels, row 0 = top,
 column 0 = left as seen from the projector. Stripes are vertical (constant along y), stripe
 ``j`` covers columns ``j*stripe_px .. (j+1)*stripe_px - 1`` and the stripe codes of one period
 are tiled cyclically along x (stripe ``j`` shows code ``sequence[j % period]``; codes as in
-:mod:`sim.codes`, most significant bit in plane 0).
+:mod:`sim.patterns.codes`, most significant bit in plane 0).
 
-Families (:data:`FAMILIES`, the registry of :mod:`sim.pattern_families`: name ->
+Families (:data:`FAMILIES`, the registry of :mod:`sim.patterns.families`: name ->
 :class:`PatternFamily`; a new family is one builder returning :class:`StripeBits` plus one
 :func:`register_family` call, here, and then works in
 :func:`pattern_set`, :meth:`PatternSet.from_dict` and the ``activestereo`` commands):
@@ -46,7 +46,7 @@ from functools import cached_property
 import numpy as np
 
 from scenes.limits import check_memory
-from sim.codes import (
+from sim.patterns.codes import (
     MAX_SEQUENCE_LENGTH,
     debruijn_separator_codes,
     gray_code,
@@ -56,7 +56,7 @@ from sim.codes import (
     symbols_to_bitplanes,
     xor_codes,
 )
-from sim.pattern_families import (
+from sim.patterns.families import (
     FAMILIES,
     SINGLE_SHOT_FAMILY,
     FamilyParameter,
