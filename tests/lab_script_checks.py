@@ -10,7 +10,7 @@ import re
 import subprocess
 
 from experiments.cli import main
-from experiments.commands.lab import lab_environment, lab_process_args
+from experiments.cli.lab import lab_environment, lab_process_args
 from experiments.labs import get_lab
 from experiments.labs.common import RECORD
 from experiments.labs.source import solution_blocks

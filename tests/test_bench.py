@@ -12,9 +12,10 @@ import pytest
 
 import scenes
 import stereo
-from experiments import bench, compare, runner
 from experiments.cli import main
-from experiments.metrics import evaluate_disparity, evaluate_frames
+from experiments.evaluation.metrics import evaluate_disparity, evaluate_frames
+from experiments.harness import bench, compare
+from experiments.harness import point as runner
 from sim.geometry import Rig
 from sim.render import render_capture
 

@@ -433,9 +433,9 @@ class _Stop(Exception):
 
 
 def test_reproduce_no_cache_reaches_render_capture(monkeypatch, tmp_path):
-    import experiments.reproduce as reproduce_module
+    import experiments.paper.reproduce as reproduce_module
     from experiments.cli import build_parser
-    from experiments.commands import reproduce as command
+    from experiments.cli import reproduce as command
 
     seen = {}
 

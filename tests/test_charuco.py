@@ -1,4 +1,4 @@
-"""The ChArUco calibration target (experiments.calibration.CharucoTarget, detect_charuco) and
+"""The ChArUco calibration target (experiments.calibration.calibrate.CharucoTarget, detect_charuco) and
 the pipeline calibrated with it (`activestereo pipeline --target charuco`)."""
 
 import dataclasses
@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from experiments.calibration import (
+from experiments.calibration.calibrate import (
     CALIBRATION_SENSOR,
     CharucoTarget,
     board_poses,
@@ -17,8 +17,8 @@ from experiments.calibration import (
     render_board_views,
     true_corners,
 )
+from experiments.calibration.pipeline import run_pipeline
 from experiments.cli import main
-from experiments.pipeline import run_pipeline
 from sim.geometry import Camera, Rig
 
 # the small run: half size, 12 board poses (a ChArUco view gives 35 corners, each noisier than

@@ -69,14 +69,14 @@ def fake_engine(monkeypatch):
 @pytest.fixture(autouse=True)
 def _no_rendering(monkeypatch):
     """A case that got past its check must not render for a minute: it fails at once."""
-    import experiments.reproduce
+    import experiments.paper.reproduce
     import sim.render
 
     def refuse(*args, **kwargs):
         raise AssertionError("the case reached rendering")
 
     monkeypatch.setattr(sim.render, "render_capture", refuse)
-    monkeypatch.setattr(experiments.reproduce, "render_capture", refuse)
+    monkeypatch.setattr(experiments.paper.reproduce, "render_capture", refuse)
 
 
 def run_cli(argv, capsys):
@@ -362,7 +362,7 @@ def test_ctrl_c_while_matching(inputs, tmp_path, monkeypatch, capsys):
 
 def test_ctrl_c_while_writing_pattern_planes(tmp_path, monkeypatch, capsys):
     """Planes are written one by one: the line says the folder may be incomplete."""
-    from experiments.commands import patterns
+    from experiments.cli import patterns
 
     written = []
     real = patterns.write_png
@@ -386,12 +386,12 @@ def test_ctrl_c_while_writing_pattern_planes(tmp_path, monkeypatch, capsys):
     ["reproduce", "--scale", "0.25", "--out", "{out}"],
 ])
 def test_ctrl_c_elsewhere(command, inputs, tmp_path, monkeypatch, capsys):
-    import experiments.metrics
-    import experiments.reproduce
+    import experiments.evaluation.metrics
+    import experiments.paper.reproduce
     import sim.render
 
-    for module, name in ((experiments.metrics, "evaluate_disparity"),
-                         (sim.render, "render_capture"), (experiments.reproduce, "check_inputs")):
+    for module, name in ((experiments.evaluation.metrics, "evaluate_disparity"),
+                         (sim.render, "render_capture"), (experiments.paper.reproduce, "check_inputs")):
         monkeypatch.setattr(module, name, _raise(KeyboardInterrupt()))
     paths = {name: str(p) for name, p in inputs.items()}
     status, lines = run_cli([a.format(out=tmp_path / "out", **paths) for a in command], capsys)
@@ -404,7 +404,7 @@ def _allocate_too_much(*args, **kwargs):
 
 
 @pytest.mark.parametrize("command, target, hint", [
-    (["eval", "{ds}", "{est}"], "experiments.metrics.evaluate_disparity", "smaller"),
+    (["eval", "{ds}", "{est}"], "experiments.evaluation.metrics.evaluate_disparity", "smaller"),
     (["render", "wall", "--patterns", "snb", "--scale", "0.25", "--out", "{out}"],
      "sim.render.render_capture", "--scale"),
 ])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
-from experiments.commands import render as render_command
+from experiments.cli import render as render_command
 from sim.patterns import FAMILIES, PatternSet
 
 FAMILY_ARGS = {

@@ -1,4 +1,4 @@
-"""Seeded fuzz of the files a run leaves behind: stage files (experiments.stages) and dataset
+"""Seeded fuzz of the files a run leaves behind: stage files (experiments.harness.stages) and dataset
 folders (sim.dataset).
 
 Each case copies a fixture built once, damages one thing (a truncation, a flipped bit, a wrong
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.stages import StageStore
+from experiments.harness.stages import StageStore
 from sim import dataset as contract
 from sim.io import atomic_write_text, write_pfm
 

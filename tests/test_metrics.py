@@ -1,4 +1,4 @@
-"""experiments.metrics against hand computations and the definitions in evaluation.md."""
+"""experiments.evaluation.metrics against hand computations and the definitions in evaluation.md."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments.metrics import (
+from experiments.evaluation.metrics import (
     RunningDisparityStats,
     average_results,
     disparity_std_map,

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments.subpixel import subpixel_metrics
+from experiments.evaluation.subpixel import subpixel_metrics
 from scenes import load_scene
 from sim.geometry import Rig
 from sim.render import RenderSettings, render_clean
@@ -197,7 +197,7 @@ def test_default_optics_meet_the_subpixel_targets_on_a_slanted_plane_file(tmp_pa
     pixel-locked (its biases and flatness fail the same bounds)."""
     import yaml
 
-    from experiments.runner import slanted_wall
+    from experiments.harness.point import slanted_wall
     from scenes.builtin import builtin_spec
     from sim.patterns import pattern_set
     from sim.render import render_capture

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from experiments.penalty_plot import write_penalty_plot
+from experiments.paper.penalty_plot import write_penalty_plot
 from sim.patterns.penalty import CODINGS, alphabet_size, exponents, penalty
 
 RAYS = list(range(2, 300)) + [1000, 4096, 10007]

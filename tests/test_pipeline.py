@@ -1,5 +1,5 @@
-"""The calibration target and the pipeline on an unrectified rig (experiments.calibration,
-experiments.pipeline, `activestereo pipeline`)."""
+"""The calibration target and the pipeline on an unrectified rig (experiments.calibration.calibrate,
+experiments.calibration.pipeline, `activestereo pipeline`)."""
 
 import dataclasses
 import json
@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from experiments.calibration import (
+from experiments.calibration.calibrate import (
     CheckerBoard,
     board_poses,
     calibration_errors,
@@ -16,8 +16,7 @@ from experiments.calibration import (
     render_board_views,
     true_corners,
 )
-from experiments.cli import main
-from experiments.pipeline import (
+from experiments.calibration.pipeline import (
     rectified_truth,
     rectify_pair,
     run_pipeline,
@@ -25,6 +24,7 @@ from experiments.pipeline import (
     triangulate,
     write_pipeline,
 )
+from experiments.cli import main
 from sim.geometry import Camera, Rig
 from sim.sensor import SensorModel
 
@@ -221,7 +221,7 @@ def test_calibration_errors_of_the_truth_are_zero(n_coefficients):
     (k1 k2 p1 p2: k3 is 0, not k1 repeated)."""
     from dataclasses import replace
 
-    from experiments.calibration import CameraCalibration, StereoCalibration
+    from experiments.calibration.calibrate import CameraCalibration, StereoCalibration
 
     rig = Rig.verged_default(0.5)
     if n_coefficients == 4:

@@ -13,10 +13,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from experiments import report
-from experiments import reproduce as reproduce_module
 from experiments.cli import main
-from experiments.reproduce import ReproduceConfig, ReproduceIncomplete, reproduce
+from experiments.paper import report
+from experiments.paper import reproduce as reproduce_module
+from experiments.paper.reproduce import ReproduceConfig, ReproduceIncomplete, reproduce
 
 
 def _cell(correct: float, coverage: float = 1.0) -> dict:
@@ -87,7 +87,7 @@ def test_config_rejects_bad_settings():
 
 
 def test_required_windows_come_from_the_claims_and_fig9():
-    from experiments.figures import FIG9_ROWS
+    from experiments.paper.figures import FIG9_ROWS
 
     needs = report.required_wt_values()
     assert set(needs["the claims"]) == {report.SHORT_WT, report.GRAY_CLEAN_WT}
@@ -366,7 +366,7 @@ def test_a_full_disk_stops_the_later_stages(tmp_path):
     would fail the same way), and each says why."""
     import errno
 
-    from experiments.stages import StageStore
+    from experiments.harness.stages import StageStore
 
     stages = StageStore(tmp_path, {}, version=1, code="x")
     calls = []

@@ -1,8 +1,8 @@
-"""experiments.sweep, experiments.sweep_analysis and the ``sweep`` / ``plot`` commands.
+"""experiments.harness.sweep, experiments.paper.analyses and the ``sweep`` / ``plot`` commands.
 
 Most tests use a cheap, pure point function (``fake_*`` below, importable by spawned pool and
 Dask workers from this module) whose rows are computed again in the test as the reference;
-the last tests run the real :func:`experiments.runner.run_point` on tiny points.
+the last tests run the real :func:`experiments.harness.point.run_point` on tiny points.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from experiments import sweep, sweep_analysis
 from experiments.cli import main
+from experiments.harness import sweep
+from experiments.paper import analyses as sweep_analysis
 from sim.io import json_text
 
 HERE = Path(__file__).resolve().parent
@@ -268,7 +269,7 @@ def _child_script(out: Path, config: Path, jobs: int) -> str:
         import sys
         sys.path.insert(0, {str(HERE)!r})
         import test_sweep
-        from experiments import sweep
+        from experiments.harness import sweep
         config = sweep.load_sweep({str(config)!r})
         executor = sweep.PoolExecutor({jobs}, None) if {jobs} > 1 else None
         sweep.run_sweep(config, {str(out)!r}, api=test_sweep.FAKE, executor=executor)
@@ -580,7 +581,7 @@ TINY = """
 
 
 def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster, capsys):
-    from experiments.runner import run_point
+    from experiments.harness.point import run_point
 
     (tmp_path / "tiny.yaml").write_text(textwrap.dedent(TINY))
     assert main(["sweep", str(tmp_path / "tiny.yaml"), "--out", str(tmp_path / "pool"),
@@ -599,7 +600,7 @@ def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster
 def test_pool_executor_nested_with_keeps_one_pool():
     """A caller that opens the pool (bench_sweep warms its workers) and run_sweep's own
     ``with`` share one pool, which the outermost ``with`` closes."""
-    from experiments import sweep as sweep_module
+    from experiments.harness import sweep as sweep_module
 
     ex = sweep_module.PoolExecutor(1)
     with ex:
@@ -616,8 +617,8 @@ def test_shipped_sweeps_expand_into_valid_points_and_state_their_optics():
     ones), and the optics sweep renders through thin lenses."""
     from pathlib import Path
 
-    from experiments import runner
-    from experiments.sweep import expand, load_sweep
+    from experiments.harness import point as runner
+    from experiments.harness.sweep import expand, load_sweep
 
     folder = Path(__file__).resolve().parent.parent / "experiments" / "sweeps"
     optics = {}

@@ -1,5 +1,5 @@
-"""The materials experiment: depth-band regions and the signed bias of experiments.runner
-against brute-force pixel loops, and experiments.sweep_analysis's ``materials`` analysis on
+"""The materials experiment: depth-band regions and the signed bias of experiments.harness.point
+against brute-force pixel loops, and experiments.paper.analyses's ``materials`` analysis on
 made-up rows whose answers are known."""
 
 from __future__ import annotations
@@ -9,7 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from experiments import metrics, runner, sweep_analysis
+from experiments.evaluation import metrics
+from experiments.harness import point as runner
+from experiments.paper import analyses as sweep_analysis
 
 BANDS = [1.2, 1.45, 1.7, 1.8]
 

@@ -1,4 +1,4 @@
-"""experiments.visualize (colour maps, PNG figures) and experiments.pointcloud (PLY)."""
+"""experiments.evaluation.visualize (colour maps, PNG figures) and experiments.evaluation.pointcloud (PLY)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import matplotlib
 import numpy as np
 import pytest
 
-from experiments.pointcloud import disparity_to_ply, disparity_to_points, write_ply
-from experiments.visualize import (
+from experiments.evaluation.pointcloud import disparity_to_ply, disparity_to_points, write_ply
+from experiments.evaluation.visualize import (
     HOLE_RGB,
     NO_GT_RGB,
     colorize,

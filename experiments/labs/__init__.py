@@ -2,7 +2,7 @@
 window / temporal sweeps.
 
 ``LABS`` lists them; ``activestereo lab list | run N | export N`` is the command line
-(:mod:`experiments.commands.lab`), :mod:`experiments.labs.source` makes the teacher and
+(:mod:`experiments.cli.lab`), :mod:`experiments.labs.source` makes the teacher and
 student versions from the one source, :mod:`experiments.labs.common` is what every lab
 script shares and :mod:`experiments.labs.sweeps` holds the sweeps
 (``activestereo lab sweep window|temporal``).

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.runner import to_float  # noqa: F401 - the labs take it from here
+from experiments.harness.point import to_float  # noqa: F401 - the labs take it from here
 from sim.io import atomic_write_bytes, write_json
 
 ENV_SIZE = "ACTIVESTEREO_LAB_SIZE"
@@ -145,7 +145,7 @@ class Lab:
     def save(self, fig, name: str) -> Path:
         """Write ``fig`` as ``<out>/<name>.png`` and return its path; in a notebook the figure
         stays open so that it shows under the cell."""
-        from experiments.visualize import write_figure
+        from experiments.evaluation.visualize import write_figure
 
         if name.endswith(".png"):
             name = name[:-4]
@@ -204,7 +204,7 @@ def projector_patterns(rig, family: str, *, seed: int = 0):
     """The pattern set ``family`` for ``rig``'s projector with 4-px stripes (2.5 camera px at
     every depth) at any scale; "single-shot" is the one-image SNB (paper Fig. 6c) with
     bands of 2 projector px per bit."""
-    from experiments.runner import patterns_for_rig
+    from experiments.harness.point import patterns_for_rig
 
     return patterns_for_rig(family, rig, stripe_px=4, band_px=2, seed=seed)
 
@@ -213,7 +213,7 @@ def score(disparity: np.ndarray, gt, rig) -> dict:
     """ETH3D / Middlebury numbers (docs/evaluation.md) of a left disparity map (px) against
     the ground truth ``gt`` (a :class:`sim.capture.ViewGroundTruth`) over its evaluated
     mask; rates are fractions, ``correct`` = share of evaluated pixels within 1 px."""
-    from experiments.metrics import correct_fraction, evaluate_disparity
+    from experiments.evaluation.metrics import correct_fraction, evaluate_disparity
 
     res = evaluate_disparity(disparity, gt.disparity, gt.mask(), calib=rig.calib())["nonocc"]
     return {**res, "correct": correct_fraction(res)}

@@ -33,8 +33,8 @@ import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 
+from experiments.evaluation.visualize import colorize_disparity, colorize_error
 from experiments.labs.common import Lab, score, textured_scene, to_float
-from experiments.visualize import colorize_disparity, colorize_error
 from sim.geometry import Rig
 from sim.render import render_capture
 from sim.sensor import SensorModel

@@ -37,8 +37,8 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
+from experiments.evaluation.visualize import colorize_disparity
 from experiments.labs.common import Lab, score, textured_scene
-from experiments.visualize import colorize_disparity
 from sim.geometry import Rig
 from sim.render import render_capture
 from sim.sensor import SensorModel

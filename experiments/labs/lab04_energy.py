@@ -37,8 +37,8 @@ import itertools
 import matplotlib.pyplot as plt
 import numpy as np
 
+from experiments.evaluation.visualize import colorize_disparity, colorize_error
 from experiments.labs.common import Lab, score, textured_scene
-from experiments.visualize import colorize_disparity, colorize_error
 from sim.geometry import Rig
 from sim.render import render_capture
 from sim.sensor import SensorModel

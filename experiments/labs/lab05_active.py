@@ -33,8 +33,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import scenes
+from experiments.evaluation.visualize import colorize_disparity, colorize_error
 from experiments.labs.common import Lab, projector_patterns, score
-from experiments.visualize import colorize_disparity, colorize_error
 from sim.geometry import Rig
 from sim.render import render_capture
 from sim.sensor import SensorModel
@@ -120,7 +120,7 @@ for name, cap in captures.items():
     print(f"{name:8s} coverage {scores[name]['coverage']:6.1%}  correct "
           f"{scores[name]['correct']:6.1%}  bad-1 of the estimates {scores[name]['bad_1_0']:6.1%}"
           f"  window contrast median {np.median(contrast[name][evaluated]):.1f} DN")
-lab.check("correct_share is 1 - totbad_1_0 of experiments.metrics",
+lab.check("correct_share is 1 - totbad_1_0 of experiments.evaluation.metrics",
           all(abs(mine[n] - scores[n]["correct"]) < 1e-9 for n in captures),
           f"yours {mine}, metrics {({n: scores[n]['correct'] for n in captures})}")
 

@@ -42,8 +42,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import scenes
+from experiments.evaluation.visualize import colorize_disparity
 from experiments.labs.common import Lab, projector_patterns, score
-from experiments.visualize import colorize_disparity
 from sim.geometry import Rig
 from sim.patterns import codes, pattern_set
 from sim.patterns.uniqueness import analyze_uniqueness, window_codewords
@@ -186,7 +186,8 @@ for name, ps in full.items():
     rep = analyze_uniqueness(ps, window_x=5, w_t=3, search_range=RANGE, unit="px")
     lab.check(f"count_repeats agrees with sim.patterns.uniqueness for {name} (5 px x 3 frames)",
               count_repeats(cw, RANGE) == rep.repeating_per_phase[0],
-              f"yours {count_repeats(cw, RANGE)}, sim.patterns.uniqueness {rep.repeating_per_phase[0]}")
+              f"yours {count_repeats(cw, RANGE)}, "
+              f"sim.patterns.uniqueness {rep.repeating_per_phase[0]}")
 
 repeats = {name: [analyze_uniqueness(ps, window_x=5, w_t=wt, search_range=RANGE,
                                      unit="px").n_repeating for wt in range(1, 8)]

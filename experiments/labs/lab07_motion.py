@@ -32,8 +32,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import scenes
+from experiments.evaluation.visualize import colorize_disparity, colorize_error
 from experiments.labs.common import Lab, projector_patterns
-from experiments.visualize import colorize_disparity, colorize_error
 from sim.geometry import Rig
 from sim.render import render_capture
 from stereo import spacetime_sequence

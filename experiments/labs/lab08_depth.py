@@ -34,9 +34,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import scenes
+from experiments.evaluation.metrics import disparity_std_map
+from experiments.evaluation.pointcloud import disparity_to_points, render_points, write_ply
 from experiments.labs.common import Lab, projector_patterns, score
-from experiments.metrics import disparity_std_map
-from experiments.pointcloud import disparity_to_points, render_points, write_ply
 from sim.geometry import Rig
 from sim.render import render_capture
 from stereo import spacetime_match
@@ -196,7 +196,7 @@ lab.check("twice the baseline hides more of the scene from the right camera",
 # %% [markdown]
 # ## Exercise 3: a point cloud and a plane
 #
-# `experiments.pointcloud.disparity_to_points` back-projects a disparity map: X = (x - cx)
+# `experiments.evaluation.pointcloud.disparity_to_points` back-projects a disparity map: X = (x - cx)
 # Z / f, Y = (y - cy) Z / f. On the `wall` scene (a plane exactly 1.5 m in front of the
 # camera) the points should lie on the plane z = 1.5. Write `fit_plane(points)`: the unit
 # normal n and the offset c of the least-squares plane n . p = c (hint: the normal is the

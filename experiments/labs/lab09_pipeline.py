@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import scenes
-from experiments.calibration import (
+from experiments.calibration.calibrate import (
     CheckerBoard,
     board_poses,
     calibrate_rig,
@@ -47,8 +47,7 @@ from experiments.calibration import (
     detect_corners,
     render_board_views,
 )
-from experiments.labs.common import Lab, projector_patterns, to_float
-from experiments.pipeline import (
+from experiments.calibration.pipeline import (
     TARGETS,
     error_budget,
     rectified_truth,
@@ -56,7 +55,8 @@ from experiments.pipeline import (
     score_depth,
     triangulate,
 )
-from experiments.visualize import colorize_disparity, colorize_error
+from experiments.evaluation.visualize import colorize_disparity, colorize_error
+from experiments.labs.common import Lab, projector_patterns, to_float
 from sim.geometry import Rig
 from sim.render import RenderSettings, render_capture
 from stereo import spacetime_match
@@ -213,7 +213,7 @@ expected = {"focal_left": errors["left"]["focal_error_percent"],
             "baseline": errors["baseline_error_percent"],
             "principal_left": errors["left"]["principal_point_error_px"],
             "principal_right": errors["right"]["principal_point_error_px"]}
-lab.check("calibration_summary agrees with experiments.calibration.calibration_errors",
+lab.check("calibration_summary agrees with experiments.calibration.calibrate.calibration_errors",
           all(abs(summary[k] - v) < 1e-9 for k, v in expected.items()),
           f"yours {summary}, expected {expected}")
 for cam in ("left", "right"):
@@ -253,7 +253,7 @@ print(", ".join(f"{k} {v:+.3f} {'px' if k.startswith('principal') else '%'}"
 def true_correspondences(z):
     """(world (N, 3) m, raw left px (N, 2), raw right px (N, 2)) of the points on a 16 x 12
     grid of left pixels at camera-z depth ``z`` (m) that the right camera sees (the grid of
-    ``experiments.pipeline.error_budget``)."""
+    ``experiments.calibration.pipeline.error_budget``)."""
     xs, ys = (a.ravel() for a in np.meshgrid(np.linspace(0.08 * (W - 1), 0.92 * (W - 1), 16),
                                              np.linspace(0.08 * (H - 1), 0.92 * (H - 1), 12)))
     world = rig.left.backproject(xs, ys, np.full(xs.shape, float(z)))
@@ -579,7 +579,7 @@ for rel in (0.01, 0.02, 0.03):
     whole = {row["group"]: row for row in error_budget(rig, with_baseline(rel))}["all"]
     same = max(abs(whole["depth_mean_m"][str(zz)] - c) for zz, c in
                zip(DEPTHS, curves[("baseline", rel)], strict=True))
-    lab.check(f"your measurement (baseline +{rel:.0%}) is experiments.pipeline.error_budget's",
+    lab.check(f"your measurement (baseline +{rel:.0%}) is experiments.calibration.pipeline.error_budget's",
               same < 1e-9, f"largest difference {same:.3g} m")
 for delta in (1.0, 2.0, 3.0):
     believed = with_right_cx(delta)

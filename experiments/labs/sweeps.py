@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.metrics import evaluate_disparity
-from experiments.runner import WARM_UP_ROWS
-from experiments.visualize import colorize_disparity, write_figure
+from experiments.evaluation.metrics import evaluate_disparity
+from experiments.evaluation.visualize import colorize_disparity, write_figure
+from experiments.harness.point import WARM_UP_ROWS
 from sim.dataset import load_dataset
 from sim.io import atomic_write_text
 from stereo import block_match, spacetime_match

@@ -8,7 +8,7 @@ description: >-
   scored per depth band, camera z) with path-traced light (max_depth 5, 512 paths per pixel:
   about 1.3 DN of Monte Carlo noise at scale 0.5), and `corner` again with direct light only
   (no interreflection) as the control. Scale 0.5 with 4-px stripes (2.5 camera px, as the
-  full-size rig's defaults). experiments.sweep_analysis (`--analysis materials`) tabulates and
+  full-size rig's defaults). experiments.paper.analyses (`--analysis materials`) tabulates and
   decides.
   Sharp optics (ideal pinholes): the shipped results were computed so, before thin-lens
   optics became the default.

@@ -7,7 +7,7 @@ description: >-
   `wall` turned 0, 45 and 70 degrees; space-time SNB (w_t = 3) at the same placements as the
   control. Scale 0.5 with 4-px stripes: stripes and bands have the camera-pixel sizes of the
   full-size rig's defaults (2.5 and 1.25 camera px at stripe_px 4 and band_px 2).
-  experiments.sweep_analysis scores the sideways-facing surfaces.
+  experiments.paper.analyses scores the sideways-facing surfaces.
   Sharp optics (ideal pinholes): the shipped results were computed so, before thin-lens
   optics became the default.
 fixed:

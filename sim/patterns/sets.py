@@ -1,5 +1,5 @@
-"""Projection patterns: projector images of the codings in :mod:`sim.patterns.codes`, the registry of
-pattern families, and pattern sets that describe themselves.
+"""Pattern sets: projector images of the codings in :mod:`sim.patterns.codes`, the registered
+families, and pattern sets that describe themselves.
 
 Projector images are float32 ``(T, H, W)`` in ``[0, 1]``: projector pixels, row 0 = top,
 column 0 = left as seen from the projector. Stripes are vertical (constant along y), stripe

@@ -1,0 +1,72 @@
+"""`activestereo bench`: run a regression benchmark suite (accuracy and speed) to JSON."""
+
+from __future__ import annotations
+
+import sys
+
+HELP = "run a benchmark suite: render, match with every engine, score and time (JSON results)"
+
+
+def add_arguments(parser):
+    from experiments.harness.bench import suite_names
+
+    parser.add_argument("suite", nargs="?", default=None,
+                        help=f"a shipped suite ({', '.join(suite_names())}) or a suite YAML "
+                             "file (format: docs/benchmarks.md)")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="results JSON to write (atomically); compare two with "
+                             "activestereo compare")
+    parser.add_argument("--markdown", default=None, metavar="FILE",
+                        help="also write the summary table as Markdown here")
+    parser.add_argument("--history", default=None, metavar="FILE.jsonl",
+                        help="append this run's headline numbers to a JSONL history and plot "
+                             "it over the commits (FILE.png beside it)")
+    parser.add_argument("--list", action="store_true",
+                        help="list the shipped suites and exit")
+    parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from experiments.cli.common import output_file, writing
+    from experiments.harness import bench
+    from sim.io import atomic_write_text, write_json
+
+    if args.list:
+        for name in bench.suite_names():
+            suite = bench.load_suite(name)
+            print(f"{name}: {len(suite['cases'])} cases x {len(suite['engines'])} engines, "
+                  f"{suite['repeats']} timed runs each; {suite['description'].strip()}")
+        return 0
+    if args.suite is None:
+        raise ValueError("pass a suite: one of " + ", ".join(bench.suite_names())
+                         + " or a YAML file (or --list)")
+    if args.out is None:
+        raise ValueError("pass --out FILE.json for the results")
+    output_file("--out", args.out, "results.json")
+    if args.markdown:
+        output_file("--markdown", args.markdown, "results.md")
+    if args.history:
+        output_file("--history", args.history, "history.jsonl")
+    suite = bench.load_suite(args.suite)  # every point checked before any work
+    log = (lambda *a, **k: None) if args.quiet else (
+        lambda text: print(text, file=sys.stderr, flush=True))
+    record = bench.run_suite(suite, cache=not args.no_cache, progress=not args.quiet, log=log)
+    with writing("--out", args.out):
+        write_json(args.out, record)
+    table = bench.summary_markdown(record)
+    print(table, end="")
+    print(f"wrote {args.out} ({record['elapsed_s']:.1f} s)")
+    if args.markdown:
+        with writing("--markdown", args.markdown):
+            atomic_write_text(args.markdown, table)
+        print(f"wrote {args.markdown}")
+    if args.history:
+        history = Path(args.history)
+        with writing("--history", history):
+            bench.append_history(history, record)
+            png = bench.plot_history(history, history.with_suffix(".png"))
+        print(f"appended to {history}; plotted {png}")
+    return 0

@@ -1,0 +1,45 @@
+"""`activestereo compare`: compare two bench results; exit status 1 on a regression."""
+
+from __future__ import annotations
+
+HELP = "compare two bench results: every change, exit status 1 on a regression"
+
+REGRESSION = 1  # the exit status of a regression (0: none; 2: bad input)
+
+
+def add_arguments(parser):
+    parser.add_argument("new", help="results JSON of the run to check (activestereo bench)")
+    parser.add_argument("baseline", help="results JSON to compare against")
+    parser.add_argument("--tolerances", default=None, metavar="FILE",
+                        help="YAML/JSON with accuracy: {metric: absolute tolerance}, speed: "
+                             "{ratio: relative tolerance, references: [...]}, regions: [...] "
+                             "(defaults: docs/benchmarks.md)")
+    parser.add_argument("--markdown", default=None, metavar="FILE",
+                        help="also write the report as Markdown (for a pull request) here")
+    parser.add_argument("--all", action="store_true",
+                        help="list every compared number, not only those that changed")
+
+
+def run(args) -> int:
+    from experiments.cli.common import input_file, output_file, writing
+    from experiments.harness import compare as cmp
+    from sim.io import atomic_write_text
+
+    new_path = input_file(args.new, "results JSON")
+    base_path = input_file(args.baseline, "baseline results JSON")
+    if args.markdown:
+        output_file("--markdown", args.markdown, "compare.md")
+    tol = cmp.load_tolerances(args.tolerances and input_file(args.tolerances, "tolerances"))
+    new, base = cmp.load_results(new_path), cmp.load_results(base_path)
+    changes = cmp.compare(new, base, tol)
+    print(cmp.changes_text(changes, everything=args.all), end="")
+    if new.get("machine", {}).get("cores") != base.get("machine", {}).get("cores"):
+        print(f"note: speed not compared: {new.get('machine', {}).get('cores')} cores against "
+              f"{base.get('machine', {}).get('cores')} in the baseline")
+    if args.markdown:
+        with writing("--markdown", args.markdown):
+            atomic_write_text(args.markdown, cmp.changes_markdown(
+                changes, new_name=new_path.name, base_name=base_path.name,
+                everything=args.all))
+        print(f"wrote {args.markdown}")
+    return REGRESSION if any(c.regression for c in changes) else 0

@@ -1,0 +1,355 @@
+"""`activestereo lab`: the teaching labs (list, run, export as a notebook) and the window /
+temporal sweeps."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+from experiments.cli.argument_types import from_parser, non_negative_int, positive_int
+from experiments.cli.common import (
+    ENVIRONMENT,
+    CommandError,
+    input_folder,
+    output_file,
+    output_folder,
+    reading,
+    writing,
+)
+
+HELP = ("the teaching labs: list them, run one headless (checking its exercises), export one "
+        "as a notebook (teacher or student version); the window and temporal sweeps")
+
+SIZES = ("test", "class")
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    """"3,5,9" -> (3, 5, 9): odd integers >= 1."""
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        values = ()
+    if not values or any(v < 1 or v % 2 == 0 for v in values):
+        raise ValueError(f"must be comma-separated odd window sizes >= 1 like 3,5,9, got "
+                         f"{text!r}")
+    return values
+
+
+def _names(text: str) -> tuple[str, ...]:
+    values = tuple(v.strip() for v in text.split(",") if v.strip())
+    if not values:
+        raise ValueError(f"must be comma-separated names like sad,census, got {text!r}")
+    return values
+
+
+def _window_2d(text: str) -> tuple[int, int]:
+    try:
+        parts = tuple(int(p) for p in text.lower().split("x"))
+    except ValueError:
+        parts = ()
+    if len(parts) != 2 or any(p < 1 or p % 2 == 0 for p in parts):
+        raise ValueError(f"must look like 5x3 (odd x by odd y, px), got {text!r}")
+    return parts
+
+
+def add_arguments(parser) -> None:
+    from experiments.labs import LABS
+
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.description = textwrap.fill(HELP, 88)
+    listing = "\n".join(f"  {i.number}  {i.title}" + ("" if i.available else
+                                                      f" (not yet available: needs {i.needs})")
+                        for i in LABS)
+    parser.epilog = (f"labs:\n{listing}\n\nexamples:\n"
+                     "  activestereo lab list\n"
+                     "  activestereo lab run 1 --size test --out lab-output/lab01\n"
+                     "  activestereo lab export 1 --student --out lab01_student.ipynb\n"
+                     "  activestereo lab sweep window data/table-snb --out sweeps/\n"
+                     "  activestereo lab sweep temporal data/static-snb data/static-gray "
+                     "--max-wt 6 --out sweeps/")
+    actions = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
+    actions.add_parser("list", help="the labs, what each teaches, and which are available",
+                       description="the labs, what each teaches, and which are available")
+
+    run = actions.add_parser(
+        "run", help="run lab N headless: its exercises' checks and figures",
+        description="Run lab N's teacher version headless (a separate Python process, "
+                    "matplotlib's Agg backend) and report the checks that passed. Its figures, "
+                    "lab.json (the checks and figures) and run.log (everything it printed) go "
+                    "to --out.")
+    run.add_argument("number", type=positive_int, metavar="N", help="the lab's number (lab list)")
+    run.add_argument("--size", choices=SIZES, default="class",
+                     help="image sizes: 'test' (small, seconds) or 'class' (the classroom's, "
+                          "default)")
+    run.add_argument("--out", default=None, metavar="DIR",
+                     help="folder for the figures (default lab-output/<lab>, created)")
+
+    export = actions.add_parser(
+        "export", help="write lab N as a notebook (.ipynb) or percent script (.py)",
+        description="Write lab N as a Jupyter notebook (--out FILE.ipynb, no outputs) or as "
+                    "a jupytext percent-format script (--out FILE.py): the teacher's version "
+                    "with the answers, or with --student the version without them (each answer "
+                    "replaced by '# YOUR CODE HERE' and a placeholder that makes its check "
+                    "fail with a message naming the exercise).")
+    export.add_argument("number", type=positive_int, metavar="N", help="the lab's number")
+    export.add_argument("--student", action="store_true",
+                        help="the student version (no answers)")
+    export.add_argument("--out", default=None, metavar="FILE",
+                        help="output .ipynb or .py (default <lab>.ipynb or <lab>_student.ipynb "
+                             "in the current folder)")
+
+    sweep = actions.add_parser(
+        "sweep", help="window or temporal-window sweeps of one or more datasets",
+        description="Sweep the window of block stereo ('window') or the temporal window of "
+                    "space-time stereo ('temporal') on dataset folders; several datasets "
+                    "(e.g. two patterns) are overlaid on one plot.")
+    kinds = sweep.add_subparsers(dest="sweep", required=True, metavar="KIND")
+    w = kinds.add_parser(
+        "window", help="block stereo: every window size x matching cost",
+        description="Block stereo (L/R check 1 px, sub-pixel) on one frame of each dataset for "
+                    "every square window and cost. Writes NAME.csv (one row per dataset, cost "
+                    "and window: time in ms after a warm-up call, coverage, bad-1/2, RMS, "
+                    "average error, totbad-1 of the evaluated mask), NAME.png (coverage and "
+                    "bad-1 against the window, titled with the datasets and fixed settings) and "
+                    "NAME_maps.png (ground truth and the disparity map of every setting).")
+    t = kinds.add_parser(
+        "temporal", help="space-time stereo: temporal window w_t = 1 .. --max-wt",
+        description="Space-time stereo (window WxH x w_t, L/R check 1 px, sub-pixel) on frames "
+                    "0..w_t-1 of each dataset for w_t = 1 .. --max-wt, scored against frame "
+                    "0's ground truth; every dataset needs at least --max-wt frames. Writes "
+                    "NAME.csv, NAME.png and NAME_maps.png as 'window' does.")
+    for p in (w, t):
+        p.add_argument("datasets", nargs="+", metavar="DATASET",
+                       help="dataset folder(s) with ground truth (activestereo render); two or "
+                            "more are overlaid on one plot")
+        p.add_argument("--out", required=True, metavar="DIR",
+                       help="output folder (created)")
+        p.add_argument("--max-disp", type=positive_int, default=None, metavar="N",
+                       help="disparities d < N are searched (default: calib.txt ndisp)")
+    w.add_argument("--windows", type=from_parser(_int_list), default=(3, 5, 7, 9, 11, 15),
+                   metavar="LIST",
+                   help="odd square window sizes in px (default 3,5,7,9,11,15)")
+    w.add_argument("--costs", type=from_parser(_names), default=("sad", "ssd", "zncc", "census"),
+                   metavar="LIST",
+                   help="matching costs (default sad,ssd,zncc,census; census fits windows of "
+                        "at most 65 pixels, larger ones are skipped)")
+    w.add_argument("--frame", type=non_negative_int, default=0, metavar="F",
+                   help="the frame matched (default 0)")
+    w.add_argument("--name", default="window_sweep", help="file name stem (window_sweep)")
+    t.add_argument("--max-wt", type=positive_int, default=7, metavar="N",
+                   help="largest temporal window in frames (default 7); the datasets need "
+                        "that many frames")
+    t.add_argument("--window", type=from_parser(_window_2d), default=(5, 3), metavar="WxH",
+                   help="spatial window WxH in px (default 5x3, the paper's)")
+    t.add_argument("--cost", default="sad", metavar="NAME",
+                   help="matching cost (default sad, the paper's)")
+    t.add_argument("--name", default="temporal_sweep", help="file name stem (temporal_sweep)")
+
+
+# ---------------------------------------------------------------------------------------------
+# list
+# ---------------------------------------------------------------------------------------------
+
+def _list() -> int:
+    from experiments.labs import LABS
+
+    width = max(len(i.title) for i in LABS)
+    print(f"{'lab':>3}  {'title':<{width}}  what it teaches")
+    for i in LABS:
+        what = i.teaches if i.available else f"not yet available (needs {i.needs}): {i.teaches}"
+        print(f"{i.number:>3}  {i.title:<{width}}  {what}")
+    print("run one: activestereo lab run N [--size test|class] [--out DIR]; as a notebook: "
+          "activestereo lab export N [--student] [--out FILE.ipynb]")
+    return 0
+
+
+def _available_lab(number: int):
+    from experiments.labs import LABS, get_lab
+
+    info = get_lab(number)
+    if not info.available:
+        ready = ", ".join(str(i.number) for i in LABS if i.available)
+        raise CommandError(f"lab {number} ({info.title}) is not yet available: it needs "
+                           f"{info.needs}; run one of {ready}")
+    return info
+
+
+# ---------------------------------------------------------------------------------------------
+# run
+# ---------------------------------------------------------------------------------------------
+
+#: how a lab script is started: as __main__ through runpy, so that neither the script's own
+#: folder (its sibling modules would shadow top-level names) nor the current one is on
+#: sys.path
+_RUNNER = ("import runpy, sys; sys.path = [p for p in sys.path if p]; sys.argv = sys.argv[1:]; "
+           "runpy.run_path(sys.argv[0], run_name='__main__')")
+
+
+def lab_process_args(script: str | os.PathLike) -> list[str]:
+    """The argv that runs a lab script headless with this Python."""
+    return [sys.executable, "-u", "-c", _RUNNER, str(script)]
+
+
+def lab_environment(size: str, out: str | os.PathLike) -> dict:
+    """os.environ for a headless lab run: its size and output folder, matplotlib's Agg
+    backend, and this checkout first on PYTHONPATH."""
+    from experiments.labs.common import ENV_OUT, ENV_SIZE
+
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, MPLBACKEND="Agg")
+    env[ENV_SIZE] = size
+    env[ENV_OUT] = str(out)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
+    return env
+
+
+def _last_error_line(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return lines[-1] if lines else "it printed nothing on stderr"
+
+
+def _run(args) -> int:
+    from experiments.labs.common import RECORD
+    from sim.io import atomic_write_text
+
+    info = _available_lab(args.number)
+    out = output_folder("--out", args.out or Path("lab-output") / info.slug)
+    out.mkdir(parents=True, exist_ok=True)
+    record_path = out / RECORD
+    record_path.unlink(missing_ok=True)  # a previous run's record must not pass for this one
+    print(f"lab {info.number}: {info.title} (size {args.size}; figures into {out})", flush=True)
+    t0 = time.perf_counter()
+    printed: list[str] = []
+    with tempfile.TemporaryFile("w+", encoding="utf-8") as err:
+        with subprocess.Popen(lab_process_args(info.path), stdout=subprocess.PIPE, stderr=err,
+                              text=True, env=lab_environment(args.size, out)) as proc:
+            try:
+                for line in proc.stdout:
+                    printed.append(line)
+                    print(f"  {line}", end="", flush=True)
+                status = proc.wait()
+            except BaseException:  # Ctrl-C (the lab got it too) or a closed stdout
+                proc.kill()
+                raise
+        err.seek(0)
+        stderr = err.read()
+    seconds = time.perf_counter() - t0
+    log = out / "run.log"
+    with writing("--out", log):
+        atomic_write_text(log, "".join(printed) + ("\n--- stderr ---\n" + stderr
+                                                    if stderr else ""))
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        record = {}
+    passed = record.get("checks_passed", [])
+    if status != 0 or record.get("status") != "passed":
+        why = record.get("error") or _last_error_line(stderr)
+        raise CommandError(f"lab {info.number} failed after {len(passed)} passed checks "
+                           f"(exit status {status}): {why}; the whole output is in {log}",
+                           ENVIRONMENT)
+    figures = record.get("figures", [])
+    print(f"lab {info.number} passed: all {len(passed)} checks; {len(figures)} figures in {out} "
+          f"({', '.join(figures)}); {seconds:.1f} s; log {log}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# export
+# ---------------------------------------------------------------------------------------------
+
+def _export(args) -> int:
+    from experiments.labs.source import notebook_json, student_text, teacher_text
+    from sim.io import atomic_write_text
+
+    info = _available_lab(args.number)
+    default = f"{info.slug}{'_student' if args.student else ''}.ipynb"
+    out = Path(args.out or default)
+    if out.is_dir():
+        output_file("--out", out, default)  # "is a folder; pass a file path such as ..."
+    if out.suffix.lower() not in (".ipynb", ".py"):
+        raise CommandError(f"--out {out}: pass a file ending in .ipynb (a notebook) or .py (a "
+                           "percent-format script)")
+    output_file("--out", out, default)
+    with reading(info.path):
+        text = info.path.read_text(encoding="utf-8")
+    version = student_text(text, info.path.name) if args.student else teacher_text(
+        text, info.path.name)
+    body = notebook_json(version) if out.suffix.lower() == ".ipynb" else version
+    with writing("--out", out):
+        atomic_write_text(out, body)
+    kind = "student version (no answers)" if args.student else "teacher version (answers)"
+    form = "notebook" if out.suffix.lower() == ".ipynb" else "percent-format script"
+    print(f"wrote {out}: lab {info.number} ({info.title}), {kind}, as a {form}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# sweep
+# ---------------------------------------------------------------------------------------------
+
+def _print_rows(rows: list[dict]) -> None:
+    for r in rows:
+        print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in r.items()))
+
+
+def _sweep(args) -> int:
+    import stereo
+    from experiments.labs import sweeps as lib
+    from sim.dataset import load_dataset
+
+    costs = args.costs if args.sweep == "window" else (args.cost,)
+    for cost in costs:
+        if cost not in stereo.COSTS:
+            option = "--costs" if args.sweep == "window" else "--cost"
+            raise CommandError(f"unknown {option} {cost!r}; pass one of "
+                               f"{', '.join(stereo.COSTS)}")
+    for path in args.datasets:
+        input_folder(path, "dataset")
+    out = output_folder("--out", args.out)
+    loaded = []
+    for path in args.datasets:
+        with reading(path):
+            frames = args.frame + 1 if args.sweep == "window" else None
+            loaded.append(load_dataset(path, frames=frames, require_gt=True))
+    if args.sweep == "temporal":
+        for ds in loaded:
+            if ds.n_frames < args.max_wt:
+                raise CommandError(
+                    f"--max-wt {args.max_wt} needs {args.max_wt} frames, but {ds.path} has "
+                    f"{ds.n_frames}; pass --max-wt {ds.n_frames} or less, or render the "
+                    f"dataset with more frames (activestereo render ... --frames "
+                    f"{args.max_wt})")
+    results = []
+    for ds in loaded:
+        if args.sweep == "window":
+            results.append(lib.window_sweep(ds, args.windows, costs, max_disp=args.max_disp,
+                                            frame=args.frame))
+        else:
+            results.append(lib.temporal_sweep(ds, args.max_wt, args.window, cost=args.cost,
+                                              max_disp=args.max_disp))
+    with writing("--out", out, whole=False):
+        paths = lib.write_sweep(results, out, args.name)
+    _print_rows([r for s in results for r in s.rows])
+    print("times: one call after a warm-up call with the same settings (numba's first call "
+          "compiles or loads its kernels)")
+    print(f"wrote {paths['csv']}, {paths['png']} and {paths['maps']}")
+    return 0
+
+
+def run(args) -> int:
+    if args.action == "list":
+        return _list()
+    if args.action == "run":
+        return _run(args)
+    if args.action == "export":
+        return _export(args)
+    return _sweep(args)

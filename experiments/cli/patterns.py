@@ -1,0 +1,142 @@
+"""`activestereo patterns`: write a pattern set as exact binary PNGs plus a JSON description."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from experiments.cli.argument_types import integer, positive_int
+from sim.io import write_json, write_png
+from sim.patterns import (
+    FAMILIES,
+    FamilyParameter,
+    PatternSet,
+    get_family,
+    pattern_set,
+    single_shot_snb,
+)
+
+HELP = "write a projector pattern set (binary 8-bit PNG per plane + patterns.json)"
+
+_PLANE_RE = re.compile(r"^plane_(\d+)\.png$")
+
+
+def family_parameters() -> dict[str, list[tuple[str, FamilyParameter]]]:
+    """Every registered family parameter: name -> [(family name, its declaration), ...]."""
+    by_name: dict[str, list[tuple[str, FamilyParameter]]] = {}
+    for family in FAMILIES.values():
+        for p in family.parameters:
+            by_name.setdefault(p.name, []).append((family.name, p))
+    return by_name
+
+
+def family_help() -> str:
+    """Help text of the family argument: every registered family with its description."""
+    return "pattern family: " + "; ".join(
+        f"{f.name} = {f.description}" for f in FAMILIES.values()).replace("%", "%%")
+
+
+def _parameter_help(uses: list[tuple[str, FamilyParameter]]) -> str:
+    """'fam1, fam2: help; fam3: other help' for one parameter shared by several families."""
+    by_help: dict[str, list[str]] = {}
+    for family, p in uses:
+        by_help.setdefault(p.help, []).append(family)
+    text = "; ".join(f"{', '.join(fams)}: {h}" for h, fams in by_help.items())
+    return text.replace("%", "%%")
+
+
+def add_pattern_arguments(parser) -> None:
+    """Options shared by `patterns` and `uniqueness` that choose a pattern set: the family,
+    the projector, and one option per registered family parameter (default: the family's)."""
+    parser.add_argument("family", choices=list(FAMILIES), help=family_help())
+    parser.add_argument("--width", type=positive_int, default=1024,
+                        help="projector width px (1024)")
+    parser.add_argument("--height", type=positive_int, default=768,
+                        help="projector height px (768)")
+    parser.add_argument("--stripe-px", type=positive_int, default=4,
+                        help="stripe width in projector px (4)")
+    for name, uses in family_parameters().items():
+        flag = uses[0][1].cli_flag
+        minimum = min(p.minimum for _, p in uses)  # a family's own maximum is its check's
+        parser.add_argument(flag, dest=name, type=integer(minimum=minimum), default=None,
+                            metavar=flag[2:].replace("-", "_").upper(), help=_parameter_help(uses))
+    parser.add_argument("--single-shot", action="store_true",
+                        help="snb only: one image with each stripe's bits stacked in y bands")
+    parser.add_argument("--band-px", type=positive_int, default=2,
+                        help="single-shot: rows per bit band (2)")
+
+
+def build_patterns(args) -> PatternSet:
+    """The PatternSet the shared options describe."""
+    family = get_family(args.family)
+    by_name = family_parameters()
+    given = {n: getattr(args, n) for n in by_name if getattr(args, n, None) is not None}
+    flag = {n: uses[0][1].cli_flag for n, uses in by_name.items()}
+    if args.single_shot:
+        if args.family != "snb":
+            raise ValueError(f"--single-shot is only for the snb family, not {args.family}")
+        extra = [flag[n] for n in given if n not in ("k", "seed")]
+        if extra:
+            raise ValueError(f"--single-shot takes no {' / '.join(extra)}; it takes --k and "
+                             "--band-px")
+        return single_shot_snb(width=args.width, height=args.height, stripe_px=args.stripe_px,
+                               band_px=args.band_px, **({"k": given["k"]} if "k" in given else {}))
+    for n in given:
+        if n != "seed" and n not in family.parameter_names:
+            users = ", ".join(fam for fam, _ in by_name[n])
+            raise ValueError(f"{flag[n]} does not apply to {family.name} (only to {users}); "
+                             "leave it out")
+    return pattern_set(family.name, width=args.width, height=args.height,
+                       stripe_px=args.stripe_px, **given)
+
+
+def add_arguments(parser) -> None:
+    add_pattern_arguments(parser)
+    parser.add_argument("--out", required=True, help="output folder")
+
+
+def describe(ps: PatternSet, plane_files: list[str]) -> dict:
+    """JSON-ready description of a written pattern set (``PatternSet.from_dict`` reads it)."""
+    return {
+        "family": ps.family,
+        "params": ps.params,
+        "planes": plane_files,
+        "n_stripes": ps.n_stripes,
+        "sequence": None if ps.sequence is None else ps.sequence.tolist(),
+        "codewords": ["".join(str(int(b)) for b in cw) for cw in ps.codewords],
+        "codeword_bits": ("y bands, top band first" if ps.params.get("single_shot")
+                          else "plane_00 first"),
+        "pixel_values": "0 = dark, 255 = lit",
+        "parameters": ps.parameters,
+        "n_patterns": ps.n_frames,
+        "shape": list(ps.images.shape),
+        "sha256": ps.sha256,
+    }
+
+
+def run(args) -> int:
+    from experiments.cli.common import output_folder, writing
+
+    out = output_folder("--out", args.out)
+    ps = build_patterns(args)
+    with writing("--out", out, whole=False):  # plane by plane: Ctrl-C is said to leave a mix
+        out.mkdir(parents=True, exist_ok=True)
+        files = []
+        for t, img in enumerate(ps.images):
+            name = f"plane_{t:02d}.png"
+            write_png(out / name, (img > 0.5).astype(np.uint8) * np.uint8(255))
+            files.append(name)
+        stale = [p for p in out.iterdir()
+                 if (m := _PLANE_RE.match(p.name)) and int(m.group(1)) >= len(files)]
+        for p in stale:
+            p.unlink()
+        write_json(out / "patterns.json", describe(ps, files))
+    h, w = ps.images.shape[1:]
+    period = ps.params.get("period_stripes")
+    print(f"wrote {len(files)} plane(s) {files[0]}..{files[-1]} ({ps.family}, {w}x{h} px, "
+          f"stripe {ps.stripe_px} px, {ps.n_stripes} stripes, period {period} stripes) "
+          f"and patterns.json to {out}")
+    if stale:
+        print(f"removed {len(stale)} stale plane file(s) from an earlier, larger set")
+    return 0

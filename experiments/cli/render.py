@@ -1,0 +1,233 @@
+"""`activestereo render`: render a scene under a pattern set into a dataset folder."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from experiments.cli.argument_types import (
+    non_negative_number,
+    number_list,
+    positive_int,
+    positive_number,
+    seed,
+)
+from experiments.cli.lens_options import add_lens_options, optics_from_args
+
+HELP = "render a scene under a projector pattern set: dataset folder with exact ground truth"
+
+#: --patterns choices besides the registered families (sim.patterns.FAMILIES).
+EXTRA_FAMILIES = ("single-shot", "none")
+
+
+def pattern_choices() -> tuple[str, ...]:
+    """Every --patterns value: the registered families, then single-shot and none."""
+    from sim.patterns import FAMILIES
+
+    return (*FAMILIES, *EXTRA_FAMILIES)
+
+
+def add_arguments(parser):
+    from sim.patterns import FAMILIES
+    from sim.sensor import SensorModel
+
+    d = SensorModel()
+    parser.add_argument("scene", help="built-in scene name (wall, slanted, table, hand, "
+                        "table-moving, ...) or a YAML scene file")
+    parser.add_argument("--patterns", required=True, metavar="FAMILY",
+                        help=f"{', '.join(FAMILIES)} (default parameters), single-shot (the "
+                             "whole SNB in one image) or none (projector off: passive stereo)")
+    parser.add_argument("--frames", type=positive_int, default=None, metavar="N",
+                        help="number of frames (default: the scene's frames if it moves, else "
+                             "one per pattern); frame f shows pattern f %% T")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise and of "
+                        "random patterns (default 0)")
+    parser.add_argument("--rig", default=None, metavar="RIG.yaml",
+                        help="a rig file (OpenCV YAML, docs/rig.md 'Rig files': verged, "
+                             "distorted cameras, any projector pose) instead of the default "
+                             "rig; --scale, --baseline and --projector-offset then do not apply")
+    parser.add_argument("--scale", type=positive_number, default=None, metavar="F",
+                        help="scale every resolution and focal length of the default rig "
+                             "(default 1 = 640x480 cameras, 1024x768 projector)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write")
+    parser.add_argument("--stripe-px", type=positive_int, default=4,
+                        help="stripe width in projector px (default 4 = 2.5 camera px at any "
+                             "--scale)")
+    parser.add_argument("--band-px", type=positive_int, default=2,
+                        help="single-shot: band height per bit in projector px (default 2)")
+    parser.add_argument("--baseline", type=positive_number, default=None,
+                        help="baseline in metres (default 0.1)")
+    parser.add_argument("--projector-offset", default=None, metavar="DX,DY,DZ",
+                        type=number_list(3, example="0,-0.08,0", unit="metres"),
+                        help="projector offset from the baseline midpoint, metres "
+                             "(e.g. 0,-0.08,0: 8 cm above the baseline)")
+    parser.add_argument("--projector-roll-deg", type=float_degrees, default=None, metavar="DEG",
+                        help="turn the projector about its optical axis by DEG degrees "
+                             "(default 0)")
+    parser.add_argument("--spp", type=perfect_square, default=4,
+                        help="samples per pixel for the images (perfect square; default 4)")
+    parser.add_argument("--blur", type=non_negative_number, default=0.0,
+                        help="projector defocus: Gaussian sigma in projector px (default 0)")
+    parser.add_argument("--transport", choices=("direct", "path"), default=None,
+                        help="light transport: direct (one bounce, exact, matte scenes) or path "
+                             "(global illumination: interreflections, gloss, glass; Monte Carlo "
+                             "seeded by --seed). Default: direct, or path for a scene with "
+                             "non-diffuse materials (with a notice)")
+    parser.add_argument("--max-depth", type=positive_int, default=None, metavar="N",
+                        help="--transport path: longest path in segments, 2 = direct light only "
+                             "(default 5: up to three interreflections)")
+    parser.add_argument("--path-spp", type=positive_int, default=None, metavar="N",
+                        help="--transport path: Monte Carlo paths per pixel of the "
+                             "path-traced term (default 64; noise falls as 1/sqrt(N))")
+    add_lens_options(parser)
+    parser.add_argument("--exposure", type=non_negative_number, default=d.exposure,
+                        help=f"DN per unit radiance (default {d.exposure:g})")
+    parser.add_argument("--ambient", type=non_negative_number, default=d.ambient,
+                        help=f"ambient light, DN per unit albedo (default {d.ambient:g})")
+    parser.add_argument("--no-noise", action="store_true", help="no photon or read noise")
+    parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def perfect_square(text: str) -> int:
+    """--spp: a perfect square >= 1 (the sampler's strata form a square grid)."""
+    try:
+        value = int(text.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a perfect square >= 1 (1, 4, 9, 16, ...), "
+                                         f"got {text!r}") from None
+    if value < 1 or math.isqrt(value) ** 2 != value:
+        raise argparse.ArgumentTypeError(f"must be a perfect square >= 1 (1, 4, 9, 16, ...), "
+                                         f"got {value}")
+    return value
+
+
+def float_degrees(text: str) -> float:
+    """--projector-roll-deg: a finite angle in degrees."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite angle in degrees, got {text!r}")
+    return value
+
+
+def _patterns(args, rig):
+    """The PatternSet --patterns names for ``rig``'s projector (None for "none")."""
+    from experiments.harness.point import patterns_for_rig
+    from sim.patterns import FAMILIES
+
+    if args.patterns not in (*FAMILIES, *EXTRA_FAMILIES):
+        raise ValueError(f"unknown pattern family {args.patterns!r}; pass one of "
+                         f"{', '.join(pattern_choices())}")
+    return patterns_for_rig(args.patterns, rig, stripe_px=args.stripe_px,
+                            band_px=args.band_px, seed=args.seed)
+
+
+def _rig(args):
+    """The rig of --rig (a rig file), else the default rig of --scale, --baseline and
+    --projector-offset."""
+    from experiments.cli.common import CommandError, input_file, reading
+    from sim.geometry import Rig
+
+    if args.rig is None:
+        return Rig.default(1.0 if args.scale is None else args.scale,
+                           baseline=0.10 if args.baseline is None else args.baseline,
+                           projector_offset=args.projector_offset or (0.0, 0.0, 0.0),
+                           projector_roll_deg=args.projector_roll_deg or 0.0)
+    given = [name for name, value in (("--scale", args.scale), ("--baseline", args.baseline),
+                                      ("--projector-offset", args.projector_offset),
+                                      ("--projector-roll-deg", args.projector_roll_deg))
+             if value is not None]
+    if given:
+        them = "it" if len(given) == 1 else "them"
+        raise CommandError(f"--rig {args.rig} fixes the rig, so {' and '.join(given)} cannot "
+                           f"change it; drop {them}, or edit the rig file")
+    path = input_file(args.rig, "rig YAML")
+    with reading(path, option="--rig"):
+        return Rig.from_opencv_yaml(path)
+
+
+def _settings(args, scene, settings_type):
+    """RenderSettings of --spp, --blur and the transport options for ``scene``: --transport
+    as given, else 'path' (with a one-line notice) for a scene with non-diffuse materials."""
+    from experiments.cli.common import CommandError
+
+    transport = args.transport
+    if transport is None and not scene.is_matte:
+        transport = "path"
+        odd = ", ".join(f"{o.name} ({o.material.type})" for o in scene.objects if not o.is_matte)
+        print(f"note: scene {scene.name!r} has non-diffuse materials ({odd}), which the direct "
+              f"transport cannot render: rendering with --transport path; pass --transport to "
+              f"choose", file=sys.stderr)
+    if transport != "path":
+        given = [o for o, v in (("--max-depth", args.max_depth), ("--path-spp", args.path_spp))
+                 if v is not None]
+        if given:
+            verb, them = ("apply", "them") if len(given) > 1 else ("applies", "it")
+            raise CommandError(f"{' and '.join(given)} {verb} to --transport path only; add "
+                               f"--transport path or drop {them}")
+        return settings_type(spp=args.spp, projector_blur=args.blur, **_optics(args))
+    extra = {"max_depth": args.max_depth, "path_spp": args.path_spp}
+    try:
+        return settings_type(spp=args.spp, projector_blur=args.blur, transport="path",
+                             path_seed=args.seed % 2**32, **_optics(args),
+                             **{k: v for k, v in extra.items() if v is not None})
+    except ValueError as exc:
+        option = {"max_depth": "--max-depth", "path_spp": "--path-spp"}
+        text = str(exc)
+        for field, flag in option.items():
+            text = text.replace(f"RenderSettings.{field}", flag)
+        raise CommandError(text) from None
+
+
+def _optics(args) -> dict:
+    """RenderSettings keywords of the lens options: {"optics": Optics or None (--sharp)}."""
+    try:
+        return {"optics": optics_from_args(args)}
+    except ValueError as exc:
+        from experiments.cli.common import CommandError
+
+        raise CommandError(str(exc)) from None
+
+
+def run(args) -> int:
+    from dataclasses import replace
+
+    from experiments.cli.common import output_folder, writing
+    from scenes import load_scene
+    from sim.dataset import check_search_range, write_dataset
+    from sim.dataset.writer import check_replaceable
+    from sim.render import RenderSettings, render_capture
+    from sim.sensor import SensorModel
+
+    out = output_folder("--out", args.out)
+    check_replaceable(out)  # before the render: a folder of other files is not replaced
+    rig = _rig(args)
+    scene = load_scene(args.scene, frames=args.frames)
+    patterns = _patterns(args, rig)
+    settings = _settings(args, scene, RenderSettings)
+    sensor = replace(SensorModel(), exposure=args.exposure, ambient=args.ambient,
+                     noise=not args.no_noise)
+    progress = not args.quiet
+    capture = render_capture(scene, rig, patterns, n_frames=args.frames, sensor=sensor,
+                             seed=args.seed, settings=settings, cache=not args.no_cache,
+                             progress=progress)
+    # one unit (a temporary sibling folder renamed into place): nothing half-written is left
+    with writing("--out", out):
+        out = write_dataset(capture, out, progress=progress)
+    gt = capture.gt_left[0]
+    print(f"{scene.name}: {capture.n_frames} frames {capture.shape[1]}x{capture.shape[0]}, "
+          f"patterns {args.patterns}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
+          f"{gt.evaluated.mean():.0%} -> {out}", file=sys.stderr)
+    notice = check_search_range(capture).notice()
+    if notice:
+        print(notice, file=sys.stderr)
+    if not rig.is_rectified:
+        print("note: the rig is not rectified (verged, distorted or offset cameras): the images "
+              "and disp0GT are in the raw pixel grids, disp0GT = x_left - x_right of the raw "
+              "projections, whose rows differ; rectify before matching (activestereo "
+              "pipeline, docs/rig.md)", file=sys.stderr)
+    return 0

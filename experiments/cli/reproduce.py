@@ -1,0 +1,154 @@
+"""``activestereo reproduce``: the paper's pattern comparison (Table I, Figs. 1, 7, 8, 9)."""
+
+from __future__ import annotations
+
+from experiments.cli.argument_types import positive_int, positive_number, seed
+from experiments.cli.lens_options import add_lens_options
+
+HELP = "reproduce the paper's pattern comparison (Table I, Figs. 1/7/8/9) into a folder"
+
+# ReproduceConfig field -> the option that sets it (for the messages of bad settings)
+OPTION_OF_FIELD = {"out": "--out", "scale": "--scale", "scene_static": "--scene",
+                   "scene_dynamic": "--dynamic-scene", "trials": "--trials",
+                   "dynamic_frames": "--frames", "seed": "--seed"}
+
+# Bytes per camera pixel and stop-motion frame that the dynamic stage holds at once: both
+# views' sensor images, radiance, albedo and ground truth (84), their float copies, one
+# space-time disparity sequence and the stacked maps, GT and masks it scores (measured: 114
+# at scale 0.25 with 13 and 26 frames).
+DYNAMIC_BYTES_PER_PIXEL_FRAME = 120
+
+
+def _smallest_max_wt() -> tuple[int, dict[str, tuple[int, ...]]]:
+    """(the smallest --max-wt the report can use, {what: the w_t values it reads})."""
+    from experiments.paper.report import required_wt_values
+
+    needs = required_wt_values()
+    return max(max(ws) for ws in needs.values()), needs
+
+
+def add_arguments(parser):
+    smallest, needs = _smallest_max_wt()
+    parser.add_argument("--out", default="results/paper",
+                        help="output folder (default: %(default)s)")
+    parser.add_argument("--scale", type=positive_number, default=1.0,
+                        help="rig resolution factor: 1.0 = 640x480 cameras (default)")
+    parser.add_argument("--trials", type=positive_int, default=20,
+                        help="noise trials for the per-pixel stddev, at least 2 (default: "
+                             "%(default)s)")
+    parser.add_argument("--frames", type=positive_int, default=13,
+                        help="stop-motion frames of the dynamic scene, at least --max-wt: "
+                             "frames from --max-wt - 1 on are scored (default: %(default)s)")
+    parser.add_argument("--max-wt", type=positive_int, default=smallest,
+                        help=f"largest temporal window w_t of Table I, in frames; at least "
+                             f"{smallest}, the largest w_t that {' and '.join(needs)} read "
+                             "(default: %(default)s)")
+    parser.add_argument("--scene", default="table", help="static scene (default: %(default)s)")
+    parser.add_argument("--dynamic-scene", default="table-moving",
+                        help="dynamic scene, one that moves (default: %(default)s)")
+    parser.add_argument("--seed", type=seed, default=0,
+                        help="seed of every random choice, >= 0 (default: %(default)s)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="render everything, without reading or writing the render cache")
+    parser.add_argument("--no-sharp-comparison", action="store_true",
+                        help="with thin-lens optics (the default), skip the second run with "
+                             "sharp optics into OUT/sharp/ that the report compares the claims "
+                             "and Table I with (--sharp runs only the sharp reproduction)")
+    add_lens_options(parser)
+
+
+def check_options(args) -> None:
+    """The numeric options against what the run needs; ValueError (one line) naming the
+    option, the reason and the value to pass."""
+    from experiments.paper.reproduce import MIN_TRIALS, first_scored_frame, min_dynamic_frames
+
+    smallest, needs = _smallest_max_wt()
+    _check_dynamic_memory(args.scale, f"--scale {args.scale:g}",
+                          min_dynamic_frames(range(1, smallest + 1)), "pass a smaller --scale")
+    if args.max_wt < smallest:
+        short = [what for what, ws in needs.items() if max(ws) > args.max_wt]
+        verb = "needs" if len(short) == 1 else "need"
+        upto = max(max(needs[what]) for what in short)
+        raise ValueError(f"--max-wt {args.max_wt} is too small: {' and '.join(short)} {verb} "
+                         f"w_t up to {upto}; pass --max-wt {smallest} or more")
+    if args.trials < MIN_TRIALS:
+        raise ValueError(f"--trials {args.trials} is too few: the per-pixel stddev needs at "
+                         f"least {MIN_TRIALS} noise trials; pass --trials {MIN_TRIALS} or more")
+    wt_values = range(1, args.max_wt + 1)
+    fewest = min_dynamic_frames(wt_values)
+    _check_dynamic_memory(args.scale, f"--max-wt {args.max_wt}", fewest,
+                          f"pass a smaller --max-wt (at least {smallest}) or a smaller --scale")
+    if args.frames < fewest:
+        raise ValueError(f"--frames {args.frames} is too few for --max-wt {args.max_wt}: the "
+                         f"dynamic scores start at frame {first_scored_frame(wt_values)}, the "
+                         f"first with a full {args.max_wt}-frame window behind it; pass "
+                         f"--frames {fewest} or more")
+    _check_dynamic_memory(args.scale, f"--frames {args.frames}", args.frames,
+                          f"pass fewer --frames (at least {fewest}) or a smaller --scale")
+
+
+def _check_dynamic_memory(scale: float, setting: str, frames: int, remedy: str) -> None:
+    """ValueError naming ``setting`` ("--frames 100000") when the dynamic stage's ``frames``
+    stop-motion frames at ``scale`` would need more memory than one operation may take
+    (:mod:`scenes.limits`); ``remedy``: what to pass instead."""
+    from scenes.limits import check_memory, format_gib
+    from sim.geometry import Rig
+
+    try:
+        rig = Rig.default(scale)
+    except ValueError as exc:
+        raise ValueError(f"--scale {scale:g}: {exc}") from None
+    w, h = rig.left.width, rig.left.height
+    per_frame = DYNAMIC_BYTES_PER_PIXEL_FRAME * w * h
+    each = (f"{per_frame / 2**20:.1f} MiB" if per_frame < 2**30 else format_gib(per_frame))
+    check_memory(per_frame * frames, f"{setting}: the dynamic stage's {frames} frames of "
+                 f"{w}x{h} (about {each} each)", remedy)
+
+
+def _optics(args):
+    """The Optics of the lens options (None for --sharp)."""
+    from experiments.cli.lens_options import optics_from_args
+
+    return optics_from_args(args)
+
+
+def run(args) -> int:
+    from experiments.cli.common import (
+        ENVIRONMENT,
+        INTERRUPTED,
+        CommandError,
+        output_folder,
+        writing,
+    )
+    from experiments.paper.report import claims_markdown, table1_markdown
+    from experiments.paper.reproduce import (
+        InputError,
+        ReproduceConfig,
+        ReproduceIncomplete,
+        reproduce,
+    )
+
+    output_folder("--out", args.out)
+    check_options(args)
+    config = ReproduceConfig(out=args.out, scale=args.scale, trials=args.trials,
+                             dynamic_frames=args.frames,
+                             wt_values=tuple(range(1, args.max_wt + 1)),
+                             scene_static=args.scene, scene_dynamic=args.dynamic_scene,
+                             seed=args.seed, cache=not args.no_cache,
+                             optics=_optics(args),
+                             sharp_comparison=not args.no_sharp_comparison)
+    try:
+        with writing("--out", args.out):
+            result = reproduce(config)
+    except InputError as exc:
+        option = OPTION_OF_FIELD.get(exc.field, exc.field)
+        raise ValueError(f"{option} {getattr(config, exc.field)}: {exc.problem}") from None
+    except ReproduceIncomplete as exc:
+        raise CommandError(str(exc), INTERRUPTED if exc.interrupted else ENVIRONMENT) from None
+    except KeyboardInterrupt:
+        raise CommandError("interrupted; no file was left half-written, and a rerun reuses the "
+                           "stages that finished", INTERRUPTED) from None
+    print(table1_markdown(result["table"]))
+    print(claims_markdown(result["claims"]))
+    print(f"report: {args.out}/report.html  ({result['elapsed_s']:.1f} s)")
+    return 0

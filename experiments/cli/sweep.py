@@ -1,0 +1,121 @@
+"""``activestereo sweep``: a grid or list of points, each rendered, matched and scored, on a
+local process pool or a Dask cluster; rows appended to DIR/rows.jsonl as they finish."""
+
+from __future__ import annotations
+
+from experiments.cli.argument_types import positive_int
+
+HELP = ("run a sweep file (a grid or list of points: render, match, score each) on a local "
+        "process pool or a Dask cluster; resumes where it stopped")
+
+
+def add_arguments(parser):
+    parser.add_argument("config", metavar="CONFIG.yaml",
+                        help="sweep file: name, description, fixed, grid and/or points "
+                             "(experiments/sweeps/ has examples)")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="output folder: rows.jsonl (one row per point) and sweep.json; "
+                             "a rerun into the same folder skips the finished points")
+    parser.add_argument("--jobs", type=positive_int, default=None, metavar="N",
+                        help="worker processes of the local pool (default: all cores; 1 runs "
+                             "the points in this process)")
+    parser.add_argument("--threads-per-job", type=positive_int, default=None, metavar="T",
+                        help="threads of each point's kernels (numba, OpenCV, drjit; default: "
+                             "1 with several jobs or a --scheduler, else all cores)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run on the dask.distributed cluster whose scheduler is at "
+                             "ADDRESS (tcp://host:8786) instead of the local pool; its workers "
+                             "need this package installed")
+    parser.add_argument("--skip-failed", action="store_true",
+                        help="keep the error rows of points that failed in an earlier run "
+                             "(default: a rerun runs them again and replaces their rows)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="render every point, without reading or writing the render cache")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="check the file and list the points (and how many are done), "
+                             "without running any")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+
+
+def _executor(args):
+    from experiments.harness import sweep
+
+    if args.scheduler is not None:
+        return sweep.DaskExecutor(args.scheduler, threads=args.threads_per_job or 1)
+    jobs = args.jobs or sweep.available_cores()
+    if jobs == 1:
+        return sweep.SerialExecutor(threads=args.threads_per_job)
+    return sweep.PoolExecutor(jobs, threads=args.threads_per_job or 1)
+
+
+def _points(n: int) -> str:
+    return f"{n} point" + ("" if n == 1 else "s")
+
+
+def _duration(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    return f"{m} min {s:02d} s" if m else f"{seconds:.1f} s"
+
+
+def _report(summary: dict, out) -> None:
+    c = summary["counts"]
+    rate = summary.get("points_per_minute")
+    failed = f", {c['error']} failed" if c["error"] else ""
+    print(f"sweep {summary['name']}: {_points(c['points'])}, {c['done_before']} done before, "
+          f"{c['run']} run now ({c['ok']} ok{failed}) in {_duration(summary['elapsed_s'])}"
+          + (f", {rate:.1f} points/min" if rate else "")
+          + f"; rows: {out}/rows.jsonl")
+    for e in summary.get("errors", [])[:5]:
+        print(f"  point {e['index'] + 1} ({e['key']}) failed: {e['error']}")
+    if c["error"] > 5:
+        print(f"  ... {c['error'] - 5} more failures: see {out}/sweep.json and rows.jsonl")
+
+
+def run(args) -> int:
+    from experiments.cli.common import (
+        ENVIRONMENT,
+        INTERRUPTED,
+        CommandError,
+        input_file,
+        output_folder,
+        reading,
+        writing,
+    )
+    from experiments.harness import sweep
+
+    if args.scheduler is not None and args.jobs is not None:
+        raise CommandError("--jobs is for the local pool; pass --jobs or --scheduler, not both")
+    path = input_file(args.config, "sweep YAML")
+    with reading(path):
+        config = sweep.load_sweep(path)
+    out = output_folder("--out", args.out)
+    api = sweep.runner_api(cache=not args.no_cache)
+    points = sweep.plan_points(config, api)
+    with reading(out / sweep.ROWS_FILE, option="--out"):
+        done = {r["key"] for r in sweep.RowLog(out).load() if r["status"] == "ok"}
+    if args.dry_run:
+        for p in points:
+            mark = "done" if p.key in done else "todo"
+            shown = sweep.describe_point(config, p)
+            print(f"{p.index + 1:5d} {p.key} {mark}  {shown}")
+        n_done = sum(p.key in done for p in points)
+        print(f"sweep {config.name}: {_points(len(points))}, {n_done} done, "
+              f"{len(points) - n_done} to run")
+        return 0
+    executor = _executor(args)
+    try:
+        with writing("--out", out, whole=False):
+            summary = sweep.run_sweep(config, out, api=api, executor=executor,
+                                      retry_failed=not args.skip_failed,
+                                      progress=not args.quiet, points=points)
+    except sweep.SweepInterrupted as exc:
+        c = exc.summary["counts"]
+        raise CommandError(f"interrupted after {c['run']} of {c['points'] - c['done_before']} "
+                           f"points; their rows are in {out}/rows.jsonl; run the same command "
+                           "again to resume", INTERRUPTED) from None
+    except sweep.SweepBusy as exc:
+        raise CommandError(str(exc), ENVIRONMENT) from None
+    except sweep.SchedulerError as exc:
+        raise CommandError(str(exc), ENVIRONMENT) from None
+    _report(summary, out)
+    return 0
