@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 
 from experiments.calibration.calibrate import (
-    CALIBRATION_SENSOR,
     CharucoTarget,
-    board_poses,
     calibrate_rig,
     calibration_errors,
     detect_charuco,
+)
+from experiments.calibration.pipeline import run_pipeline
+from experiments.calibration.targets import (
+    CALIBRATION_SENSOR,
+    board_poses,
     render_board_views,
     true_corners,
 )
-from experiments.calibration.pipeline import run_pipeline
 from experiments.cli import main
 from sim.geometry import Camera, Rig
 

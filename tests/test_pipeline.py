@@ -8,21 +8,20 @@ import cv2
 import numpy as np
 import pytest
 
-from experiments.calibration.calibrate import (
-    CheckerBoard,
-    board_poses,
-    calibration_errors,
-    detect_corners,
-    render_board_views,
-    true_corners,
-)
+from experiments.calibration.calibrate import calibration_errors, detect_corners
 from experiments.calibration.pipeline import (
     rectified_truth,
     rectify_pair,
     run_pipeline,
     score_depth,
     triangulate,
-    write_pipeline,
+)
+from experiments.calibration.report import write_pipeline
+from experiments.calibration.targets import (
+    CheckerBoard,
+    board_poses,
+    render_board_views,
+    true_corners,
 )
 from experiments.cli import main
 from sim.geometry import Camera, Rig

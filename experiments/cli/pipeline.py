@@ -57,7 +57,8 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from experiments.calibration.pipeline import run_pipeline, write_pipeline
+    from experiments.calibration.pipeline import run_pipeline
+    from experiments.calibration.report import write_pipeline
     from experiments.cli.common import CommandError, input_file, output_folder, reading, writing
     from scenes import load_scene
     from sim.geometry import Rig

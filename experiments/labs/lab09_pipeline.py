@@ -39,14 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import scenes
-from experiments.calibration.calibrate import (
-    CheckerBoard,
-    board_poses,
-    calibrate_rig,
-    calibration_errors,
-    detect_corners,
-    render_board_views,
-)
+from experiments.calibration.calibrate import calibrate_rig, calibration_errors, detect_corners
 from experiments.calibration.pipeline import (
     TARGETS,
     error_budget,
@@ -55,11 +48,12 @@ from experiments.calibration.pipeline import (
     score_depth,
     triangulate,
 )
+from experiments.calibration.targets import CheckerBoard, board_poses, render_board_views
 from experiments.evaluation.visualize import colorize_disparity, colorize_error
 from experiments.labs.common import Lab, projector_patterns, to_float
 from sim.geometry import Rig
 from sim.render import RenderSettings, render_capture
-from stereo import spacetime_match
+from stereo.local import spacetime_match
 
 lab = Lab("lab09_pipeline")
 # 320 x 240 or 640 x 480 cameras (smaller images make the board's squares narrower than the

@@ -159,7 +159,7 @@ class Rig:
         """
         from sim.geometry.rig_files import read_rig_file
 
-        return read_rig_file(Path(path))
+        return cls(**read_rig_file(Path(path)))
 
     # ---- geometry --------------------------------------------------------------------------
 

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from sim.geometry.cameras import Camera, Projector, yaw_rotation
-from sim.geometry.rig import Rig
 
 
 class RigFileError(ValueError):
@@ -143,8 +142,10 @@ class _RigFile:
         return d
 
 
-def read_rig_file(path: Path) -> Rig:
-    """:meth:`Rig.from_opencv_yaml`."""
+def read_rig_file(path: Path) -> dict:
+    """The parts of the rig in the rig file ``path`` (``left``, ``right``, ``projector``,
+    ``ndisp``, ``working_range``: the arguments of :class:`sim.geometry.Rig`), for
+    :meth:`Rig.from_opencv_yaml`."""
     f = _RigFile(path)
     for key in f.keys:
         if key not in RIG_FILE_KEYS:
@@ -229,4 +230,5 @@ def read_rig_file(path: Path) -> Rig:
     if not 0 < near < far:
         f.fail("working_range_m", f"is [{near:g}, {far:g}]; write [near, far] in metres with "
                "0 < near < far")
-    return Rig(left, right, projector, ndisp=ndisp, working_range=(float(near), float(far)))
+    return {"left": left, "right": right, "projector": projector, "ndisp": ndisp,
+            "working_range": (float(near), float(far))}
