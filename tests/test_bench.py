@@ -14,7 +14,7 @@ import scenes
 import stereo
 from experiments.cli import main
 from experiments.evaluation.metrics import evaluate_disparity, evaluate_frames
-from experiments.harness import bench, compare
+from experiments.harness import bench, compare, parameters
 from experiments.harness import point as runner
 from sim.geometry import Rig
 from sim.render import render_capture
@@ -51,7 +51,7 @@ TINY = 0.2  # 128 x 96 cameras
 ])
 def test_check_point_refuses_with_one_line(params, words):
     with pytest.raises(ValueError) as err:
-        runner.check_point(params)
+        parameters.check_point(params)
     assert words in str(err.value)
     assert "\n" not in str(err.value)
 
@@ -64,21 +64,21 @@ def test_point_key_follows_the_scene_file(tmp_path):
 
     path = tmp_path / "room.yaml"
     path.write_text(yaml.safe_dump(builtin_spec("wall")))
-    before = runner.point_key({"scene": str(path)})
+    before = parameters.point_key({"scene": str(path)})
     spec = builtin_spec("wall")
     spec["objects"][0]["albedo"] = 0.5
     path.write_text(yaml.safe_dump(spec))
-    assert runner.point_key({"scene": str(path)}) != before
+    assert parameters.point_key({"scene": str(path)}) != before
 
 
 def test_check_point_fills_defaults_and_keys_are_stable():
-    p = runner.check_point({"engine": "bm"})
+    p = parameters.check_point({"engine": "bm"})
     assert p["wt"] == 1 and p["window"] == [5, 5]
-    q = runner.check_point({})
-    assert q["wt"] == runner.SPACETIME_DEFAULT_WT and q["window"] == [5, 3]
-    assert list(p) == list(runner.PARAMETERS)
-    assert runner.point_key({"engine": "bm"}) == runner.point_key({"engine": "bm", "wt": 1})
-    assert runner.point_key({"engine": "bm"}) != runner.point_key({"engine": "sgm"})
+    q = parameters.check_point({})
+    assert q["wt"] == parameters.SPACETIME_DEFAULT_WT and q["window"] == [5, 3]
+    assert list(p) == list(parameters.PARAMETERS)
+    assert parameters.point_key({"engine": "bm"}) == parameters.point_key({"engine": "bm", "wt": 1})
+    assert parameters.point_key({"engine": "bm"}) != parameters.point_key({"engine": "sgm"})
 
 
 def test_sharp_points_keep_their_keys_and_lens_parameters_reach_the_render():
@@ -86,27 +86,27 @@ def test_sharp_points_keep_their_keys_and_lens_parameters_reach_the_render():
     one (the parameters added since left out); thin-lens lens settings render other images."""
     import hashlib
 
-    p = runner.check_point({"optics": "sharp"})
-    legacy = {k: v for k, v in p.items() if k not in runner.LATER_PARAMETERS}
+    p = parameters.check_point({"optics": "sharp"})
+    legacy = {k: v for k, v in p.items() if k not in parameters.LATER_PARAMETERS}
     text = json.dumps(legacy, sort_keys=True, separators=(",", ":"))
-    assert runner.point_key({"optics": "sharp"}) == hashlib.sha256(text.encode()).hexdigest()[:16]
-    assert runner.point_key({}) != runner.point_key({"optics": "sharp"})
-    assert runner.point_key({"projector_psf": 0.5}) != runner.point_key({})
+    assert parameters.point_key({"optics": "sharp"}) == hashlib.sha256(text.encode()).hexdigest()[:16]
+    assert parameters.point_key({}) != parameters.point_key({"optics": "sharp"})
+    assert parameters.point_key({"projector_psf": 0.5}) != parameters.point_key({})
     from sim.render.lens import LENS_SETTINGS, Optics  # thin-lens points: keyed by the lenses
 
-    assert runner.LENS_PARAMETERS == tuple(LENS_SETTINGS)  # the parameters are the settings
+    assert parameters.LENS_PARAMETERS == tuple(LENS_SETTINGS)  # the parameters are the settings
 
     d = Optics()
-    assert runner.point_key({"camera_psf": d.camera.psf_px,
-                             "projector_psf": d.projector.psf_px}) == runner.point_key({})
-    optics = runner.optics_of(runner.check_point({"projector_psf": 0.5, "focus_m": 2.0}))
+    assert parameters.point_key({"camera_psf": d.camera.psf_px,
+                             "projector_psf": d.projector.psf_px}) == parameters.point_key({})
+    optics = parameters.optics_of(parameters.check_point({"projector_psf": 0.5, "focus_m": 2.0}))
     assert optics.projector.psf_px == 0.5 and optics.camera.focus_m == 2.0 == \
         optics.projector.focus_m
-    assert runner.optics_of(runner.check_point({"optics": "sharp"})) is None
+    assert parameters.optics_of(parameters.check_point({"optics": "sharp"})) is None
     base = {"scene": "wall", "scale": TINY, "noise": False}
     images = {}
     for extra in ({"optics": "sharp"}, {}, {"projector_psf": 3.0}):
-        _, _, cap = runner.render_point(runner.check_point({**base, **extra}), cache=False)
+        _, _, cap = runner.render_point(parameters.check_point({**base, **extra}), cache=False)
         images[json.dumps(extra)] = cap.left.astype(np.int32)
     a, b, c = images.values()
     assert not np.array_equal(a, b) and not np.array_equal(b, c)
@@ -174,7 +174,7 @@ def test_slanted_wall_depth_follows_the_slant():
     """wall_slant_deg turns the wall about the vertical through (x, z) = (0.137, 1.5) m: GT
     depth along the centre row lies on z = 1.5 - (x - 0.137) tan(slant)."""
     slant = math.radians(30)
-    p = runner.check_point({"scale": TINY, "wall_slant_deg": 30})
+    p = parameters.check_point({"scale": TINY, "wall_slant_deg": 30})
     _, rig, cap = runner.render_point(p)
     row = cap.gt_left[0].depth[cap.shape[0] // 2]
     cx, f = rig.left.K[0, 2], rig.left.K[0, 0]
@@ -261,7 +261,7 @@ def test_match_with_external_engines_then_eval_equals_builtin(external, capsys):
 ])
 def test_external_engine_errors_are_one_line(external, engine, words):
     with pytest.raises(ValueError) as err:
-        runner.check_point({"engine": engine})
+        parameters.check_point({"engine": engine})
     assert words in str(err.value) and "\n" not in str(err.value)
 
 

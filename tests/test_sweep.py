@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from experiments.cli import main
-from experiments.harness import sweep
+from experiments.harness import executors, parameters, pointfile, sweep, sweep_rows
 from experiments.paper import analyses as sweep_analysis
 from sim.io import json_text
 
@@ -71,7 +71,7 @@ def fake_run(params):
             "timing": {"render_s": 0.0, "match_s": 0.0, "pid": os.getpid()}}
 
 
-FAKE = sweep.PointAPI(fake_check, fake_key, fake_run, tuple(FAKE_DEFAULTS))
+FAKE = pointfile.PointAPI(fake_check, fake_key, fake_run, tuple(FAKE_DEFAULTS))
 
 
 def fake_threads(params):
@@ -85,24 +85,24 @@ def fake_threads(params):
         "drjit": drjit.thread_count(), "omp_env": os.environ.get("OMP_NUM_THREADS")}}}
 
 
-def make_config(text: str, tmp_path: Path, name: str = "s.yaml") -> sweep.SweepConfig:
+def make_config(text: str, tmp_path: Path, name: str = "s.yaml") -> pointfile.SweepConfig:
     path = tmp_path / name
     path.write_text(textwrap.dedent(text))
-    return sweep.load_sweep(path)
+    return pointfile.load_sweep(path)
 
 
 def reference_rows(config, api=FAKE):
     """What the rows must be: the point function called here on every planned point."""
     out = []
-    for p in sweep.plan_points(config, api):
+    for p in pointfile.plan_points(config, api):
         row = dict(api.run(dict(p.params)))
         row["key"] = p.key
         out.append(json.loads(json_text(row, indent=None)))  # NaN -> null, as stored
-    return sweep.without_timing(out)
+    return sweep_rows.without_timing(out)
 
 
 def keys_in_file(out: Path) -> list[str]:
-    return [json.loads(line)["key"] for line in (out / sweep.ROWS_FILE).read_text().splitlines()]
+    return [json.loads(line)["key"] for line in (out / sweep_rows.ROWS_FILE).read_text().splitlines()]
 
 
 GRID = """
@@ -132,9 +132,9 @@ def test_expansion_order_is_points_outer_grid_last_key_fastest(tmp_path):
                                  **({"sleep": 0.0} if "sleep" in point else {})})
         expected.append({"b": point["b"], "die": False, "a": 5,
                          **({"sleep": 0.0} if "sleep" in point else {})})
-    assert sweep.expand(config) == expected
+    assert pointfile.expand(config) == expected
     assert config.name == "s"  # the file's stem
-    points = sweep.plan_points(config, FAKE)
+    points = pointfile.plan_points(config, FAKE)
     assert [p.index for p in points] == list(range(len(expected)))
     assert [p.params for p in points] == [fake_check(e) for e in expected]
 
@@ -160,8 +160,8 @@ def test_expansion_order_is_points_outer_grid_last_key_fastest(tmp_path):
 def test_malformed_sweep_files_are_refused_in_one_line(tmp_path, text, message):
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    with pytest.raises(sweep.SweepConfigError) as info:
-        sweep.load_sweep(path)
+    with pytest.raises(pointfile.SweepConfigError) as info:
+        pointfile.load_sweep(path)
     text = str(info.value)
     assert message in text and "\n" not in text and str(path) in text
 
@@ -175,8 +175,8 @@ def test_malformed_sweep_files_are_refused_in_one_line(tmp_path, text, message):
 ])
 def test_points_are_checked_before_any_work(tmp_path, text, message):
     config = make_config(text, tmp_path)
-    with pytest.raises(sweep.SweepConfigError) as info:
-        sweep.plan_points(config, FAKE)
+    with pytest.raises(pointfile.SweepConfigError) as info:
+        pointfile.plan_points(config, FAKE)
     assert message in str(info.value) and "\n" not in str(info.value)
 
 
@@ -188,14 +188,14 @@ def test_points_are_checked_before_any_work(tmp_path, text, message):
 def test_serial_rows_are_the_point_function_rows_in_expansion_order(tmp_path):
     config = make_config(GRID, tmp_path)
     summary = sweep.run_sweep(config, tmp_path / "out", api=FAKE)
-    rows = sweep.read_rows(tmp_path / "out")
-    assert sweep.without_timing(rows) == reference_rows(config)
+    rows = sweep_rows.read_rows(tmp_path / "out")
+    assert sweep_rows.without_timing(rows) == reference_rows(config)
     assert summary["counts"] == {"points": 8, "done_before": 0, "retried": 0, "run": 8,
                                  "ok": 8, "error": 0, "pending": 0}
     assert summary["points_per_minute"] > 0
-    on_disk = json.loads((tmp_path / "out" / sweep.SUMMARY_FILE).read_text())
+    on_disk = json.loads((tmp_path / "out" / sweep_rows.SUMMARY_FILE).read_text())
     assert on_disk["keys"] == [r["key"] for r in rows] and on_disk["status"] == "finished"
-    for line in (tmp_path / "out" / sweep.ROWS_FILE).read_text().splitlines():
+    for line in (tmp_path / "out" / sweep_rows.ROWS_FILE).read_text().splitlines():
         json.loads(line, parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
     # a rerun runs nothing
     again = sweep.run_sweep(config, tmp_path / "out", api=FAKE)
@@ -210,10 +210,10 @@ def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
     out = tmp_path / "out"
     summary = sweep.run_sweep(config, out, api=FAKE)
     assert summary["counts"]["ok"] == 8 and summary["counts"]["error"] == 4
-    rows = sweep.read_rows(out)
-    ref = reference_rows(sweep.SweepConfig("r", "", {}, ({"a": (0, 1, 2, 3)},),
+    rows = sweep_rows.read_rows(out)
+    ref = reference_rows(pointfile.SweepConfig("r", "", {}, ({"a": (0, 1, 2, 3)},),
                                            ({"fail": False}, {"b": "w"})), FAKE)
-    assert sweep.without_timing([r for r in rows if r["status"] == "ok"]) == ref
+    assert sweep_rows.without_timing([r for r in rows if r["status"] == "ok"]) == ref
     errors = [r for r in rows if r["status"] == "error"]
     assert [r["error"] for r in errors] == [f"ValueError: boom at a={a} second line"
                                             for a in range(4)]
@@ -232,16 +232,16 @@ def test_a_worker_that_dies_costs_only_the_points_in_flight(tmp_path):
         points: [{a: 0}, {a: 1, die: true}, {a: 2}, {a: 3}, {a: 4}, {a: 5}]
     """, tmp_path)
     out = tmp_path / "out"
-    sweep.run_sweep(config, out, api=FAKE, executor=sweep.PoolExecutor(2, threads=None))
-    rows = sweep.read_rows(out)
+    sweep.run_sweep(config, out, api=FAKE, executor=executors.PoolExecutor(2, threads=None))
+    rows = sweep_rows.read_rows(out)
     died = [r for r in rows if r["status"] == "error"]
     assert len(rows) == 6 and 1 <= len(died) <= 2  # the killed point and the one beside it
     assert all("worker process died" in r["error"] for r in died)
     assert any(r["params"]["die"] for r in died)
     # a rerun retries both; one job at a time, only the killed point fails again
-    summary = sweep.run_sweep(config, out, api=FAKE, executor=sweep.PoolExecutor(1, None))
+    summary = sweep.run_sweep(config, out, api=FAKE, executor=executors.PoolExecutor(1, None))
     assert summary["counts"]["retried"] == len(died)
-    rows = sweep.read_rows(out)
+    rows = sweep_rows.read_rows(out)
     assert [r["status"] for r in rows] == ["ok", "error", "ok", "ok", "ok", "ok"]
     assert sorted(keys_in_file(out)) == sorted(set(keys_in_file(out)))
 
@@ -250,18 +250,18 @@ def test_truncated_last_line_is_dropped_and_its_point_rerun(tmp_path):
     config = make_config(GRID, tmp_path)
     out = tmp_path / "out"
     sweep.run_sweep(config, out, api=FAKE)
-    lines = (out / sweep.ROWS_FILE).read_bytes().splitlines(keepends=True)
-    (out / sweep.ROWS_FILE).write_bytes(b"".join(lines[:5]) + lines[5][:17])  # a crash
-    assert len(sweep.RowLog(out).load()) == 5
+    lines = (out / sweep_rows.ROWS_FILE).read_bytes().splitlines(keepends=True)
+    (out / sweep_rows.ROWS_FILE).write_bytes(b"".join(lines[:5]) + lines[5][:17])  # a crash
+    assert len(sweep_rows.RowLog(out).load()) == 5
     summary = sweep.run_sweep(config, out, api=FAKE)
     assert summary["counts"]["done_before"] == 5 and summary["counts"]["run"] == 3
-    assert sorted(keys_in_file(out)) == sorted(p.key for p in sweep.plan_points(config, FAKE))
-    assert sweep.without_timing(sweep.read_rows(out)) == reference_rows(config)
+    assert sorted(keys_in_file(out)) == sorted(p.key for p in pointfile.plan_points(config, FAKE))
+    assert sweep_rows.without_timing(sweep_rows.read_rows(out)) == reference_rows(config)
     # a damaged line before the last is not guessed at
-    text = (out / sweep.ROWS_FILE).read_text().splitlines()
-    (out / sweep.ROWS_FILE).write_text("\n".join([text[0], "{oops", *text[1:]]) + "\n")
+    text = (out / sweep_rows.ROWS_FILE).read_text().splitlines()
+    (out / sweep_rows.ROWS_FILE).write_text("\n".join([text[0], "{oops", *text[1:]]) + "\n")
     with pytest.raises(ValueError, match=r"line 2 is not a row of a sweep"):
-        sweep.RowLog(out).load()
+        sweep_rows.RowLog(out).load()
 
 
 def _child_script(out: Path, config: Path, jobs: int) -> str:
@@ -269,9 +269,9 @@ def _child_script(out: Path, config: Path, jobs: int) -> str:
         import sys
         sys.path.insert(0, {str(HERE)!r})
         import test_sweep
-        from experiments.harness import sweep
-        config = sweep.load_sweep({str(config)!r})
-        executor = sweep.PoolExecutor({jobs}, None) if {jobs} > 1 else None
+        from experiments.harness import executors, pointfile, sweep
+        config = pointfile.load_sweep({str(config)!r})
+        executor = executors.PoolExecutor({jobs}, None) if {jobs} > 1 else None
         sweep.run_sweep(config, {str(out)!r}, api=test_sweep.FAKE, executor=executor)
     """)
 
@@ -292,7 +292,7 @@ def test_a_sweep_killed_halfway_resumes_with_every_point_exactly_once(tmp_path, 
     out = tmp_path / "out"
     child = subprocess.Popen([sys.executable, "-c", _child_script(out, config_path, jobs)],
                              cwd=ROOT, stderr=subprocess.DEVNULL)
-    rows_file = out / sweep.ROWS_FILE
+    rows_file = out / sweep_rows.ROWS_FILE
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and child.poll() is None:
         if rows_file.exists() and len(rows_file.read_bytes().splitlines()) >= 4:
@@ -310,14 +310,14 @@ def test_a_sweep_killed_halfway_resumes_with_every_point_exactly_once(tmp_path, 
     while any(map(_running, workers)) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(map(_running, workers))
-    config = sweep.load_sweep(config_path)
+    config = pointfile.load_sweep(config_path)
     summary = sweep.run_sweep(config, out, api=FAKE)
     assert summary["counts"]["done_before"] == len(before)
     keys = keys_in_file(out)
-    assert sorted(keys) == sorted(p.key for p in sweep.plan_points(config, FAKE))
-    after = {r["key"]: r for r in sweep.read_rows(out)}
+    assert sorted(keys) == sorted(p.key for p in pointfile.plan_points(config, FAKE))
+    after = {r["key"]: r for r in sweep_rows.read_rows(out)}
     assert all(after[k] == row for k, row in before.items())  # not run again: same timing
-    assert sweep.without_timing(sweep.read_rows(out)) == reference_rows(config)
+    assert sweep_rows.without_timing(sweep_rows.read_rows(out)) == reference_rows(config)
 
 
 @pytest.mark.parametrize("pool", [False, True])
@@ -325,7 +325,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_finishes(tmp_path, monkeypat
     config = make_config("grid: {a: [0, 1, 2, 3, 4, 5]}\n", tmp_path)
     out = tmp_path / "out"
     monkeypatch.setenv(INTERRUPT_ENV, "3")
-    executor = sweep.PoolExecutor(2, threads=None) if pool else None
+    executor = executors.PoolExecutor(2, threads=None) if pool else None
     with pytest.raises(sweep.SweepInterrupted) as info:
         sweep.run_sweep(config, out, api=FAKE, executor=executor)
     assert info.value.summary["status"] == "interrupted"
@@ -333,10 +333,10 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_finishes(tmp_path, monkeypat
     assert len(done) == info.value.summary["counts"]["run"] and len(done) <= 5
     monkeypatch.delenv(INTERRUPT_ENV)
     summary = sweep.run_sweep(config, out, api=FAKE, executor=executor and
-                              sweep.PoolExecutor(2, threads=None))
+                              executors.PoolExecutor(2, threads=None))
     assert summary["counts"]["done_before"] == len(done)
     assert sorted(keys_in_file(out)) == sorted(set(keys_in_file(out)))
-    assert sweep.without_timing(sweep.read_rows(out)) == reference_rows(config)
+    assert sweep_rows.without_timing(sweep_rows.read_rows(out)) == reference_rows(config)
 
 
 def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path):
@@ -355,29 +355,29 @@ def cluster():
 
 def test_dask_rows_equal_the_local_pool_rows(tmp_path, cluster):
     config = make_config(GRID, tmp_path)
-    sweep.run_sweep(config, tmp_path / "pool", api=FAKE, executor=sweep.PoolExecutor(2))
+    sweep.run_sweep(config, tmp_path / "pool", api=FAKE, executor=executors.PoolExecutor(2))
     summary = sweep.run_sweep(config, tmp_path / "dask", api=FAKE,
-                              executor=sweep.DaskExecutor(cluster.scheduler_address))
+                              executor=executors.DaskExecutor(cluster.scheduler_address))
     assert summary["executor"]["workers"] == 2
-    pool_rows = sweep.without_timing(sweep.read_rows(tmp_path / "pool"))
-    assert sweep.without_timing(sweep.read_rows(tmp_path / "dask")) == pool_rows
+    pool_rows = sweep_rows.without_timing(sweep_rows.read_rows(tmp_path / "pool"))
+    assert sweep_rows.without_timing(sweep_rows.read_rows(tmp_path / "dask")) == pool_rows
     assert pool_rows == reference_rows(config)
 
 
 def test_each_job_is_limited_to_its_threads(tmp_path, cluster):
     config = make_config("grid: {a: [0, 1, 2, 3]}\n", tmp_path)
-    api = sweep.PointAPI(fake_check, fake_key, fake_threads)
-    sweep.run_sweep(config, tmp_path / "pool", api=api, executor=sweep.PoolExecutor(2, 1))
+    api = pointfile.PointAPI(fake_check, fake_key, fake_threads)
+    sweep.run_sweep(config, tmp_path / "pool", api=api, executor=executors.PoolExecutor(2, 1))
     sweep.run_sweep(config, tmp_path / "dask", api=api,
-                    executor=sweep.DaskExecutor(cluster.scheduler_address, threads=1))
+                    executor=executors.DaskExecutor(cluster.scheduler_address, threads=1))
     for out in ("pool", "dask"):
-        for row in sweep.read_rows(tmp_path / out):
+        for row in sweep_rows.read_rows(tmp_path / out):
             assert row["metrics"]["threads"] == {"numba": 1, "cv2": 1, "drjit": 1,
                                                  "omp_env": "1"}, out
 
 
 def test_an_unreachable_scheduler_is_one_line_before_any_work(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1.0)
     (tmp_path / "s.yaml").write_text("fixed: {scale: 0.1}\ngrid: {wt: [1]}\n")
     code = main(["sweep", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "out"),
                  "--scheduler", "tcp://127.0.0.1:9", "--quiet"])
@@ -385,7 +385,7 @@ def test_an_unreachable_scheduler_is_one_line_before_any_work(tmp_path, capsys, 
     assert code == 1 and "\n" not in err, err
     assert err.startswith("activestereo sweep: error: --scheduler tcp://127.0.0.1:9: cannot "
                           "connect to a Dask scheduler")
-    assert not (tmp_path / "out" / sweep.ROWS_FILE).exists()
+    assert not (tmp_path / "out" / sweep_rows.ROWS_FILE).exists()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -402,9 +402,9 @@ def test_an_unreachable_scheduler_is_one_line_before_any_work(tmp_path, capsys, 
 ])
 def test_cli_refuses_bad_configs_in_one_line_before_any_work(tmp_path, capsys, monkeypatch,
                                                              text, needle):
-    real = sweep.runner_api()
+    real = pointfile.runner_api()
     calls = []
-    monkeypatch.setattr(sweep, "runner_api", lambda cache=True: sweep.PointAPI(
+    monkeypatch.setattr(pointfile, "runner_api", lambda cache=True: pointfile.PointAPI(
         real.check, real.key, calls.append, real.parameters))
     path = tmp_path / "bad.yaml"
     path.write_text(text)
@@ -416,7 +416,7 @@ def test_cli_refuses_bad_configs_in_one_line_before_any_work(tmp_path, capsys, m
 
 
 def test_cli_sweep_and_plot(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(sweep, "runner_api", lambda cache=True: FAKE)
+    monkeypatch.setattr(pointfile, "runner_api", lambda cache=True: FAKE)
     (tmp_path / "s.yaml").write_text(GRID)
     out = tmp_path / "out"
     assert main(["sweep", str(tmp_path / "s.yaml"), "--out", str(out), "--jobs", "2",
@@ -442,7 +442,7 @@ def test_cli_sweep_and_plot(tmp_path, capsys, monkeypatch):
 
 
 def test_cli_ctrl_c_and_dry_run(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(sweep, "runner_api", lambda cache=True: FAKE)
+    monkeypatch.setattr(pointfile, "runner_api", lambda cache=True: FAKE)
     (tmp_path / "s.yaml").write_text("grid: {a: [0, 1, 2, 3, 4, 5]}\n")
     out = tmp_path / "out"
     monkeypatch.setenv(INTERRUPT_ENV, "3")
@@ -463,7 +463,7 @@ def test_cli_ctrl_c_and_dry_run(tmp_path, capsys, monkeypatch):
 def test_line_series_means_match_a_brute_force_average(tmp_path):
     config = make_config(GRID, tmp_path)
     sweep.run_sweep(config, tmp_path / "out", api=FAKE)
-    rows = sweep.read_rows(tmp_path / "out")
+    rows = sweep_rows.read_rows(tmp_path / "out")
     data = sweep_analysis.line_series(rows, "a", "rms", average=True)
     assert data["averaged"] == ["c"]
     for a, mean, n in data["series"][(None, None)]:
@@ -589,10 +589,10 @@ def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster
     assert main(["sweep", str(tmp_path / "tiny.yaml"), "--out", str(tmp_path / "dask"),
                  "--scheduler", cluster.scheduler_address, "--quiet"]) == 0
     capsys.readouterr()
-    pool = sweep.without_timing(sweep.read_rows(tmp_path / "pool"))
-    assert sweep.without_timing(sweep.read_rows(tmp_path / "dask")) == pool
-    config = sweep.load_sweep(tmp_path / "tiny.yaml")
-    assert pool == reference_rows(config, sweep.runner_api())
+    pool = sweep_rows.without_timing(sweep_rows.read_rows(tmp_path / "pool"))
+    assert sweep_rows.without_timing(sweep_rows.read_rows(tmp_path / "dask")) == pool
+    config = pointfile.load_sweep(tmp_path / "tiny.yaml")
+    assert pool == reference_rows(config, pointfile.runner_api())
     assert len(pool) == 4 and all(0.2 < r["metrics"]["nonocc"]["correct"] <= 1 for r in pool)
     assert pool[0]["params"] == json.loads(json.dumps(run_point(pool[0]["params"])["params"]))
 
@@ -600,9 +600,8 @@ def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster
 def test_pool_executor_nested_with_keeps_one_pool():
     """A caller that opens the pool (bench_sweep warms its workers) and run_sweep's own
     ``with`` share one pool, which the outermost ``with`` closes."""
-    from experiments.harness import sweep as sweep_module
 
-    ex = sweep_module.PoolExecutor(1)
+    ex = executors.PoolExecutor(1)
     with ex:
         pool = ex._pool
         with ex:
@@ -617,15 +616,14 @@ def test_shipped_sweeps_expand_into_valid_points_and_state_their_optics():
     ones), and the optics sweep renders through thin lenses."""
     from pathlib import Path
 
-    from experiments.harness import point as runner
-    from experiments.harness.sweep import expand, load_sweep
+    from experiments.harness.pointfile import expand, load_sweep
 
     folder = Path(__file__).resolve().parent.parent / "experiments" / "sweeps"
     optics = {}
     for path in sorted(folder.glob("*.yaml")):
         points = expand(load_sweep(path))
         assert points, path.name
-        checked = [runner.check_point(p) for p in points]
+        checked = [parameters.check_point(p) for p in points]
         optics[path.stem] = {p["optics"] for p in checked}
     assert optics["claims"] == optics["offbaseline"] == optics["materials"] == {"sharp"}
     assert optics["optics"] == {"thin-lens"}

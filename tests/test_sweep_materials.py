@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from experiments.evaluation import metrics
+from experiments.evaluation import metrics, regions
+from experiments.harness import parameters
 from experiments.harness import point as runner
 from experiments.paper import analyses as sweep_analysis
 
@@ -39,12 +40,12 @@ def _brute_region(est, gt, mask, depth, lo, hi, width):
 
 
 def test_depth_band_regions_match_a_brute_force_mask():
-    p = runner.check_point({"scene": "corner", "transport": "direct", "scale": 0.125,
+    p = parameters.check_point({"scene": "corner", "transport": "direct", "scale": 0.125,
                             "stripe_px": 4, "pattern": "snb", "wt": 3, "depth_bands": BANDS})
     _, _, capture = runner.render_point(p, cache=False)
     maps = runner.match_point(p, capture)
-    scores = runner.score_maps(capture, maps, p["wt"], p["depth_bands"])
-    gt, mask = runner.gt_arrays(capture, 0)
+    scores = regions.score_maps(capture, maps, p["wt"], p["depth_bands"])
+    gt, mask = regions.gt_arrays(capture, 0)
     depth = capture.gt_left[0].depth
     est = maps[0]
     names = [k for k in scores if k.startswith("depth:")]
@@ -79,12 +80,12 @@ def test_bias_is_the_signed_mean_error_over_estimates():
 def test_check_point_refuses_bad_depth_bands(bands, what):
     with pytest.raises(ValueError, match=r"^depth_bands: expected at least 2 increasing "
                                          r"depths > 0 m"):
-        runner.check_point({"depth_bands": bands})
+        parameters.check_point({"depth_bands": bands})
 
 
 def test_depth_bands_are_part_of_the_point():
-    assert runner.point_key({"depth_bands": [1, 2]}) != runner.point_key({})
-    assert runner.point_key({"depth_bands": [1, 2]}) != runner.point_key({"depth_bands": [1, 3]})
+    assert parameters.point_key({"depth_bands": [1, 2]}) != parameters.point_key({})
+    assert parameters.point_key({"depth_bands": [1, 2]}) != parameters.point_key({"depth_bands": [1, 3]})
 
 
 # ---------------------------------------------------------------------------------------------

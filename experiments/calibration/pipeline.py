@@ -2,8 +2,7 @@
 
 :func:`run_pipeline` renders a checkerboard (or a ChArUco board) at seeded poses through the rig
 (:mod:`experiments.calibration.targets`), calibrates both cameras and the pair with OpenCV,
-rectifies
-(``cv2.stereoRectify``, ``cv2.initUndistortRectifyMap``, ``cv2.remap``), renders the scene
+rectifies (``cv2.stereoRectify``, ``cv2.initUndistortRectifyMap``, ``cv2.remap``), renders the scene
 under a projector pattern through the same unrectified rig, matches the rectified images with
 one of our engines, triangulates (``cv2.reprojectImageTo3D`` with Q) and scores the cloud
 against the truth only a simulator knows. :func:`write_pipeline` writes its folder.

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import re
 
+from experiments.harness import sweep_rows
+
 HELP = ("plot a metric of a sweep's rows against a parameter (lines per --hue, panels per "
         "--facet), or write a shipped sweep's analysis (--analysis)")
 
@@ -53,7 +55,6 @@ def run(args) -> int:
         reading,
         writing,
     )
-    from experiments.harness import sweep
     from experiments.paper import analyses as sweep_analysis
 
     folder = input_folder(args.folder, "sweep")
@@ -63,7 +64,7 @@ def run(args) -> int:
                                "or --x/--y, not both")
         out = output_folder("--out", args.out or folder / "analysis")
         with reading(folder):
-            sweep.read_summary(folder)
+            sweep_rows.read_summary(folder)
         with writing("--out", out, whole=False):
             result = sweep_analysis.ANALYSES[args.analysis](folder, out)
         print(f"{result['markdown']}\n{result['figure']}")
@@ -71,8 +72,8 @@ def run(args) -> int:
     if not args.x or not args.y:
         raise CommandError("pass --x PARAM and --y METRIC (or --analysis NAME)")
     with reading(folder):
-        summary = sweep.read_summary(folder)
-        rows = sweep.read_rows(folder, keys=summary["keys"])
+        summary = sweep_rows.read_summary(folder)
+        rows = sweep_rows.read_rows(folder, keys=summary["keys"])
     if not rows:
         raise CommandError(f"{folder}: no rows yet; run the sweep (activestereo sweep CONFIG "
                            f"--out {folder}) first")

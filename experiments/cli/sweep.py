@@ -4,6 +4,7 @@ local process pool or a Dask cluster; rows appended to DIR/rows.jsonl as they fi
 from __future__ import annotations
 
 from experiments.cli.argument_types import positive_int
+from experiments.harness import executors, pointfile, sweep_rows
 
 HELP = ("run a sweep file (a grid or list of points: render, match, score each) on a local "
         "process pool or a Dask cluster; resumes where it stopped")
@@ -38,14 +39,13 @@ def add_arguments(parser):
 
 
 def _executor(args):
-    from experiments.harness import sweep
 
     if args.scheduler is not None:
-        return sweep.DaskExecutor(args.scheduler, threads=args.threads_per_job or 1)
-    jobs = args.jobs or sweep.available_cores()
+        return executors.DaskExecutor(args.scheduler, threads=args.threads_per_job or 1)
+    jobs = args.jobs or executors.available_cores()
     if jobs == 1:
-        return sweep.SerialExecutor(threads=args.threads_per_job)
-    return sweep.PoolExecutor(jobs, threads=args.threads_per_job or 1)
+        return executors.SerialExecutor(threads=args.threads_per_job)
+    return executors.PoolExecutor(jobs, threads=args.threads_per_job or 1)
 
 
 def _points(n: int) -> str:
@@ -87,16 +87,16 @@ def run(args) -> int:
         raise CommandError("--jobs is for the local pool; pass --jobs or --scheduler, not both")
     path = input_file(args.config, "sweep YAML")
     with reading(path):
-        config = sweep.load_sweep(path)
+        config = pointfile.load_sweep(path)
     out = output_folder("--out", args.out)
-    api = sweep.runner_api(cache=not args.no_cache)
-    points = sweep.plan_points(config, api)
-    with reading(out / sweep.ROWS_FILE, option="--out"):
-        done = {r["key"] for r in sweep.RowLog(out).load() if r["status"] == "ok"}
+    api = pointfile.runner_api(cache=not args.no_cache)
+    points = pointfile.plan_points(config, api)
+    with reading(out / sweep_rows.ROWS_FILE, option="--out"):
+        done = {r["key"] for r in sweep_rows.RowLog(out).load() if r["status"] == "ok"}
     if args.dry_run:
         for p in points:
             mark = "done" if p.key in done else "todo"
-            shown = sweep.describe_point(config, p)
+            shown = pointfile.describe_point(config, p)
             print(f"{p.index + 1:5d} {p.key} {mark}  {shown}")
         n_done = sum(p.key in done for p in points)
         print(f"sweep {config.name}: {_points(len(points))}, {n_done} done, "
@@ -115,7 +115,7 @@ def run(args) -> int:
                            "again to resume", INTERRUPTED) from None
     except sweep.SweepBusy as exc:
         raise CommandError(str(exc), ENVIRONMENT) from None
-    except sweep.SchedulerError as exc:
+    except executors.SchedulerError as exc:
         raise CommandError(str(exc), ENVIRONMENT) from None
     _report(summary, out)
     return 0

@@ -22,7 +22,6 @@ runs on the top rows of the images.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import statistics
@@ -32,7 +31,10 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from experiments import BENCHMARKS
+from experiments.evaluation import regions
+from experiments.harness import parameters
 from experiments.harness import point as runner
+from sim.io import JsonLog
 
 __all__ = ["SUITES_DIR", "FORMAT", "suite_path", "load_suite", "run_suite", "append_history",
            "plot_history"]
@@ -129,10 +131,10 @@ def _params(entry: Mapping) -> dict:
 def _engine_point(defaults: Mapping, case: Mapping, engine: Mapping) -> dict:
     """The checked point of ``engine`` on ``case``: a spatial engine matches one frame."""
     merged = {**defaults, **_params(case), **_params(engine)}
-    spacetime, _ = runner._engine_record(merged.get("engine", "spacetime"))
+    spacetime, _ = parameters._engine_record(merged.get("engine", "spacetime"))
     if spacetime is False and "wt" not in _params(engine):
         merged["wt"] = 1
-    return runner.check_point(merged)
+    return parameters.check_point(merged)
 
 
 def git_commit(root: Path | None = None) -> str | None:
@@ -218,7 +220,7 @@ def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -
                       "ratio_to": {r: medians[e] / medians[ref_entry[r]] for r in REFERENCES},
                       "ratio_min_to": {r: minima[e] / minima[ref_entry[r]] for r in REFERENCES}}
             results.append({"case": case["name"], "engine": e, "params": p,
-                            "metrics": runner.score_maps(capture, maps[e], p["wt"]),
+                            "metrics": regions.score_maps(capture, maps[e], p["wt"]),
                             "frames": sorted(maps[e]), "timing": timing})
             if progress:
                 nonocc = results[-1]["metrics"]["nonocc"]
@@ -259,30 +261,19 @@ def history_entry(record: Mapping) -> dict:
     return entry
 
 
+def history_log(path: str | os.PathLike) -> JsonLog:
+    """The history file ``path``: one JSON line per run (:func:`history_entry`)."""
+    return JsonLog(path, accept=lambda e: e if isinstance(e.get("results"), dict) else None,
+                   what="a run of a benchmark history (a JSON object with results)")
+
+
 def append_history(path: str | os.PathLike, record: Mapping) -> Path:
     """Append :func:`history_entry` of ``record`` as one JSON line to ``path`` (fsynced; a
-    torn last line of an earlier crash is dropped first). Returns the path."""
-    from sim.io import atomic_write_text, json_text
-
-    path = Path(path)
-    lines = read_history_lines(path)
-    lines.append(json_text(history_entry(record), indent=None))
-    atomic_write_text(path, "\n".join(lines) + "\n")
-    return path
-
-
-def read_history_lines(path: Path) -> list[str]:
-    """The complete JSON lines of a history file ([] if absent)."""
-    if not path.exists():
-        return []
-    kept = []
-    for line in path.read_text().splitlines():
-        try:
-            json.loads(line)
-        except ValueError:
-            continue
-        kept.append(line)
-    return kept
+    torn last line of an earlier crash is cut first). Returns the path."""
+    log = history_log(path)
+    log.load(repair=True)
+    log.append(history_entry(record))
+    return log.path
 
 
 def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str = "correct"
@@ -296,7 +287,7 @@ def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str = 
 
     from experiments.evaluation.visualize import write_figure
 
-    entries = [json.loads(line) for line in read_history_lines(Path(path))]
+    entries = history_log(path).load()
     if not entries:
         raise ValueError(f"{path}: no run recorded yet")
     names = sorted({n for e in entries for n in e["results"]})

@@ -20,17 +20,17 @@ import tempfile
 import time
 from pathlib import Path
 
-from experiments.harness import sweep
+from experiments.harness import executors, pointfile, sweep, sweep_rows
 from sim.io import write_json
 
 DEFAULT_OUT = Path("experiments/benchmarks/sweep.json")
 TARGET_RATIO = 1.6
 
 
-def bench_config(points: int, scale: float) -> sweep.SweepConfig:
+def bench_config(points: int, scale: float) -> pointfile.SweepConfig:
     """``points`` points of equal cost, one per noise seed: the 13 stop-motion frames of
     ``table-moving`` with SNB, space-time matched at w_t = 3 (frames 2..12 scored)."""
-    return sweep.parse_sweep({"name": "bench", "fixed": {"scene": "table-moving",
+    return pointfile.parse_sweep({"name": "bench", "fixed": {"scene": "table-moving",
                                                          "pattern": "snb", "wt": 3,
                                                          "frames": 13, "scale": scale},
                               "grid": {"seed": list(range(points))}}, source="bench")
@@ -55,7 +55,7 @@ def timed_run(config, points, workers: int, api) -> dict:
     "points_per_minute", "rows"}."""
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         t0 = time.perf_counter()
-        executor = sweep.PoolExecutor(workers, threads=1)
+        executor = executors.PoolExecutor(workers, threads=1)
         with executor:
             warm = [executor.submit(_warm, points[0].params) for _ in range(workers)]
             pids = {f.result() for f in warm}
@@ -63,7 +63,7 @@ def timed_run(config, points, workers: int, api) -> dict:
             t1 = time.perf_counter()
             summary = sweep.run_sweep(config, tmp, api=api, executor=executor, points=points)
             t2 = time.perf_counter()
-        rows = sweep.without_timing(sweep.read_rows(tmp))
+        rows = sweep_rows.without_timing(sweep_rows.read_rows(tmp))
     if summary["counts"]["ok"] != len(points):
         raise RuntimeError(f"{summary['counts']['error']} points failed: "
                            f"{summary['errors'][:1]}")
@@ -79,8 +79,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=1)
     args = parser.parse_args(argv)
     config = bench_config(args.points, args.scale)
-    api = sweep.runner_api(cache=False)
-    points = sweep.plan_points(config, api)
+    api = pointfile.runner_api(cache=False)
+    points = pointfile.plan_points(config, api)
     runs: dict[int, list[dict]] = {1: [], 2: []}
     loads = []
     for r in range(args.rounds):
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
                   "threads_per_worker": 1},
         "results": result, "speedup_2_over_1": ratio, "target": TARGET_RATIO,
         "meets_target": ratio >= TARGET_RATIO, "same_rows": same_rows,
-        "machine": {"cores": sweep.available_cores(), "cpu": platform.machine(),
+        "machine": {"cores": executors.available_cores(), "cpu": platform.machine(),
                     "python": platform.python_version(), "load_average_before": loads},
     }
     write_json(args.out, report)

@@ -16,6 +16,8 @@ import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from experiments.evaluation import regions
+from experiments.harness import parameters
 from experiments.paper import report
 from experiments.paper.figures import PATTERN_LABELS
 from sim.io import atomic_write_text
@@ -457,7 +459,7 @@ def _analysis_inputs(folder, out, analyse, is_empty, missing: str):
     """(the sweep's name, ``analyse(rows)``, the output folder) of the sweep in ``folder``;
     ``out`` defaults to ``folder/analysis``. ValueError ``folder: missing`` when
     ``is_empty(result)``."""
-    from experiments.harness.sweep import read_rows, read_summary
+    from experiments.harness.sweep_rows import read_rows, read_summary
 
     summary = read_summary(folder)
     result = analyse(read_rows(folder))
@@ -983,10 +985,10 @@ def write_material_error_maps(table: Mapping, out: str | Path, *, cache: bool = 
 
     paths = []
     for m, params in table["params"].items():
-        p = runner.check_point(params)
+        p = parameters.check_point(params)
         _, _, capture = runner.render_point(p, cache=cache)
         maps = runner.match_point(p, capture)
-        gt, mask = runner.gt_arrays(capture, 0)
+        gt, mask = regions.gt_arrays(capture, 0)
         gt = np.where(mask == 255, gt, np.nan)
         name = f"materials_error_{p['pattern']}_{p['engine']}.png"
         paths.append(save_error_png(Path(out) / name, maps[0], gt,

@@ -25,13 +25,8 @@ from tqdm import tqdm
 import scenes
 from experiments.evaluation import metrics, visualize
 from experiments.evaluation.pointcloud import disparity_to_ply, disparity_to_points, render_points
-from experiments.harness.point import (
-    gt_arrays,
-    moving_mask,
-    patterns_for_rig,
-    sideways_mask,
-    to_float,
-)
+from experiments.evaluation.regions import gt_arrays, moving_mask, sideways_mask
+from experiments.harness.point import patterns_for_rig, to_float
 from experiments.harness.stages import StageStore, code_fingerprint
 from experiments.paper import report
 from experiments.paper.figures import PATTERN_LABELS

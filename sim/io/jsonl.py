@@ -24,21 +24,23 @@ def _line(record: Mapping) -> bytes:
 
 
 class JsonLog:
-    """The JSON Lines file ``path``; ``valid(record) -> bool`` says what a line must hold
-    (default: any JSON object), ``what`` names a record in messages ("a row of a sweep")."""
+    """The JSON Lines file ``path``. ``accept(record)`` returns a line's record as the reader
+    gets it (an old record brought up to date) or None where the line is not one (default:
+    any JSON object); ``what`` names a record and ``remedy`` what to do, in messages."""
 
-    def __init__(self, path: str | os.PathLike, *, valid: Callable[[dict], bool] | None = None,
-                 what: str = "a JSON object"):
+    def __init__(self, path: str | os.PathLike, *,
+                 accept: Callable[[dict], dict | None] | None = None,
+                 what: str = "a JSON object", remedy: str = "pass another file"):
         self.path = Path(path)
-        self.valid = valid or (lambda record: True)
-        self.what = what
+        self.accept = accept or (lambda record: record)
+        self.what, self.remedy = what, remedy
 
     def _parse(self, line: bytes) -> dict | None:
         try:
             record = json.loads(line)
         except ValueError:
             return None
-        return record if isinstance(record, dict) and self.valid(record) else None
+        return self.accept(record) if isinstance(record, dict) else None
 
     def load(self, *, repair: bool = False) -> list[dict]:
         """The records in file order ([] without a file). A last line without its newline or
@@ -57,7 +59,7 @@ class JsonLog:
                 if n == len(lines) and not tail:  # a damaged last line
                     break
                 raise ValueError(f"{self.path} line {n} is not {self.what}; remove that line "
-                                 "or pass another file")
+                                 f"or {self.remedy}")
             records.append(record)
             good_bytes += len(line) + 1
         if repair and good_bytes < len(data):

@@ -1,0 +1,305 @@
+"""The parameters of a point (one configuration of scene, patterns, rig, optics, sensor and
+engine): their table (PARAMETERS), check_point, which validates a point and fills in its
+defaults without any work, and point_key, its stable id."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Parameter", "PARAMETERS", "check_point", "point_key"]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter of a point: ``kind`` is "int", "float", "bool", "str", "floats" (a list
+    of numbers), "ints" or "dict"; ``default`` None means "derived" (``help`` says how)."""
+
+    name: str
+    kind: str
+    default: object
+    help: str
+    minimum: float | None = None
+    length: int | None = None  # "floats" / "ints": the number of values, or None for any
+
+
+SPACETIME_DEFAULT_WT = 3
+
+
+PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
+    Parameter("scene", "str", "wall", "built-in scene name or YAML scene file"),
+    Parameter("pattern", "str", "snb", "pattern family (activestereo patterns --list), "
+              "single-shot (the SNB in one image) or none (projector off)"),
+    Parameter("stripe_px", "int", None, "stripe width in projector px (default 4 at scale 1, "
+              "scaled with the projector)", minimum=1),
+    Parameter("band_px", "int", None, "single-shot band height in projector px (default 2 at "
+              "scale 1, scaled)", minimum=1),
+    Parameter("wt", "int", None, "frames per space-time window (default 3; 1 for spatial "
+              "engines, which match one frame)", minimum=1),
+    Parameter("window", "ints", None, "spatial window (x, y) in px (default 5x3 for space-time "
+              "engines, 5x5 for spatial ones)", minimum=1, length=2),
+    Parameter("cost", "str", "sad", "matching cost (activestereo match --help lists them)"),
+    Parameter("engine", "str", "spacetime", "registered engine name, or module:function"),
+    Parameter("engine_options", "dict", None, "extra keyword options of the engine"),
+    Parameter("lr_check", "bool", True, "left/right consistency check"),
+    Parameter("lr_tolerance", "float", 1.0, "left/right check tolerance, px", minimum=0),
+    Parameter("subpixel", "bool", True, "sub-pixel refinement"),
+    Parameter("max_disp", "int", None, "disparities d < max_disp are searched (default the "
+              "rig's ndisp)", minimum=1),
+    Parameter("noise", "bool", True, "photon and read noise"),
+    Parameter("ambient", "float", None, "ambient light, DN per unit albedo (default the "
+              "sensor's)", minimum=0),
+    Parameter("exposure", "float", None, "DN per unit radiance (default the sensor's)",
+              minimum=0),
+    Parameter("scale", "float", 1.0, "rig resolution factor (1 = 640x480 cameras)",
+              minimum=0),
+    Parameter("baseline", "float", 0.10, "baseline, metres", minimum=0),
+    Parameter("projector_offset", "floats", (0.0, 0.0, 0.0), "projector offset from the "
+              "baseline midpoint (dx, dy, dz), metres; dy < 0 is above", length=3),
+    Parameter("projector_roll_deg", "float", 0.0, "projector turned about its axis, degrees"),
+    Parameter("wall_slant_deg", "float", None, "scene 'wall' only: turn the wall about the "
+              "vertical axis by this angle, degrees (0 = fronto-parallel)"),
+    Parameter("spp", "int", 4, "samples per pixel (a perfect square)", minimum=1),
+    Parameter("blur", "float", 0.0, "projector defocus, Gaussian sigma in projector px",
+              minimum=0),
+    Parameter("optics", "str", "thin-lens", "thin-lens (the rig's lenses: defocus and PSF, "
+              "docs/render-model.md 'Optics') or sharp (ideal pinholes)"),
+    Parameter("camera_psf", "float", None, "optics thin-lens: camera PSF, Gaussian sigma in "
+              "camera px (default the Optics default's)", minimum=0),
+    Parameter("projector_psf", "float", None, "optics thin-lens: projector PSF, Gaussian sigma "
+              "in projector px (default the Optics default's)", minimum=0),
+    Parameter("camera_f_number", "float", None, "optics thin-lens: the cameras' f-number, > 0 "
+              "(default the Optics default's)", minimum=0),
+    Parameter("projector_f_number", "float", None, "optics thin-lens: the projector's "
+              "f-number, > 0 (default the Optics default's)", minimum=0),
+    Parameter("focus_m", "float", None, "optics thin-lens: focus distance of the cameras and "
+              "the projector, metres (default the Optics default's)", minimum=0),
+    Parameter("transport", "str", None, "light transport: direct or path (default: direct "
+              "for a matte scene, path for one with other materials)"),
+    Parameter("max_depth", "int", 5, "transport path: longest path in segments (2 = direct "
+              "light only)", minimum=2),
+    Parameter("path_spp", "int", 64, "transport path: Monte Carlo paths per pixel", minimum=1),
+    Parameter("frames", "int", None, "frames rendered (default: wt for a static scene, the "
+              "scene's frames for a moving one)", minimum=1),
+    Parameter("score_from", "int", None, "moving scenes: first scored frame (default wt - 1, "
+              "the first with a full window)", minimum=0),
+    Parameter("seed", "int", 0, "seed of the sensor noise and of random patterns", minimum=0),
+    Parameter("depth_bands", "floats", None, "band edges in metres (camera z, increasing): "
+              "also score regions depth:<lo>-<hi> over [lo, hi) (default none)", minimum=0),
+)}
+
+
+#: the lens parameters of ``optics: thin-lens`` (None = the Optics default's value): the
+#: settings of :meth:`sim.render.lens.Optics.adjusted`
+LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_f_number",
+                   "focus_m")
+
+
+#: parameters added after sweep rows were first written, with the value every older row had:
+#: a row without them was computed so (sweep rows are read with them filled in), and a point
+#: at these values keeps the key it had before they existed (:func:`point_key`)
+LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp",
+                    **{name: None for name in LENS_PARAMETERS}}
+
+
+def _fail(key: str, expected: str, value) -> ValueError:
+    text = repr(value) if not isinstance(value, str) else f"'{value}'"
+    return ValueError(f"{key}: expected {expected}, got {text[:80]}")
+
+
+def _value(p: Parameter, value):
+    """``value`` checked against ``p`` (ValueError naming the key), as a JSON-able value."""
+    if value is None:
+        return None
+    kind, key = p.kind, p.name
+    low = "" if p.minimum is None else f" >= {p.minimum:g}"
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise _fail(key, "true or false", value)
+        return value
+    if kind == "str":
+        if not isinstance(value, str) or not value:
+            raise _fail(key, "a non-empty string", value)
+        return value
+    if kind == "dict":
+        if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
+            raise _fail(key, "a mapping of option names to values", value)
+        return {k: value[k] for k in sorted(value)}
+    if kind in ("int", "float"):
+        return _number(key, value, integer=kind == "int", minimum=p.minimum, what=low)
+    if kind in ("floats", "ints"):
+        if isinstance(value, str) or not hasattr(value, "__len__"):
+            raise _fail(key, f"a list of {p.length or 'some'} numbers", value)
+        if p.length is not None and len(value) != p.length:
+            raise _fail(key, f"a list of {p.length} numbers", value)
+        return [_number(key, v, integer=kind == "ints", minimum=p.minimum, what=low)
+                for v in value]
+    raise AssertionError(kind)
+
+
+def _number(key, value, *, integer: bool, minimum, what: str):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _fail(key, ("an integer" if integer else "a number") + what, value)
+    if integer and float(value) != int(value):
+        raise _fail(key, "an integer" + what, value)
+    v = int(value) if integer else float(value)
+    if not math.isfinite(v) or (minimum is not None and v < minimum):
+        raise _fail(key, ("an integer" if integer else "a finite number") + what, value)
+    if minimum == 0 and key in ("scale", "baseline") and v == 0:
+        raise _fail(key, "a number > 0", value)
+    return v
+
+
+def _engine_record(name: str):
+    """(spacetime: True / False / None for an external engine, option names or None)."""
+    from experiments.harness.engines import resolve_engine
+
+    try:
+        engine = resolve_engine(name)
+    except ValueError as exc:
+        raise ValueError(str(exc) if str(exc).startswith("engine") else f"engine: {exc}") \
+            from None
+    return engine.spacetime, engine.options
+
+
+def _check_scene(name: str) -> None:
+    """ValueError unless ``name`` is a built-in scene or a scene file that exists (its
+    contents are checked when it is loaded)."""
+    import os
+
+    import scenes
+
+    if name in scenes.builtin_names():
+        return
+    if name.endswith((".yaml", ".yml")) or os.sep in name:
+        if not os.path.isfile(name):
+            raise ValueError(f"scene: no scene file {name!r}; pass a built-in scene "
+                             f"({', '.join(scenes.builtin_names())}) or a YAML file")
+        return
+    raise ValueError(f"scene: unknown scene {name!r}; pass one of "
+                     f"{', '.join(scenes.builtin_names())} or a YAML scene file")
+
+
+def check_point(params: Mapping) -> dict:
+    """A validated copy of ``params`` with every parameter filled in (derived defaults
+    resolved), in :data:`PARAMETERS` order. ValueError with one line naming the key. No
+    rendering; fast."""
+    if not isinstance(params, Mapping):
+        raise ValueError(f"a point must be a mapping of parameters, got "
+                         f"{type(params).__name__}")
+    unknown = [k for k in params if k not in PARAMETERS]
+    if unknown:
+        raise ValueError(f"unknown parameter '{unknown[0]}'; known: {', '.join(PARAMETERS)}")
+    p = {name: _value(spec, params.get(name, spec.default))
+         for name, spec in PARAMETERS.items()}
+    from sim.patterns import FAMILIES
+    from stereo import COSTS
+
+    _check_scene(p["scene"])
+    if p["pattern"] not in (*FAMILIES, "single-shot", "none"):
+        raise ValueError(f"pattern: unknown family '{p['pattern']}'; pass one of "
+                         f"{', '.join((*FAMILIES, 'single-shot', 'none'))}")
+    if p["cost"] not in COSTS:
+        raise ValueError(f"cost: unknown cost '{p['cost']}'; pass one of {', '.join(COSTS)}")
+    spacetime, options = _engine_record(p["engine"])
+    if p["wt"] is None:
+        p["wt"] = SPACETIME_DEFAULT_WT if spacetime else 1
+    elif spacetime is False and p["wt"] != 1:
+        raise ValueError(f"wt: engine '{p['engine']}' matches one frame; pass wt: 1 or a "
+                         f"space-time engine")
+    if p["window"] is None:
+        p["window"] = [5, 3] if spacetime else [5, 5]
+    p["engine_options"] = p["engine_options"] or {}
+    if options is not None:
+        from experiments.harness.engines import POINT_OPTIONS
+
+        for key in p["engine_options"]:
+            if key not in options or key in POINT_OPTIONS:
+                raise ValueError(f"engine_options: engine '{p['engine']}' has no extra option "
+                                 f"'{key}' (window, cost, lr_check, lr_tolerance and subpixel "
+                                 f"are parameters of the point); it takes "
+                                 f"{', '.join(o for o in options if o not in POINT_OPTIONS)}")
+    if p["optics"] not in ("thin-lens", "sharp"):
+        raise ValueError(f"optics: expected thin-lens or sharp, got '{p['optics']}'")
+    lens_set = [k for k in LENS_PARAMETERS if p[k] is not None]
+    if p["optics"] == "sharp" and lens_set:
+        raise ValueError(f"{lens_set[0]}: applies to optics thin-lens; leave it out with "
+                         "optics sharp (ideal pinholes)")
+    if p["optics"] == "thin-lens":
+        optics_of(p)  # a bad lens (f-number 0, focus inside the focal length) fails here
+    if p["transport"] not in (None, "direct", "path"):
+        raise ValueError(f"transport: expected direct or path, got '{p['transport']}'")
+    if p["spp"] != math.isqrt(p["spp"]) ** 2:
+        raise ValueError(f"spp: expected a perfect square (1, 4, 9, ...), got {p['spp']}")
+    if p["wall_slant_deg"] is not None:
+        if p["scene"] != "wall":
+            raise ValueError(f"wall_slant_deg: only for scene 'wall', got scene "
+                             f"'{p['scene']}'")
+        if not -80 <= p["wall_slant_deg"] <= 80:
+            raise ValueError(f"wall_slant_deg: expected an angle in -80..80 degrees, got "
+                             f"{p['wall_slant_deg']:g}")
+    for axis, size in zip("xy", p["window"], strict=True):
+        if size % 2 == 0:
+            raise ValueError(f"window: the {axis} size {size} is even; pass odd sizes (a window "
+                             "has a centre pixel), e.g. [5, 3]")
+    width = round(640 * p["scale"])
+    if p["max_disp"] is not None and p["max_disp"] >= width:
+        raise ValueError(f"max_disp: {p['max_disp']} is not less than the image width {width} "
+                         f"at scale {p['scale']:g}; pass max_disp <= {width - 1}")
+    if p["frames"] is not None and p["score_from"] is not None \
+            and p["score_from"] >= p["frames"]:
+        raise ValueError(f"score_from: frame {p['score_from']} but only {p['frames']} frames "
+                         f"are rendered; pass score_from <= {p['frames'] - 1}")
+    bands = p["depth_bands"]
+    if bands is not None and (len(bands) < 2 or bands[0] <= 0
+                              or any(b <= a for a, b in zip(bands, bands[1:], strict=False))):
+        raise ValueError(f"depth_bands: expected at least 2 increasing depths > 0 m (band "
+                         f"edges), e.g. [1.0, 1.4, 1.8], got {bands}")
+    if p["frames"] is not None and p["frames"] < p["wt"]:
+        raise ValueError(f"frames: {p['frames']} frames cannot fill a window of wt = "
+                         f"{p['wt']}; pass frames >= wt")
+    return p
+
+
+def point_key(params: Mapping) -> str:
+    """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters (with
+    thin-lens optics the lenses themselves, defaults resolved, so a lens default that changes
+    is a new point) and, for a scene file, of the file's bytes (an edited scene file is a new
+    point; an external engine's code and the renderer's version are not part of the key)."""
+    import scenes
+
+    p = check_point(params)
+    keyed = dict(p)
+    if keyed["optics"] == "thin-lens":  # keyed by the lenses themselves, defaults resolved
+        keyed["lenses"] = optics_of(p).to_dict()
+        for name in LENS_PARAMETERS:
+            del keyed[name]
+    for name, before in LATER_PARAMETERS.items():  # points of before them keep their keys
+        if name in keyed and keyed[name] == before:
+            del keyed[name]
+    if p["scene"] not in scenes.builtin_names():
+        keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
+    text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def optics_of(p: dict):
+    """The :class:`sim.render.lens.Optics` of the checked point ``p`` (None for optics sharp):
+    the default lenses with the point's lens parameters put in. ValueError (one line, naming
+    the key) for a lens that cannot work."""
+    from sim.geometry import Rig
+    from sim.render.lens import Optics
+
+    if p["optics"] == "sharp":
+        return None
+    optics = Optics().adjusted(**{k: p[k] for k in LENS_PARAMETERS})
+    try:
+        optics.check_for(Rig.default(p["scale"]))
+    except ValueError as exc:  # only a focus distance can be wrong for the rig
+        raise ValueError(f"focus_m: {exc}") from None
+    return optics
