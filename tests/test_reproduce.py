@@ -14,9 +14,11 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
-from experiments.paper import report
+from experiments.paper import claims as paper_claims
 from experiments.paper import reproduce as reproduce_module
-from experiments.paper.reproduce import ReproduceConfig, ReproduceIncomplete, reproduce
+from experiments.paper import tables
+from experiments.paper.config import ReproduceConfig
+from experiments.paper.reproduce import ReproduceIncomplete, reproduce
 
 
 def _cell(correct: float, coverage: float = 1.0) -> dict:
@@ -50,7 +52,7 @@ def test_claims_follow_the_numbers():
     fig1 = {"passive": {"coverage": 0.1}, "single_shot": {"coverage": 0.9}}
     off = {"on_baseline": {"single_shot": _cell(0.9), "spacetime": _cell(0.95)},
            "off_baseline": {"single_shot": _cell(0.5), "spacetime": _cell(0.94)}}
-    claims = _claims_by_name(report.compute_claims(_table(static, moving), fig1, off))
+    claims = _claims_by_name(paper_claims.compute_claims(_table(static, moving), fig1, off))
     assert all(c["held"] for c in claims.values()), claims
     assert math.isclose(claims["single_shot_multiplies_coverage"]["numbers"]["gain"], 9.0)
 
@@ -59,7 +61,7 @@ def test_claims_follow_the_numbers():
     moving["snb"] = {w: 0.5 + 0.01 * w for w in wts}
     fig1["single_shot"]["coverage"] = 0.15
     off["off_baseline"]["single_shot"] = _cell(0.88)
-    claims = _claims_by_name(report.compute_claims(_table(static, moving), fig1, off))
+    claims = _claims_by_name(paper_claims.compute_claims(_table(static, moving), fig1, off))
     for name in ("gray_fails_wt3", "dynamic_error_grows_with_wt", "snb_wins_dynamic",
                  "single_shot_multiplies_coverage", "off_baseline_breaks_single_shot"):
         assert not claims[name]["held"], name
@@ -70,7 +72,7 @@ def test_claims_need_the_compared_windows():
     wts = (1, 2, 3)
     static = {p: {w: 0.9 for w in wts} for p in ("snb", "random", "gray")}
     with pytest.raises(ValueError, match="w_t = 6"):
-        report.compute_claims(_table(static, static))
+        paper_claims.compute_claims(_table(static, static))
 
 
 def test_config_rejects_bad_settings():
@@ -89,8 +91,8 @@ def test_config_rejects_bad_settings():
 def test_required_windows_come_from_the_claims_and_fig9():
     from experiments.paper.figures import FIG9_ROWS
 
-    needs = report.required_wt_values()
-    assert set(needs["the claims"]) == {report.SHORT_WT, report.GRAY_CLEAN_WT}
+    needs = paper_claims.required_wt_values()
+    assert set(needs["the claims"]) == {paper_claims.SHORT_WT, paper_claims.GRAY_CLEAN_WT}
     assert set(needs["Fig. 9"]) == {wt for _, row in FIG9_ROWS for wt in row.values()}
     assert max(max(ws) for ws in needs.values()) == 7
 
@@ -100,15 +102,15 @@ def test_partial_tables_leave_claims_undecided():
     static = {p: {w: 0.9 for w in wts} for p in ("snb", "random", "gray")}
     table = _table(static, static)
     del table["static"]["gray"]
-    claims, undecided = report.compute_available_claims(table, None, None)
-    assert {c["name"] for c in claims} == set(report.DYNAMIC_CLAIMS)
+    claims, undecided = paper_claims.compute_available_claims(table, None, None)
+    assert {c["name"] for c in claims} == set(paper_claims.DYNAMIC_CLAIMS)
     names = {n for u in undecided for n in u["names"]}
-    assert names == (set(report.STATIC_CLAIMS) | {report.FIG1_CLAIM, report.OFFBASELINE_CLAIM})
+    assert names == (set(paper_claims.STATIC_CLAIMS) | {paper_claims.FIG1_CLAIM, paper_claims.OFFBASELINE_CLAIM})
     assert any("GRAY" in u["needs"] for u in undecided)
-    header, rows = report.table1_rows(table)
+    header, rows = tables.table1_rows(table)
     gray = [i for i, h in enumerate(header) if "static GRAY" in h]
-    assert gray and all(r[i] == report.MISSING_CELL for r in rows for i in gray)
-    md = report.claims_markdown(claims, undecided)
+    assert gray and all(r[i] == tables.MISSING_CELL for r in rows for i in gray)
+    md = paper_claims.claims_markdown(claims, undecided)
     assert "not decided" in md and "gray_fails_wt3" in md
 
 
@@ -292,7 +294,7 @@ def test_failed_table_stage_marks_its_cells_and_claims(tiny_run, tmp_path, monke
     assert {m["what"] for m in exc.value.missing} == {"Table I static GRAY columns",
                                                       "Fig. 9"}
     md = (copy / "table1.md").read_text()
-    assert report.MISSING_CELL in md and "Fig. 9: not drawn" in md
+    assert tables.MISSING_CELL in md and "Fig. 9: not drawn" in md
     claims = (copy / "claims.md").read_text()
     assert "not decided" in claims and "gray_fails_wt3" in claims
     assert "snb_wins_dynamic" in json.dumps(exc.value.result["claims"])

@@ -20,8 +20,9 @@ from pathlib import Path
 import pytest
 
 from experiments.cli import main
-from experiments.harness import executors, parameters, pointfile, sweep, sweep_rows
-from experiments.paper import analyses as sweep_analysis
+from experiments.harness import executors, lineplot, parameters, pointfile, sweep, sweep_rows
+from experiments.paper.analyses import claims as claims_analysis
+from experiments.paper.analyses import offbaseline as offbaseline_analysis
 from sim.io import json_text
 
 HERE = Path(__file__).resolve().parent
@@ -464,18 +465,18 @@ def test_line_series_means_match_a_brute_force_average(tmp_path):
     config = make_config(GRID, tmp_path)
     sweep.run_sweep(config, tmp_path / "out", api=FAKE)
     rows = sweep_rows.read_rows(tmp_path / "out")
-    data = sweep_analysis.line_series(rows, "a", "rms", average=True)
+    data = lineplot.line_series(rows, "a", "rms", average=True)
     assert data["averaged"] == ["c"]
     for a, mean, n in data["series"][(None, None)]:
         values = [0.5 * a + len("yy")] * 2
         assert n == 2 and mean == pytest.approx(sum(values) / 2)
-    by_c = sweep_analysis.line_series(rows, "a", "correct", hue="c[1]")
+    by_c = lineplot.line_series(rows, "a", "correct", hue="c[1]")
     assert by_c["hues"] == [-0.08, 0.0]
     assert [m for _, m, _ in by_c["series"][(None, 0.0)]] == [1 / (1 + a) for a in range(4)]
     with pytest.raises(ValueError, match="no such parameter"):
-        sweep_analysis.line_series(rows, "q", "rms")
+        lineplot.line_series(rows, "q", "rms")
     with pytest.raises(ValueError, match="not a list with a component 5"):
-        sweep_analysis.line_series(rows, "a", "rms", hue="c[5]")
+        lineplot.line_series(rows, "a", "rms", hue="c[5]")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -513,18 +514,18 @@ def test_claims_are_decided_per_group_with_the_reports_thresholds():
     rows = (_claims_rows({"stripe_px": 4, "scale": 1.0}, paper, moving)
             + _claims_rows({"stripe_px": 2, "scale": 0.5}, flipped, moving2)
             + [{"status": "error", "params": {}, "error": "x"}])
-    analysis = sweep_analysis.claims_by_group(rows)
+    analysis = claims_analysis.claims_by_group(rows)
     assert analysis["parameters"] == ["stripe_px", "scale"] and analysis["failed"] == 1
     held = {tuple(g["group"].values()): {c: v["held"] for c, v in g["claims"].items()}
             for g in analysis["groups"]}
-    assert held[(4, 1.0)] == dict.fromkeys(sweep_analysis.CLAIM_NAMES, True)
+    assert held[(4, 1.0)] == dict.fromkeys(claims_analysis.CLAIM_NAMES, True)
     assert held[(2, 0.5)] == {"snb_beats_rand_wt3": False, "gray_fails_wt3": False,
                               "gray_clean_wt6": True, "dynamic_error_grows_with_wt": True,
                               "snb_wins_dynamic": False}
-    md = sweep_analysis.claims_markdown(analysis)
+    md = claims_analysis.claims_markdown(analysis)
     assert "| 2 | 0.5 | **no**: SNB 98.0 vs RAND 99.0 %" in md
     # a group without GRAY's static rows leaves the static claims undecided
-    partial = sweep_analysis.claims_by_group(_claims_rows(
+    partial = claims_analysis.claims_by_group(_claims_rows(
         {"stripe_px": 3, "scale": 1.0}, {k: v for k, v in paper.items() if k[0] != "gray"},
         moving))
     claims = partial["groups"][0]["claims"]
@@ -548,7 +549,7 @@ def test_offbaseline_analysis_finds_the_breaking_conditions(tmp_path):
             _off_row(0.0, 0.0, 4, 0.85), _off_row(-0.16, 0.0, 4, 0.80),
             _off_row(0.0, 0.0, None, 0.99, pattern="snb"),
             _off_row(-0.32, 10.0, None, 0.97, pattern="snb")]
-    table = sweep_analysis.offbaseline_table(rows)
+    table = offbaseline_analysis.offbaseline_table(rows)
     by = {(e["params"]["projector_offset"][1], e["params"]["projector_roll_deg"],
            e["params"]["band_px"]): e for e in table["entries"]}
     assert by[(-0.32, 10.0, 2)]["drop"] == pytest.approx(0.48)
@@ -556,14 +557,14 @@ def test_offbaseline_analysis_finds_the_breaking_conditions(tmp_path):
     assert by[(-0.32, 10.0, None)]["drop"] == pytest.approx(0.02)
     assert all(e["region"] == "sideways" for e in table["entries"])
     # 89 % from 98 % breaks (below 90 %); 80 % from 85 % does not (it failed on the baseline)
-    assert [sweep_analysis.breaks(e) for e in table["entries"]] == [
+    assert [offbaseline_analysis.breaks(e) for e in table["entries"]] == [
         False, False, True, True, False, False, False, False]
-    md = sweep_analysis.offbaseline_markdown(table)
+    md = offbaseline_analysis.offbaseline_markdown(table)
     assert "## Points that break off the baseline (2)" in md
     assert "| slanted | single-shot (bm 5x5) | 6 | 85.0..98.0 | 50.0 |" in md
     assert ("| slanted | single-shot (bm 5x5) | offset (+0, -32, +0) cm, roll 10 deg, "
             "band_px=2 | 50.0 | 98.0 | 48.0 | 97.0 (snb spacetime w_t=3) |") in md
-    fig = sweep_analysis.draw_offbaseline(table, tmp_path / "o.png")
+    fig = offbaseline_analysis.draw_offbaseline(table, tmp_path / "o.png")
     assert fig.stat().st_size > 1000
 
 

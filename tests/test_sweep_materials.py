@@ -12,7 +12,7 @@ import pytest
 from experiments.evaluation import metrics, regions
 from experiments.harness import parameters
 from experiments.harness import point as runner
-from experiments.paper import analyses as sweep_analysis
+from experiments.paper.analyses import materials as materials_analysis
 
 BANDS = [1.2, 1.45, 1.7, 1.8]
 
@@ -128,11 +128,11 @@ def _made_up_rows():
 
 
 def test_materials_verdicts_decide_from_the_rows():
-    table = sweep_analysis.materials_table(_made_up_rows())
+    table = materials_analysis.materials_table(_made_up_rows())
     snb, gray = "SNB w_t=3 spacetime", "GRAY w_t=6 spacetime"
     assert table["methods"] == [snb, gray] and table["failed"] == 1
     assert list(table["bands"]["path"][snb]) == ["1.2-1.7", "1.7-1.8"]  # sorted by depth
-    v = sweep_analysis.materials_verdicts(table)
+    v = materials_analysis.materials_verdicts(table)
     inter = v["interreflection"]
     assert inter[snb]["worst"] == "1.7-1.8" and inter[snb]["fails"]
     assert inter[snb]["drop"] == pytest.approx(0.15)
@@ -152,9 +152,9 @@ def test_materials_verdicts_decide_from_the_rows():
 
 
 def test_materials_markdown_and_figure(tmp_path):
-    table = sweep_analysis.materials_table(_made_up_rows())
-    v = sweep_analysis.materials_verdicts(table)
-    md = sweep_analysis.materials_markdown(table, v, "made-up", ["materials_error_x.png"])
+    table = materials_analysis.materials_table(_made_up_rows())
+    v = materials_analysis.materials_verdicts(table)
+    md = materials_analysis.materials_markdown(table, v, "made-up", ["materials_error_x.png"])
     inter = md.split("**Interreflection.**")[1].split("\n")[0]
     assert "worst change is -15.0 points" in inter and "SNB w_t=3 spacetime at 1.7-1.8 m" in inter
     assert "some band: SNB w_t=3 spacetime." in inter  # GRAY loses 2 points only
@@ -166,14 +166,14 @@ def test_materials_markdown_and_figure(tmp_path):
     assert "-75.0 points" in trans and "1 of 2 methods have a negative bias" in trans
     assert "| SNB w_t=3 spacetime | 95.0 | 93.0 | 70.0 | 20.0 |" in md  # correct %
     assert "`materials_error_x.png`" in md and "1 failed points" in md
-    png = sweep_analysis.draw_materials(table, tmp_path / "m.png", "made-up")
+    png = materials_analysis.draw_materials(table, tmp_path / "m.png", "made-up")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_missing_controls_are_said_not_guessed():
     rows = [r for r in _made_up_rows() if r["params"].get("transport") != "direct"]
-    table = sweep_analysis.materials_table(rows)
-    v = sweep_analysis.materials_verdicts(table)
+    table = materials_analysis.materials_table(rows)
+    v = materials_analysis.materials_verdicts(table)
     assert v["interreflection"] == {}
-    md = sweep_analysis.materials_markdown(table, v)
+    md = materials_analysis.materials_markdown(table, v)
     assert "**Interreflection.** Not measured" in md

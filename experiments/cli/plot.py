@@ -55,7 +55,8 @@ def run(args) -> int:
         reading,
         writing,
     )
-    from experiments.paper import analyses as sweep_analysis
+    from experiments.harness import lineplot
+    from experiments.paper.analyses import ANALYSES
 
     folder = input_folder(args.folder, "sweep")
     if args.analysis:
@@ -66,7 +67,7 @@ def run(args) -> int:
         with reading(folder):
             sweep_rows.read_summary(folder)
         with writing("--out", out, whole=False):
-            result = sweep_analysis.ANALYSES[args.analysis](folder, out)
+            result = ANALYSES[args.analysis](folder, out)
         print(f"{result['markdown']}\n{result['figure']}")
         return 0
     if not args.x or not args.y:
@@ -83,11 +84,11 @@ def run(args) -> int:
     mention = [*config.get("fixed", {}),
                *(k for g in (grids if isinstance(grids, list) else [grids]) for k in g),
                *(k for p in config.get("points", []) for k in p)]
-    data = sweep_analysis.line_series(rows, args.x, args.y, hue=args.hue, facet=args.facet,
-                                      region=args.region, average=args.average,
-                                      mention=list(dict.fromkeys(mention)))
+    data = lineplot.line_series(rows, args.x, args.y, hue=args.hue, facet=args.facet,
+                                region=args.region, average=args.average,
+                                mention=list(dict.fromkeys(mention)))
     with writing("--out", path):
-        sweep_analysis.draw_lines(data, path, title=summary.get("name", ""))
+        lineplot.draw_lines(data, path, title=summary.get("name", ""))
     note = f" (mean over {', '.join(data['averaged'])})" if data["averaged"] else ""
     print(f"{path}{note}")
     return 0

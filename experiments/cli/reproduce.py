@@ -21,7 +21,7 @@ DYNAMIC_BYTES_PER_PIXEL_FRAME = 120
 
 def _smallest_max_wt() -> tuple[int, dict[str, tuple[int, ...]]]:
     """(the smallest --max-wt the report can use, {what: the w_t values it reads})."""
-    from experiments.paper.report import required_wt_values
+    from experiments.paper.claims import required_wt_values
 
     needs = required_wt_values()
     return max(max(ws) for ws in needs.values()), needs
@@ -60,7 +60,8 @@ def add_arguments(parser):
 def check_options(args) -> None:
     """The numeric options against what the run needs; ValueError (one line) naming the
     option, the reason and the value to pass."""
-    from experiments.paper.reproduce import MIN_TRIALS, first_scored_frame, min_dynamic_frames
+    from experiments.paper.config import MIN_TRIALS, min_dynamic_frames
+    from experiments.paper.reproduce import first_scored_frame
 
     smallest, needs = _smallest_max_wt()
     _check_dynamic_memory(args.scale, f"--scale {args.scale:g}",
@@ -120,13 +121,9 @@ def run(args) -> int:
         output_folder,
         writing,
     )
+    from experiments.paper.config import InputError
     from experiments.paper.report import claims_markdown, table1_markdown
-    from experiments.paper.reproduce import (
-        InputError,
-        ReproduceConfig,
-        ReproduceIncomplete,
-        reproduce,
-    )
+    from experiments.paper.reproduce import ReproduceConfig, ReproduceIncomplete, reproduce
 
     output_folder("--out", args.out)
     check_options(args)

@@ -18,7 +18,7 @@ from experiments.evaluation.visualize import write_figure
 from sim.io import atomic_write_text
 from sim.patterns.penalty import CODINGS, LABELS, exponents, penalty
 
-__all__ = ["penalty_table", "write_penalty_plot", "main"]
+__all__ = ["main", "penalty_table", "write_penalty_plot"]
 
 NOTE = (
     "Stated: Gray p_t^log2 N; XOR p_s^3; separators p_s^4.\n"
