@@ -485,7 +485,7 @@ ALIAS_BOMBS = {
                               for i in range(1, 9)) + "]\nobjects: [@W]",
 }
 
-# load each file under a memory cap (the process's size now + 512 MiB): the old _short()
+# load each file under a memory cap (the process's size now + 512 MiB): the old short_repr()
 # ran repr() on the expanded value and took gigabytes
 _LOAD_EACH = """
 import json, resource, sys, time, tracemalloc
@@ -546,24 +546,24 @@ def test_deep_nesting_and_huge_integers_are_one_line_errors(tmp_path):
 
 
 def test_short_reads_only_the_start_of_a_huge_value():
-    from scenes.spec import _short
+    from scenes.spec_values import short_repr
 
     huge = ["lol"] * 9
     for _ in range(6):  # 9**7 = 4.8 million strings behind 7 shared lists
         huge = [huge] * 9
     tracemalloc.start()
     t0 = time.perf_counter()
-    text = _short(huge)
+    text = short_repr(huge)
     seconds, peak = time.perf_counter() - t0, tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert text == "[[[[[[['lol', 'lol', 'lol', 'lol', 'lol', 'lol', 'lol', '..."
     assert seconds < 0.05 and peak < 100_000, (seconds, peak)
     loop: list = []
     loop.append(loop)
-    assert _short(loop) == repr(loop) == "[[...]]"
+    assert short_repr(loop) == repr(loop) == "[[...]]"
     for value in (1.5, "a  b\tc", (1,), {"k": [1, (2, 3)]}, list(range(30)), b"xy", None):
         expected = " ".join(repr(value).split())
-        assert _short(value) == (expected if len(expected) <= 60 else expected[:57] + "...")
+        assert short_repr(value) == (expected if len(expected) <= 60 else expected[:57] + "...")
 
 
 def test_textures_and_meshes_beyond_the_memory_limit_are_refused(tmp_path, monkeypatch):

@@ -85,7 +85,7 @@ def load_suite(name_or_path: str) -> dict:
     (:func:`experiments.harness.point.check_point`) before any work. Returns ``{"name",
     "description", "repeats", "defaults", "cases", "engines", "source", "points": {(case,
     engine): checked point}}``; ValueError with one line naming the file and entry."""
-    from scenes.spec import parse_yaml
+    from scenes.yaml_loader import parse_yaml
 
     path = suite_path(name_or_path)
     try:

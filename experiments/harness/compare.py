@@ -87,7 +87,7 @@ def load_tolerances(path: str | Path | None) -> dict:
            "speed": dict(DEFAULT_TOLERANCES["speed"])}
     if path is None:
         return tol
-    from scenes.spec import parse_yaml
+    from scenes.yaml_loader import parse_yaml
 
     path = Path(path)
     try:

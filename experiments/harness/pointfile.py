@@ -163,9 +163,9 @@ def _grid(value, where: str, fixed: Mapping, source: str) -> dict:
 
 
 def load_sweep(path: str | os.PathLike) -> SweepConfig:
-    """Read and parse a sweep YAML file (:func:`scenes.spec.parse_yaml`: no alias bombs or
+    """Read and parse a sweep YAML file (:func:`scenes.yaml_loader.parse_yaml`: no alias bombs or
     duplicate keys); SweepConfigError (one line) if it is malformed."""
-    from scenes.spec import parse_yaml
+    from scenes.yaml_loader import parse_yaml
 
     p = Path(path)
     source = f"sweep file {str(p)!r}"
