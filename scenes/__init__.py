@@ -6,6 +6,7 @@ World frame = the left camera's OpenCV frame (x right, y down, z forward), metre
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -26,6 +27,7 @@ __all__ = [
     "load_scene",
     "read_scene_file",
     "scene_from_spec",
+    "slanted_wall",
 ]
 
 
@@ -48,3 +50,17 @@ def load_scene(name_or_path: str | os.PathLike, *, frames: int | None = None) ->
         return read_scene_file(path, frames=frames)
     raise SceneFileError(f"unknown scene {os.fspath(name_or_path)!r}: pass a built-in name "
                          f"({', '.join(builtin_names())}) or the path of a .yaml scene file")
+
+
+def slanted_wall(slant_deg: float) -> Scene:
+    """The built-in ``wall`` turned by ``slant_deg`` degrees about the vertical through its
+    centre (x = 0.137 m, z = 1.5 m; positive turns its right side towards the cameras),
+    widened to fill both views."""
+    spec = builtin_spec("wall")
+    stretch = 1.0 / max(math.cos(math.radians(slant_deg)), 0.2)
+    wall = spec["objects"][0]
+    wall["plane"]["size"] = [4.0 * stretch, 3.0]
+    wall["pose"]["rotation_deg"] = [0, slant_deg, 0]
+    spec["name"] = f"wall-slant{slant_deg:g}"
+    spec["description"] = f"the wall at 1.5 m turned {slant_deg:g} degrees about the vertical"
+    return scene_from_spec(spec, source=f"wall_slant_deg {slant_deg:g}")

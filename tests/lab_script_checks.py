@@ -10,9 +10,9 @@ import re
 import subprocess
 
 from experiments.cli import main
-from experiments.cli.lab import lab_environment, lab_process_args
 from experiments.labs import get_lab
 from experiments.labs.common import RECORD
+from experiments.labs.runner import lab_environment, lab_process_args
 from experiments.labs.source import solution_blocks
 from sim.io import read_png
 

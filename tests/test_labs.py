@@ -11,7 +11,6 @@ import pytest
 
 from experiments.cli import main
 from experiments.labs import sweeps
-from experiments.labs.__main__ import main as module_main
 from experiments.labs.sweeps import sweep_title, temporal_sweep, window_sweep
 from sim.io import read_png, write_calib_txt, write_pfm, write_png
 
@@ -128,13 +127,3 @@ def test_cli_sweep_bad_options(tmp_path, capsys):
     assert main(["lab", "sweep", "temporal", str(tmp_path / "missing"), "--out",
                  str(tmp_path / "o")]) == 2
     assert "no such dataset folder" in capsys.readouterr().err
-
-
-def test_python_m_experiments_labs_still_runs_the_sweeps(tmp_path, capsys):
-    ds = _dataset(tmp_path / "ds")
-    out = tmp_path / "out"
-    assert module_main(["temporal", str(ds), "--out", str(out), "--max-wt", "2"]) == 0
-    with open(out / "temporal_sweep.csv") as fh:
-        assert [int(r["wt"]) for r in csv.DictReader(fh)] == [1, 2]
-    assert module_main(["list"]) == 0
-    assert "Pixel vs window matching" in capsys.readouterr().out

@@ -197,7 +197,7 @@ def test_default_optics_meet_the_subpixel_targets_on_a_slanted_plane_file(tmp_pa
     pixel-locked (its biases and flatness fail the same bounds)."""
     import yaml
 
-    from experiments.harness.point import slanted_wall
+    from scenes import slanted_wall
     from scenes.builtin import builtin_spec
     from sim.patterns import pattern_set
     from sim.render import render_capture

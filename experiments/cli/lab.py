@@ -4,13 +4,7 @@ temporal sweeps."""
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
-import tempfile
 import textwrap
-import time
 from pathlib import Path
 
 from experiments.cli.argument_types import from_parser, non_negative_int, positive_int
@@ -185,79 +179,29 @@ def _available_lab(number: int):
 # run
 # ---------------------------------------------------------------------------------------------
 
-#: how a lab script is started: as __main__ through runpy, so that neither the script's own
-#: folder (its sibling modules would shadow top-level names) nor the current one is on
-#: sys.path
-_RUNNER = ("import runpy, sys; sys.path = [p for p in sys.path if p]; sys.argv = sys.argv[1:]; "
-           "runpy.run_path(sys.argv[0], run_name='__main__')")
-
-
-def lab_process_args(script: str | os.PathLike) -> list[str]:
-    """The argv that runs a lab script headless with this Python."""
-    return [sys.executable, "-u", "-c", _RUNNER, str(script)]
-
-
-def lab_environment(size: str, out: str | os.PathLike) -> dict:
-    """os.environ for a headless lab run: its size and output folder, matplotlib's Agg
-    backend, and this checkout first on PYTHONPATH."""
-    from experiments.labs.common import ENV_OUT, ENV_SIZE
-
-    root = Path(__file__).resolve().parents[2]
-    env = dict(os.environ, MPLBACKEND="Agg")
-    env[ENV_SIZE] = size
-    env[ENV_OUT] = str(out)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
-    return env
-
-
-def _last_error_line(text: str) -> str:
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    return lines[-1] if lines else "it printed nothing on stderr"
-
 
 def _run(args) -> int:
-    from experiments.labs.common import RECORD
+    from experiments.labs.runner import run_lab
     from sim.io import atomic_write_text
 
     info = _available_lab(args.number)
     out = output_folder("--out", args.out or Path("lab-output") / info.slug)
     out.mkdir(parents=True, exist_ok=True)
-    record_path = out / RECORD
-    record_path.unlink(missing_ok=True)  # a previous run's record must not pass for this one
     print(f"lab {info.number}: {info.title} (size {args.size}; figures into {out})", flush=True)
-    t0 = time.perf_counter()
-    printed: list[str] = []
-    with tempfile.TemporaryFile("w+", encoding="utf-8") as err:
-        with subprocess.Popen(lab_process_args(info.path), stdout=subprocess.PIPE, stderr=err,
-                              text=True, env=lab_environment(args.size, out)) as proc:
-            try:
-                for line in proc.stdout:
-                    printed.append(line)
-                    print(f"  {line}", end="", flush=True)
-                status = proc.wait()
-            except BaseException:  # Ctrl-C (the lab got it too) or a closed stdout
-                proc.kill()
-                raise
-        err.seek(0)
-        stderr = err.read()
-    seconds = time.perf_counter() - t0
+    done = run_lab(info.path, args.size, out, echo=lambda line: print(f"  {line}", end="",
+                                                                     flush=True))
     log = out / "run.log"
     with writing("--out", log):
-        atomic_write_text(log, "".join(printed) + ("\n--- stderr ---\n" + stderr
-                                                    if stderr else ""))
-    try:
-        record = json.loads(record_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        record = {}
-    passed = record.get("checks_passed", [])
-    if status != 0 or record.get("status") != "passed":
-        why = record.get("error") or _last_error_line(stderr)
+        atomic_write_text(log, done.stdout + ("\n--- stderr ---\n" + done.stderr
+                                              if done.stderr else ""))
+    passed = done.record.get("checks_passed", [])
+    if not done.passed:
         raise CommandError(f"lab {info.number} failed after {len(passed)} passed checks "
-                           f"(exit status {status}): {why}; the whole output is in {log}",
-                           ENVIRONMENT)
-    figures = record.get("figures", [])
+                           f"(exit status {done.status}): {done.error}; the whole output is in "
+                           f"{log}", ENVIRONMENT)
+    figures = done.record.get("figures", [])
     print(f"lab {info.number} passed: all {len(passed)} checks; {len(figures)} figures in {out} "
-          f"({', '.join(figures)}); {seconds:.1f} s; log {log}")
+          f"({', '.join(figures)}); {done.seconds:.1f} s; log {log}")
     return 0
 
 

@@ -30,6 +30,7 @@ COMMANDS = {
     "reproduce": "reproduce",
     "lab": "lab",
     "pipeline": "pipeline",
+    "subpixel": "subpixel",
     "cache": "cache",
 }
 

@@ -1,9 +1,8 @@
 """Sub-pixel accuracy of space-time SNB: is the disparity pixel-locked?
 
-``python -m experiments.evaluation.subpixel --scene slanted [--wall-slant-deg D] [--sharp | lens options]
-[--scale 1]`` renders the 3-pattern SNB set (default sensor, seed 0), matches it with
-space-time SAD 5x3x3 (L/R check, sub-pixel) and prints, over the evaluated pixels
-(non-occluded, lit):
+:func:`measure` (``activestereo subpixel [SCENE] [--wall-slant-deg D] [lens options]``)
+renders the 3-pattern SNB set (default sensor, seed 0), matches it with space-time SAD 5x3x3
+(L/R check, sub-pixel) and measures, over the evaluated pixels (non-occluded, lit):
 
 - the share of estimates within 1 px of the truth and their mean |e| (px);
 - the mean error (bias, px) in 10 bins of the fractional part of the true disparity;
@@ -16,10 +15,6 @@ built-in ``slanted`` also has a fronto-parallel back wall at one disparity).
 """
 
 from __future__ import annotations
-
-import argparse
-import json
-import sys
 
 import numpy as np
 
@@ -62,8 +57,7 @@ def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0,
     """:func:`subpixel_metrics` of space-time SNB 5x3x3 on ``scene_name`` (or the built-in
     ``wall`` turned by ``wall_slant_deg`` about the vertical: one slanted plane) rendered with
     ``settings`` (RenderSettings; default the package default) on ``Rig.default(scale)``."""
-    from experiments.harness.point import slanted_wall
-    from scenes import load_scene
+    from scenes import load_scene, slanted_wall
     from sim.geometry import Rig
     from sim.patterns import pattern_set
     from sim.render import RenderSettings, render_capture
@@ -79,41 +73,3 @@ def measure(scene_name: str, settings=None, scale: float = 1.0, seed: int = 0,
                           subpixel=True)
     gt = cap.gt_left[0]
     return subpixel_metrics(est, gt.disparity, gt.evaluated)
-
-
-def main(argv=None) -> int:
-    from experiments.cli.lens_options import add_lens_options, optics_from_args
-    from sim.render import RenderSettings
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="slanted",
-                    help="built-in scene or YAML scene file (default slanted)")
-    ap.add_argument("--scale", type=float, default=1.0, help="rig scale (default 1)")
-    ap.add_argument("--wall-slant-deg", type=float, default=None, metavar="DEG",
-                    help="instead of --scene: the built-in wall turned DEG degrees about the "
-                         "vertical (one slanted plane at 1.5 m)")
-    ap.add_argument("--json", action="store_true", help="print JSON")
-    add_lens_options(ap)
-    args = ap.parse_args(argv)
-    try:
-        settings = RenderSettings(optics=optics_from_args(args))
-    except ValueError as exc:
-        ap.error(str(exc))
-    label = "sharp" if settings.optics is None else "thin-lens"
-    res = measure(args.scene, settings, args.scale, wall_slant_deg=args.wall_slant_deg)
-    if args.wall_slant_deg is not None:
-        args.scene = f"wall turned {args.wall_slant_deg:g} deg"
-    if args.json:
-        print(json.dumps(res))
-        return 0
-    print(f"{args.scene} (optics {label}): {res['pixels']} px, within 1 px "
-          f"{res['within_1px']:.1%}, mean |e| within 1 px {res['mean_abs_within_1px']:.3f} px, "
-          f"largest |bias| {res['max_abs_bias']:.3f} px, flatness {res['flatness']:.2f} (truth "
-          f"{res['flatness_truth']:.2f}, relative {res['flatness_relative']:.2f})")
-    print("bias per frac(d_true) bin:", " ".join("  -  " if b is None else f"{b:+.3f}"
-                                               for b in res["bias_per_bin"]))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

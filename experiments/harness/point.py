@@ -11,7 +11,6 @@ frames, and the scores are pooled over those frames.
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Mapping
 
@@ -51,28 +50,11 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
                                    seed=seed)
 
 
-def slanted_wall(slant_deg: float):
-    """The built-in ``wall`` turned by ``slant_deg`` about the vertical through its centre
-    (x = 0.137 m, z = 1.5 m; positive turns its right side towards the cameras), widened to
-    fill both views."""
-    from scenes.builtin import builtin_spec
-    from scenes.spec import scene_from_spec
-
-    spec = builtin_spec("wall")
-    stretch = 1.0 / max(math.cos(math.radians(slant_deg)), 0.2)
-    wall = spec["objects"][0]
-    wall["plane"]["size"] = [4.0 * stretch, 3.0]
-    wall["pose"]["rotation_deg"] = [0, slant_deg, 0]
-    spec["name"] = f"wall-slant{slant_deg:g}"
-    spec["description"] = f"the wall at 1.5 m turned {slant_deg:g} degrees about the vertical"
-    return scene_from_spec(spec, source=f"wall_slant_deg {slant_deg:g}")
-
-
 def _scene(p: dict):
     import scenes
 
     if p["wall_slant_deg"] is not None:
-        return slanted_wall(p["wall_slant_deg"])
+        return scenes.slanted_wall(p["wall_slant_deg"])
     return scenes.load_scene(p["scene"], frames=p["frames"])
 
 
