@@ -16,8 +16,8 @@ from experiments.evaluation.metrics import (
     evaluate_frames,
     evaluated_pixels,
     missing_estimate,
-    threshold_key,
 )
+from experiments.evaluation.registry import threshold_key
 
 INF = np.inf
 NAN = np.nan

@@ -24,16 +24,15 @@ ESTIMATE_KINDS = ("a disparity PFM file, a KITTI 16-bit PNG, a folder of PFMs or
 
 
 def summary_line(mask_name: str, result: dict, thresholds) -> str:
-    """One line of the headline numbers of one mask's result: pixels evaluated, coverage and
-    bad-T (%, 1 decimal), rms and avgerr (px, 3 decimals), depth rms (m, 4 decimals)."""
-    from experiments.evaluation.metrics import threshold_key
+    """One line of the headline numbers of one mask's result: pixels evaluated and the
+    summary metrics of the registry (:func:`experiments.evaluation.registry.summary_keys`:
+    coverage and bad-T in %, 1 decimal; rms and avgerr in px, 3 decimals; depth rms in m, 4
+    decimals, with a calibration)."""
+    from experiments.evaluation.registry import metric, summary_keys
 
-    parts = [f"{result['n_evaluated']} px evaluated",
-             f"coverage {100 * result['coverage']:.1f} %"]
-    parts += [f"bad-{t:g} {100 * result[f'bad_{threshold_key(t)}']:.1f} %" for t in thresholds]
-    parts += [f"rms {result['rms']:.3f} px", f"avgerr {result['avgerr']:.3f} px"]
-    if "depth_rms_m" in result:
-        parts.append(f"depth rms {result['depth_rms_m']:.4f} m")
+    parts = [f"{result['n_evaluated']} px evaluated"]
+    parts += [f"{metric(k).label} {metric(k).show(result[k], summary=True)}"
+              for k in summary_keys(thresholds) if k in result]
     return f"{mask_name}: " + ", ".join(parts)
 
 
@@ -280,21 +279,17 @@ def summary_rows(scored: list[Scored], thresholds) -> tuple[list[str], list[list
     """(header, rows) of the summary table: one row per map (or pooled folder) and mask;
     rates as fractions, errors in px, depth rms in m (column only when a dataset has a
     calibration)."""
-    from experiments.evaluation.metrics import threshold_key
+    from experiments.evaluation.registry import summary_keys
 
-    bad_keys = [f"bad_{threshold_key(t)}" for t in thresholds]
     depth = any("depth_rms_m" in r for s in scored for r in s.result.values())
+    keys = list(summary_keys(thresholds, depth=depth))
     header = ["dataset", "map", "frame", "n_frames", "mask", "n_evaluated", "n_estimated",
-              "coverage", *bad_keys, "rms", "avgerr"] + (["depth_rms_m"] if depth else [])
+              *keys]
     rows = []
     for s in scored:
         for mask, r in s.result.items():
-            row = [str(s.dataset), s.estimate, s.frame_text, len(s.frames), mask,
-                   r["n_evaluated"], r["n_estimated"], r["coverage"],
-                   *(r[k] for k in bad_keys), r["rms"], r["avgerr"]]
-            if depth:
-                row.append(r.get("depth_rms_m"))
-            rows.append(row)
+            rows.append([str(s.dataset), s.estimate, s.frame_text, len(s.frames), mask,
+                         r["n_evaluated"], r["n_estimated"], *(r.get(k) for k in keys)])
     return header, rows
 
 
@@ -310,28 +305,23 @@ def summary_csv(scored: list[Scored], thresholds) -> str:
 
 
 def summary_markdown(scored: list[Scored], thresholds) -> str:
-    """The summary table as Markdown: coverage and bad-T in % (1 decimal), rms and avgerr in
-    px (3 decimals), depth rms in m (4 decimals), as the one-line summaries print them."""
-    from experiments.evaluation.metrics import threshold_key
+    """The summary table as Markdown, values as the one-line summaries show them (coverage and
+    bad-T in %, rms and avgerr in px, depth rms in m)."""
+    from experiments.evaluation.registry import metric
 
     header, rows = summary_rows(scored, thresholds)
-    names = {"n_frames": "frames", "n_evaluated": "evaluated px", "n_estimated": "estimated px",
-             "coverage": "coverage %", "rms": "rms px", "avgerr": "avgerr px",
-             "depth_rms_m": "depth rms m"}
-    names.update({f"bad_{threshold_key(t)}": f"bad-{t:g} %" for t in thresholds})
-    percent = {"coverage", *(f"bad_{threshold_key(t)}" for t in thresholds)}
-    digits = {"rms": 3, "avgerr": 3, "depth_rms_m": 4}
+    counts = {"n_frames": "frames", "n_evaluated": "evaluated px", "n_estimated": "estimated px"}
+    metrics = {h: metric(h) for h in header[7:]}
+    names = {**counts, **{h: m.heading for h, m in metrics.items()}}
 
     def cell(key, value):
         if value is None:
             return "-"
-        if key in percent:
-            return f"{100 * value:.1f}"
-        if key in digits:
-            return f"{value:.{digits[key]}f}"
+        if key in metrics:
+            return metrics[key].show(value, summary=True, suffix=False)
         return str(value).replace("|", "\\|")
 
-    numeric = {"n_frames", "n_evaluated", "n_estimated", *percent, *digits}
+    numeric = {*counts, *metrics}
     lines = ["Scores of `activestereo eval`: coverage = estimated / evaluated pixels; bad-T = "
              "estimated pixels with |estimate - GT| > T px; rms, avgerr over the estimated "
              "pixels. A frame range is pooled over the pixels of its frames.", "",

@@ -10,24 +10,10 @@ Conventions (``docs/evaluation.md``):
 - Numbers are pooled over pixels: every evaluated pixel (of every frame, when pooling
   frames) weighs the same.
 
-Keys of one result (one mask):
-
-==================  ==========================================================================
-``coverage``        n_estimated / n_evaluated
-``bad_T``           #(|e| > T) / n_estimated (ETH3D); 1 when nothing is estimated
-``avgerr``          mean |e| over estimated pixels (px); inf when nothing is estimated
-``rms``             sqrt(mean e^2) over estimated pixels (px); inf when nothing is estimated
-``bias``            mean e (signed: estimate - gt) over estimated pixels (px); NaN when none
-``aQ``              sorted |e| at index floor(n_estimated * Q / 100), clamped to n - 1 (px)
-``invalid``         n_missing / n_evaluated (Middlebury ``invalid``)
-``bad_all_T``       #(|e| > T) / n_evaluated (Middlebury ``bad``, holes not counted)
-``totbad_T``        bad_all_T + invalid (Middlebury ``totbad``, holes count as errors)
-``d1``              #(|e| > 3 and |e| / |gt| > 0.05) / n_estimated (KITTI D1)
-``d1_total``        (#D1 outliers + n_missing) / n_evaluated (holes count as outliers)
-``depth_*``         with a calibration: Z = f B / (d + doffs) in metres; ``depth_rms_m``,
-                    ``depth_avgerr_m`` and ``depth_rel`` = mean |Z_est - Z_gt| / Z_gt over
-                    estimated pixels with d + doffs > 0 for both maps (``n_depth`` of them)
-==================  ==========================================================================
+The keys of one result (one mask) are the registered metrics
+(:data:`experiments.evaluation.registry.METRICS`: each with its definition, unit and
+direction; docs/evaluation.md has the table) and the counts ``n_evaluated``, ``n_estimated``,
+``n_missing`` (and ``n_depth`` with a calibration).
 """
 
 from __future__ import annotations
@@ -36,34 +22,21 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-__all__ = [
-    "AGGREGATION_POOLED",
-    "correct_fraction",
-    "QUANTILES",
-    "KITTI_ABS_PX",
-    "KITTI_REL",
-    "missing_estimate",
-    "evaluated_pixels",
-    "evaluate_disparity",
-    "evaluate_frames",
-    "evaluate_pixels",
-    "average_results",
-    "disparity_std_map",
-    "disparity_std_over_trials",
-    "RunningDisparityStats",
-    "threshold_key",
-]
+from experiments.evaluation.registry import (
+    DEFAULT_THRESHOLDS,
+    FAMILY_KEYS,
+    METRICS,
+    THRESHOLD_FAMILIES,
+    PixelErrors,
+)
+from sim.geometry.depth import calib_parameters, disparity_to_depth
+
+__all__ = ["AGGREGATION_POOLED", "correct_fraction", "missing_estimate", "evaluated_pixels",
+           "evaluate_disparity", "evaluate_frames", "evaluate_pixels", "average_results",
+           "disparity_std_map", "disparity_std_over_trials", "RunningDisparityStats"]
 
 AGGREGATION_POOLED = "pooled over pixels"
-QUANTILES = (50, 90, 95, 99)  # a50, a90, a95, a99 (percent)
-KITTI_ABS_PX = 3.0
-KITTI_REL = 0.05
 MASK_NAMES = ("nonocc", "all")
-
-
-def threshold_key(t: float) -> str:
-    """Metric-name suffix of threshold ``t``: 0.5 -> ``"0_5"``, 1 -> ``"1_0"``."""
-    return f"{float(t)}".replace(".", "_").replace("-", "m")
 
 
 def missing_estimate(estimate: np.ndarray, width: int | None = None) -> np.ndarray:
@@ -102,39 +75,30 @@ def _check_thresholds(thresholds: Sequence[float]) -> tuple[float, ...]:
     return ts
 
 
-def _calib_params(calib: Mapping) -> tuple[float, float, float]:
-    """(f px, baseline m, doffs px) from a Middlebury calib dict (baseline in mm)."""
-    try:
-        f = float(np.asarray(calib["cam0"], dtype=float)[0, 0])
-        baseline_m = float(calib["baseline"]) / 1000.0
-    except (KeyError, IndexError, TypeError):
-        raise ValueError("calib needs 'cam0' (3x3 K) and 'baseline' (mm), as read_calib_txt "
-                         "returns") from None
-    return f, baseline_m, float(calib.get("doffs", 0.0))
-
-
 def evaluate_pixels(
     estimate: np.ndarray,
     gt: np.ndarray,
     *,
     calib: Mapping | None = None,
-    thresholds: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
     width: int,
     max_disparity: float | None = None,
 ) -> dict:
-    """Metrics over a flat list of evaluated pixels.
+    """Every registered metric (:data:`experiments.evaluation.registry.METRICS`, bad-T at
+    ``thresholds``) over a flat list of evaluated pixels.
 
     Parameters
     ----------
     estimate, gt : (N,) arrays of the evaluated pixels (gt finite), px.
     width : image width in px (estimates with ``|d| > width`` are holes).
+    calib : Middlebury calib dict; with it the depth metrics (Z = f B / (d + doffs), metres).
     max_disparity : if given, finite estimates are clipped to [0, max_disparity] before the
         error is taken (as the Middlebury SDK's ``maxdisp``).
 
     Returns
     -------
-    dict of the metrics in the module docstring plus ``n_evaluated``, ``n_estimated``,
-    ``n_missing``, ``thresholds`` and ``aggregation``.
+    dict of the metrics plus ``n_evaluated``, ``n_estimated``, ``n_missing``, ``thresholds``,
+    ``aggregation`` (and ``n_depth`` with a calibration).
     """
     est = np.asarray(estimate, dtype=np.float64).ravel()
     g = np.asarray(gt, dtype=np.float64).ravel()
@@ -144,67 +108,36 @@ def evaluate_pixels(
         raise ValueError("evaluate_pixels needs finite ground truth at every evaluated pixel")
     ts = _check_thresholds(thresholds)
     hole = missing_estimate(est, width)
-    n_eval = int(g.size)
     e_est = est[~hole]
     if max_disparity is not None:
         e_est = np.clip(e_est, 0.0, float(max_disparity))
     g_est = g[~hole]
     err = e_est - g_est
-    abs_err = np.abs(err)
-    n_est = int(abs_err.size)
-    n_miss = n_eval - n_est
-
-    def frac(num, den, empty):
-        return float(num) / den if den > 0 else empty
-
+    depth = {}
+    if calib is not None:
+        f, _, _, _, b, doffs = calib_parameters(calib)
+        z_est, z_gt = (disparity_to_depth(d, f, b, doffs) for d in (e_est, g_est))
+        ok = np.isfinite(z_est) & np.isfinite(z_gt)
+        depth = {"depth_estimate": z_est[ok], "depth_gt": z_gt[ok]}
+    errors = PixelErrors(e_est, g_est, err, np.abs(err), int(g.size), int(err.size), **depth)
     out: dict = {
-        "n_evaluated": n_eval,
-        "n_estimated": n_est,
-        "n_missing": n_miss,
+        "n_evaluated": errors.n_evaluated,
+        "n_estimated": errors.n_estimated,
+        "n_missing": errors.n_missing,
         "thresholds": list(ts),
         "aggregation": AGGREGATION_POOLED,
         "units": "disparity errors in px; rates as fractions in [0, 1]",
         "max_disparity": None if max_disparity is None else float(max_disparity),
     }
-    nan = float("nan")
-    out["coverage"] = frac(n_est, n_eval, nan)
-    out["invalid"] = frac(n_miss, n_eval, nan)
-    for t in ts:
-        k = threshold_key(t)
-        n_bad = int(np.count_nonzero(abs_err > t))
-        out[f"bad_{k}"] = frac(n_bad, n_est, 1.0)
-        out[f"bad_all_{k}"] = frac(n_bad, n_eval, nan)
-        out[f"totbad_{k}"] = frac(n_bad + n_miss, n_eval, nan)
-    inf = float("inf")
-    if n_est:
-        out["avgerr"] = float(abs_err.mean())
-        out["rms"] = float(np.sqrt(np.mean(err * err)))
-        out["bias"] = float(err.mean())
-        srt = np.sort(abs_err)
-        for q in QUANTILES:
-            out[f"a{q}"] = float(srt[min(n_est * q // 100, n_est - 1)])
-    else:
-        out["avgerr"] = inf
-        out["rms"] = inf
-        out["bias"] = nan
-        for q in QUANTILES:
-            out[f"a{q}"] = inf
-    with np.errstate(divide="ignore", invalid="ignore"):
-        outlier = (abs_err > KITTI_ABS_PX) & (abs_err / np.abs(g_est) > KITTI_REL)
-    n_d1 = int(np.count_nonzero(outlier))
-    out["d1"] = frac(n_d1, n_est, 1.0)
-    out["d1_total"] = frac(n_d1 + n_miss, n_eval, nan)
+    for key, m in METRICS.items():
+        if m.compute is not None and key not in FAMILY_KEYS and (calib is not None
+                                                                  or not m.depth):
+            out[key] = m.compute(errors)
+    for family in THRESHOLD_FAMILIES.values():
+        for t in ts:
+            out[family.key(t)] = family.compute(errors, t)
     if calib is not None:
-        f, b, doffs = _calib_params(calib)
-        ok = (e_est + doffs > 0) & (g_est + doffs > 0)
-        z_est = f * b / (e_est[ok] + doffs)
-        z_gt = f * b / (g_est[ok] + doffs)
-        dz = z_est - z_gt
-        n_z = int(dz.size)
-        out["n_depth"] = n_z
-        out["depth_rms_m"] = float(np.sqrt(np.mean(dz * dz))) if n_z else inf
-        out["depth_avgerr_m"] = float(np.mean(np.abs(dz))) if n_z else inf
-        out["depth_rel"] = float(np.mean(np.abs(dz) / z_gt)) if n_z else inf
+        out["n_depth"] = int(errors.depth_error.size)
     return out
 
 
@@ -221,7 +154,7 @@ def evaluate_disparity(
     mask: np.ndarray | None = None,
     *,
     calib: Mapping | None = None,
-    thresholds: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
     max_disparity: float | None = None,
 ) -> dict:
     """Score one (H, W) disparity map against ground truth.
@@ -257,7 +190,7 @@ def evaluate_frames(
     masks: np.ndarray | None = None,
     *,
     calib: Mapping | None = None,
-    thresholds: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
     max_disparity: float | None = None,
 ) -> dict:
     """Score F frames pooled over pixels: the evaluated pixels of all frames are concatenated.

@@ -14,12 +14,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["REGION_KEYS", "moving_mask", "sideways_mask", "depth_band_masks"]
-
-#: the numbers kept per region (ETH3D / Middlebury metrics of experiments.evaluation.metrics)
-REGION_KEYS = ("coverage", "rms", "avgerr", "bias", "bad_0_5", "bad_1_0", "bad_2_0", "bad_4_0",
-               "invalid", "totbad_1_0", "a90", "d1", "depth_rms_m", "n_evaluated",
-               "n_estimated")
+__all__ = ["moving_mask", "sideways_mask", "depth_band_masks", "region_scores", "score_maps"]
 
 
 def gt_arrays(capture, frame: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,13 +46,11 @@ def sideways_mask(capture, frame: int = 0) -> np.ndarray:
 
 
 def region_scores(result: Mapping) -> dict:
-    """The :data:`REGION_KEYS` of one mask's result, plus ``correct`` (fraction within 1 px,
-    holes wrong: :func:`experiments.evaluation.metrics.correct_fraction`)."""
-    from experiments.evaluation.metrics import correct_fraction
+    """The metrics a point's row keeps of one mask's result: those registered with
+    ``region=True`` (:func:`experiments.evaluation.registry.region_keys`)."""
+    from experiments.evaluation.registry import region_keys
 
-    out = {k: result[k] for k in REGION_KEYS if k in result}
-    out["correct"] = correct_fraction(result) if result["n_evaluated"] else float("nan")
-    return out
+    return {k: result[k] for k in region_keys() if k in result}
 
 
 def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1,

@@ -16,18 +16,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiments.evaluation.registry import METRICS, default_tolerances
+from experiments.evaluation.registry import metric as metric_info
+
 __all__ = ["DEFAULT_TOLERANCES", "Change", "load_results", "load_tolerances", "compare",
            "changes_markdown", "changes_text"]
 
-#: metric -> +1 if higher is better, -1 if lower is better
-DIRECTION = {"correct": +1, "coverage": +1, "bad_0_5": -1, "bad_1_0": -1, "bad_2_0": -1,
-             "bad_4_0": -1, "invalid": -1, "totbad_1_0": -1, "rms": -1, "avgerr": -1, "a90": -1,
-             "d1": -1, "depth_rms_m": -1}
-
 DEFAULT_TOLERANCES = {
-    # absolute: fractions (0.005 = half a percentage point), px, metres
-    "accuracy": {"correct": 0.005, "coverage": 0.005, "bad_1_0": 0.005, "bad_2_0": 0.005,
-                 "rms": 0.05, "avgerr": 0.02, "depth_rms_m": 0.002},
+    # absolute, in each metric's unit (experiments.evaluation.registry): fractions (0.005 =
+    # half a percentage point), px, metres
+    "accuracy": default_tolerances(),
     "regions": ["nonocc", "all", "moving", "sideways"],
     # relative: the new ratio to the reference may be up to this fraction larger
     # the ratio of the minimum times: a busy machine slows single runs, rarely all of them
@@ -111,9 +109,13 @@ def load_tolerances(path: str | Path | None) -> dict:
         raise ValueError(f"{path}: speed.references: expected a list of engine names such as "
                          f"[opencv-sgbm], got {refs!r}")
     for metric, value in (data.get("accuracy") or {}).items():
-        if metric not in DIRECTION:
+        try:
+            if metric_info(metric).better == 0:
+                raise KeyError(metric)
+        except KeyError:
+            known = [k for k, m in METRICS.items() if m.better]
             raise ValueError(f"{path}: accuracy: unknown metric {metric!r}; known: "
-                             f"{', '.join(DIRECTION)}")
+                             f"{', '.join(known)}") from None
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
             raise ValueError(f"{path}: accuracy.{metric}: expected a number >= 0, got "
                              f"{value!r}")
@@ -146,7 +148,7 @@ def _accuracy(case, engine, region, metric, base, new, tol) -> Change:
     elif b is None or n is None:
         verdict = "regression" if n is None else "improvement"
     else:
-        worse = (b - n) * DIRECTION[metric]  # > 0: the new run is worse
+        worse = (b - n) * metric_info(metric).better  # > 0: the new run is worse
         if worse == 0:
             verdict = "unchanged"
         elif worse > tol + 1e-12:
@@ -207,27 +209,12 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
     return changes
 
 
-#: accuracy metrics in px (the others: fractions, shown in %, and depth_rms_m, shown in mm)
-_PX_METRICS = ("rms", "avgerr", "a90")
-
-
-def _display(change: Change) -> tuple[float, int, str, str]:
-    """How an accuracy change's numbers are shown: (factor, decimals, unit of a value, unit of
-    a tolerance)."""
-    if change.metric in _PX_METRICS:
-        return 1.0, 3, " px", " px"
-    if change.metric == "depth_rms_m":
-        return 1000.0, 1, " mm", " mm"
-    return 100.0, 2, " %", " pt"
-
-
 def _fmt(change: Change, value: float | None) -> str:
     if value is None:
         return "-"
     if change.kind == "speed":
         return f"{value:.2f}x"
-    factor, digits, unit, _ = _display(change)
-    return f"{value * factor:.{digits}f}{unit}"
+    return metric_info(change.metric).show(value)
 
 
 def _tol(change: Change) -> str:
@@ -235,8 +222,7 @@ def _tol(change: Change) -> str:
         return "-"
     if change.kind == "speed":
         return f"x{1 + change.tolerance:g}"
-    factor, _, _, unit = _display(change)
-    return f"{change.tolerance * factor:g}{unit}"
+    return metric_info(change.metric).show_tolerance(change.tolerance)
 
 
 def _shown(changes, everything: bool) -> list[Change]:

@@ -41,9 +41,13 @@ def axis_value(params: Mapping, axis: tuple[str, int | None]):
 
 
 def is_fraction(metric: str) -> bool:
-    """Whether ``metric`` is a rate in [0, 1] (shown in percent)."""
-    return metric in ("coverage", "correct", "invalid", "d1", "d1_total") or metric.startswith(
-        ("bad_", "totbad_"))
+    """Whether ``metric`` is a rate in [0, 1] (shown in percent): a registered fraction."""
+    from experiments.evaluation.registry import metric as metric_info
+
+    try:
+        return metric_info(metric).percent
+    except KeyError:
+        return False
 
 
 def _ok_rows(rows: Sequence[Mapping]) -> tuple[list[Mapping], int]:
