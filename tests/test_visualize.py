@@ -6,7 +6,7 @@ import matplotlib
 import numpy as np
 import pytest
 
-from experiments.evaluation.pointcloud import disparity_to_ply, disparity_to_points, write_ply
+from experiments.evaluation.pointcloud import disparity_to_ply, disparity_to_points
 from experiments.evaluation.visualize import (
     HOLE_RGB,
     NO_GT_RGB,
@@ -16,7 +16,7 @@ from experiments.evaluation.visualize import (
     save_disparity_png,
     save_error_png,
 )
-from sim.io import read_png
+from sim.io import read_png, write_ply
 
 
 def mpl_rgb(cmap, x):

@@ -151,7 +151,8 @@ def default_max_depth(ds) -> tuple[float | None, str]:
 def _write_ply(args, ds, disp) -> None:
     """Write --ply (clipped at --max-depth, coloured by the left image) and say what it
     kept."""
-    from experiments.evaluation.pointcloud import disparity_to_depth, disparity_to_points, write_ply
+    from experiments.evaluation.pointcloud import disparity_to_depth, disparity_to_points
+    from sim.io import write_ply
 
     if args.max_depth is not None:
         max_depth, source = args.max_depth, "--max-depth"

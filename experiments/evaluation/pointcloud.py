@@ -12,9 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.io import atomic_write_bytes
+from sim.geometry.depth import calib_parameters
+from sim.geometry.depth import disparity_to_depth as depth_formula
+from sim.io import write_ply
 
-__all__ = ["disparity_to_depth", "disparity_to_points", "write_ply", "disparity_to_ply"]
+__all__ = ["disparity_to_depth", "disparity_to_points", "disparity_to_ply", "render_points"]
 
 
 def _colours(image, shape) -> np.ndarray:
@@ -33,29 +35,16 @@ def _colours(image, shape) -> np.ndarray:
     return img[:, :, :3]
 
 
-def _intrinsics(calib: Mapping) -> tuple[float, float, float, float, float, float]:
-    """(fx, fy, cx, cy in px, baseline in m, doffs in px) from a Middlebury calib dict."""
-    try:
-        k = np.asarray(calib["cam0"], dtype=np.float64)
-        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
-        b = float(calib["baseline"]) / 1000.0
-    except (KeyError, IndexError, TypeError):
-        raise ValueError("calib needs 'cam0' (3x3 K) and 'baseline' (mm), as read_calib_txt "
-                         "returns") from None
-    return fx, fy, cx, cy, b, float(calib.get("doffs", 0.0))
-
-
 def disparity_to_depth(disparity: np.ndarray, calib: Mapping) -> np.ndarray:
-    """Depth Z = f B / (d + doffs) in metres (float64 (H, W)) of a left disparity map (px);
-    NaN where the disparity is NaN/inf or ``d + doffs <= 0``."""
+    """Depth Z = f B / (d + doffs) in metres (float64 (H, W)) of a left disparity map (px),
+    :func:`sim.geometry.depth.disparity_to_depth` with the calibration ``calib``; NaN where
+    the disparity is NaN/inf or ``d + doffs <= 0``."""
     d = np.asarray(disparity, dtype=np.float64)
     if d.ndim != 2:
         raise ValueError(f"disparity must be (H, W), got shape {d.shape}")
-    fx, _, _, _, b, doffs = _intrinsics(calib)
-    den = d + doffs
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ok = np.isfinite(den) & (den > 0)
-        return np.where(ok, fx * b / np.where(ok, den, 1.0), np.nan)
+    fx, _, _, _, b, doffs = calib_parameters(calib)
+    z = depth_formula(d, fx, b, doffs)
+    return np.where(np.isfinite(z), z, np.nan)
 
 
 def disparity_to_points(
@@ -76,7 +65,7 @@ def disparity_to_points(
     colours : uint8 (N, 3) RGB, or None without ``image``.
     """
     z = disparity_to_depth(disparity, calib)
-    fx, fy, cx, cy, _, _ = _intrinsics(calib)
+    fx, fy, cx, cy, _, _ = calib_parameters(calib)
     ok = np.isfinite(z)
     if max_depth is not None:
         ok &= z <= max_depth
@@ -85,38 +74,6 @@ def disparity_to_points(
     pts = np.stack([(xs - cx) * zz / fx, (ys - cy) * zz / fy, zz], axis=1)
     cols = None if image is None else _colours(image, z.shape)[ys, xs]
     return pts, cols
-
-
-def write_ply(path: str | os.PathLike, points: np.ndarray,
-              colours: np.ndarray | None = None) -> Path:
-    """Write points (N, 3) (and uint8 RGB colours (N, 3)) as a binary PLY via trimesh.
-
-    Returns the path written. An empty cloud gives a valid PLY with zero vertices.
-    """
-    import trimesh
-
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise ValueError(f"points must be (N, 3), got shape {pts.shape}")
-    if colours is not None:
-        colours = np.asarray(colours, dtype=np.uint8)
-        if colours.shape != pts.shape:
-            raise ValueError(f"colours must be (N, 3) uint8 like points, got {colours.shape}")
-    if len(pts) == 0:  # trimesh cannot export an empty cloud; write the header alone
-        props = ["x", "y", "z"] + (["red", "green", "blue"] if colours is not None else [])
-        types = ["double"] * 3 + ["uchar"] * (len(props) - 3)
-        lines = ["ply", "format binary_little_endian 1.0", "element vertex 0"]
-        lines += [f"property {t} {n}" for t, n in zip(types, props, strict=True)]
-        return atomic_write_bytes(path, ("\n".join(lines + ["end_header"]) + "\n").encode())
-    if colours is not None:
-        rgba = np.concatenate([colours, np.full((len(colours), 1), 255, np.uint8)], axis=1)
-        cloud = trimesh.PointCloud(pts, colors=rgba)
-    else:
-        cloud = trimesh.PointCloud(pts)
-    data = cloud.export(file_type="ply")
-    if isinstance(data, str):
-        data = data.encode()
-    return atomic_write_bytes(path, data)
 
 
 def disparity_to_ply(path: str | os.PathLike, disparity: np.ndarray, calib: Mapping, *,

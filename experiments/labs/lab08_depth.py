@@ -35,9 +35,10 @@ import numpy as np
 
 import scenes
 from experiments.evaluation.metrics import disparity_std_map
-from experiments.evaluation.pointcloud import disparity_to_points, render_points, write_ply
+from experiments.evaluation.pointcloud import disparity_to_points, render_points
 from experiments.labs.common import Lab, projector_patterns, score
 from sim.geometry import Rig
+from sim.io import write_ply
 from sim.render import render_capture
 from stereo import spacetime_match
 
