@@ -234,19 +234,19 @@ def test_external_engines_score_like_the_builtin(external):
 
 
 def test_match_with_external_engines_then_eval_equals_builtin(external, capsys):
-    """`match --engine module:function` and `--engine-cmd` write the PFM that `match --engine
+    """`match --engine module:function` and `--engine cmd:...` write the PFM that `match --engine
     bm` writes (same options), so `eval` scores them the same."""
     ds = external / "ds"
-    assert main(["render", "slanted", "--patterns", "single-shot", "--scale", str(TINY),
+    assert main(["render", "slanted", "--pattern", "single-shot", "--scale", str(TINY),
                  "--out", str(ds), "--quiet"]) == 0
     runs = {"bm": ["--engine", "bm", "--window", "5x5"],
             "fn": ["--engine", "my_engine:match"],
-            "cmd": ["--engine-cmd", f"{sys.executable} my_engine_cli.py {{left}} {{right}} "
+            "cmd": ["--engine", f"cmd:{sys.executable} my_engine_cli.py {{left}} {{right}} "
                                     "{out} {max_disp}"]}
     scores = {}
     for name, opts in runs.items():
         out = external / f"{name}.pfm"
-        assert main(["match", str(ds), "--out", str(out), *opts]) == 0
+        assert main(["match", str(ds), "--pfm", str(out), *opts]) == 0
         capsys.readouterr()
         assert main(["eval", str(ds), str(out), "--print-json"]) == 0
         scores[name] = json.loads(capsys.readouterr().out)["nonocc"]

@@ -108,12 +108,12 @@ def test_eval_prints_one_summary_line_per_mask_with_the_json_numbers(known, tmp_
 
 def test_eval_json_file_mask_and_error_map(known, tmp_path, capsys):
     root, est = known
-    rc = main(["eval", str(root), str(est), "--mask", "nonocc", "--json",
+    rc = main(["eval", str(root), str(est), "--region", "nonocc", "--json",
                str(tmp_path / "r.json"), "--error-map", str(tmp_path / "err.png"),
                "--thresholds", "1.5,0.25"])
     assert rc == 0
     out = json.loads((tmp_path / "r.json").read_text())
-    assert "all" not in out and out["nonocc"]["mask"] == "nonocc"
+    assert "all" not in out and out["nonocc"]["region"] == "nonocc"
     assert out["nonocc"]["bad_1_5"] == 0.0  # 1.5 is not > 1.5
     assert out["nonocc"]["bad_0_25"] == pytest.approx(1 / 62)
     assert (tmp_path / "err.png").stat().st_size > 0
@@ -177,8 +177,9 @@ def test_match_plumbing(tmp_path, fake_engines, capsys):
     root = write_dataset(tmp_path / "ds", gt, np.full((12, 20), 255, np.uint8), left, right,
                          ndisp=8)
     out = tmp_path / "o" / "d.pfm"
-    assert main(["match", str(root), "--engine", "fake-bm", "--out", str(out), "--png",
-                 "--window", "5x5", "--cost", "sad", "--no-lr-check", "--opt", "P1=8"]) == 0
+    assert main(["match", str(root), "--engine", "fake-bm", "--pfm", str(out), "--png",
+                 str(out.with_suffix(".png")), "--window", "5x5", "--cost", "sad",
+                 "--no-lr-check", "--opt", "P1=8"]) == 0
     call = fake_engines[-1]
     assert call["left"].shape == (12, 20) and call["max_disp"] == 8  # ndisp from calib.txt
     np.testing.assert_allclose(call["left"], left[0] / 255.0, atol=1e-7)
@@ -192,20 +193,20 @@ def test_match_plumbing(tmp_path, fake_engines, capsys):
     assert len(fake_engines) == 2  # a warm-up call (on the top rows), then the timed one
     assert fake_engines[0]["left"].shape == (12, 20)  # a 12-row image is its own crop
 
-    # space-time engine: the window's third number of frames, starting at --start
-    assert main(["match", str(root), "--engine", "spacetime-fake", "--out", str(out),
-                 "--window", "5x3x3", "--start", "1", "--max-disp", "6",
+    # space-time engine: --wt frames, starting at --start
+    assert main(["match", str(root), "--engine", "spacetime-fake", "--pfm", str(out),
+                 "--window", "5x3", "--wt", "3", "--start", "1", "--max-disp", "6",
                  "--ply", str(tmp_path / "c.ply")]) == 0
     call = fake_engines[-1]
     assert call["left"].shape == (3, 12, 20) and call["max_disp"] == 6
     np.testing.assert_allclose(call["left"], left[1:4] / 255.0, atol=1e-7)
     assert call["options"] == {"window": (5, 3, 3)}
     assert (tmp_path / "c.ply").is_file()
-    # no window: --frames, else every frame
-    assert main(["match", str(root), "--engine", "spacetime-fake", "--out", str(out),
-                 "--frames", "2"]) == 0
+    # no window: --wt frames, else every frame
+    assert main(["match", str(root), "--engine", "spacetime-fake", "--pfm", str(out),
+                 "--wt", "2"]) == 0
     assert fake_engines[-1]["left"].shape == (2, 12, 20)
-    assert main(["match", str(root), "--engine", "spacetime-fake", "--out", str(out)]) == 0
+    assert main(["match", str(root), "--engine", "spacetime-fake", "--pfm", str(out)]) == 0
     assert fake_engines[-1]["left"].shape == (4, 12, 20)
 
 
@@ -214,32 +215,30 @@ def test_match_errors(tmp_path, fake_engines, capsys):
     root = write_dataset(tmp_path / "ds", np.full((12, 20), 2.0, np.float32),
                          np.full((12, 20), 255, np.uint8), left, right)
     out = str(tmp_path / "d.pfm")
-    assert main(["match", str(root), "--engine", "nope", "--out", out]) == 2
+    assert main(["match", str(root), "--engine", "nope", "--pfm", out]) == 2
     assert "fake-bm" in capsys.readouterr().err  # lists the choices
-    assert main(["match", str(root), "--engine", "fake-bm", "--cost", "nope", "--out", out]) == 2
+    assert main(["match", str(root), "--engine", "fake-bm", "--cost", "nope", "--pfm", out]) == 2
     err = capsys.readouterr().err
     assert "--cost" in err and "census" in err and len(err.splitlines()) == 1
-    assert main(["match", str(root), "--engine", "fake-bm", "--max-depth", "2",
-                 "--out", out]) == 2
+    assert main(["match", str(root), "--engine", "fake-bm", "--clip-depth", "2",
+                 "--pfm", out]) == 2
     assert "--ply" in capsys.readouterr().err
     assert main(["match", str(root), "--engine", "fake-bm", "--min-disp", "4",
-                 "--max-disp", "4", "--out", out]) == 2
+                 "--max-disp", "4", "--pfm", out]) == 2
     assert "--max-disp 5" in capsys.readouterr().err
     calls = len(fake_engines)
-    assert main(["match", str(root), "--engine", "fake-bm", "--out", str(tmp_path)]) == 2
+    assert main(["match", str(root), "--engine", "fake-bm", "--pfm", str(tmp_path)]) == 2
     err = capsys.readouterr().err  # a folder where the PFM goes: said before any matching
-    assert f"--out {tmp_path} is a folder" in err and len(fake_engines) == calls
-    assert main(["match", str(root), "--engine", "fake-bm", "--window", "5x3x3",
-                 "--out", out]) == 2
+    assert f"--pfm {tmp_path} is a folder" in err and len(fake_engines) == calls
+    assert main(["match", str(root), "--engine", "fake-bm", "--window", "5x3", "--wt", "3",
+                 "--pfm", out]) == 2
     assert "spatial" in capsys.readouterr().err
-    assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3x3",
-                 "--out", out]) == 2  # 3 frames asked, 2 in the dataset
+    assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3", "--wt",
+                 "3", "--pfm", out]) == 2  # 3 frames asked, 2 in the dataset
     assert "frames" in capsys.readouterr().err
-    assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3x3",
-                 "--frames", "2", "--out", out]) == 2
-    assert main(["match", str(tmp_path / "nowhere"), "--engine", "fake-bm", "--out", out]) == 2
-    assert main(["match", str(root), "--engine", "fake-bm", "--window", "5", "--out", out]) == 2
-    assert "5x5" in capsys.readouterr().err
+    assert main(["match", str(tmp_path / "nowhere"), "--engine", "fake-bm", "--pfm", out]) == 2
+    assert main(["match", str(root), "--engine", "fake-bm", "--window", "5", "--pfm", out]) == 2
+    assert "5x3" in capsys.readouterr().err
 
 
 def test_match_then_eval_with_opencv_bm(tmp_path, capsys):
@@ -253,7 +252,7 @@ def test_match_then_eval_with_opencv_bm(tmp_path, capsys):
     mask[:, :d] = 128  # their match lies outside the right image
     root = write_dataset(tmp_path / "ds", gt, mask, left, right, ndisp=16)
     out = tmp_path / "bm.pfm"
-    assert main(["match", str(root), "--engine", "opencv-bm", "--out", str(out)]) == 0
+    assert main(["match", str(root), "--engine", "opencv-bm", "--pfm", str(out)]) == 0
     est = read_pfm(out)
     assert est.shape == (h, w)
     assert main(["eval", str(root), str(out), "--json", str(tmp_path / "r.json")]) == 0
@@ -271,8 +270,8 @@ def test_match_names_its_units_and_records_them(tmp_path, fake_engines, capsys):
     root = write_dataset(tmp_path / "ds", np.full((12, 20), 2.0, np.float32),
                          np.full((12, 20), 255, np.uint8), left, right, ndisp=8)
     report = tmp_path / "run.json"
-    assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3x3",
-                 "--min-disp", "2", "--out", str(tmp_path / "d.pfm"), "--json",
+    assert main(["match", str(root), "--engine", "spacetime-fake", "--window", "5x3", "--wt",
+                 "3", "--min-disp", "2", "--pfm", str(tmp_path / "d.pfm"), "--json",
                  str(report)]) == 0
     stdout = capsys.readouterr().out
     assert "6 disparities (2..7), 3 frame(s)" in stdout
@@ -325,8 +324,8 @@ def test_match_ply_clips_depth_and_colours_by_the_left_image(tmp_path, ramp_engi
         depth = 10.0 / d
     for clip, expect_dropped in (("3", np.sum(depth > 3.0)), (None, np.sum(depth > 5.5))):
         ply = tmp_path / f"cloud_{clip}.ply"
-        argv = ["match", str(root), "--engine", "ramp", "--out", str(tmp_path / "d.pfm"),
-                "--ply", str(ply)] + (["--max-depth", clip] if clip else [])
+        argv = ["match", str(root), "--engine", "ramp", "--pfm", str(tmp_path / "d.pfm"),
+                "--ply", str(ply)] + (["--clip-depth", clip] if clip else [])
         assert main(argv) == 0
         stdout = capsys.readouterr().out
         limit = 3.0 if clip else 5.5  # default: 1.1 x the farthest GT depth (5 m)
@@ -341,13 +340,13 @@ def test_match_ply_clips_depth_and_colours_by_the_left_image(tmp_path, ramp_engi
         np.testing.assert_allclose(cloud.vertices[:, 2], depth[ys, xs])
         grey = left[0][ys, xs]
         np.testing.assert_array_equal(cloud.colors[:, :3], np.stack([grey] * 3, axis=1))
-    assert main(["match", str(root), "--engine", "ramp", "--out", str(tmp_path / "d.pfm"),
-                 "--ply", str(tmp_path / "all.ply"), "--max-depth", "inf"]) == 0
+    assert main(["match", str(root), "--engine", "ramp", "--pfm", str(tmp_path / "d.pfm"),
+                 "--ply", str(tmp_path / "all.ply"), "--clip-depth", "inf"]) == 0
     assert "no depth clip" in capsys.readouterr().out
     assert len(trimesh.load(tmp_path / "all.ply").vertices) == np.isfinite(depth).sum()
-    assert main(["match", str(root), "--engine", "ramp", "--out", str(tmp_path / "d.pfm"),
-                 "--ply", str(tmp_path / "x.ply"), "--max-depth", "-1"]) == 2
-    assert "--max-depth" in capsys.readouterr().err
+    assert main(["match", str(root), "--engine", "ramp", "--pfm", str(tmp_path / "d.pfm"),
+                 "--ply", str(tmp_path / "x.ply"), "--clip-depth", "-1"]) == 2
+    assert "--clip-depth" in capsys.readouterr().err
 
 
 def test_version_prints_the_package_version_without_importing_mitsuba():
@@ -372,9 +371,9 @@ def test_match_warns_on_a_dataset_of_an_unrectified_rig(tmp_path, capsys):
     for name, rig_args in (("verged", ["--rig", str(tmp_path / "verged.yaml")]),
                            ("plain", ["--scale", "0.2"])):
         ds = tmp_path / name
-        assert main(["render", "wall", "--patterns", "snb", "--out", str(ds), "--quiet",
+        assert main(["render", "wall", "--pattern", "snb", "--out", str(ds), "--quiet",
                      *rig_args]) == 0
         capsys.readouterr()
-        assert main(["match", str(ds), "--engine", "bm", "--out", str(tmp_path / "d.pfm")]) == 0
+        assert main(["match", str(ds), "--engine", "bm", "--pfm", str(tmp_path / "d.pfm")]) == 0
         err = capsys.readouterr().err
         assert ("unrectified rig" in err) == (name == "verged"), err

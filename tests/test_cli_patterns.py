@@ -21,8 +21,8 @@ FAMILY_ARGS = {
 
 
 def render_patterns(family, rig, stripe_px):
-    """`render --patterns FAMILY --stripe-px N` (seed 0, bands 2 px) for ``rig``."""
-    args = SimpleNamespace(patterns=family, stripe_px=stripe_px, band_px=2, seed=0)
+    """`render --pattern FAMILY --stripe-px N` (seed 0, bands 2 px) for ``rig``."""
+    args = SimpleNamespace(pattern=family, stripe_px=stripe_px, band_px=2, seed=0)
     return render_command._patterns(args, rig)
 
 
@@ -59,7 +59,7 @@ def test_patterns_pngs_decode_to_json(family, tmp_path, capsys):
 
 def test_single_shot_png_bands(tmp_path):
     out = tmp_path / "ss"
-    assert main(["patterns", "snb", "--single-shot", "--band-px", "3", "--out", str(out),
+    assert main(["patterns", "single-shot", "--band-px", "3", "--out", str(out),
                  "--width", "84", "--height", "20", "--stripe-px", "2"]) == 0
     meta, planes = load(out)
     assert len(planes) == 1
@@ -83,8 +83,7 @@ def test_stale_planes_removed(tmp_path):
     (["patterns", "snb", "--k", "2"], "k >= 3"),
     (["patterns", "gray", "--stripe-px", "0"], "--stripe-px must be an integer >= 1"),
     (["patterns", "snb", "--width", "300000", "--height", "300000"], "GiB"),
-    (["patterns", "gray", "--single-shot"], "snb"),
-    (["patterns", "snb", "--single-shot", "--planes", "3"], "--planes"),
+    (["patterns", "single-shot", "--planes", "3"], "--planes"),
     (["patterns", "random", "--k", "3"], "--k does not apply to random"),
     (["patterns", "xor", "--n-stripes", "3"], "gray, random"),
     (["patterns", "gray", "--planes", "40"], "n_planes (--planes) of gray must be <= 22, got 40"),
@@ -126,7 +125,7 @@ def test_uniqueness_cli(capsys):
                  "2", "--range-stripes", "42", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["unit"] == "stripe" and rep["n_repeating"] == 64 - 1 - 42
-    assert main(["uniqueness", "snb", "--single-shot", "--width", "256", "--height", "12",
+    assert main(["uniqueness", "single-shot", "--width", "256", "--height", "12",
                  "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["unique"] and rep["window_y"] == 6 and rep["w_t"] == 1
@@ -141,8 +140,8 @@ def test_help_lists_every_family(command, capsys):
     text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
     for name in FAMILIES:
         assert name in text
-    if command != "render":
-        assert "{" + ",".join(FAMILIES) + "}" in text
+    if command != "render":  # every family with images
+        assert "{" + ",".join(n for n, f in FAMILIES.items() if f.kind != "off") + "}" in text
         for family in FAMILIES.values():
             for p in family.parameters:
                 assert p.cli_flag in text
@@ -168,7 +167,8 @@ def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):
     assert meta["family"] == "toy-bars" and meta["parameters"]["phase"] == 1
     assert len(planes) == 1 and planes[0][0].tolist() == [255, 255, 0, 0] * 2
     assert "toy-bars" in capsys.readouterr().out
-    assert main(["uniqueness", "toy-bars", "--width", "64", "--height", "2", "--json"]) == 0
+    assert main(["uniqueness", "toy-bars", "--width", "64", "--height", "2",
+                 "--print-json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["family"] == "toy-bars" and not rep["unique"]
     assert main(["patterns", "snb", "--phase", "1", "--out", str(tmp_path / "e")]) == 2
@@ -179,11 +179,11 @@ def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):
     rig = type("Rig", (), {"projector": type("P", (), {"width": 16, "height": 4})})
     ps = render_patterns("toy-bars", rig, 2)
     assert ps.family == "toy-bars" and ps.images.shape == (1, 4, 16)
-    assert "toy-bars" in render_command.pattern_choices()
+    assert "toy-bars" in render_command.pattern_help()
 
 
-def test_render_patterns_choices():
-    assert render_command.pattern_choices() == (*FAMILIES, "single-shot", "none")
+def test_render_patterns_are_the_registered_families():
+    assert list(FAMILIES)[-2:] == ["single-shot", "none"]
     rig = type("Rig", (), {"projector": type("P", (), {"width": 32, "height": 4})})
     assert render_patterns("none", rig, 4) is None
     assert render_patterns("single-shot", rig, 4).family == "snb-single-shot"

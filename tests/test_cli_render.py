@@ -17,7 +17,7 @@ def _cache(tmp_path, monkeypatch):
 
 def test_render_wall_dataset(tmp_path, capsys):
     out = tmp_path / "wall"
-    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.25", "--seed", "2",
+    assert main(["render", "wall", "--pattern", "snb", "--scale", "0.25", "--seed", "2",
                  "--out", str(out)]) == 0
     for name in ("calib.txt", "rig.yaml", "im0.png", "im1.png", "im0/0000.png", "im0/0002.png",
                  "im1/0002.png", "disp0GT.pfm", "disp1GT.pfm", "depth0GT.pfm", "mask0nocc.png",
@@ -51,7 +51,7 @@ def test_render_wall_dataset(tmp_path, capsys):
 
 def test_render_dynamic_scene_writes_per_frame_gt(tmp_path):
     out = tmp_path / "moving"
-    assert main(["render", "table-moving", "--patterns", "snb", "--frames", "4", "--scale",
+    assert main(["render", "table-moving", "--pattern", "snb", "--frames", "4", "--scale",
                  "0.25", "--spp", "1", "--quiet", "--out", str(out)]) == 0
     ds = load_dataset(out)
     assert ds.n_frames == 4 and ds.gt_disparity_frames.shape == (4, 120, 160)
@@ -65,7 +65,7 @@ def test_bad_scene_file_gives_one_clear_error_line(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: bad\nobjects:\n  - name: wall\n    plane: {size: [1, 1]}\n"
                    "    colour: red\n")
-    assert main(["render", str(bad), "--patterns", "snb", "--scale", "0.25",
+    assert main(["render", str(bad), "--pattern", "snb", "--scale", "0.25",
                  "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("activestereo render: error:")
@@ -73,12 +73,13 @@ def test_bad_scene_file_gives_one_clear_error_line(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, text", [
-    (["--patterns", "stripes"], "unknown pattern family"),
-    (["--patterns", "snb", "--projector-offset", "1,2"], "--projector-offset"),
-    (["--patterns", "snb", "--spp", "3"], "perfect square"),
-    (["--patterns", "snb", "--sharp", "--camera-psf", "0.5"], "--camera-psf sets a thin lens"),
-    (["--patterns", "snb", "--focus-m", "0.001"], "focus_m = 0.001 m is inside"),
-    (["--patterns", "snb", "--projector-psf", "-1"], "--projector-psf must be"),
+    (["--pattern", "stripes"], "--pattern: invalid choice"),
+    (["--pattern", "snb", "--projector-offset", "1,2"], "--projector-offset"),
+    (["--pattern", "snb", "--spp", "3"], "perfect square"),
+    (["--pattern", "snb", "--optics", "sharp", "--camera-psf", "0.5"],
+     "--camera-psf sets a thin lens"),
+    (["--pattern", "snb", "--focus-m", "0.001"], "focus_m = 0.001 m is inside"),
+    (["--pattern", "snb", "--projector-psf", "-1"], "--projector-psf must be"),
 ])
 def test_bad_options(tmp_path, capsys, args, text):
     assert main(["render", "wall", "--scale", "0.25", "--out", str(tmp_path / "o"), *args]) == 2
@@ -87,9 +88,9 @@ def test_bad_options(tmp_path, capsys, args, text):
 
 def test_rewriting_a_folder_drops_stale_frames(tmp_path):
     out = tmp_path / "ds"
-    assert main(["render", "table-moving", "--patterns", "gray", "--frames", "5", "--scale",
+    assert main(["render", "table-moving", "--pattern", "gray", "--frames", "5", "--scale",
                  "0.25", "--spp", "1", "--quiet", "--out", str(out)]) == 0
-    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.25", "--spp", "1",
+    assert main(["render", "wall", "--pattern", "snb", "--scale", "0.25", "--spp", "1",
                  "--quiet", "--out", str(out)]) == 0
     ds = load_dataset(out)
     assert ds.n_frames == 3 and ds.gt_disparity_frames is None
@@ -107,7 +108,7 @@ def test_render_refuses_a_folder_of_other_files_before_rendering(tmp_path, monke
     out = tmp_path / "notes"
     out.mkdir()
     (out / "thesis.tex").write_text("mine")
-    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.25", "--out", str(out)]) == 2
+    assert main(["render", "wall", "--pattern", "snb", "--scale", "0.25", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "holds 1 other entry (thesis.tex)" in err[0]
     assert (out / "thesis.tex").read_text() == "mine"
@@ -120,26 +121,26 @@ def test_render_projector_roll(tmp_path, capsys):
     from sim.geometry import Rig
 
     out = tmp_path / "rolled"
-    assert main(["render", "wall", "--patterns", "snb", "--scale", "0.2", "--quiet",
+    assert main(["render", "wall", "--pattern", "snb", "--scale", "0.2", "--quiet",
                  "--projector-roll-deg", "90", "--out", str(out)]) == 0
     r = np.array(json.loads((out / "capture.json").read_text())["rig"]["projector"]["R"])
     np.testing.assert_allclose(r, [[0, 1, 0], [-1, 0, 0], [0, 0, 1]], atol=1e-12)
     Rig.default(0.2).write_opencv_yaml(tmp_path / "rig.yaml")
     capsys.readouterr()
-    assert main(["render", "wall", "--patterns", "snb", "--rig", str(tmp_path / "rig.yaml"),
+    assert main(["render", "wall", "--pattern", "snb", "--rig", str(tmp_path / "rig.yaml"),
                  "--projector-roll-deg", "5", "--out", str(tmp_path / "x")]) == 2
     assert "--projector-roll-deg cannot change it" in capsys.readouterr().err
 
 
 def test_render_records_its_optics(tmp_path):
-    """Thin lenses by default, each lens option in capture.json; --sharp records none."""
+    """Thin lenses by default, each lens option in capture.json; --optics sharp records none."""
     import json
 
-    base = ["render", "wall", "--patterns", "snb", "--scale", "0.2", "--quiet"]
+    base = ["render", "wall", "--pattern", "snb", "--scale", "0.2", "--quiet"]
     assert main([*base, "--out", str(tmp_path / "d")]) == 0
     assert main([*base, "--projector-psf", "0.25", "--camera-f-number", "8", "--out",
                  str(tmp_path / "o")]) == 0
-    assert main([*base, "--sharp", "--out", str(tmp_path / "s")]) == 0
+    assert main([*base, "--optics", "sharp", "--out", str(tmp_path / "s")]) == 0
     record = {k: json.loads((tmp_path / k / "capture.json").read_text())["render"]
               for k in "dos"}
     from sim.render.lens import Optics

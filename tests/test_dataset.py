@@ -497,7 +497,7 @@ def test_gt_points_coloured_by_the_left_image(rendered, name):
 def test_render_command_prints_the_search_range_notice(tmp_path, capsys):
     from experiments.cli import main
 
-    base = ["render", "slanted", "--patterns", "snb", "--scale", "0.25", "--spp", "1", "--quiet"]
+    base = ["render", "slanted", "--pattern", "snb", "--scale", "0.25", "--spp", "1", "--quiet"]
     assert main([*base, "--baseline", "0.15", "--out", str(tmp_path / "near")]) == 0
     notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("note:")]
     meta = json.loads((tmp_path / "near" / contract.CAPTURE_JSON).read_text())
@@ -760,7 +760,7 @@ def test_a_scene_with_nothing_in_view_renders_an_empty_dataset_with_a_warning(tm
     scene.write_text(f"name: {name}\n" + _EMPTY_SCENES[name])
     out = tmp_path / "ds"
     capsys.readouterr()
-    assert main(["render", str(scene), "--patterns", "snb", "--scale", "0.25", "--spp", "1",
+    assert main(["render", str(scene), "--pattern", "snb", "--scale", "0.25", "--spp", "1",
                  "--quiet", "--out", str(out)]) == 0
     warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert warnings == ["warning: no pixel of the left camera sees a surface in any frame, so "
@@ -779,7 +779,7 @@ def test_eval_of_an_empty_dataset_warns_that_its_scores_are_undefined(tmp_path, 
     scene = tmp_path / "far.yaml"
     scene.write_text("name: far\n" + _EMPTY_SCENES["box-far"])
     out = tmp_path / "ds"
-    assert main(["render", str(scene), "--patterns", "snb", "--scale", "0.25", "--spp", "1",
+    assert main(["render", str(scene), "--pattern", "snb", "--scale", "0.25", "--spp", "1",
                  "--quiet", "--out", str(out)]) == 0
     estimate = tmp_path / "est.pfm"
     write_pfm(estimate, np.full((120, 160), 3.0, np.float32))

@@ -178,7 +178,7 @@ def test_the_summary_table(dynamic, tmp_path, capsys):
     r = json.loads((tmp_path / "r.json").read_text())
     with open(tmp_path / "scores.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == ["dataset", "map", "frame", "n_frames", "mask", "n_evaluated",
+    assert list(rows[0]) == ["dataset", "map", "frame", "n_frames", "region", "n_evaluated",
                              "n_estimated", "coverage", "bad_1_0", "bad_3_0", "rms", "avgerr",
                              "depth_rms_m"]
     entries = [(m, str(m["frame"]), 1) for m in r["maps"]]
@@ -187,7 +187,7 @@ def test_the_summary_table(dynamic, tmp_path, capsys):
     assert len(rows) == len(expected) == 8
     for row, (entry, frame, n, mask) in zip(rows, expected, strict=True):
         res = entry[mask]
-        assert (row["map"], row["frame"], row["n_frames"], row["mask"]) == \
+        assert (row["map"], row["frame"], row["n_frames"], row["region"]) == \
             (entry["estimate"], frame, str(n), mask)
         assert row["dataset"] == str(dynamic["ds"])
         assert int(row["n_evaluated"]) == res["n_evaluated"]
@@ -195,7 +195,7 @@ def test_the_summary_table(dynamic, tmp_path, capsys):
             assert float(row[key]) == res[key], key  # full precision
     md = (tmp_path / "scores.md").read_text().splitlines()
     header = md.index(next(line for line in md if line.startswith("| dataset")))
-    assert md[header] == ("| dataset | map | frame | frames | mask | evaluated px | "
+    assert md[header] == ("| dataset | map | frame | frames | region | evaluated px | "
                           "estimated px | coverage % | bad-1 % | bad-3 % | rms px | avgerr px | "
                           "depth rms m |")
     body = md[header + 2:]
@@ -357,8 +357,8 @@ def test_middlebury_2014_folder_without_mask_is_scored(tmp_path, capsys):
     fb = 3979.911 * 0.193001
     dz = fb / (est[ok].astype(np.float64) + 124.343) - fb / (gt[ok].astype(np.float64) + 124.343)
     assert r["all"]["depth_rms_m"] == pytest.approx(math.sqrt(np.mean(dz * dz)), rel=1e-9)
-    status, _, err = run(["eval", root, tmp_path / "est.pfm", "--mask", "nonocc"], capsys)
-    assert status == 2 and "--mask all" in err[0]
+    status, _, err = run(["eval", root, tmp_path / "est.pfm", "--region", "nonocc"], capsys)
+    assert status == 2 and "--region all" in err[0]
 
 
 def test_kitti_ground_truth_file_with_png_and_pfm_estimates(tmp_path, capsys):
@@ -408,8 +408,8 @@ def test_a_dataset_that_cannot_be_read(static, tmp_path, capsys):
     assert status == 2 and out == [] and len(err) == 1
     assert "nogt: no ground truth disparity" in err[0]
     nomask = middeval3(tmp_path / "nomask", static["gt"])
-    status, out, err = run(["eval", nomask, static["maps"], "--mask", "nonocc"], capsys)
-    assert status == 2 and len(err) == 1 and "--mask all" in err[0]
+    status, out, err = run(["eval", nomask, static["maps"], "--region", "nonocc"], capsys)
+    assert status == 2 and len(err) == 1 and "--region all" in err[0]
     (tmp_path / "pairs.txt").write_text("nogt maps\nmev3 maps\n")
     status, out, err = run(["eval", "--pairs", tmp_path / "pairs.txt", "--json",
                             tmp_path / "r.json"], capsys)

@@ -256,7 +256,7 @@ def test_cli_export_notebook_and_script(tmp_path, capsys):
     (["lab", "run", "10", "--size", "test"], "is not yet available"),
     (["lab", "run", "0"], "--number"),
     (["lab", "export", "12"], "there is no lab 12"),
-    (["lab", "export", "1", "--out", "lab.txt"], "pass a file ending in .ipynb"),
+    (["lab", "export", "1", "--ipynb", "lab.txt"], "pass a file ending in .ipynb"),
     (["lab", "run", "1", "--size", "huge"], "invalid choice: 'huge'"),
 ])
 def test_cli_refusals_are_one_line(argv, message, capsys, tmp_path, monkeypatch,

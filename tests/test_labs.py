@@ -4,13 +4,13 @@ small synthetic datasets whose right view is the left shifted by a known dispari
 from __future__ import annotations
 
 import csv
-import time
+from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from experiments.cli import main
-from experiments.labs import sweeps
 from experiments.labs.sweeps import sweep_title, temporal_sweep, window_sweep
 from sim.io import read_png, write_calib_txt, write_pfm, write_png
 
@@ -50,42 +50,46 @@ def test_window_sweep_finds_the_shift(tmp_path):
 
 
 def test_timings_leave_the_first_call_out(tmp_path, monkeypatch):
-    """A matcher whose first call takes 1 s (as numba's compile does) must not show in
-    any row's time: each setting is timed after a warm-up call with the same settings."""
+    """A matcher whose first call takes 1000 s (as numba's compile does) must not show in any
+    row's time: each setting is timed after a warm-up call on the top rows. The clock is the
+    test's: every call of the engine advances it, the first by 1000 s."""
+    import experiments.harness.point as point_module
+    import stereo
+
     ds = _dataset(tmp_path / "ds")
-    real = sweeps.block_match
-    calls = []
+    clock, calls = [0.0], []
+    real = stereo.ENGINES["bm"].run
 
-    def slow_first(*args, **kwargs):
-        calls.append(args[0].shape)
-        if len(calls) == 1:
-            time.sleep(1.0)
-        return real(*args, **kwargs)
+    def counted(left, right, *, max_disp, **options):
+        calls.append(left.shape)
+        clock[0] += 1000.0 if len(calls) == 1 else 0.002
+        return real(left, right, max_disp=max_disp, **options)
 
-    monkeypatch.setattr(sweeps, "block_match", slow_first)
+    monkeypatch.setattr(point_module, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    monkeypatch.setitem(stereo.ENGINES, "bm", replace(stereo.ENGINES["bm"], run=counted))
     sweep = window_sweep(ds, windows=(3, 5), costs=("sad",))
     assert len(calls) == 4  # a warm-up and a timed call per setting
-    # the 1 s of the first call is in no row (a timed call takes well under 0.5 s here)
-    assert all(r["ms"] < 500 for r in sweep.rows), [r["ms"] for r in sweep.rows]
+    assert calls[0][1] == min(40, 48) and calls[1][1] == 40  # the warm-up's top rows
+    assert [round(r["ms"], 6) for r in sweep.rows] == [2.0, 2.0]
 
 
 def test_temporal_sweep_refuses_a_window_beyond_the_frames(tmp_path):
     ds = _dataset(tmp_path / "ds")
-    sweep = temporal_sweep(ds, max_wt=3)
+    sweep = temporal_sweep(ds, wt=(1, 2, 3))
     assert [r["wt"] for r in sweep.rows] == [1, 2, 3]
     assert all(r["bad_1_0"] == 0.0 for r in sweep.rows)
     with pytest.raises(ValueError, match="up to 5 frames needs 5 frames, but the dataset has 3"):
-        temporal_sweep(ds, max_wt=5)
+        temporal_sweep(ds, wt=range(1, 6))
 
 
 def test_cli_temporal_max_wt_beyond_frames_is_one_line(tmp_path, capsys):
     ds = _dataset(tmp_path / "ds")
     out = tmp_path / "out"
-    status = main(["lab", "sweep", "temporal", str(ds), "--out", str(out), "--max-wt", "7"])
+    status = main(["lab", "sweep", "temporal", str(ds), "--out", str(out), "--wt", "1-7"])
     err = capsys.readouterr().err.strip()
     assert status == 2
     assert len(err.splitlines()) == 1
-    assert "--max-wt 7 needs 7 frames" in err and "has 3" in err and "--max-wt 3" in err
+    assert "--wt 1-7 needs 7 frames" in err and "has 3" in err and "--wt 1-3" in err
     assert not (out / "temporal_sweep.csv").exists()
 
 
@@ -93,8 +97,8 @@ def test_cli_window_sweep_overlays_two_datasets(tmp_path, capsys):
     a = _dataset(tmp_path / "shift4", shift=4)
     b = _dataset(tmp_path / "shift6", shift=6, seed=1)
     out = tmp_path / "out"
-    assert main(["lab", "sweep", "window", str(a), str(b), "--out", str(out), "--windows", "3,5",
-                 "--costs", "sad,zncc"]) == 0
+    assert main(["lab", "sweep", "window", str(a), str(b), "--out", str(out), "--window", "3,5",
+                 "--cost", "sad,zncc"]) == 0
     with open(out / "window_sweep.csv") as fh:
         table = list(csv.DictReader(fh))
     assert {(r["dataset"], r["cost"], int(r["window"])) for r in table} == {
@@ -112,18 +116,18 @@ def test_sweep_title_names_datasets_and_fixed_settings(tmp_path):
     title = sweep_title([a, b])
     assert "snb-data" in title and "gray-data" in title
     assert "L/R check 1 px" in title and "16 disparities" in title and "frame 0" in title
-    t = temporal_sweep(_dataset(tmp_path / "st"), max_wt=2, window=(5, 3))
+    t = temporal_sweep(_dataset(tmp_path / "st"), wt=(1, 2), window=(5, 3))
     assert "5x3xw_t" in sweep_title([t]) and "st" in sweep_title([t])
 
 
 def test_cli_sweep_bad_options(tmp_path, capsys):
     ds = _dataset(tmp_path / "ds")
     assert main(["lab", "sweep", "window", str(ds), "--out", str(tmp_path / "o"),
-                 "--windows", "4"]) == 2
-    assert "odd window sizes" in capsys.readouterr().err
+                 "--window", "4"]) == 2
+    assert "odd integers" in capsys.readouterr().err
     assert main(["lab", "sweep", "window", str(ds), "--out", str(tmp_path / "o"),
-                 "--costs", "ncc"]) == 2
-    assert "unknown --costs 'ncc'" in capsys.readouterr().err
+                 "--cost", "ncc"]) == 2
+    assert "unknown --cost 'ncc'" in capsys.readouterr().err
     assert main(["lab", "sweep", "temporal", str(tmp_path / "missing"), "--out",
                  str(tmp_path / "o")]) == 2
     assert "no such dataset folder" in capsys.readouterr().err

@@ -72,7 +72,7 @@ def test_all_mask_hand_computed():
     # KITTI: only |e| = 4.5 (gt 2) is > 3 px and > 5 %; |e| = 3.0 is not > 3
     assert r["d1"] == pytest.approx(1 / 8)
     assert r["d1_total"] == pytest.approx((1 + 3) / 11)
-    assert r["mask"] == "all" and r["aggregation"] == "pooled over pixels"
+    assert r["region"] == "all" and r["aggregation"] == "pooled over pixels"
     assert r["resolution"] == {"width": 4, "height": 3}
     assert r["thresholds"] == [0.5, 1.0, 2.0, 4.0]
 
@@ -89,7 +89,7 @@ def test_nonocc_mask_hand_computed():
     assert r["avgerr"] == pytest.approx(a.mean(), rel=1e-6)
     assert r["rms"] == pytest.approx(np.sqrt(np.mean(ERR_NONOCC ** 2)), rel=1e-6)
     assert r["a50"] == pytest.approx(1.0)  # sorted 0,0,.5,1,2.1,3,4.5 -> index 3
-    assert r["mask"] == "nonocc"
+    assert r["region"] == "nonocc"
 
 
 def test_mask_selection():

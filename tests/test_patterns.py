@@ -121,7 +121,12 @@ def test_bad_input_raises_value_error(call):
         call()
 
 
-@pytest.mark.parametrize("family", list(FAMILIES))
+#: the families of stripe planes (not single-shot's one image, not none's projector off)
+STRIPES = [name for name, f in FAMILIES.items() if f.kind == "stripes"]
+REGISTERED = ["snb", "gray", "random", "debruijn-separator", "xor", "single-shot", "none"]
+
+
+@pytest.mark.parametrize("family", [n for n, f in FAMILIES.items() if f.kind != "off"])
 def test_too_large_pattern(family):
     with pytest.raises(ValueError, match="width"):
         pattern_set(family, width=200_000, height=100_000)
@@ -181,7 +186,7 @@ def test_xor_codes(k):
     assert len(set(pairs.values())) == 1
 
 
-@pytest.mark.parametrize("family", list(FAMILIES))
+@pytest.mark.parametrize("family", STRIPES)
 def test_pattern_images_match_codewords(family):
     ps = pattern_set(family, width=203, height=9, stripe_px=3, seed=1)
     T = ps.images.shape[0]
@@ -228,14 +233,28 @@ def test_single_shot_bands():
 # ---------------------------------------------------------------------------------------------
 
 def test_registry_in_paper_order_and_complete():
-    assert list(FAMILIES) == ["snb", "gray", "random", "debruijn-separator", "xor"]
+    assert list(FAMILIES) == REGISTERED
+    assert [FAMILIES[n].label for n in ("snb", "random", "gray")] == ["SNB", "RAND", "GRAY"]
     for name, family in FAMILIES.items():
-        assert family.name == name and family.description.strip()
+        assert family.name == name and family.description.strip() and family.label
         ps = pattern_set(name, width=64, height=2)
-        assert ps.family == name and ps.n_frames == family.default_planes
+        if family.kind == "off":
+            assert ps is None and family.default_planes == 0
+            continue
+        recorded = SINGLE_SHOT_FAMILY if name == "single-shot" else name
+        assert ps.family == recorded and ps.n_frames == family.default_planes
         assert set(ps.parameters) == {"width", "height", "stripe_px", *family.parameter_names}
         for p in family.parameters:
             assert p.help and p.cli_flag.startswith("--")
+
+
+def test_single_shot_is_a_family_that_builds_the_one_image_set():
+    via_family = pattern_set("single-shot", width=128, height=12, stripe_px=2, band_px=3, k=5)
+    direct = single_shot_snb(width=128, height=12, stripe_px=2, band_px=3, k=5)
+    assert via_family.to_dict() == direct.to_dict()
+    assert via_family.images.tobytes() == direct.images.tobytes()
+    with pytest.raises(ValueError, match="single-shot takes"):
+        pattern_set("single-shot", n_planes=3)
 
 
 def test_unknown_family_lists_choices():
@@ -261,7 +280,7 @@ def test_seed_is_ignored_by_unseeded_families():
     assert pattern_set("random", width=64, height=2, seed=5).parameters["seed"] == 5
 
 
-ROUND_TRIP = [(f, {}) for f in FAMILIES] + [
+ROUND_TRIP = [(f, {}) for f in FAMILIES if FAMILIES[f].kind != "off"] + [
     ("snb", dict(width=203, height=9, stripe_px=3, k=5)),
     ("gray", dict(width=300, height=3, n_stripes=10, stripe_px=2)),
     ("gray", dict(width=300, height=3, n_planes=5)),
@@ -288,7 +307,7 @@ def assert_same_set(a: PatternSet, b: PatternSet):
 def test_to_dict_from_dict_round_trip(family, kwargs):
     ps = pattern_set(family, **kwargs)
     record = json.loads(json.dumps(ps.to_dict()))  # JSON-able
-    assert record["family"] == family
+    assert record["family"] == (SINGLE_SHOT_FAMILY if family == "single-shot" else family)
     assert record["n_patterns"] == ps.n_frames and record["shape"] == list(ps.images.shape)
     assert record["stripe_px"] == ps.stripe_px and record["params"] == ps.params
     for name, value in kwargs.items():
@@ -352,11 +371,12 @@ def test_registration_is_cleaned_up():
 
 
 @pytest.mark.parametrize("name,needle", [("snb", "taken"), ("single-shot", "taken"),
+                                         ("snb-single-shot", "taken"),
                                          ("Bad Name", "lower-case"), ("", "lower-case")])
 def test_register_family_bad_names(name, needle):
     with pytest.raises(ValueError, match=needle):
         register_family(name, build_bars, description="x", default_planes=1)
-    assert list(FAMILIES) == ["snb", "gray", "random", "debruijn-separator", "xor"]
+    assert list(FAMILIES) == REGISTERED
 
 
 def test_register_family_bad_declarations():

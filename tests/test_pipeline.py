@@ -164,7 +164,7 @@ def test_pipeline_command_writes_its_folder(small, tmp_path, capsys):
     out = tmp_path / "run"
     # the same settings as the fixture: its renders come from the cache
     assert main(["pipeline", "slanted", "--scale", str(SCALE), "--poses", str(POSES),
-                 "--quiet", "--sharp", "--out", str(out)]) == 0
+                 "--quiet", "--optics", "sharp", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "slanted: calibrated from" in err and "warning" not in err
     for name in ("calibration.yaml", "rig_true.yaml", "disparity.pfm", "disparity.png",

@@ -55,7 +55,8 @@ def test_traced_samples_are_bounded_once_their_count_is_known(monkeypatch):
 def test_blur_wider_than_the_projector_is_refused():
     rig = Rig.default(0.25)  # a 256 x 192 projector
     RenderSettings(projector_blur=256).check_for(rig)
-    with pytest.raises(ValueError, match=r"^RenderSettings\.projector_blur \(--blur\) = 1e\+09 "
+    with pytest.raises(ValueError, match=r"^RenderSettings\.projector_blur \(--projector-psf with "
+                       r"--optics sharp\) = 1e\+09 "
                        r"projector px is wider than the 256 x 192 projector .* pass at most 256$"):
         RenderSettings(projector_blur=1e9).check_for(rig)
     pats = np.zeros((1, 12, 20), np.float32)
@@ -69,7 +70,7 @@ def test_renders_refuse_before_any_work():
     t0 = time.perf_counter()
     with pytest.raises(ValueError, match=r"spp \(--spp\) = 100000000"):
         render_clean(scene, rig, None, settings=RenderSettings(spp=100_000_000))
-    with pytest.raises(ValueError, match=r"projector_blur \(--blur\)"):
+    with pytest.raises(ValueError, match=r"projector_blur \(--projector-psf"):
         render_capture(scene, rig, None, settings=RenderSettings(projector_blur=1e9),
                        cache=False)
     with pytest.raises(ValueError, match=r"a capture of 1000000 frames of 160 x 120 px needs "

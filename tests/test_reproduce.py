@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -31,7 +31,7 @@ def _table(static: dict, dynamic_moving: dict) -> dict:
     """A Table I dict with the given correct shares: {pattern: {wt: correct}}."""
     pats = ("snb", "random", "gray")
     wts = sorted({w for p in static.values() for w in p})
-    table = {"meta": {"patterns": pats, "wt_values": wts}, "static": {}, "dynamic": {}}
+    table = {"meta": {"patterns": pats, "wt": wts}, "static": {}, "dynamic": {}}
     for p in pats:
         table["static"][p] = {str(w): _cell(static[p][w]) for w in wts}
         table["dynamic"][p] = {str(w): dict(_cell(0.9), moving_region=_cell(dynamic_moving[p][w]))
@@ -78,12 +78,12 @@ def test_claims_need_the_compared_windows():
 def test_config_rejects_bad_settings():
     with pytest.raises(ValueError, match="trials"):
         ReproduceConfig(trials=1)
-    with pytest.raises(ValueError, match="dynamic_frames"):
-        ReproduceConfig(dynamic_frames=3)
+    with pytest.raises(ValueError, match="frames"):
+        ReproduceConfig(frames=3)
     with pytest.raises(ValueError, match="patterns"):
         ReproduceConfig(patterns=("snb",))
-    with pytest.raises(ValueError, match="wt_values must include w_t = 5, 6, 7"):
-        ReproduceConfig(wt_values=(1, 2, 3, 4), dynamic_frames=13)
+    with pytest.raises(ValueError, match="wt must include w_t = 5, 6, 7"):
+        ReproduceConfig(wt=(1, 2, 3, 4), frames=13)
     with pytest.raises(ValueError, match="seed"):
         ReproduceConfig(seed=-1)
 
@@ -114,20 +114,21 @@ def test_partial_tables_leave_claims_undecided():
     assert "not decided" in md and "gray_fails_wt3" in md
 
 
-@pytest.mark.parametrize("max_wt, names", [("4", "the claims and Fig. 9 need"),
-                                           ("6", "Fig. 9 needs")])
-def test_cli_refuses_too_small_max_wt_before_any_work(tmp_path, max_wt, names):
-    out = tmp_path / "paper"
-    t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "experiments.cli", "reproduce", "--max-wt",
-                           max_wt, "--scale", "0.25", "--out", str(out)],
-                          capture_output=True, text=True, timeout=60)
-    seconds = time.perf_counter() - t0
-    assert done.returncode == 2 and seconds < 10, (done.returncode, seconds)
-    assert done.stderr.splitlines() == [
-        f"activestereo reproduce: error: --max-wt {max_wt} is too small: {names} w_t up to 7; "
-        "pass --max-wt 7 or more"]
-    assert done.stdout == "" and not out.exists()
+@pytest.mark.parametrize("wt, missing, names", [("1-4", "5, 6, 7", "the claims and Fig. 9 need"),
+                                                ("1-6", "7", "Fig. 9 needs")])
+def test_cli_refuses_too_few_temporal_windows_before_any_work(tmp_path, wt, missing, names):
+    out, cache = tmp_path / "paper", tmp_path / "cache"
+    done = subprocess.run([sys.executable, "-m", "experiments.cli", "reproduce", "--wt", wt,
+                           "--scale", "0.25", "--out", str(out)], capture_output=True, text=True,
+                          timeout=60, env={**os.environ, "ACTIVESTEREO_CACHE": str(cache)})
+    assert done.returncode == 2, done.stderr
+    assert len(done.stderr.splitlines()) == 1, done.stderr
+    line = done.stderr.strip()
+    assert line.startswith(f"activestereo reproduce: error: --wt {wt} lacks w_t = {missing}: "
+                           f"{names} w_t = "), line
+    assert line.endswith("pass --wt 1-7 or more"), line
+    # refused before any work: nothing written, nothing rendered
+    assert done.stdout == "" and not out.exists() and not cache.exists()
 
 
 @pytest.mark.parametrize("argv, expect", [
@@ -149,7 +150,7 @@ def test_cli_bad_options_are_one_line(tmp_path, capsys, argv, expect):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
-    config = ReproduceConfig(out=str(out), scale=0.25, trials=2, dynamic_frames=8)
+    config = ReproduceConfig(out=str(out), scale=0.25, trials=2, frames=8)
     return out, config, reproduce(config)
 
 
@@ -215,7 +216,7 @@ def test_pairs_file_rescores_every_table_cell(tiny_run, capsys):
     out, _, _ = tiny_run
     table = json.loads((out / "table1.json").read_text())
     capsys.readouterr()
-    assert main(["eval", "--pairs", str(out / "pairs.txt"), "--mask", "nonocc",
+    assert main(["eval", "--pairs", str(out / "pairs.txt"), "--region", "nonocc",
                  "--print-json"]) == 0
     scored = json.loads(capsys.readouterr().out)
     by_map = {m["estimate"]: m["nonocc"] for m in scored["maps"]}
@@ -263,7 +264,7 @@ def test_failed_late_stage_leaves_a_partial_report(tiny_run, tmp_path, monkeypat
     monkeypatch.setattr(reproduce_module, "_stage_cloud", _boom)
     capsys.readouterr()
     assert main(["reproduce", "--scale", str(config.scale), "--trials", str(config.trials),
-                 "--frames", str(config.dynamic_frames), "--out", str(copy)]) == 1
+                 "--frames", str(config.frames), "--out", str(copy)]) == 1
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith("activestereo reproduce: error: Fig. 8f")
     assert "RuntimeError: forced failure" in err[0] and "report.html" in err[0]

@@ -177,7 +177,7 @@ def test_render_with_a_rig_file_uses_that_rig(tmp_path, capsys):
     rig = Rig.verged_default(0.25)
     path = rig.write_opencv_yaml(tmp_path / "verged.yaml")
     out = tmp_path / "ds"
-    assert main(["render", "wall", "--rig", str(path), "--patterns", "snb", "--spp", "1",
+    assert main(["render", "wall", "--rig", str(path), "--pattern", "snb", "--spp", "1",
                  "--quiet", "--out", str(out)]) == 0
     assert "not rectified" in capsys.readouterr().err
     _same_rig(rig, Rig.from_opencv_yaml(out / "rig.yaml"))
@@ -201,7 +201,7 @@ def test_render_with_a_rig_file_uses_that_rig(tmp_path, capsys):
 ])
 def test_render_rig_file_refuses_the_default_rig_options(tmp_path, capsys, args, says):
     path = Rig.verged_default(0.25).write_opencv_yaml(tmp_path / "r.yaml")
-    assert main(["render", "wall", "--rig", str(path), *args, "--patterns", "snb", "--out",
+    assert main(["render", "wall", "--rig", str(path), *args, "--pattern", "snb", "--out",
                  str(tmp_path / "ds")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and says in err
@@ -211,11 +211,11 @@ def test_render_rig_file_refuses_the_default_rig_options(tmp_path, capsys, args,
 def test_render_bad_rig_file_is_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text(BASE + "verge_deg: 4\n")
-    assert main(["render", "wall", "--rig", str(bad), "--patterns", "snb", "--out",
+    assert main(["render", "wall", "--rig", str(bad), "--pattern", "snb", "--out",
                  str(tmp_path / "ds")]) == 2
     err = capsys.readouterr().err.strip()
     assert err == (f"activestereo render: error: rig file {bad}: R is missing; write R and T "
                    "(left camera -> right camera, T in metres), or baseline_m (and verge_deg)")
-    assert main(["render", "wall", "--rig", str(tmp_path / "nope.yaml"), "--patterns", "snb",
+    assert main(["render", "wall", "--rig", str(tmp_path / "nope.yaml"), "--pattern", "snb",
                  "--out", str(tmp_path / "ds")]) == 2
     assert "no such rig YAML file" in capsys.readouterr().err

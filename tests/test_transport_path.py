@@ -220,7 +220,7 @@ def _pixel(cam, point):
 def test_metal_sphere_and_glass_cube_scene_file(rig, tmp_path, capsys):
     scene_file = _metal_and_glass(tmp_path)
     out = tmp_path / "out"
-    argv = ["render", str(scene_file), "--patterns", "snb", "--scale", "0.25", "--no-cache",
+    argv = ["render", str(scene_file), "--pattern", "snb", "--scale", "0.25", "--no-cache",
             "--quiet", "--out", str(out)]
     assert main([*argv, "--transport", "path", "--path-spp", "16"]) == 0
     capsys.readouterr()
@@ -254,7 +254,7 @@ def test_bad_material_in_a_scene_file_is_one_cli_line(tmp_path, capsys):
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump({"objects": [
         {"plane": {"size": [1, 1]}, "material": {"type": "roughconductor", "metal": "Fe"}}]}))
-    assert main(["render", str(path), "--patterns", "snb", "--out", str(tmp_path / "o")]) == 2
+    assert main(["render", str(path), "--pattern", "snb", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "objects[0].material.metal: expected one of Ag, Al" in err and "'Fe'" in err

@@ -85,7 +85,7 @@ def test_pixel_unit_matches_brute_force(family, wt):
     assert same == rep
 
 
-@pytest.mark.parametrize("family", list(FAMILIES))
+@pytest.mark.parametrize("family", [n for n, f in FAMILIES.items() if f.kind == "stripes"])
 def test_every_registered_family_in_stripe_units(family):
     ps = pattern_set(family, width=180, height=1, stripe_px=3, seed=1)
     rep = analyze_uniqueness(ps, window_x=2, w_t=2, search_range=20, unit="stripe")

@@ -251,7 +251,7 @@ def _board_settings(board: Target) -> dict:
 def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 1.0,
                  n_poses: int = 20, seed: int = 0, target: str = "checkerboard",
                  board: Target | None = None,
-                 patterns: str = "snb", engine: str = "spacetime", wt: int = 3,
+                 pattern: str = "snb", engine: str = "spacetime", wt: int = 3,
                  alpha: float = 0.0, mode: str = "joint", spp: int = 4,
                  board_spp: int = 1, optics="default", cache=True,
                  progress: bool = False) -> PipelineResult:
@@ -263,11 +263,12 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     render.
     target: "checkerboard" or "charuco" (``CALIBRATION_TARGETS``), its default board; or
     ``board``, a CheckerBoard or CharucoTarget (then ``target`` must name its kind).
-    patterns: a ``sim.patterns`` family; its first ``wt`` frames are matched with ``engine``
+    pattern: a ``sim.patterns`` family; its first ``wt`` frames are matched with ``engine``
     (a space-time engine gets a 5 x 3 x wt window). alpha: ``cv2.stereoRectify``'s. mode:
     the mode of :func:`experiments.calibration.calibrate_rig`. spp, board_spp: samples per pixel
     of the
-    scene and board renders. optics: the lenses of every render (:class:`sim.render.lens.Optics`,
+    scene and board renders. optics: the lenses of every render ("thin-lens", "sharp" or a
+    :class:`sim.render.lens.Optics`,
     None = sharp; default the package default's).
     """
     from scenes import load_scene
@@ -310,9 +311,9 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     rect = rectify_pair(calib, alpha=alpha)
 
     p = rig.projector
-    pats = pattern_set(patterns, width=p.width, height=p.height, stripe_px=4, seed=seed)
+    pats = pattern_set(pattern, width=p.width, height=p.height, stripe_px=4, seed=seed)
     n_frames = max(int(wt), 1)
-    say(f"pipeline: rendering {scene.name} under {patterns}")
+    say(f"pipeline: rendering {scene.name} under {pattern}")
     cap = render_capture(scene, rig, pats, n_frames=n_frames, sensor=SensorModel(),
                          seed=(int(seed), 1000), settings=RenderSettings(spp=spp, optics=optics),
                          cache=cache,
@@ -334,7 +335,7 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
                 "views_found": len(calib.views) + len(calib.rejected),
                 "views_too_few_corners": len(calib.too_few), "seed": int(seed),
                 "target": _target_name(board), "board": _board_settings(board),
-                "patterns": patterns, "stripe_px": 4, "engine": engine,
+                "pattern": pattern, "stripe_px": 4, "engine": engine,
                 "engine_options": {k: list(v) for k, v in options.items()}, "wt": int(wt),
                 "max_disp": max_disp, "alpha": float(alpha), "mode": mode, "spp": int(spp),
                 "board_spp": int(board_spp),

@@ -66,7 +66,7 @@ def report_markdown(result: PipelineResult) -> str:
               + f", {s['views_rejected']} of them dropped as outliers; calibration "
               f"mode `{s['mode']}` (calibrateCamera: fx = fy, k1 k2 p1 p2, k3 = 0; then "
               f"stereoCalibrate {solve}); rectified with alpha {s['alpha']:g}; "
-              f"{s['patterns']} patterns, "
+              f"{s['pattern']} patterns, "
               f"{s['engine']} engine, w_t = {s['wt']}, disparities 0..{s['max_disp'] - 1}.", ""]
     lines += ["## Targets", "", "| target | value | limit | met |", "|---|---:|---:|---|"]
     t = result.targets

@@ -12,8 +12,9 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["integer", "number", "number_list", "non_negative_int", "positive_int",
-           "positive_number", "non_negative_number", "finite_number", "seed", "from_parser"]
+__all__ = ["integer", "number", "number_list", "integer_list", "range_text", "non_negative_int",
+           "positive_int", "positive_number", "non_negative_number", "finite_number", "seed",
+           "from_parser"]
 
 
 def _text(value) -> str:
@@ -100,6 +101,47 @@ def number_list(count: int | None = None, *, minimum: float | None = None,
 
     parse.__name__ = "number_list"
     return parse
+
+
+def integer_list(minimum: int = 1, *, example: str = "1-7", unit: str = "",
+                 odd: bool = False) -> Callable[[str], tuple[int, ...]]:
+    """An argparse type: integers >= ``minimum`` (odd ones with ``odd``) as a comma list and
+    ranges, ``"1-7"``, ``"1,3,5"``, ``"1-4,6"`` -> sorted, without repeats."""
+    kind = "odd integers" if odd else "integers"
+    wanted = (f"{kind} >= {minimum}{f' ({unit})' if unit else ''} as a list or range like "
+              f"{example}")
+
+    def parse(text: str) -> tuple[int, ...]:
+        values: set[int] = set()
+        try:
+            for part in (p.strip() for p in text.split(",")):
+                if not part:
+                    continue
+                low, dash, high = part.partition("-")
+                lo, hi = int(low), int(high) if dash else int(low)
+                if hi < lo or hi - lo > 100_000:
+                    raise ValueError
+                values.update(range(lo, hi + 1, 2 if odd and dash else 1))
+        except ValueError:
+            values = set()
+        if not values or min(values) < minimum or (odd and any(v % 2 == 0 for v in values)):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}")
+        return tuple(sorted(values))
+
+    parse.__name__ = "integer_list"
+    return parse
+
+
+def range_text(values) -> str:
+    """(1, 2, 3, 5) -> "1-3,5": the shortest list or range of :func:`integer_list`."""
+    values, parts, i = sorted(values), [], 0
+    while i < len(values):
+        j = i
+        while j + 1 < len(values) and values[j + 1] == values[j] + 1:
+            j += 1
+        parts.append(str(values[i]) if j == i else f"{values[i]}-{values[j]}")
+        i = j + 1
+    return ",".join(parts)
 
 
 def from_parser(parse: Callable[[str], object]) -> Callable[[str], object]:

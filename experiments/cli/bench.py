@@ -13,8 +13,8 @@ def add_arguments(parser):
     parser.add_argument("suite", nargs="?", default=None,
                         help=f"a shipped suite ({', '.join(suite_names())}) or a suite YAML "
                              "file (format: docs/benchmarks.md)")
-    parser.add_argument("--out", default=None, metavar="FILE",
-                        help="results JSON to write (atomically); compare two with "
+    parser.add_argument("--json", default=None, metavar="FILE",
+                        help="the results JSON to write (atomically); compare two with "
                              "activestereo compare")
     parser.add_argument("--markdown", default=None, metavar="FILE",
                         help="also write the summary table as Markdown here")
@@ -43,9 +43,9 @@ def run(args) -> int:
     if args.suite is None:
         raise ValueError("pass a suite: one of " + ", ".join(bench.suite_names())
                          + " or a YAML file (or --list)")
-    if args.out is None:
-        raise ValueError("pass --out FILE.json for the results")
-    output_file("--out", args.out, "results.json")
+    if args.json is None:
+        raise ValueError("pass --json FILE for the results")
+    output_file("--json", args.json, "results.json")
     if args.markdown:
         output_file("--markdown", args.markdown, "results.md")
     if args.history:
@@ -54,11 +54,11 @@ def run(args) -> int:
     log = (lambda *a, **k: None) if args.quiet else (
         lambda text: print(text, file=sys.stderr, flush=True))
     record = bench.run_suite(suite, cache=not args.no_cache, progress=not args.quiet, log=log)
-    with writing("--out", args.out):
-        write_json(args.out, record)
+    with writing("--json", args.json):
+        write_json(args.json, record)
     table = bench.summary_markdown(record)
     print(table, end="")
-    print(f"wrote {args.out} ({record['elapsed_s']:.1f} s)")
+    print(f"wrote {args.json} ({record['elapsed_s']:.1f} s)")
     if args.markdown:
         with writing("--markdown", args.markdown):
             atomic_write_text(args.markdown, table)

@@ -52,16 +52,17 @@ def add_arguments(parser):
                              "one file with all of them)")
     parser.add_argument("--print-json", action="store_true",
                         help="print every metric as JSON instead of the one-line summaries")
-    parser.add_argument("--mask", choices=("nonocc", "all", "both"), default="both",
-                        help="nonocc: mask0nocc == 255; all: every pixel with GT (default both)")
+    parser.add_argument("--region", choices=("nonocc", "all", "both"), default="both",
+                        help="the pixels scored: nonocc (mask0nocc == 255: non-occluded and "
+                             "lit), all (every pixel with GT) or both (default)")
     parser.add_argument("--frame", type=non_negative_int, default=None,
                         help="frame whose ground truth is used, for every map (default: the "
                              "number a map's file is named by, 0012.pfm -> 12; else 0 on a "
                              "static dataset; a dynamic one needs one of them)")
     parser.add_argument("--thresholds", type=parse_thresholds, default=(0.5, 1.0, 2.0, 4.0),
                         help="bad-pixel thresholds in px, strict |e| > t (default 0.5,1,2,4)")
-    parser.add_argument("--max-disp", type=number(minimum=0, exclusive_minimum=True, unit="px",
-                                                  hint="(leave it out for no clip)"),
+    parser.add_argument("--clip-disp", type=number(minimum=0, exclusive_minimum=True,
+                                                   unit="px", hint="(leave it out for no clip)"),
                         default=None, metavar="MAX",
                         help="clip finite estimates to [0, MAX] first (Middlebury maxdisp; "
                              "default: no clip)")
@@ -96,13 +97,13 @@ def jobs_from_arguments(args) -> list[Job]:
 
 
 def load_truth(job: Job, args):
-    """The GroundTruth of ``job``, checked against --mask and --frame."""
+    """The GroundTruth of ``job``, checked against --region and --frame."""
     from experiments.cli.common import reading
     from sim.dataset.foreign import load_ground_truth
 
     with reading(job.dataset):
         gt = load_ground_truth(job.dataset)
-    check_truth(gt, region=args.mask, frame=args.frame, where=job.where)
+    check_truth(gt, region=args.region, frame=args.frame, where=job.where)
     return gt
 
 
@@ -154,7 +155,7 @@ def write_summary(paths: tuple[Path, Path], scored: list[Scored], thresholds) ->
 
 def _settings(args) -> dict:
     """The scoring settings of :func:`experiments.evaluation.batch.pool_frames`."""
-    return {"thresholds": args.thresholds, "clip_disp": args.max_disp, "region": args.mask}
+    return {"thresholds": args.thresholds, "clip_disp": args.clip_disp, "region": args.region}
 
 
 def run(args) -> int:
@@ -291,7 +292,7 @@ def run_batch(args, jobs: list[Job], tables) -> int:
                 pooled.append(s)
     if not args.print_json and scored:
         print(SUMMARY_LEGEND)
-    out = {"thresholds": list(args.thresholds), "mask": args.mask,
+    out = {"thresholds": list(args.thresholds), "region": args.region,
            "maps": [s.to_json() for s in per_map], "pooled": [s.to_json() for s in pooled],
            "failed": failed}
     if args.print_json:

@@ -7,7 +7,13 @@ import argparse
 import textwrap
 from pathlib import Path
 
-from experiments.cli.argument_types import from_parser, non_negative_int, positive_int
+from experiments.cli.argument_types import (
+    from_parser,
+    integer_list,
+    non_negative_int,
+    positive_int,
+    range_text,
+)
 from experiments.cli.common import (
     ENVIRONMENT,
     CommandError,
@@ -22,18 +28,6 @@ HELP = ("the teaching labs: list them, run one headless (checking its exercises)
         "as a notebook (teacher or student version); the window and temporal sweeps")
 
 SIZES = ("test", "class")
-
-
-def _int_list(text: str) -> tuple[int, ...]:
-    """"3,5,9" -> (3, 5, 9): odd integers >= 1."""
-    try:
-        values = tuple(int(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        values = ()
-    if not values or any(v < 1 or v % 2 == 0 for v in values):
-        raise ValueError(f"must be comma-separated odd window sizes >= 1 like 3,5,9, got "
-                         f"{text!r}")
-    return values
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -64,10 +58,10 @@ def add_arguments(parser) -> None:
     parser.epilog = (f"labs:\n{listing}\n\nexamples:\n"
                      "  activestereo lab list\n"
                      "  activestereo lab run 1 --size test --out lab-output/lab01\n"
-                     "  activestereo lab export 1 --student --out lab01_student.ipynb\n"
+                     "  activestereo lab export 1 --student --ipynb lab01_student.ipynb\n"
                      "  activestereo lab sweep window data/table-snb --out sweeps/\n"
                      "  activestereo lab sweep temporal data/static-snb data/static-gray "
-                     "--max-wt 6 --out sweeps/")
+                     "--wt 1-6 --out sweeps/")
     actions = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
     actions.add_parser("list", help="the labs, what each teaches, and which are available",
                        description="the labs, what each teaches, and which are available")
@@ -87,17 +81,20 @@ def add_arguments(parser) -> None:
 
     export = actions.add_parser(
         "export", help="write lab N as a notebook (.ipynb) or percent script (.py)",
-        description="Write lab N as a Jupyter notebook (--out FILE.ipynb, no outputs) or as "
-                    "a jupytext percent-format script (--out FILE.py): the teacher's version "
-                    "with the answers, or with --student the version without them (each answer "
+        description="Write lab N as a Jupyter notebook (--ipynb FILE, no outputs) or as a "
+                    "jupytext percent-format script (--py FILE): the teacher's version with "
+                    "the answers, or with --student the version without them (each answer "
                     "replaced by '# YOUR CODE HERE' and a placeholder that makes its check "
                     "fail with a message naming the exercise).")
     export.add_argument("number", type=positive_int, metavar="N", help="the lab's number")
     export.add_argument("--student", action="store_true",
                         help="the student version (no answers)")
-    export.add_argument("--out", default=None, metavar="FILE",
-                        help="output .ipynb or .py (default <lab>.ipynb or <lab>_student.ipynb "
-                             "in the current folder)")
+    form = export.add_mutually_exclusive_group()
+    form.add_argument("--ipynb", default=None, metavar="FILE",
+                      help="the notebook to write (default <lab>.ipynb or <lab>_student.ipynb "
+                           "in the current folder)")
+    form.add_argument("--py", default=None, metavar="FILE",
+                      help="the percent-format script to write instead of a notebook")
 
     sweep = actions.add_parser(
         "sweep", help="window or temporal-window sweeps of one or more datasets",
@@ -110,15 +107,15 @@ def add_arguments(parser) -> None:
         description="Block stereo (L/R check 1 px, sub-pixel) on one frame of each dataset for "
                     "every square window and cost. Writes NAME.csv (one row per dataset, cost "
                     "and window: time in ms after a warm-up call, coverage, bad-1/2, RMS, "
-                    "average error, totbad-1 of the evaluated mask), NAME.png (coverage and "
+                    "average error of the evaluated mask), NAME.png (coverage and "
                     "bad-1 against the window, titled with the datasets and fixed settings) and "
                     "NAME_maps.png (ground truth and the disparity map of every setting).")
     t = kinds.add_parser(
-        "temporal", help="space-time stereo: temporal window w_t = 1 .. --max-wt",
+        "temporal", help="space-time stereo: every temporal window w_t of --wt",
         description="Space-time stereo (window WxH x w_t, L/R check 1 px, sub-pixel) on frames "
-                    "0..w_t-1 of each dataset for w_t = 1 .. --max-wt, scored against frame "
-                    "0's ground truth; every dataset needs at least --max-wt frames. Writes "
-                    "NAME.csv, NAME.png and NAME_maps.png as 'window' does.")
+                    "0..w_t-1 of each dataset for every w_t of --wt, scored against frame 0's "
+                    "ground truth; every dataset needs as many frames as the largest w_t. "
+                    "Writes NAME.csv, NAME.png and NAME_maps.png as 'window' does.")
     for p in (w, t):
         p.add_argument("datasets", nargs="+", metavar="DATASET",
                        help="dataset folder(s) with ground truth (activestereo render); two or "
@@ -127,23 +124,24 @@ def add_arguments(parser) -> None:
                        help="output folder (created)")
         p.add_argument("--max-disp", type=positive_int, default=None, metavar="N",
                        help="disparities d < N are searched (default: calib.txt ndisp)")
-    w.add_argument("--windows", type=from_parser(_int_list), default=(3, 5, 7, 9, 11, 15),
-                   metavar="LIST",
-                   help="odd square window sizes in px (default 3,5,7,9,11,15)")
-    w.add_argument("--costs", type=from_parser(_names), default=("sad", "ssd", "zncc", "census"),
+    w.add_argument("--window", type=integer_list(1, odd=True, example="3,5,9 or 3-15"),
+                   default=(3, 5, 7, 9, 11, 15), metavar="LIST",
+                   help="odd square window sizes in px, a list or range (default "
+                        "3,5,7,9,11,15)")
+    w.add_argument("--cost", type=from_parser(_names), default=("sad", "ssd", "zncc", "census"),
                    metavar="LIST",
                    help="matching costs (default sad,ssd,zncc,census; census fits windows of "
                         "at most 65 pixels, larger ones are skipped)")
     w.add_argument("--frame", type=non_negative_int, default=0, metavar="F",
                    help="the frame matched (default 0)")
     w.add_argument("--name", default="window_sweep", help="file name stem (window_sweep)")
-    t.add_argument("--max-wt", type=positive_int, default=7, metavar="N",
-                   help="largest temporal window in frames (default 7); the datasets need "
-                        "that many frames")
+    t.add_argument("--wt", type=integer_list(1), default=tuple(range(1, 8)), metavar="LIST",
+                   help="temporal windows in frames, a list or range (default 1-7); the "
+                        "datasets need as many frames as the largest")
     t.add_argument("--window", type=from_parser(_window_2d), default=(5, 3), metavar="WxH",
                    help="spatial window WxH in px (default 5x3, the paper's)")
-    t.add_argument("--cost", default="sad", metavar="NAME",
-                   help="matching cost (default sad, the paper's)")
+    t.add_argument("--cost", type=from_parser(_names), default=("sad",), metavar="LIST",
+                   help="matching costs (default sad, the paper's)")
     t.add_argument("--name", default="temporal_sweep", help="file name stem (temporal_sweep)")
 
 
@@ -214,23 +212,23 @@ def _export(args) -> int:
     from sim.io import atomic_write_text
 
     info = _available_lab(args.number)
-    default = f"{info.slug}{'_student' if args.student else ''}.ipynb"
-    out = Path(args.out or default)
-    if out.is_dir():
-        output_file("--out", out, default)  # "is a folder; pass a file path such as ..."
-    if out.suffix.lower() not in (".ipynb", ".py"):
-        raise CommandError(f"--out {out}: pass a file ending in .ipynb (a notebook) or .py (a "
-                           "percent-format script)")
-    output_file("--out", out, default)
+    stem = f"{info.slug}{'_student' if args.student else ''}"
+    option, out, default = (("--py", Path(args.py), f"{stem}.py") if args.py else
+                            ("--ipynb", Path(args.ipynb or f"{stem}.ipynb"), f"{stem}.ipynb"))
+    suffix = option.lstrip("-")
+    if out.suffix.lower() != f".{suffix}" and not out.is_dir():
+        raise CommandError(f"{option} {out}: pass a file ending in .{suffix} (a "
+                           f"{'notebook' if suffix == 'ipynb' else 'percent-format script'})")
+    output_file(option, out, default)
     with reading(info.path):
         text = info.path.read_text(encoding="utf-8")
     version = student_text(text, info.path.name) if args.student else teacher_text(
         text, info.path.name)
-    body = notebook_json(version) if out.suffix.lower() == ".ipynb" else version
-    with writing("--out", out):
+    body = version if args.py else notebook_json(version)
+    with writing(option, out):
         atomic_write_text(out, body)
     kind = "student version (no answers)" if args.student else "teacher version (answers)"
-    form = "notebook" if out.suffix.lower() == ".ipynb" else "percent-format script"
+    form = "percent-format script" if args.py else "notebook"
     print(f"wrote {out}: lab {info.number} ({info.title}), {kind}, as a {form}")
     return 0
 
@@ -250,11 +248,9 @@ def _sweep(args) -> int:
     from experiments.labs import sweeps as lib
     from sim.dataset import load_dataset
 
-    costs = args.costs if args.sweep == "window" else (args.cost,)
-    for cost in costs:
+    for cost in args.cost:
         if cost not in stereo.COSTS:
-            option = "--costs" if args.sweep == "window" else "--cost"
-            raise CommandError(f"unknown {option} {cost!r}; pass one of "
+            raise CommandError(f"unknown --cost {cost!r}; pass some of "
                                f"{', '.join(stereo.COSTS)}")
     for path in args.datasets:
         input_folder(path, "dataset")
@@ -265,20 +261,21 @@ def _sweep(args) -> int:
             frames = args.frame + 1 if args.sweep == "window" else None
             loaded.append(load_dataset(path, frames=frames, require_gt=True))
     if args.sweep == "temporal":
+        most = max(args.wt)
         for ds in loaded:
-            if ds.n_frames < args.max_wt:
+            if ds.n_frames < most:
+                fits = range_text([w for w in args.wt if w <= ds.n_frames]) or "1"
                 raise CommandError(
-                    f"--max-wt {args.max_wt} needs {args.max_wt} frames, but {ds.path} has "
-                    f"{ds.n_frames}; pass --max-wt {ds.n_frames} or less, or render the "
-                    f"dataset with more frames (activestereo render ... --frames "
-                    f"{args.max_wt})")
+                    f"--wt {range_text(args.wt)} needs {most} frames, but {ds.path} has "
+                    f"{ds.n_frames}; pass --wt {fits}, or render the dataset with more "
+                    f"frames (activestereo render ... --frames {most})")
     results = []
     for ds in loaded:
         if args.sweep == "window":
-            results.append(lib.window_sweep(ds, args.windows, costs, max_disp=args.max_disp,
-                                            frame=args.frame))
+            results.append(lib.window_sweep(ds, args.window, args.cost,
+                                            max_disp=args.max_disp, frame=args.frame))
         else:
-            results.append(lib.temporal_sweep(ds, args.max_wt, args.window, cost=args.cost,
+            results.append(lib.temporal_sweep(ds, args.wt, args.window, costs=args.cost,
                                               max_disp=args.max_disp))
     with writing("--out", out, whole=False):
         paths = lib.write_sweep(results, out, args.name)

@@ -179,9 +179,12 @@ def run_command(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """The ``activestereo`` command: returns the exit status (2 for a bad command line too);
     --help and --version exit with SystemExit(0), as argparse does."""
+    from experiments.cli.vocabulary import modernize
+
     try:
         parser = build_parser()
-        args, extra = parser.parse_known_args(argv)
+        args, extra = parser.parse_known_args(modernize(sys.argv[1:] if argv is None
+                                                         else argv))
         if extra:  # said by the subcommand's parser, so the line names the command
             args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:

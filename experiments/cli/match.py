@@ -14,19 +14,20 @@ from experiments.cli.argument_types import (
     number,
     positive_int,
 )
+from experiments.cli.vocabulary import deprecated
 
 HELP = "run a stereo engine on a dataset folder and write the left disparity map (PFM)"
 
 
-def parse_window(text: str) -> tuple[int, ...]:
-    """``"5x5"`` -> (5, 5), ``"5x3x3"`` -> (5, 3, 3) (x, y[, t]); ValueError otherwise."""
+def parse_window(text: str) -> tuple[int, int]:
+    """``"5x3"`` -> (5, 3) (x by y, px); ValueError otherwise."""
     try:
         parts = tuple(int(p) for p in text.lower().split("x"))
     except ValueError:
         parts = ()
-    if len(parts) not in (2, 3) or any(p < 1 for p in parts):
-        raise ValueError(f"--window must look like 5x5 (x by y) or 5x3x3 (x by y by frames), "
-                         f"each number >= 1, got {text!r}")
+    if len(parts) != 2 or any(p < 1 for p in parts):
+        raise ValueError(f"--window must look like 5x3 (x by y, px; the frames are --wt), each "
+                         f"number >= 1, got {text!r}")
     return parts
 
 
@@ -50,8 +51,10 @@ def parse_option(text: str) -> tuple[str, object]:
     return key, raw
 
 
-# Default --max-depth: this margin times the farthest depth the dataset states.
+# Default --clip-depth: this margin times the farthest depth the dataset states.
 DEPTH_MARGIN = 1.1
+#: --png without a file (the old flag): the PNG beside the PFM
+BESIDE_PFM = "beside the PFM"
 
 
 def _registries():
@@ -78,44 +81,45 @@ def add_arguments(parser):
     parser.epilog = (f"engines (--engine):\n{_listing(engines)}\n\n"
                      f"costs (--cost):\n{_listing(costs)}")
     parser.add_argument("dataset", help="dataset folder (calib.txt, im0/im1 images)")
-    parser.add_argument("--engine", default=None, metavar="NAME",
-                        help=f"stereo engine: {', '.join(engines)} (listed below), or "
+    parser.add_argument("--engine", required=True, metavar="NAME",
+                        help=f"stereo engine: {', '.join(engines)} (listed below); "
                              "module:function, a function of your own: fn(left, right, "
                              "max_disp, **options) with float32 (T, H, W) stacks in [0, 1], "
-                             "returning (H, W) disparity with NaN where none")
-    parser.add_argument("--engine-cmd", default=None, metavar="COMMAND",
-                        help="an external program instead of --engine, run as COMMAND with "
-                             "{left} {right} (PNG of the first frame), {left_dir} {right_dir} "
-                             "(folders of every frame), {out} (the PFM it must write), "
-                             "{max_disp}, {calib}, {frames} filled in; e.g. "
-                             "\"./my_stereo {left} {right} {out}\"")
-    parser.add_argument("--out", required=True, help="output PFM (NaN written as INF)")
+                             "returning (H, W) disparity with NaN where none; or "
+                             "'cmd:COMMAND', an external program run with {left} {right} (PNG "
+                             "of the first frame), {left_dir} {right_dir} (folders of every "
+                             "frame), {out} (the PFM it must write), {max_disp}, {calib}, "
+                             "{frames} filled in, e.g. 'cmd:./my_stereo {left} {right} {out}'")
+    parser.add_argument("--pfm", required=True, metavar="FILE",
+                        help="the left disparity map to write (PFM, px; NaN written as INF)")
     parser.add_argument("--max-disp", type=positive_int, default=None,
                         help="disparities d < MAX are searched (default: calib.txt ndisp)")
     parser.add_argument("--min-disp", type=non_negative_int, default=None,
                         help="smallest disparity searched (default: the engine's, 0)")
     parser.add_argument("--window", type=from_parser(parse_window), default=None,
-                        help="matching window, 5x5 (x by y) or 5x3x3 (x by y by frames)")
+                        metavar="WxH",
+                        help="spatial matching window in px, e.g. 5x5 or 5x3 (default: the "
+                             "engine's)")
     parser.add_argument("--cost", default=None, metavar="NAME",
                         help=f"matching cost: {', '.join(costs)} (default: the engine's; "
                              "listed below)")
     parser.add_argument("--no-lr-check", action="store_true",
                         help="skip the left/right consistency check")
-    parser.add_argument("--frames", type=positive_int, default=None,
-                        help="frames given to a space-time engine (default: the window's "
-                             "third number, else every frame)")
+    parser.add_argument("--wt", type=positive_int, default=None, metavar="N",
+                        help="temporal window of a space-time engine, in frames (default: "
+                             "every frame from --start on)")
     parser.add_argument("--start", type=non_negative_int, default=0,
                         help="first frame used (default 0); a space-time map of frames "
                              "START..START+wt-1 belongs to the last of them (name it "
                              "NNNN.pfm by that frame for eval; --json records it as frame)")
     parser.add_argument("--opt", action="append", type=from_parser(parse_option), default=[],
                         metavar="KEY=VALUE", help="extra engine option (repeatable)")
-    parser.add_argument("--png", action="store_true",
-                        help="also write a colour-mapped PNG beside the PFM (0..max-disp)")
+    parser.add_argument("--png", default=None, nargs="?", const=BESIDE_PFM, metavar="FILE",
+                        help="also write the colour-mapped disparity (0..max-disp) as PNG here")
     parser.add_argument("--ply", default=None,
                         help="also write a point cloud (PLY, metres, left camera frame) here, "
                              "each point coloured by the left image's grey level")
-    parser.add_argument("--max-depth", default=None, metavar="M",
+    parser.add_argument("--clip-depth", default=None, metavar="M",
                         type=number(minimum=0, exclusive_minimum=True, allow_inf=True,
                                     unit="metres", hint="(inf keeps every point)"),
                         help=f"with --ply: drop points farther than M metres (default: "
@@ -127,8 +131,8 @@ def add_arguments(parser):
                         help="also write the run's settings, timing and coverage as JSON here")
 
 
-def default_max_depth(ds) -> tuple[float | None, str]:
-    """(default --max-depth in metres or None, where it comes from) for dataset ``ds``:
+def default_clip_depth(ds) -> tuple[float | None, str]:
+    """(default --clip-depth in metres or None, where it comes from) for dataset ``ds``:
     DEPTH_MARGIN x the farthest GT depth (depth0GT.pfm, else disp0GT.pfm), else x the depth
     of calib.txt's vmin (Middlebury's bound on the scene's smallest disparity)."""
     fb = ds.focal_px * ds.baseline_m
@@ -144,22 +148,22 @@ def default_max_depth(ds) -> tuple[float | None, str]:
         far, source = fb / (vmin + doffs), f"the depth of calib.txt's vmin = {vmin:g} px"
     else:
         return None, ("no depth clip: the dataset has no ground truth and calib.txt no vmin; "
-                      "pass --max-depth M")
-    return DEPTH_MARGIN * far, f"default --max-depth: {DEPTH_MARGIN:g} x {far:.2f} m, {source}"
+                      "pass --clip-depth M")
+    return DEPTH_MARGIN * far, f"default --clip-depth: {DEPTH_MARGIN:g} x {far:.2f} m, {source}"
 
 
 def _write_ply(args, ds, disp) -> None:
-    """Write --ply (clipped at --max-depth, coloured by the left image) and say what it
+    """Write --ply (clipped at --clip-depth, coloured by the left image) and say what it
     kept."""
     from experiments.evaluation.pointcloud import disparity_to_depth, disparity_to_points
     from sim.io import write_ply
 
-    if args.max_depth is not None:
-        max_depth, source = args.max_depth, "--max-depth"
+    if args.clip_depth is not None:
+        max_depth, source = args.clip_depth, "--clip-depth"
     else:
-        max_depth, source = default_max_depth(ds)
+        max_depth, source = default_clip_depth(ds)
     if max_depth is not None and np.isinf(max_depth):
-        max_depth, source = None, "no depth clip (--max-depth inf)"
+        max_depth, source = None, "no depth clip (--clip-depth inf)"
     points, colours = disparity_to_points(disp, ds.calib, image=ds.left[args.start],
                                           max_depth=max_depth)
     ply = write_ply(args.ply, points, colours)
@@ -200,39 +204,40 @@ def run(args) -> int:
     from sim.io import write_json, write_pfm
 
     engines, costs, _ = _registries()
-    if (args.engine is None) == (args.engine_cmd is None):
-        raise ValueError("pass --engine NAME (or module:function) or --engine-cmd COMMAND, "
-                         "one of them")
-    engine_name = args.engine or COMMAND_PREFIX + args.engine_cmd
-    if args.engine is not None and ":" not in args.engine and args.engine not in engines:
-        raise ValueError(f"unknown --engine {args.engine!r}; pass one of {', '.join(engines)} "
-                         "or module:function")
+    engine_name = args.engine
+    if ":" not in engine_name and engine_name not in engines:
+        raise ValueError(f"unknown --engine {engine_name!r}; pass one of {', '.join(engines)}, "
+                         "module:function or 'cmd:COMMAND'")
     if args.cost is not None and args.cost not in costs:
         raise ValueError(f"unknown --cost {args.cost!r}; pass one of {', '.join(costs)}")
     input_folder(args.dataset, "dataset")
-    output_file("--out", args.out, "disparity.pfm")
+    output_file("--pfm", args.pfm, "disparity.pfm")
+    png = None
+    if args.png is not None:
+        if args.png == BESIDE_PFM:  # the old flag
+            deprecated("match", "--png without a file", "--png FILE")
+            png = Path(args.pfm).with_suffix(".png")
+        else:
+            png = Path(args.png)
+        output_file("--png", png, "disparity.png")
     if args.ply:
         output_file("--ply", args.ply, "points.ply")
     if args.json:
         output_file("--json", args.json, "match.json")
-    if args.max_depth is not None:
-        if not args.ply:
-            raise ValueError("--max-depth clips the point cloud: pass --ply FILE with it")
+    if args.clip_depth is not None and not args.ply:
+        raise ValueError("--clip-depth clips the point cloud: pass --ply FILE with it")
     engine = resolve_engine(engine_name)
     spacetime = engine.spacetime is not False  # external engines take the frames given
     window = args.window
-    n_t = None
-    if engine.spacetime is None and args.frames is None and (window is None or len(window) == 2):
+    if engine.spacetime is None and args.wt is None:
         n_t = 1  # an external engine gets one frame unless told more
     elif spacetime:
-        wt = window[2] if window is not None and len(window) == 3 else None
-        if args.frames is not None and wt is not None and args.frames != wt:
-            raise ValueError(f"--frames {args.frames} disagrees with --window's {wt} frames; "
-                             "pass one of them")
-        n_t = args.frames if args.frames is not None else wt
-    elif args.frames not in (None, 1) or (window is not None and len(window) == 3):
-        raise ValueError(f"engine {engine.name!r} is spatial: it matches one frame; drop "
-                         "--frames and pass a 2-number --window such as 5x5")
+        n_t = args.wt
+    elif args.wt not in (None, 1):
+        raise ValueError(f"engine {engine.name!r} is spatial: it matches one frame; drop --wt "
+                         "or pass a space-time engine")
+    else:
+        n_t = None
 
     need = args.start + (n_t if (spacetime and n_t) else 1)
     with reading(args.dataset):
@@ -243,7 +248,7 @@ def run(args) -> int:
     if ds.n_frames < need:
         raise ValueError(f"{ds.path}: needs frames {args.start}..{need - 1} but has "
                          f"{ds.n_frames} (0..{ds.n_frames - 1}); pass a smaller --start or "
-                         "fewer frames (--frames, or --window's third number)")
+                         "--wt")
     if spacetime:
         stop = ds.n_frames if n_t is None else args.start + n_t
         left, right = ds.left[args.start:stop], ds.right[args.start:stop]
@@ -264,7 +269,7 @@ def run(args) -> int:
                          f"--max-disp {width - 1} or less")
     options = dict(args.opt)
     if window is not None:
-        options["window"] = window
+        options["window"] = (*window, args.wt) if spacetime and args.wt else tuple(window)
     if args.cost is not None:
         options["cost"] = args.cost
     if args.no_lr_check:
@@ -302,8 +307,8 @@ def run(args) -> int:
         raise ValueError(f"engine {engine.name!r} returned shape {disp.shape}, expected "
                          f"{ds.shape}")
 
-    out = Path(args.out)
-    with writing("--out", out):
+    out = Path(args.pfm)
+    with writing("--pfm", out):
         write_pfm(out, disp)
     h, w = ds.shape
     n_frames = left.shape[0] if left.ndim == 3 else 1
@@ -317,19 +322,19 @@ def run(args) -> int:
           f"(W*H*disparities*frames / time); warm-up call on the top {rows} rows "
           f"{first_call_s:.2f} s, incl. one-time set-up (numba compile or cache load)")
     print(f"wrote {out}")
-    if args.png:
+    if png is not None:
         from experiments.evaluation.visualize import save_disparity_png
 
-        with writing("--png", out.with_suffix(".png")):
-            png = save_disparity_png(out.with_suffix(".png"), disp, vmin=0, vmax=max_disp,
-                                     title=f"{engine.name} on {ds.path.name}")
+        with writing("--png", png):
+            save_disparity_png(png, disp, vmin=0, vmax=max_disp,
+                               title=f"{engine.name} on {ds.path.name}")
         print(f"wrote {png}")
     if args.ply:
         with writing("--ply", args.ply):
             _write_ply(args, ds, disp)
     if args.json:
         record = {
-            "engine": engine.name, "dataset": str(ds.path), "out": str(out),
+            "engine": engine.name, "dataset": str(ds.path), "pfm": str(out),
             "width": w, "height": h, "min_disp": min_disp, "max_disp": max_disp,
             "disparities": n_disp, "frames": n_frames, "start": args.start,
             "frame": args.start + n_frames - 1,

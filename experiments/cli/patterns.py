@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import re
 
 import numpy as np
 
 from experiments.cli.argument_types import integer, positive_int
 from sim.io import write_json, write_png
-from sim.patterns import (
-    FAMILIES,
-    FamilyParameter,
-    PatternSet,
-    get_family,
-    pattern_set,
-    single_shot_snb,
-)
+from sim.patterns import FAMILIES, FamilyParameter, PatternSet, get_family, pattern_set
 
 HELP = "write a projector pattern set (binary 8-bit PNG per plane + patterns.json)"
 
@@ -31,10 +25,16 @@ def family_parameters() -> dict[str, list[tuple[str, FamilyParameter]]]:
     return by_name
 
 
+def pattern_families() -> list[str]:
+    """The families that have images (every registered one but the projector off)."""
+    return [name for name, f in FAMILIES.items() if f.kind != "off"]
+
+
 def family_help() -> str:
-    """Help text of the family argument: every registered family with its description."""
+    """Help text of the family argument: every family with images and its description."""
     return "pattern family: " + "; ".join(
-        f"{f.name} = {f.description}" for f in FAMILIES.values()).replace("%", "%%")
+        f"{f.name} = {f.description}" for f in FAMILIES.values()
+        if f.kind != "off").replace("%", "%%")
 
 
 def _parameter_help(uses: list[tuple[str, FamilyParameter]]) -> str:
@@ -49,7 +49,7 @@ def _parameter_help(uses: list[tuple[str, FamilyParameter]]) -> str:
 def add_pattern_arguments(parser) -> None:
     """Options shared by `patterns` and `uniqueness` that choose a pattern set: the family,
     the projector, and one option per registered family parameter (default: the family's)."""
-    parser.add_argument("family", choices=list(FAMILIES), help=family_help())
+    parser.add_argument("family", choices=pattern_families(), help=family_help())
     parser.add_argument("--width", type=positive_int, default=1024,
                         help="projector width px (1024)")
     parser.add_argument("--height", type=positive_int, default=768,
@@ -62,26 +62,21 @@ def add_pattern_arguments(parser) -> None:
         parser.add_argument(flag, dest=name, type=integer(minimum=minimum), default=None,
                             metavar=flag[2:].replace("-", "_").upper(), help=_parameter_help(uses))
     parser.add_argument("--single-shot", action="store_true",
-                        help="snb only: one image with each stripe's bits stacked in y bands")
-    parser.add_argument("--band-px", type=positive_int, default=2,
-                        help="single-shot: rows per bit band (2)")
+                        help=argparse.SUPPRESS)  # deprecated: the family single-shot
 
 
 def build_patterns(args) -> PatternSet:
     """The PatternSet the shared options describe."""
-    family = get_family(args.family)
+    name = args.family
+    if getattr(args, "single_shot", False):  # the old spelling of the family single-shot
+        if name != "snb":
+            raise ValueError(f"--single-shot is only for the snb family, not {name}; pass the "
+                             "family single-shot")
+        name = "single-shot"
+    family = get_family(name)
     by_name = family_parameters()
     given = {n: getattr(args, n) for n in by_name if getattr(args, n, None) is not None}
     flag = {n: uses[0][1].cli_flag for n, uses in by_name.items()}
-    if args.single_shot:
-        if args.family != "snb":
-            raise ValueError(f"--single-shot is only for the snb family, not {args.family}")
-        extra = [flag[n] for n in given if n not in ("k", "seed")]
-        if extra:
-            raise ValueError(f"--single-shot takes no {' / '.join(extra)}; it takes --k and "
-                             "--band-px")
-        return single_shot_snb(width=args.width, height=args.height, stripe_px=args.stripe_px,
-                               band_px=args.band_px, **({"k": given["k"]} if "k" in given else {}))
     for n in given:
         if n != "seed" and n not in family.parameter_names:
             users = ", ".join(fam for fam, _ in by_name[n])

@@ -33,8 +33,9 @@ def add_arguments(parser):
                         help="board poses rendered for the calibration (default 20)")
     parser.add_argument("--seed", type=seed, default=0,
                         help="seed of the board poses and of every render's noise (default 0)")
-    parser.add_argument("--patterns", default="snb", choices=tuple(FAMILIES), metavar="FAMILY",
-                        help=f"projector patterns for the scene: {', '.join(FAMILIES)} "
+    stripes = [n for n, f in FAMILIES.items() if f.kind == "stripes"]
+    parser.add_argument("--pattern", default="snb", choices=stripes, metavar="FAMILY",
+                        help=f"pattern family projected on the scene: {', '.join(stripes)} "
                              "(default snb)")
     parser.add_argument("--engine", default="spacetime", choices=tuple(ENGINES), metavar="NAME",
                         help=f"stereo engine: {', '.join(ENGINES)} (default spacetime, a "
@@ -51,9 +52,9 @@ def add_arguments(parser):
                         help="samples per pixel of the scene render (default 4)")
     parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
-    from experiments.cli.lens_options import add_lens_options
+    from experiments.cli.optics_options import add_optics_options
 
-    add_lens_options(parser)
+    add_optics_options(parser)
 
 
 def run(args) -> int:
@@ -73,15 +74,15 @@ def run(args) -> int:
             rig = Rig.from_opencv_yaml(path)
     else:
         rig = Rig.verged_default(1.0 if args.scale is None else args.scale)
-    from experiments.cli.lens_options import optics_from_args
+    from experiments.cli.optics_options import optics_from_args
 
     try:
-        optics = optics_from_args(args)
+        optics, _ = optics_from_args(args)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     scene = load_scene(args.scene)
     result = run_pipeline(scene, rig, n_poses=args.poses, seed=args.seed, target=args.target,
-                          patterns=args.patterns, engine=args.engine, wt=args.wt,
+                          pattern=args.pattern, engine=args.engine, wt=args.wt,
                           alpha=args.alpha, mode=args.mode, spp=args.spp,
                           optics=optics, cache=not args.no_cache, progress=not args.quiet)
     with writing("--out", out, whole=False):

@@ -32,9 +32,11 @@ def add_arguments(parser):
     parser.add_argument("--analysis", choices=sorted(ANALYSES),
                         help="write the analysis of a shipped sweep (a Markdown table and a "
                              "figure) instead of a line plot; --x/--y are not used")
-    parser.add_argument("--out", metavar="FILE.png",
-                        help="the figure (default: DIR/plots/Y_REGION_vs_X[...].png); with "
-                             "--analysis, a folder (default: DIR/analysis)")
+    parser.add_argument("--png", default=None, metavar="FILE",
+                        help="the line plot (default: DIR/plots/Y_REGION_vs_X[...].png)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="with --analysis: the folder of its tables and figure (default: "
+                             "DIR/analysis)")
 
 
 def _default_name(args) -> str:
@@ -63,6 +65,9 @@ def run(args) -> int:
         if args.x or args.y or args.hue or args.facet:
             raise CommandError("--analysis writes its own tables and figure; pass --analysis "
                                "or --x/--y, not both")
+        if args.png:
+            raise CommandError("--png names a line plot's file; --analysis writes into the "
+                               "folder --out DIR")
         out = output_folder("--out", args.out or folder / "analysis")
         with reading(folder):
             sweep_rows.read_summary(folder)
@@ -78,7 +83,10 @@ def run(args) -> int:
     if not rows:
         raise CommandError(f"{folder}: no rows yet; run the sweep (activestereo sweep CONFIG "
                            f"--out {folder}) first")
-    path = output_file("--out", args.out or folder / "plots" / _default_name(args), "plot.png")
+    if args.out:
+        raise CommandError("--out DIR is the folder of --analysis; pass --png FILE for a line "
+                           "plot")
+    path = output_file("--png", args.png or folder / "plots" / _default_name(args), "plot.png")
     config = summary.get("config", {})
     grids = config.get("grid", {})
     mention = [*config.get("fixed", {}),
@@ -87,7 +95,7 @@ def run(args) -> int:
     data = lineplot.line_series(rows, args.x, args.y, hue=args.hue, facet=args.facet,
                                 region=args.region, average=args.average,
                                 mention=list(dict.fromkeys(mention)))
-    with writing("--out", path):
+    with writing("--png", path):
         lineplot.draw_lines(data, path, title=summary.get("name", ""))
     note = f" (mean over {', '.join(data['averaged'])})" if data["averaged"] else ""
     print(f"{path}{note}")

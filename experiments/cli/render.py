@@ -13,19 +13,20 @@ from experiments.cli.argument_types import (
     positive_number,
     seed,
 )
-from experiments.cli.lens_options import add_lens_options, optics_from_args
+from experiments.cli.optics_options import add_optics_options, optics_from_args
+from experiments.cli.vocabulary import deprecated
 
 HELP = "render a scene under a projector pattern set: dataset folder with exact ground truth"
 
-#: --patterns choices besides the registered families (sim.patterns.FAMILIES).
-EXTRA_FAMILIES = ("single-shot", "none")
 
-
-def pattern_choices() -> tuple[str, ...]:
-    """Every --patterns value: the registered families, then single-shot and none."""
+def pattern_help() -> str:
+    """The help of --pattern: every registered family (sim.patterns.FAMILIES)."""
     from sim.patterns import FAMILIES
 
-    return (*FAMILIES, *EXTRA_FAMILIES)
+    kinds = {"image": "one image", "off": "the projector off: passive stereo"}
+    return "pattern family: " + ", ".join(
+        f"{f.name}" + (f" ({kinds[f.kind]})" if f.kind in kinds else "")
+        for f in FAMILIES.values()) + " (default parameters)"
 
 
 def add_arguments(parser):
@@ -35,9 +36,8 @@ def add_arguments(parser):
     d = SensorModel()
     parser.add_argument("scene", help="built-in scene name (wall, slanted, table, hand, "
                         "table-moving, ...) or a YAML scene file")
-    parser.add_argument("--patterns", required=True, metavar="FAMILY",
-                        help=f"{', '.join(FAMILIES)} (default parameters), single-shot (the "
-                             "whole SNB in one image) or none (projector off: passive stereo)")
+    parser.add_argument("--pattern", required=True, metavar="FAMILY", choices=list(FAMILIES),
+                        help=pattern_help())
     parser.add_argument("--frames", type=positive_int, default=None, metavar="N",
                         help="number of frames (default: the scene's frames if it moves, else "
                              "one per pattern); frame f shows pattern f %% T")
@@ -67,8 +67,8 @@ def add_arguments(parser):
                              "(default 0)")
     parser.add_argument("--spp", type=perfect_square, default=4,
                         help="samples per pixel for the images (perfect square; default 4)")
-    parser.add_argument("--blur", type=non_negative_number, default=0.0,
-                        help="projector defocus: Gaussian sigma in projector px (default 0)")
+    parser.add_argument("--blur", type=non_negative_number, default=None,
+                        help=argparse.SUPPRESS)  # deprecated: --projector-psf
     parser.add_argument("--transport", choices=("direct", "path"), default=None,
                         help="light transport: direct (one bounce, exact, matte scenes) or path "
                              "(global illumination: interreflections, gloss, glass; Monte Carlo "
@@ -80,7 +80,7 @@ def add_arguments(parser):
     parser.add_argument("--path-spp", type=positive_int, default=None, metavar="N",
                         help="--transport path: Monte Carlo paths per pixel of the "
                              "path-traced term (default 64; noise falls as 1/sqrt(N))")
-    add_lens_options(parser)
+    add_optics_options(parser, sharp_psf=True)
     parser.add_argument("--exposure", type=non_negative_number, default=d.exposure,
                         help=f"DN per unit radiance (default {d.exposure:g})")
     parser.add_argument("--ambient", type=non_negative_number, default=d.ambient,
@@ -115,14 +115,10 @@ def float_degrees(text: str) -> float:
 
 
 def _patterns(args, rig):
-    """The PatternSet --patterns names for ``rig``'s projector (None for "none")."""
+    """The PatternSet --pattern names for ``rig``'s projector (None for "none")."""
     from experiments.harness.point import patterns_for_rig
-    from sim.patterns import FAMILIES
 
-    if args.patterns not in (*FAMILIES, *EXTRA_FAMILIES):
-        raise ValueError(f"unknown pattern family {args.patterns!r}; pass one of "
-                         f"{', '.join(pattern_choices())}")
-    return patterns_for_rig(args.patterns, rig, stripe_px=args.stripe_px,
+    return patterns_for_rig(args.pattern, rig, stripe_px=args.stripe_px,
                             band_px=args.band_px, seed=args.seed)
 
 
@@ -169,10 +165,10 @@ def _settings(args, scene, settings_type):
             verb, them = ("apply", "them") if len(given) > 1 else ("applies", "it")
             raise CommandError(f"{' and '.join(given)} {verb} to --transport path only; add "
                                f"--transport path or drop {them}")
-        return settings_type(spp=args.spp, projector_blur=args.blur, **_optics(args))
+        return settings_type(spp=args.spp, **_optics(args))
     extra = {"max_depth": args.max_depth, "path_spp": args.path_spp}
     try:
-        return settings_type(spp=args.spp, projector_blur=args.blur, transport="path",
+        return settings_type(spp=args.spp, transport="path",
                              path_seed=args.seed % 2**32, **_optics(args),
                              **{k: v for k, v in extra.items() if v is not None})
     except ValueError as exc:
@@ -184,13 +180,23 @@ def _settings(args, scene, settings_type):
 
 
 def _optics(args) -> dict:
-    """RenderSettings keywords of the lens options: {"optics": Optics or None (--sharp)}."""
-    try:
-        return {"optics": optics_from_args(args)}
-    except ValueError as exc:
-        from experiments.cli.common import CommandError
+    """RenderSettings keywords of the optics options: ``optics`` (Optics, or None for
+    --optics sharp) and ``projector_blur`` (the PSF of a sharp projector, projector px; the
+    deprecated --blur, which with thin-lens optics blurs a second time)."""
+    from experiments.cli.common import CommandError
 
+    try:
+        optics, blur = optics_from_args(args, sharp_psf=True)
+    except ValueError as exc:
         raise CommandError(str(exc)) from None
+    if args.blur is not None:
+        if args.projector_psf is not None:
+            raise CommandError("--blur and --projector-psf both blur the projector; pass "
+                               "--projector-psf alone")
+        deprecated("render", "--blur", "--projector-psf (with --optics thin-lens, --blur "
+                   "blurs on top of the lens's PSF)")
+        blur = args.blur
+    return {"optics": optics, "projector_blur": blur}
 
 
 def run(args) -> int:
@@ -220,7 +226,7 @@ def run(args) -> int:
         out = write_dataset(capture, out, progress=progress)
     gt = capture.gt_left[0]
     print(f"{scene.name}: {capture.n_frames} frames {capture.shape[1]}x{capture.shape[0]}, "
-          f"patterns {args.patterns}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
+          f"pattern {args.pattern}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
           f"{gt.evaluated.mean():.0%} -> {out}", file=sys.stderr)
     notice = check_search_range(capture).notice()
     if notice:

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from experiments.cli.argument_types import positive_int, positive_number, seed
-from experiments.cli.lens_options import add_lens_options
+from experiments.cli.argument_types import (
+    integer_list,
+    positive_int,
+    positive_number,
+    range_text,
+    seed,
+)
+from experiments.cli.optics_options import add_optics_options, optics_from_args
 
 HELP = "reproduce the paper's pattern comparison (Table I, Figs. 1/7/8/9) into a folder"
-
-# ReproduceConfig field -> the option that sets it (for the messages of bad settings)
-OPTION_OF_FIELD = {"out": "--out", "scale": "--scale", "scene_static": "--scene",
-                   "scene_dynamic": "--dynamic-scene", "trials": "--trials",
-                   "dynamic_frames": "--frames", "seed": "--seed"}
 
 # Bytes per camera pixel and stop-motion frame that the dynamic stage holds at once: both
 # views' sensor images, radiance, albedo and ground truth (84), their float copies, one
@@ -20,7 +21,7 @@ DYNAMIC_BYTES_PER_PIXEL_FRAME = 120
 
 
 def _smallest_max_wt() -> tuple[int, dict[str, tuple[int, ...]]]:
-    """(the smallest --max-wt the report can use, {what: the w_t values it reads})."""
+    """(the largest w_t the report reads, {what: the w_t values it reads})."""
     from experiments.paper.claims import required_wt_values
 
     needs = required_wt_values()
@@ -37,12 +38,15 @@ def add_arguments(parser):
                         help="noise trials for the per-pixel stddev, at least 2 (default: "
                              "%(default)s)")
     parser.add_argument("--frames", type=positive_int, default=13,
-                        help="stop-motion frames of the dynamic scene, at least --max-wt: "
-                             "frames from --max-wt - 1 on are scored (default: %(default)s)")
-    parser.add_argument("--max-wt", type=positive_int, default=smallest,
-                        help=f"largest temporal window w_t of Table I, in frames; at least "
-                             f"{smallest}, the largest w_t that {' and '.join(needs)} read "
-                             "(default: %(default)s)")
+                        help="stop-motion frames rendered of the dynamic scene, at least the "
+                             "largest --wt: frames from max(wt) - 1 on are scored (default: "
+                             "%(default)s)")
+    parser.add_argument("--wt", type=integer_list(1), default=tuple(range(1, smallest + 1)),
+                        metavar="LIST",
+                        help=f"the temporal windows w_t of Table I, in frames, as a list or "
+                             f"range (default 1-{smallest}); they must hold "
+                             f"{', '.join(sorted({str(w) for ws in needs.values() for w in ws}))}"
+                             f", the w_t that {' and '.join(needs)} read")
     parser.add_argument("--scene", default="table", help="static scene (default: %(default)s)")
     parser.add_argument("--dynamic-scene", default="table-moving",
                         help="dynamic scene, one that moves (default: %(default)s)")
@@ -53,8 +57,9 @@ def add_arguments(parser):
     parser.add_argument("--no-sharp-comparison", action="store_true",
                         help="with thin-lens optics (the default), skip the second run with "
                              "sharp optics into OUT/sharp/ that the report compares the claims "
-                             "and Table I with (--sharp runs only the sharp reproduction)")
-    add_lens_options(parser)
+                             "and Table I with (--optics sharp runs only the sharp "
+                             "reproduction)")
+    add_optics_options(parser)
 
 
 def check_options(args) -> None:
@@ -66,23 +71,25 @@ def check_options(args) -> None:
     smallest, needs = _smallest_max_wt()
     _check_dynamic_memory(args.scale, f"--scale {args.scale:g}",
                           min_dynamic_frames(range(1, smallest + 1)), "pass a smaller --scale")
-    if args.max_wt < smallest:
-        short = [what for what, ws in needs.items() if max(ws) > args.max_wt]
+    wt = tuple(args.wt)
+    short = [what for what, ws in needs.items() if not set(ws) <= set(wt)]
+    if short:
         verb = "needs" if len(short) == 1 else "need"
-        upto = max(max(needs[what]) for what in short)
-        raise ValueError(f"--max-wt {args.max_wt} is too small: {' and '.join(short)} {verb} "
-                         f"w_t up to {upto}; pass --max-wt {smallest} or more")
+        wanted = sorted({w for what in short for w in needs[what]})
+        raise ValueError(f"--wt {range_text(wt)} lacks w_t = "
+                         f"{', '.join(str(w) for w in wanted if w not in wt)}: "
+                         f"{' and '.join(short)} {verb} w_t = "
+                         f"{', '.join(map(str, wanted))}; pass --wt 1-{smallest} or more")
     if args.trials < MIN_TRIALS:
         raise ValueError(f"--trials {args.trials} is too few: the per-pixel stddev needs at "
                          f"least {MIN_TRIALS} noise trials; pass --trials {MIN_TRIALS} or more")
-    wt_values = range(1, args.max_wt + 1)
-    fewest = min_dynamic_frames(wt_values)
-    _check_dynamic_memory(args.scale, f"--max-wt {args.max_wt}", fewest,
-                          f"pass a smaller --max-wt (at least {smallest}) or a smaller --scale")
+    fewest = min_dynamic_frames(wt)
+    _check_dynamic_memory(args.scale, f"--wt {range_text(wt)}", fewest,
+                          f"pass smaller windows (--wt 1-{smallest}) or a smaller --scale")
     if args.frames < fewest:
-        raise ValueError(f"--frames {args.frames} is too few for --max-wt {args.max_wt}: the "
-                         f"dynamic scores start at frame {first_scored_frame(wt_values)}, the "
-                         f"first with a full {args.max_wt}-frame window behind it; pass "
+        raise ValueError(f"--frames {args.frames} is too few for --wt {range_text(wt)}: the "
+                         f"dynamic scores start at frame {first_scored_frame(wt)}, the "
+                         f"first with a full {max(wt)}-frame window behind it; pass "
                          f"--frames {fewest} or more")
     _check_dynamic_memory(args.scale, f"--frames {args.frames}", args.frames,
                           f"pass fewer --frames (at least {fewest}) or a smaller --scale")
@@ -106,13 +113,6 @@ def _check_dynamic_memory(scale: float, setting: str, frames: int, remedy: str) 
                  f"{w}x{h} (about {each} each)", remedy)
 
 
-def _optics(args):
-    """The Optics of the lens options (None for --sharp)."""
-    from experiments.cli.lens_options import optics_from_args
-
-    return optics_from_args(args)
-
-
 def run(args) -> int:
     from experiments.cli.common import (
         ENVIRONMENT,
@@ -127,18 +127,17 @@ def run(args) -> int:
 
     output_folder("--out", args.out)
     check_options(args)
+    optics, _ = optics_from_args(args)
     config = ReproduceConfig(out=args.out, scale=args.scale, trials=args.trials,
-                             dynamic_frames=args.frames,
-                             wt_values=tuple(range(1, args.max_wt + 1)),
-                             scene_static=args.scene, scene_dynamic=args.dynamic_scene,
-                             seed=args.seed, cache=not args.no_cache,
-                             optics=_optics(args),
+                             frames=args.frames, wt=tuple(args.wt), scene=args.scene,
+                             dynamic_scene=args.dynamic_scene, seed=args.seed,
+                             cache=not args.no_cache, optics=optics,
                              sharp_comparison=not args.no_sharp_comparison)
     try:
         with writing("--out", args.out):
             result = reproduce(config)
-    except InputError as exc:
-        option = OPTION_OF_FIELD.get(exc.field, exc.field)
+    except InputError as exc:  # a field of the config is the option of the same name
+        option = "--" + exc.field.replace("_", "-") if hasattr(args, exc.field) else exc.field
         raise ValueError(f"{option} {getattr(config, exc.field)}: {exc.problem}") from None
     except ReproduceIncomplete as exc:
         raise CommandError(str(exc), INTERRUPTED if exc.interrupted else ENVIRONMENT) from None

@@ -4,7 +4,7 @@ on a scene, or on one plane turned about the vertical (:mod:`experiments.evaluat
 from __future__ import annotations
 
 from experiments.cli.argument_types import number, positive_number
-from experiments.cli.lens_options import add_lens_options, optics_from_args
+from experiments.cli.optics_options import add_optics_options, optics_from_args
 from sim.io import json_text
 
 HELP = ("sub-pixel accuracy of space-time SNB 5x3x3: bias per sub-pixel bin and the flatness "
@@ -22,14 +22,15 @@ def add_arguments(parser) -> None:
                         help="scale of the default rig (default 1: 640x480 cameras)")
     parser.add_argument("--print-json", action="store_true",
                         help="print every number as JSON instead of two summary lines")
-    add_lens_options(parser)
+    add_optics_options(parser)
 
 
 def run(args) -> int:
     from experiments.evaluation.subpixel import measure
     from sim.render import RenderSettings
 
-    settings = RenderSettings(optics=optics_from_args(args))
+    optics, _ = optics_from_args(args)
+    settings = RenderSettings(optics=optics)
     label = "sharp" if settings.optics is None else "thin-lens"
     res = measure(args.scene, settings, args.scale, wall_slant_deg=args.wall_slant_deg)
     if args.print_json:

@@ -23,13 +23,14 @@ def add_arguments(parser) -> None:
                         help="search range in stripes (stripe units; default range-px/stripe)")
     parser.add_argument("--wt", type=positive_int, default=None,
                         help="temporal window in frames, cycling through the set "
-                             "(default 3; 1 for --single-shot)")
+                             "(default 3; 1 for single-shot)")
     parser.add_argument("--window-y", type=positive_int, default=None,
-                        help="window rows (px units; default 1, or 6 = all bands for "
-                             "--single-shot with --band-px 2)")
+                        help="window rows (px units; default 1, or every band for "
+                             "single-shot: 6 with --band-px 2)")
     parser.add_argument("--row", type=non_negative_int, default=0,
                         help="first image row analysed (0)")
-    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--print-json", action="store_true",
+                        help="print the report as JSON instead of the summary lines")
 
 
 def run(args) -> int:
@@ -39,10 +40,11 @@ def run(args) -> int:
         raise ValueError("give the window and range either in px (--window-px/--range-px) or "
                          "in stripes (--window-stripes/--range-stripes), not both")
     ps = build_patterns(args)
-    w_t = args.wt if args.wt is not None else (1 if args.single_shot else 3)
+    single_shot = bool(ps.params.get("single_shot"))
+    w_t = args.wt if args.wt is not None else (1 if single_shot else 3)
     n_bits = ps.params.get("n_bits", 1)
     window_y = args.window_y if args.window_y is not None else (
-        n_bits * ps.params["band_px"] if args.single_shot else 1)
+        n_bits * ps.params["band_px"] if single_shot else 1)
     if stripes:
         unit = "stripe"
         window = 2 if args.window_stripes is None else args.window_stripes
@@ -54,7 +56,7 @@ def run(args) -> int:
         search = 64 if args.range_px is None else args.range_px
     rep = analyze_uniqueness(ps, window_x=window, w_t=w_t, search_range=search, unit=unit,
                              window_y=window_y, row=args.row)
-    if args.json:
+    if args.print_json:
         d = rep.to_dict()
         d.update(family=ps.family, params=ps.params)
         print(json.dumps(d, indent=2, sort_keys=True))

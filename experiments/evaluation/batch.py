@@ -190,7 +190,7 @@ def check_truth(gt, *, region: str = "both", frame: int | None = None, where: st
     if region == "nonocc" and gt.mask is None:
         raise FileNotFoundError(f"{where}{gt.path}: has no nonocc mask (a MiddEval3 or "
                                 "Middlebury folder's mask0nocc.png, a KITTI disp_noc file), "
-                                "needed for --mask nonocc; pass --mask all")
+                                "needed for --region nonocc; pass --region all")
     if frame is not None and frame >= gt.n_frames:
         raise ValueError(f"{where}{gt.path}: --frame {frame} but the dataset has "
                          f"{gt.n_frames} frame(s); pass --frame 0..{gt.n_frames - 1}")
@@ -283,7 +283,7 @@ def summary_rows(scored: list[Scored], thresholds) -> tuple[list[str], list[list
 
     depth = any("depth_rms_m" in r for s in scored for r in s.result.values())
     keys = list(summary_keys(thresholds, depth=depth))
-    header = ["dataset", "map", "frame", "n_frames", "mask", "n_evaluated", "n_estimated",
+    header = ["dataset", "map", "frame", "n_frames", "region", "n_evaluated", "n_estimated",
               *keys]
     rows = []
     for s in scored:

@@ -173,7 +173,7 @@ def evaluate_disparity(
     Returns
     -------
     dict mapping ``"nonocc"`` (if a mask is given) and ``"all"`` to result dicts (see the
-    module docstring); each also records ``mask``, ``resolution`` and ``aggregation``.
+    module docstring); each also records ``region``, ``resolution`` and ``aggregation``.
     """
     est = _as_2d("estimate", estimate)
     gt = _as_2d("gt", gt)
@@ -221,7 +221,7 @@ def evaluate_frames(
         sel = evaluated_pixels(gts, masks, which)
         res = evaluate_pixels(est[sel], gts[sel], calib=calib, thresholds=thresholds, width=w,
                               max_disparity=max_disparity)
-        res["mask"] = which
+        res["region"] = which
         res["resolution"] = {"width": int(w), "height": int(h)}
         res["n_frames"] = int(n_frames)
         out[which] = res

@@ -7,8 +7,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -89,6 +91,11 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("score_from", "int", None, "moving scenes: first scored frame (default wt - 1, "
               "the first with a full window)", minimum=0),
     Parameter("seed", "int", 0, "seed of the sensor noise and of random patterns", minimum=0),
+    Parameter("dataset", "str", None, "a dataset folder to match instead of rendering a scene "
+              "(activestereo render's, MiddEval3, Middlebury 2014): its frames, calib.txt and "
+              "ground truth; the render parameters do not apply"),
+    Parameter("start", "int", 0, "dataset points: the first frame matched of a static dataset "
+              "(frames start..start+wt-1)", minimum=0),
     Parameter("depth_bands", "floats", None, "band edges in metres (camera z, increasing): "
               "also score regions depth:<lo>-<hi> over [lo, hi) (default none)", minimum=0),
 )}
@@ -103,8 +110,17 @@ LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_
 #: parameters added after sweep rows were first written, with the value every older row had:
 #: a row without them was computed so (sweep rows are read with them filled in), and a point
 #: at these values keeps the key it had before they existed (:func:`point_key`)
-LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp",
+LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp", "dataset": None, "start": 0,
                     **{name: None for name in LENS_PARAMETERS}}
+#: the parameters that decide a point's capture (the rest decide its matching): none of them
+#: applies to a dataset point
+RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "noise", "ambient", "exposure",
+                     "scale", "baseline", "projector_offset", "projector_roll_deg",
+                     "wall_slant_deg", "spp", "blur", "optics", *LENS_PARAMETERS, "transport",
+                     "max_depth", "path_spp", "frames", "seed")
+#: deprecated parameter -> what to write instead (still read, with a note, until 0.3.0)
+DEPRECATED_PARAMETERS = {"blur": "projector_psf (with optics: sharp, a pinhole projector's "
+                                 "PSF; with thin-lens optics blur adds a second blur)"}
 
 
 def _fail(key: str, expected: str, value) -> ValueError:
@@ -170,7 +186,6 @@ def _engine_record(name: str):
 def _check_scene(name: str) -> None:
     """ValueError unless ``name`` is a built-in scene or a scene file that exists (its
     contents are checked when it is loaded)."""
-    import os
 
     import scenes
 
@@ -197,13 +212,90 @@ def check_point(params: Mapping) -> dict:
         raise ValueError(f"unknown parameter '{unknown[0]}'; known: {', '.join(PARAMETERS)}")
     p = {name: _value(spec, params.get(name, spec.default))
          for name, spec in PARAMETERS.items()}
+
+    if p["dataset"] is not None:
+        _check_dataset(p, params)
+    else:
+        _check_render(p)
+    _check_matching(p)
+    for axis, size in zip("xy", p["window"], strict=True):
+        if size % 2 == 0:
+            raise ValueError(f"window: the {axis} size {size} is even; pass odd sizes (a window "
+                             "has a centre pixel), e.g. [5, 3]")
+    if p["frames"] is not None and p["score_from"] is not None \
+            and p["score_from"] >= p["frames"]:
+        raise ValueError(f"score_from: frame {p['score_from']} but only {p['frames']} frames "
+                         f"are rendered; pass score_from <= {p['frames'] - 1}")
+    bands = p["depth_bands"]
+    if bands is not None and (len(bands) < 2 or bands[0] <= 0
+                              or any(b <= a for a, b in zip(bands, bands[1:], strict=False))):
+        raise ValueError(f"depth_bands: expected at least 2 increasing depths > 0 m (band "
+                         f"edges), e.g. [1.0, 1.4, 1.8], got {bands}")
+    if p["frames"] is not None and p["frames"] < p["wt"]:
+        raise ValueError(f"frames: {p['frames']} frames cannot fill a window of wt = "
+                         f"{p['wt']}; pass frames >= wt")
+    return p
+
+
+def _check_render(p: dict) -> None:
+    """The checks of a rendered point's render parameters (ValueError naming the key)."""
     from sim.patterns import FAMILIES
-    from stereo import COSTS
 
     _check_scene(p["scene"])
-    if p["pattern"] not in (*FAMILIES, "single-shot", "none"):
+    if p["pattern"] not in FAMILIES:
         raise ValueError(f"pattern: unknown family '{p['pattern']}'; pass one of "
-                         f"{', '.join((*FAMILIES, 'single-shot', 'none'))}")
+                         f"{', '.join(FAMILIES)}")
+    if p["optics"] not in ("thin-lens", "sharp"):
+        raise ValueError(f"optics: expected thin-lens or sharp, got '{p['optics']}'")
+    lens_set = [k for k in LENS_PARAMETERS if p[k] is not None and k != "projector_psf"]
+    if p["optics"] == "sharp" and lens_set:
+        raise ValueError(f"{lens_set[0]}: applies to optics thin-lens; leave it out with "
+                         "optics sharp (ideal pinholes)")
+    if p["blur"] and p["projector_psf"] is not None:
+        raise ValueError("blur and projector_psf both blur the projector; pass projector_psf "
+                         "alone")
+    if p["optics"] == "thin-lens":
+        optics_of(p)  # a bad lens (f-number 0, focus inside the focal length) fails here
+    if p["transport"] not in (None, "direct", "path"):
+        raise ValueError(f"transport: expected direct or path, got '{p['transport']}'")
+    if p["spp"] != math.isqrt(p["spp"]) ** 2:
+        raise ValueError(f"spp: expected a perfect square (1, 4, 9, ...), got {p['spp']}")
+    if p["wall_slant_deg"] is not None:
+        if p["scene"] != "wall":
+            raise ValueError(f"wall_slant_deg: only for scene 'wall', got scene "
+                             f"'{p['scene']}'")
+        if not -80 <= p["wall_slant_deg"] <= 80:
+            raise ValueError(f"wall_slant_deg: expected an angle in -80..80 degrees, got "
+                             f"{p['wall_slant_deg']:g}")
+    width = round(640 * p["scale"])
+    if p["max_disp"] is not None and p["max_disp"] >= width:
+        raise ValueError(f"max_disp: {p['max_disp']} is not less than the image width {width} "
+                         f"at scale {p['scale']:g}; pass max_disp <= {width - 1}")
+    if p["start"]:
+        raise ValueError("start: applies to dataset points (a render's frames start at 0); "
+                         "leave it out or pass a dataset")
+
+
+def _check_dataset(p: dict, given: Mapping) -> None:
+    """A dataset point: an existing dataset folder, and no render parameter given (they are
+    set to None: the folder's frames were rendered already)."""
+    from sim.dataset.foreign import is_dataset_folder
+
+    path = p["dataset"]
+    if not os.path.isdir(path) or not is_dataset_folder(Path(path)):
+        raise ValueError(f"dataset: no dataset folder {path!r}; pass a folder with calib.txt "
+                         "and im0/im1 images (activestereo render writes one)")
+    for name in RENDER_PARAMETERS:
+        if given.get(name) is not None:
+            raise ValueError(f"{name}: applies to rendered points; leave it out with dataset "
+                             f"(its frames are rendered already)")
+        p[name] = None
+
+
+def _check_matching(p: dict) -> None:
+    """The checks of a point's matching parameters (ValueError naming the key)."""
+    from stereo import COSTS
+
     if p["cost"] not in COSTS:
         raise ValueError(f"cost: unknown cost '{p['cost']}'; pass one of {', '.join(COSTS)}")
     spacetime, options = _engine_record(p["engine"])
@@ -224,53 +316,31 @@ def check_point(params: Mapping) -> dict:
                                  f"'{key}' (window, cost, lr_check, lr_tolerance and subpixel "
                                  f"are parameters of the point); it takes "
                                  f"{', '.join(o for o in options if o not in POINT_OPTIONS)}")
-    if p["optics"] not in ("thin-lens", "sharp"):
-        raise ValueError(f"optics: expected thin-lens or sharp, got '{p['optics']}'")
-    lens_set = [k for k in LENS_PARAMETERS if p[k] is not None]
-    if p["optics"] == "sharp" and lens_set:
-        raise ValueError(f"{lens_set[0]}: applies to optics thin-lens; leave it out with "
-                         "optics sharp (ideal pinholes)")
-    if p["optics"] == "thin-lens":
-        optics_of(p)  # a bad lens (f-number 0, focus inside the focal length) fails here
-    if p["transport"] not in (None, "direct", "path"):
-        raise ValueError(f"transport: expected direct or path, got '{p['transport']}'")
-    if p["spp"] != math.isqrt(p["spp"]) ** 2:
-        raise ValueError(f"spp: expected a perfect square (1, 4, 9, ...), got {p['spp']}")
-    if p["wall_slant_deg"] is not None:
-        if p["scene"] != "wall":
-            raise ValueError(f"wall_slant_deg: only for scene 'wall', got scene "
-                             f"'{p['scene']}'")
-        if not -80 <= p["wall_slant_deg"] <= 80:
-            raise ValueError(f"wall_slant_deg: expected an angle in -80..80 degrees, got "
-                             f"{p['wall_slant_deg']:g}")
-    for axis, size in zip("xy", p["window"], strict=True):
-        if size % 2 == 0:
-            raise ValueError(f"window: the {axis} size {size} is even; pass odd sizes (a window "
-                             "has a centre pixel), e.g. [5, 3]")
-    width = round(640 * p["scale"])
-    if p["max_disp"] is not None and p["max_disp"] >= width:
-        raise ValueError(f"max_disp: {p['max_disp']} is not less than the image width {width} "
-                         f"at scale {p['scale']:g}; pass max_disp <= {width - 1}")
-    if p["frames"] is not None and p["score_from"] is not None \
-            and p["score_from"] >= p["frames"]:
-        raise ValueError(f"score_from: frame {p['score_from']} but only {p['frames']} frames "
-                         f"are rendered; pass score_from <= {p['frames'] - 1}")
-    bands = p["depth_bands"]
-    if bands is not None and (len(bands) < 2 or bands[0] <= 0
-                              or any(b <= a for a, b in zip(bands, bands[1:], strict=False))):
-        raise ValueError(f"depth_bands: expected at least 2 increasing depths > 0 m (band "
-                         f"edges), e.g. [1.0, 1.4, 1.8], got {bands}")
-    if p["frames"] is not None and p["frames"] < p["wt"]:
-        raise ValueError(f"frames: {p['frames']} frames cannot fill a window of wt = "
-                         f"{p['wt']}; pass frames >= wt")
-    return p
+
+
+def dataset_fingerprint(folder) -> str:
+    """sha256 of what a dataset point reads from ``folder`` that names its content: its
+    ``capture.json`` (the renders' record, checksums of every file included), else its
+    ``calib.txt`` and ground-truth disparity files."""
+    from sim.dataset.names import CALIB, CAPTURE_JSON
+
+    root = Path(folder)
+    digest = hashlib.sha256()
+    files = [root / CAPTURE_JSON] if (root / CAPTURE_JSON).is_file() else [
+        root / CALIB, *sorted(root.glob("disp0*.pfm"))]
+    for f in files:
+        digest.update(f.name.encode() + b"\0")
+        if f.is_file():
+            digest.update(f.read_bytes())
+    return digest.hexdigest()
 
 
 def point_key(params: Mapping) -> str:
     """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters (with
     thin-lens optics the lenses themselves, defaults resolved, so a lens default that changes
-    is a new point) and, for a scene file, of the file's bytes (an edited scene file is a new
-    point; an external engine's code and the renderer's version are not part of the key)."""
+    is a new point), for a scene file of the file's bytes (an edited scene file is a new
+    point) and for a dataset of its content (:func:`dataset_fingerprint`); an external
+    engine's code and the renderer's version are not part of the key."""
     import scenes
 
     p = check_point(params)
@@ -279,10 +349,14 @@ def point_key(params: Mapping) -> str:
         keyed["lenses"] = optics_of(p).to_dict()
         for name in LENS_PARAMETERS:
             del keyed[name]
+    elif keyed["optics"] == "sharp" and keyed["projector_psf"] is not None:
+        keyed["blur"], keyed["projector_psf"] = keyed["projector_psf"], None  # blur's key
     for name, before in LATER_PARAMETERS.items():  # points of before them keep their keys
         if name in keyed and keyed[name] == before:
             del keyed[name]
-    if p["scene"] not in scenes.builtin_names():
+    if p["dataset"] is not None:
+        keyed["dataset_sha256"] = dataset_fingerprint(p["dataset"])
+    elif p["scene"] not in scenes.builtin_names():
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -16,8 +16,13 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from experiments.evaluation.regions import score_maps
-from experiments.harness.parameters import LENS_PARAMETERS, check_point, optics_of, point_key
+from experiments.evaluation.regions import score_dataset_maps, score_maps
+from experiments.harness.parameters import (
+    RENDER_PARAMETERS,
+    check_point,
+    optics_of,
+    point_key,
+)
 
 __all__ = ["run_point", "patterns_for_rig", "to_float"]
 
@@ -33,21 +38,18 @@ WARM_UP_ROWS = 48
 
 def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
                      band_px: int | None = None, seed: int = 0):
-    """The PatternSet ``family`` for ``rig``'s projector (None for "none"; "single-shot" is
-    the one-image SNB of Fig. 6c). Default stripes 4 px and bands 2 px at a 1024 px wide
+    """The PatternSet of the registered ``family`` for ``rig``'s projector (None for "none",
+    the projector off). Default stripes 4 px and single-shot bands 2 px at a 1024 px wide
     projector, scaled with its width."""
-    from sim import patterns as pattern_lib
+    from sim.patterns import get_family, pattern_set
 
-    if family == "none":
-        return None
     p = rig.projector
     stripe = stripe_px or max(1, round(4 * p.width / 1024))
-    if family == "single-shot":
-        band = band_px or max(1, round(2 * p.width / 1024))
-        return pattern_lib.single_shot_snb(width=p.width, height=p.height, stripe_px=stripe,
-                                           band_px=band)
-    return pattern_lib.pattern_set(family, width=p.width, height=p.height, stripe_px=stripe,
-                                   seed=seed)
+    extra = {}
+    if "band_px" in get_family(family).parameter_names:
+        extra["band_px"] = band_px or max(1, round(2 * p.width / 1024))
+    return pattern_set(family, width=p.width, height=p.height, stripe_px=stripe, seed=seed,
+                       **extra)
 
 
 def _scene(p: dict):
@@ -64,13 +66,6 @@ def _rig(p: dict):
     return Rig.default(p["scale"], baseline=p["baseline"],
                        projector_offset=tuple(p["projector_offset"]),
                        projector_roll_deg=p["projector_roll_deg"])
-
-
-#: the parameters that decide a point's capture (the rest decide its matching)
-RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "noise", "ambient", "exposure",
-                     "scale", "baseline", "projector_offset", "projector_roll_deg",
-                     "wall_slant_deg", "spp", "blur", "optics", *LENS_PARAMETERS, "transport",
-                     "max_depth", "path_spp", "frames", "seed")
 
 
 def render_key(p: dict) -> str:
@@ -101,12 +96,13 @@ def render_point(p: dict, *, cache=True):
     n_frames = p["frames"] or (None if scene.is_dynamic else p["wt"])
     transport = p["transport"] or ("direct" if scene.is_matte else "path")
     optics = optics_of(p)
+    blur = p["blur"] or (p["projector_psf"] or 0.0 if optics is None else 0.0)
     if transport == "path":
-        settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"], transport="path",
+        settings = RenderSettings(spp=p["spp"], projector_blur=blur, transport="path",
                                   max_depth=p["max_depth"], path_spp=p["path_spp"],
                                   path_seed=p["seed"] % 2**32, optics=optics)
     else:
-        settings = RenderSettings(spp=p["spp"], projector_blur=p["blur"], optics=optics)
+        settings = RenderSettings(spp=p["spp"], projector_blur=blur, optics=optics)
     capture = render_capture(scene, rig, images, n_frames=n_frames, sensor=sensor,
                              seed=p["seed"], settings=settings, cache=cache)
     return scene, rig, capture
@@ -147,13 +143,25 @@ def engine_call(p: dict, calib: dict | None = None):
     return call, engine
 
 
-def _match_frames(p: dict, capture, max_disp: int, frames: list[int], rows: int | None = None
-                  ) -> dict[int, np.ndarray]:
-    """{frame: disparity} for ``frames``, each over its trailing wt frames (frames 0..wt-1
-    for the first ones); only the top ``rows`` image rows when given."""
-    crop = slice(None) if rows is None else slice(0, rows)
-    left, right = to_float(capture.left[:, crop]), to_float(capture.right[:, crop])
-    call, engine = engine_call(p, capture.rig.calib())
+def _frames_of(source) -> tuple[np.ndarray, np.ndarray, dict, int | None, bool]:
+    """(left, right float32 (F, H, W) in [0, 1], calib dict, ndisp, dynamic) of what a point
+    matches: a :class:`sim.capture.Capture` or a loaded :class:`sim.dataset.Dataset`."""
+    if hasattr(source, "rig"):  # a Capture
+        return (to_float(source.left), to_float(source.right), source.rig.calib(),
+                source.rig.ndisp, bool(source.meta["scene"]["dynamic"]))
+    return source.left, source.right, source.calib, source.ndisp, dataset_is_dynamic(source)
+
+
+def dataset_is_dynamic(ds) -> bool:
+    """Whether a loaded dataset holds ground truth per frame (a scene that moves)."""
+    return ds.gt_disparity_frames is not None
+
+
+def _match_frames(p: dict, left: np.ndarray, right: np.ndarray, calib: dict, max_disp: int,
+                  frames: list[int], dynamic: bool) -> dict[int, np.ndarray]:
+    """{frame: disparity} for ``frames``: a static scene's frame f over frames f..f+wt-1, a
+    dynamic scene's over its trailing wt frames (frames 0..wt-1 for the first ones)."""
+    call, engine = engine_call(p, calib)
     wt = p["wt"]
     if engine.name == "spacetime" and len(frames) > 1:  # one pass shares the windows' work
         from stereo import spacetime_sequence
@@ -166,43 +174,85 @@ def _match_frames(p: dict, capture, max_disp: int, frames: list[int], rows: int 
         return {f: seq[f] for f in frames}
     out = {}
     for f in frames:
-        s = max(0, f - wt + 1)
+        s = max(0, f - wt + 1) if dynamic else f
         out[f] = call(left[s:s + wt], right[s:s + wt], max_disp)
     return out
 
 
-def scored_frames(p: dict, capture) -> list[int]:
-    """The frames of ``capture`` the checked point ``p`` scores: [0] for a static scene, else
-    ``score_from`` (default wt - 1) to the last."""
-    if not capture.meta["scene"]["dynamic"]:
-        return [0]
+def scored_frames(p: dict, source) -> list[int]:
+    """The frames of ``source`` (a Capture or a Dataset) the checked point ``p`` scores: a
+    static scene's ``start`` (0 for a render), else ``score_from`` (default wt - 1) to the
+    last."""
+    _, _, _, _, dynamic = _frames_of(source)
+    n_frames = source.n_frames
+    if not dynamic:
+        if p["start"] + p["wt"] > n_frames:
+            raise ValueError(f"start: frames {p['start']}..{p['start'] + p['wt'] - 1} of a "
+                             f"{p['wt']}-frame window, but {p['dataset'] or 'the capture'} has "
+                             f"{n_frames} frames; pass a smaller start or wt")
+        return [p["start"]]
     first = p["wt"] - 1 if p["score_from"] is None else p["score_from"]
-    if first >= capture.n_frames:
-        raise ValueError(f"score_from: frame {first} but the capture has {capture.n_frames} "
+    if first >= n_frames:
+        raise ValueError(f"score_from: frame {first} but the capture has {n_frames} "
                          "frames; pass a smaller score_from or more frames")
-    return list(range(first, capture.n_frames))
+    return list(range(first, n_frames))
 
 
-def match_point(p: dict, capture, *, rows: int | None = None) -> dict[int, np.ndarray]:
-    """{frame: float32 (H, W) disparity, NaN = none} of the checked point ``p`` on
-    ``capture``, for its :func:`scored_frames`; ``rows``: match only the top rows (a warm-up
-    call)."""
-    max_disp = p["max_disp"] or capture.rig.ndisp
-    return _match_frames(p, capture, max_disp, scored_frames(p, capture), rows)
+def match_point(p: dict, source, *, rows: int | None = None) -> dict[int, np.ndarray]:
+    """{frame: float32 (H, W) disparity, NaN = none} of the checked point ``p`` on ``source``
+    (its Capture, or the loaded Dataset of a dataset point), for its :func:`scored_frames`;
+    ``rows``: match only the top rows (a warm-up call, which compiles the kernels)."""
+    left, right, calib, ndisp, dynamic = _frames_of(source)
+    if rows is not None:
+        left, right = (np.ascontiguousarray(a[:, :rows]) for a in (left, right))
+    max_disp = p["max_disp"] or ndisp
+    if max_disp is None:
+        raise ValueError(f"max_disp: {p['dataset']}'s calib.txt has no ndisp; pass max_disp")
+    if max_disp >= left.shape[2]:
+        raise ValueError(f"max_disp: {max_disp} is not less than the image width "
+                         f"{left.shape[2]}; pass max_disp <= {left.shape[2] - 1}")
+    return _match_frames(p, left, right, calib, max_disp, scored_frames(p, source), dynamic)
 
 
-def run_point(params: Mapping, *, cache=True) -> dict:
-    """Render, match and score one point. Returns a JSON-able row:
-    ``{"key", "params" (filled in), "metrics": {region: scores}, "frames" (scored),
-    "timing": {"render_s", "match_s"}, "status": "ok"}``; rates are fractions, errors px,
-    depth m. Raises ValueError for a point that cannot work."""
+def warm_up_rows(p: dict, height: int) -> int:
+    """Rows of a warm-up call: :data:`WARM_UP_ROWS`, or more for a taller window."""
+    return min(height, max(WARM_UP_ROWS, p["window"][1] + 8))
+
+
+def load_point_dataset(p: dict):
+    """The Dataset of the checked dataset point ``p``: the frames it matches, with GT."""
+    from sim.dataset import load_dataset
+
+    dynamic_frames = None  # a dynamic dataset is matched up to its last frame
+    return load_dataset(p["dataset"], frames=dynamic_frames, require_gt=True)
+
+
+def run_point(params: Mapping, *, cache=True, warm_up: bool = False,
+              maps: dict | None = None) -> dict:
+    """Render (or, for a ``dataset`` point, load), match and score one point. Returns a
+    JSON-able row: ``{"key", "params" (filled in), "metrics": {region: scores}, "frames"
+    (scored), "timing": {"render_s", "match_s"}, "status": "ok"}``; rates are fractions,
+    errors px, depth m. ``warm_up``: match the top rows first, so that ``match_s`` leaves out
+    numba's compile; ``maps``: a dict that receives {frame: disparity} of the scored frames.
+    Raises ValueError for a point that cannot work."""
     p = check_point(params)
     t0 = time.perf_counter()
-    _, _, capture = render_point(p, cache=cache)
+    if p["dataset"] is not None:
+        source = load_point_dataset(p)
+    else:
+        _, _, source = render_point(p, cache=cache)
     t1 = time.perf_counter()
-    maps = match_point(p, capture)
+    if warm_up:
+        match_point(p, source, rows=warm_up_rows(p, source.left.shape[1]))
+        t1 = time.perf_counter()
+    found = match_point(p, source)
     t2 = time.perf_counter()
-    scores = score_maps(capture, maps, p["wt"], p["depth_bands"])
+    if p["dataset"] is not None:
+        scores = score_dataset_maps(source, found, p["wt"], p["depth_bands"])
+    else:
+        scores = score_maps(source, found, p["wt"], p["depth_bands"])
+    if maps is not None:
+        maps.update(found)
     return {"key": point_key(p), "params": p, "metrics": scores,
-            "frames": sorted(maps), "timing": {"render_s": t1 - t0, "match_s": t2 - t1},
+            "frames": sorted(found), "timing": {"render_s": t1 - t0, "match_s": t2 - t1},
             "status": "ok"}

@@ -134,7 +134,21 @@ def parse_sweep(data, source: str = "sweep", sha256: str = "",
     if n > MAX_POINTS:
         raise SweepConfigError(f"{source}: {n} points, more than {MAX_POINTS}; split the grid "
                                "into several sweeps")
+    _note_deprecated([*fixed, *(k for g in grids for k in g), *(k for q in points for k in q)],
+                     source)
     return SweepConfig(name, description, fixed, tuple(grids), tuple(points), source, sha256)
+
+
+def _note_deprecated(names, source: str) -> None:
+    """One line on stderr for each deprecated parameter a point file names."""
+    import sys
+
+    from experiments.harness.parameters import DEPRECATED_PARAMETERS
+
+    for name in dict.fromkeys(names):
+        if name in DEPRECATED_PARAMETERS:
+            print(f"note: {source}: parameter {name} is deprecated; write "
+                  f"{DEPRECATED_PARAMETERS[name]} (it is read until 0.3.0)", file=sys.stderr)
 
 
 def _grid(value, where: str, fixed: Mapping, source: str) -> dict:

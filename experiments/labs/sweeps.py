@@ -1,17 +1,17 @@
 """The lab sweeps: how the window size and matching cost, or the temporal window, change
-coverage and errors (``activestereo lab sweep window|temporal``).
+coverage and errors (``activestereo lab sweep window|temporal``), run on the harness.
 
-``window_sweep`` runs block stereo on one frame of a dataset folder (one written by
-``activestereo render``, or a MiddEval3-style folder) for every square window and cost;
-``temporal_sweep`` runs space-time stereo on the first w_t frames, w_t = 1 .. max_wt. Each
-returns a :class:`Sweep` (one row per setting with its time and scores, and its disparity
-maps); :func:`write_sweep` writes one or several sweeps (several datasets, e.g. two
-patterns, overlaid on one plot) as ``<name>.csv``, ``<name>.png`` (coverage and bad-1
-against the setting, titled with the datasets and the fixed settings) and
+Each setting is a dataset point of :mod:`experiments.harness` (``dataset``: a folder written by
+``activestereo render``, or a MiddEval3-style folder) checked before any work, matched and
+scored by :func:`experiments.harness.point.run_point` in this process, its time one call after
+a warm-up call with the same settings (the first call of a numba kernel compiles it or loads it
+from the cache). ``window_sweep`` runs block stereo on one frame for every square window and
+cost; ``temporal_sweep`` runs space-time stereo on the first w_t frames for every w_t. Each
+returns a :class:`Sweep` (one row per setting with its time and the summary metrics of the
+registry, and its disparity maps); :func:`write_sweep` writes one or several sweeps (several
+datasets, e.g. two patterns, overlaid on one plot) as ``<name>.csv``, ``<name>.png`` (coverage
+and bad-1 against the setting, titled with the datasets and the fixed settings) and
 ``<name>_maps.png`` (the ground truth and the coloured disparity map of every setting).
-
-Times are of one call after a warm-up call with the same settings on the top rows of the
-images (the first call of a numba kernel compiles it or loads it from the cache).
 """
 
 from __future__ import annotations
@@ -19,21 +19,24 @@ from __future__ import annotations
 import csv
 import io
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from experiments.evaluation.metrics import evaluate_disparity
+from experiments.evaluation.registry import summary_keys
 from experiments.evaluation.visualize import colorize_disparity, write_figure
-from experiments.harness.point import WARM_UP_ROWS
+from experiments.harness.executors import SerialExecutor
+from experiments.harness.point import run_point
+from experiments.harness.pointfile import PointAPI, SweepConfig, plan_points
 from sim.dataset import load_dataset
 from sim.io import atomic_write_text
-from stereo import block_match, spacetime_match
 
-COLUMNS = ("coverage", "bad_1_0", "bad_2_0", "rms", "avgerr", "totbad_1_0")
+__all__ = ["Sweep", "window_sweep", "temporal_sweep", "sweep_title", "write_sweep", "COLUMNS"]
+
+#: the metrics of a lab sweep's rows: the registry's summary metrics at 1 and 2 px
+COLUMNS = summary_keys((1.0, 2.0), depth=False)
 LR_TOLERANCE = 1.0  # px, the engines' default
 
 
@@ -42,9 +45,9 @@ class Sweep:
     """One sweep of one dataset: ``kind`` ("window" or "temporal"), ``x`` (the row key
     that varies: "window" or "wt"), ``dataset`` (the folder's name), ``settings`` (the fixed
     settings, in words), ``rows`` (one dict per setting: dataset, cost, the x value, ms and
-    the scores of the evaluated mask: rates as fractions, errors in px), ``maps`` ((cost, x)
-    -> float32 (H, W) left disparity, px, NaN = none), ``gt`` (the GT disparity of the
-    scored frame, px, NaN = unknown) and ``max_disp``."""
+    the :data:`COLUMNS` of the evaluated mask: rates as fractions, errors in px), ``maps``
+    ((cost, x) -> float32 (H, W) left disparity, px, NaN = none), ``gt`` (the GT disparity of
+    the scored frame, px, NaN = unknown) and ``max_disp``."""
 
     kind: str
     x: str
@@ -62,12 +65,6 @@ def _load(dataset, frames: int | None):
     return load_dataset(dataset, frames=frames, require_gt=True)
 
 
-def _score(disp: np.ndarray, ds, frame: int) -> dict:
-    gt, mask = ds.gt_for_frame(frame)
-    res = evaluate_disparity(disp, gt, mask, calib=ds.calib)
-    return res["nonocc" if "nonocc" in res else "all"]
-
-
 def _max_disp(ds, max_disp: int | None) -> int:
     nd = int(max_disp or ds.ndisp or 64)
     width = ds.shape[1]
@@ -77,18 +74,39 @@ def _max_disp(ds, max_disp: int | None) -> int:
     return nd
 
 
-def timed(match, left: np.ndarray, right: np.ndarray, rows: int) -> tuple[np.ndarray, float]:
-    """(match(left, right), its time in ms): one call timed after a warm-up call on the top
-    ``rows`` rows (same dtype, width and frames, so the same compiled kernels)."""
-    rows = min(left.shape[-2], rows)
-    match(np.ascontiguousarray(left[..., :rows, :]), np.ascontiguousarray(right[..., :rows, :]))
-    t0 = time.perf_counter()
-    disp = match(left, right)
-    return disp, 1000.0 * (time.perf_counter() - t0)
-
-
 def _name(ds) -> str:
     return Path(str(getattr(ds, "path", "dataset"))).name
+
+
+def _run(ds, sweep: Sweep, grid: dict, fixed: dict, label) -> Sweep:
+    """Run the grid of dataset points of ``ds`` in this process (each timed after a warm-up
+    call) into ``sweep``: a row and a map per point that works, a "skipped" line on stderr for
+    one the engine refuses (a census window over 64 bits); ValueError when none is left."""
+    maps: dict[str, dict] = {}
+
+    def run(params: dict) -> dict:
+        return run_point(params, warm_up=True, maps=maps.setdefault(repr(params), {}))
+
+    from experiments.harness.parameters import PARAMETERS, check_point, point_key
+
+    api = PointAPI(check_point, point_key, run, tuple(PARAMETERS))
+    config = SweepConfig(f"lab {sweep.kind} sweep", "", {"dataset": str(ds.path), **fixed},
+                         (grid,), (), source=f"lab sweep of {ds.path}")
+    points = plan_points(config, api)
+    for point, row in SerialExecutor().map_unordered(api.run, points):
+        cost, x = label(point.params)
+        if row["status"] != "ok":
+            print(f"skipped {cost} {x}: {row['error']}", file=sys.stderr)
+            continue
+        scores = row["metrics"]["nonocc"]
+        sweep.rows.append({"dataset": sweep.dataset, "cost": cost, sweep.x: x,
+                           "ms": 1000.0 * row["timing"]["match_s"],
+                           **{k: scores[k] for k in COLUMNS}})
+        sweep.maps[(cost, x)] = maps[repr(point.params)][row["frames"][0]]
+    if not sweep.rows:
+        raise ValueError(f"{ds.path}: every setting was refused (see above); pass smaller "
+                         "windows or other costs")
+    return sweep
 
 
 def window_sweep(dataset, windows: Sequence[int] = (3, 5, 7, 9, 11, 15),
@@ -109,59 +127,42 @@ def window_sweep(dataset, windows: Sequence[int] = (3, 5, 7, 9, 11, 15),
     sweep = Sweep("window", "window", _name(ds),
                   f"block stereo, L/R check {LR_TOLERANCE:g} px, sub-pixel, {nd} disparities, "
                   f"frame {frame}", gt=ds.gt_for_frame(frame)[0], max_disp=nd)
-    left, right = ds.left[frame], ds.right[frame]
-    for cost in costs:
-        for w in windows:
-            def match(lft, rgt, w=w, cost=cost):
-                return block_match(lft, rgt, nd, window=(w, w), cost=cost,
-                                   lr_tolerance=LR_TOLERANCE)
-            try:
-                disp, ms = timed(match, left, right, max(WARM_UP_ROWS, w + 8))
-            except ValueError as exc:  # e.g. census codes hold at most 64 bits
-                print(f"skipped {cost} {w}x{w}: {exc}", file=sys.stderr)
-                continue
-            s = _score(disp, ds, frame)
-            sweep.rows.append({"dataset": sweep.dataset, "cost": cost, "window": w, "ms": ms,
-                               **{k: s[k] for k in COLUMNS}})
-            sweep.maps[(cost, w)] = disp
-    if not sweep.rows:
-        raise ValueError(f"{ds.path}: every window and cost was refused (see above); pass "
-                         "smaller windows or other costs")
-    return sweep
+    return _run(ds, sweep, {"cost": list(costs), "window": [[w, w] for w in windows]},
+                {"engine": "bm", "wt": 1, "start": frame, "max_disp": nd,
+                 "lr_tolerance": LR_TOLERANCE},
+                lambda p: (p["cost"], p["window"][0]))
 
 
-def temporal_sweep(dataset, max_wt: int = 7, window: tuple[int, int] = (5, 3), *,
-                   cost: str = "sad", max_disp: int | None = None) -> Sweep:
+def temporal_sweep(dataset, wt: Sequence[int] = (1, 2, 3, 4, 5, 6, 7),
+                   window: tuple[int, int] = (5, 3), *, costs: Sequence[str] = ("sad",),
+                   max_disp: int | None = None) -> Sweep:
     """Space-time stereo (window wx x wy x w_t, L/R check 1 px, sub-pixel) on frames
-    0 .. w_t - 1 of ``dataset``, for w_t = 1 .. ``max_wt``; scored against frame 0's GT.
+    0 .. w_t - 1 of ``dataset``, for every temporal window w_t of ``wt`` (frames) and cost;
+    scored against frame 0's GT (a dataset with GT per frame: against the GT of every frame
+    from w_t - 1 on, each map over its trailing w_t frames, pooled).
 
-    Returns a :class:`Sweep` with one row and one map per w_t. ValueError when the dataset
-    has fewer than ``max_wt`` frames (the sweep would stop early).
+    Returns a :class:`Sweep` with one row and one map per (cost, w_t). ValueError when the
+    dataset has fewer frames than the largest w_t (the sweep would stop early).
     """
-    if int(max_wt) != max_wt or max_wt < 1:
-        raise ValueError(f"max_wt must be an integer >= 1, got {max_wt!r}")
+    wt = sorted({int(w) for w in wt})
+    if not wt or wt[0] < 1:
+        raise ValueError(f"wt must be temporal windows >= 1 frame, got {wt!r}")
     ds = _load(dataset, None)
-    if ds.n_frames < max_wt:
-        raise ValueError(f"{ds.path}: a temporal window of up to {max_wt} frames needs "
-                         f"{max_wt} frames, but the dataset has {ds.n_frames}; pass a largest "
-                         f"window of {ds.n_frames} or less, or render the dataset with more "
-                         f"frames (activestereo render ... --frames {max_wt})")
+    if ds.n_frames < wt[-1]:
+        raise ValueError(f"{ds.path}: a temporal window of up to {wt[-1]} frames needs "
+                         f"{wt[-1]} frames, but the dataset has {ds.n_frames}; pass windows "
+                         f"of {ds.n_frames} frames or less, or render the dataset with more "
+                         f"frames (activestereo render ... --frames {wt[-1]})")
     nd = _max_disp(ds, max_disp)
     wx, wy = window
     sweep = Sweep("temporal", "wt", _name(ds),
-                  f"space-time stereo {cost} {wx}x{wy}xw_t, L/R check {LR_TOLERANCE:g} px, "
-                  f"sub-pixel, {nd} disparities, frames 0..w_t-1", gt=ds.gt_for_frame(0)[0],
-                  max_disp=nd)
-    for wt in range(1, int(max_wt) + 1):
-        def match(lft, rgt, wt=wt):
-            return spacetime_match(lft, rgt, nd, window=(wx, wy, wt), cost=cost,
-                                   lr_tolerance=LR_TOLERANCE)
-        disp, ms = timed(match, ds.left[:wt], ds.right[:wt], max(WARM_UP_ROWS, wy + 8))
-        s = _score(disp, ds, 0)
-        sweep.rows.append({"dataset": sweep.dataset, "cost": cost, "wt": wt, "ms": ms,
-                           **{k: s[k] for k in COLUMNS}})
-        sweep.maps[(cost, wt)] = disp
-    return sweep
+                  f"space-time stereo {'/'.join(costs)} {wx}x{wy}xw_t, L/R check "
+                  f"{LR_TOLERANCE:g} px, sub-pixel, {nd} disparities, frames 0..w_t-1",
+                  gt=ds.gt_for_frame(0)[0], max_disp=nd)
+    return _run(ds, sweep, {"cost": list(costs), "wt": wt},
+                {"engine": "spacetime", "window": [wx, wy], "max_disp": nd,
+                 "lr_tolerance": LR_TOLERANCE},
+                lambda p: (p["cost"], p["wt"]))
 
 
 def sweep_title(sweeps: Sequence[Sweep]) -> str:

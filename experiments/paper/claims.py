@@ -8,7 +8,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 from experiments.evaluation.metrics import correct_fraction
-from experiments.paper.figures import FIG9_WT_VALUES, PATTERN_LABELS
+from experiments.paper.figures import FIG9_WT_VALUES, pattern_label
 from experiments.paper.tables import format_number
 
 __all__ = ["claims_markdown"]
@@ -184,7 +184,7 @@ def compute_available_claims(table: Mapping, fig1: Mapping | None,
     claims, undecided = [], []
     for section, names, decide in (("static", STATIC_CLAIMS, static_claims),
                                    ("dynamic", DYNAMIC_CLAIMS, dynamic_claims)):
-        absent = [PATTERN_LABELS.get(p, p) for p in patterns if p not in table[section]]
+        absent = [pattern_label(p) for p in patterns if p not in table[section]]
         if absent:
             undecided.append({"names": list(names),
                               "needs": f"the {section} results of {', '.join(absent)}"})

@@ -22,15 +22,15 @@ __all__ = ["InputError", "ReproduceConfig", "check_inputs"]
 MIN_TRIALS = 2
 
 
-def first_scored_frame(wt_values) -> int:
+def first_scored_frame(wt) -> int:
     """Index of the first scored dynamic frame: the first with a full window of the largest
     w_t (frames 0 .. max(w_t) - 1) behind it; earlier frames only warm the window."""
-    return max(wt_values) - 1
+    return max(wt) - 1
 
 
-def min_dynamic_frames(wt_values) -> int:
+def min_dynamic_frames(wt) -> int:
     """Fewest stop-motion frames that leave one scored frame for the largest w_t."""
-    return first_scored_frame(wt_values) + 1
+    return first_scored_frame(wt) + 1
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,9 @@ class ReproduceConfig:
 
     scale: rig resolution factor (1.0 = 640x480 cameras, 1024x768 projector).
     trials: noise realisations for the per-pixel standard deviation (the paper's "stddev").
-    dynamic_frames: stop-motion frames; frames before ``max(wt_values) - 1`` only warm the
+    scene, dynamic_scene: the static scene and the one that moves (Table I's two halves).
+    wt: the temporal windows of Table I, in frames.
+    frames: stop-motion frames of the dynamic scene; frames before ``max(wt) - 1`` only warm the
     temporal window, the rest are scored.
     window: spatial (wx, wy) of space-time stereo (the paper's 5 x 3); block_window: the
     square window of ordinary block stereo (Fig. 1, the paper's 5 x 5).
@@ -53,14 +55,14 @@ class ReproduceConfig:
 
     out: str = "results/paper"
     scale: float = 1.0
-    scene_static: str = "table"
-    scene_dynamic: str = "table-moving"
+    scene: str = "table"
+    dynamic_scene: str = "table-moving"
     scene_cloud: str = "hand"
     scene_offbaseline: str = "slanted"
     patterns: tuple[str, ...] = ("snb", "random", "gray")
-    wt_values: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
+    wt: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
     trials: int = 20
-    dynamic_frames: int = 13
+    frames: int = 13
     window: tuple[int, int] = (5, 3)
     block_window: tuple[int, int] = (5, 5)
     lr_tolerance: float = 1.0
@@ -79,19 +81,18 @@ class ReproduceConfig:
         if self.trials < MIN_TRIALS:
             raise ValueError(f"trials must be >= {MIN_TRIALS} for a standard deviation, got "
                              f"{self.trials}")
-        if not self.wt_values or min(self.wt_values) < 1:
-            raise ValueError(f"wt_values must be temporal window sizes >= 1, got "
-                             f"{self.wt_values}")
+        if not self.wt or min(self.wt) < 1:
+            raise ValueError(f"wt must be temporal window sizes >= 1, got {self.wt}")
         absent = sorted({w for ws in paper_claims.required_wt_values().values() for w in ws}
-                        - set(self.wt_values))
+                        - set(self.wt))
         if absent:
             needs = "; ".join(f"{what} w_t = {', '.join(map(str, ws))}"
                               for what, ws in paper_claims.required_wt_values().items())
-            raise ValueError(f"wt_values must include w_t = {', '.join(map(str, absent))} "
-                             f"({needs}), got {self.wt_values}")
-        if self.dynamic_frames < min_dynamic_frames(self.wt_values):
-            raise ValueError(f"dynamic_frames ({self.dynamic_frames}) must be >= the largest "
-                             f"w_t ({max(self.wt_values)})")
+            raise ValueError(f"wt must include w_t = {', '.join(map(str, absent))} "
+                             f"({needs}), got {self.wt}")
+        if self.frames < min_dynamic_frames(self.wt):
+            raise ValueError(f"frames ({self.frames}) must be >= the largest "
+                             f"w_t ({max(self.wt)})")
         for name in ("snb", "random", "gray"):
             if name not in self.patterns:
                 raise ValueError(f"patterns must include {name!r} (Table I compares snb, random "
@@ -161,7 +162,7 @@ def check_inputs(config: ReproduceConfig) -> None:
         raise InputError("scale", f"gives {w}x{h} images, smaller than the {wx}x{wy} matching "
                                   "windows; pass a larger scale")
     for family in (*config.patterns, "single-shot"):
-        if family != "single-shot" and family not in pattern_lib.FAMILIES:
+        if family not in pattern_lib.FAMILIES:
             raise InputError("patterns", f"unknown pattern family {family!r}; pass some of "
                                          f"{', '.join(pattern_lib.FAMILIES)}")
         try:
@@ -171,17 +172,17 @@ def check_inputs(config: ReproduceConfig) -> None:
                                       f"{rig.projector.width}x{rig.projector.height} "
                                       f"projector: {exc}") from None
     loaded = {}
-    for field_name, frames in (("scene_static", None), ("scene_dynamic", config.dynamic_frames),
+    for field_name, frames in (("scene", None), ("dynamic_scene", config.frames),
                                ("scene_cloud", None), ("scene_offbaseline", None)):
         try:
             loaded[field_name] = scenes.load_scene(getattr(config, field_name), frames=frames)
         except ValueError as exc:
             raise InputError(field_name, str(exc)) from None
-    if loaded["scene_static"].is_dynamic:
-        raise InputError("scene_static", f"{config.scene_static!r} moves, but the static "
+    if loaded["scene"].is_dynamic:
+        raise InputError("scene", f"{config.scene!r} moves, but the static "
                                          "scores and stddev need a still scene; pass one of "
                                          f"{_scene_names(moving=False)}")
-    if not loaded["scene_dynamic"].is_dynamic:
-        raise InputError("scene_dynamic", f"{config.scene_dynamic!r} does not move, so the "
+    if not loaded["dynamic_scene"].is_dynamic:
+        raise InputError("dynamic_scene", f"{config.dynamic_scene!r} does not move, so the "
                                           "dynamic columns would have no moving region; pass "
                                           f"one of {_scene_names(moving=True)}")

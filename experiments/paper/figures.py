@@ -17,10 +17,15 @@ from experiments.evaluation.metrics import correct_fraction
 from sim.dataset import DISP_LEFT, MASK_LEFT, frame_file
 from sim.io import read_pfm, read_png
 
-__all__ = ["FIG9_ROWS", "FIG9_WT_VALUES", "PATTERN_LABELS", "draw_fig9", "draw_table1_plot"]
+__all__ = ["FIG9_ROWS", "FIG9_WT_VALUES", "pattern_label", "draw_fig9", "draw_table1_plot"]
 
 #: How the paper names each pattern family in its tables and figures.
-PATTERN_LABELS = {"snb": "SNB", "random": "RAND", "gray": "GRAY"}
+def pattern_label(family: str) -> str:
+    """How figures and tables name a pattern family: its registered label ("SNB", "RAND",
+    "GRAY"), else the name itself."""
+    from sim.patterns import FAMILIES
+
+    return FAMILIES[family].label if family in FAMILIES else family
 
 # Fig. 9's rows: (section of Table I, {pattern: w_t}). The first two compare the patterns at
 # w_t = 3, the last shows the dynamic scene at the paper's windows (SNB 3, RAND 5, GRAY 7).
@@ -62,7 +67,7 @@ def draw_fig9(out: Path, table: Mapping, disparity_range: tuple[float, float]) -
         for p, wt in windows.items():
             c = cells[p][str(wt)]
             path = c["map"] if frame is None else c["frames"][str(frame)]["map"]
-            panels.append((f"{PATTERN_LABELS[p]}, w_t={wt}", read_pfm(out / path)))
+            panels.append((f"{pattern_label(p)}, w_t={wt}", read_pfm(out / path)))
         for ax, (title, d) in zip(axes[row], panels, strict=True):
             d = np.where(np.isfinite(d), d, np.nan)
             ax.imshow(visualize.colorize_disparity(d, vmin=vmin, vmax=vmax))
@@ -84,9 +89,9 @@ def draw_table1_plot(out: Path, table: Mapping) -> str:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True)
-    wts = [int(w) for w in table["meta"]["wt_values"]]
+    wts = [int(w) for w in table["meta"]["wt"]]
     for p in table["meta"]["patterns"]:  # a pattern missing from a section is left out
-        label = PATTERN_LABELS.get(p, p)
+        label = pattern_label(p)
         if p in table["static"]:
             s = [table["static"][p][str(w)] for w in wts]
             axes[0].plot(wts, [correct_fraction(c) * 100 for c in s], "o-", label=label)

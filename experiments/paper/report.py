@@ -25,7 +25,7 @@ from experiments.paper.claims import (
     comparison_rows,
     compute_available_claims,
 )
-from experiments.paper.figures import PATTERN_LABELS
+from experiments.paper.figures import pattern_label
 from experiments.paper.penalty_plot import write_penalty_plot
 from experiments.paper.tables import (
     MISSING_CELL,
@@ -79,8 +79,8 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
         "<title>activestereo: reproduction of Lim 2009, Table I</title>",
         f"<style>{_CSS}</style></head><body>",
         "<h1>Optimized projection patterns (Lim, ICRA 2009), reproduced in simulation</h1>",
-        f"<p>Scenes <code>{html.escape(meta['scene_static'])}</code> (static) and "
-        f"<code>{html.escape(meta['scene_dynamic'])}</code> (dynamic), {meta['resolution']}, "
+        f"<p>Scenes <code>{html.escape(meta['scene'])}</code> (static) and "
+        f"<code>{html.escape(meta['dynamic_scene'])}</code> (dynamic), {meta['resolution']}, "
         f"engine {html.escape(meta['engine'])}, mask {html.escape(meta['mask'])}, "
         f"{html.escape(meta['aggregation'])}.</p>",
     ]
@@ -145,7 +145,7 @@ def _figure_list(out: Path, table: Mapping, fig1: Mapping | None, cloud: Mapping
     if "table1" in drawn:
         figures.append((drawn["table1"], "Table I as curves"))
     figures += [(static[p][str(SHORT_WT)]["error_map"],
-                 f"Signed error, static {PATTERN_LABELS[p]}, w_t = {SHORT_WT}")
+                 f"Signed error, static {pattern_label(p)}, w_t = {SHORT_WT}")
                 for p in ("snb", "random", "gray") if p in static]
     if fig1 is not None:
         figures += [

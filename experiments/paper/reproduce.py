@@ -28,7 +28,7 @@ from experiments.harness.point import patterns_for_rig, to_float
 from experiments.harness.stages import StageStore, code_fingerprint
 from experiments.paper import report
 from experiments.paper.config import ReproduceConfig, check_inputs, first_scored_frame
-from experiments.paper.figures import PATTERN_LABELS
+from experiments.paper.figures import pattern_label
 from sim.capture import Capture
 from sim.dataset import dataset_files, write_dataset
 from sim.geometry import Rig
@@ -80,25 +80,25 @@ def _match_st(left: np.ndarray, right: np.ndarray, rig: Rig, config: ReproduceCo
 
 def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Static scene: per w_t the trial-0 map's scores, and the stddev over trials."""
-    wt_max = max(config.wt_values)
+    wt_max = max(config.wt)
     images = patterns_for_rig(family, rig, seed=config.seed)
-    cap = _capture(config.scene_static, rig, images, wt_max, config, seed=(config.seed, 0))
+    cap = _capture(config.scene, rig, images, wt_max, config, seed=(config.seed, 0))
     gt, mask = gt_arrays(cap, 0)
     ds = write_dataset(cap, out / "datasets" / f"static-{family}")
     files = _dataset_files(out, ds)
     # the trial-0 maps are scored; the spread over trials is streamed (memory does not grow
     # with the trials)
-    first_maps, spread = {}, {wt: metrics.RunningDisparityStats() for wt in config.wt_values}
+    first_maps, spread = {}, {wt: metrics.RunningDisparityStats() for wt in config.wt}
     for trial in tqdm(range(config.trials), desc=f"static {family}", unit="trial",
                       leave=False):
         c = cap if trial == 0 else cap.redraw(seed=(config.seed, trial))
         left, right = to_float(c.left), to_float(c.right)
-        for wt in config.wt_values:
+        for wt in config.wt:
             disp = _match_st(left[:wt], right[:wt], rig, config, wt)
             spread[wt].add(disp)
             first_maps.setdefault(wt, disp)
     cells = {}
-    for wt in config.wt_values:
+    for wt in config.wt:
         name = f"maps/static/{family}_wt{wt}.pfm"
         write_pfm(out / name, first_maps[wt])
         files.append(name)
@@ -110,7 +110,7 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
             err = f"figures/error_static_{family}_wt3.png"
             gt_eval = np.where(mask == 255, gt, np.nan)
             visualize.save_error_png(out / err, first_maps[wt], gt_eval, limit=2.0,
-                                     title=f"static {PATTERN_LABELS[family]}, w_t = 3: "
+                                     title=f"static {pattern_label(family)}, w_t = 3: "
                                            "estimate - GT (evaluated mask)")
             files.append(err)
             cell["error_map"] = err
@@ -121,17 +121,17 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
 def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Dynamic scene: per w_t the pooled scores over the scored frames, and each frame's."""
     images = patterns_for_rig(family, rig, seed=config.seed)
-    n = config.dynamic_frames
-    cap = _capture(config.scene_dynamic, rig, images, n, config, seed=(config.seed, 1000),
+    n = config.frames
+    cap = _capture(config.dynamic_scene, rig, images, n, config, seed=(config.seed, 1000),
                    frames=n)
     ds = write_dataset(cap, out / "datasets" / f"dynamic-{family}")
     left, right = to_float(cap.left), to_float(cap.right)
-    first = first_scored_frame(config.wt_values)
+    first = first_scored_frame(config.wt)
     scored = list(range(first, n))
     moving = {f: moving_mask(cap, f, first + 1) for f in scored}
     files = _dataset_files(out, ds)
     cells = {}
-    for wt in tqdm(config.wt_values, desc=f"dynamic {family}", unit="w_t", leave=False):
+    for wt in tqdm(config.wt, desc=f"dynamic {family}", unit="w_t", leave=False):
         wx, wy = config.window
         seq = spacetime_sequence(left, right, rig.ndisp, window=(wx, wy, wt), lr_check=True,
                                  lr_tolerance=config.lr_tolerance, subpixel=True)
@@ -169,7 +169,7 @@ def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
     results, files = {}, []
     for name, images, sensor in (("passive", dark, passive_sensor),
                                  ("single_shot", single, config.sensor)):
-        cap = _capture(config.scene_static, rig, images, 1, config, seed=(config.seed, 2000),
+        cap = _capture(config.scene, rig, images, 1, config, seed=(config.seed, 2000),
                        sensor=sensor)
         gt, mask = gt_arrays(cap, 0)
         left, right = to_float(cap.left[0]), to_float(cap.right[0])
@@ -286,7 +286,7 @@ def _table_meta(config: ReproduceConfig, rig: Rig) -> dict:
 
     wx, wy = config.window
     return {
-        "scene_static": config.scene_static, "scene_dynamic": config.scene_dynamic,
+        "scene": config.scene, "dynamic_scene": config.dynamic_scene,
         "resolution": f"{rig.left.width}x{rig.left.height}",
         "mask": "evaluated = non-occluded and lit by the projector (mask0nocc.png == 255)",
         "thresholds": [0.5, 1.0, 2.0, 4.0],
@@ -294,8 +294,8 @@ def _table_meta(config: ReproduceConfig, rig: Rig) -> dict:
                         "noise trials); dynamic: pooled over the pixels of the scored frames"),
         "engine": (f"space-time SAD {wx}x{wy}xw_t, {rig.ndisp} disparities, L/R check "
                    f"(tolerance {config.lr_tolerance:g} px), sub-pixel"),
-        "patterns": list(config.patterns), "wt_values": list(config.wt_values),
-        "trials": config.trials, "dynamic_frames": config.dynamic_frames,
+        "patterns": list(config.patterns), "wt": list(config.wt),
+        "trials": config.trials, "frames": config.frames,
         "mitsuba_variant": variant(), "config": config.to_dict(),
     }
 
@@ -377,7 +377,7 @@ def reproduce(config: ReproduceConfig | None = None) -> dict:
     for kind, cells, stage in (("static", static, _stage_static),
                                ("dynamic", dynamic, _stage_dynamic)):
         for fam in config.patterns:
-            label = PATTERN_LABELS.get(fam, fam)
+            label = pattern_label(fam)
             result = stages.attempt(f"{kind}-{fam}", f"Table I {kind} {label} columns",
                                     lambda fam=fam, stage=stage: stage(out, rig, config, fam))
             if result is not None:

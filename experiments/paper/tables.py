@@ -7,7 +7,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 from experiments.evaluation.metrics import correct_fraction
-from experiments.paper.figures import PATTERN_LABELS
+from experiments.paper.figures import pattern_label
 
 MISSING_CELL = "missing"  # a table cell whose stage did not finish
 
@@ -44,12 +44,12 @@ def table1_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
     """Table I in the paper's layout: one row per w_t; RMS (static), stddev (static), RMS
     (dynamic) per pattern, with the coverage (%) beside each RMS in brackets."""
     patterns = list(table["meta"]["patterns"])
-    names = [PATTERN_LABELS.get(p, p) for p in patterns]
+    names = [pattern_label(p) for p in patterns]
     header = (["w_t"] + [f"RMS static {n} (cov%)" for n in names]
               + [f"stddev static {n}" for n in names]
               + [f"RMS dynamic {n} (cov%)" for n in names])
     rows = []
-    for wt in table["meta"]["wt_values"]:
+    for wt in table["meta"]["wt"]:
         static = _cells(table["static"], patterns, wt)
         dynamic = _cells(table["dynamic"], patterns, wt)
         rows.append([str(wt)] + [_rms_cov(c) for c in static]
@@ -63,14 +63,14 @@ def correct_rows(table: Mapping) -> tuple[list[str], list[list[str]]]:
     """Share of evaluated pixels within 1 px of the GT (holes count as wrong), per w_t:
     static, dynamic (whole mask) and dynamic on the moving region."""
     patterns = list(table["meta"]["patterns"])
-    names = [PATTERN_LABELS.get(p, p) for p in patterns]
+    names = [pattern_label(p) for p in patterns]
     header = (["w_t"] + [f"static {n}" for n in names] + [f"dynamic {n}" for n in names]
               + [f"dynamic moving {n}" for n in names])
     def pct(cell):
         return MISSING_CELL if cell is None else format_percent(correct_fraction(cell))
 
     rows = []
-    for wt in table["meta"]["wt_values"]:
+    for wt in table["meta"]["wt"]:
         cells = _cells(table["static"], patterns, wt)
         dyn = _cells(table["dynamic"], patterns, wt)
         rows.append([str(wt)] + [pct(c) for c in cells] + [pct(c) for c in dyn]
@@ -104,7 +104,7 @@ def table1_markdown(table: Mapping, missing: Sequence[Mapping] = ()) -> str:
     meta = table["meta"]
     caption = (
         f"RMS disparity error (px) of the estimated pixels against rendered ground truth on "
-        f"`{meta['scene_static']}` (static) and `{meta['scene_dynamic']}` (dynamic, stop "
+        f"`{meta['scene']}` (static) and `{meta['dynamic_scene']}` (dynamic, stop "
         f"motion), {meta['resolution']}, mask: {meta['mask']}; coverage in brackets. stddev = "
         f"average per-pixel standard deviation of disparity (px) over {meta['trials']} "
         f"captures with independent sensor noise. Engine: {meta['engine']}. "

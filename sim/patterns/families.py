@@ -1,7 +1,9 @@
-"""The registry of pattern families: what a family's builder returns (:class:`StripeBits`),
-its parameters (:class:`FamilyParameter`), the record of a family (:class:`PatternFamily`) in
+"""The registry of pattern families: what a family's builder returns (:class:`StripeBits`
+for a family of stripe planes, the whole set for a one-image family), its parameters
+(:class:`FamilyParameter`), the record of a family (:class:`PatternFamily`) in
 :data:`FAMILIES`, and :func:`register_family`. The families themselves are registered in
-:mod:`sim.patterns`, which builds their images.
+:mod:`sim.patterns.sets`, which builds their images: the stripe families, ``single-shot`` (the
+SNB in one image) and ``none`` (the projector off).
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ SINGLE_SHOT_FAMILY = "snb-single-shot"
 
 _COMMON_ARGUMENTS = ("width", "height", "stripe_px")
 _NAME_RE = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")
-#: Names the CLI uses for other things (``activestereo render --patterns single-shot|none``).
-_RESERVED_NAMES = ("single-shot", "none", SINGLE_SHOT_FAMILY)
+#: the kinds of family: "stripes" (column stripe planes, the builder returns StripeBits),
+#: "image" (the builder returns the whole PatternSet), "off" (the projector off: no set)
+KINDS = ("stripes", "image", "off")
+#: names a family may not take: the single-shot set's recorded name
+_RESERVED_NAMES = (SINGLE_SHOT_FAMILY,)
 
 
 @dataclass(frozen=True)
@@ -96,13 +101,20 @@ class PatternFamily:
         Number of images T with the default parameters.
     parameters : tuple of FamilyParameter
         The family's own keyword arguments of :func:`pattern_set`, in builder order.
+    label : str
+        How figures and tables name it ("SNB", "GRAY", "RAND"); default the name.
+    kind : str
+        "stripes" (the builder returns StripeBits), "image" (the builder returns the whole
+        PatternSet) or "off" (the projector off: :func:`pattern_set` returns None).
     """
 
     name: str
-    build: Callable[..., StripeBits]
+    build: Callable[..., StripeBits] | None
     description: str
     default_planes: int
     parameters: tuple[FamilyParameter, ...] = ()
+    label: str = ""
+    kind: str = "stripes"
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -121,23 +133,30 @@ def register_family(
     description: str,
     default_planes: int,
     parameters: Sequence[FamilyParameter] = (),
+    label: str = "",
+    kind: str = "stripes",
 ) -> PatternFamily:
     """Add a pattern family to :data:`FAMILIES`; returns its record.
 
     The family then works in :func:`pattern_set`, :meth:`PatternSet.from_dict`,
-    ``activestereo patterns|uniqueness NAME`` (one ``--flag`` per parameter) and
-    ``activestereo render --patterns NAME``. ``name``: lower case words joined by "-".
+    ``activestereo patterns|uniqueness NAME`` (one ``--flag`` per parameter),
+    ``activestereo render --pattern NAME`` and the ``pattern`` of sweep and bench points.
+    ``name``: lower case words joined by "-"; ``label``: its name in figures (default the
+    name); ``kind``: see :class:`PatternFamily`.
     """
     if not isinstance(name, str) or not _NAME_RE.match(name):
         raise ValueError(f"family name must be lower-case words joined by '-', got {name!r}; "
                          "pass e.g. 'my-code'")
     if name in FAMILIES or name in _RESERVED_NAMES:
         raise ValueError(f"pattern family {name!r} is already taken; pick another name")
-    if not callable(build):
+    if kind not in KINDS:
+        raise ValueError(f"kind of family {name} must be one of {', '.join(KINDS)}, got "
+                         f"{kind!r}")
+    if not callable(build) and not (kind == "off" and build is None):
         raise ValueError(f"build of family {name} must be callable, got {build!r}")
     if not isinstance(description, str) or not description.strip():
         raise ValueError(f"family {name} needs a one-line description, got {description!r}")
-    default_planes = int_at_least("default_planes", default_planes, 1,
+    default_planes = int_at_least("default_planes", default_planes, 0 if kind == "off" else 1,
                                    f" (images of {name} with default parameters)")
     parameters = tuple(parameters)
     if not all(isinstance(p, FamilyParameter) for p in parameters):
@@ -153,7 +172,8 @@ def register_family(
                                      f"{other.name} uses {q.cli_flag}; pass cli_flag="
                                      f"{q.cli_flag!r}")
     family = PatternFamily(name=name, build=build, description=description.strip(),
-                           default_planes=default_planes, parameters=parameters)
+                           default_planes=default_planes, parameters=parameters,
+                           label=str(label or name), kind=kind)
     FAMILIES[name] = family
     return family
 

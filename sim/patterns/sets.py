@@ -37,7 +37,6 @@ repeating down the image.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -173,15 +172,16 @@ class PatternSet:
             raise ValueError(f"a pattern set record needs 'family' and a 'parameters' dict, got "
                              f"{got}; pass what PatternSet.to_dict() returns")
         family, parameters = record["family"], dict(record["parameters"])
-        if family == SINGLE_SHOT_FAMILY:
-            allowed = set(inspect.signature(single_shot_snb).parameters)
-            unknown = sorted(set(parameters) - allowed)
-            if unknown:
-                raise ValueError(f"{family} takes no parameter(s) {', '.join(unknown)}; pass "
-                                 f"only {', '.join(sorted(allowed))}")
-            rebuilt = single_shot_snb(**parameters)
-        else:
-            rebuilt = pattern_set(family, **parameters)
+        name = "single-shot" if family == SINGLE_SHOT_FAMILY else family
+        taken = {"width", "height", "stripe_px", *get_family(name).parameter_names}
+        unknown = sorted(set(parameters) - taken)
+        if unknown:
+            raise ValueError(f"{family} takes no parameter(s) {', '.join(unknown)}; pass only "
+                             f"{', '.join(sorted(taken))}")
+        rebuilt = pattern_set(name, **parameters)
+        if rebuilt is None:
+            raise ValueError(f"a {family} record describes no pattern set (the projector is "
+                             "off); pass the record of a pattern set")
         if "sha256" in record and record["sha256"] != rebuilt.sha256:
             raise ValueError(f"the {family} pattern set rebuilt from {parameters} has sha256 "
                              f"{rebuilt.sha256[:12]}..., the record says "
@@ -237,8 +237,9 @@ def pattern_set(
     stripe_px: int = 4,
     seed: int | None = None,
     **parameters,
-) -> PatternSet:
-    """Build a whole pattern set of a registered family for a W x H projector.
+) -> PatternSet | None:
+    """Build a whole pattern set of a registered family for a W x H projector (None for
+    ``none``, the projector off).
 
     Parameters
     ----------
@@ -269,6 +270,10 @@ def pattern_set(
     record = get_family(family)
     width, height, stripe_px = _check_common(width, height, stripe_px)
     arguments = family_arguments(record, seed, parameters)
+    if record.kind == "off":
+        return None
+    if record.kind == "image":
+        return record.build(width=width, height=height, stripe_px=stripe_px, **arguments)
     bits = checked_bits(record.name, record.build(width=width, height=height,
                                                  stripe_px=stripe_px, **arguments))
     planes = bits.planes
@@ -361,12 +366,12 @@ def _build_xor(*, width: int, height: int, stripe_px: int, k: int, n_planes: int
 
 
 register_family(
-    "snb", _build_snb, default_planes=3,
+    "snb", _build_snb, default_planes=3, label="SNB",
     description="the paper's SNB(2, k): k(k-1) stripes, ceil(log2 k) planes (42 and 3 at k = 7)",
     parameters=(FamilyParameter("k", 7, f"prime alphabet size <= {_MAX_K} (7)", maximum=_MAX_K),
                 _fixed_planes_parameter("ceil(log2 k)")))
 register_family(
-    "gray", _build_gray, default_planes=6,
+    "gray", _build_gray, default_planes=6, label="GRAY",
     description="binary-reflected Gray code over N = k(k-1) stripes, ceil(log2 N) planes",
     parameters=(FamilyParameter("k", 7, f"default N = k(k-1) stripes, k <= {_MAX_K} (7)",
                                 maximum=_MAX_K),
@@ -375,19 +380,19 @@ register_family(
                 FamilyParameter("n_stripes", None, f"stripes N the code spans, <= "
                                 f"{MAX_SEQUENCE_LENGTH} (k(k-1))", maximum=MAX_SEQUENCE_LENGTH)))
 register_family(
-    "random", _build_random, default_planes=7,
+    "random", _build_random, default_planes=7, label="RAND",
     description="seeded random planes, one fair bit per stripe (untiled)",
     parameters=(FamilyParameter("seed", 0, "seed of the random bits (0)", minimum=0),
                 FamilyParameter("n_planes", 7, "number of planes (7)", cli_flag="--planes"),
                 FamilyParameter("n_stripes", None, f"tiling period in stripes, <= "
                                 f"{MAX_SEQUENCE_LENGTH} (none)", maximum=MAX_SEQUENCE_LENGTH)))
 register_family(
-    "debruijn-separator", _build_debruijn_separator, default_planes=3,
+    "debruijn-separator", _build_debruijn_separator, default_planes=3, label="DB+SEP",
     description="prior work (Fig. 10c): B(2, k) with separator stripes, ceil(log2(k+1)) planes",
     parameters=(FamilyParameter("k", 7, f"symbols of B(2, k), <= {_MAX_K} (7)", maximum=_MAX_K),
                 _fixed_planes_parameter("ceil(log2(k+1))")))
 register_family(
-    "xor", _build_xor, default_planes=3,
+    "xor", _build_xor, default_planes=3, label="XOR",
     description="prior work (Fig. 10d): XOR transition coding over B(2, k), ceil(log2(k+1)) "
                 "planes",
     parameters=(FamilyParameter("k", 7, f"transition codes of B(2, k), <= {_MAX_K} (7)",
@@ -432,3 +437,14 @@ def single_shot_snb(
     return PatternSet(family=SINGLE_SHOT_FAMILY, images=_freeze(images), stripe_px=stripe_px,
                       codewords=_freeze(codewords), sequence=sequence, params=params,
                       parameters=parameters)
+
+
+register_family(
+    "single-shot", single_shot_snb, default_planes=1, kind="image", label="SNB single-shot",
+    description="the SNB(2, k) in one image (Fig. 6c): each stripe's bits stacked in y bands "
+                "(records itself as snb-single-shot)",
+    parameters=(FamilyParameter("k", 7, f"prime alphabet size <= {_MAX_K} (7)", maximum=_MAX_K),
+                FamilyParameter("band_px", 2, "rows per bit band (2)")))
+register_family(
+    "none", None, default_planes=0, kind="off", label="passive",
+    description="the projector off (passive stereo under the room's light)")

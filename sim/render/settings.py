@@ -14,6 +14,9 @@ __all__ = ["RenderSettings", "METHODS", "TRANSPORTS", "RENDER_FORMAT", "SAMPLE_B
 
 #: what ``RenderSettings.optics`` left out means: ``Optics()`` for 'lookup', None for 'mitsuba'
 DEFAULT_OPTICS = "default"
+#: the optics by name, as every command and point file spells them: the rig's thin lenses
+#: (``Optics()``) or ideal pinholes (None)
+OPTICS = ("thin-lens", "sharp")
 RENDER_FORMAT = 5  # bump when the renderer's output changes (invalidates cached renders)
 METHODS = ("lookup", "mitsuba")
 TRANSPORTS = ("direct", "path")
@@ -65,9 +68,10 @@ class RenderSettings:
     path_spp: Monte Carlo samples per pixel of the path-traced term (any integer >= 1); noise
         falls as 1 / sqrt(path_spp). 'path' only.
     path_seed: seed of the path tracer's samples (same inputs, same bytes). 'path' only.
-    optics: thin-lens defocus and PSF of the cameras and the projector
-        (:class:`sim.render.lens.Optics`), or None (ideal pinhole optics, sharp at every
-        depth, ``--sharp``). Left out it
+    optics: "thin-lens" (the rig's lenses, ``Optics()``), "sharp" (ideal pinhole optics,
+        sharp at every depth, ``--optics sharp``; stored as None) or a
+        :class:`sim.render.lens.Optics` of thin-lens defocus and PSF of the cameras and the
+        projector. Left out it
         is ``Optics()`` (the default rig's lenses, docs/render-model.md "Optics") for method
         'lookup' and None for 'mitsuba', whose projector is a pinhole: compare the two with
         ``optics=None``. A :meth:`to_dict` record's ``optics`` dict is read back; a record
@@ -105,10 +109,12 @@ class RenderSettings:
                 raise ValueError(f"RenderSettings.{name} must be an integer in {lo}..{hi}, got "
                                  f"{v!r}")
             object.__setattr__(self, name, int(v))
-        if isinstance(self.optics, str) and self.optics == DEFAULT_OPTICS:
+        if isinstance(self.optics, str) and self.optics in (DEFAULT_OPTICS, *OPTICS):
             from sim.render.lens import Optics
 
-            object.__setattr__(self, "optics", Optics() if self.method == "lookup" else None)
+            thin = self.optics == "thin-lens" or (self.optics == DEFAULT_OPTICS
+                                                  and self.method == "lookup")
+            object.__setattr__(self, "optics", Optics() if thin else None)
         elif isinstance(self.optics, dict):  # a to_dict() record's
             from sim.render.lens import Optics
 
@@ -121,12 +127,12 @@ class RenderSettings:
             from sim.render.lens import Optics
 
             if not isinstance(self.optics, Optics):
-                raise ValueError(f"RenderSettings.optics must be a sim.render.lens.Optics or None "
-                                 f"(sharp), got {type(self.optics).__name__}")
+                raise ValueError(f"RenderSettings.optics must be 'thin-lens', 'sharp' or a "
+                                 f"sim.render.lens.Optics, got {self.optics!r}"[:200])
             if self.method != "lookup":
                 raise ValueError("RenderSettings.optics (thin-lens defocus, PSF) applies to "
-                                 "method 'lookup' only; pass optics=None (--sharp) with method "
-                                 "'mitsuba'")
+                                 "method 'lookup' only; pass optics='sharp' (--optics sharp) "
+                                 "with method 'mitsuba'")
         if self.transport == "direct":
             changed = [f for f in PATH_FIELDS if getattr(self, f) != _PATH_DEFAULTS[f]]
             if changed:
@@ -156,7 +162,8 @@ class RenderSettings:
         projector = rig.projector
         widest = max(projector.width, projector.height)
         if self.projector_blur > widest:
-            raise ValueError(f"RenderSettings.projector_blur (--blur) = {self.projector_blur:g} "
+            raise ValueError(f"RenderSettings.projector_blur (--projector-psf with --optics "
+                             f"sharp) = {self.projector_blur:g} "
                              f"projector px is wider than the {projector.width} x "
                              f"{projector.height} projector (the pattern would be flat); pass "
                              f"at most {widest}")

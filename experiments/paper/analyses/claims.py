@@ -10,7 +10,7 @@ from pathlib import Path
 from experiments.harness.lineplot import _hashable, _label, _ok_rows
 from experiments.paper import claims as paper_claims
 from experiments.paper.analyses.common import _analysis_inputs
-from experiments.paper.figures import PATTERN_LABELS
+from experiments.paper.figures import pattern_label
 from sim.io import atomic_write_text
 
 __all__ = ["claims_by_group", "claims_markdown", "draw_claims", "write_claims_analysis"]
@@ -90,7 +90,7 @@ def claim_summary(name: str, claim: Mapping) -> tuple[str, float | None]:
     if name == "snb_wins_dynamic":
         best = {k.split("_")[0]: v for k, v in n.items()}
         others = max((v for k, v in best.items() if k != "snb"), default=None)
-        text = ", ".join(f"{PATTERN_LABELS.get(k, k.upper())} {_pct(v)}"
+        text = ", ".join(f"{pattern_label(k)} {_pct(v)}"
                          for k, v in best.items())
         return text + " %", (None if others is None else 100 * (best["snb"] - others))
     return ", ".join(f"{k} {v}" for k, v in n.items()), None

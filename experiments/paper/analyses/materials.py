@@ -13,7 +13,7 @@ from experiments.harness import parameters
 from experiments.harness.lineplot import _finite, _ok_rows
 from experiments.paper.analyses.claims import _pct
 from experiments.paper.analyses.common import _analysis_inputs
-from experiments.paper.figures import PATTERN_LABELS
+from experiments.paper.figures import pattern_label
 from sim.io import atomic_write_text
 
 __all__ = ["materials_table", "materials_verdicts", "materials_markdown", "draw_materials",
@@ -32,7 +32,7 @@ _SCORES = ("correct", "coverage", "bias", "n_evaluated")
 
 
 def _material_method(params: Mapping) -> str:
-    label = PATTERN_LABELS.get(params["pattern"], params["pattern"])
+    label = pattern_label(params["pattern"])
     return f"{label} w_t={params['wt']} {params['engine']}"
 
 
