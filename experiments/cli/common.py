@@ -21,6 +21,9 @@ from pathlib import Path
 #: exit statuses: bad input (what was passed) and a failure of the environment (disk,
 #: permissions); 130 after Ctrl-C, as a shell reports SIGINT
 BAD_INPUT, ENVIRONMENT, INTERRUPTED = 2, 1, 130
+#: exit status of a command that ran to its end while part of its work failed (a sweep whose
+#: points failed: their error rows are kept and a rerun retries them)
+PARTLY_FAILED = 3
 
 
 class CommandError(Exception):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from experiments.cli.argument_types import positive_int
 from experiments.harness import executors, pointfile, sweep_rows
+from experiments.harness.threads import available_cores
 
 HELP = ("run a sweep file (a grid or list of points: render, match, score each) on a local "
         "process pool or a Dask cluster; resumes where it stopped")
@@ -22,11 +23,12 @@ def add_arguments(parser):
                              "the points in this process)")
     parser.add_argument("--threads-per-job", type=positive_int, default=None, metavar="T",
                         help="threads of each point's kernels (numba, OpenCV, drjit; default: "
-                             "1 with several jobs or a --scheduler, else all cores)")
+                             "1 with several jobs or a --scheduler, where each of a worker's "
+                             "nthreads runs one point; else all cores)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on the dask.distributed cluster whose scheduler is at "
                              "ADDRESS (tcp://host:8786) instead of the local pool; its workers "
-                             "need this package installed")
+                             "need the same version of this package (checked; docs/sweeps.md)")
     parser.add_argument("--skip-failed", action="store_true",
                         help="keep the error rows of points that failed in an earlier run "
                              "(default: a rerun runs them again and replaces their rows)")
@@ -42,7 +44,7 @@ def _executor(args):
 
     if args.scheduler is not None:
         return executors.DaskExecutor(args.scheduler, threads=args.threads_per_job or 1)
-    jobs = args.jobs or executors.available_cores()
+    jobs = args.jobs or available_cores()
     if jobs == 1:
         return executors.SerialExecutor(threads=args.threads_per_job)
     return executors.PoolExecutor(jobs, threads=args.threads_per_job or 1)
@@ -75,6 +77,7 @@ def run(args) -> int:
     from experiments.cli.common import (
         ENVIRONMENT,
         INTERRUPTED,
+        PARTLY_FAILED,
         CommandError,
         input_file,
         output_folder,
@@ -118,4 +121,9 @@ def run(args) -> int:
     except executors.SchedulerError as exc:
         raise CommandError(str(exc), ENVIRONMENT) from None
     _report(summary, out)
+    failed = summary["counts"]["error"]
+    if failed:
+        raise CommandError(f"{failed} of {summary['counts']['run']} points failed (their error "
+                           f"rows are in {out}/rows.jsonl); fix what they say and run the same "
+                           "command again: it runs only them", PARTLY_FAILED)
     return 0

@@ -10,10 +10,13 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 
 from experiments.harness.pointfile import Point
+from experiments.harness.provenance import package_fingerprint
+from experiments.harness.threads import available_cores, limit_threads, prepare_process
 from sim.io import json_text
 
 __all__ = ["SchedulerError", "error_row", "execute_point", "SerialExecutor", "PoolExecutor",
-           "DaskExecutor", "limit_threads", "available_cores"]
+           "available_cores",
+           "DaskExecutor"]
 
 CONNECT_TIMEOUT_S = 10.0  # how long to try reaching a Dask scheduler
 
@@ -23,40 +26,6 @@ ERROR_CHARS = 400  # an error row keeps this much of the exception's message
 
 class SchedulerError(RuntimeError):
     """The Dask scheduler cannot be reached: one line naming the address."""
-
-
-_threads_applied: int | None = None
-
-
-THREAD_ENV = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-              "OPENCV_FOR_THREADS_NUM")
-
-
-def available_cores() -> int:
-    """The CPU cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
-def limit_threads(n: int) -> None:
-    """Run this process's numba kernels, OpenCV, drjit (Mitsuba's LLVM backend) and BLAS on
-    ``n`` threads: environment variables for the libraries not yet loaded, their calls for
-    the others (numba's count is per calling thread, so it is set on every call)."""
-    global _threads_applied
-    import numba
-
-    if _threads_applied != n:
-        for var in THREAD_ENV:
-            os.environ[var] = str(n)
-        import cv2
-        import drjit
-
-        cv2.setNumThreads(n)
-        drjit.set_thread_count(n)
-        _threads_applied = n
-    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -81,8 +50,7 @@ def _init_pool_worker(threads: int | None, parent: int | None = None) -> None:
         _exit_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if threads is not None:
-        for var in THREAD_ENV:  # before numba is imported: it then starts only these threads
-            os.environ[var] = str(threads)
+        prepare_process(threads)  # before numba is imported: it then starts only these
         limit_threads(threads)
 
 
@@ -101,10 +69,15 @@ def error_row(point: Point, message: str, seconds: float | None = None) -> dict:
             "timing": timing}
 
 
-def execute_point(run: Callable[[dict], dict], point: Point, threads: int | None = None) -> dict:
+def execute_point(run: Callable[[dict], dict], point: Point, threads: int | None = None,
+                  fingerprint: str | None = None) -> dict:
     """Run one point (in a worker): the row of ``run(point.params)`` with ``key`` and
     ``params`` set and ``timing.wall_s`` added, or an error row if it raised an Exception
-    (KeyboardInterrupt and SystemExit propagate)."""
+    (KeyboardInterrupt and SystemExit propagate) or if this process runs another version of
+    the package than ``fingerprint`` (the client's, :func:`package_fingerprint`)."""
+    if fingerprint is not None and package_fingerprint() != fingerprint:
+        return error_row(point, f"this worker runs {package_fingerprint()}, the client "
+                                f"{fingerprint}; install the same version on every worker")
     if threads is not None:
         limit_threads(threads)
     t0 = time.perf_counter()
@@ -273,7 +246,30 @@ class DaskExecutor:
                 f"({_one_line(exc)}); start one (dask scheduler, then dask worker ADDRESS) or "
                 "pass its address as tcp://HOST:PORT") from None
         self._own_client = True
+        try:
+            self.check_workers()
+        except BaseException:
+            self.close()
+            raise
         return self
+
+    def check_workers(self) -> None:
+        """SchedulerError (one line naming both) when a worker of the cluster runs another
+        version of this package than this process, or cannot import it at all; a worker
+        that joins later is checked by every point it runs (an error row)."""
+        mine = package_fingerprint()
+        try:
+            theirs = self.client.run(package_fingerprint)
+        except Exception as exc:  # the package is not importable there
+            raise SchedulerError(
+                f"--scheduler {self.address}: a worker cannot run this package "
+                f"({_one_line(exc)}); install {mine} on every worker") from None
+        for worker, fingerprint in sorted(theirs.items()):
+            if fingerprint != mine:
+                raise SchedulerError(
+                    f"--scheduler {self.address}: worker {worker} runs {fingerprint}, this "
+                    f"client {mine}; install the same version on every worker and restart "
+                    "them")
 
     def __exit__(self, exc_type, exc, tb):
         self.close()
@@ -303,7 +299,8 @@ class DaskExecutor:
 
         futures = {}
         for p in points:
-            fut = self.client.submit(execute_point, run, p, self.threads, pure=False,
+            fut = self.client.submit(execute_point, run, p, self.threads,
+                                     package_fingerprint(), pure=False,
                                      key=f"activestereo-point-{p.index}-{p.key}-"
                                          f"{os.urandom(4).hex()}")
             futures[fut] = p

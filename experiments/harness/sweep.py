@@ -38,9 +38,10 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from experiments.harness.executors import SerialExecutor, available_cores
+from experiments.harness.executors import SerialExecutor
 from experiments.harness.pointfile import Point, PointAPI, SweepConfig, plan_points, runner_api
 from experiments.harness.sweep_rows import ROWS_FILE, SUMMARY_FILE, RowLog
+from experiments.harness.threads import available_cores
 from sim.io import write_json
 
 __all__ = ["SweepBusy", "SweepInterrupted", "run_sweep"]
