@@ -1,6 +1,5 @@
 """The renderer refuses sizes it cannot hold (spp, blur, frames) before any work."""
 
-import time
 
 import numpy as np
 import pytest
@@ -65,9 +64,14 @@ def test_blur_wider_than_the_projector_is_refused():
         blurred(pats, 21.0)
 
 
-def test_renders_refuse_before_any_work():
+def test_renders_refuse_before_any_work(monkeypatch):
+    import sim.render.mitsuba_scene as mitsuba_scene
+
+    def no_scene(*args, **kwargs):
+        raise AssertionError("a Mitsuba scene was built before the refusal")
+
+    monkeypatch.setattr(mitsuba_scene.MitsubaScene, "__init__", no_scene)
     scene, rig = scenes.load_scene("wall"), Rig.default(0.25)
-    t0 = time.perf_counter()
     with pytest.raises(ValueError, match=r"spp \(--spp\) = 100000000"):
         render_clean(scene, rig, None, settings=RenderSettings(spp=100_000_000))
     with pytest.raises(ValueError, match=r"projector_blur \(--projector-psf"):
@@ -76,7 +80,6 @@ def test_renders_refuse_before_any_work():
     with pytest.raises(ValueError, match=r"a capture of 1000000 frames of 160 x 120 px needs "
                        r"\d+\.\d\d GiB, more than the .*\(--frames\)"):
         render_capture(scene, rig, None, n_frames=1_000_000, cache=False)
-    assert time.perf_counter() - t0 < 1.0  # no Mitsuba scene was built
 
 
 def test_a_refusal_just_above_the_limit_shows_the_bytes():

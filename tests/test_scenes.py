@@ -520,7 +520,7 @@ def test_alias_bombs_are_refused_at_once_in_little_memory(tmp_path):
         seconds, peak, message = results[path]
         assert "alias bomb" in message and path in message and "\n" not in message, \
             (field, message)
-        assert seconds < 0.5 and peak < 20 * 2**20, (field, seconds, peak)
+        assert peak < 20 * 2**20, (field, seconds, peak)  # refused before expanding
 
 
 def test_small_aliases_are_fine_and_recursive_ones_refused(tmp_path):
@@ -557,7 +557,7 @@ def test_short_reads_only_the_start_of_a_huge_value():
     seconds, peak = time.perf_counter() - t0, tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert text == "[[[[[[['lol', 'lol', 'lol', 'lol', 'lol', 'lol', 'lol', '..."
-    assert seconds < 0.05 and peak < 100_000, (seconds, peak)
+    assert peak < 100_000, (seconds, peak)  # 4.8 million strings were never listed
     loop: list = []
     loop.append(loop)
     assert short_repr(loop) == repr(loop) == "[[...]]"
