@@ -55,7 +55,7 @@ def add_arguments(parser):
     parser.add_argument("--region", choices=("nonocc", "all", "both"), default="both",
                         help="the pixels scored: nonocc (mask0nocc == 255: non-occluded and "
                              "lit), all (every pixel with GT) or both (default)")
-    parser.add_argument("--frame", type=non_negative_int, default=None,
+    parser.add_argument("--frame", type=non_negative_int, default=None, metavar="F",
                         help="frame whose ground truth is used, for every map (default: the "
                              "number a map's file is named by, 0012.pfm -> 12; else 0 on a "
                              "static dataset; a dynamic one needs one of them)")

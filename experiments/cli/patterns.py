@@ -88,7 +88,7 @@ def build_patterns(args) -> PatternSet:
 
 def add_arguments(parser) -> None:
     add_pattern_arguments(parser)
-    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
 
 
 def describe(ps: PatternSet, plane_files: list[str]) -> dict:

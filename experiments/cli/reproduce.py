@@ -30,7 +30,7 @@ def _smallest_max_wt() -> tuple[int, dict[str, tuple[int, ...]]]:
 
 def add_arguments(parser):
     smallest, needs = _smallest_max_wt()
-    parser.add_argument("--out", default="results/paper",
+    parser.add_argument("--out", default="results/paper", metavar="DIR",
                         help="output folder (default: %(default)s)")
     parser.add_argument("--scale", type=positive_number, default=1.0,
                         help="rig resolution factor: 1.0 = 640x480 cameras (default)")

@@ -12,9 +12,12 @@ HELP = ("run a sweep file (a grid or list of points: render, match, score each) 
 
 
 def add_arguments(parser):
-    parser.add_argument("config", metavar="CONFIG.yaml",
-                        help="sweep file: name, description, fixed, grid and/or points "
-                             "(experiments/sweeps/ has examples)")
+    from experiments import SWEEPS
+
+    shipped = ", ".join(sorted(p.stem for p in SWEEPS.glob("*.yaml")))
+    parser.add_argument("config", metavar="CONFIG",
+                        help=f"a sweep file (YAML: name, description, fixed, grid and/or "
+                             f"points; docs/sweeps.md) or a shipped sweep: {shipped}")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="output folder: rows.jsonl (one row per point) and sweep.json; "
                              "a rerun into the same folder skips the finished points")
@@ -38,6 +41,17 @@ def add_arguments(parser):
                         help="check the file and list the points (and how many are done), "
                              "without running any")
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+
+
+def shipped_sweep(name: str):
+    """The path of the shipped sweep ``name`` (experiments/sweeps/NAME.yaml, installed with
+    the package), else ``name`` itself: a sweep file."""
+    from experiments import SWEEPS
+
+    if "/" not in name and not name.endswith((".yaml", ".yml")) and \
+            (SWEEPS / f"{name}.yaml").is_file():
+        return SWEEPS / f"{name}.yaml"
+    return name
 
 
 def _executor(args):
@@ -88,7 +102,7 @@ def run(args) -> int:
 
     if args.scheduler is not None and args.jobs is not None:
         raise CommandError("--jobs is for the local pool; pass --jobs or --scheduler, not both")
-    path = input_file(args.config, "sweep YAML")
+    path = input_file(shipped_sweep(args.config), "sweep YAML")
     with reading(path):
         config = pointfile.load_sweep(path)
     out = output_folder("--out", args.out)
