@@ -69,7 +69,7 @@ def _section(path: str, parser: argparse.ArgumentParser, level: int) -> list[str
 def cli_markdown() -> str:
     """The text of docs/cli.md."""
     from experiments.cli.main import build_parser
-    from experiments.cli.vocabulary import RENAMED, UNTIL
+    from experiments.cli.vocabulary import READ_BY_THE_COMMAND, RENAMED, UNTIL
 
     parser = build_parser()
     lines = ["# The command line", "",
@@ -93,6 +93,9 @@ def cli_markdown() -> str:
     for r in RENAMED:
         for command in r.commands:
             lines.append(f"| `{command}` | `{r.old}` | {r.new} |")
+    for commands, old, new in READ_BY_THE_COMMAND:
+        for command in commands:
+            lines.append(f"| `{command}` | `{old}` | {new} |")
     lines.append("")
     return "\n".join(lines)
 

@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-__all__ = ["RENAMED", "Renamed", "modernize", "deprecated", "UNTIL"]
+__all__ = ["RENAMED", "READ_BY_THE_COMMAND", "Renamed", "modernize", "deprecated", "UNTIL"]
 
 #: the release in which the old spellings stop working
 UNTIL = "0.3.0"
@@ -85,6 +85,14 @@ RENAMED: tuple[Renamed, ...] = (
     Renamed(("lab sweep window",), "--windows", "--window"),
     Renamed(("lab sweep window",), "--costs", "--cost"),
     Renamed(("lab export",), "--out", "--ipynb FILE or --py FILE", rewrite=_export_out),
+)
+
+#: old spellings a command reads itself, with the note of :func:`deprecated`:
+#: (commands, old, new)
+READ_BY_THE_COMMAND: tuple[tuple[tuple[str, ...], str, str], ...] = (
+    (("render",), "--blur S", "--projector-psf S (with --optics thin-lens, --blur blurs on top "
+                              "of the lens's PSF)"),
+    (("match",), "--png without a file", "--png FILE"),
 )
 
 _notes: list[str] = []
