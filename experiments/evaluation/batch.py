@@ -312,7 +312,7 @@ def summary_markdown(scored: list[Scored], thresholds) -> str:
     header, rows = summary_rows(scored, thresholds)
     counts = {"n_frames": "frames", "n_evaluated": "evaluated px", "n_estimated": "estimated px"}
     metrics = {h: metric(h) for h in header[7:]}
-    names = {**counts, **{h: m.heading for h, m in metrics.items()}}
+    names = {**counts, **{h: m.heading.replace("|", "\\|") for h, m in metrics.items()}}
 
     def cell(key, value):
         if value is None:
