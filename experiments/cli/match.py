@@ -135,17 +135,21 @@ def default_clip_depth(ds) -> tuple[float | None, str]:
     """(default --clip-depth in metres or None, where it comes from) for dataset ``ds``:
     DEPTH_MARGIN x the farthest GT depth (depth0GT.pfm, else disp0GT.pfm), else x the depth
     of calib.txt's vmin (Middlebury's bound on the scene's smallest disparity)."""
-    fb = ds.focal_px * ds.baseline_m
+    from sim.geometry.depth import disparity_to_depth
+
+    def depth(d: float) -> float:
+        return float(disparity_to_depth(d, ds.focal_px, ds.baseline_m, doffs))
+
     doffs = float(ds.calib.get("doffs", 0.0))
     if ds.depth is not None and np.isfinite(ds.depth).any():
         far, source = float(np.nanmax(ds.depth)), "the farthest GT depth in depth0GT.pfm"
     elif ds.gt_disparity is not None and (np.isfinite(ds.gt_disparity)
                                           & (ds.gt_disparity + doffs > 0)).any():
         d = ds.gt_disparity[np.isfinite(ds.gt_disparity) & (ds.gt_disparity + doffs > 0)]
-        far, source = fb / (float(d.min()) + doffs), "the farthest GT depth in disp0GT.pfm"
+        far, source = depth(float(d.min())), "the farthest GT depth in disp0GT.pfm"
     elif ds.calib.get("vmin") is not None and float(ds.calib["vmin"]) + doffs > 0:
         vmin = float(ds.calib["vmin"])
-        far, source = fb / (vmin + doffs), f"the depth of calib.txt's vmin = {vmin:g} px"
+        far, source = depth(vmin), f"the depth of calib.txt's vmin = {vmin:g} px"
     else:
         return None, ("no depth clip: the dataset has no ground truth and calib.txt no vmin; "
                       "pass --clip-depth M")
