@@ -3,9 +3,10 @@
 A *point* is a plain dict of the parameters of :mod:`experiments.harness.parameters` (scene,
 pattern set, rig, optics, sensor, engine); :func:`run_point` checks it, renders it (through
 the render cache), matches it and scores it against the exact ground truth over the regions
-of :mod:`experiments.evaluation.regions`. Static scenes are matched on their first ``wt``
-frames; dynamic scenes on every frame from ``score_from`` on, each over its trailing ``wt``
-frames, and the scores are pooled over those frames.
+of :mod:`experiments.evaluation.regions`. A ``dataset`` point matches a dataset folder's
+frames instead of a render. Static scenes are matched on frames ``start`` .. ``start + wt -
+1`` (a render's first ``wt``); dynamic scenes on every frame from ``score_from`` on, each over
+its trailing ``wt`` frames, and the scores are pooled over those frames.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from experiments.harness.parameters import (
     point_key,
 )
 
-__all__ = ["run_point", "patterns_for_rig", "to_float"]
+__all__ = ["run_point", "render_point", "match_point", "patterns_for_rig", "to_float",
+           "WARM_UP_ROWS"]
 
 
 #: rows of a warm-up call (taller than any window): the first call of a kernel compiles it
@@ -107,10 +109,6 @@ def render_point(p: dict, *, cache=True):
                              seed=p["seed"], settings=settings, cache=cache)
     return scene, rig, capture
 
-
-# --------------------------------------------------------------------------------------------
-# Masks and scores
-# --------------------------------------------------------------------------------------------
 
 def to_float(images: np.ndarray) -> np.ndarray:
     """Sensor DN (uint8 / uint16) -> float32 in [0, 1]."""
@@ -220,11 +218,11 @@ def warm_up_rows(p: dict, height: int) -> int:
 
 
 def load_point_dataset(p: dict):
-    """The Dataset of the checked dataset point ``p``: the frames it matches, with GT."""
+    """The Dataset of the checked dataset point ``p``, every frame with its ground truth (a
+    dynamic dataset is matched up to its last frame)."""
     from sim.dataset import load_dataset
 
-    dynamic_frames = None  # a dynamic dataset is matched up to its last frame
-    return load_dataset(p["dataset"], frames=dynamic_frames, require_gt=True)
+    return load_dataset(p["dataset"], require_gt=True)
 
 
 def run_point(params: Mapping, *, cache=True, warm_up: bool = False,
