@@ -6,7 +6,7 @@ sentinels and need IEEE semantics. No ``reassoc``: with it LLVM reordered float 
 differently when a kernel was compiled fresh than when it was loaded from numba's cache, so
 the first run after a compile gave other bytes than later runs (SGM's path sums even for SAD,
 and every zncc cost or SSD of non-integer images, by an ulp and so sometimes in a winner or a
-sub-pixel fit). Without it the kernels were as fast (``experiments/harness/bench_stereo.py``, every
+sub-pixel fit). Without it the kernels were as fast (``activestereo bench stereo``, every
 engine within 1 %), and fresh and cached compiles give the same bytes
 (``tests/test_stereo_optim.py``).
 """

@@ -276,17 +276,18 @@ def test_failing_command_engine_names_the_status(external):
 
 SUITE = """
 name: tiny
-description: two cases, three engines
+description: two cases, four engines
 repeats: 2
-defaults: {scale: 0.2}
-cases:
-  - {name: wall-snb, scene: wall, pattern: snb}
-  - {name: slanted-single-shot, scene: slanted, pattern: single-shot}
-engines:
-  - {name: st, engine: spacetime, window: [5, 3]}
-  - {name: bm, engine: bm, window: [5, 5]}
-  - {name: cv-bm, engine: opencv-bm, window: [5, 5]}
-  - {name: sgbm, engine: opencv-sgbm, window: [5, 5]}
+fixed: {scale: 0.2}
+grid:
+  case:
+    - {name: wall-snb, scene: wall, pattern: snb}
+    - {name: slanted-single-shot, scene: slanted, pattern: single-shot}
+  engine:
+    - {name: st, engine: spacetime, window: [5, 3]}
+    - {name: bm, engine: bm, window: [5, 5]}
+    - {name: cv-bm, engine: opencv-bm, window: [5, 5]}
+    - {name: sgbm, engine: opencv-sgbm, window: [5, 5]}
 """
 
 
@@ -314,6 +315,17 @@ def test_bench_scores_each_engine_like_run_point(tiny_results):
         assert t["ratio_to"]["opencv-sgbm"] == pytest.approx(
             t["ms_median"] / next(q["timing"]["ms_median"] for q in record["results"]
                                   if q["case"] == r["case"] and q["engine"] == "sgbm"))
+        assert t["ratio_min_to"]["opencv-bm"] == pytest.approx(
+            t["ms_min"] / next(q["timing"]["ms_min"] for q in record["results"]
+                               if q["case"] == r["case"] and q["engine"] == "cv-bm"))
+        if r["engine"] in ("cv-bm", "sgbm"):  # a reference against itself
+            ref = {"cv-bm": "opencv-bm", "sgbm": "opencv-sgbm"}[r["engine"]]
+            assert t["ratio_to"][ref] == t["ratio_min_to"][ref] == 1.0
+        # W x H x disparities x frames per window / median time (s)
+        n_disp = r["params"]["max_disp"] or Rig.default(TINY).ndisp
+        assert t["hypotheses_per_s"] == pytest.approx(
+            128 * 96 * n_disp * r["params"]["wt"] / (t["ms_median"] / 1e3), rel=1e-9)
+        assert r["params"]["wt"] == (3 if r["engine"] == "st" else 1)
     # independent of the runner: the bm entry on the wall by hand (render, block_match, score)
     bm = next(r for r in record["results"] if r["case"] == "wall-snb" and r["engine"] == "bm")
     rig = Rig.default(TINY)
@@ -328,6 +340,10 @@ def test_bench_scores_each_engine_like_run_point(tiny_results):
     assert bm["metrics"]["nonocc"]["n_estimated"] == ref["n_estimated"]
     assert record["suite"] == "tiny" and record["mitsuba_variant"]
     assert record["machine"]["cores"] >= 1
+    assert record["format"] == 2 and record["kind"] == "engines"
+    assert record["references"] == ["opencv-bm", "opencv-sgbm"]
+    assert record["config"]["grid"]["engine"][0] == {"name": "st", "engine": "spacetime",
+                                                     "window": [5, 3]}
 
 
 def test_bench_history_is_appended_and_plotted(tiny_results):
@@ -401,13 +417,26 @@ def test_compare_speed_rule():
     assert verdict(record(3.0, cores=16), record(1.0)) == "not compared"
 
 
+def _engines_suite(case: str = "{name: a}", engine: str = "{name: b}") -> str:
+    return f"grid:\n  case: [{case}]\n  engine: [{engine}]\n"
+
+
 @pytest.mark.parametrize("text, words", [
-    ("name: x\ncases: []\nengines: [{name: a, engine: bm}]\n", "'cases' must be a non-empty"),
-    ("cases: [{name: a}]\nengines: [{name: b, engine: nope}]\n", "unknown engine 'nope'"),
-    ("cases: [{name: a, stripe: 2}]\nengines: [{name: b}]\n", "unknown parameter 'stripe'"),
-    ("cases: [{name: a}, {name: a}]\nengines: [{name: b}]\n", "used twice"),
+    ("name: x\ngrid: {case: [], engine: [{name: a, engine: bm}]}\n", "grid: case: empty list"),
+    (_engines_suite(engine="{name: b, engine: nope}"), "unknown engine 'nope'"),
+    (_engines_suite(case="{name: a, stripe: 2}"), "unknown parameter 'stripe'"),
+    (_engines_suite(case="{name: a}, {name: a}"), "used twice"),
     ("kases: []\n", "unknown key 'kases'"),
+    (_engines_suite(engine="{name: b, engine: bm}"), "no opencv-bm entry"),
+    ("kind: nope\n", "kind: unknown kind 'nope'"),
+    ("settings: {sizes: 1}\n" + _engines_suite(), "unknown setting 'sizes' of kind engines"),
+    ("grid: {scene: [wall]}\n", "a suite of kind engines has fixed and grid: {case:"),
+    ("fixed: {wt: 3}\n" + _engines_suite(case="{name: a, wt: 6}"),
+     "wt is set in both fixed and grid case[0] ('a')"),
+    # the old format: its own checks, then the new rules
+    ("cases: []\nengines: [{name: a, engine: bm}]\n", "'cases' must be a non-empty"),
     ("cases: [{name: a}]\nengines: [{name: b, engine: bm}]\n", "no opencv-bm entry"),
+    ("defaults: {}\ngrid: {case: [{name: a}]}\n", "mixes the new suite format with the old"),
 ])
 def test_bad_suites_refused_before_any_work(tmp_path, capsys, text, words):
     (tmp_path / "s.yaml").write_text(text)
@@ -418,10 +447,16 @@ def test_bad_suites_refused_before_any_work(tmp_path, capsys, text, words):
 
 
 def test_shipped_suites_load():
+    kinds = {}
     for name in bench.suite_names():
         suite = bench.load_suite(name)
-        assert len(suite["points"]) == len(suite["cases"]) * len(suite["engines"])
-        assert {"opencv-bm", "opencv-sgbm"} <= {e["engine"] for e in suite["engines"]}
+        kinds[name] = suite["kind"]
+        assert suite["config"]["kind"] == suite["kind"] and suite["repeats"] >= 1
+        if suite["kind"] == "engines":
+            assert len(suite["points"]) == len(suite["cases"]) * len(suite["engines"])
+            assert {"opencv-bm", "opencv-sgbm"} <= {e["engine"] for e in suite["engines"]}
+    assert kinds == {"small": "engines", "full": "engines", "stereo": "stereo",
+                     "render": "render", "path": "path", "sweep": "sweep"}
 
 
 def test_run_point_scores_each_material_class():

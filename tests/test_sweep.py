@@ -599,7 +599,7 @@ def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster
 
 
 def test_pool_executor_nested_with_keeps_one_pool():
-    """A caller that opens the pool (bench_sweep warms its workers) and run_sweep's own
+    """A caller that opens the pool (the sweep benchmark warms its workers) and run_sweep's own
     ``with`` share one pool, which the outermost ``with`` closes."""
 
     ex = executors.PoolExecutor(1)

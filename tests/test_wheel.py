@@ -23,9 +23,29 @@ def _run(argv, **kwargs):
     return done
 
 
+def _source_copy(dest: Path) -> Path:
+    """The checkout's files (what git tracks, else the tree without build outputs) copied to
+    ``dest``: a wheel built in place would pick up a stale build/ folder."""
+    import shutil
+
+    listed = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard"],
+                            capture_output=True, text=True)
+    if listed.returncode == 0 and listed.stdout.strip():
+        for name in listed.stdout.splitlines():
+            src = ROOT / name
+            if src.is_file():
+                (dest / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(src, dest / name)
+    else:
+        shutil.copytree(ROOT, dest, ignore=shutil.ignore_patterns(
+            ".venv", "build", "results", "*.egg-info", "__pycache__", ".git"))
+    return dest
+
+
 def test_an_installed_wheel_runs_bench_small_and_reproduce(tmp_path):
     dist = tmp_path / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", dist, ROOT],
+    source = _source_copy(tmp_path / "source")
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", dist, source],
          timeout=600)
     wheel = next(dist.glob("activestereo-*.whl"))
     venv = tmp_path / "venv"

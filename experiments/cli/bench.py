@@ -1,10 +1,12 @@
-"""`activestereo bench`: run a regression benchmark suite (accuracy and speed) to JSON."""
+"""`activestereo bench`: run a benchmark suite of any kind (engines, stereo, render, path, sweep)
+to one results JSON schema."""
 
 from __future__ import annotations
 
 import sys
 
-HELP = "run a benchmark suite: render, match with every engine, score and time (JSON results)"
+HELP = ("run a benchmark suite (engines, stereo, render, path or sweep): time it against its "
+        "references, score what it measures (JSON results)")
 
 
 def add_arguments(parser):
@@ -12,7 +14,8 @@ def add_arguments(parser):
 
     parser.add_argument("suite", nargs="?", default=None,
                         help=f"a shipped suite ({', '.join(suite_names())}) or a suite YAML "
-                             "file (format: docs/benchmarks.md)")
+                             "file (a point file with kind, repeats and settings: "
+                             "docs/benchmarks.md)")
     parser.add_argument("--json", default=None, metavar="FILE",
                         help="the results JSON to write (atomically); compare two with "
                              "activestereo compare")
@@ -22,7 +25,7 @@ def add_arguments(parser):
                         help="append this run's headline numbers to a JSONL history and plot "
                              "it over the commits (FILE.png beside it)")
     parser.add_argument("--list", action="store_true",
-                        help="list the shipped suites and exit")
+                        help="list the shipped suites with their kind and exit")
     parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -35,10 +38,12 @@ def run(args) -> int:
     from sim.io import atomic_write_text, write_json
 
     if args.list:
+        from experiments.harness.benchmarks import kind_module
+
         for name in bench.suite_names():
             suite = bench.load_suite(name)
-            print(f"{name}: {len(suite['cases'])} cases x {len(suite['engines'])} engines, "
-                  f"{suite['repeats']} timed runs each; {suite['description'].strip()}")
+            what = kind_module(suite["kind"]).describe(suite)
+            print(f"{name} (kind {suite['kind']}): {what}; {suite['description'].strip()}")
         return 0
     if args.suite is None:
         raise ValueError("pass a suite: one of " + ", ".join(bench.suite_names())

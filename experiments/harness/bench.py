@@ -1,48 +1,55 @@
-"""Regression benchmark suites: render a fixed set of cases, run every engine on each, score
-it with the harness's metrics and time it, with OpenCV's StereoBM / StereoSGBM timed in the
-same run as the speed reference.
+"""Benchmark suites (``activestereo bench``): load a suite, run it by its kind, and record the
+results in one schema for every kind, with their provenance; history files and summaries.
 
-A suite is a YAML file (shipped ones in ``experiments/benchmarks/suites/``)::
+A suite is a point file (:mod:`experiments.harness.pointfile`; shipped ones in
+``experiments/benchmarks/suites/``) with three more keys::
 
     name: small
     description: ...
-    repeats: 5                 # timed runs per (case, engine), interleaved over the engines
-    defaults: {scale: 0.5}     # point parameters (experiments.harness.point.PARAMETERS) for all
-    cases:                     # what is rendered: scene, patterns, rig, sensor
-      - {name: wall-snb, scene: wall, pattern: snb}
-    engines:                   # how it is matched: engine, window, cost, options
-      - {name: spacetime-5x3, engine: spacetime, window: [5, 3]}
-      - {name: opencv-sgbm, engine: opencv-sgbm}
+    kind: engines              # engines (default), stereo, render, path or sweep
+    repeats: 5                 # timed runs (default: the kind's)
+    settings: {}               # the kind's own settings (sizes, rounds, ...)
+    fixed: {scale: 0.5}        # point parameters of every point
+    grid:
+      case:                    # a bundle axis: what is rendered
+        - {name: wall-snb, scene: wall, pattern: snb}
+      engine:                  # a bundle axis: how it is matched
+        - {name: spacetime-5x3, engine: spacetime, window: [5, 3]}
+        - {name: opencv-bm, engine: opencv-bm, window: [5, 5]}
+        - {name: opencv-sgbm, engine: opencv-sgbm, window: [5, 5]}
 
-Each engine matches a case with the case's parameters under its own (a spatial engine matches
-frame 0 of a capture of one frame); engines whose points render alike share one capture
-(through the render cache). Times exclude the first call (numba compile or cache load), which
-runs on the top rows of the images.
+Each kind (:mod:`experiments.harness.benchmarks`) checks its points and settings when the
+suite is loaded, before any work, and runs it; this module builds the record. The old suite
+format (``defaults``, ``cases``, ``engines``) is read until 0.3.0, with a note.
 """
 
 from __future__ import annotations
 
 import os
 import platform
-import statistics
 import subprocess
+import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
 
 from experiments import BENCHMARKS
-from experiments.evaluation import regions
-from experiments.harness import parameters
-from experiments.harness import point as runner
+from experiments.harness import pointfile
+from experiments.harness.benchmarks import KINDS, check_settings, kind_module
 from sim.io import JsonLog
 
-__all__ = ["SUITES_DIR", "FORMAT", "suite_path", "load_suite", "run_suite", "append_history",
-           "plot_history"]
+__all__ = ["SUITES_DIR", "FORMAT", "KINDS", "suite_path", "suite_names", "load_suite",
+           "run_suite", "build_record", "append_history", "plot_history", "summary_markdown"]
 
 SUITES_DIR = BENCHMARKS / "suites"
-FORMAT = 1  # of the results JSON
-REFERENCES = ("opencv-bm", "opencv-sgbm")  # engine names timed as the speed reference
-SUITE_KEYS = ("name", "description", "repeats", "defaults", "cases", "engines")
+FORMAT = 2  # of the results JSON (1: the engines records of before the kinds)
+REFERENCES = ("opencv-bm", "opencv-sgbm")  # the engines kind's speed references
+#: the keys of the old suite format (read until 0.3.0)
+OLD_SUITE_KEYS = ("name", "description", "repeats", "defaults", "cases", "engines")
+#: the keys every record has; a kind's extras may not reuse them
+RECORD_KEYS = ("format", "suite", "kind", "description", "source", "package", "git_commit",
+               "machine", "mitsuba", "mitsuba_variant", "repeats", "references", "config",
+               "timing_definition", "results", "elapsed_s")
 
 
 def suite_names() -> list[str]:
@@ -80,61 +87,64 @@ def _named_list(path: Path, suite: Mapping, key: str) -> list[dict]:
     return [dict(item) for item in items]
 
 
-def load_suite(name_or_path: str) -> dict:
-    """The suite, checked: every (case, engine) point is validated
-    (:func:`experiments.harness.point.check_point`) before any work. Returns ``{"name",
-    "description", "repeats", "defaults", "cases", "engines", "source", "points": {(case,
-    engine): checked point}}``; ValueError with one line naming the file and entry."""
-    from scenes.yaml_loader import parse_yaml
-
-    path = suite_path(name_or_path)
-    try:
-        suite = parse_yaml(path.read_text(), str(path))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the suite: {exc.strerror or exc}") from None
-    if not isinstance(suite, Mapping):
-        raise ValueError(f"{path}: a suite is a mapping with {', '.join(SUITE_KEYS)}")
-    unknown = [k for k in suite if k not in SUITE_KEYS]
+def _from_old_format(path: Path, data: Mapping) -> dict:
+    """The point file of an old-format suite (defaults, cases, engines), with its note on
+    stderr; ValueError (one line) for one that mixes the formats or is malformed."""
+    mixed = [k for k in data if k in ("fixed", "grid", "points", "kind", "settings")]
+    if mixed:
+        raise ValueError(f"{path}: {mixed[0]} with defaults/cases/engines mixes the new suite "
+                         "format with the old one; write fixed and grid: {case: [...], "
+                         "engine: [...]}")
+    unknown = [k for k in data if k not in OLD_SUITE_KEYS]
     if unknown:
-        raise ValueError(f"{path}: unknown key {unknown[0]!r}; a suite has "
-                         f"{', '.join(SUITE_KEYS)}")
-    repeats = suite.get("repeats", 5)
-    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
-        raise ValueError(f"{path}: repeats must be an integer >= 1, got {repeats!r}")
-    defaults = suite.get("defaults") or {}
+        raise ValueError(f"{path}: unknown key {unknown[0]!r}; a suite of the old format has "
+                         f"{', '.join(OLD_SUITE_KEYS)} (the new one: "
+                         f"{', '.join(pointfile.SUITE_KEYS)})")
+    print(f"note: {path}: defaults/cases/engines is the old suite format; write fixed and "
+          "grid: {case: [...], engine: [...]} (read until 0.3.0)", file=sys.stderr)
+    defaults = data.get("defaults") or {}
     if not isinstance(defaults, Mapping):
         raise ValueError(f"{path}: defaults must be a mapping of point parameters")
-    cases = _named_list(path, suite, "cases")
-    engines = _named_list(path, suite, "engines")
-    points = {}
-    for case in cases:
-        for engine in engines:
-            where = f"{path}: case {case['name']!r}, engine {engine['name']!r}"
-            try:
-                points[case["name"], engine["name"]] = _engine_point(defaults, case, engine)
-            except ValueError as exc:
-                raise ValueError(f"{where}: {exc}") from None
-    for ref in REFERENCES:
-        if not any(e.get("engine") == ref for e in engines):
-            raise ValueError(f"{path}: engines: no {ref} entry; add {{name: {ref}, engine: {ref}, "
-                             f"window: [5, 5]}}: OpenCV is timed in every run as the speed "
-                             "reference")
-    return {"name": str(suite.get("name", path.stem)), "description": suite.get("description", ""),
-            "repeats": repeats, "defaults": dict(defaults), "cases": cases, "engines": engines,
-            "source": str(path), "points": points}
+    out = {k: data[k] for k in ("name", "description", "repeats") if k in data}
+    out.update(kind="engines", fixed=dict(defaults),
+               grid={"case": _named_list(path, data, "cases"),
+                     "engine": _named_list(path, data, "engines")})
+    return out
 
 
-def _params(entry: Mapping) -> dict:
-    return {k: v for k, v in entry.items() if k != "name"}
-
-
-def _engine_point(defaults: Mapping, case: Mapping, engine: Mapping) -> dict:
-    """The checked point of ``engine`` on ``case``: a spatial engine matches one frame."""
-    merged = {**defaults, **_params(case), **_params(engine)}
-    spacetime, _ = parameters._engine_record(merged.get("engine", "spacetime"))
-    if spacetime is False and "wt" not in _params(engine):
-        merged["wt"] = 1
-    return parameters.check_point(merged)
+def load_suite(name_or_path: str) -> dict:
+    """The suite, checked by its kind before any work: every point validated (for the
+    engines kind each (case, engine) by :func:`experiments.harness.point.check_point`), the
+    settings filled in. Returns ``{"name", "description", "kind", "repeats", "settings",
+    "source", "config" (the suite as read, for the record), "point_file" (the
+    :class:`~experiments.harness.pointfile.SweepConfig`), ...}`` plus the kind's own entries
+    (engines: ``cases``, ``engines`` and ``points`` {(case, engine): checked point});
+    ValueError with one line naming the file and the entry."""
+    path = suite_path(name_or_path)
+    source = str(path)
+    try:
+        data, sha256 = pointfile.read_point_file(path, source, "a suite YAML file")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the suite: {exc.strerror or exc}") from None
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{path}: a suite is a mapping with {', '.join(pointfile.SUITE_KEYS)}")
+    old = any(k in data for k in ("defaults", "cases", "engines"))
+    if old:
+        data = _from_old_format(path, data)
+    config = pointfile.parse_suite(data, source, sha256, default_name=path.stem,
+                                   overrides=old)
+    if config.kind not in KINDS:
+        raise ValueError(f"{path}: kind: unknown kind {config.kind!r}; a suite's kind is one "
+                         f"of {', '.join(KINDS)}")
+    module = kind_module(config.kind)
+    settings = check_settings(source, config.kind, config.settings or {}, module.SETTINGS)
+    repeats = config.repeats or module.DEFAULT_REPEATS
+    suite = {"name": config.name, "description": config.description, "kind": config.kind,
+             "repeats": repeats, "settings": settings, "source": source,
+             "config": {**config.to_dict(), "repeats": repeats, "settings": settings},
+             "point_file": config}
+    suite.update(module.prepare(config, suite))
+    return suite
 
 
 def git_commit(root: Path | None = None) -> str | None:
@@ -173,73 +183,38 @@ def _package_version() -> str:
 
 
 def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -> dict:
-    """Run every (case, engine) of the checked ``suite`` (:func:`load_suite`). Returns the
-    results record (JSON-able): provenance, ``results`` (one per case and engine: params,
-    metrics per region, timing in ms with min / median / all runs, hypotheses per second and
-    the ratios of the median and of the minimum time to each OpenCV reference's on the same
-    case)."""
-    from sim import backend
-
+    """Run the checked ``suite`` (:func:`load_suite`) by its kind and return the results
+    record (:func:`build_record`)."""
+    module = kind_module(suite.get("kind", "engines"))
     t_start = time.perf_counter()
-    results = []
-    engines = [e["name"] for e in suite["engines"]]
-    for ci, case in enumerate(suite["cases"]):
-        points = {e: suite["points"][case["name"], e] for e in engines}
-        captures, render_s = {}, 0.0  # engines whose points render alike share one capture
-        for e in engines:
-            key = runner.render_key(points[e])
-            if key not in captures:
-                t0 = time.perf_counter()
-                captures[key] = runner.render_point(points[e], cache=cache)[2]
-                render_s += time.perf_counter() - t0
-        capture_of = {e: captures[runner.render_key(points[e])] for e in engines}
-        if progress:
-            shape = next(iter(captures.values())).shape
-            log(f"[bench] case {ci + 1}/{len(suite['cases'])} {case['name']}: rendered "
-                f"{len(captures)} capture(s) {shape[1]}x{shape[0]} in {render_s:.1f} s")
-        maps, times = {}, {e: [] for e in engines}
-        for e in engines:  # the first call compiles (numba) or loads caches: not timed
-            cap = capture_of[e]
-            runner.match_point(points[e], cap, rows=min(cap.shape[0], runner.WARM_UP_ROWS))
-        for _ in range(suite["repeats"]):  # rounds interleave the engines
-            for e in engines:
-                t = time.perf_counter()
-                maps[e] = runner.match_point(points[e], capture_of[e])
-                times[e].append((time.perf_counter() - t) / len(maps[e]))
-        medians = {e: statistics.median(times[e]) for e in engines}
-        minima = {e: min(times[e]) for e in engines}
-        # each reference engine's first entry (the suite may name it as it likes)
-        ref_entry = {r: next(e for e in engines if points[e]["engine"] == r) for r in REFERENCES}
-        for e in engines:
-            p, capture = points[e], capture_of[e]
-            h, w = capture.shape
-            n_disp = p["max_disp"] or capture.rig.ndisp
-            timing = {"ms_median": 1e3 * medians[e], "ms_min": 1e3 * min(times[e]),
-                      "ms_all": [1e3 * t for t in times[e]],
-                      "hypotheses_per_s": w * h * n_disp * p["wt"] / medians[e],
-                      "ratio_to": {r: medians[e] / medians[ref_entry[r]] for r in REFERENCES},
-                      "ratio_min_to": {r: minima[e] / minima[ref_entry[r]] for r in REFERENCES}}
-            results.append({"case": case["name"], "engine": e, "params": p,
-                            "metrics": regions.score_maps(capture, maps[e], p["wt"]),
-                            "frames": sorted(maps[e]), "timing": timing})
-            if progress:
-                nonocc = results[-1]["metrics"]["nonocc"]
-                log(f"[bench]   {e}: correct {100 * nonocc['correct']:.1f} %, bad-1 "
-                    f"{100 * nonocc['bad_1_0']:.1f} %, coverage {100 * nonocc['coverage']:.1f} "
-                    f"%, {timing['ms_median']:.1f} ms")
+    results = module.run(suite, cache=cache, progress=progress, log=log)
+    return build_record(suite, results, elapsed_s=time.perf_counter() - t_start)
+
+
+def build_record(suite: Mapping, results, *, elapsed_s: float | None) -> dict:
+    """The results record (JSON-able) of ``suite``'s ``results`` (a kind's
+    :class:`~experiments.harness.benchmarks.Results`): format, the suite, its kind,
+    provenance (package, commit, machine, Mitsuba), repeats, the references the ratios are
+    taken to, the suite as read (``config``), the timing definition, the results (one per
+    (case, engine): params, timing, metrics where the kind measures them, the kind's
+    extras), the elapsed time and the kind's top-level extras."""
     import mitsuba
 
+    from sim import backend
+
+    module = kind_module(suite.get("kind", "engines"))
+    extras = dict(getattr(results, "extras", {}))
+    clash = [k for k in extras if k in RECORD_KEYS]
+    if clash:
+        raise AssertionError(f"kind {suite['kind']}: extra {clash[0]!r} is a record key")
     return {
-        "format": FORMAT, "suite": suite["name"], "description": suite["description"],
-        "source": suite["source"], "package": _package_version(), "git_commit": git_commit(),
-        "machine": machine(), "mitsuba": mitsuba.__version__, "mitsuba_variant": backend.variant(),
-        "repeats": suite["repeats"], "references": list(REFERENCES),
-        "suite_config": {k: suite[k] for k in ("defaults", "cases", "engines")},
-        "timing_definition": "ms per disparity map: the median / min over the repeats of one "
-                             "engine's matching of a case, divided by the maps it makes; runs "
-                             "interleave the engines; the first (compiling) call is excluded; "
-                             "hypotheses = W * H * disparities * frames per window",
-        "results": results, "elapsed_s": time.perf_counter() - t_start,
+        "format": FORMAT, "suite": suite["name"], "kind": suite.get("kind", "engines"),
+        "description": suite["description"], "source": suite["source"],
+        "package": _package_version(), "git_commit": git_commit(), "machine": machine(),
+        "mitsuba": mitsuba.__version__, "mitsuba_variant": backend.variant(),
+        "repeats": suite["repeats"], "references": list(module.references(suite)),
+        "config": suite.get("config"), "timing_definition": module.TIMING_DEFINITION,
+        "results": list(results), "elapsed_s": elapsed_s, **extras,
     }
 
 
@@ -248,16 +223,18 @@ def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -
 # --------------------------------------------------------------------------------------------
 
 def history_entry(record: Mapping) -> dict:
-    """One line of a history file: provenance and the headline numbers (nonocc correct %,
-    bad-1 %, median ms) of each (case, engine)."""
+    """One line of a history file: provenance and the headline numbers of each (case,
+    engine): median ms, and where it has them the nonocc ``correct`` and ``bad_1_0``."""
     entry = {k: record.get(k) for k in ("suite", "package", "git_commit", "mitsuba_variant")}
+    entry["kind"] = record.get("kind", "engines")
     entry["cores"] = record.get("machine", {}).get("cores")
     entry["time"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    entry["results"] = {
-        f"{r['case']}/{r['engine']}": {"correct": r["metrics"]["nonocc"]["correct"],
-                                       "bad_1_0": r["metrics"]["nonocc"]["bad_1_0"],
-                                       "ms_median": r["timing"]["ms_median"]}
-        for r in record["results"]}
+    entry["results"] = {}
+    for r in record["results"]:
+        nonocc = (r.get("metrics") or {}).get("nonocc") or {}
+        line = {k: nonocc[k] for k in ("correct", "bad_1_0") if k in nonocc}
+        line["ms_median"] = r["timing"]["ms_median"]
+        entry["results"][f"{r['case']}/{r['engine']}"] = line
     return entry
 
 
@@ -276,10 +253,11 @@ def append_history(path: str | os.PathLike, record: Mapping) -> Path:
     return log.path
 
 
-def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str = "correct"
+def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str | None = None
                  ) -> Path:
     """Plot ``metric`` of every (case, engine) over the runs of a history file (x: run, with
-    its short commit) to the PNG ``out``."""
+    its short commit) to the PNG ``out``; default ``correct`` where the runs have it (the
+    engines kind), else ``ms_median``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -290,6 +268,9 @@ def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str = 
     entries = history_log(path).load()
     if not entries:
         raise ValueError(f"{path}: no run recorded yet")
+    if metric is None:
+        metric = "correct" if any("correct" in v for v in entries[-1]["results"].values()) \
+            else "ms_median"
     names = sorted({n for e in entries for n in e["results"]})
     fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(entries) + 4), 4.5),
                            constrained_layout=True)
@@ -303,7 +284,7 @@ def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str = 
                        ha="right")
     ax.set_xlabel("run (commit)")
     ax.set_ylabel({"correct": "correct (% within 1 px)", "bad_1_0": "bad-1 (% of estimates)",
-                   "ms_median": "ms per map (median)"}.get(metric, metric))
+                   "ms_median": "ms (median)"}.get(metric, metric))
     ax.set_title(f"suite {entries[-1].get('suite')}: {metric} over {len(entries)} runs")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
@@ -311,16 +292,13 @@ def plot_history(path: str | os.PathLike, out: str | os.PathLike, metric: str = 
 
 
 def summary_markdown(record: Mapping) -> str:
-    """A Markdown table of a results record: one row per (case, engine)."""
-    lines = [f"Suite `{record['suite']}` ({record.get('git_commit') or 'no commit'}, "
-             f"{record['machine']['cores']} cores, {record['mitsuba_variant']})", "",
-             "| case | engine | correct % | bad-1 % | coverage % | rms px | ms/map | x SGBM |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
-    for r in record["results"]:
-        m, t = r["metrics"]["nonocc"], r["timing"]
-        ratio = t["ratio_to"].get("opencv-sgbm")
-        lines.append(f"| {r['case']} | {r['engine']} | {100 * m['correct']:.2f} | "
-                     f"{100 * m['bad_1_0']:.2f} | {100 * m['coverage']:.2f} | {m['rms']:.3f} | "
-                     f"{t['ms_median']:.2f} | {'-' if ratio is None else f'{ratio:.2f}'} |")
+    """A Markdown summary of a results record of any kind: a line of provenance, then the
+    kind's table (engines: one row per (case, engine))."""
+    kind = record.get("kind", "engines")
+    machine_ = record.get("machine") or {}
+    cores = machine_.get("cores", machine_.get("cpus", "?"))
+    lines = [f"Suite `{record['suite']}`" + ("" if kind == "engines" else f" (kind {kind})")
+             + f" ({record.get('git_commit') or 'no commit'}, {cores} cores, "
+             f"{record.get('mitsuba_variant') or 'no variant recorded'})", ""]
+    lines += kind_module(kind).summary(record)
     return "\n".join(lines) + "\n"
-

@@ -1,12 +1,15 @@
-"""Compare two benchmark results (``activestereo bench`` JSON): every change, and whether
-any is a regression beyond its tolerance.
+"""Compare two benchmark results (``activestereo bench`` JSON, of any kind): every change,
+and whether any is a regression beyond its tolerance.
 
 Accuracy metrics are compared per (case, engine, region) against absolute tolerances (a rate
-as a fraction, an error in px); speed as the ratio of an engine's minimum time to OpenCV's on
-the same case (``timing.ratio_min_to``; ``statistic: median`` for ``ratio_to``), against a
-looser relative tolerance, and only when both
-runs come from machines with the same number of cores (other machines: shown, never a
-failure). A (case, engine) of the baseline missing from the new run is a regression.
+as a fraction, an error in px), where both records have them (by default every region of the
+baseline's entry); speed as the ratio of an entry's minimum time to a reference's in the same
+run (``timing.ratio_min_to``; ``statistic: median`` for ``ratio_to``; the references: the
+tolerances' ``speed.references``, by default the baseline record's own ``references``),
+against a looser relative tolerance, and only when both runs come from machines with the
+same number of cores (other machines: shown, never a failure). A (case, engine) of the
+baseline missing from the new run is a regression. Records of format 1 (the engines kind
+before the other kinds) are read as engines records.
 """
 
 from __future__ import annotations
@@ -26,10 +29,12 @@ DEFAULT_TOLERANCES = {
     # absolute, in each metric's unit (experiments.evaluation.registry): fractions (0.005 =
     # half a percentage point), px, metres
     "accuracy": default_tolerances(),
-    "regions": ["nonocc", "all", "moving", "sideways"],
+    # None: every region of the baseline's entry
+    "regions": None,
     # relative: the new ratio to the reference may be up to this fraction larger
-    # the ratio of the minimum times: a busy machine slows single runs, rarely all of them
-    "speed": {"ratio": 0.5, "references": ["opencv-sgbm"], "statistic": "min"},
+    # the ratio of the minimum times: a busy machine slows single runs, rarely all of them;
+    # references None: the baseline record's own (its "references")
+    "speed": {"ratio": 0.5, "references": None, "statistic": "min"},
 }
 
 
@@ -54,7 +59,9 @@ class Change:
 
 
 def load_results(path: str | Path) -> dict:
-    """A bench results JSON, checked to have ``results`` with case / engine / metrics."""
+    """A bench results JSON of any kind and format, checked to have ``results`` with case /
+    engine entries (``metrics``, where present, {region: {metric: value}}); a record without
+    ``kind`` (format 1) is an engines record."""
     import json
 
     path = Path(path)
@@ -67,13 +74,14 @@ def load_results(path: str | Path) -> dict:
                          "bench") from None
     results = record.get("results") if isinstance(record, dict) else None
     if not isinstance(results, list) or not all(
-            isinstance(r, dict) and {"case", "engine", "metrics"} <= set(r)
-            and isinstance(r["metrics"], dict)
-            and all(isinstance(m, dict) for m in r["metrics"].values())
+            isinstance(r, dict) and {"case", "engine"} <= set(r)
+            and isinstance(r.get("metrics", {}), dict)
+            and all(isinstance(m, dict) for m in r.get("metrics", {}).values())
             and isinstance(r.get("timing", {}), dict) for r in results) \
             or not isinstance(record.get("machine", {}), dict):
-        raise ValueError(f"{path}: not a bench result (no 'results' list of case / engine / "
-                         "metrics entries); pass a file written by activestereo bench")
+        raise ValueError(f"{path}: not a bench result (no 'results' list of case / engine "
+                         "entries); pass a file written by activestereo bench")
+    record.setdefault("kind", "engines")
     return record
 
 
@@ -81,7 +89,7 @@ def load_tolerances(path: str | Path | None) -> dict:
     """:data:`DEFAULT_TOLERANCES` updated by the YAML or JSON file ``path`` (its
     ``accuracy`` / ``speed`` mappings merge into the defaults; ``regions`` replaces them)."""
     tol = {"accuracy": dict(DEFAULT_TOLERANCES["accuracy"]),
-           "regions": list(DEFAULT_TOLERANCES["regions"]),
+           "regions": DEFAULT_TOLERANCES["regions"],
            "speed": dict(DEFAULT_TOLERANCES["speed"])}
     if path is None:
         return tol
@@ -160,10 +168,23 @@ def _accuracy(case, engine, region, metric, base, new, tol) -> Change:
     return Change(case, engine, region, metric, b, n, tol, "accuracy", verdict)
 
 
+def references_of(base: Mapping, tolerances: Mapping) -> list[str]:
+    """The references speed is compared to: the tolerances' ``speed.references``, else the
+    baseline record's ``references`` (format 1 records name both OpenCV engines)."""
+    named = tolerances["speed"].get("references")
+    return list(named) if named else list(base.get("references") or ["opencv-sgbm"])
+
+
 def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> list[Change]:
-    """Every compared number of ``new`` against ``base`` (records of :func:`load_results`),
-    in the baseline's order, then what only the new run has."""
+    """Every compared number of ``new`` against ``base`` (records of :func:`load_results`,
+    of one kind), in the baseline's order, then what only the new run has; ValueError for
+    records of two kinds."""
     tol = tolerances or load_tolerances(None)
+    kinds = (new.get("kind", "engines"), base.get("kind", "engines"))
+    if kinds[0] != kinds[1]:
+        raise ValueError(f"the new record is of kind {kinds[0]}, the baseline of kind "
+                         f"{kinds[1]}; compare two records of one kind")
+    references = references_of(base, tol)
     new_by = {(r["case"], r["engine"]): r for r in new["results"]}
     base_keys = {(r["case"], r["engine"]) for r in base["results"]}
     same_machine = (new.get("machine", {}).get("cores") == base.get("machine", {}).get("cores"))
@@ -174,19 +195,21 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
         if n is None:
             changes.append(Change(*key, "-", "-", None, None, None, "accuracy", "missing"))
             continue
-        for region in tol["regions"]:
-            if region not in b["metrics"]:
+        b_metrics, n_metrics = b.get("metrics") or {}, n.get("metrics") or {}
+        regions = list(b_metrics) if tol["regions"] is None else tol["regions"]
+        for region in regions:
+            if region not in b_metrics:
                 continue
-            if region not in n["metrics"]:
+            if region not in n_metrics:
                 changes.append(Change(*key, region, "-", None, None, None, "accuracy",
                                       "missing"))
                 continue
             for metric, t in tol["accuracy"].items():
-                if metric in b["metrics"][region]:
-                    changes.append(_accuracy(*key, region, metric, b["metrics"][region][metric],
-                                             n["metrics"][region].get(metric), t))
+                if metric in b_metrics[region]:
+                    changes.append(_accuracy(*key, region, metric, b_metrics[region][metric],
+                                             n_metrics[region].get(metric), t))
         field = "ratio_min_to" if tol["speed"].get("statistic", "min") == "min" else "ratio_to"
-        for ref in tol["speed"]["references"]:
+        for ref in references:
             br = b.get("timing", {}).get(field, {}).get(ref)
             nr = n.get("timing", {}).get(field, {}).get(ref)
             if br is None or nr is None or b.get("params", {}).get("engine", b["engine"]) == ref:

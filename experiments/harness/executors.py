@@ -65,8 +65,11 @@ def error_row(point: Point, message: str, seconds: float | None = None) -> dict:
     """The row of a point that failed: its key, parameters, ``status: "error"`` and the
     one-line ``error``."""
     timing = {} if seconds is None else {"wall_s": seconds}
-    return {"key": point.key, "params": point.params, "status": "error", "error": message,
-            "timing": timing}
+    row = {"key": point.key, "params": point.params, "status": "error", "error": message,
+           "timing": timing}
+    if point.labels:
+        row["labels"] = dict(point.labels)
+    return row
 
 
 def execute_point(run: Callable[[dict], dict], point: Point, threads: int | None = None,
@@ -86,6 +89,8 @@ def execute_point(run: Callable[[dict], dict], point: Point, threads: int | None
     except Exception as exc:
         return error_row(point, _one_line(exc), time.perf_counter() - t0)
     row["key"] = point.key
+    if point.labels:  # the names of its bundles (pointfile)
+        row["labels"] = dict(point.labels)
     row.setdefault("params", point.params)
     row.setdefault("status", "ok")
     timing = dict(row.get("timing") or {})

@@ -1,0 +1,189 @@
+"""The kinds of benchmark suite that ``activestereo bench`` runs, one module each:
+
+- :mod:`.engines`: cases x engines rendered, matched, scored and timed against OpenCV;
+- :mod:`.stereo`: the engines against OpenCV on a synthetic textured pair, peak memory;
+- :mod:`.render`: our lookup renderer against Mitsuba (reload per pattern, parameter update);
+- :mod:`.path`: the path-traced term against Mitsuba's ``path`` integrator, noise in DN;
+- :mod:`.sweep`: points per minute of a sweep on 1 and 2 workers.
+
+Each module has ``DEFAULT_REPEATS``, ``SETTINGS`` (name -> :class:`Setting`),
+``TIMING_DEFINITION``, ``prepare(config, suite) -> dict`` (the checked points, before any
+work), ``references(suite) -> [names]``, ``describe(suite) -> str`` (for ``--list``),
+``run(suite, *, cache, progress, log) -> Results`` and ``summary(record) -> [Markdown
+lines]``. :mod:`experiments.harness.bench` loads suites, dispatches on their kind and builds
+the one result record.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import statistics
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+__all__ = ["KINDS", "kind_module", "Results", "Setting", "check_settings", "timing",
+           "case_name", "varying_keys", "fmt", "integer", "number", "boolean", "names",
+           "integers", "numbers_by_name"]
+
+KINDS = ("engines", "stereo", "render", "path", "sweep")
+
+
+def kind_module(kind: str):
+    """The module of the suite kind ``kind``; ValueError naming the kinds for another."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind {kind!r}; a suite's kind is one of {', '.join(KINDS)}")
+    return importlib.import_module(f"{__name__}.{kind}")
+
+
+class Results(list):
+    """A kind's result entries (a list), with ``extras``: the kind's own top-level fields of
+    the record (peak memory, the spp search, ...)."""
+
+    def __init__(self, entries: Sequence[dict] = (), extras: Mapping | None = None):
+        super().__init__(entries)
+        self.extras = dict(extras or {})
+
+
+# --------------------------------------------------------------------------------------------
+# settings
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Setting:
+    """One setting of a kind: its default, ``check(value) -> value`` (ValueError with what
+    it expects) and a line of help."""
+
+    default: object
+    check: Callable[[object], object]
+    help: str
+
+
+def integer(minimum: int = 1, optional: bool = False):
+    def check(v):
+        if v is None and optional:
+            return None
+        if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+            raise ValueError(f"expected an integer >= {minimum}" + (" or null" if optional
+                                                                    else ""))
+        return v
+    return check
+
+
+def number(minimum: float = 0.0, optional: bool = False, strict: bool = True):
+    def check(v):
+        if v is None and optional:
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or (v <= minimum if strict else v < minimum):
+            raise ValueError(f"expected a number {'>' if strict else '>='} {minimum:g}"
+                             + (" or null" if optional else ""))
+        return float(v)
+    return check
+
+
+def boolean(v):
+    if not isinstance(v, bool):
+        raise ValueError("expected true or false")
+    return v
+
+
+def names(choices: Sequence[str] | None = None, optional: bool = True):
+    def check(v):
+        if v is None and optional:
+            return None
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
+            raise ValueError("expected a list of names" + (" or null" if optional else ""))
+        if len(set(v)) != len(v):
+            raise ValueError("a name is listed twice")
+        if choices is not None:
+            for x in v:
+                if x not in choices:
+                    raise ValueError(f"unknown name {x!r}; known: {', '.join(choices)}")
+        return list(v)
+    return check
+
+
+def integers(minimum: int = 1):
+    def check(v):
+        if not isinstance(v, list) or not v or not all(
+                isinstance(x, int) and not isinstance(x, bool) and x >= minimum for x in v):
+            raise ValueError(f"expected a list of integers >= {minimum}")
+        if len(set(v)) != len(v):
+            raise ValueError("a value is listed twice")
+        return list(v)
+    return check
+
+
+def numbers_by_name(v):
+    if not isinstance(v, Mapping) or not all(
+            isinstance(k, str) and isinstance(x, (int, float)) and not isinstance(x, bool)
+            for k, x in v.items()):
+        raise ValueError("expected a mapping of name: number")
+    return {k: float(x) for k, x in v.items()}
+
+
+def check_settings(source: str, kind: str, given: Mapping, spec: Mapping[str, Setting]
+                   ) -> dict:
+    """``given`` checked against the kind's settings ``spec``, every default filled in;
+    ValueError with one line naming the file and the setting."""
+    unknown = [k for k in given if k not in spec]
+    if unknown:
+        known = ", ".join(spec) if spec else "none"
+        raise ValueError(f"{source}: settings: unknown setting {unknown[0]!r} of kind {kind}; "
+                         f"it has {known}")
+    out = {}
+    for name, s in spec.items():
+        value = given.get(name, s.default)
+        try:
+            out[name] = s.check(value)
+        except ValueError as exc:
+            raise ValueError(f"{source}: settings: {name}: {exc}, got {value!r} ({s.help})"
+                             ) from None
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# results
+# --------------------------------------------------------------------------------------------
+
+def timing(seconds: Sequence[float], references: Mapping[str, Sequence[float]], *,
+           hypotheses: float | None = None) -> dict:
+    """The ``timing`` of a result: ``ms_median``, ``ms_min``, ``ms_all`` (the runs
+    ``seconds``, in ms), ``hypotheses_per_s`` (``hypotheses`` / median, when given) and
+    ``ratio_to`` / ``ratio_min_to`` (this median / minimum over each reference's: the
+    ``references`` map a reference name to its runs in seconds)."""
+    med, low = statistics.median(seconds), min(seconds)
+    out = {"ms_median": 1e3 * med, "ms_min": 1e3 * low, "ms_all": [1e3 * t for t in seconds]}
+    if hypotheses is not None:
+        out["hypotheses_per_s"] = hypotheses / med
+    out["ratio_to"] = {r: med / statistics.median(v) for r, v in references.items()}
+    out["ratio_min_to"] = {r: low / min(v) for r, v in references.items()}
+    return out
+
+
+def case_name(labels: Mapping, raw: Mapping, varying: Sequence[str], default: str) -> str:
+    """A point's case: its ``case`` label, else its labels and the values of the
+    ``varying`` parameters joined by "-" ("table-snb"), else ``default``."""
+    if "case" in labels:
+        return labels["case"]
+    parts = [str(v) for v in labels.values()]
+    parts += [str(raw[k]) if not isinstance(raw[k], list) else "x".join(map(str, raw[k]))
+              for k in varying if k in raw]
+    return "-".join(parts) or default
+
+
+def varying_keys(config) -> list[str]:
+    """The parameters a point file's plain grid axes and listed points set."""
+    from experiments.harness.pointfile import Bundle
+
+    keys = [k for p in config.points for k in p]
+    keys += [k for g in config.grids for k, v in g.items() if not isinstance(v[0], Bundle)]
+    return list(dict.fromkeys(keys))
+
+
+def fmt(value, spec: str = ".2f", missing: str = "-") -> str:
+    """``value`` formatted, or ``missing`` for None / NaN."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return missing
+    return format(value, spec)
