@@ -6,7 +6,7 @@ A scene file is a mapping with ``objects`` (a non-empty list) and optional ``nam
 ``pose`` and ``motion``. Positions are metres in the left camera's OpenCV frame (x right, y down,
 z forward). Any problem raises :class:`SceneFileError` (a ValueError) with a one-line message
 naming the file, the key path (``objects[2].sphere.radius``) and what was expected.
-The full format is documented in the README ("Scene files").
+The full format is documented in docs/rendering.md ("Scene files").
 """
 
 from __future__ import annotations
@@ -265,7 +265,8 @@ def scene_from_spec(spec, *, source: str = "scene spec", base_dir=None,
         if oname in names:
             ctx.fail(f"{path}.name", f"expected a unique object name, {oname!r} is used twice")
         names.add(oname)
-        albedo = spec_number(ctx, obj.get("albedo", DEFAULT_ALBEDO), f"{path}.albedo", lo=0.0, hi=1.0)
+        albedo = spec_number(ctx, obj.get("albedo", DEFAULT_ALBEDO), f"{path}.albedo",
+                             lo=0.0, hi=1.0)
         material = None
         if "material" in obj:
             material, matte_albedo = spec_material(ctx, obj["material"], f"{path}.material", obj)

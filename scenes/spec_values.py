@@ -73,7 +73,8 @@ def spec_mapping(ctx: SpecContext, value, path: str, allowed, required=()) -> di
     if value is None and not path:
         ctx.fail(path, "the file is empty; expected a mapping with an 'objects' list")
     if not isinstance(value, dict):
-        ctx.fail(path, f"expected a mapping with keys {', '.join(allowed)}, got {short_repr(value)}")
+        ctx.fail(path, f"expected a mapping with keys {', '.join(allowed)}, "
+                       f"got {short_repr(value)}")
     for key in value:
         if not isinstance(key, str) or key not in allowed:
             ctx.fail(f"{path}.{key}" if path else str(key),
@@ -113,7 +114,8 @@ def spec_integer(ctx: SpecContext, value, path: str, lo: int, hi: int) -> int:
     return int(value)
 
 
-def spec_vector(ctx: SpecContext, value, path: str, n: int, *, positive=False, unit: str = "") -> np.ndarray:
+def spec_vector(ctx: SpecContext, value, path: str, n: int, *, positive=False,
+                unit: str = "") -> np.ndarray:
     kind = "positive numbers" if positive else "numbers"
     if not isinstance(value, (list, tuple)) or len(value) != n:
         ctx.fail(path, f"expected a list of {n} {kind}{f' ({unit})' if unit else ''}, "

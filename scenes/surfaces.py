@@ -102,7 +102,8 @@ def spec_texture(ctx: SpecContext, value, path: str, kept: float = 0.0) -> np.nd
                                          resolution=res)
 
 
-def spec_material(ctx: SpecContext, value, path: str, obj: dict) -> tuple[Material | None, float | None]:
+def spec_material(ctx: SpecContext, value, path: str,
+                  obj: dict) -> tuple[Material | None, float | None]:
     """(the object's Material, None for a matte one; the albedo a diffuse material sets) of
     the mapping (or bare type name) ``value`` at ``path``; ``obj`` is the object's mapping."""
     types = ", ".join(MATERIAL_TYPES)

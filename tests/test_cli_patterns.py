@@ -85,6 +85,7 @@ def test_stale_planes_removed(tmp_path):
     (["patterns", "snb", "--width", "300000", "--height", "300000"], "GiB"),
     (["patterns", "single-shot", "--planes", "3"], "--planes"),
     (["patterns", "random", "--k", "3"], "--k does not apply to random"),
+    (["patterns", "snb", "--seed", "3"], "--seed does not apply to snb (only to random"),
     (["patterns", "xor", "--n-stripes", "3"], "gray, random"),
     (["patterns", "gray", "--planes", "40"], "n_planes (--planes) of gray must be <= 22, got 40"),
     (["patterns", "gray", "--n-stripes", "100000000000"], "(--n-stripes) of gray must be <= "),

@@ -84,3 +84,24 @@ def test_the_key_follows_the_folders_content(rendered, tmp_path):
     assert point_key({"dataset": str(copy)}) != before
     # a render point's key does not change with the new parameters at their defaults
     assert point_key({"scene": "wall"}) == point_key({"scene": "wall", "start": 0})
+
+
+def test_a_middlebury_2014_folder_scores_like_the_folder_it_was_made_from(rendered, tmp_path):
+    """A Middlebury 2014 layout (im0/im1.png, disp0.pfm, calib.txt, no capture.json) made from
+    frame 0 of a render scores what the render's own folder scores for that frame."""
+    import shutil
+
+    _, folder = rendered["static"]
+    mb = tmp_path / "Table-perfect"
+    mb.mkdir()
+    shutil.copy(folder / "im0" / "0000.png", mb / "im0.png")
+    shutil.copy(folder / "im1" / "0000.png", mb / "im1.png")
+    shutil.copy(folder / "disp0GT.pfm", mb / "disp0.pfm")
+    shutil.copy(folder / "calib.txt", mb / "calib.txt")
+    ours = run_point({"dataset": str(folder), "engine": "bm"})
+    theirs = run_point({"dataset": str(mb), "engine": "bm"})
+    assert theirs["frames"] == [0]
+    _same_scores(ours["metrics"]["all"], theirs["metrics"]["all"])
+    (mb / "disp0.pfm").unlink()
+    with pytest.raises(FileNotFoundError, match="disp0.pfm in a Middlebury 2014 folder"):
+        run_point({"dataset": str(mb), "engine": "bm"})

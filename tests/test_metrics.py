@@ -43,6 +43,12 @@ def test_threshold_keys():
     assert [threshold_key(t) for t in (0.5, 1, 2.0, 4)] == ["0_5", "1_0", "2_0", "4_0"]
 
 
+def test_threshold_definitions_name_their_threshold():
+    from experiments.evaluation.registry import metric
+    assert metric("bad_1_0").definition.startswith("#(|e| > 1) / n_estimated (ETH3D)")
+    assert metric("totbad_0_5").definition.startswith("bad-all-0.5 + invalid")
+
+
 def test_missing_rule():
     est = np.array([[NAN, INF, -INF, 4.0, 4.01, -4.01, -1.0, 0.0]])
     # width 4: |d| > 4 is missing, |d| == 4 is not

@@ -36,7 +36,8 @@ SCALE, POSES = 0.5, 8
 @pytest.fixture(scope="module")
 def small():
     # sharp optics: the targets are those of an ideal lens (the default lenses' blur doubles the
-    # corner noise, and the calibration error then shows in the depth bands: README, pipeline)
+    # corner noise, and the calibration error then shows in the depth bands: docs/pipeline.md,
+    # "Lenses and views")
     return run_pipeline("slanted", Rig.verged_default(SCALE), n_poses=POSES, seed=0, optics=None)
 
 

@@ -158,7 +158,7 @@ def _list() -> int:
         what = i.teaches if i.available else f"not yet available (needs {i.needs}): {i.teaches}"
         print(f"{i.number:>3}  {i.title:<{width}}  {what}")
     print("run one: activestereo lab run N [--size test|class] [--out DIR]; as a notebook: "
-          "activestereo lab export N [--student] [--out FILE.ipynb]")
+          "activestereo lab export N [--student] --ipynb FILE")
     return 0
 
 

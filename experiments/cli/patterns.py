@@ -78,7 +78,7 @@ def build_patterns(args) -> PatternSet:
     given = {n: getattr(args, n) for n in by_name if getattr(args, n, None) is not None}
     flag = {n: uses[0][1].cli_flag for n, uses in by_name.items()}
     for n in given:
-        if n != "seed" and n not in family.parameter_names:
+        if n not in family.parameter_names:
             users = ", ".join(fam for fam, _ in by_name[n])
             raise ValueError(f"{flag[n]} does not apply to {family.name} (only to {users}); "
                              "leave it out")

@@ -96,6 +96,10 @@ def cli_markdown() -> str:
     for commands, old, new in READ_BY_THE_COMMAND:
         for command in commands:
             lines.append(f"| `{command}` | `{old}` | {new} |")
+    from experiments.harness.parameters import DEPRECATED_PARAMETERS
+
+    for old, new in DEPRECATED_PARAMETERS.items():
+        lines.append(f"| point files (`sweep`, `bench`) | `{old}:` | {new} |")
     lines.append("")
     return "\n".join(lines)
 

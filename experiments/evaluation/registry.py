@@ -140,7 +140,8 @@ class Metric:
 class ThresholdFamily:
     """Metrics with a threshold ``t`` px: key ``{prefix}_{threshold_key(t)}``, computed by
     ``compute(errors, t)``; ``region`` / ``summary`` / ``tolerance`` hold for the thresholds in
-    ``region_at`` / ``summary_at`` (None: every threshold asked for) / ``tolerance_at``."""
+    ``region_at`` / ``summary_at`` (None: every threshold asked for) / ``tolerance_at``;
+    ``{t}`` in ``definition`` stands for the threshold."""
 
     prefix: str
     label: str
@@ -159,7 +160,7 @@ class ThresholdFamily:
         tol = dict(self.tolerance_at).get(float(t))
         summary = self.summary_at is None or float(t) in self.summary_at
         return Metric(self.key(t), f"{self.label}-{t:g}", "fraction", self.better,
-                      self.definition.replace("T", f"{t:g}"),
+                      self.definition.replace("{t}", f"{t:g}"),
                       compute=lambda e, t=float(t): self.compute(e, t), tolerance=tol,
                       region=float(t) in self.region_at, summary=summary)
 
@@ -189,13 +190,13 @@ def _bad(e: PixelErrors, t: float) -> int:
 
 
 THRESHOLD_FAMILIES: dict[str, ThresholdFamily] = {f.prefix: f for f in (
-    ThresholdFamily("bad", "bad", -1, "#(|e| > T) / n_estimated (ETH3D); 1 when nothing is "
+    ThresholdFamily("bad", "bad", -1, "#(|e| > {t}) / n_estimated (ETH3D); 1 when nothing is "
                     "estimated", lambda e, t: e.share(_bad(e, t), "estimated", 1.0),
                     region_at=DEFAULT_THRESHOLDS, summary_at=None,
                     tolerance_at=((1.0, 0.005), (2.0, 0.005))),
-    ThresholdFamily("bad_all", "bad-all", -1, "#(|e| > T) / n_evaluated (Middlebury bad, holes "
+    ThresholdFamily("bad_all", "bad-all", -1, "#(|e| > {t}) / n_evaluated (Middlebury bad, holes "
                     "not counted)", lambda e, t: e.share(_bad(e, t), "evaluated", nan)),
-    ThresholdFamily("totbad", "totbad", -1, "bad_all_T + invalid (Middlebury totbad, holes "
+    ThresholdFamily("totbad", "totbad", -1, "bad-all-{t} + invalid (Middlebury totbad, holes "
                     "count as errors)",
                     lambda e, t: e.share(_bad(e, t) + e.n_missing, "evaluated", nan),
                     region_at=(1.0,)),

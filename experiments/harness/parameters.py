@@ -35,8 +35,9 @@ SPACETIME_DEFAULT_WT = 3
 
 PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("scene", "str", "wall", "built-in scene name or YAML scene file"),
-    Parameter("pattern", "str", "snb", "pattern family (activestereo patterns --list), "
-              "single-shot (the SNB in one image) or none (projector off)"),
+    Parameter("pattern", "str", "snb", "pattern family: one of activestereo patterns' "
+              "families (snb, gray, random, ...: its --help lists them), single-shot (the "
+              "SNB in one image) or none (projector off)"),
     Parameter("stripe_px", "int", None, "stripe width in projector px (default 4 at scale 1, "
               "scaled with the projector)", minimum=1),
     Parameter("band_px", "int", None, "single-shot band height in projector px (default 2 at "

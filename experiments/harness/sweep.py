@@ -18,10 +18,11 @@ any work.
 
 The rows go to ``DIR/rows.jsonl``, one strict-JSON object per line, appended, flushed and
 fsynced as each point finishes (in completion order); :func:`read_rows` returns them in the
-expansion order. A rerun skips the points whose key (:func:`experiments.harness.point.point_key`) has
-an ``ok`` row, drops a truncated last line left by a crash (that point runs again) and, unless
-``retry_failed=False``, runs the failed points again (their ``error`` rows are replaced). A row's
-content does not depend on the executor or the order of completion, except under ``timing``.
+expansion order. A rerun skips the points whose key
+(:func:`experiments.harness.parameters.point_key`) has an ``ok`` row, drops a truncated last
+line left by a crash (that point runs again) and, unless ``retry_failed=False``, runs the
+failed points again (their ``error`` rows are replaced). A row's content does not depend on
+the executor or the order of completion, except under ``timing``.
 ``DIR/sweep.json`` records the config, the point keys in order, the counts, the elapsed time,
 the points per minute and the machine.
 """

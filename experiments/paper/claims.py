@@ -13,8 +13,9 @@ from experiments.paper.tables import format_number
 
 __all__ = ["claims_markdown"]
 
-# Thresholds of the claims, fixed before any run (see README "Claims"). "Correct" is the share
-# of evaluated pixels with an estimate within 1 px, i.e. 1 - Middlebury's totbad at 1.0 px.
+# Thresholds of the claims, fixed before any run (docs/paper.md, "The claims, decided by the
+# numbers"). "Correct" is the share of evaluated pixels with an estimate within 1 px, i.e.
+# 1 - Middlebury's totbad at 1.0 px.
 FAIL_CORRECT = 0.5          # a pattern "fails": fewer than half the evaluated pixels correct
 
 

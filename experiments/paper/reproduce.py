@@ -308,7 +308,7 @@ def write_pairs_file(out: Path, static: dict, dynamic: dict, fig1: dict | None) 
     so ``activestereo eval --pairs out/pairs.txt`` rescores them (docs/evaluation.md)."""
     from sim.io import atomic_write_text
 
-    lines = ["# activestereo eval --pairs pairs.txt --mask nonocc: each dataset, then its maps"]
+    lines = ["# activestereo eval --pairs pairs.txt --region nonocc: each dataset, then its maps"]
     for kind, cells in (("static", static), ("dynamic", dynamic)):
         for family in cells:
             maps = (f"maps/static/{family}_wt*.pfm" if kind == "static"

@@ -2,7 +2,7 @@ name: claims
 description: >-
   Where do the paper's claims hold? Table I (SNB, RAND, GRAY at w_t = 1..7, static and
   dynamic) at every stripe width (projector px) and camera scale; experiments.paper.analyses
-  decides each claim per (stripe_px, scale) with the thresholds of experiments/paper/report.py.
+  decides each claim per (stripe_px, scale) with the thresholds of experiments/paper/claims.py.
   Static: the first w_t frames of one 7-frame capture of `table` (as reproduce). Dynamic:
   `table-moving`, 13 frames, frames 6..12 scored, pooled (as reproduce); the moving region is
   where the GT changes within 7 frames.

@@ -5,7 +5,7 @@ description: >-
   and projector (the default lenses: cameras f/4, projector f/2, both focused at 1.5 m) and
   each pair of a projector PSF (Gaussian sigma, projector px; 1 projector px is 0.625 camera
   px) and a camera PSF (camera px); experiments.paper.analyses decides each claim per
-  (projector_psf, camera_psf) with the thresholds of experiments/paper/report.py. Sharp optics are
+  (projector_psf, camera_psf) with the thresholds of experiments/paper/claims.py. Sharp optics are
   the scale-1, stripe-4 group of claims.yaml.
 fixed:
   optics: thin-lens

@@ -38,6 +38,8 @@ from sim.dataset.names import (
     LEFT_FRAMES,
     MASK_LEFT,
     MASK_LEFT_FRAMES,
+    MIDDLEBURY_DISP_LEFT,
+    MIDDLEBURY_DISP_RIGHT,
 )
 from sim.dataset.reader import _frame_files, _read_disp, _read_mask, load_dataset, verify_dataset
 
@@ -47,9 +49,6 @@ LAYOUT_MIDDLEBURY2014 = "middlebury2014"
 LAYOUT_KITTI = "kitti"
 LAYOUTS = (LAYOUT_OURS, LAYOUT_MIDDEVAL3, LAYOUT_MIDDLEBURY2014, LAYOUT_KITTI)
 
-#: Middlebury 2014 full datasets name their GT without "GT"
-MIDDLEBURY_DISP_LEFT = "disp0.pfm"
-MIDDLEBURY_DISP_RIGHT = "disp1.pfm"
 
 #: KITTI disparity PNGs: uint16 = round(d * 256), 0 = no value (the devkits' disp_read/write)
 KITTI_SCALE = 256.0

@@ -23,6 +23,9 @@ DEPTH_LEFT_FRAMES = "depth0GT"
 MASK_LEFT_FRAMES = "mask0nocc"
 MATERIAL_LEFT_FRAMES = "material0"
 GT_POINTS = "gt_points.ply"
+#: Middlebury 2014 full datasets name their ground truth without "GT"
+MIDDLEBURY_DISP_LEFT = "disp0.pfm"
+MIDDLEBURY_DISP_RIGHT = "disp1.pfm"
 CAPTURE_JSON = "capture.json"
 
 FRAME_DIGITS = 4  # per-frame files are NNNN.png / NNNN.pfm

@@ -25,6 +25,8 @@ from sim.dataset.names import (
     MASK_LEFT_FRAMES,
     MATERIAL_LEFT,
     MATERIAL_LEFT_FRAMES,
+    MIDDLEBURY_DISP_LEFT,
+    MIDDLEBURY_DISP_RIGHT,
     RIGHT_FRAMES,
     RIGHT_IMAGE,
     WRITER_ONLY,
@@ -285,7 +287,8 @@ def load_dataset(path: str | os.PathLike, *, frames: int | None = None,
     ----------
     path : folder with at least ``calib.txt`` and ``im0``/``im1`` images.
     frames : load only the first ``frames`` frames (None = all).
-    require_gt : raise FileNotFoundError if ``disp0GT.pfm`` is missing.
+    require_gt : raise FileNotFoundError if there is no ``disp0GT.pfm`` (nor, in a folder
+        without ``capture.json``, a Middlebury 2014 ``disp0.pfm``, read in its place).
     checksums : compare the sha256 of every file read with ``capture.json`` before reading
         it (the sizes of all listed files are always compared, :func:`verify_dataset`).
         Adds 10 to 40 % to the load time (+6 ms for a 640x480 7-frame static capture, +45 ms
@@ -377,9 +380,13 @@ def _load_files(root: Path, frames: int | None, require_gt: bool, meta: dict,
         return arr
 
     gt = optional(DISP_LEFT, _read_disp)
-    if gt is None and require_gt:
-        raise FileNotFoundError(f"{root / DISP_LEFT}: no ground truth disparity")
     gt_right = optional(DISP_RIGHT, _read_disp)
+    if gt is None and not meta:  # a Middlebury 2014 folder
+        gt = optional(MIDDLEBURY_DISP_LEFT, _read_disp)
+        gt_right = optional(MIDDLEBURY_DISP_RIGHT, _read_disp)
+    if gt is None and require_gt:
+        raise FileNotFoundError(f"{root}: no ground truth disparity ({DISP_LEFT}, or "
+                                f"{MIDDLEBURY_DISP_LEFT} in a Middlebury 2014 folder)")
     depth = optional(DEPTH_LEFT, _read_disp)
     mask = optional(MASK_LEFT, _read_mask)
     material = optional(MATERIAL_LEFT, _read_material)

@@ -1,6 +1,7 @@
 """Process tuning for fast captures: glibc's malloc keeps freed memory, drjit's idle workers
-are parked. Both are process-wide and measured on the 2-core reference machine (see the
-README's "Known limits"); the numba threading policy is :mod:`stereo.numba_policy`'s.
+are parked. Both are process-wide and measured on the 2-core reference machine
+(docs/rendering.md, "How it renders"); the numba threading policy is
+:mod:`stereo.numba_policy`'s.
 """
 
 from __future__ import annotations

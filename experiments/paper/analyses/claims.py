@@ -112,7 +112,7 @@ def claims_markdown(analysis: Mapping, title: str = "claims") -> str:
     claim: held / no, with the numbers)."""
     names = analysis["parameters"]
     lines = [f"# {title}: where the paper's claims hold", "",
-             "Each claim decided by `experiments/paper/report.py` (the thresholds of `reproduce`) "
+             "Each claim decided by `experiments/paper/claims.py` (the thresholds of `reproduce`) "
              "from the rows of one group. Correct = evaluated pixels within 1 px (holes "
              "wrong), %.", ""]
     for c in CLAIM_NAMES:

@@ -112,11 +112,11 @@ def offbaseline_markdown(table: Mapping, title: str = "offbaseline",
              "Correct = evaluated pixels within 1 px (holes wrong) on the surfaces facing "
              "sideways (|n_x| > 0.8; the whole evaluated mask where a scene has none). A "
              "point *breaks off the baseline* when it loses at least "
-             f"{100 * paper_claims.OFFBASELINE_DROP:g} points of correct pixels (the paper's claim, "
-             "`experiments/paper/report.py`) against the same point with the projector on the "
-             f"baseline (offset 0, roll 0), or falls below {OFFBASELINE_FAIL:.0%} where that "
-             f"point is above it. Points below {OFFBASELINE_FAIL:.0%} on the baseline too fail "
-             "for another reason (the surface, the bands), not the placement.", "",
+             f"{100 * paper_claims.OFFBASELINE_DROP:g} points of correct pixels (the paper's "
+             "claim, `experiments/paper/claims.py`) against the same point with the projector "
+             f"on the baseline (offset 0, roll 0), or falls below {OFFBASELINE_FAIL:.0%} where "
+             f"that point is above it. Points below {OFFBASELINE_FAIL:.0%} on the baseline too "
+             "fail for another reason (the surface, the bands), not the placement.", "",
              "| scene | method | points | on the baseline | worst | worst at | below "
              f"{OFFBASELINE_FAIL:.0%} | break off the baseline |",
              "|---|---|---:|---:|---:|---|---:|---:|"]
