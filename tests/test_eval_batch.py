@@ -15,6 +15,7 @@ from PIL import Image
 from test_dataset import synthetic_capture
 
 from experiments.cli import main
+from experiments.evaluation.registry import summary_keys
 from sim.dataset import write_dataset, write_kitti_disparity
 from sim.io import write_calib_txt, write_pfm, write_png
 
@@ -178,9 +179,13 @@ def test_the_summary_table(dynamic, tmp_path, capsys):
     r = json.loads((tmp_path / "r.json").read_text())
     with open(tmp_path / "scores.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
+    builtin = ["coverage", "bad_1_0", "bad_3_0", "rms", "avgerr", "depth_rms_m"]
+    # the registry's summary metrics, the built-in ones first (a metric added to the registry
+    # adds its column after them)
+    metric_columns = list(summary_keys((1.0, 3.0)))
+    assert metric_columns[:len(builtin)] == builtin
     assert list(rows[0]) == ["dataset", "map", "frame", "n_frames", "region", "n_evaluated",
-                             "n_estimated", "coverage", "bad_1_0", "bad_3_0", "rms", "avgerr",
-                             "depth_rms_m"]
+                             "n_estimated", *metric_columns]
     entries = [(m, str(m["frame"]), 1) for m in r["maps"]]
     entries += [(p, "0..2", 3) for p in r["pooled"]]
     expected = [(e, frame, n, mask) for e, frame, n in entries for mask in ("nonocc", "all")]
@@ -195,17 +200,19 @@ def test_the_summary_table(dynamic, tmp_path, capsys):
             assert float(row[key]) == res[key], key  # full precision
     md = (tmp_path / "scores.md").read_text().splitlines()
     header = md.index(next(line for line in md if line.startswith("| dataset")))
-    assert md[header] == ("| dataset | map | frame | frames | region | evaluated px | "
-                          "estimated px | coverage % | bad-1 % | bad-3 % | rms px | avgerr px | "
-                          "depth rms m |")
+    assert md[header].startswith("| dataset | map | frame | frames | region | evaluated px | "
+                                 "estimated px | coverage % | bad-1 % | bad-3 % | rms px | "
+                                 "avgerr px | depth rms m |")
+    assert md[header].count("|") == 8 + len(metric_columns)
     body = md[header + 2:]
     assert len(body) == 8
     pooled = r["pooled"][0]["nonocc"]
     cells = [c.strip() for c in body[6].strip("|").split("|")]
     assert cells[1:5] == [f"{dynamic['maps']}/", "0..2", "3", "nonocc"]
-    assert cells[7:] == [f"{100 * pooled['coverage']:.1f}", f"{100 * pooled['bad_1_0']:.1f}",
-                         f"{100 * pooled['bad_3_0']:.1f}", f"{pooled['rms']:.3f}",
-                         f"{pooled['avgerr']:.3f}", f"{pooled['depth_rms_m']:.4f}"]
+    assert cells[7:13] == [f"{100 * pooled['coverage']:.1f}",
+                           f"{100 * pooled['bad_1_0']:.1f}", f"{100 * pooled['bad_3_0']:.1f}",
+                           f"{pooled['rms']:.3f}", f"{pooled['avgerr']:.3f}",
+                           f"{pooled['depth_rms_m']:.4f}"]
 
 
 # ---------------------------------------------- static datasets, failures, several datasets
