@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from experiments.harness import bench, parameters, pointfile
+from experiments.harness import bench, parameters, plan, pointfile
 
 
 def write(tmp_path, text: str, name: str = "p.yaml"):
@@ -44,11 +44,11 @@ def test_bundle_axes_merge_into_the_points_and_label_them(tmp_path):
         params = {"scale": 0.2, **{k: v for k, v in case.items() if k != "name"},
                   "seed": seed, **{k: v for k, v in engine.items() if k != "name"}}
         expected.append((params, {"case": case["name"], "engine": engine["name"]}))
-    assert pointfile.expand_labelled(config) == expected
-    assert pointfile.expand(config) == [p for p, _ in expected]
+    assert plan.expand_labelled(config) == expected
+    assert plan.expand(config) == [p for p, _ in expected]
     # the raw bm point asks for wt 5 from its case: a sweep checks it as written
     with pytest.raises(pointfile.SweepConfigError) as err:
-        pointfile.plan_points(config, pointfile.runner_api())
+        plan.plan_points(config, plan.runner_api())
     assert "point 6 of 8 (case=table-gray, engine=bm-census, seed=0)" in str(err.value)
     assert "wt: engine 'bm' matches one frame" in str(err.value)
 
@@ -60,14 +60,14 @@ def test_planned_bundle_points_carry_labels_and_plain_keys(tmp_path):
           case: [{name: w, scene: wall}, {name: t, scene: table}]
           window: [[5, 5], [7, 7]]
     """))
-    points = pointfile.plan_points(config, pointfile.runner_api())
+    points = plan.plan_points(config, plan.runner_api())
     assert [p.labels for p in points] == [{"case": c} for c in "wwtt"]
     assert [p.params["scene"] for p in points] == ["wall", "wall", "table", "table"]
     for p in points:  # keys: of the parameters alone, as without bundles
         assert p.key == parameters.point_key({"scale": 0.2, "engine": "bm",
                                               "scene": p.params["scene"],
                                               "window": p.params["window"]})
-    assert pointfile.describe_point(config, points[1]) == "case=w, window=[7, 7]"
+    assert plan.describe_point(config, points[1]) == "case=w, window=[7, 7]"
     grid = config.to_dict()["grid"]
     assert grid["case"] == [{"name": "w", "scene": "wall"}, {"name": "t", "scene": "table"}]
 
@@ -79,7 +79,7 @@ def test_a_label_may_be_a_parameter_name(tmp_path):
         grid:
           engine: [{name: block, engine: bm}, {name: default}]
     """))
-    points = pointfile.plan_points(config, pointfile.runner_api())
+    points = plan.plan_points(config, plan.runner_api())
     assert [p.params["engine"] for p in points] == ["bm", "spacetime"]
     assert [p.labels for p in points] == [{"engine": "block"}, {"engine": "default"}]
 
@@ -97,13 +97,13 @@ def test_sweeps_without_bundles_keep_their_points_keys_and_record():
                      {"engine": ["bm"], "window": [[5, 5], [7, 7]]}],
             "points": [{"seed": 0}, {"seed": 1, "noise": False}]}
     config = pointfile.parse_sweep(data, "s")
-    points = pointfile.plan_points(config, pointfile.runner_api())
+    points = plan.plan_points(config, plan.runner_api())
     assert [p.key for p in points] == KEYS_BEFORE_BUNDLES
     assert all(p.labels == {} for p in points)
     assert config.to_dict() == {"name": "keys", "description": "", "fixed": data["fixed"],
                                 "grid": data["grid"], "points": data["points"],
                                 "source": "s", "sha256": ""}
-    assert pointfile.describe_point(config, points[0]) == (
+    assert plan.describe_point(config, points[0]) == (
         "seed=0, noise=true, pattern=snb, wt=3, engine=spacetime, window=[5, 3]")
 
 
@@ -133,7 +133,7 @@ def test_sweeps_without_bundles_keep_their_points_keys_and_record():
 def test_bundle_refusals_are_one_line_naming_the_file_and_both_places(tmp_path, text, words):
     path = write(tmp_path, text, "bad.yaml")
     with pytest.raises(pointfile.SweepConfigError) as err:
-        pointfile.plan_points(pointfile.load_sweep(path), pointfile.runner_api())
+        plan.plan_points(pointfile.load_sweep(path), plan.runner_api())
     message = str(err.value)
     assert words in message and "\n" not in message and str(path) in message
 
@@ -145,7 +145,7 @@ def test_bundles_of_one_axis_may_set_the_same_parameter(tmp_path):
           case: [{name: a, scene: wall, wt: 2}, {name: b, scene: table, wt: 3}]
           engine: [{name: st, engine: spacetime}]
     """))
-    assert [p["wt"] for p in pointfile.expand(config)] == [2, 3]
+    assert [p["wt"] for p in plan.expand(config)] == [2, 3]
 
 
 def test_suites_take_kind_repeats_and_settings(tmp_path):
@@ -154,7 +154,7 @@ def test_suites_take_kind_repeats_and_settings(tmp_path):
     assert (config.kind, config.repeats, config.settings) == (
         "stereo", 2, {"width": 64, "targets": {"snb": 3}})
     assert pointfile.parse_suite({"grid": {"seed": [1]}}, "s").kind == "engines"
-    assert pointfile.expand(pointfile.parse_suite({}, "s")) == [{}]  # no points: one, empty
+    assert plan.expand(pointfile.parse_suite({}, "s")) == [{}]  # no points: one, empty
     for data, words in (({"repeats": 0}, "repeats: expected an integer >= 1"),
                         ({"settings": [1]}, "settings: expected a mapping"),
                         ({"kind": 3}, "kind: expected a name")):

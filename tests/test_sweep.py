@@ -20,7 +20,15 @@ from pathlib import Path
 import pytest
 
 from experiments.cli import main
-from experiments.harness import executors, lineplot, parameters, pointfile, sweep, sweep_rows
+from experiments.harness import (
+    executors,
+    lineplot,
+    parameters,
+    plan,
+    pointfile,
+    sweep,
+    sweep_rows,
+)
 from experiments.paper.analyses import claims as claims_analysis
 from experiments.paper.analyses import offbaseline as offbaseline_analysis
 from sim.io import json_text
@@ -72,7 +80,7 @@ def fake_run(params):
             "timing": {"render_s": 0.0, "match_s": 0.0, "pid": os.getpid()}}
 
 
-FAKE = pointfile.PointAPI(fake_check, fake_key, fake_run, tuple(FAKE_DEFAULTS))
+FAKE = plan.PointAPI(fake_check, fake_key, fake_run, tuple(FAKE_DEFAULTS))
 
 
 def fake_threads(params):
@@ -95,7 +103,7 @@ def make_config(text: str, tmp_path: Path, name: str = "s.yaml") -> pointfile.Sw
 def reference_rows(config, api=FAKE):
     """What the rows must be: the point function called here on every planned point."""
     out = []
-    for p in pointfile.plan_points(config, api):
+    for p in plan.plan_points(config, api):
         row = dict(api.run(dict(p.params)))
         row["key"] = p.key
         out.append(json.loads(json_text(row, indent=None)))  # NaN -> null, as stored
@@ -133,9 +141,9 @@ def test_expansion_order_is_points_outer_grid_last_key_fastest(tmp_path):
                                  **({"sleep": 0.0} if "sleep" in point else {})})
         expected.append({"b": point["b"], "die": False, "a": 5,
                          **({"sleep": 0.0} if "sleep" in point else {})})
-    assert pointfile.expand(config) == expected
+    assert plan.expand(config) == expected
     assert config.name == "s"  # the file's stem
-    points = pointfile.plan_points(config, FAKE)
+    points = plan.plan_points(config, FAKE)
     assert [p.index for p in points] == list(range(len(expected)))
     assert [p.params for p in points] == [fake_check(e) for e in expected]
 
@@ -177,7 +185,7 @@ def test_malformed_sweep_files_are_refused_in_one_line(tmp_path, text, message):
 def test_points_are_checked_before_any_work(tmp_path, text, message):
     config = make_config(text, tmp_path)
     with pytest.raises(pointfile.SweepConfigError) as info:
-        pointfile.plan_points(config, FAKE)
+        plan.plan_points(config, FAKE)
     assert message in str(info.value) and "\n" not in str(info.value)
 
 
@@ -256,7 +264,7 @@ def test_truncated_last_line_is_dropped_and_its_point_rerun(tmp_path):
     assert len(sweep_rows.RowLog(out).load()) == 5
     summary = sweep.run_sweep(config, out, api=FAKE)
     assert summary["counts"]["done_before"] == 5 and summary["counts"]["run"] == 3
-    assert sorted(keys_in_file(out)) == sorted(p.key for p in pointfile.plan_points(config, FAKE))
+    assert sorted(keys_in_file(out)) == sorted(p.key for p in plan.plan_points(config, FAKE))
     assert sweep_rows.without_timing(sweep_rows.read_rows(out)) == reference_rows(config)
     # a damaged line before the last is not guessed at
     text = (out / sweep_rows.ROWS_FILE).read_text().splitlines()
@@ -315,7 +323,7 @@ def test_a_sweep_killed_halfway_resumes_with_every_point_exactly_once(tmp_path, 
     summary = sweep.run_sweep(config, out, api=FAKE)
     assert summary["counts"]["done_before"] == len(before)
     keys = keys_in_file(out)
-    assert sorted(keys) == sorted(p.key for p in pointfile.plan_points(config, FAKE))
+    assert sorted(keys) == sorted(p.key for p in plan.plan_points(config, FAKE))
     after = {r["key"]: r for r in sweep_rows.read_rows(out)}
     assert all(after[k] == row for k, row in before.items())  # not run again: same timing
     assert sweep_rows.without_timing(sweep_rows.read_rows(out)) == reference_rows(config)
@@ -367,7 +375,7 @@ def test_dask_rows_equal_the_local_pool_rows(tmp_path, cluster):
 
 def test_each_job_is_limited_to_its_threads(tmp_path, cluster):
     config = make_config("grid: {a: [0, 1, 2, 3]}\n", tmp_path)
-    api = pointfile.PointAPI(fake_check, fake_key, fake_threads)
+    api = plan.PointAPI(fake_check, fake_key, fake_threads)
     sweep.run_sweep(config, tmp_path / "pool", api=api, executor=executors.PoolExecutor(2, 1))
     sweep.run_sweep(config, tmp_path / "dask", api=api,
                     executor=executors.DaskExecutor(cluster.scheduler_address, threads=1))
@@ -403,9 +411,9 @@ def test_an_unreachable_scheduler_is_one_line_before_any_work(tmp_path, capsys, 
 ])
 def test_cli_refuses_bad_configs_in_one_line_before_any_work(tmp_path, capsys, monkeypatch,
                                                              text, needle):
-    real = pointfile.runner_api()
+    real = plan.runner_api()
     calls = []
-    monkeypatch.setattr(pointfile, "runner_api", lambda cache=True: pointfile.PointAPI(
+    monkeypatch.setattr(plan, "runner_api", lambda cache=True: plan.PointAPI(
         real.check, real.key, calls.append, real.parameters))
     path = tmp_path / "bad.yaml"
     path.write_text(text)
@@ -417,7 +425,7 @@ def test_cli_refuses_bad_configs_in_one_line_before_any_work(tmp_path, capsys, m
 
 
 def test_cli_sweep_and_plot(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(pointfile, "runner_api", lambda cache=True: FAKE)
+    monkeypatch.setattr(plan, "runner_api", lambda cache=True: FAKE)
     (tmp_path / "s.yaml").write_text(GRID)
     out = tmp_path / "out"
     assert main(["sweep", str(tmp_path / "s.yaml"), "--out", str(out), "--jobs", "2",
@@ -443,7 +451,7 @@ def test_cli_sweep_and_plot(tmp_path, capsys, monkeypatch):
 
 
 def test_cli_ctrl_c_and_dry_run(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(pointfile, "runner_api", lambda cache=True: FAKE)
+    monkeypatch.setattr(plan, "runner_api", lambda cache=True: FAKE)
     (tmp_path / "s.yaml").write_text("grid: {a: [0, 1, 2, 3, 4, 5]}\n")
     out = tmp_path / "out"
     monkeypatch.setenv(INTERRUPT_ENV, "3")
@@ -593,7 +601,7 @@ def test_real_points_local_pool_and_dask_give_the_runners_rows(tmp_path, cluster
     pool = sweep_rows.without_timing(sweep_rows.read_rows(tmp_path / "pool"))
     assert sweep_rows.without_timing(sweep_rows.read_rows(tmp_path / "dask")) == pool
     config = pointfile.load_sweep(tmp_path / "tiny.yaml")
-    assert pool == reference_rows(config, pointfile.runner_api())
+    assert pool == reference_rows(config, plan.runner_api())
     assert len(pool) == 4 and all(0.2 < r["metrics"]["nonocc"]["correct"] <= 1 for r in pool)
     assert pool[0]["params"] == json.loads(json.dumps(run_point(pool[0]["params"])["params"]))
 
@@ -617,7 +625,8 @@ def test_shipped_sweeps_expand_into_valid_points_and_state_their_optics():
     ones), and the optics sweep renders through thin lenses."""
     from pathlib import Path
 
-    from experiments.harness.pointfile import expand, load_sweep
+    from experiments.harness.plan import expand
+    from experiments.harness.pointfile import load_sweep
 
     folder = Path(__file__).resolve().parent.parent / "experiments" / "sweeps"
     optics = {}

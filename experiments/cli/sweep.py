@@ -4,7 +4,7 @@ local process pool or a Dask cluster; rows appended to DIR/rows.jsonl as they fi
 from __future__ import annotations
 
 from experiments.cli.argument_types import positive_int
-from experiments.harness import executors, pointfile, sweep_rows
+from experiments.harness import executors, plan, pointfile, sweep_rows
 from experiments.harness.threads import available_cores
 
 HELP = ("run a sweep file (a grid or list of points: render, match, score each) on a local "
@@ -106,14 +106,14 @@ def run(args) -> int:
     with reading(path):
         config = pointfile.load_sweep(path)
     out = output_folder("--out", args.out)
-    api = pointfile.runner_api(cache=not args.no_cache)
-    points = pointfile.plan_points(config, api)
+    api = plan.runner_api(cache=not args.no_cache)
+    points = plan.plan_points(config, api)
     with reading(out / sweep_rows.ROWS_FILE, option="--out"):
         done = {r["key"] for r in sweep_rows.RowLog(out).load() if r["status"] == "ok"}
     if args.dry_run:
         for p in points:
             mark = "done" if p.key in done else "todo"
-            shown = pointfile.describe_point(config, p)
+            shown = plan.describe_point(config, p)
             print(f"{p.index + 1:5d} {p.key} {mark}  {shown}")
         n_done = sum(p.key in done for p in points)
         print(f"sweep {config.name}: {_points(len(points))}, {n_done} done, "

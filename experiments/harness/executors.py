@@ -9,7 +9,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-from experiments.harness.pointfile import Point
+from experiments.harness.plan import Point
 from experiments.harness.provenance import package_fingerprint
 from experiments.harness.threads import available_cores, limit_threads, prepare_process
 from sim.io import json_text

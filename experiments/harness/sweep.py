@@ -40,7 +40,8 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from experiments.harness.executors import SerialExecutor
-from experiments.harness.pointfile import Point, PointAPI, SweepConfig, plan_points, runner_api
+from experiments.harness.plan import Point, PointAPI, plan_points, runner_api
+from experiments.harness.pointfile import SweepConfig
 from experiments.harness.sweep_rows import ROWS_FILE, SUMMARY_FILE, RowLog
 from experiments.harness.threads import available_cores
 from sim.io import write_json

@@ -28,8 +28,9 @@ import numpy as np
 from experiments.evaluation.registry import summary_keys
 from experiments.evaluation.visualize import colorize_disparity, write_figure
 from experiments.harness.executors import SerialExecutor
+from experiments.harness.plan import PointAPI, plan_points
 from experiments.harness.point import run_point
-from experiments.harness.pointfile import PointAPI, SweepConfig, plan_points
+from experiments.harness.pointfile import SweepConfig
 from sim.dataset import load_dataset
 from sim.io import atomic_write_text
 

@@ -19,7 +19,8 @@ from experiments.evaluation import regions
 from experiments.harness import parameters
 from experiments.harness import point as runner
 from experiments.harness.benchmarks import Results, fmt
-from experiments.harness.pointfile import Bundle, SweepConfigError, check_names, expand_labelled
+from experiments.harness.plan import check_names, expand_labelled
+from experiments.harness.pointfile import Bundle, SweepConfigError
 
 DEFAULT_REPEATS = 5
 SETTINGS: dict = {}

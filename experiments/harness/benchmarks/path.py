@@ -48,7 +48,8 @@ from experiments.harness.benchmarks import (
     timing,
     varying_keys,
 )
-from experiments.harness.pointfile import SweepConfigError, check_names, expand_labelled
+from experiments.harness.plan import check_names, expand_labelled
+from experiments.harness.pointfile import SweepConfigError
 
 DEFAULT_REPEATS = 3
 ENGINES = ("path", "mitsuba_path")

@@ -32,7 +32,8 @@ import time
 import numpy as np
 
 from experiments.harness.benchmarks import Results, case_name, fmt, timing, varying_keys
-from experiments.harness.pointfile import SweepConfigError, check_names, expand_labelled
+from experiments.harness.plan import check_names, expand_labelled
+from experiments.harness.pointfile import SweepConfigError
 
 DEFAULT_REPEATS = 9
 SETTINGS: dict = {}

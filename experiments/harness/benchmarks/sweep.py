@@ -52,15 +52,15 @@ def _name(workers: int) -> str:
 
 def prepare(config, suite: dict) -> dict:
     """``sweep`` (the point file as a sweep) and ``points`` (its checked plan)."""
-    from experiments.harness import pointfile
+    from experiments.harness import plan
 
     sweep_config = SweepConfig(config.name, config.description, config.fixed, config.grids,
                                config.points, config.source, config.sha256)
     if not any(config.grids) and not config.points:
         raise SweepConfigError(f"{config.source}: a suite of kind sweep needs points: a grid "
                                "(param: [values]) or a list of points, as a sweep file")
-    api = pointfile.runner_api(cache=suite["settings"]["render_cache"])
-    return {"sweep": sweep_config, "points": pointfile.plan_points(sweep_config, api)}
+    api = plan.runner_api(cache=suite["settings"]["render_cache"])
+    return {"sweep": sweep_config, "points": plan.plan_points(sweep_config, api)}
 
 
 def references(suite) -> list[str]:
@@ -109,10 +109,10 @@ def timed_run(config, points, workers: int, threads: int, api) -> dict:
 
 def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
     """Every pool size's entry; the speed-up of 2 workers over 1 and its target as extras."""
-    from experiments.harness import pointfile
+    from experiments.harness import plan
 
     s = suite["settings"]
-    api = pointfile.runner_api(cache=s["render_cache"] and cache)
+    api = plan.runner_api(cache=s["render_cache"] and cache)
     points, config, workers = suite["points"], suite["sweep"], s["workers"]
     runs: dict[int, list[dict]] = {w: [] for w in workers}
     loads = []
