@@ -12,7 +12,7 @@ from experiments.harness.pointfile import Bundle, SweepConfig, SweepConfigError,
 from sim.io import json_text
 
 __all__ = ["Point", "PointAPI", "runner_api", "expand", "expand_labelled", "check_names",
-           "plan_points", "describe_point"]
+           "plan_points", "describe_point", "varying_keys"]
 
 
 def expand_labelled(config: SweepConfig) -> list[tuple[dict, dict]]:
@@ -50,14 +50,19 @@ def _text(value) -> str:
     return value if isinstance(value, str) else json_text(value, indent=None)
 
 
+def varying_keys(config: SweepConfig) -> list[str]:
+    """The parameters that ``config``'s listed points and its grids' plain axes set, in that
+    order, each once."""
+    return list(dict.fromkeys([*(k for p in config.points for k in p),
+                               *(k for g in config.grids for k in g
+                                 if not is_bundle_axis(g[k]))]))
+
+
 def _varying(config: SweepConfig, raw: Mapping, labels: Mapping | None = None) -> str:
     """"pattern=gray, wt=3": the labels of a point and the values of ``raw`` that its grids'
     plain axes and the listed points set."""
-    keys = list(dict.fromkeys([*(k for p in config.points for k in p),
-                               *(k for g in config.grids for k in g
-                                 if not is_bundle_axis(g[k]))]))
     shown = [f"{k}={_text(v)}" for k, v in (labels or {}).items()]
-    shown += [f"{k}={_text(raw[k])}" for k in keys if k in raw]
+    shown += [f"{k}={_text(raw[k])}" for k in varying_keys(config) if k in raw]
     return ", ".join(shown)
 
 

@@ -19,11 +19,11 @@ from __future__ import annotations
 import importlib
 import math
 import statistics
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 __all__ = ["KINDS", "kind_module", "Results", "Setting", "check_settings", "timing",
-           "case_name", "varying_keys", "fmt", "integer", "number", "boolean", "names",
+           "case_name", "checked_cases", "fmt", "integer", "number", "boolean", "names",
            "integers", "numbers_by_name"]
 
 KINDS = ("engines", "stereo", "render", "path", "sweep")
@@ -173,13 +173,25 @@ def case_name(labels: Mapping, raw: Mapping, varying: Sequence[str], default: st
     return "-".join(parts) or default
 
 
-def varying_keys(config) -> list[str]:
-    """The parameters a point file's plain grid axes and listed points set."""
-    from experiments.harness.pointfile import Bundle
+def checked_cases(config, suite: dict, names: Sequence[str], hint: str,
+                  defaults: Mapping | None = None) -> Iterator[tuple[str, dict]]:
+    """(case, {name: value}) of every point of a render or path suite, in the expansion
+    order, each checked by the point runner's ``check_point`` (``defaults`` under the point's
+    own values) and cut to ``names``; SweepConfigError for a parameter outside ``names``
+    (``hint`` says which the kind takes) or a point the runner refuses, naming its case."""
+    from experiments.harness.parameters import check_point
+    from experiments.harness.plan import check_names, expand_labelled, varying_keys
+    from experiments.harness.pointfile import SweepConfigError
 
-    keys = [k for p in config.points for k in p]
-    keys += [k for g in config.grids for k, v in g.items() if not isinstance(v[0], Bundle)]
-    return list(dict.fromkeys(keys))
+    check_names(config, names, hint)
+    varying = varying_keys(config)
+    for raw, labels in expand_labelled(config):
+        case = case_name(labels, raw, varying, suite["name"])
+        try:
+            p = check_point({**(defaults or {}), **raw})
+        except ValueError as exc:
+            raise SweepConfigError(f"{config.source}: case {case!r}: {exc}") from None
+        yield case, {k: p[k] for k in names}
 
 
 def fmt(value, spec: str = ".2f", missing: str = "-") -> str:

@@ -40,15 +40,13 @@ from experiments.harness.benchmarks import (
     Results,
     Setting,
     boolean,
-    case_name,
+    checked_cases,
     fmt,
     integer,
     number,
     numbers_by_name,
     timing,
-    varying_keys,
 )
-from experiments.harness.plan import check_names, expand_labelled
 from experiments.harness.pointfile import SweepConfigError
 
 DEFAULT_REPEATS = 3
@@ -75,19 +73,11 @@ TIMING_DEFINITION = ("ms per render of the whole pattern set (both cameras, clea
 def prepare(config, suite: dict) -> dict:
     """``points``: [(case, {scene, pattern, scale, max_depth})], checked, one per pattern
     set, the shared parameters equal."""
-    from experiments.harness.parameters import check_point
-
-    check_names(config, POINT_PARAMETERS,
-                "a path suite's points set scene, pattern, scale and max_depth")
     points, seen = [], set()
-    varying = varying_keys(config)
-    for raw, labels in expand_labelled(config):
-        case = case_name(labels, raw, varying, suite["name"])
-        try:
-            p = check_point({"scene": "corner", **raw})
-        except ValueError as exc:
-            raise SweepConfigError(f"{config.source}: case {case!r}: {exc}") from None
-        params = {k: p[k] for k in POINT_PARAMETERS}
+    for case, params in checked_cases(
+            config, suite, POINT_PARAMETERS,
+            "a path suite's points set scene, pattern, scale and max_depth",
+            defaults={"scene": "corner"}):
         if points and any(params[k] != points[0][1][k] for k in SHARED):
             raise SweepConfigError(f"{config.source}: case {case!r}: scene, scale and max_depth "
                                    "are the same for every point of a path suite (the spp "

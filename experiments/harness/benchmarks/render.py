@@ -31,8 +31,7 @@ import time
 
 import numpy as np
 
-from experiments.harness.benchmarks import Results, case_name, fmt, timing, varying_keys
-from experiments.harness.plan import check_names, expand_labelled
+from experiments.harness.benchmarks import Results, checked_cases, fmt, timing
 from experiments.harness.pointfile import SweepConfigError
 
 DEFAULT_REPEATS = 9
@@ -50,20 +49,11 @@ TIMING_DEFINITION = ("ms per render of the whole pattern set (both cameras, clea
 def prepare(config, suite: dict) -> dict:
     """``points``: [(case, {scene, pattern, scale})], checked (a known scene and pattern
     family, a scale > 0)."""
-    from experiments.harness.parameters import check_point
-
-    check_names(config, POINT_PARAMETERS,
-                "a render suite's points set scene, pattern and scale (the benchmark picks "
-                "the optics and renderers itself)")
     points, seen = [], set()
-    varying = varying_keys(config)
-    for raw, labels in expand_labelled(config):
-        case = case_name(labels, raw, varying, suite["name"])
-        try:
-            p = check_point(raw)
-        except ValueError as exc:
-            raise SweepConfigError(f"{config.source}: case {case!r}: {exc}") from None
-        params = {k: p[k] for k in POINT_PARAMETERS}
+    for case, params in checked_cases(
+            config, suite, POINT_PARAMETERS,
+            "a render suite's points set scene, pattern and scale (the benchmark picks the "
+            "optics and renderers itself)"):
         if case in seen:
             raise SweepConfigError(f"{config.source}: the case {case!r} is named twice")
         seen.add(case)
