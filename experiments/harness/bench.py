@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import os
 import platform
-import subprocess
 import sys
 import time
 from collections.abc import Mapping
@@ -36,6 +35,7 @@ from pathlib import Path
 from experiments import BENCHMARKS
 from experiments.harness import pointfile
 from experiments.harness.benchmarks import KINDS, check_settings, kind_module
+from experiments.harness.provenance import git_commit, package_version
 from sim.io import JsonLog
 
 __all__ = ["SUITES_DIR", "FORMAT", "KINDS", "suite_path", "suite_names", "load_suite",
@@ -147,20 +147,6 @@ def load_suite(name_or_path: str) -> dict:
     return suite
 
 
-def git_commit(root: Path | None = None) -> str | None:
-    """The checkout's HEAD commit (with "+dirty" when files differ from it), or None."""
-    root = root or Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                              text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "")
-
-
 def machine() -> dict:
     """The machine and the libraries that set the speed."""
     import cv2
@@ -171,15 +157,6 @@ def machine() -> dict:
             "python": platform.python_version(), "numpy": np.__version__,
             "numba": numba.__version__, "numba_threads": numba.get_num_threads(),
             "opencv": cv2.__version__, "opencv_threads": cv2.getNumThreads()}
-
-
-def _package_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("activestereo")
-    except PackageNotFoundError:
-        return "0+unknown"
 
 
 def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -> dict:
@@ -210,7 +187,7 @@ def build_record(suite: Mapping, results, *, elapsed_s: float | None) -> dict:
     return {
         "format": FORMAT, "suite": suite["name"], "kind": suite.get("kind", "engines"),
         "description": suite["description"], "source": suite["source"],
-        "package": _package_version(), "git_commit": git_commit(), "machine": machine(),
+        "package": package_version(), "git_commit": git_commit(), "machine": machine(),
         "mitsuba": mitsuba.__version__, "mitsuba_variant": backend.variant(),
         "repeats": suite["repeats"], "references": list(module.references(suite)),
         "config": suite.get("config"), "timing_definition": module.TIMING_DEFINITION,

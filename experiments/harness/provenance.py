@@ -6,22 +6,23 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import subprocess
 from pathlib import Path
 
-__all__ = ["package_version", "package_fingerprint", "PACKAGES"]
+__all__ = ["package_version", "package_fingerprint", "git_commit", "PACKAGES"]
 
 #: the project's packages, whose sources make its fingerprint
 PACKAGES = ("scenes", "sim", "stereo", "experiments")
 
 
-def package_version() -> str:
-    """The installed activestereo version ("0+unknown" when it is not installed)."""
+def package_version(missing: str | None = "0+unknown") -> str | None:
+    """The installed activestereo version (``missing`` when it is not installed)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         return version("activestereo")
     except PackageNotFoundError:
-        return "0+unknown"
+        return missing
 
 
 @functools.cache
@@ -38,3 +39,17 @@ def package_fingerprint() -> str:
             digest.update(path.relative_to(root.parent).as_posix().encode() + b"\0")
             digest.update(path.read_bytes())
     return f"activestereo {package_version()}, sources {digest.hexdigest()[:12]}"
+
+
+def git_commit(root: Path | None = None) -> str | None:
+    """The checkout's HEAD commit (with "+dirty" when files differ from it), or None."""
+    root = root or Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "")

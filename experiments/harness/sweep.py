@@ -42,6 +42,7 @@ from pathlib import Path
 from experiments.harness.executors import SerialExecutor
 from experiments.harness.plan import Point, PointAPI, plan_points, runner_api
 from experiments.harness.pointfile import SweepConfig
+from experiments.harness.provenance import package_version
 from experiments.harness.sweep_rows import ROWS_FILE, SUMMARY_FILE, RowLog
 from experiments.harness.threads import available_cores
 from sim.io import write_json
@@ -94,15 +95,9 @@ class SweepInterrupted(Exception):
 # ---------------------------------------------------------------------------------------------
 
 def _machine() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        pkg = version("activestereo")
-    except PackageNotFoundError:
-        pkg = None
     return {"host": socket.gethostname(), "cores": available_cores(),
             "platform": platform.platform(), "python": platform.python_version(),
-            "activestereo": pkg}
+            "activestereo": package_version(missing=None)}
 
 
 @contextlib.contextmanager
