@@ -105,3 +105,18 @@ def test_a_middlebury_2014_folder_scores_like_the_folder_it_was_made_from(render
     (mb / "disp0.pfm").unlink()
     with pytest.raises(FileNotFoundError, match="disp0.pfm in a Middlebury 2014 folder"):
         run_point({"dataset": str(mb), "engine": "bm"})
+
+
+def test_a_folder_loaded_before_is_read_again_when_a_file_changes(rendered, tmp_path):
+    """Points on one folder read it once per process, but an edited file is seen: the folder
+    is read and checked again (here: its checksum no longer matches capture.json)."""
+    import shutil
+
+    _, folder = rendered["static"]
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    first = run_point({"dataset": str(copy), "engine": "bm"})
+    assert run_point({"dataset": str(copy), "engine": "bm"})["metrics"] == first["metrics"]
+    shutil.copy(copy / "im1" / "0000.png", copy / "im0" / "0000.png")
+    with pytest.raises(ValueError, match="0000.png"):
+        run_point({"dataset": str(copy), "engine": "bm"})

@@ -121,9 +121,10 @@ def score_maps(capture, maps: Mapping[int, np.ndarray], wt: int = 1,
 def score_dataset_maps(ds, maps: Mapping[int, np.ndarray], wt: int = 1,
                        depth_bands=None) -> dict:
     """{region: scores} of ``maps`` against a loaded dataset's ground truth
-    (:func:`score_regions`): nonocc (where the folder has a mask) and all; moving where it
-    holds GT per frame; a region per material class (material0.png and capture.json's
-    classes); the depth bands of ``depth_bands`` on a static dataset with depth0GT.pfm."""
+    (:func:`score_regions`): nonocc (the folder's mask; without one, every pixel with GT, as
+    all) and all; moving where it holds GT per frame; a region per material class
+    (material0.png and capture.json's classes); the depth bands of ``depth_bands`` on a
+    static dataset with depth0GT.pfm."""
     frames = sorted(maps)
     est = np.stack([maps[f] for f in frames])
 

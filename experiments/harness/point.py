@@ -11,9 +11,11 @@ its trailing ``wt`` frames, and the scores are pooled over those frames.
 
 from __future__ import annotations
 
+import collections
 import json
 import time
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 
@@ -217,12 +219,36 @@ def warm_up_rows(p: dict, height: int) -> int:
     return min(height, max(WARM_UP_ROWS, p["window"][1] + 8))
 
 
+#: the datasets this process loaded last, {(folder, its files' sizes and times): Dataset}, so
+#: that a sweep of settings on one folder reads it once (at most this many are kept)
+_LOADED: collections.OrderedDict = collections.OrderedDict()
+LOADED_DATASETS = 2
+
+
+def _files_stamp(folder: Path) -> tuple:
+    """(relative path, size, mtime_ns) of every file below ``folder``, sorted."""
+    return tuple(sorted((str(f.relative_to(folder)), st.st_size, st.st_mtime_ns)
+                        for f in folder.rglob("*") if f.is_file() and (st := f.stat())))
+
+
 def load_point_dataset(p: dict):
     """The Dataset of the checked dataset point ``p``, every frame with its ground truth (a
-    dynamic dataset is matched up to its last frame)."""
+    dynamic dataset is matched up to its last frame); its arrays are read-only. A folder this
+    process loaded before is read again (and checked again) when any of its files changed."""
     from sim.dataset import load_dataset
 
-    return load_dataset(p["dataset"], require_gt=True)
+    folder = Path(p["dataset"]).resolve()
+    key = (str(folder), _files_stamp(folder))
+    ds = _LOADED.pop(key, None)
+    if ds is None:
+        ds = load_dataset(p["dataset"], require_gt=True)
+        for value in vars(ds).values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+    _LOADED[key] = ds
+    while len(_LOADED) > LOADED_DATASETS:
+        _LOADED.popitem(last=False)
+    return ds
 
 
 def run_point(params: Mapping, *, cache=True, warm_up: bool = False,
