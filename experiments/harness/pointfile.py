@@ -108,19 +108,23 @@ def _plain(value, where: str, source: str, *, mappings: bool = False):
                            f"list of numbers, got {_short(value)}")
 
 
-def _param_mapping(value, where: str, source: str, *, mappings: bool = False) -> dict:
-    if value is None:
-        return {}
+def _by_name(value, where: str, source: str, expected: str) -> Mapping:
+    """``value``, a mapping with string keys; SweepConfigError saying ``expected`` ("a mapping
+    of parameter: value") otherwise."""
     if not isinstance(value, Mapping):
-        raise SweepConfigError(f"{source}: {where}: expected a mapping of parameter: value, "
-                               f"got {_short(value)}")
-    out = {}
-    for k, v in value.items():
+        raise SweepConfigError(f"{source}: {where}: expected {expected}, got {_short(value)}")
+    for k in value:
         if not isinstance(k, str):
             raise SweepConfigError(f"{source}: {where}: parameter names are strings, got "
                                    f"{_short(k)}")
-        out[k] = _plain(v, f"{where}: {k}", source, mappings=mappings)
-    return out
+    return value
+
+
+def _param_mapping(value, where: str, source: str, *, mappings: bool = False) -> dict:
+    if value is None:
+        return {}
+    return {k: _plain(v, f"{where}: {k}", source, mappings=mappings)
+            for k, v in _by_name(value, where, source, "a mapping of parameter: value").items()}
 
 
 def parse_sweep(data, source: str = "sweep", sha256: str = "",
@@ -325,14 +329,9 @@ def _grid(value, where: str, fixed: Mapping, source: str, overrides: bool = Fals
     """One grid {axis: (values...)}; SweepConfigError for what is not a mapping of non-empty
     lists, or a parameter also in ``fixed``. An axis whose values are all mappings is a
     bundle axis (values :class:`Bundle`)."""
-    if not isinstance(value, Mapping):
-        raise SweepConfigError(f"{source}: {where}: expected a mapping of parameter: [values], "
-                               f"got {_short(value)}")
     grid = {}
-    for k, values in value.items():
-        if not isinstance(k, str):
-            raise SweepConfigError(f"{source}: {where}: parameter names are strings, got "
-                                   f"{_short(k)}")
+    for k, values in _by_name(value, where, source,
+                              "a mapping of parameter: [values]").items():
         if not isinstance(values, list):
             raise SweepConfigError(f"{source}: {where}: {k}: expected a list of values, got "
                                    f"{_short(values)}; write {k}: [{_short(values, 20)}] or "
