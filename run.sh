@@ -49,6 +49,14 @@ ensure_venv() {
     if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
         say "Installing the package and its dependencies into $VENV (first time: a few minutes)..."
         "$VENV/bin/python" -m pip install -q --upgrade pip
+        # cv2 comes from opencv-contrib-python-headless (it adds cv2.structured_light); the plain
+        # builds install the same cv2 files, so one left from an older set-up must go first
+        if "$VENV/bin/python" -m pip show -q opencv-python-headless >/dev/null 2>&1 \
+                || "$VENV/bin/python" -m pip show -q opencv-python >/dev/null 2>&1; then
+            say "Replacing opencv-python(-headless) by opencv-contrib-python-headless (the same cv2 plus contrib)..."
+            "$VENV/bin/python" -m pip uninstall -q -y opencv-python-headless opencv-python
+            "$VENV/bin/python" -m pip uninstall -q -y opencv-contrib-python-headless 2>/dev/null || true
+        fi
         "$VENV/bin/python" -m pip install -q -e ".[dev]"
         touch "$stamp"
         say "Python environment ready."

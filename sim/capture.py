@@ -35,8 +35,10 @@ class ViewGroundTruth:
         facing it, nothing in between).
     lit: bool (H, W) the projector lights the point (inside its frustum, facing it, not in
         its shadow, and the camera sees the lit side).
-    proj_col, proj_row: float32 (H, W) sub-pixel projector coordinates of the point (OpenCV
-        convention: the lit pattern pixel is floor(proj_col + 0.5)); NaN where not lit.
+    proj_col, proj_row: float64 (H, W) sub-pixel projector coordinates of the point (OpenCV
+        convention: the lit pattern pixel is floor(proj_col + 0.5)), from the float64 hit
+        that gives depth; NaN where not lit (shadowed, outside the projector's frame, facing
+        away, no surface).
     normals: float32 (H, W, 3) unit geometric normal, world frame; 0 where no surface.
     object_id: int16 (H, W) index into ``scene.objects``, -1 where no surface.
     """
@@ -49,6 +51,10 @@ class ViewGroundTruth:
     proj_row: np.ndarray
     normals: np.ndarray
     object_id: np.ndarray
+
+    def __post_init__(self):
+        for name in ("proj_col", "proj_row"):  # float64 (a cache of an older version: float32)
+            object.__setattr__(self, name, np.asarray(getattr(self, name), np.float64))
 
     @property
     def valid(self) -> np.ndarray:

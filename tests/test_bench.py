@@ -456,7 +456,8 @@ def test_shipped_suites_load():
             assert len(suite["points"]) == len(suite["cases"]) * len(suite["engines"])
             assert {"opencv-bm", "opencv-sgbm"} <= {e["engine"] for e in suite["engines"]}
     assert kinds == {"small": "engines", "full": "engines", "stereo": "stereo",
-                     "render": "render", "path": "path", "sweep": "sweep"}
+                     "render": "render", "path": "path", "sweep": "sweep",
+                     "decode": "decode"}
 
 
 def test_run_point_scores_each_material_class():

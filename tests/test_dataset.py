@@ -679,7 +679,8 @@ def test_reader_refuses_a_folder_that_is_not_whole(tmp_path):
     root = fresh("no-capture")
     (root / contract.CAPTURE_JSON).unlink()
     with pytest.raises(ValueError, match=r"no-capture: has rig.yaml, depth0GT.pfm, "
-                                         r"gt_points.ply, disp1GT, depth0GT of an activestereo "
+                                         r"gt_points.ply, disp1GT, depth0GT, "
+                                         r"projcol0GT.pfm, .* of an activestereo "
                                          r"dataset but no capture.json, so it was not written "
                                          r"completely .*render it again"):
         load_dataset(root)

@@ -29,6 +29,7 @@ from sim.patterns.codes import (
     symbols_to_bitplanes,
     xor_codes,
 )
+from sim.patterns.decodable import DECODABLE_FAMILIES
 
 
 def cyclic_words(seq, n):
@@ -123,7 +124,8 @@ def test_bad_input_raises_value_error(call):
 
 #: the families of stripe planes (not single-shot's one image, not none's projector off)
 STRIPES = [name for name, f in FAMILIES.items() if f.kind == "stripes"]
-REGISTERED = ["snb", "gray", "random", "debruijn-separator", "xor", "single-shot", "none"]
+REGISTERED = ["snb", "gray", "random", "debruijn-separator", "xor", "single-shot", "none",
+              "gray-complementary", "xor-02", "xor-04", "phase-shift"]
 
 
 @pytest.mark.parametrize("family", [n for n, f in FAMILIES.items() if f.kind != "off"])
@@ -237,7 +239,9 @@ def test_registry_in_paper_order_and_complete():
     assert [FAMILIES[n].label for n in ("snb", "random", "gray")] == ["SNB", "RAND", "GRAY"]
     for name, family in FAMILIES.items():
         assert family.name == name and family.description.strip() and family.label
-        ps = pattern_set(name, width=64, height=2)
+        # a decodable set's frames follow from the projector's size: the default one's here
+        ps = pattern_set(name) if name in DECODABLE_FAMILIES else pattern_set(name, width=64,
+                                                                              height=2)
         if family.kind == "off":
             assert ps is None and family.default_planes == 0
             continue

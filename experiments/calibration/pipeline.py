@@ -196,12 +196,14 @@ class PipelineResult:
     budget: list
     targets: dict
     settings: dict = field(default_factory=dict)
+    projector: dict | None = None  # experiments.calibration.projector.projector_stage's
 
     def report(self) -> dict:
         """The JSON report: settings, calibration, errors, targets, depth bands, budget."""
+        extra = {} if self.projector is None else {"projector": self.projector}
         return {"settings": self.settings, "calibration": self.calibration.to_dict(),
                 "errors": self.errors, "targets": self.targets, "depth": self.depth,
-                "error_budget": self.budget,
+                "error_budget": self.budget, **extra,
                 "rectification": {"alpha": self.rectification.alpha,
                                   "focal_px": self.rectification.focal,
                                   "baseline_m": self.rectification.baseline,
@@ -254,7 +256,7 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
                  pattern: str = "snb", engine: str = "spacetime", wt: int = 3,
                  alpha: float = 0.0, mode: str = "joint", spp: int = 4,
                  board_spp: int = 1, optics="default", cache=True,
-                 progress: bool = False) -> PipelineResult:
+                 progress: bool = False, projector: bool = False) -> PipelineResult:
     """Calibrate, rectify, match, triangulate and score (see the module docstring).
 
     scene: a name or path for ``scenes.load_scene``, or a Scene. rig: the unrectified rig
@@ -269,7 +271,9 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     of the
     scene and board renders. optics: the lenses of every render ("thin-lens", "sharp" or a
     :class:`sim.render.lens.Optics`,
-    None = sharp; default the package default's).
+    None = sharp; default the package default's). projector: also calibrate the projector
+    from Gray-coded board views and triangulate a phase-shift capture through it
+    (:func:`experiments.calibration.projector.projector_stage`; checkerboard only).
     """
     from scenes import load_scene
     from scenes.scene import Scene
@@ -287,6 +291,9 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     elif not isinstance(board, CALIBRATION_TARGETS[target]):
         raise ValueError(f"board is a {type(board).__name__}, not a {target} target; pass "
                          f"target={_target_name(board)!r}")
+    if projector and not isinstance(board, CALIBRATION_TARGETS["checkerboard"]):
+        raise ValueError("projector calibration takes the checkerboard target (its corners "
+                         "are found in every view); pass target checkerboard")
     if isinstance(wt, bool) or int(wt) != wt or wt < 1:
         raise ValueError(f"wt must be an integer >= 1, got {wt!r}")
     options = _engine_options(engine, int(wt))
@@ -309,6 +316,14 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
             f"{CHARUCO_MIN_CORNERS} ChArUco corners found in both images")
     errors = calibration_errors(calib, rig)
     rect = rectify_pair(calib, alpha=alpha)
+    projector_result = None
+    if projector:
+        from experiments.calibration.projector import projector_stage
+
+        projector_result = projector_stage(rig, board, poses, scene, calib.left.K,
+                                           calib.left.dist, seed=seed, spp=spp,
+                                           board_spp=board_spp, optics=optics, cache=cache,
+                                           say=say)
 
     p = rig.projector
     pats = pattern_set(pattern, width=p.width, height=p.height, stripe_px=4, seed=seed)
@@ -342,6 +357,6 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
                 "board_sensor_ambient": CALIBRATION_SENSOR.ambient}
     return PipelineResult(rig, calib, errors, rect, views, (cap.left, cap.right), (left, right),
                           disp, points, cap.gt_left[0], truth, depth, budget,
-                          _targets(errors, depth), settings)
+                          _targets(errors, depth), settings, projector_result)
 
 

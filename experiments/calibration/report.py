@@ -49,6 +49,39 @@ def _fmt(v, digits=3) -> str:
     return f"{v:.{digits}f}"
 
 
+def projector_markdown(stage: dict) -> list[str]:
+    """The projector section: its calibration against the truth and the depth through it."""
+    e, s = stage["errors"], stage["settings"]
+    lines = ["", "## The projector, calibrated from Gray-coded board views", "",
+             f"The board at the same poses under the complementary Gray code of columns and rows "
+             f"(stripes of {s['stripe_px']} projector px), decoded in the left view; each corner "
+             f"put in projector px by the homography of the decoded pixels within "
+             f"{s['window_px']} px (Moreno & Taubin 2012); cv2.calibrateCamera (one focal "
+             "length, principal point at the centre, no distortion) and cv2.stereoCalibrate "
+             f"(intrinsics fixed) over {e['views']} views: rms {e['rms_px']:.3f} px "
+             f"(projector), {e['stereo_rms_px']:.3f} px (stereo).", "",
+             "| parameter | true | estimated | error |", "|---|---:|---:|---:|",
+             f"| focal (px) | {e['focal_true_px']:.3f} | {e['focal_px']:.3f} | "
+             f"{100 * e['focal_rel']:+.3f} % |",
+             f"| rotation, left camera -> projector (deg) | | | {e['rotation_deg']:.4f} |",
+             f"| translation (mm) | {e['translation_true_mm']:.2f} long | | "
+             f"{e['translation_mm']:.2f} |",
+             f"| direction of T (deg) | | | {e['direction_deg']:.3f} |", "",
+             f"Depth of the scene under {s['scene_pattern']}, its decoded left columns "
+             "triangulated against the projector, over the left pixels that are lit and seen "
+             "by both cameras:", "",
+             "| through | coverage % | median abs relative | mean (mm) | rms (mm) |",
+             "|---|---:|---:|---:|---:|"]
+    for name, label in (("calibrated", "the calibrated camera and projector"),
+                        ("exact", "the true rig")):
+        d = stage["depth"][name]
+        mean = None if d["mean_m"] is None else 1000 * d["mean_m"]
+        rms = None if d["rms_m"] is None else 1000 * d["rms_m"]
+        lines.append(f"| {label} | {100 * d['coverage']:.1f} | {_fmt(d['median_rel'], 5)} | "
+                     f"{_fmt(mean, 2)} | {_fmt(rms, 2)} |")
+    return lines
+
+
 def report_markdown(result: PipelineResult) -> str:
     """The Markdown report: targets, calibration vs truth, error budget, depth bands."""
     e, s, d = result.errors, result.settings, result.depth
@@ -139,6 +172,8 @@ def report_markdown(result: PipelineResult) -> str:
                      f"{_fmt(1000 * bnd['calibration_bias_m'], 2)} | "
                      f"{_fmt(1000 * bnd['calibration_rms_m'], 2)} | "
                      f"{_fmt(bnd['vertical_rms_px'], 3)} | {_fmt(bnd['ratio'], 2)} |")
+    if result.projector is not None:
+        lines += projector_markdown(result.projector)
     lines += ["", "## Files", "",
               "`calibration.yaml` (the estimate, OpenCV FileStorage), `rig_true.yaml` (the "
               "truth, a rig file), `board/im0|im1/NNNN.png` (calibration images), "

@@ -22,6 +22,7 @@ COMMANDS = {
     "uniqueness": "uniqueness",
     "render": "render",
     "match": "match",
+    "decode": "decode",
     "eval": "evaluate",
     "bench": "bench",
     "compare": "compare",

@@ -128,7 +128,7 @@ def run(args) -> int:
             p.unlink()
         write_json(out / "patterns.json", describe(ps, files))
     h, w = ps.images.shape[1:]
-    period = ps.params.get("period_stripes")
+    period = ps.params.get("period_stripes") or ps.n_stripes
     print(f"wrote {len(files)} plane(s) {files[0]}..{files[-1]} ({ps.family}, {w}x{h} px, "
           f"stripe {ps.stripe_px} px, {ps.n_stripes} stripes, period {period} stripes) "
           f"and patterns.json to {out}")

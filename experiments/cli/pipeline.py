@@ -50,6 +50,10 @@ def add_arguments(parser):
                              "keeps calibrateCamera's (fix-intrinsic)")
     parser.add_argument("--spp", type=perfect_square, default=4,
                         help="samples per pixel of the scene render (default 4)")
+    parser.add_argument("--projector", action="store_true",
+                        help="also calibrate the projector from Gray-coded views of the board "
+                             "(checkerboard; Moreno & Taubin 2012) and triangulate the scene's "
+                             "phase-shift columns through it (report.md, 'The projector')")
     parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     from experiments.cli.optics_options import add_optics_options
@@ -84,7 +88,8 @@ def run(args) -> int:
     result = run_pipeline(scene, rig, n_poses=args.poses, seed=args.seed, target=args.target,
                           pattern=args.pattern, engine=args.engine, wt=args.wt,
                           alpha=args.alpha, mode=args.mode, spp=args.spp,
-                          optics=optics, cache=not args.no_cache, progress=not args.quiet)
+                          optics=optics, cache=not args.no_cache, progress=not args.quiet,
+                          projector=args.projector)
     with writing("--out", out, whole=False):
         write_pipeline(result, out)
     e, o, t = result.errors, result.depth["overall"], result.targets
@@ -96,6 +101,12 @@ def run(args) -> int:
           f"depth rms {1000 * o['measured_depth_rms_m']:.1f} mm vs "
           f"{1000 * o['predicted_depth_rms_m']:.1f} mm predicted by the {o['disparity_rms_px']:.3f}"
           f" px disparity rms -> {out / 'report.md'}", file=sys.stderr)
+    if result.projector is not None:
+        pe, pd = result.projector["errors"], result.projector["depth"]["calibrated"]
+        rel = "n/a" if pd["median_rel"] is None else f"{pd['median_rel']:.5f}"
+        print(f"projector: focal {100 * pe['focal_rel']:+.3f} %, rotation "
+              f"{pe['rotation_deg']:.4f} deg, translation {pe['translation_mm']:.2f} mm off; "
+              f"phase-shift depth through it: median relative error {rel}", file=sys.stderr)
     missed = [name for name, target in t.items() if not target["met"]]
     if missed:
         print(f"warning: target not met: {', '.join(missed)} (report.md, 'Targets')",

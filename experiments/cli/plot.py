@@ -1,5 +1,5 @@
 """``activestereo plot``: a metric of a sweep's rows against a parameter, or the analysis of a
-shipped sweep (``--analysis claims``, ``offbaseline`` or ``materials``)."""
+shipped sweep (``--analysis claims``, ``offbaseline``, ``materials`` or ``structured-light``)."""
 
 from __future__ import annotations
 

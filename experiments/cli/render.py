@@ -56,6 +56,7 @@ def add_arguments(parser):
                              "--scale)")
     parser.add_argument("--band-px", type=positive_int, default=2,
                         help="single-shot: band height per bit in projector px (default 2)")
+    add_family_options(parser)
     parser.add_argument("--baseline", type=positive_number, default=None,
                         help="baseline in metres (default 0.1)")
     parser.add_argument("--projector-offset", default=None, metavar="DX,DY,DZ",
@@ -114,12 +115,49 @@ def float_degrees(text: str) -> float:
     return value
 
 
+#: family parameters that render sets with options of its own (--band-px, --seed)
+_OWN_OPTIONS = ("band_px", "seed")
+
+
+def add_family_options(parser) -> None:
+    """One option per registered family parameter (``--steps``, ``--rows``, ``--planes``, ...;
+    default: the family's), as ``activestereo patterns`` has them."""
+    from experiments.cli.argument_types import integer
+    from experiments.cli.patterns import _parameter_help, family_parameters
+
+    for name, uses in family_parameters().items():
+        if name in _OWN_OPTIONS:
+            continue
+        flag = uses[0][1].cli_flag
+        minimum = min(p.minimum for _, p in uses)
+        parser.add_argument(flag, dest=name, type=integer(minimum=minimum), default=None,
+                            metavar=flag[2:].replace("-", "_").upper(),
+                            help=_parameter_help(uses))
+
+
+def family_options(args) -> dict:
+    """The family parameters given on the command line, checked against --pattern."""
+    from experiments.cli.patterns import family_parameters
+    from sim.patterns import get_family
+
+    family = get_family(args.pattern)
+    by_name = family_parameters()
+    given = {n: getattr(args, n) for n in by_name
+             if n not in _OWN_OPTIONS and getattr(args, n, None) is not None}
+    for n in given:
+        if n not in family.parameter_names:
+            users = ", ".join(fam for fam, _ in by_name[n])
+            raise ValueError(f"{by_name[n][0][1].cli_flag} does not apply to {family.name} (only "
+                             f"to {users}); leave it out")
+    return given
+
+
 def _patterns(args, rig):
     """The PatternSet --pattern names for ``rig``'s projector (None for "none")."""
     from experiments.harness.point import patterns_for_rig
 
     return patterns_for_rig(args.pattern, rig, stripe_px=args.stripe_px,
-                            band_px=args.band_px, seed=args.seed)
+                            band_px=args.band_px, seed=args.seed, options=family_options(args))
 
 
 def _rig(args):

@@ -67,6 +67,15 @@ def resolve_engine(spec: str, *, calib: dict | None = None, timeout_s: float | N
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"engine: expected a name, module:function or cmd:COMMAND, got "
                          f"{spec!r}")
+    from experiments.harness.decode import DECODE_ENGINES
+
+    if spec in DECODE_ENGINES:
+        def decoder(left, right, *, max_disp, **options):
+            raise ValueError(f"{spec} decodes a whole capture, not a stack of frames: run it "
+                             "as the engine of a point, or activestereo decode DATASET")
+
+        return EngineHandle(spec, decoder, False, ("white_threshold", "black_threshold"),
+                            DECODE_ENGINES[spec])
     if spec in stereo.ENGINES:
         engine = stereo.ENGINES[spec]
 

@@ -42,6 +42,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "scaled with the projector)", minimum=1),
     Parameter("band_px", "int", None, "single-shot band height in projector px (default 2 at "
               "scale 1, scaled)", minimum=1),
+    Parameter("pattern_options", "dict", None, "the family's own parameters, e.g. {steps: 3} "
+              "for phase-shift (activestereo patterns FAMILY --help lists them)"),
     Parameter("wt", "int", None, "frames per space-time window (default 3; 1 for spatial "
               "engines, which match one frame)", minimum=1),
     Parameter("window", "ints", None, "spatial window (x, y) in px (default 5x3 for space-time "
@@ -112,11 +114,13 @@ LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_
 #: a row without them was computed so (sweep rows are read with them filled in), and a point
 #: at these values keeps the key it had before they existed (:func:`point_key`)
 LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp", "dataset": None, "start": 0,
+                    "pattern_options": None,
                     **{name: None for name in LENS_PARAMETERS}}
 #: the parameters that decide a point's capture (the rest decide its matching): none of them
 #: applies to a dataset point
-RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "noise", "ambient", "exposure",
-                     "scale", "baseline", "projector_offset", "projector_roll_deg",
+RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "pattern_options", "noise",
+                     "ambient", "exposure", "scale", "baseline", "projector_offset",
+                     "projector_roll_deg",
                      "wall_slant_deg", "spp", "blur", "optics", *LENS_PARAMETERS, "transport",
                      "max_depth", "path_spp", "frames", "seed")
 #: deprecated parameter -> what to write instead (still read, with a note, until 0.3.0)
@@ -246,6 +250,7 @@ def _check_render(p: dict) -> None:
     if p["pattern"] not in FAMILIES:
         raise ValueError(f"pattern: unknown family '{p['pattern']}'; pass one of "
                          f"{', '.join(FAMILIES)}")
+    _check_pattern_options(p)
     if p["optics"] not in ("thin-lens", "sharp"):
         raise ValueError(f"optics: expected thin-lens or sharp, got '{p['optics']}'")
     lens_set = [k for k in LENS_PARAMETERS if p[k] is not None and k != "projector_psf"]
@@ -275,6 +280,23 @@ def _check_render(p: dict) -> None:
     if p["start"]:
         raise ValueError("start: applies to dataset points (a render's frames start at 0); "
                          "leave it out or pass a dataset")
+
+
+def _check_pattern_options(p: dict) -> None:
+    """pattern_options: the family's own parameters, checked as the family checks them."""
+    from sim.patterns.families import family_arguments, get_family
+
+    options = p["pattern_options"] or {}
+    family = get_family(p["pattern"])
+    for key in ("stripe_px", "band_px", "seed"):
+        if key in options:
+            raise ValueError(f"pattern_options: {key} is a parameter of the point; write "
+                             f"{key}: ... beside pattern")
+    try:
+        family_arguments(family, 0, dict(options))
+    except ValueError as exc:
+        raise ValueError(f"pattern_options: {exc}") from None
+    p["pattern_options"] = dict(options) or None
 
 
 def _check_dataset(p: dict, given: Mapping) -> None:

@@ -41,10 +41,10 @@ WARM_UP_ROWS = 48
 # --------------------------------------------------------------------------------------------
 
 def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
-                     band_px: int | None = None, seed: int = 0):
+                     band_px: int | None = None, seed: int = 0, options: dict | None = None):
     """The PatternSet of the registered ``family`` for ``rig``'s projector (None for "none",
     the projector off). Default stripes 4 px and single-shot bands 2 px at a 1024 px wide
-    projector, scaled with its width."""
+    projector, scaled with its width; ``options``: the family's own parameters."""
     from sim.patterns import get_family, pattern_set
 
     p = rig.projector
@@ -52,6 +52,7 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
     extra = {}
     if "band_px" in get_family(family).parameter_names:
         extra["band_px"] = band_px or max(1, round(2 * p.width / 1024))
+    extra.update(options or {})
     return pattern_set(family, width=p.width, height=p.height, stripe_px=stripe, seed=seed,
                        **extra)
 
@@ -76,9 +77,11 @@ def render_key(p: dict) -> str:
     """A text naming the capture of the checked point ``p``: points with equal keys render
     the same frames. Without ``frames`` a static scene renders ``wt`` frames (and the sensor
     noise of each frame depends on how many are drawn), so ``wt`` is part of the key then."""
+    from experiments.harness.decode import is_decoder
+
     sub = {k: p[k] for k in RENDER_PARAMETERS}
     if sub["frames"] is None:
-        sub["frames"] = {"wt": p["wt"]}
+        sub["frames"] = "every pattern" if is_decoder(p["engine"]) else {"wt": p["wt"]}
     return json.dumps(sub, sort_keys=True)
 
 
@@ -92,12 +95,16 @@ def render_point(p: dict, *, cache=True):
     rig = _rig(p)
     scene = _scene(p)
     images = patterns_for_rig(p["pattern"], rig, stripe_px=p["stripe_px"],
-                              band_px=p["band_px"], seed=p["seed"])
+                              band_px=p["band_px"], seed=p["seed"],
+                              options=p["pattern_options"])
     d = SensorModel()
     sensor = replace(d, noise=p["noise"],
                      ambient=d.ambient if p["ambient"] is None else p["ambient"],
                      exposure=d.exposure if p["exposure"] is None else p["exposure"])
-    n_frames = p["frames"] or (None if scene.is_dynamic else p["wt"])
+    from experiments.harness.decode import is_decoder
+
+    every = scene.is_dynamic or is_decoder(p["engine"])  # a decoder takes the whole set
+    n_frames = p["frames"] or (None if every else p["wt"])
     transport = p["transport"] or ("direct" if scene.is_matte else "path")
     optics = optics_of(p)
     blur = p["blur"] or (p["projector_psf"] or 0.0 if optics is None else 0.0)
@@ -202,6 +209,12 @@ def match_point(p: dict, source, *, rows: int | None = None) -> dict[int, np.nda
     """{frame: float32 (H, W) disparity, NaN = none} of the checked point ``p`` on ``source``
     (its Capture, or the loaded Dataset of a dataset point), for its :func:`scored_frames`;
     ``rows``: match only the top rows (a warm-up call, which compiles the kernels)."""
+    from experiments.harness.decode import is_decoder
+
+    if is_decoder(p["engine"]):
+        if rows is not None:  # a warm-up: the whole set on a crop is not a set; decode it all
+            return {}
+        return decode_point(p, source)[0]
     left, right, calib, ndisp, dynamic = _frames_of(source)
     if rows is not None:
         left, right = (np.ascontiguousarray(a[:, :rows]) for a in (left, right))
@@ -212,6 +225,27 @@ def match_point(p: dict, source, *, rows: int | None = None) -> dict[int, np.nda
         raise ValueError(f"max_disp: {max_disp} is not less than the image width "
                          f"{left.shape[2]}; pass max_disp <= {left.shape[2] - 1}")
     return _match_frames(p, left, right, calib, max_disp, scored_frames(p, source), dynamic)
+
+
+def decode_point(p: dict, source) -> tuple[dict[int, np.ndarray], dict]:
+    """({0: disparity} of the decoder point ``p`` on ``source``, {"all", "nonocc": the left
+    view's correspondence scores against the exact projector columns})."""
+    from experiments.evaluation.correspondence import correspondence_regions
+    from experiments.harness.decode import decode_layout, decode_source, decoder_disparity
+
+    if p["start"]:
+        raise ValueError(f"start: a decoder reads frames 0..T-1 of the set; leave start out "
+                         f"for {p['engine']}")
+    found = decode_source(source, max_disp=p["max_disp"], **p["engine_options"])
+    _, layout = decode_layout(source.meta)
+    stripe_px = None if "phase" in layout else layout["columns"]["stripe_px"]
+    if hasattr(source, "rig"):  # a Capture
+        gt, mask = source.gt_left[0].proj_col, source.gt_left[0].mask()
+    else:
+        gt, mask = source.proj_col, source.mask
+    scores = {} if gt is None else correspondence_regions(found.column[0], gt, mask=mask,
+                                                          stripe_px=stripe_px)
+    return {0: decoder_disparity(p["engine"], found)}, scores
 
 
 def warm_up_rows(p: dict, height: int) -> int:
@@ -266,10 +300,16 @@ def run_point(params: Mapping, *, cache=True, warm_up: bool = False,
     else:
         _, _, source = render_point(p, cache=cache)
     t1 = time.perf_counter()
+    from experiments.harness.decode import is_decoder
+
     if warm_up:
         match_point(p, source, rows=warm_up_rows(p, source.left.shape[1]))
         t1 = time.perf_counter()
-    found = match_point(p, source)
+    correspondence = None
+    if is_decoder(p["engine"]):
+        found, correspondence = decode_point(p, source)
+    else:
+        found = match_point(p, source)
     t2 = time.perf_counter()
     if p["dataset"] is not None:
         scores = score_dataset_maps(source, found, p["wt"], p["depth_bands"])
@@ -277,6 +317,9 @@ def run_point(params: Mapping, *, cache=True, warm_up: bool = False,
         scores = score_maps(source, found, p["wt"], p["depth_bands"])
     if maps is not None:
         maps.update(found)
-    return {"key": point_key(p), "params": p, "metrics": scores,
-            "frames": sorted(found), "timing": {"render_s": t1 - t0, "match_s": t2 - t1},
-            "status": "ok"}
+    row = {"key": point_key(p), "params": p, "metrics": scores,
+           "frames": sorted(found), "timing": {"render_s": t1 - t0, "match_s": t2 - t1},
+           "status": "ok"}
+    if correspondence is not None:
+        row["correspondence"] = correspondence
+    return row

@@ -371,10 +371,35 @@ def read_point_file(path: str | os.PathLike, source: str, what: str = "a YAML sw
     return data, hashlib.sha256(raw).hexdigest()
 
 
+def _scene_files_beside(config: SweepConfig, folder: Path) -> SweepConfig:
+    """``config`` with each ``scene`` that names a relative YAML path found beside the sweep
+    file (in ``folder``) but not from the current folder replaced by that file's absolute
+    path (a shipped sweep names its scene files so, and runs from any folder)."""
+    def fix(params: Mapping) -> dict:
+        name = params.get("scene")
+        if not (isinstance(name, str) and name.endswith((".yaml", ".yml"))
+                and not os.path.isabs(name) and not os.path.isfile(name)
+                and (folder / name).is_file()):
+            return dict(params)
+        return {**params, "scene": str((folder / name).resolve())}
+
+    def fix_value(axis: str, v):
+        if isinstance(v, Bundle):
+            return Bundle(v.name, fix(v.params))
+        return fix({"scene": v})["scene"] if axis == "scene" else v
+
+    grids = tuple({axis: [fix_value(axis, v) for v in values] for axis, values in g.items()}
+                  for g in config.grids)
+    return dataclasses.replace(config, fixed=fix(config.fixed), grids=grids,
+                               points=tuple(fix(pt) for pt in config.points))
+
+
 def load_sweep(path: str | os.PathLike) -> SweepConfig:
     """Read and parse a sweep YAML file (:func:`scenes.yaml_loader.parse_yaml`: no alias bombs or
-    duplicate keys); SweepConfigError (one line) if it is malformed."""
+    duplicate keys); SweepConfigError (one line) if it is malformed. A scene file named by a
+    relative path is looked up from the current folder, then beside the sweep file."""
     p = Path(path)
     source = f"sweep file {str(p)!r}"
     data, sha256 = read_point_file(p, source)
-    return parse_sweep(data, source, sha256, default_name=p.stem)
+    return _scene_files_beside(parse_sweep(data, source, sha256, default_name=p.stem),
+                               p.resolve().parent)

@@ -27,6 +27,7 @@ from sim.dataset.names import (
     MATERIAL_LEFT_FRAMES,
     MIDDLEBURY_DISP_LEFT,
     MIDDLEBURY_DISP_RIGHT,
+    PROJ_GT_FILES,
     RIGHT_FRAMES,
     RIGHT_IMAGE,
     WRITER_ONLY,
@@ -65,6 +66,10 @@ class Dataset:
     material : uint8 (H, W) left material class of each pixel of frame 0 (0 = no surface; the
         class names are ``meta["materials"]["classes"]``) or None.
     material_frames : uint8 (F, H, W) per-frame material maps (dynamic scenes) or None.
+    proj_col, proj_row : float32 (H, W) exact projector column and row (projector px, OpenCV
+        convention) of the point each left pixel sees in frame 0, NaN where the projector does
+        not light it; None without ``projcol0GT.pfm`` / ``projrow0GT.pfm``.
+    proj_col_right, proj_row_right : the same for the right view, or None.
     calib : Middlebury calib dict (``cam0``/``cam1`` 3x3, ``baseline`` mm, ``doffs`` px, ...).
     meta : ``capture.json`` contents, or {} if absent.
     """
@@ -82,6 +87,10 @@ class Dataset:
     meta: dict = field(default_factory=dict)
     material: np.ndarray | None = None
     material_frames: np.ndarray | None = None
+    proj_col: np.ndarray | None = None
+    proj_row: np.ndarray | None = None
+    proj_col_right: np.ndarray | None = None
+    proj_row_right: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -390,6 +399,7 @@ def _load_files(root: Path, frames: int | None, require_gt: bool, meta: dict,
     depth = optional(DEPTH_LEFT, _read_disp)
     mask = optional(MASK_LEFT, _read_mask)
     material = optional(MATERIAL_LEFT, _read_material)
+    proj = [optional(name, _read_disp) for name in PROJ_GT_FILES]
 
     n = left.shape[0]
 
@@ -413,4 +423,6 @@ def _load_files(root: Path, frames: int | None, require_gt: bool, meta: dict,
     return Dataset(path=root, left=left, right=right, calib=calib, gt_disparity=gt,
                    gt_disparity_right=gt_right, depth=depth, mask=mask,
                    gt_disparity_frames=gt_frames, mask_frames=mask_frames, meta=meta,
-                   material=material, material_frames=material_frames)
+                   material=material, material_frames=material_frames,
+                   proj_col=proj[0], proj_row=proj[1], proj_col_right=proj[2],
+                   proj_row_right=proj[3])

@@ -27,6 +27,7 @@ from sim.dataset.names import (
     MASK_RIGHT,
     MATERIAL_LEFT,
     OUR_NAMES,
+    PROJ_GT_FILES,
     RIG_YAML,
     RIGHT_IMAGE,
     frame_file,
@@ -280,6 +281,13 @@ def write_dataset(capture: Capture, out_dir: str | os.PathLike, *,
     return out
 
 
+def _write_projector_gt(out: Path, gl, gr, frame: int | None) -> None:
+    """The four projector-coordinate maps of one frame (float32 PFM, NaN where unlit)."""
+    maps = (gl.proj_col, gl.proj_row, gr.proj_col, gr.proj_row)
+    for name, values in zip(PROJ_GT_FILES, maps, strict=True):
+        write_pfm(out / frame_file(name, frame), np.asarray(values, np.float32))
+
+
 def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
     """Write every file of ``capture`` into the (new, empty) folder ``out``."""
     n = capture.n_frames
@@ -313,6 +321,7 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
     write_pfm(out / DEPTH_LEFT, gl.depth)
     write_png(out / MASK_LEFT, gl.mask())
     write_png(out / MASK_RIGHT, gr.mask())
+    _write_projector_gt(out, gl, gr, None)
     materials = material_map(capture, gl)
     if materials is not None:
         write_png(out / MATERIAL_LEFT, materials)
@@ -324,6 +333,7 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
             write_pfm(out / frame_file(DISP_RIGHT, f), gr_f.disparity)
             write_pfm(out / frame_file(DEPTH_LEFT, f), gl_f.depth)
             write_png(out / frame_file(MASK_LEFT, f), gl_f.mask())
+            _write_projector_gt(out, gl_f, gr_f, f)
             if materials is not None:
                 write_png(out / frame_file(MATERIAL_LEFT, f), material_map(capture, gl_f))
             tick()

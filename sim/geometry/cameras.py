@@ -173,6 +173,10 @@ class Camera:
                    dist=d.get("dist"), name=d.get("name", "camera"))
 
 
+#: the projector's default gamma: a display projector in its sRGB-like mode
+DEFAULT_GAMMA = 2.2
+
+
 @dataclass(frozen=True, eq=False)
 class Projector:
     """Centred pinhole projector (Mitsuba's ``projector`` emitter has no principal offset).
@@ -180,7 +184,10 @@ class Projector:
     width, height: pattern resolution in projector px. focal: px (fx == fy). R, t: world ->
     projector (same axis convention as the cameras). brightness: Mitsuba's ``scale``: a white
     pattern pixel gives radiance ``albedo * brightness * cos_s / (z_p**2 * cos_e)`` on a
-    diffuse surface (z_p = depth along the projector axis, m).
+    diffuse surface (z_p = depth along the projector axis, m). gamma, black_level: the
+    projector's response (:meth:`response`): a pattern value v in [0, 1] casts the light of a
+    white pixel times ``black_level + (1 - black_level) * v**gamma`` (docs/render-model.md,
+    "Projector response"); binary patterns are unchanged by gamma.
     """
 
     width: int = 1024
@@ -189,9 +196,19 @@ class Projector:
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     t: np.ndarray = field(default_factory=lambda: np.array([-0.05, 0.0, 0.0]))
     brightness: float = 1.0
+    gamma: float = DEFAULT_GAMMA
+    black_level: float = 0.0
 
     def __post_init__(self):
         object.__setattr__(self, "width", _size(self.width, "projector.width"))
+        if not (np.isfinite(self.gamma) and 0.1 <= self.gamma <= 10):
+            raise ValueError(f"projector.gamma must be in 0.1..10, got {self.gamma!r}; pass "
+                             f"{DEFAULT_GAMMA} (a display projector) or 1 (linear)")
+        if not (np.isfinite(self.black_level) and 0 <= self.black_level < 1):
+            raise ValueError(f"projector.black_level must be in [0, 1), got "
+                             f"{self.black_level!r}; pass e.g. 0.001 (a 1000:1 projector)")
+        object.__setattr__(self, "gamma", float(self.gamma))
+        object.__setattr__(self, "black_level", float(self.black_level))
         object.__setattr__(self, "height", _size(self.height, "projector.height"))
         if not (np.isfinite(self.focal) and self.focal > 0):
             raise ValueError(f"projector.focal must be > 0 px, got {self.focal!r}")
@@ -230,11 +247,36 @@ class Projector:
             row = np.where(z > 0, self.focal * pc[..., 1] / z + (self.height - 1) / 2, np.nan)
         return np.stack([col, row], -1)
 
+    @property
+    def linear(self) -> bool:
+        """True when the response is the identity (gamma 1, no black level)."""
+        return self.gamma == 1.0 and self.black_level == 0.0
+
+    def response(self, values: np.ndarray) -> np.ndarray:
+        """float32 light of pattern ``values`` (>= 0, 1 = full brightness) through the
+        projector's response ``black_level + (1 - black_level) * v**gamma``; 0 and 1 map to
+        black_level and 1 exactly."""
+        v = np.asarray(values, dtype=np.float32)
+        if self.linear:
+            return v
+        out = np.power(v, np.float32(self.gamma))
+        if self.black_level:
+            out = np.float32(self.black_level) + np.float32(1 - self.black_level) * out
+        return out.astype(np.float32, copy=False)
+
     def to_dict(self) -> dict:
-        return {"width": self.width, "height": self.height, "focal": self.focal,
-                "R": self.R.tolist(), "t": self.t.tolist(), "brightness": self.brightness}
+        """JSON-able description; gamma and black_level only where they differ from the
+        defaults (so records and cache keys of default projectors do not change)."""
+        d = {"width": self.width, "height": self.height, "focal": self.focal,
+             "R": self.R.tolist(), "t": self.t.tolist(), "brightness": self.brightness}
+        if self.gamma != DEFAULT_GAMMA:
+            d["gamma"] = self.gamma
+        if self.black_level:
+            d["black_level"] = self.black_level
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> Projector:
         return cls(width=d["width"], height=d["height"], focal=d["focal"], R=d["R"], t=d["t"],
-                   brightness=d.get("brightness", 1.0))
+                   brightness=d.get("brightness", 1.0), gamma=d.get("gamma", DEFAULT_GAMMA),
+                   black_level=d.get("black_level", 0.0))

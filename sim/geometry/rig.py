@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.geometry.cameras import Camera, Projector, _size, yaw_rotation
+from sim.geometry.cameras import DEFAULT_GAMMA, Camera, Projector, _size, yaw_rotation
 from sim.geometry.depth import depth_to_disparity, disparity_to_depth
 from sim.io import atomic_write_text, write_calib_txt
 
@@ -285,6 +285,10 @@ class Rig:
         fs.write("projector_width", p.width)
         fs.write("projector_height", p.height)
         fs.write("projector_brightness", p.brightness)
+        if p.gamma != DEFAULT_GAMMA:  # default files unchanged
+            fs.write("projector_gamma", p.gamma)
+        if p.black_level:
+            fs.write("projector_black_level", p.black_level)
         fs.write("baseline_m", self.baseline)
         fs.write("ndisp", self.ndisp)
         if self.working_range != (1.0, 3.0):  # the reader's default; default files unchanged

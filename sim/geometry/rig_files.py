@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.geometry.cameras import Camera, Projector, yaw_rotation
+from sim.geometry.cameras import DEFAULT_GAMMA, Camera, Projector, yaw_rotation
 
 
 class RigFileError(ValueError):
@@ -23,6 +23,7 @@ _DERIVED_KEYS = ("R1", "R2", "P1", "P2", "Q")
 RIG_FILE_KEYS = ("image_width", "image_height", "K1", "D1", "K2", "D2", "R", "T", "baseline_m",
                  "verge_deg", "left_R", "left_T", "projector_K", "projector_R", "projector_T",
                  "projector_width", "projector_height", "projector_brightness",
+                 "projector_gamma", "projector_black_level",
                  "projector_offset", "projector_roll_deg", "ndisp", "working_range_m",
                  *_DERIVED_KEYS)
 
@@ -205,6 +206,10 @@ def read_rig_file(path: Path) -> dict:
     else:
         focal = 1.6 * left.f
     brightness = f.number("projector_brightness", "a number >= 0", 1.0, low=0)
+    gamma = f.number("projector_gamma", "the projector's gamma, 0.1..10", DEFAULT_GAMMA,
+                     low=0.1, high=10)
+    black = f.number("projector_black_level", "the light of a black pixel over a white one, "
+                     "0 <= b < 1", 0.0, low=0, high=0.999999)
     if f.has("projector_R") or f.has("projector_T"):
         for key in ("projector_offset", "projector_roll_deg"):
             if f.has(key):
@@ -222,7 +227,8 @@ def read_rig_file(path: Path) -> dict:
         rp = np.array([[math.cos(a), math.sin(a), 0.0], [-math.sin(a), math.cos(a), 0.0],
                        [0.0, 0.0, 1.0]])
         tp = -rp @ ((left.center + right.center) / 2 + off)
-    projector = Projector(wp, hp, focal, R=rp, t=tp, brightness=brightness)
+    projector = Projector(wp, hp, focal, R=rp, t=tp, brightness=brightness, gamma=gamma,
+                          black_level=black)
     ndisp = f.number("ndisp", "the disparity search range, an integer >= 2",
                      max(2, math.ceil(w / 10)), low=2, integer=True)
     near, far = f.array("working_range_m", 2, "[near, far] in metres, 0 < near < far",

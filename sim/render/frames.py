@@ -260,7 +260,8 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
     Capture.
     """
     _check_inputs(scene, rig, 0)
-    pats = pattern_images(patterns, rig)
+    values = pattern_images(patterns, rig, response=False)
+    pats = np.ascontiguousarray(rig.projector.response(values))
     n_pat = len(pats)
     dynamic = scene.is_dynamic
     if n_frames is None:
@@ -306,7 +307,7 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
         "materials": {"classes": list(MATERIAL_CLASSES),
                       "objects": [o.material_class for o in scene.objects]},
         "rig": rig.to_dict(),
-        "patterns": patterns_meta(patterns, pats),
+        "patterns": patterns_meta(patterns, values),
         "pattern_index": pattern_index.tolist(),
         "sensor": sensor.to_dict(),
         "seed": seed if isinstance(seed, (int, np.integer)) else list(seed),

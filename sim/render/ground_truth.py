@@ -33,9 +33,9 @@ __all__ = ["GroundTruthBuffers", "view_ground_truth"]
 
 class GroundTruthBuffers(NamedTuple):
     """Flat (H*W,) outputs of :func:`_gt_kernel`: depth (m), disparity (px), nonoccluded, lit,
-    proj_col / proj_row (projector px, NaN where unlit), normals (H*W, 3), weight and pixel (the
-    centre ray's projector weight and flat pixel: spp 1 only, else empty), ambient (albedo
-    seen), object_id (int16, -1 = none)."""
+    proj_col / proj_row (float64 projector px, NaN where unlit), normals (H*W, 3), weight and
+    pixel (the centre ray's projector weight and flat pixel: spp 1 only, else empty), ambient
+    (albedo seen), object_id (int16, -1 = none)."""
 
     depth: np.ndarray
     disparity: np.ndarray
@@ -53,7 +53,7 @@ class GroundTruthBuffers(NamedTuple):
     def empty(cls, n: int, with_lookup: bool) -> GroundTruthBuffers:
         f4, n_w = np.float32, n if with_lookup else 0
         return cls(np.empty(n, f4), np.empty(n, f4), np.empty(n, bool), np.empty(n, bool),
-                   np.empty(n, f4), np.empty(n, f4), np.empty((n, 3), f4), np.empty(n_w, f4),
+                   np.empty(n), np.empty(n), np.empty((n, 3), f4), np.empty(n_w, f4),
                    np.empty(n_w, np.int32), np.empty(n, f4), np.empty(n, np.int16))
 
 

@@ -13,8 +13,11 @@ from sim.patterns import PatternSet, array_sha256
 __all__ = ["pattern_images", "binary_planes", "blurred", "patterns_meta"]
 
 
-def pattern_images(patterns, rig: Rig) -> np.ndarray:
-    """Validate patterns for ``rig``'s projector: returns float32 (T, Hp, Wp), C-contiguous.
+def pattern_images(patterns, rig: Rig, *, response: bool = True) -> np.ndarray:
+    """Validate patterns for ``rig``'s projector: returns float32 (T, Hp, Wp), C-contiguous:
+    the light each pattern pixel casts, relative to a white one (through the projector's
+    gamma and black level, ``Projector.response``; the pattern values themselves with
+    ``response=False``).
 
     ``patterns``: a PatternSet (anything with ``.images``), an (Hp, Wp) or (T, Hp, Wp) array of
     values >= 0 (1 = full brightness), or None for the projector switched off (one black image).
@@ -34,7 +37,7 @@ def pattern_images(patterns, rig: Rig) -> np.ndarray:
     arr = np.ascontiguousarray(arr)
     if _count_invalid(arr.reshape(-1)):
         raise ValueError("pattern values must be finite and >= 0 (1 = full brightness)")
-    return arr
+    return np.ascontiguousarray(rig.projector.response(arr)) if response else arr
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")

@@ -4,7 +4,8 @@
 - :mod:`.stereo`: the engines against OpenCV on a synthetic textured pair, peak memory;
 - :mod:`.render`: our lookup renderer against Mitsuba (reload per pattern, parameter update);
 - :mod:`.path`: the path-traced term against Mitsuba's ``path`` integrator, noise in DN;
-- :mod:`.sweep`: points per minute of a sweep on 1 and 2 workers.
+- :mod:`.sweep`: points per minute of a sweep on 1 and 2 workers;
+- :mod:`.decode`: the structured-light decoder against OpenCV contrib's GrayCodePattern.
 
 Each module has ``DEFAULT_REPEATS``, ``SETTINGS`` (name -> :class:`Setting`),
 ``TIMING_DEFINITION``, ``prepare(config, suite) -> dict`` (the checked points, before any
@@ -22,11 +23,11 @@ import statistics
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
-__all__ = ["KINDS", "kind_module", "Results", "Setting", "check_settings", "timing",
-           "case_name", "checked_cases", "fmt", "integer", "number", "boolean", "names",
+__all__ = ["KINDS", "kind_module", "refuse_points", "Results", "Setting", "check_settings",
+           "timing", "case_name", "checked_cases", "fmt", "integer", "number", "boolean", "names",
            "integers", "numbers_by_name"]
 
-KINDS = ("engines", "stereo", "render", "path", "sweep")
+KINDS = ("engines", "stereo", "render", "path", "sweep", "decode")
 
 
 def kind_module(kind: str):
@@ -34,6 +35,18 @@ def kind_module(kind: str):
     if kind not in KINDS:
         raise ValueError(f"unknown kind {kind!r}; a suite's kind is one of {', '.join(KINDS)}")
     return importlib.import_module(f"{__name__}.{kind}")
+
+
+def refuse_points(config, kind: str, why: str, instead: str) -> None:
+    """SweepConfigError naming the first of fixed, grid or points that a suite of ``kind``
+    sets, a kind that names no points (``why``); ``instead``: what to write."""
+    from experiments.harness.pointfile import SweepConfigError
+
+    named = [k for k, v in (("fixed", config.fixed), ("grid", any(config.grids)),
+                            ("points", config.points)) if v]
+    if named:
+        raise SweepConfigError(f"{config.source}: {named[0]}: a suite of kind {kind} names no "
+                               f"points ({why}); {instead}")
 
 
 class Results(list):

@@ -37,6 +37,7 @@ from experiments.harness.benchmarks import (
     fmt,
     integer,
     names,
+    refuse_points,
     timing,
 )
 from experiments.harness.pointfile import SweepConfigError
@@ -257,13 +258,9 @@ def bad_pixels(d, gt, x0=BAD_X0):
 
 def prepare(config, suite: dict) -> dict:
     """Nothing to expand: the engines are :data:`TABLE`'s (``settings.engines`` selects)."""
-    named = [k for k, v in (("fixed", config.fixed), ("grid", any(config.grids)),
-                            ("points", config.points)) if v]
-    if named:
-        raise SweepConfigError(f"{config.source}: {named[0]}: a suite of kind stereo names no "
-                               "points (it times the engines of experiments.harness.benchmarks"
-                               ".stereo on a synthetic pair); select engines with settings: "
-                               "{engines: [...]} and sizes with settings: {width: ..., ...}")
+    refuse_points(config, "stereo", "it times the engines of experiments.harness.benchmarks"
+                  ".stereo on a synthetic pair", "select engines with settings: "
+                  "{engines: [...]} and sizes with settings: {width: ..., ...}")
     s = suite["settings"]
     if s["ndisp"] >= s["width"]:
         raise SweepConfigError(f"{config.source}: settings: ndisp {s['ndisp']} is not less than "

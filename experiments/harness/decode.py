@@ -1,0 +1,216 @@
+"""Structured-light decoding of a capture or a dataset folder: the decoders of
+:mod:`stereo.decoding` driven by the pattern set's own record (``params["decode"]`` of the sets
+in :mod:`sim.patterns.decodable`), depth by camera-projector triangulation through the rig,
+and disparity two ways: from that depth, and by matching the decoded columns of the two
+cameras along rectified rows (``docs/decoding.md``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim.geometry import Rig
+from sim.geometry.depth import depth_to_disparity
+from sim.patterns.decodable import DECODABLE_FAMILIES
+from stereo.decoding import (
+    BinaryCode,
+    PhaseCode,
+    decode_binary,
+    decode_phase,
+    depth_from_columns,
+    gray_lookup,
+    match_columns,
+)
+
+__all__ = ["DECODE_ENGINES", "DecodedPair", "decode_layout", "decode_source", "is_decoder",
+           "decoder_disparity"]
+
+#: the decoders as engines of a point: how the left disparity is found from the decoded codes
+DECODE_ENGINES = {
+    "decode-projector": "decoded projector columns triangulated against the projector "
+                        "(camera-projector depth, as a structured-light scanner)",
+    "decode-stereo": "decoded projector columns of the two cameras matched along rectified "
+                     "rows (two-camera structured light)",
+}
+#: the thresholds of OpenCV's GrayCodePattern as fractions of full scale: white 5 of 255 as
+#: OpenCV's; black 10 of 255 where OpenCV's default is 40 (a brightly exposed real camera):
+#: this sensor's shadows differ from their ambient by noise of about 1 DN, and 40 dropped a
+#: third of the dim slanted wall's lit pixels (docs/decoding.md)
+WHITE_THRESHOLD = 5 / 255
+BLACK_THRESHOLD = 10 / 255
+
+
+def is_decoder(engine: str) -> bool:
+    """True for the names of :data:`DECODE_ENGINES`."""
+    return engine in DECODE_ENGINES
+
+
+@dataclass(frozen=True)
+class DecodedPair:
+    """Both views of a decoded capture, in each camera's own pixel grid.
+
+    family: the pattern family decoded. column: float32 (2, H, W) projector columns of the
+    left and right view (projector px, OpenCV convention), NaN where not decoded. row: float32
+    (2, H, W) projector rows, or None (a set without row planes). confidence: float32 (2, H, W)
+    the smallest bit margin (binary codes) or the fringe modulation (phase shifting), in frame
+    units. depth: float32 (H, W) left camera-z depth (m) by camera-projector triangulation,
+    NaN where none. disparity_projector: float32 (H, W) left disparity (px) of that depth on a
+    rectified rig (None on an unrectified one). disparity_stereo: float32 (H, W) left disparity
+    (px) of the two views' columns matched along rows. timing: seconds per stage.
+    """
+
+    family: str
+    column: np.ndarray
+    row: np.ndarray | None
+    confidence: np.ndarray
+    depth: np.ndarray
+    disparity_projector: np.ndarray | None
+    disparity_stereo: np.ndarray
+    timing: dict = field(default_factory=dict)
+
+
+def decode_layout(meta: dict, *, code: str | None = None) -> tuple[str, dict]:
+    """(family, layout) of the pattern set recorded in a capture's ``meta`` (capture.json);
+    ValueError (one line) for a capture without a decodable set, or when ``code`` names
+    another family than the one rendered."""
+    patterns = meta.get("patterns") if isinstance(meta, dict) else None
+    family = patterns.get("family") if isinstance(patterns, dict) else None
+    if family is None:
+        raise ValueError("the dataset has no capture.json record of its patterns; decode needs a "
+                         "dataset rendered by activestereo render with one of "
+                         f"{', '.join(DECODABLE_FAMILIES)}")
+    if code is not None and code != family:
+        raise ValueError(f"--code {code} but the dataset was rendered with {family}; pass "
+                         f"--code {family} or leave --code out")
+    layout = (patterns.get("params") or {}).get("decode")
+    if family not in DECODABLE_FAMILIES or not isinstance(layout, dict):
+        raise ValueError(f"the dataset's pattern set {family} cannot be decoded into projector "
+                         f"coordinates; render one of {', '.join(DECODABLE_FAMILIES)} (its "
+                         "stripes are for stereo matching: activestereo match)")
+    return family, layout
+
+
+def _needed_frames(layout: dict) -> int:
+    used = [layout["black"], layout["white"]]
+    for part in ("columns", "rows"):
+        if part in layout:
+            used += layout[part]["planes"] + layout[part]["inverses"]
+    if "phase" in layout:
+        used += layout["phase"]["steps"]
+    return max(used) + 1
+
+
+def _binary(part: dict, layout: dict) -> BinaryCode:
+    n_bits = len(part["planes"])
+    return BinaryCode(planes=tuple(part["planes"]), inverses=tuple(part["inverses"]),
+                      white=layout["white"], black=layout["black"], xor_base=part["xor_base"],
+                      lookup=gray_lookup(part["n_stripes"], max(n_bits, 1)),
+                      stripe_px=part["stripe_px"])
+
+
+def _decode_view(frames: np.ndarray, layout: dict, gamma: float, white_threshold: float,
+                 black_threshold: float) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """(column, row or None, confidence) of one view's float32 (T, H, W) frames."""
+    if "phase" in layout:
+        periods = _binary(layout["columns"], layout) if "columns" in layout else None
+        found = decode_phase(frames, PhaseCode(
+            steps=tuple(layout["phase"]["steps"]), period_px=layout["phase"]["period_px"],
+            white=layout["white"], black=layout["black"], periods=periods,
+            gamma=gamma / layout["phase"].get("precompensated_gamma", 1.0)),
+            black_threshold=black_threshold)
+        column, confidence = found.column, found.modulation
+    else:
+        found = decode_binary(frames, _binary(layout["columns"], layout),
+                              white_threshold=white_threshold, black_threshold=black_threshold)
+        column, confidence = found.column, found.confidence
+    row = None
+    if "rows" in layout:
+        row = decode_binary(frames, _binary(layout["rows"], layout),
+                            white_threshold=white_threshold,
+                            black_threshold=black_threshold).column
+    return column, row, confidence
+
+
+def _camera_to_projector(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) with X_projector = R X_left + t (metres)."""
+    cam, proj = rig.left, rig.projector
+    rotation = proj.R @ cam.R.T
+    return rotation, proj.t - rotation @ cam.t
+
+
+def _camera_rays(rig: Rig) -> np.ndarray:
+    """float64 (H, W, 3) left-camera-frame rays with z = 1 through each pixel centre (through
+    the lens distortion, if any)."""
+    cam = rig.left
+    ys, xs = np.mgrid[0:cam.height, 0:cam.width].astype(np.float64)
+    xn, yn = cam.normalized(xs, ys)
+    return np.stack([xn, yn, np.ones_like(xn)], -1)
+
+
+def decoder_disparity(engine: str, decoded: DecodedPair) -> np.ndarray:
+    """The left disparity a decoder engine reports: float32 (H, W) px, NaN where none."""
+    if engine == "decode-projector":
+        if decoded.disparity_projector is None:
+            raise ValueError("decode-projector: the rig is not rectified, so the depth has no "
+                             "disparity on its rows; score the depth, or use decode-stereo on a "
+                             "rectified dataset")
+        return decoded.disparity_projector
+    return decoded.disparity_stereo
+
+
+def decode_source(source, *, code: str | None = None, max_disp: int | None = None,
+                  white_threshold: float = WHITE_THRESHOLD,
+                  black_threshold: float = BLACK_THRESHOLD) -> DecodedPair:
+    """Decode a :class:`sim.capture.Capture` or a loaded :class:`sim.dataset.Dataset` rendered
+    with a decodable pattern set (its first T frames, T the set's size). ``max_disp``: the
+    two-camera search bound (default the rig's ndisp). Thresholds as fractions of full scale
+    (OpenCV's 5 and 40 of 255 by default)."""
+    meta = source.meta
+    family, layout = decode_layout(meta, code=code)
+    rig = source.rig if hasattr(source, "rig") else Rig.from_dict(meta["rig"])
+    left, right = (_as_float(a) for a in (source.left, source.right))
+    needed = _needed_frames(layout)
+    if left.shape[0] < needed:
+        raise ValueError(f"{family} needs {needed} frames but the dataset has {left.shape[0]}; "
+                         f"render all of them (activestereo render --pattern {family} without "
+                         "--frames)")
+    gamma = rig.projector.gamma
+    t0 = time.perf_counter()
+    views = [_decode_view(np.ascontiguousarray(v[:needed]), layout, gamma, white_threshold,
+                          black_threshold) for v in (left, right)]
+    t1 = time.perf_counter()
+    column = np.stack([v[0] for v in views])
+    row = None if views[0][1] is None else np.stack([v[1] for v in views])
+    confidence = np.stack([v[2] for v in views])
+    rotation, translation = _camera_to_projector(rig)
+    proj = rig.projector
+    depth = depth_from_columns(column[0], _camera_rays(rig), rotation, translation,
+                               proj.focal, (proj.width - 1) / 2)
+    t2 = time.perf_counter()
+    disparity_projector = None
+    if rig.is_rectified:
+        calib = rig.calib()
+        doffs = float(calib.get("doffs", 0.0))
+        disparity_projector = depth_to_disparity(depth.astype(np.float64), rig.left.f,
+                                                 rig.baseline, doffs).astype(np.float32)
+        disparity_projector[~np.isfinite(disparity_projector)] = np.nan
+    bound = int(max_disp or rig.ndisp)
+    disparity_stereo = match_columns(column[0], column[1], min(bound, left.shape[2] - 1))
+    t3 = time.perf_counter()
+    return DecodedPair(family=family, column=column, row=row, confidence=confidence,
+                       depth=depth, disparity_projector=disparity_projector,
+                       disparity_stereo=disparity_stereo,
+                       timing={"decode_s": t1 - t0, "triangulate_s": t2 - t1,
+                               "match_s": t3 - t2})
+
+
+def _as_float(images: np.ndarray) -> np.ndarray:
+    """float32 (F, H, W) in [0, 1] of sensor DN or of a dataset's float frames."""
+    if images.dtype == np.uint8:
+        return images.astype(np.float32) / np.float32(255)
+    if images.dtype == np.uint16:
+        return images.astype(np.float32) / np.float32(65535)
+    return np.asarray(images, np.float32)
