@@ -92,8 +92,8 @@ def test_gray_tables_are_the_reflected_gray_code():
     assert (table[words] == np.arange(48)).all()
     assert (np.sort(table[table >= 0]) == np.arange(48)).all() and (table < 0).sum() == 16
     assert gray_lookup(1).tolist() == [0, -1] and gray_lookup(5, 4).shape == (16,)
-    base = 4
-    want = bits ^ np.where(np.arange(6)[:, None] == base, 0, bits[base][None, :])
+    base = 4  # Gupta et al.: the planes coarser than the base XOR it, the rest as they are
+    want = bits ^ np.where(np.arange(6)[:, None] < base, bits[base][None, :], 0)
     assert (xor_bits(48, base) == want).all()
 
 
@@ -144,10 +144,13 @@ def test_xor_codes_decode_to_the_gray_stripes(base_stripe):
     albedo = albedo_map()
     gray = gray_bits(48)
     base = gray.shape[0] - base_stripe.bit_length() + 1  # XOR-02: last plane; XOR-04: next
-    # Gupta et al.: every other plane XOR the base plane, the base projected as is
-    projected = gray ^ np.where(np.arange(gray.shape[0])[:, None] == base, 0, gray[base])
-    if base_stripe == 2:
-        assert (np.diff(np.flatnonzero(np.diff(projected[base].astype(int)))) == 2).all()
+    # Gupta et al.: the planes coarser than the base XOR it; the base (and, for XOR-04, the
+    # finer plane) projected as they are
+    projected = gray ^ np.where(np.arange(gray.shape[0])[:, None] < base, gray[base], 0)
+    assert (np.diff(np.flatnonzero(np.diff(projected[base].astype(int)))) == base_stripe).all()
+    # their narrowest stripes: 1 stripe for XOR-02, 2 for XOR-04 (as the Gray code's)
+    runs = [np.diff(np.flatnonzero(np.diff(p.astype(int)))) for p in projected]
+    assert min(r.min() for r in runs if r.size) == base_stripe // 2
     stack_g, code_g = binary_stack(gray, 2, albedo)
     stack_x, code_x = binary_stack(projected, 2, albedo)
     code_x = BinaryCode(code_x.planes, code_x.inverses, code_x.white, code_x.black,
@@ -208,7 +211,9 @@ def test_opencv_gray_code_pattern_reference():
                       black=23, lookup=gray_lookup(48, n_col))
     rows = BinaryCode(tuple(range(2 * n_col, 22, 2)), tuple(range(2 * n_col + 1, 22, 2)),
                       white=22, black=23, lookup=gray_lookup(20, n_row))
-    dc, dr = decode_binary(stack, cols), decode_binary(stack, rows)
+    # OpenCV's default thresholds (5 and 40 of 255), as its GrayCodePattern has them
+    dc = decode_binary(stack, cols, white_threshold=5 / 255, black_threshold=40 / 255)
+    dr = decode_binary(stack, rows, white_threshold=5 / 255, black_threshold=40 / 255)
     assert (dc.shadow == shadow_cv).all()
     # OpenCV fails a pixel when its column or its row fails: the same pixels as ours
     assert ((dc.valid & dr.valid) == ok_cv).all()

@@ -56,13 +56,16 @@ def test_xor_codes_are_gray_xor_the_base_plane(family, base_stripe):
     base_bit = (_gray(stripes) >> (bits.shape[0] - 1 - base)) & 1
     np.testing.assert_array_equal(bits[base], base_bit)
     assert np.all(np.diff(np.flatnonzero(np.diff(bits[base]))) == base_stripe)
-    decoded = bits ^ np.where(np.arange(len(bits)) == base, 0, 1)[:, None] * bits[base]
+    # the planes coarser than the base XOR it (Gupta et al.); XOR-ing it back gives Gray
+    decoded = bits ^ (np.arange(len(bits)) < base)[:, None] * bits[base]
     code = (decoded * (1 << np.arange(len(bits) - 1, -1, -1))[:, None]).sum(0)
     np.testing.assert_array_equal(code, _gray(stripes))
-    # every projected plane is of high frequency: no run longer than 2 * base_stripe stripes
-    for plane in bits:
-        runs = np.diff(np.flatnonzero(np.diff(np.r_[-1, plane, -1])))
-        assert runs.max() <= 2 * base_stripe
+    # every projected plane is of high frequency: no run longer than 2 * base_stripe stripes,
+    # and the narrowest stripes are half the base's (XOR-02: 1, XOR-04: 2, as Gray's)
+    runs = [np.diff(np.flatnonzero(np.diff(np.r_[-1, plane, -1]))) for plane in bits]
+    assert max(r.max() for r in runs) <= 2 * base_stripe
+    inner = [np.diff(np.flatnonzero(np.diff(plane))) for plane in bits]
+    assert min(r.min() for r in inner if r.size) == base_stripe // 2
 
 
 def test_phase_shift_images_and_complementary_gray():
@@ -229,8 +232,9 @@ def test_phase_shift_on_a_clean_plane_and_triangulated_depth(scene, tmp_path):
     err = np.abs(found.column[0] - gt.proj_col)
     assert np.nanmax(err) < 16 / 2  # no unwrapping error (a period is 16 px)
     # mixed pixels at the wall's edges and where a camera pixel spans 3.4 projector px
-    assert scores["decoded"] > 0.9 and scores["within_1"] > 0.995 * scores["decoded"]
-    assert scores["median_abs_px"] < 0.05 and scores["rms_px"] < 0.15
+    assert scores["coverage"] > 0.9 and scores["within_1"] > 0.995 * scores["coverage"]
+    assert scores["median_abs"] < 0.05 and scores["rms"] < 0.15
+    assert abs(scores["bias"]) < 0.02  # a half-pixel slip of a convention would show here
     # the exact columns triangulate to the exact depth: the geometry of decode is the render's
     from experiments.harness.decode import _camera_rays, _camera_to_projector
     from stereo.decoding import depth_from_columns
@@ -246,12 +250,13 @@ def test_phase_shift_on_a_clean_plane_and_triangulated_depth(scene, tmp_path):
     assert np.median(rel) < 5e-3
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["--frames", "5"], "needs 14 frames but the dataset has 5"),
+@pytest.mark.parametrize("scene,argv,message", [
+    ("wall", ["--frames", "5"], "needs 14 frames but the dataset has 5"),
+    ("table-moving", [], "is a moving scene: a code of many frames cannot be decoded"),
 ])
-def test_decode_refuses_datasets_it_cannot_decode(tmp_path, capsys, argv, message):
+def test_decode_refuses_datasets_it_cannot_decode(tmp_path, capsys, scene, argv, message):
     root = tmp_path / "short"
-    assert main(["render", "wall", "--pattern", "gray-complementary", "--scale", str(SCALE),
+    assert main(["render", scene, "--pattern", "gray-complementary", "--scale", str(SCALE),
                  "--stripe-px", "4", "--out", str(root), "--quiet", *argv]) == 0
     capsys.readouterr()
     assert main(["decode", str(root), "--out", str(tmp_path / "o")]) == 2
@@ -310,17 +315,19 @@ def test_correspondence_scores_by_brute_force():
     lit = np.isfinite(gt)
     dec = lit & np.isfinite(col)
     err = (col - gt)[dec]
-    assert s["lit_px"] == lit.sum() and s["decoded"] == pytest.approx(dec.sum() / lit.sum())
+    assert s["lit_px"] == lit.sum() and s["coverage"] == pytest.approx(dec.sum() / lit.sum())
     assert s["within_0.5"] == pytest.approx((np.abs(err) <= 0.5).sum() / lit.sum())
-    assert s["rms_px"] == pytest.approx(np.sqrt(np.mean(err**2)))
-    assert s["bias_px"] == pytest.approx(err.mean())
+    assert s["rms"] == pytest.approx(np.sqrt(np.mean(err**2)))
+    assert s["bias"] == pytest.approx(err.mean())
     right = [np.floor((c + 0.5) / 4) == np.floor((g + 0.5) / 4)
              for c, g in zip(col[dec], gt[dec], strict=True)]
     assert s["stripe_correct"] == pytest.approx(np.mean(right))
-    ramp = np.tile(np.arange(40, dtype=float) * 1.6, (3, 1))  # 1.6 projector px per pixel
+    assert s["stripe_exact"] == pytest.approx(np.sum(right) / lit.sum())
+    ramp = np.tile(np.arange(40, dtype=float) * 1.6 + 0.37, (3, 1))  # 1.6 projector px a pixel
     inside = interior_pixels(ramp, 4)
-    centre_distance = np.abs(((ramp + 0.5) / 4) % 1 - 0.5)
-    np.testing.assert_array_equal(inside[:, 1:-1], ((0.5 - centre_distance) * 4 > 0.8)[:, 1:-1])
+    # brute force: the pixel's footprint, [c - 0.8, c + 0.8] projector px, lies in one stripe
+    lo, hi = np.floor((ramp - 0.8 + 0.5) / 4), np.floor((ramp + 0.8 + 0.5) / 4)
+    np.testing.assert_array_equal(inside[:, 1:-1], (lo == hi)[:, 1:-1])
 
 
 def test_bench_decode_kind_times_ours_and_opencv(tmp_path):
@@ -332,7 +339,7 @@ def test_bench_decode_kind_times_ours_and_opencv(tmp_path):
     record = json.loads(out.read_text())
     names = [r["engine"] for r in record["results"]]
     assert names == ["decode_binary+match_columns", "opencv-graycode"]
-    assert record["results"][0]["decoded"] > 0.9
+    assert record["results"][0]["coverage"] > 0.9
     assert record["ratio_median"] > 0 and "meets_target" in record
 
 
@@ -358,8 +365,8 @@ def _row(scene, transport, pattern, stripes, psf=None, engine="decode-stereo"):
                           "stripe_px": 4})
     return {"status": "ok", "params": params,
             "metrics": {"nonocc": {"correct": 0.8, "coverage": 0.9}},
-            "correspondence": {"nonocc": {"stripe_correct": stripes, "within_1": 0.5,
-                                          "rms_px": 1.0}}}
+            "correspondence": {"nonocc": {"stripe_exact": stripes, "within_1": 0.5,
+                                          "rms": 1.0}}}
 
 
 def test_gupta_verdicts_follow_the_numbers():
@@ -373,13 +380,13 @@ def test_gupta_verdicts_follow_the_numbers():
     rows += [_row("corner", "path", c, s) for c, s in zip(codes, (0.90, 0.99, 0.98),
                                                           strict=True)]
     rows += [_row("table", "direct", c, 1.0) for c in codes]
-    rows += [_row("table", "direct", c, s, psf=4.0) for c, s in zip(codes, (0.99, 0.30, 0.80),
+    rows += [_row("table", "direct", c, s, psf=4.0) for c, s in zip(codes, (0.99, 0.30, 0.97),
                                                                     strict=True)]
     v = structured_light_verdicts(structured_light_table(rows))
     assert v["interreflection"]["holds"] is True
     assert v["interreflection"]["numbers"]["corner"]["GRAY+INV"]["drop"] == pytest.approx(0.10)
     assert v["defocus"]["holds"] is True
-    assert v["defocus"]["numbers"]["min_stripe_width"] == {"GRAY+INV": 2, "XOR-04": 1,
+    assert v["defocus"]["numbers"]["min_stripe_width"] == {"GRAY+INV": 2, "XOR-04": 2,
                                                            "XOR-02": 1}
     # XOR failing under interreflection too, and Gray failing under defocus: neither holds
     rows[4] = _row("corner", "path", "xor-02", 0.80)

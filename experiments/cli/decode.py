@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from experiments.cli.argument_types import number, positive_int
+from experiments.cli.argument_types import integer, number
 
 HELP = ("decode a dataset rendered with a structured-light set (gray-complementary, xor-02, "
         "xor-04, phase-shift) into projector columns, depth and disparity")
@@ -31,22 +31,28 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="folder to write the maps into (created; files: "
                              f"{', '.join(OUTPUTS)})")
-    parser.add_argument("--code", default=None, metavar="FAMILY",
-                        help="the pattern family to decode (default: the one the dataset was "
-                             "rendered with; another is refused)")
-    parser.add_argument("--max-disp", type=positive_int, default=None,
+    from sim.patterns.decodable import DECODABLE_FAMILIES
+
+    parser.add_argument("--pattern", "--code", dest="pattern", default=None, metavar="FAMILY",
+                        choices=DECODABLE_FAMILIES,
+                        help=f"the pattern family to decode: {', '.join(DECODABLE_FAMILIES)} "
+                             "(default: the one the dataset was rendered with; another is "
+                             "refused)")
+    parser.add_argument("--max-disp", type=integer(minimum=2), default=None, metavar="MAX_DISP",
                         help="disparities d < MAX are searched when matching the two views' "
                              "columns (default: calib.txt ndisp)")
     fraction = number(minimum=0, maximum=1, unit="of full scale")
     parser.add_argument("--white-threshold", type=fraction, default=None, metavar="F",
                         help="least plane-minus-inverse difference of a decided bit, a fraction "
-                             "of full scale (default 5/255, OpenCV's)")
+                             "of full scale (default 5/255, OpenCV's; 0 for a phase-shift set's "
+                             "period code, whose unwrapping tolerates a bit off by half a "
+                             "period)")
     parser.add_argument("--black-threshold", type=fraction, default=None, metavar="F",
                         help="least white-minus-black difference of a lit pixel (shadow mask), "
                              "a fraction of full scale (default 10/255; OpenCV uses 40/255)")
 
 
-def _scores(ds, decoded, stripe_px: int | None) -> dict:
+def _scores(ds, decoded, stripe_px: int | None, row_stripe_px: int | None) -> dict:
     """Correspondence scores per view and region (with GT), and the engines' disparity
     scores of the two disparity maps."""
     from experiments.evaluation.correspondence import correspondence_regions
@@ -61,6 +67,9 @@ def _scores(ds, decoded, stripe_px: int | None) -> dict:
             out["correspondence"][view] = correspondence_regions(
                 decoded.column[0 if view == "left" else 1], gt, mask=mask, materials=mats,
                 stripe_px=stripe_px)
+    if decoded.row is not None and ds.proj_row is not None:
+        out["correspondence"]["left rows"] = correspondence_regions(
+            decoded.row[0], ds.proj_row, mask=ds.mask, stripe_px=row_stripe_px)
     if ds.gt_disparity is not None:
         for name, disp in (("projector", decoded.disparity_projector),
                            ("stereo", decoded.disparity_stereo)):
@@ -75,6 +84,7 @@ def run(args) -> int:
     from experiments.evaluation.visualize import colorize, colorize_error
     from experiments.harness.decode import (
         BLACK_THRESHOLD,
+        PHASE_WHITE_THRESHOLD,
         WHITE_THRESHOLD,
         decode_layout,
         decode_source,
@@ -86,13 +96,26 @@ def run(args) -> int:
     out = output_folder("--out", args.out)
     with reading(args.dataset):
         ds = load_dataset(args.dataset)
-    family, layout = decode_layout(ds.meta, code=args.code)
-    white = WHITE_THRESHOLD if args.white_threshold is None else args.white_threshold
+    family, layout = decode_layout(ds.meta, code=args.pattern)
+    if ds.meta.get("scene", {}).get("dynamic"):
+        raise ValueError(f"{ds.path} is a moving scene: a code of many frames cannot be decoded "
+                         "across motion; render a static scene")
+    default_white = PHASE_WHITE_THRESHOLD if "phase" in layout else WHITE_THRESHOLD
+    white = default_white if args.white_threshold is None else args.white_threshold
     black = BLACK_THRESHOLD if args.black_threshold is None else args.black_threshold
-    decoded = decode_source(ds, code=args.code, max_disp=args.max_disp, white_threshold=white,
-                            black_threshold=black)
+    import time
+
+    def decode():
+        return decode_source(ds, code=args.pattern, max_disp=args.max_disp,
+                             white_threshold=white, black_threshold=black)
+
+    t0 = time.perf_counter()
+    decode()  # the first call loads (or compiles) numba's kernels: the timed one is the second
+    first_call_s = time.perf_counter() - t0
+    decoded = decode()
     stripe_px = None if "phase" in layout else layout["columns"]["stripe_px"]
-    scores = _scores(ds, decoded, stripe_px)
+    row_stripe_px = layout["rows"]["stripe_px"] if "rows" in layout else None
+    scores = _scores(ds, decoded, stripe_px, row_stripe_px)
     with writing("--out", out, whole=False):
         out.mkdir(parents=True, exist_ok=True)
         write_pfm(out / "projcol0.pfm", decoded.column[0])
@@ -102,7 +125,8 @@ def run(args) -> int:
         write_pfm(out / "depth0.pfm", decoded.depth)
         if decoded.disparity_projector is not None:
             write_pfm(out / "disp0_projector.pfm", decoded.disparity_projector)
-        write_pfm(out / "disp0_stereo.pfm", decoded.disparity_stereo)
+        if decoded.disparity_stereo is not None:
+            write_pfm(out / "disp0_stereo.pfm", decoded.disparity_stereo)
         width = float((ds.meta["rig"]["projector"])["width"])
         write_png(out / "projcol0.png", colorize(decoded.column[0], vmin=0, vmax=width - 1))
         if ds.proj_col is not None:
@@ -114,21 +138,26 @@ def run(args) -> int:
                           "camera frame, metres")
         record = {"dataset": str(ds.path), "family": family, "layout": layout,
                   "white_threshold": white, "black_threshold": black,
-                  "timing": decoded.timing, "outputs": {k: v for k, v in OUTPUTS.items()
-                                                        if (out / k).exists()},
+                  "timing": {**decoded.timing, "first_call_s": first_call_s},
+                  "outputs": {k: v for k, v in OUTPUTS.items() if (out / k).exists()},
                   **scores}
         write_json(out / "decode.json", record, strict=False)
-    print(f"{family}: {ds.shape[1]}x{ds.shape[0]}, decoded in "
-          f"{decoded.timing['decode_s'] * 1e3:.1f} ms (both views)")
+    t = decoded.timing
+    print(f"{family}: {ds.shape[1]}x{ds.shape[0]}, both views decoded in "
+          f"{t['decode_s'] * 1e3:.1f} ms, triangulated in {t['triangulate_s'] * 1e3:.1f} ms, "
+          f"matched in {t['match_s'] * 1e3:.1f} ms (after a first call of {first_call_s:.2f} s, "
+          "which loads numba's kernels)")
     for view, regions in scores["correspondence"].items():
         print(f"  {view} columns vs exact: {summary_line(regions['all'])}")
     for name, regions in scores["disparity"].items():
         nonocc = regions.get("nonocc", {})
-        bad = nonocc.get("bad_1_0")
-        rms = nonocc.get("rms")
+        bad, rms = nonocc.get("bad_1_0"), nonocc.get("rms")
         if bad is not None:
-            print(f"  disparity ({name}): bad > 1 px {100 * bad:.2f}%, RMS "
-                  f"{rms if rms is None else f'{rms:.3f}'} px (nonocc)")
+            rms_text = "n/a" if rms is None or not np.isfinite(rms) else f"{rms:.3f} px"
+            print(f"  disparity ({name}): bad-1 {100 * bad:.2f}%, rms {rms_text} (nonocc)")
+    if decoded.disparity_stereo is None:
+        print("  no disparity maps: the rig is not rectified (its rows do not correspond); "
+              "depth0.pfm is the triangulated depth")
     print(f"wrote {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
     return 0
 

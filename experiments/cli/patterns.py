@@ -102,12 +102,35 @@ def describe(ps: PatternSet, plane_files: list[str]) -> dict:
         "codewords": ["".join(str(int(b)) for b in cw) for cw in ps.codewords],
         "codeword_bits": ("y bands, top band first" if ps.params.get("single_shot")
                           else "plane_00 first"),
-        "pixel_values": "0 = dark, 255 = lit",
+        "pixel_values": ("0 = dark, 255 = lit" if _binary(ps) else
+                         "8-bit grey: round(255 x the value sent to the projector)"),
         "parameters": ps.parameters,
         "n_patterns": ps.n_frames,
         "shape": list(ps.images.shape),
         "sha256": ps.sha256,
     }
+
+
+def _binary(ps: PatternSet) -> bool:
+    """True when every value of the set is 0 or 1."""
+    return bool(np.isin(ps.images, (0.0, 1.0)).all())
+
+
+def _layout_text(ps: PatternSet) -> str:
+    """What a decodable set holds (its params["decode"]), in a few words."""
+    decode = ps.params.get("decode") or {}
+    parts = []
+    if "phase" in decode:
+        parts.append(f"{len(decode['phase']['steps'])} phase steps of period "
+                     f"{decode['phase']['period_px']} px")
+    for axis in ("columns", "rows"):
+        if axis in decode:
+            d = decode[axis]
+            parts.append(f"{len(d['planes'])} {axis[:-1]} planes + inverses over "
+                         f"{d['n_stripes']} stripes of {d['stripe_px']} px")
+    if decode:
+        parts.append("black, white")
+    return ", ".join(parts) or f"stripe {ps.stripe_px} px"
 
 
 def run(args) -> int:
@@ -118,9 +141,12 @@ def run(args) -> int:
     with writing("--out", out, whole=False):  # plane by plane: Ctrl-C is said to leave a mix
         out.mkdir(parents=True, exist_ok=True)
         files = []
+        binary = _binary(ps)
         for t, img in enumerate(ps.images):
             name = f"plane_{t:02d}.png"
-            write_png(out / name, (img > 0.5).astype(np.uint8) * np.uint8(255))
+            grey = ((img > 0.5).astype(np.uint8) * np.uint8(255) if binary
+                    else np.clip(np.rint(img * 255), 0, 255).astype(np.uint8))
+            write_png(out / name, grey)
             files.append(name)
         stale = [p for p in out.iterdir()
                  if (m := _PLANE_RE.match(p.name)) and int(m.group(1)) >= len(files)]
@@ -128,10 +154,11 @@ def run(args) -> int:
             p.unlink()
         write_json(out / "patterns.json", describe(ps, files))
     h, w = ps.images.shape[1:]
-    period = ps.params.get("period_stripes") or ps.n_stripes
+    period = ps.params.get("period_stripes")
+    layout = (f"stripe {ps.stripe_px} px, {ps.n_stripes} stripes, period {period} stripes"
+              if period else _layout_text(ps))
     print(f"wrote {len(files)} plane(s) {files[0]}..{files[-1]} ({ps.family}, {w}x{h} px, "
-          f"stripe {ps.stripe_px} px, {ps.n_stripes} stripes, period {period} stripes) "
-          f"and patterns.json to {out}")
+          f"{layout}) and patterns.json to {out}")
     if stale:
         print(f"removed {len(stale)} stale plane file(s) from an earlier, larger set")
     return 0

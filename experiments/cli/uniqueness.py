@@ -62,8 +62,9 @@ def run(args) -> int:
         print(json.dumps(d, indent=2, sort_keys=True))
         return 0
     period = ps.params.get("period_stripes")
-    print(f"{ps.family}: {ps.n_frames} frame(s), stripe {ps.stripe_px} px, period {period} "
-          f"stripes ({period * ps.stripe_px} px)")
+    tiling = (f"period {period} stripes ({period * ps.stripe_px} px)" if period
+              else f"{ps.n_stripes} stripes, no repeating period")
+    print(f"{ps.family}: {ps.n_frames} frame(s), stripe {ps.stripe_px} px, {tiling}")
     ywin = f" x {rep.window_y} rows" if unit == "px" else ""
     print(f"window {rep.window_x} {unit}{ywin} x {rep.w_t} frame(s), shifts 1..{search} {unit}, "
           f"{rep.n_positions} positions")

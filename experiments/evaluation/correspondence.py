@@ -14,9 +14,9 @@ __all__ = ["CORRESPONDENCE_KEYS", "correspondence_scores", "correspondence_regio
            "interior_pixels"]
 
 #: the keys of :func:`correspondence_scores`, in report order
-CORRESPONDENCE_KEYS = ("lit_px", "decoded", "within_0.5", "within_1", "rms_px", "bias_px",
-                       "median_abs_px", "stripe_correct", "interior_px", "interior_decoded",
-                       "stripe_correct_interior")
+CORRESPONDENCE_KEYS = ("lit_px", "coverage", "within_0.5", "within_1", "rms", "bias",
+                       "median_abs", "stripe_exact", "stripe_correct", "interior_px",
+                       "interior_decoded", "stripe_correct_interior")
 
 
 def interior_pixels(gt_column: np.ndarray, stripe_px: int) -> np.ndarray:
@@ -27,9 +27,9 @@ def interior_pixels(gt_column: np.ndarray, stripe_px: int) -> np.ndarray:
     step = np.full(gt.shape, np.nan)
     with np.errstate(invalid="ignore"):
         step[:, 1:-1] = np.abs(gt[:, 2:] - gt[:, :-2]) / 2
-    edge_distance = np.abs(((gt + 0.5) / stripe_px) % 1.0 - 0.5)  # 0.5 at a stripe centre
+    off_centre = np.abs(((gt + 0.5) / stripe_px) % 1.0 - 0.5)  # 0 at a centre, 0.5 at an edge
     with np.errstate(invalid="ignore"):
-        return (0.5 - edge_distance) * stripe_px > step / 2
+        return (0.5 - off_centre) * stripe_px > step / 2
 
 
 def correspondence_scores(column: np.ndarray, gt_column: np.ndarray, *,
@@ -39,11 +39,13 @@ def correspondence_scores(column: np.ndarray, gt_column: np.ndarray, *,
 
     ``column``, ``gt_column``: (H, W) projector px, NaN where not decoded / not lit;
     ``region``: bool (H, W) of the pixels scored (default all). Rates are fractions of the
-    lit pixels of the region (a lit pixel left undecoded counts against ``within_*``); errors
-    (decoded minus exact) in projector px over the decoded ones. ``stripe_px``: also the
-    fraction of the decoded pixels whose stripe ``floor((column + 0.5) / stripe_px)`` is exact
-    (``stripe_correct``), and, over the :func:`interior_pixels` (``interior_px`` of them), the
-    fraction decoded (``interior_decoded``) and the fraction of those decoded that is exact
+    lit pixels of the region (``coverage``: decoded; a lit pixel left undecoded counts against
+    ``within_*``); errors (decoded minus exact: ``rms``, ``bias``, ``median_abs``) in projector
+    px over the decoded ones. ``stripe_px``: also the fraction of the lit pixels whose stripe
+    ``floor((column + 0.5) / stripe_px)`` is decoded exactly (``stripe_exact``: an undecoded
+    pixel counts as wrong), the same over the decoded pixels (``stripe_correct``), and, over
+    the :func:`interior_pixels` (``interior_px`` of them), the fraction decoded
+    (``interior_decoded``) and the fraction of those decoded that is exact
     (``stripe_correct_interior``).
     """
     column, gt = (np.asarray(a, np.float64) for a in (column, gt_column))
@@ -56,12 +58,12 @@ def correspondence_scores(column: np.ndarray, gt_column: np.ndarray, *,
     err = column[decoded] - gt[decoded]
     out: dict = {"lit_px": n}
     share = (lambda k: float(k) / n) if n else (lambda k: float("nan"))
-    out["decoded"] = share(decoded.sum())
+    out["coverage"] = share(decoded.sum())
     out["within_0.5"] = share(np.count_nonzero(np.abs(err) <= 0.5))
     out["within_1"] = share(np.count_nonzero(np.abs(err) <= 1.0))
-    out["rms_px"] = float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
-    out["bias_px"] = float(np.mean(err)) if err.size else float("nan")
-    out["median_abs_px"] = float(np.median(np.abs(err))) if err.size else float("nan")
+    out["rms"] = float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
+    out["bias"] = float(np.mean(err)) if err.size else float("nan")
+    out["median_abs"] = float(np.median(np.abs(err))) if err.size else float("nan")
     if stripe_px is not None:
         with np.errstate(invalid="ignore"):
             right = decoded & (np.floor((column + 0.5) / stripe_px)
@@ -69,6 +71,7 @@ def correspondence_scores(column: np.ndarray, gt_column: np.ndarray, *,
         interior = lit & interior_pixels(gt, stripe_px)
         n_in, n_in_decoded = int(interior.sum()), int((interior & decoded).sum())
         n_decoded = int(decoded.sum())
+        out["stripe_exact"] = share(right.sum())
         out["stripe_correct"] = float(right.sum()) / n_decoded if n_decoded else float("nan")
         out["interior_px"] = n_in
         out["interior_decoded"] = n_in_decoded / n_in if n_in else float("nan")
@@ -104,11 +107,12 @@ def summary_line(scores: Mapping) -> str:
     def pct(key):
         v = scores.get(key)
         return "n/a" if v is None or v != v else f"{100 * v:.2f}%"
-    parts = [f"decoded {pct('decoded')}", f"<=0.5 px {pct('within_0.5')}",
-             f"<=1 px {pct('within_1')}", f"RMS {scores.get('rms_px', float('nan')):.4f} px",
-             f"bias {scores.get('bias_px', float('nan')):+.4f} px"]
+    parts = [f"coverage {pct('coverage')}", f"<=0.5 px {pct('within_0.5')}",
+             f"<=1 px {pct('within_1')}", f"RMS {scores.get('rms', float('nan')):.4f} px",
+             f"bias {scores.get('bias', float('nan')):+.4f} px"]
     if "stripe_correct" in scores:
-        parts.append(f"stripes right {pct('stripe_correct')} of decoded (inside stripes: "
+        parts.append(f"stripes exact {pct('stripe_exact')} of lit, {pct('stripe_correct')} of "
+                     f"decoded (inside stripes: "
                      f"{pct('interior_decoded')} decoded, {pct('stripe_correct_interior')} "
                      "right)")
     return ", ".join(parts)

@@ -41,6 +41,9 @@ DECODE_ENGINES = {
 #: third of the dim slanted wall's lit pixels (docs/decoding.md)
 WHITE_THRESHOLD = 5 / 255
 BLACK_THRESHOLD = 10 / 255
+#: the white threshold of a phase-shift set's period code: every bit decided by its sign, as
+#: the unwrapping tolerates a period code one half period off (docs/decoding.md)
+PHASE_WHITE_THRESHOLD = 0.0
 
 
 def is_decoder(engine: str) -> bool:
@@ -59,7 +62,8 @@ class DecodedPair:
     units. depth: float32 (H, W) left camera-z depth (m) by camera-projector triangulation,
     NaN where none. disparity_projector: float32 (H, W) left disparity (px) of that depth on a
     rectified rig (None on an unrectified one). disparity_stereo: float32 (H, W) left disparity
-    (px) of the two views' columns matched along rows. timing: seconds per stage.
+    (px) of the two views' columns matched along rows (None on an unrectified rig). timing:
+    seconds per stage.
     """
 
     family: str
@@ -68,7 +72,7 @@ class DecodedPair:
     confidence: np.ndarray
     depth: np.ndarray
     disparity_projector: np.ndarray | None
-    disparity_stereo: np.ndarray
+    disparity_stereo: np.ndarray | None
     timing: dict = field(default_factory=dict)
 
 
@@ -120,7 +124,7 @@ def _decode_view(frames: np.ndarray, layout: dict, gamma: float, white_threshold
             steps=tuple(layout["phase"]["steps"]), period_px=layout["phase"]["period_px"],
             white=layout["white"], black=layout["black"], periods=periods,
             gamma=gamma / layout["phase"].get("precompensated_gamma", 1.0)),
-            black_threshold=black_threshold)
+            black_threshold=black_threshold, white_threshold=white_threshold)
         column, confidence = found.column, found.modulation
     else:
         found = decode_binary(frames, _binary(layout["columns"], layout),
@@ -152,26 +156,45 @@ def _camera_rays(rig: Rig) -> np.ndarray:
 
 def decoder_disparity(engine: str, decoded: DecodedPair) -> np.ndarray:
     """The left disparity a decoder engine reports: float32 (H, W) px, NaN where none."""
-    if engine == "decode-projector":
-        if decoded.disparity_projector is None:
-            raise ValueError("decode-projector: the rig is not rectified, so the depth has no "
-                             "disparity on its rows; score the depth, or use decode-stereo on a "
-                             "rectified dataset")
-        return decoded.disparity_projector
-    return decoded.disparity_stereo
+    found = (decoded.disparity_projector if engine == "decode-projector"
+             else decoded.disparity_stereo)
+    if found is None:
+        raise ValueError(f"{engine}: the rig is not rectified, so its rows do not correspond "
+                         "and a disparity means nothing; score the triangulated depth "
+                         "(activestereo decode), or rectify the dataset first (activestereo "
+                         "pipeline)")
+    return found
+
+
+def _full_scale(source) -> float:
+    """The sensor's saturation level (DN) of a Capture or a loaded Dataset."""
+    if hasattr(source, "sensor"):
+        return float(source.sensor.max_dn)
+    bits = ((source.meta or {}).get("sensor") or {}).get("bits", 8)
+    return float((1 << int(bits)) - 1)
 
 
 def decode_source(source, *, code: str | None = None, max_disp: int | None = None,
-                  white_threshold: float = WHITE_THRESHOLD,
+                  white_threshold: float | None = None,
                   black_threshold: float = BLACK_THRESHOLD) -> DecodedPair:
     """Decode a :class:`sim.capture.Capture` or a loaded :class:`sim.dataset.Dataset` rendered
     with a decodable pattern set (its first T frames, T the set's size). ``max_disp``: the
-    two-camera search bound (default the rig's ndisp). Thresholds as fractions of full scale
-    (OpenCV's 5 and 40 of 255 by default)."""
+    two-camera search bound (default the rig's ndisp). Thresholds as fractions of the sensor's
+    full scale: white default :data:`WHITE_THRESHOLD` (:data:`PHASE_WHITE_THRESHOLD` for a
+    phase-shift set's period code), black :data:`BLACK_THRESHOLD`. On an unrectified rig
+    ``disparity_projector`` and ``disparity_stereo`` are None."""
     meta = source.meta
     family, layout = decode_layout(meta, code=code)
+    if white_threshold is None:
+        white_threshold = PHASE_WHITE_THRESHOLD if "phase" in layout else WHITE_THRESHOLD
     rig = source.rig if hasattr(source, "rig") else Rig.from_dict(meta["rig"])
-    left, right = (_as_float(a) for a in (source.left, source.right))
+    if hasattr(source, "rig"):  # a Capture: sensor DN
+        scale = np.float32(1 / _full_scale(source))
+        left, right = (a.astype(np.float32) * scale for a in (source.left, source.right))
+    else:  # a Dataset: DN / 255 (8-bit PNG) or DN / 65535 (16-bit)
+        full = _full_scale(source)
+        factor = np.float32(1.0 if full <= 255 else 65535 / full)
+        left, right = (np.asarray(a, np.float32) * factor for a in (source.left, source.right))
     needed = _needed_frames(layout)
     if left.shape[0] < needed:
         raise ValueError(f"{family} needs {needed} frames but the dataset has {left.shape[0]}; "
@@ -183,10 +206,12 @@ def decode_source(source, *, code: str | None = None, max_disp: int | None = Non
                           black_threshold) for v in (left, right)]
     t1 = time.perf_counter()
     column = np.stack([v[0] for v in views])
+    proj = rig.projector
+    with np.errstate(invalid="ignore"):  # a period index past the last: beyond the projector
+        column[(column < -0.5) | (column >= proj.width - 0.5)] = np.nan
     row = None if views[0][1] is None else np.stack([v[1] for v in views])
     confidence = np.stack([v[2] for v in views])
     rotation, translation = _camera_to_projector(rig)
-    proj = rig.projector
     depth = depth_from_columns(column[0], _camera_rays(rig), rotation, translation,
                                proj.focal, (proj.width - 1) / 2)
     t2 = time.perf_counter()
@@ -198,19 +223,11 @@ def decode_source(source, *, code: str | None = None, max_disp: int | None = Non
                                                  rig.baseline, doffs).astype(np.float32)
         disparity_projector[~np.isfinite(disparity_projector)] = np.nan
     bound = int(max_disp or rig.ndisp)
-    disparity_stereo = match_columns(column[0], column[1], min(bound, left.shape[2] - 1))
+    disparity_stereo = (match_columns(column[0], column[1], min(bound, left.shape[2] - 1))
+                        if rig.is_rectified else None)
     t3 = time.perf_counter()
     return DecodedPair(family=family, column=column, row=row, confidence=confidence,
                        depth=depth, disparity_projector=disparity_projector,
                        disparity_stereo=disparity_stereo,
                        timing={"decode_s": t1 - t0, "triangulate_s": t2 - t1,
                                "match_s": t3 - t2})
-
-
-def _as_float(images: np.ndarray) -> np.ndarray:
-    """float32 (F, H, W) in [0, 1] of sensor DN or of a dataset's float frames."""
-    if images.dtype == np.uint8:
-        return images.astype(np.float32) / np.float32(255)
-    if images.dtype == np.uint16:
-        return images.astype(np.float32) / np.float32(65535)
-    return np.asarray(images, np.float32)

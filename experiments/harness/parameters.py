@@ -223,6 +223,7 @@ def check_point(params: Mapping) -> dict:
     else:
         _check_render(p)
     _check_matching(p)
+    _check_decoder(p)
     for axis, size in zip("xy", p["window"], strict=True):
         if size % 2 == 0:
             raise ValueError(f"window: the {axis} size {size} is even; pass odd sizes (a window "
@@ -280,6 +281,26 @@ def _check_render(p: dict) -> None:
     if p["start"]:
         raise ValueError("start: applies to dataset points (a render's frames start at 0); "
                          "leave it out or pass a dataset")
+
+
+def _check_decoder(p: dict) -> None:
+    """A decoder engine decodes a whole pattern set of a static scene, from frame 0."""
+    from experiments.harness.decode import is_decoder
+
+    if not is_decoder(p["engine"]):
+        return
+    if p["dataset"] is None:
+        import scenes
+
+        if p["wall_slant_deg"] is None and scenes.load_scene(p["scene"]).is_dynamic:
+            raise ValueError(f"engine: {p['engine']} decodes a pattern set of many frames, "
+                             f"which a moving scene ({p['scene']}) blurs across its motion; "
+                             "pass a static scene")
+        from sim.patterns.decodable import DECODABLE_FAMILIES
+
+        if p["pattern"] not in DECODABLE_FAMILIES:
+            raise ValueError(f"pattern: {p['engine']} decodes {', '.join(DECODABLE_FAMILIES)}, "
+                             f"not {p['pattern']}; pass one of them or a stereo engine")
 
 
 def _check_pattern_options(p: dict) -> None:
@@ -361,8 +382,9 @@ def dataset_fingerprint(folder) -> str:
 def point_key(params: Mapping) -> str:
     """A stable 16-hex-digit id of the point: sha256 of its filled-in parameters (with
     thin-lens optics the lenses themselves, defaults resolved, so a lens default that changes
-    is a new point), for a scene file of the file's bytes (an edited scene file is a new
-    point) and for a dataset of its content (:func:`dataset_fingerprint`); an external
+    is a new point), for a scene file of the file's name and bytes (an edited scene file is
+    a new point; the same file elsewhere, on another machine, is the same point) and for a
+    dataset of its content (:func:`dataset_fingerprint`); an external
     engine's code and the renderer's version are not part of the key."""
     import scenes
 
@@ -379,7 +401,8 @@ def point_key(params: Mapping) -> str:
             del keyed[name]
     if p["dataset"] is not None:
         keyed["dataset_sha256"] = dataset_fingerprint(p["dataset"])
-    elif p["scene"] not in scenes.builtin_names():
+    elif p["scene"] not in scenes.builtin_names():  # by the file's name and bytes, not where
+        keyed["scene"] = os.path.basename(p["scene"])  # it is: the same on every machine
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]

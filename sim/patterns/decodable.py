@@ -14,8 +14,10 @@ by its inverse (a per-pixel threshold that does not depend on albedo), as OpenCV
 ``xor-02``, ``xor-04``
     Gupta et al., "Structured light 3D scanning in the presence of global illumination"
     (CVPR 2011): the Gray planes XOR-ed with a high-frequency base plane (the last Gray plane,
-    stripes 2 wide, for XOR-02; the second to last, 4 wide, for XOR-04), so that every
-    projected plane is of high frequency; decoding XORs the base bit back. (Not the ``xor``
+    stripes 2 wide, for XOR-02; the second to last, 4 wide, for XOR-04; the planes finer than
+    the base are projected as they are), so that every projected plane is of high frequency;
+    decoding XORs the base bit back. The narrowest stripes: 1 code stripe (XOR-02), 2 (XOR-04),
+    2 (Gray). (Not the ``xor``
     family, which is Zhang et al.'s colour-transition code of Fig. 10d.)
 ``phase-shift``
     ``steps`` sinusoids of light ``s_n(u) = 0.5 + 0.5 cos(2 pi (u + 0.5) / P - 2 pi n / N)`` of
@@ -139,15 +141,15 @@ def _xor_builder(name: str):
                              f" planes; {width} projector px in stripes of {stripe_px} px give "
                              f"{gray.shape[0]}: pass a smaller stripe_px")
         bits = gray.copy()
-        others = np.arange(gray.shape[0]) != base
-        bits[others] ^= gray[base]
+        coarser = np.arange(gray.shape[0]) < base  # the finer plane of XOR-04 stays as it is
+        bits[coarser] ^= gray[base]
         frames = _Frames(height, width)
         decode = {"columns": frames.binary_code(bits, stripe_px, "column", name, int(base))}
         parameters = {"width": width, "height": height, "stripe_px": stripe_px}
         return frames.finish(name, stripe_px, decode, parameters, {
-            "code_map": f"Gray planes XOR the Gray plane of {base_stripe}-stripe-wide stripes "
-                        f"(plane {base}, projected as is), each then its inverse; black, white "
-                        "last"})
+            "code_map": f"the Gray planes coarser than the plane of {base_stripe}-stripe-wide "
+                        f"stripes (plane {base}) XOR it, that plane and finer ones as they are, "
+                        "each then its inverse; black, white last"})
 
     return build
 
@@ -190,8 +192,9 @@ register_family(
 for _name, _stripe in XOR_BASE_STRIPE.items():
     register_family(
         _name, _xor_builder(_name), kind="image", label=_name.upper(), default_planes=2 * 8 + 2,
-        description=f"Gupta et al.'s {_name.upper()} code: Gray planes XOR the plane of "
-                    f"{_stripe}-stripe-wide stripes, with inverses, black, white ({_STRIPE_NOTE})")
+        description=f"Gupta et al.'s {_name.upper()} code: the coarser Gray planes XOR the plane "
+                    f"of {_stripe}-stripe-wide stripes, with inverses, black, white "
+                    f"({_STRIPE_NOTE})")
 register_family(
     "phase-shift", _build_phase_shift, kind="image", label="PS", default_planes=4 + 2 * 6 + 2,
     description="N-step phase shifting, period period_px, Gray-coded period index with inverses, "

@@ -6,7 +6,9 @@ float32 (T, H, W) stack in [0, 1] into the projector stripe each pixel sees, in 
 over the rows (planes inner, along the row). The semantics are OpenCV contrib's
 ``GrayCodePattern``: a bit is ``plane > inverse`` and is an error when
 ``|plane - inverse| < white_threshold``; a pixel is in shadow unless
-``white - black > black_threshold`` (5 and 40 grey levels there; 5/255 and 40/255 here).
+``white - black > black_threshold`` (OpenCV's defaults: 5 and 40 grey levels; here 5/255
+and 10/255 of full scale, as ``activestereo decode``'s: a simulated sensor's shadows differ
+from their ambient by about 1 DN of noise, docs/decoding.md).
 """
 
 from __future__ import annotations
@@ -79,16 +81,17 @@ def gray_bits(n_stripes: int, n_bits: int | None = None) -> np.ndarray:
 
 
 def xor_bits(n_stripes: int, xor_base: int, n_bits: int | None = None) -> np.ndarray:
-    """uint8 (n_bits, n_stripes): the projected planes of Gupta et al.'s XOR code, the Gray
-    planes XOR the Gray plane ``xor_base`` (n_bits - 1: XOR-02, n_bits - 2: XOR-04), which is
-    projected as is. Decode with ``BinaryCode(..., xor_base=xor_base)``."""
+    """uint8 (n_bits, n_stripes): the projected planes of Gupta et al.'s XOR code: the Gray
+    planes coarser than the base plane ``xor_base`` (n_bits - 1: XOR-02, n_bits - 2: XOR-04)
+    XOR that plane; the base and any finer plane projected as they are. Decode with
+    ``BinaryCode(..., xor_base=xor_base)``."""
     bits = gray_bits(n_stripes, n_bits)
     base = _index(xor_base, "xor_base", "plane position")
     if base >= bits.shape[0]:
         raise ValueError(f"xor_base {base} is out of range for {bits.shape[0]} planes; pass "
                          f"0 .. {bits.shape[0] - 1}")
-    others = np.arange(bits.shape[0]) != base
-    bits[others] ^= bits[base]
+    coarser = np.arange(bits.shape[0]) < base
+    bits[coarser] ^= bits[base]
     return bits
 
 
@@ -269,8 +272,8 @@ def _binary_kernel(frames, planes, inverses, white, black, xor_base, lookup, whi
     wthr = np.float32(white_thr - SLACK)
     bthr = np.float32(black_thr + SLACK)
     flip = 0
-    if xor_base >= 0:
-        flip = ((1 << n) - 1) ^ (1 << (n - 1 - xor_base))
+    if xor_base >= 0:  # the planes coarser than the base (MSB first: positions < xor_base)
+        flip = ((1 << xor_base) - 1) << (n - xor_base)
     for y in prange(h):
         code = np.zeros(w, np.int64)
         conf = np.full(w, np.inf, np.float32)
@@ -322,7 +325,7 @@ def _binary_kernel(frames, planes, inverses, white, black, xor_base, lookup, whi
 
 
 def decode_binary(frames, code: BinaryCode, *, white_threshold: float = 5 / 255,
-                  black_threshold: float = 40 / 255) -> BinaryDecoding:
+                  black_threshold: float = 10 / 255) -> BinaryDecoding:
     """Decode a binary code from a float (T, H, W) stack in [0, 1] (1 = full scale).
 
     Returns a :class:`BinaryDecoding` of (H, W) maps in the camera's pixel grid: the stripe,

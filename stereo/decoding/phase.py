@@ -200,7 +200,7 @@ def _phase_kernel(frames, steps, white, black, period_px, inv_gamma, black_thr, 
             bad[y] = True
 
 
-def decode_phase(frames, code: PhaseCode, *, black_threshold: float = 40 / 255,
+def decode_phase(frames, code: PhaseCode, *, black_threshold: float = 10 / 255,
                  modulation_threshold: float = 0.2,
                  white_threshold: float = 5 / 255) -> PhaseDecoding:
     """Decode an N-step phase-shift code from a float (T, H, W) stack in [0, 1].

@@ -10,7 +10,7 @@ views' columns and rows and returns a disparity map), and ours doing the same wo
 (:func:`stereo.decoding.decode_binary` of the columns and rows of both views, then
 :func:`stereo.decoding.match_columns`). The first call of each is excluded. Reported: the
 median and minimum over the rounds and their ratios to OpenCV's (the target: at most 1), and
-the share of pixels each decodes.
+the share of pixels ours decodes (``coverage``).
 
 Settings: ``width``, ``height`` (cameras), ``projector_width``, ``projector_height``,
 ``noise_dn`` (std of the noise), ``seed``.
@@ -148,7 +148,7 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
     results = [
         {"case": f"gray {w}x{h}", "engine": "decode_binary+match_columns",
          "params": dict(s, frames=n_pat + 2), "timing": timing(times["ours"], ref),
-         "decoded": float(valid.mean())},
+         "coverage": float(valid.mean())},
         {"case": f"gray {w}x{h}", "engine": REFERENCE, "params": dict(s, frames=n_pat + 2),
          "timing": timing(times[REFERENCE], ref)},
     ]

@@ -76,7 +76,7 @@ def min_stripe_width(p: Mapping) -> int:
 
 def structured_light_table(rows: Sequence[Mapping]) -> dict:
     """``cells`` {setup: {method: {"frames", "correct", "coverage" (the engines' nonocc
-    scores, fractions), "stripe_correct", "within_1", "rms_px" (the left view's columns
+    scores, fractions), "stripe_exact", "within_1", "rms" (the left view's columns
     against the exact ones, nonocc; None for stereo)}}}, ``setups`` and ``methods`` in row
     order, ``params`` {method: params} (of the first row), ``failed`` (count)."""
     ok, failed = _ok_rows(rows)
@@ -97,16 +97,18 @@ def structured_light_table(rows: Sequence[Mapping]) -> dict:
         corr = (r.get("correspondence") or {}).get("nonocc") or {}
         cells[s][m] = {"frames": frames_of[m], "correct": _finite(nonocc.get("correct")),
                        "coverage": _finite(nonocc.get("coverage")),
+                       "stripe_exact": _finite(corr.get("stripe_exact")),
                        "stripe_correct": _finite(corr.get("stripe_correct")),
                        "within_1": _finite(corr.get("within_1")),
-                       "rms_px": _finite(corr.get("rms_px"))}
+                       "rms": _finite(corr.get("rms"))}
     return {"cells": cells, "setups": setups, "methods": methods, "params": params,
             "failed": failed}
 
 
-def _stripes(table: Mapping, setup: str, code: str) -> float | None:
+def _stripes(table: Mapping, setup: str, code: str, key: str = "stripe_exact"
+             ) -> float | None:
     cell = table["cells"].get(setup, {}).get(f"{BINARY_CODES[code]} decode-stereo")
-    return None if cell is None else cell["stripe_correct"]
+    return None if cell is None else cell[key]
 
 
 def structured_light_verdicts(table: Mapping) -> dict:
@@ -148,13 +150,16 @@ def structured_light_verdicts(table: Mapping) -> dict:
         widths = {BINARY_CODES[c]: min_stripe_width(table["params"][f"{BINARY_CODES[c]} "
                                                                      "decode-stereo"])
                   for c in BINARY_CODES if f"{BINARY_CODES[c]} decode-stereo" in table["params"]}
-        levels = {}
+        levels, of_decoded = {}, {}
         for s in [base, *blurred]:
             levels[s] = {BINARY_CODES[c]: _stripes(table, s, c) for c in BINARY_CODES}
+            of_decoded[s] = {BINARY_CODES[c]: _stripes(table, s, c, "stripe_correct")
+                             for c in BINARY_CODES}
         worst = blurred[-1]
         losses = {k: levels[base][k] - levels[worst][k] for k in widths
                   if levels[base][k] is not None and levels[worst][k] is not None}
         defocus["numbers"] = {"min_stripe_width": widths, "stripes": levels,
+                              "stripes_of_decoded": of_decoded,
                               "loss_at_strongest": losses, "strongest": worst}
         if len(losses) == len(widths) >= 2:
             order = sorted(losses, key=lambda k: (widths[k], -losses[k]))
@@ -167,6 +172,8 @@ def structured_light_verdicts(table: Mapping) -> dict:
             defocus["holds"] = bool(all(losses[k] < GUPTA_DROP for k in wide)
                                     and any(losses[k] >= GUPTA_DROP for k in narrow)
                                     and monotone)
+            defocus["ordered"] = bool(monotone and any(losses[k] > max(losses[j] for j in wide)
+                                                       for k in narrow))
     return {"interreflection": inter, "defocus": defocus}
 
 
@@ -183,10 +190,11 @@ def structured_light_markdown(table: Mapping, verdicts: Mapping, title: str) -> 
     lines = [f"# {title}: which code wins for how many frames", "",
              "Correct = evaluated pixels (non-occluded and lit) with a disparity within 1 px "
              "(holes wrong), as the engines are scored; for the decoders also the left view's "
-             "decoded projector columns against the exact ones (nonocc): stripes = decoded "
-             "pixels whose stripe is exact, <=1 px = lit pixels within 1 projector px, RMS in "
-             "projector px. Binary codes report stripe centres (4-px stripes), so their "
-             "disparity is within a stripe, not within 1 px.", ""]
+             "decoded projector columns against the exact ones (nonocc): stripes = lit pixels "
+             "whose stripe is decoded exactly (undecoded ones count as wrong), <=1 px = lit "
+             "pixels within 1 projector px, RMS in projector px. Binary codes report stripe "
+             "centres (4-px stripes), so their disparity is within a stripe, not within 1 px.",
+             ""]
     inter, defocus = verdicts["interreflection"], verdicts["defocus"]
     lines += ["## Gupta et al.'s claims", "",
               f"- *Conventional Gray codes fail under long-range interreflection where XOR codes "
@@ -206,9 +214,16 @@ def structured_light_markdown(table: Mapping, verdicts: Mapping, title: str) -> 
     if nums:
         for label, width in nums["min_stripe_width"].items():
             series = ", ".join(f"{_pct(v[label])}%" for v in nums["stripes"].values())
+            decoded = ", ".join(f"{_pct(v[label])}%"
+                                for v in nums["stripes_of_decoded"].values())
             lines.append(f"  - {label} (narrowest stripe {width} code stripe"
-                         f"{'s' if width != 1 else ''}): stripes exact {series} from the "
-                         "default PSF to the strongest")
+                         f"{'s' if width != 1 else ''}): stripes exact {series} of the lit "
+                         f"pixels ({decoded} of those it decodes), from the default PSF to the "
+                         "strongest")
+        if "ordered" in defocus:
+            lines.append(f"  - the losses {'are' if defocus['ordered'] else 'are not'} ordered "
+                         "by the narrowest stripe (the narrower, the more lost), the claim's "
+                         "relative form")
     lines.append("")
     for s in table["setups"]:
         lines += [f"## {s}", "", "| method | frames | correct % | coverage % | stripes % | "
@@ -217,8 +232,8 @@ def structured_light_markdown(table: Mapping, verdicts: Mapping, title: str) -> 
             c = table["cells"][s].get(m)
             if c is None:
                 continue
-            rms = "" if c["rms_px"] is None else f"{c['rms_px']:.3f}"
-            stripes = "" if c["stripe_correct"] is None else _pct(c["stripe_correct"])
+            rms = "" if c["rms"] is None else f"{c['rms']:.3f}"
+            stripes = "" if c["stripe_exact"] is None else _pct(c["stripe_exact"])
             within = "" if c["within_1"] is None else _pct(c["within_1"])
             lines.append(f"| {m} | {c['frames']} | {_pct(c['correct'])} | "
                          f"{_pct(c['coverage'])} | {stripes} | {within} | {rms} |")
