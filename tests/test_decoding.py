@@ -11,10 +11,12 @@ from stereo.decoding import (
     PhaseCode,
     decode_binary,
     decode_phase,
+    decode_sequence,
     depth_from_columns,
     gray_bits,
     gray_lookup,
     match_columns,
+    pair_table,
     pinhole_rays,
     xor_bits,
 )
@@ -537,3 +539,61 @@ def test_codes_compare_by_value():
     assert a == b and hash(a) == hash(b) and a != BinaryCode((0, 1), (2, 3))
     assert not a.lookup.flags.writeable
     assert PhaseCode(**_PHASE, periods=a) == PhaseCode(**_PHASE, periods=b)
+
+
+# ---------------------------------------------------------------------------------------------
+# stripe-sequence (SNB) decoding
+# ---------------------------------------------------------------------------------------------
+
+def _snb7():
+    """SNB(2, 7) (the project's, as sim.patterns.codes.snb builds it, written out here: every
+    ordered pair of distinct symbols 0..6 once in 42 stripes)."""
+    from sim.patterns.codes import snb
+
+    return np.asarray(snb(7))
+
+
+def test_pair_table_names_every_stripe_of_an_snb_period():
+    seq = _snb7()
+    table = pair_table(seq, 7)
+    # brute force: each (a, b), a != b, occurs once cyclically, and the table says where
+    for a in range(7):
+        for b in range(7):
+            where = [j for j in range(42) if seq[j] == a and seq[(j + 1) % 42] == b]
+            assert table[a, b] == (where[0] if where else -1) and len(where) <= 1
+    assert (table >= 0).sum() == 42 and (np.diag(table) == -1).all()
+    with pytest.raises(ValueError, match="show the same symbol"):
+        pair_table([0, 1, 1, 2], 3)
+    with pytest.raises(ValueError, match="occurs twice"):
+        pair_table([0, 1, 0, 1], 2)
+    with pytest.raises(ValueError, match="must be 1-D symbols 0..2"):
+        pair_table([0, 3], 3)
+
+
+def test_sequence_decoding_places_every_stripe_on_a_plane():
+    seq = _snb7()
+    stripes = 48 * 2  # more than two periods over the plane's u range
+    symbols = seq[np.arange(stripes) % 42]
+    bits = ((symbols[None, :] >> np.arange(2, -1, -1)[:, None]) & 1).astype(np.uint8)
+    albedo = albedo_map()
+    us = footprint_u()
+    idx = np.clip(np.floor((us + 0.5) / 2).astype(np.int64), 0, stripes - 1)
+    frames = []
+    for plane in bits:  # each plane, then its inverse, averaged over the pixel's footprint
+        frames += [light(plane[idx].mean(0), albedo), light(1 - plane[idx].mean(0), albedo)]
+    frames += [light(1.0, albedo), light(0.0, albedo)]
+    rng = np.random.default_rng(1)
+    stack = (np.stack(frames) + rng.normal(0, 0.003, (len(frames), H, W))).astype(np.float32)
+    code = BinaryCode((0, 2, 4), (1, 3, 5), white=6, black=7,
+                      lookup=np.array([0, 1, 2, 3, 4, 5, 6, -1]), stripe_px=2)
+    found = decode_sequence(stack, code, seq, 7)
+    u = plane_u()
+    true_stripe = np.floor((u + 0.5) / 2).astype(int)
+    far = (edge_distance(u, 2) > 0.3) & (albedo > 0)
+    ok = found.valid & far
+    assert ok.sum() > 0.9 * far.sum()
+    assert (found.index[ok] == true_stripe[ok] % 42).all()  # the place in the period
+    assert (found.symbol[ok] == seq[true_stripe[ok] % 42]).all()
+    assert not found.valid[10:18, 5:15].any()  # the shadow
+    with pytest.raises(ValueError, match="max_gap must be an integer >= 0"):
+        decode_sequence(stack, code, seq, 7, max_gap=-1)

@@ -403,3 +403,21 @@ def test_a_shipped_sweep_finds_its_scene_files_from_any_folder(tmp_path, monkeyp
     config = load_sweep(shipped_sweep("interreflection"))
     files = [p["scene"] for p in config.points if p["scene"].endswith(".yaml")]
     assert len(files) == 6 and all(os.path.isabs(f) and os.path.isfile(f) for f in files)
+
+
+def test_decode_snb_render_places_its_periods_by_the_working_range(tmp_path):
+    root, out = tmp_path / "wall-snb", tmp_path / "decoded"
+    assert main(["render", "slanted", "--pattern", "snb-complementary", "--scale", str(SCALE),
+                 "--stripe-px", "4", "--out", str(root), "--quiet"]) == 0
+    record = json.loads((root / "capture.json").read_text())["patterns"]
+    assert record["n_patterns"] == 2 * 3 + 2 and record["params"]["decode"]["columns"][
+        "period_stripes"] == 42
+    assert main(["decode", str(root), "--out", str(out)]) == 0
+    left = json.loads((out / "decode.json").read_text())["correspondence"]["left"]["all"]
+    # 64 stripes of 4 px at scale 0.25: one period and a half; each pixel's repetition of the
+    # period follows from the working range: a wrong one would be 42 stripes off
+    assert left["interior_decoded"] > 0.8 and left["stripe_correct"] > 0.97
+    # measured: 3 of 10 400 pixels inside a stripe read their neighbour's symbol (the lenses'
+    # blur reaches past the footprint), one stripe off
+    assert left["stripe_correct_interior"] > 0.999 and left["within_1"] > 0.3
+    assert left["rms"] < 2.0

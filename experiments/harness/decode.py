@@ -20,6 +20,7 @@ from stereo.decoding import (
     PhaseCode,
     decode_binary,
     decode_phase,
+    decode_sequence,
     depth_from_columns,
     gray_lookup,
     match_columns,
@@ -109,15 +110,50 @@ def _needed_frames(layout: dict) -> int:
 
 def _binary(part: dict, layout: dict) -> BinaryCode:
     n_bits = len(part["planes"])
+    if part["code"] == "snb":  # a bit word is a symbol 0 .. k-1
+        words = np.arange(1 << n_bits)
+        lookup = np.where(words < part["n_symbols"], words, -1)
+    else:
+        lookup = gray_lookup(part["n_stripes"], max(n_bits, 1))
     return BinaryCode(planes=tuple(part["planes"]), inverses=tuple(part["inverses"]),
                       white=layout["white"], black=layout["black"], xor_base=part["xor_base"],
-                      lookup=gray_lookup(part["n_stripes"], max(n_bits, 1)),
-                      stripe_px=part["stripe_px"])
+                      lookup=lookup, stripe_px=part["stripe_px"])
+
+
+def _sequence_columns(index: np.ndarray, part: dict, rig: Rig, camera) -> np.ndarray:
+    """float32 (H, W) projector columns of a stripe-sequence code's places in the period
+    (``index``, -1 = none): the one repetition of the period whose stripe lies within the
+    columns that the camera ray's points between the rig's near and far working depths
+    project to (one stripe of margin); NaN where none or several do."""
+    h, w = index.shape
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    near, far = rig.working_range
+    u = [rig.projector.project(camera.backproject(xs, ys, np.full(xs.shape, z)))[..., 0]
+         for z in (near, far)]
+    s, period = part["stripe_px"], part["period_stripes"]
+    lo = np.minimum(u[0], u[1]) - s
+    hi = np.maximum(u[0], u[1]) + s
+    j = index.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        m_lo = np.ceil(((lo + 0.5) / s - 0.5 - j) / period)
+        m_hi = np.floor(((hi + 0.5) / s - 0.5 - j) / period)
+        stripe = j + period * m_lo
+        ok = (index >= 0) & (m_lo == m_hi) & (stripe >= 0) & (stripe < part["n_stripes"])
+    return np.where(ok, (stripe + 0.5) * s - 0.5, np.nan).astype(np.float32)
 
 
 def _decode_view(frames: np.ndarray, layout: dict, gamma: float, white_threshold: float,
-                 black_threshold: float) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """(column, row or None, confidence) of one view's float32 (T, H, W) frames."""
+                 black_threshold: float, rig: Rig, camera
+                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """(column, row or None, confidence) of one view's float32 (T, H, W) frames, seen through
+    ``camera`` of ``rig``."""
+    if layout.get("columns", {}).get("code") == "snb":
+        part = layout["columns"]
+        found = decode_sequence(frames, _binary(part, layout), part["sequence"],
+                                part["n_symbols"], white_threshold=white_threshold,
+                                black_threshold=black_threshold)
+        column = _sequence_columns(found.index, part, rig, camera)
+        return column, None, np.where(found.valid, 1.0, 0.0).astype(np.float32)
     if "phase" in layout:
         periods = _binary(layout["columns"], layout) if "columns" in layout else None
         found = decode_phase(frames, PhaseCode(
@@ -203,7 +239,8 @@ def decode_source(source, *, code: str | None = None, max_disp: int | None = Non
     gamma = rig.projector.gamma
     t0 = time.perf_counter()
     views = [_decode_view(np.ascontiguousarray(v[:needed]), layout, gamma, white_threshold,
-                          black_threshold) for v in (left, right)]
+                          black_threshold, rig, cam)
+             for v, cam in ((left, rig.left), (right, rig.right))]
     t1 = time.perf_counter()
     column = np.stack([v[0] for v in views])
     proj = rig.projector

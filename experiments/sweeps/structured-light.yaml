@@ -5,7 +5,9 @@ description: >-
   against the exact projector correspondences: space-time stereo (`spacetime`, SAD 5x3xw_t)
   with SNB (w_t = 1..3), RAND (1..7) and GRAY (1..6); complementary Gray decoding
   (`gray-complementary`: 7 planes with inverses, black, white: 16 frames at this scale), Gupta et al.'s XOR-02
-  and XOR-04 (16 frames), phase shifting with 3, 4 and 8 steps (period 32 projector px,
+  and XOR-04 (16 frames), the SNB stripes made decodable (`snb-complementary`: 3 planes with
+  inverses, black, white: 8 frames; a stripe's neighbour names its place in the period, the
+  working range its repetition), phase shifting with 3, 4 and 8 steps (period 32 projector px,
   complementary Gray unwrapping: 15, 16, 20 frames), each decoded two ways (`decode-stereo`:
   the two views' columns matched along rows; `decode-projector`: triangulated against the
   projector). On `table` (direct light), `corner` with path-traced light (interreflection)
@@ -31,7 +33,8 @@ grid:
   - {pattern: [snb], wt: [1, 2, 3], engine: [spacetime]}
   - {pattern: [random], wt: [1, 2, 3, 4, 5, 6, 7], engine: [spacetime]}
   - {pattern: [gray], wt: [1, 2, 3, 4, 5, 6], engine: [spacetime]}
-  - {pattern: [gray-complementary, xor-02, xor-04], engine: [decode-stereo, decode-projector]}
+  - {pattern: [gray-complementary, xor-02, xor-04, snb-complementary],
+     engine: [decode-stereo, decode-projector]}
   - code:
       - {name: phase-3, pattern: phase-shift, pattern_options: {steps: 3}}
       - {name: phase-4, pattern: phase-shift, pattern_options: {steps: 4}}

@@ -19,6 +19,12 @@ by its inverse (a per-pixel threshold that does not depend on albedo), as OpenCV
     decoding XORs the base bit back. The narrowest stripes: 1 code stripe (XOR-02), 2 (XOR-04),
     2 (Gray). (Not the ``xor``
     family, which is Zhang et al.'s colour-transition code of Fig. 10d.)
+``snb-complementary``
+    The project's SNB(2, k) stripes (``snb``'s planes, symbol s -> code s) made decodable:
+    each plane then its inverse, black and white last. A pixel reads its stripe's symbol; the
+    symbol of the neighbouring stripe names its place in the k(k-1)-stripe period (every
+    ordered pair of distinct symbols occurs once in a period); the repetition of the period is
+    the geometry's (the working range).
 ``phase-shift``
     ``steps`` sinusoids of light ``s_n(u) = 0.5 + 0.5 cos(2 pi (u + 0.5) / P - 2 pi n / N)`` of
     period P = ``period_px`` projector columns u (phase 0 at the left edge of each period),
@@ -40,16 +46,18 @@ from __future__ import annotations
 import numpy as np
 
 from sim.geometry.cameras import DEFAULT_GAMMA
-from sim.patterns.codes import MAX_SEQUENCE_LENGTH
+from sim.patterns.codes import MAX_SEQUENCE_LENGTH, snb, symbols_to_bitplanes
 from sim.patterns.families import FamilyParameter, register_family
-from sim.patterns.sets import PatternSet, _check_image_size, _freeze
+from sim.patterns.sets import _MAX_K, PatternSet, _check_image_size, _freeze
 
 __all__ = ["DECODABLE_FAMILIES", "XOR_BASE_STRIPE"]
+
 
 #: the XOR codes by name: the stripe width (in code stripes) of their base plane
 XOR_BASE_STRIPE = {"xor-02": 2, "xor-04": 4}
 #: the families of this module, by name
-DECODABLE_FAMILIES = ("gray-complementary", *XOR_BASE_STRIPE, "phase-shift")
+DECODABLE_FAMILIES = ("gray-complementary", *XOR_BASE_STRIPE, "snb-complementary",
+                      "phase-shift")
 
 
 def _gray_planes(n_stripes: int) -> np.ndarray:
@@ -154,6 +162,23 @@ def _xor_builder(name: str):
     return build
 
 
+def _build_snb_complementary(*, width: int, height: int, stripe_px: int, k: int
+                             ) -> PatternSet:
+    sequence = snb(k)
+    n_bits = max(1, (k - 1).bit_length())
+    period = symbols_to_bitplanes(sequence, n_bits=n_bits)  # (n_bits, k(k-1))
+    n_img = -(-width // stripe_px)
+    bits = period[:, np.arange(n_img) % sequence.size]
+    frames = _Frames(height, width)
+    columns = frames.binary_code(bits, stripe_px, "column", "snb", None)
+    columns.update(sequence=[int(s) for s in sequence], n_symbols=int(k),
+                   period_stripes=int(sequence.size))
+    parameters = {"width": width, "height": height, "stripe_px": stripe_px, "k": k}
+    return frames.finish("snb-complementary", stripe_px, {"columns": columns}, parameters, {
+        "k": int(k), "code_map": "SNB(2, k): symbol s -> code s (MSB plane first), each plane "
+                                 "then its inverse; black, white last"})
+
+
 def _build_phase_shift(*, width: int, height: int, stripe_px: int, steps: int,
                        period_px: int, precompensate: int) -> PatternSet:
     if period_px % 2:
@@ -195,6 +220,12 @@ for _name, _stripe in XOR_BASE_STRIPE.items():
         description=f"Gupta et al.'s {_name.upper()} code: the coarser Gray planes XOR the plane "
                     f"of {_stripe}-stripe-wide stripes, with inverses, black, white "
                     f"({_STRIPE_NOTE})")
+register_family(
+    "snb-complementary", _build_snb_complementary, kind="image", label="SNB+INV",
+    default_planes=2 * 3 + 2,
+    description="the SNB(2, k) stripes made decodable: each plane then its inverse, black and "
+                f"white; a stripe's neighbour names its place in the period ({_STRIPE_NOTE})",
+    parameters=(FamilyParameter("k", 7, f"prime alphabet size <= {_MAX_K} (7)", maximum=_MAX_K),))
 register_family(
     "phase-shift", _build_phase_shift, kind="image", label="PS", default_planes=4 + 2 * 6 + 2,
     description="N-step phase shifting, period period_px, Gray-coded period index with inverses, "

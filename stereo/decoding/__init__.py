@@ -19,7 +19,9 @@ Pure numpy + numba; never imports :mod:`sim` or Mitsuba.
 from .binary import BinaryCode, BinaryDecoding, decode_binary, gray_bits, gray_lookup, xor_bits
 from .correspond import depth_from_columns, match_columns, pinhole_rays
 from .phase import PhaseCode, PhaseDecoding, decode_phase
+from .sequence import SequenceDecoding, decode_sequence, pair_table
 
 __all__ = ["BinaryCode", "BinaryDecoding", "decode_binary", "gray_bits", "gray_lookup",
-           "xor_bits", "PhaseCode", "PhaseDecoding", "decode_phase", "depth_from_columns",
+           "xor_bits", "PhaseCode", "PhaseDecoding", "decode_phase", "SequenceDecoding",
+           "decode_sequence", "pair_table", "depth_from_columns",
            "match_columns", "pinhole_rays"]

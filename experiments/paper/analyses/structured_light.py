@@ -25,7 +25,7 @@ GUPTA_DROP = 0.05
 #: the decoded binary codes the claims compare, with their labels
 BINARY_CODES = {"gray-complementary": "GRAY+INV", "xor-04": "XOR-04", "xor-02": "XOR-02"}
 _LABELS = {"snb": "SNB", "random": "RAND", "gray": "GRAY", **BINARY_CODES,
-           "phase-shift": "PS"}
+           "snb-complementary": "SNB+INV", "phase-shift": "PS"}
 
 
 def _scene_name(scene: str) -> str:
