@@ -265,10 +265,10 @@ def test_decode_refuses_datasets_it_cannot_decode(tmp_path, capsys, scene, argv,
 
 
 def test_decode_refuses_a_mismatched_code_and_a_stereo_pattern(wall_gray, tmp_path, capsys):
-    assert main(["decode", str(wall_gray), "--code", "xor-02", "--out",
+    assert main(["decode", str(wall_gray), "--pattern", "xor-02", "--out",
                  str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "rendered with gray-complementary; pass --code gray-comp" in err[0]
+    assert len(err) == 1 and "rendered with gray-complementary; pass --pattern gray-comp" in err[0]
     snb = tmp_path / "snb"
     assert main(["render", "wall", "--pattern", "snb", "--scale", str(SCALE), "--out", str(snb),
                  "--quiet"]) == 0

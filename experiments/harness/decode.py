@@ -88,8 +88,8 @@ def decode_layout(meta: dict, *, code: str | None = None) -> tuple[str, dict]:
                          "dataset rendered by activestereo render with one of "
                          f"{', '.join(DECODABLE_FAMILIES)}")
     if code is not None and code != family:
-        raise ValueError(f"--code {code} but the dataset was rendered with {family}; pass "
-                         f"--code {family} or leave --code out")
+        raise ValueError(f"--pattern {code} but the dataset was rendered with {family}; pass "
+                         f"--pattern {family} or leave --pattern out")
     layout = (patterns.get("params") or {}).get("decode")
     if family not in DECODABLE_FAMILIES or not isinstance(layout, dict):
         raise ValueError(f"the dataset's pattern set {family} cannot be decoded into projector "
