@@ -73,7 +73,7 @@ def test_bad_scene_file_gives_one_clear_error_line(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, text", [
-    (["--pattern", "stripes"], "--pattern: invalid choice"),
+    (["--pattern", "stripes"], "--pattern: unknown pattern 'stripes'; pass one of snb"),
     (["--pattern", "snb", "--projector-offset", "1,2"], "--projector-offset"),
     (["--pattern", "snb", "--spp", "3"], "perfect square"),
     (["--pattern", "snb", "--optics", "sharp", "--camera-psf", "0.5"],

@@ -23,20 +23,24 @@ def pattern_help() -> str:
     """The help of --pattern: every registered family (sim.patterns.FAMILIES)."""
     from sim.patterns import FAMILIES
 
-    kinds = {"image": "one image", "off": "the projector off: passive stereo"}
-    return "pattern family: " + ", ".join(
-        f"{f.name}" + (f" ({kinds[f.kind]})" if f.kind in kinds else "")
-        for f in FAMILIES.values()) + " (default parameters)"
+    def note(f):
+        if f.kind == "off":
+            return " (the projector off: passive stereo)"
+        return " (one image)" if f.default_planes == 1 else ""
+
+    return ("pattern family: " + ", ".join(f"{f.name}{note(f)}" for f in FAMILIES.values())
+            + " (default parameters; a family's own options below); or file:PATH, images "
+            "from a file (a grey 8- or 16-bit PNG, a folder of them, a .npy stack; "
+            "docs/patterns.md)")
 
 
 def add_arguments(parser):
-    from sim.patterns import FAMILIES
     from sim.sensor import SensorModel
 
     d = SensorModel()
     parser.add_argument("scene", help="built-in scene name (wall, slanted, table, hand, "
                         "table-moving, ...) or a YAML scene file")
-    parser.add_argument("--pattern", required=True, metavar="FAMILY", choices=list(FAMILIES),
+    parser.add_argument("--pattern", required=True, metavar="FAMILY", type=pattern_name,
                         help=pattern_help())
     parser.add_argument("--frames", type=positive_int, default=None, metavar="N",
                         help="number of frames (default: the scene's frames if it moves, else "
@@ -135,15 +139,33 @@ def add_family_options(parser) -> None:
                             help=_parameter_help(uses))
 
 
+def pattern_name(text: str) -> str:
+    """--pattern: a registered family or file:PATH (argparse type)."""
+    from sim.patterns import FAMILIES
+    from sim.patterns.files import is_pattern_file
+
+    if text in FAMILIES or (is_pattern_file(text) and len(text) > len("file:")):
+        return text
+    raise argparse.ArgumentTypeError(f"unknown pattern {text!r}; pass one of "
+                                     f"{', '.join(FAMILIES)} or file:PATH (a grey PNG, a folder "
+                                     "of them or a .npy stack)")
+
+
 def family_options(args) -> dict:
     """The family parameters given on the command line, checked against --pattern."""
     from experiments.cli.patterns import family_parameters
     from sim.patterns import get_family
+    from sim.patterns.files import is_pattern_file
 
-    family = get_family(args.pattern)
     by_name = family_parameters()
     given = {n: getattr(args, n) for n in by_name
              if n not in _OWN_OPTIONS and getattr(args, n, None) is not None}
+    if is_pattern_file(args.pattern):
+        if given:
+            raise ValueError(f"{by_name[next(iter(given))][0][1].cli_flag} does not apply to a "
+                             "pattern file; leave it out")
+        return {}
+    family = get_family(args.pattern)
     for n in given:
         if n not in family.parameter_names:
             users = ", ".join(fam for fam, _ in by_name[n])

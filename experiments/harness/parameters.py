@@ -248,10 +248,21 @@ def _check_render(p: dict) -> None:
     from sim.patterns import FAMILIES
 
     _check_scene(p["scene"])
-    if p["pattern"] not in FAMILIES:
+    from sim.patterns.files import is_pattern_file, pattern_file_sha256
+
+    if is_pattern_file(p["pattern"]):
+        try:
+            pattern_file_sha256(p["pattern"][len("file:"):] or ".")  # it exists and reads
+        except (ValueError, OSError) as exc:
+            raise ValueError(f"pattern: {exc}") from None
+        if p["pattern_options"]:
+            raise ValueError("pattern_options: a pattern file has no options; leave them out")
+    elif p["pattern"] not in FAMILIES:
         raise ValueError(f"pattern: unknown family '{p['pattern']}'; pass one of "
-                         f"{', '.join(FAMILIES)}")
-    _check_pattern_options(p)
+                         f"{', '.join(FAMILIES)} or file:PATH (a PNG, a folder of PNGs, a "
+                         ".npy stack)")
+    else:
+        _check_pattern_options(p)
     if p["optics"] not in ("thin-lens", "sharp"):
         raise ValueError(f"optics: expected thin-lens or sharp, got '{p['optics']}'")
     lens_set = [k for k in LENS_PARAMETERS if p[k] is not None and k != "projector_psf"]
@@ -404,6 +415,12 @@ def point_key(params: Mapping) -> str:
     elif p["scene"] not in scenes.builtin_names():  # by the file's name and bytes, not where
         keyed["scene"] = os.path.basename(p["scene"])  # it is: the same on every machine
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
+    from sim.patterns.files import is_pattern_file, pattern_file_sha256
+
+    if p["dataset"] is None and is_pattern_file(p["pattern"]):  # likewise a pattern file
+        path = p["pattern"][len("file:"):]
+        keyed["pattern"] = "file:" + os.path.basename(os.path.normpath(path))
+        keyed["pattern_file_sha256"] = pattern_file_sha256(path)
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -46,8 +46,11 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
     the projector off). Default stripes 4 px and single-shot bands 2 px at a 1024 px wide
     projector, scaled with its width; ``options``: the family's own parameters."""
     from sim.patterns import get_family, pattern_set
+    from sim.patterns.files import is_pattern_file, pattern_file_set
 
     p = rig.projector
+    if is_pattern_file(family):
+        return pattern_file_set(family, width=p.width, height=p.height)
     stripe = stripe_px or max(1, round(4 * p.width / 1024))
     extra = {}
     if "band_px" in get_family(family).parameter_names:

@@ -372,21 +372,28 @@ def read_point_file(path: str | os.PathLike, source: str, what: str = "a YAML sw
 
 
 def _scene_files_beside(config: SweepConfig, folder: Path) -> SweepConfig:
-    """``config`` with each ``scene`` that names a relative YAML path found beside the sweep
-    file (in ``folder``) but not from the current folder replaced by that file's absolute
-    path (a shipped sweep names its scene files so, and runs from any folder)."""
+    """``config`` with each ``scene`` (a YAML path) and ``pattern`` (``file:PATH``) that names
+    a relative path found beside the sweep file (in ``folder``) but not from the current
+    folder replaced by the absolute path (a shipped sweep names its files so, and runs from any
+    folder)."""
+    def beside(path: str) -> str | None:
+        if os.path.isabs(path) or os.path.exists(path) or not (folder / path).exists():
+            return None
+        return str((folder / path).resolve())
+
     def fix(params: Mapping) -> dict:
-        name = params.get("scene")
-        if not (isinstance(name, str) and name.endswith((".yaml", ".yml"))
-                and not os.path.isabs(name) and not os.path.isfile(name)
-                and (folder / name).is_file()):
-            return dict(params)
-        return {**params, "scene": str((folder / name).resolve())}
+        out = dict(params)
+        name, pattern = params.get("scene"), params.get("pattern")
+        if isinstance(name, str) and name.endswith((".yaml", ".yml")) and beside(name):
+            out["scene"] = beside(name)
+        if isinstance(pattern, str) and pattern.startswith("file:") and beside(pattern[5:]):
+            out["pattern"] = "file:" + beside(pattern[5:])
+        return out
 
     def fix_value(axis: str, v):
         if isinstance(v, Bundle):
             return Bundle(v.name, fix(v.params))
-        return fix({"scene": v})["scene"] if axis == "scene" else v
+        return fix({axis: v})[axis] if axis in ("scene", "pattern") else v
 
     grids = tuple({axis: [fix_value(axis, v) for v in values] for axis, values in g.items()}
                   for g in config.grids)

@@ -1,0 +1,138 @@
+"""Pattern images from files: ``file:PATH`` wherever a pattern family is named (``render
+--pattern``, the ``pattern`` of sweep and bench points). PATH is an 8- or 16-bit grey PNG (one
+pattern), a folder of them (one pattern each, in name order) or a NumPy ``.npy`` array of
+shape (H, W) or (T, H, W) (integers as 8- or 16-bit values, floats in [0, 1]). Pattern values
+are what is sent to the projector, 1 = full brightness (``Projector.response`` then applies);
+the images must be the projector's size.
+
+The set records itself (``PatternSet.to_dict``) with the file's name, the sha256 of its bytes
+and of the images; ``PatternSet.from_dict`` reads the file again and refuses one whose images
+changed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from sim.patterns.sets import PatternSet, _check_image_size, _freeze
+
+__all__ = ["FILE_PREFIX", "FILE_FAMILY", "is_pattern_file", "pattern_file_path",
+           "pattern_file_set", "pattern_file_sha256"]
+
+#: the prefix of a pattern named by a file, and the ``PatternSet.family`` of such a set
+FILE_PREFIX = "file:"
+FILE_FAMILY = "file"
+
+
+def is_pattern_file(name) -> bool:
+    """True for a ``file:PATH`` pattern name."""
+    return isinstance(name, str) and name.startswith(FILE_PREFIX)
+
+
+def pattern_file_path(name: str) -> Path:
+    """The path of a ``file:PATH`` name (ValueError for an empty one)."""
+    path = name[len(FILE_PREFIX):] if is_pattern_file(name) else name
+    if not path:
+        raise ValueError("pattern file:PATH needs a path, e.g. file:dots.png (a PNG, a folder "
+                         "of PNGs or a .npy stack)")
+    return Path(path)
+
+
+def _files(path: Path) -> list[Path]:
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() == ".png")
+        if not files:
+            raise ValueError(f"pattern folder {path}: no .png file in it; put one PNG per "
+                             "pattern there")
+        return files
+    if not path.is_file():
+        raise ValueError(f"pattern file {path}: no such file or folder; pass a PNG, a folder of "
+                         "PNGs or a .npy stack")
+    return [path]
+
+
+def pattern_file_sha256(path: str | Path) -> str:
+    """sha256 of the names and bytes of the file (or the folder's PNGs) a pattern names."""
+    digest = hashlib.sha256()
+    for f in _files(Path(path)):
+        digest.update(f.name.encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()
+
+
+def _png_values(path: Path) -> np.ndarray:
+    import cv2
+
+    arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if arr is None:
+        raise ValueError(f"pattern file {path}: not a readable image; pass an 8- or 16-bit grey "
+                         "PNG")
+    if arr.ndim != 2:
+        raise ValueError(f"pattern file {path}: has {arr.shape[2]} channels; pass a grey PNG "
+                         "(one channel: the projector's value per pixel)")
+    if arr.dtype == np.uint8:
+        return arr.astype(np.float32) / np.float32(255)
+    if arr.dtype == np.uint16:
+        return arr.astype(np.float32) / np.float32(65535)
+    raise ValueError(f"pattern file {path}: {arr.dtype} pixels; pass an 8- or 16-bit PNG")
+
+
+def _npy_values(path: Path) -> np.ndarray:
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"pattern file {path}: not a NumPy .npy array ({exc}); pass one of "
+                         "shape (H, W) or (T, H, W)") from None
+    if arr.ndim not in (2, 3) or 0 in arr.shape:
+        raise ValueError(f"pattern file {path}: shape {arr.shape}; pass (H, W) or (T, H, W)")
+    if arr.dtype == np.uint8:
+        return arr.astype(np.float32) / np.float32(255)
+    if arr.dtype == np.uint16:
+        return arr.astype(np.float32) / np.float32(65535)
+    if not np.issubdtype(arr.dtype, np.floating):
+        raise ValueError(f"pattern file {path}: {arr.dtype} values; pass uint8, uint16 or floats "
+                         "in [0, 1]")
+    values = arr.astype(np.float32)
+    if not np.isfinite(values).all():
+        raise ValueError(f"pattern file {path}: holds NaN or inf; pass finite values in [0, 1]")
+    if values.min() < 0 or values.max() > 1:
+        raise ValueError(f"pattern file {path}: values {values.min():g}..{values.max():g}; pass "
+                         "values in [0, 1] (1 = full brightness)")
+    return values
+
+
+def pattern_file_set(name: str, *, width: int, height: int) -> PatternSet:
+    """The PatternSet of the pattern file ``name`` (``file:PATH`` or PATH) for a ``width`` x
+    ``height`` projector; ValueError (one line naming the file) for a missing or unreadable
+    file, a colour image, NaN, values outside [0, 1] or images of another size."""
+    path = pattern_file_path(name)
+    files = _files(path)
+    if len(files) == 1 and files[0].suffix.lower() == ".npy":
+        values = _npy_values(files[0])
+    elif any(f.suffix.lower() != ".png" for f in files):
+        raise ValueError(f"pattern file {path}: pass a .png, a folder of them or a .npy stack")
+    else:
+        images = [_png_values(f) for f in files]
+        shapes = {im.shape for im in images}
+        if len(shapes) != 1:
+            raise ValueError(f"pattern folder {path}: images of sizes {sorted(shapes)}; pass "
+                             "PNGs of one size")
+        values = np.stack(images)
+    values = values[None] if values.ndim == 2 else values
+    if values.shape[1:] != (height, width):
+        raise ValueError(f"pattern file {path}: images are {values.shape[2]}x{values.shape[1]} "
+                         f"px but the projector is {width}x{height}; pass images of its size "
+                         "(or resize them, e.g. cv2.resize with INTER_NEAREST for dots)")
+    _check_image_size(values.shape[0], height, width)
+    images = _freeze(np.ascontiguousarray(values, np.float32))
+    codewords = _freeze(np.ascontiguousarray((images[:, 0, :] > 0.5).T.astype(np.uint8)))
+    params = {"family": FILE_FAMILY, "width": width, "height": height, "stripe_px": 1,
+              "source": str(path.resolve()), "files": [f.name for f in files],
+              "file_sha256": pattern_file_sha256(path), "n_planes": int(images.shape[0]),
+              "codewords": "row 0 of each image, > 0.5"}
+    parameters = {"path": str(path), "width": width, "height": height}
+    return PatternSet(family=FILE_FAMILY, images=images, stripe_px=1, codewords=codewords,
+                      sequence=None, params=params, parameters=parameters)
