@@ -185,7 +185,7 @@ def test_registered_family_works_in_the_cli(toy_family, tmp_path, capsys):
 
 def test_render_patterns_are_the_registered_families():
     assert list(FAMILIES)[5:] == ["single-shot", "none", "gray-complementary", "xor-02",
-                                  "xor-04", "snb-complementary", "phase-shift"]
+                                  "xor-04", "snb-complementary", "phase-shift", "dots"]
     rig = type("Rig", (), {"projector": type("P", (), {"width": 32, "height": 4})})
     assert render_patterns("none", rig, 4) is None
     assert render_patterns("single-shot", rig, 4).family == "snb-single-shot"

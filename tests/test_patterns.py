@@ -125,7 +125,8 @@ def test_bad_input_raises_value_error(call):
 #: the families of stripe planes (not single-shot's one image, not none's projector off)
 STRIPES = [name for name, f in FAMILIES.items() if f.kind == "stripes"]
 REGISTERED = ["snb", "gray", "random", "debruijn-separator", "xor", "single-shot", "none",
-              "gray-complementary", "xor-02", "xor-04", "snb-complementary", "phase-shift"]
+              "gray-complementary", "xor-02", "xor-04", "snb-complementary", "phase-shift",
+              "dots"]
 
 
 @pytest.mark.parametrize("family", [n for n, f in FAMILIES.items() if f.kind != "off"])

@@ -130,6 +130,12 @@ def _layout_text(ps: PatternSet) -> str:
                          f"{d['n_stripes']} stripes of {d['stripe_px']} px")
     if decode:
         parts.append("black, white")
+    if "n_dots" in ps.params:
+        parts.append(f"{ps.params['n_dots']} dots of {ps.params['dot_px']} px, "
+                     f"{ps.params['spacing_px']} px apart or more, {100 * ps.params['fill']:.1f} "
+                     "% lit")
+    if "source" in ps.params:
+        parts.append(f"from {ps.params['source']}")
     return ", ".join(parts) or f"stripe {ps.stripe_px} px"
 
 

@@ -3,7 +3,10 @@ families (:mod:`sim.patterns.families`), pattern sets and their projector images
 (:mod:`sim.patterns.sets`), the window uniqueness analysis (:mod:`sim.patterns.uniqueness`) and
 Fig. 7's penalty (:mod:`sim.patterns.penalty`)."""
 
-from sim.patterns import decodable  # noqa: E402,F401  (registers the structured-light sets)
+from sim.patterns import (
+    decodable,  # noqa: E402,F401  (registers the structured-light sets)
+    dots,  # noqa: E402,F401  (registers the dot patterns)
+)
 from sim.patterns.families import (
     FAMILIES,
     SINGLE_SHOT_FAMILY,
