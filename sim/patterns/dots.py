@@ -7,8 +7,9 @@ pattern.
 at 1024 px wide) between centres (Poisson-disc sampling by dart throwing, which fills up near
 0.55 of the plane with disks of that diameter; 0: independent positions), on a black image;
 ``n_planes`` images, each with its own dots (a moving dot pattern, as some sensors cast).
-``speckle_looks`` > 0 multiplies each image by a seeded gamma-distributed field of mean 1 and shape ``speckle_looks`` per projector pixel (the
-approximation SimSense makes of laser speckle; fewer looks, more speckle), clipped to 1.
+``speckle_looks`` > 0 multiplies each image by a seeded gamma-distributed field of mean 1
+and shape ``speckle_looks`` per projector pixel (the approximation SimSense makes of laser
+speckle; fewer looks, more speckle), clipped to 1.
 Pixels whose centre lies within a dot's radius are lit (1), the others dark (0).
 """
 
