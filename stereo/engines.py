@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .depth_camera import depth_camera_match
 from .dp import scanline_dp
 from .local import block_match, spacetime_match
 from .opencv import opencv_bm, opencv_sgbm
@@ -144,6 +145,15 @@ register_engine("spacetime-sgm", _spacetime_sgm, "semi-global matching over spac
                 "costs (all frames)", function=sgm, spacetime=True)
 register_engine("dp", _dp, "scanline dynamic programming (Potts or truncated L1); frame 0",
                 function=scanline_dp)
+
+
+def _depth_camera(left, right, *, max_disp, **options):
+    return depth_camera_match(left, right, max_disp, **options)
+
+
+register_engine("depth-camera", _depth_camera, "a depth camera's chain (RealSense D4xx class): "
+                "census 7x7, 4-path SGM, L/R check, sub-pixel, 3x3 median; frame 0",
+                function=depth_camera_match)
 # what _opencv_options translates for OpenCV
 _OPENCV_EXTRA = ("cost", "lr_check", "subpixel", "window")
 register_engine("opencv-bm", _opencv_bm, "cv2.StereoBM baseline (NaN where OpenCV marks "

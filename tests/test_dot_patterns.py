@@ -75,3 +75,46 @@ def test_a_dot_render_is_matched(tmp_path):
     scores = json.loads((tmp_path / "e.json").read_text())
     nonocc = scores.get("nonocc") or scores["results"][0]["nonocc"]
     assert nonocc["bad_1_0"] < 0.1
+
+
+def test_nan_median_filter_by_brute_force():
+    from stereo.depth_camera import nan_median_filter
+
+    rng = np.random.default_rng(4)
+    d = rng.uniform(0, 30, (9, 11)).astype(np.float32)
+    d[rng.random(d.shape) < 0.3] = np.nan
+    got = nan_median_filter(d, 3)
+    pad = np.pad(d, 1, mode="edge")
+    for y in range(9):
+        for x in range(11):
+            window = pad[y:y + 3, x:x + 3]
+            want = np.nan if np.isnan(d[y, x]) else np.median(window[np.isfinite(window)])
+            np.testing.assert_allclose(got[y, x], want, rtol=1e-6, equal_nan=True)
+    with pytest.raises(ValueError, match="odd integer"):
+        nan_median_filter(d, 2)
+
+
+def test_the_depth_camera_chain_beside_opencv_sgbm(tmp_path):
+    """The depth-camera engine (census, 4-path SGM, L/R, median) and cv2.StereoSGBM on the same
+    dot render: both estimate most pixels, within a pixel mostly (measured on `table` at
+    640 x 480: ours 6.5 % bad-1 at 71 % coverage, SGBM 3.1 % at 93 %)."""
+    import json
+
+    from experiments.cli import main
+    from stereo import ENGINES
+
+    assert "median" in ENGINES["depth-camera"].options
+    out = tmp_path / "dots"
+    assert main(["render", "table", "--pattern", "dots", "--scale", "0.5", "--out", str(out),
+                 "--quiet"]) == 0
+    scores = {}
+    for engine in ("depth-camera", "opencv-sgbm"):
+        pfm, js = tmp_path / f"{engine}.pfm", tmp_path / f"{engine}.json"
+        assert main(["match", str(out), "--engine", engine, "--pfm", str(pfm)]) == 0
+        assert main(["eval", str(out), str(pfm), "--json", str(js)]) == 0
+        record = json.loads(js.read_text())
+        scores[engine] = record.get("nonocc") or record["results"][0]["nonocc"]
+    # at half size (measured: ours 16 % bad-1 at 59 % coverage): most pixels, mostly right
+    for s in scores.values():
+        assert s["coverage"] > 0.5 and s["bad_1_0"] < 0.25
+    assert scores["opencv-sgbm"]["coverage"] > scores["depth-camera"]["coverage"]

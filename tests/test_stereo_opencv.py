@@ -91,8 +91,8 @@ def test_opencv_rejects_what_opencv_cannot_do():
 # ---------------------------------------------------------------------------------------------
 
 def test_registry_names_and_descriptions():
-    assert set(ENGINES) == {"bm", "spacetime", "sgm", "spacetime-sgm", "dp", "opencv-bm",
-                            "opencv-sgbm"}
+    assert set(ENGINES) == {"bm", "spacetime", "sgm", "spacetime-sgm", "dp", "depth-camera",
+                            "opencv-bm", "opencv-sgbm"}
     assert set(describe()) == set(ENGINES)
     assert all(isinstance(v, str) and v for v in describe().values())
     assert {n for n, e in ENGINES.items() if e.spacetime} == {"spacetime", "spacetime-sgm"}

@@ -167,8 +167,8 @@ def test_a_cost_spec_needs_a_known_fit():
 
 def test_engines_are_one_registry():
     assert stereo.ENGINES is engines_module.ENGINES
-    assert list(ENGINES) == ["bm", "spacetime", "sgm", "spacetime-sgm", "dp", "opencv-bm",
-                             "opencv-sgbm"]
+    assert list(ENGINES) == ["bm", "spacetime", "sgm", "spacetime-sgm", "dp", "depth-camera",
+                             "opencv-bm", "opencv-sgbm"]
     assert all(e.name == n for n, e in ENGINES.items())
     assert {n for n, e in ENGINES.items() if e.spacetime} == {"spacetime", "spacetime-sgm"}
     assert ENGINES["sgm"].function is sgm and ENGINES["dp"].function is scanline_dp
