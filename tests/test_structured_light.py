@@ -236,11 +236,11 @@ def test_phase_shift_on_a_clean_plane_and_triangulated_depth(scene, tmp_path):
     assert scores["median_abs"] < 0.05 and scores["rms"] < 0.15
     assert abs(scores["bias"]) < 0.02  # a half-pixel slip of a convention would show here
     # the exact columns triangulate to the exact depth: the geometry of decode is the render's
-    from experiments.harness.decode import _camera_rays, _camera_to_projector
+    from experiments.harness.decode import camera_rays
     from stereo.decoding import depth_from_columns
 
-    rotation, translation = _camera_to_projector(rig)
-    exact = depth_from_columns(gt.proj_col, _camera_rays(rig), rotation, translation,
+    rotation, translation = rig.projector_pose()
+    exact = depth_from_columns(gt.proj_col, camera_rays(rig.left), rotation, translation,
                                rig.projector.focal, (rig.projector.width - 1) / 2)
     lit = gt.evaluated
     np.testing.assert_allclose(exact[lit], gt.depth[lit], rtol=1e-5)

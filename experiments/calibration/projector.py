@@ -161,16 +161,10 @@ def calibrate_projector(codes: list[dict], board: Target, camera_K: np.ndarray,
                                 tuple(len(o) for o in obj))
 
 
-def _true_pose(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    cam, proj = rig.left, rig.projector
-    r = proj.R @ cam.R.T
-    return r, proj.t - r @ cam.t
-
-
 def projector_errors(calib: ProjectorCalibration, rig: Rig) -> dict:
     """The calibration against the truth: focal length (px, relative), rotation (degrees),
     translation (mm) and its direction (degrees)."""
-    r_true, t_true = _true_pose(rig)
+    r_true, t_true = rig.projector_pose()
     f_true = rig.projector.focal
     f = float(calib.K[0, 0])
     cos = (np.trace(calib.R.T @ r_true) - 1) / 2

@@ -164,13 +164,12 @@ def run(args) -> int:
 
 def _points(ds, depth: np.ndarray) -> np.ndarray:
     """(N, 3) left-camera-frame points (m) of the finite depths, row-major."""
+    from experiments.harness.decode import camera_rays
     from sim.geometry import Rig
 
-    cam = Rig.from_dict(ds.meta["rig"]).left
     ys, xs = np.nonzero(np.isfinite(depth))
-    z = depth[ys, xs].astype(np.float64)
-    xn, yn = cam.normalized(xs.astype(np.float64), ys.astype(np.float64))
-    return np.stack([xn * z, yn * z, z], -1)
+    rays = camera_rays(Rig.from_dict(ds.meta["rig"]).left)[ys, xs]
+    return rays * depth[ys, xs].astype(np.float64)[:, None]
 
 
 __all__ = ["HELP", "OUTPUTS", "add_arguments", "run"]

@@ -65,6 +65,25 @@ def add_pattern_arguments(parser) -> None:
                         help=argparse.SUPPRESS)  # deprecated: the family single-shot
 
 
+def given_family_options(args, family: str | None, skip=()) -> dict:
+    """The family parameters given on the command line (``args``, one attribute per
+    registered parameter, None when not given; those in ``skip`` left out), checked against
+    ``family`` (None: a pattern file, which takes none); ValueError for one it does not take."""
+    by_name = family_parameters()
+    given = {n: getattr(args, n) for n in by_name
+             if n not in skip and getattr(args, n, None) is not None}
+    takes = get_family(family).parameter_names if family is not None else ()
+    for n in given:
+        if n not in takes:
+            flag = by_name[n][0][1].cli_flag
+            if family is None:
+                raise ValueError(f"{flag} does not apply to a pattern file; leave it out")
+            users = ", ".join(fam for fam, _ in by_name[n])
+            raise ValueError(f"{flag} does not apply to {family} (only to {users}); "
+                             "leave it out")
+    return given
+
+
 def build_patterns(args) -> PatternSet:
     """The PatternSet the shared options describe."""
     name = args.family
@@ -74,14 +93,7 @@ def build_patterns(args) -> PatternSet:
                              "family single-shot")
         name = "single-shot"
     family = get_family(name)
-    by_name = family_parameters()
-    given = {n: getattr(args, n) for n in by_name if getattr(args, n, None) is not None}
-    flag = {n: uses[0][1].cli_flag for n, uses in by_name.items()}
-    for n in given:
-        if n not in family.parameter_names:
-            users = ", ".join(fam for fam, _ in by_name[n])
-            raise ValueError(f"{flag[n]} does not apply to {family.name} (only to {users}); "
-                             "leave it out")
+    given = given_family_options(args, family.name)
     return pattern_set(family.name, width=args.width, height=args.height,
                        stripe_px=args.stripe_px, **given)
 

@@ -153,25 +153,11 @@ def pattern_name(text: str) -> str:
 
 def family_options(args) -> dict:
     """The family parameters given on the command line, checked against --pattern."""
-    from experiments.cli.patterns import family_parameters
-    from sim.patterns import get_family
+    from experiments.cli.patterns import given_family_options
     from sim.patterns.files import is_pattern_file
 
-    by_name = family_parameters()
-    given = {n: getattr(args, n) for n in by_name
-             if n not in _OWN_OPTIONS and getattr(args, n, None) is not None}
-    if is_pattern_file(args.pattern):
-        if given:
-            raise ValueError(f"{by_name[next(iter(given))][0][1].cli_flag} does not apply to a "
-                             "pattern file; leave it out")
-        return {}
-    family = get_family(args.pattern)
-    for n in given:
-        if n not in family.parameter_names:
-            users = ", ".join(fam for fam, _ in by_name[n])
-            raise ValueError(f"{by_name[n][0][1].cli_flag} does not apply to {family.name} (only "
-                             f"to {users}); leave it out")
-    return given
+    family = None if is_pattern_file(args.pattern) else args.pattern
+    return given_family_options(args, family, skip=_OWN_OPTIONS)
 
 
 def _patterns(args, rig):

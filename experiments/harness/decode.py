@@ -26,8 +26,8 @@ from stereo.decoding import (
     match_columns,
 )
 
-__all__ = ["DECODE_ENGINES", "DecodedPair", "decode_layout", "decode_source", "is_decoder",
-           "decoder_disparity"]
+__all__ = ["DECODE_ENGINES", "DecodedPair", "camera_rays", "decode_layout", "decode_source",
+           "is_decoder", "decoder_disparity"]
 
 #: the decoders as engines of a point: how the left disparity is found from the decoded codes
 DECODE_ENGINES = {
@@ -174,17 +174,9 @@ def _decode_view(frames: np.ndarray, layout: dict, gamma: float, white_threshold
     return column, row, confidence
 
 
-def _camera_to_projector(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    """(R, t) with X_projector = R X_left + t (metres)."""
-    cam, proj = rig.left, rig.projector
-    rotation = proj.R @ cam.R.T
-    return rotation, proj.t - rotation @ cam.t
-
-
-def _camera_rays(rig: Rig) -> np.ndarray:
-    """float64 (H, W, 3) left-camera-frame rays with z = 1 through each pixel centre (through
-    the lens distortion, if any)."""
-    cam = rig.left
+def camera_rays(cam) -> np.ndarray:
+    """float64 (H, W, 3) camera-frame rays with z = 1 through each pixel centre of ``cam`` (a
+    ``sim.geometry.Camera``; through its lens distortion, if any)."""
     ys, xs = np.mgrid[0:cam.height, 0:cam.width].astype(np.float64)
     xn, yn = cam.normalized(xs, ys)
     return np.stack([xn, yn, np.ones_like(xn)], -1)
@@ -248,8 +240,8 @@ def decode_source(source, *, code: str | None = None, max_disp: int | None = Non
         column[(column < -0.5) | (column >= proj.width - 0.5)] = np.nan
     row = None if views[0][1] is None else np.stack([v[1] for v in views])
     confidence = np.stack([v[2] for v in views])
-    rotation, translation = _camera_to_projector(rig)
-    depth = depth_from_columns(column[0], _camera_rays(rig), rotation, translation,
+    rotation, translation = rig.projector_pose()
+    depth = depth_from_columns(column[0], camera_rays(rig.left), rotation, translation,
                                proj.focal, (proj.width - 1) / 2)
     t2 = time.perf_counter()
     disparity_projector = None

@@ -248,11 +248,11 @@ def _check_render(p: dict) -> None:
     from sim.patterns import FAMILIES
 
     _check_scene(p["scene"])
-    from sim.patterns.files import is_pattern_file, pattern_file_sha256
+    from sim.patterns.files import is_pattern_file, pattern_file_path, pattern_files
 
     if is_pattern_file(p["pattern"]):
-        try:
-            pattern_file_sha256(p["pattern"][len("file:"):] or ".")  # it exists and reads
+        try:  # it exists (its bytes are read by point_key and the render)
+            pattern_files(pattern_file_path(p["pattern"]))
         except (ValueError, OSError) as exc:
             raise ValueError(f"pattern: {exc}") from None
         if p["pattern_options"]:

@@ -188,6 +188,11 @@ class Rig:
         """Middlebury doffs = cx_right - cx_left, px."""
         return self.right.cx - self.left.cx
 
+    def projector_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t): left camera -> projector, X_projector = R @ X_left + t (metres)."""
+        rotation = self.projector.R @ self.left.R.T
+        return rotation, self.projector.t - rotation @ self.left.t
+
     @property
     def is_rectified(self) -> bool:
         """True when the pair is already rectified: same orientation and focal length, same
@@ -280,8 +285,9 @@ class Rig:
             fs.write(key, np.asarray(value, dtype=np.float64))
         p = self.projector
         fs.write("projector_K", p.K)
-        fs.write("projector_R", p.R @ self.left.R.T)
-        fs.write("projector_T", (p.t - p.R @ self.left.R.T @ self.left.t).reshape(3, 1))
+        rotation, translation = self.projector_pose()
+        fs.write("projector_R", rotation)
+        fs.write("projector_T", translation.reshape(3, 1))
         fs.write("projector_width", p.width)
         fs.write("projector_height", p.height)
         fs.write("projector_brightness", p.brightness)

@@ -20,7 +20,8 @@ import numpy as np
 from sim.patterns.sets import PatternSet, _check_image_size, _freeze
 
 __all__ = ["FILE_PREFIX", "FILE_FAMILY", "is_pattern_file", "pattern_file_path",
-           "pattern_file_set", "pattern_file_sha256"]
+           "pattern_files", "pattern_file_set", "pattern_file_sha256",
+           "pattern_file_from_record"]
 
 #: the prefix of a pattern named by a file, and the ``PatternSet.family`` of such a set
 FILE_PREFIX = "file:"
@@ -41,7 +42,9 @@ def pattern_file_path(name: str) -> Path:
     return Path(path)
 
 
-def _files(path: Path) -> list[Path]:
+def pattern_files(path: Path) -> list[Path]:
+    """The files a pattern path names: itself, or a folder's PNGs in name order; ValueError
+    for a missing path or a folder without PNGs."""
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.suffix.lower() == ".png")
         if not files:
@@ -57,7 +60,7 @@ def _files(path: Path) -> list[Path]:
 def pattern_file_sha256(path: str | Path) -> str:
     """sha256 of the names and bytes of the file (or the folder's PNGs) a pattern names."""
     digest = hashlib.sha256()
-    for f in _files(Path(path)):
+    for f in pattern_files(Path(path)):
         digest.update(f.name.encode())
         digest.update(f.read_bytes())
     return digest.hexdigest()
@@ -109,7 +112,7 @@ def pattern_file_set(name: str, *, width: int, height: int) -> PatternSet:
     ``height`` projector; ValueError (one line naming the file) for a missing or unreadable
     file, a colour image, NaN, values outside [0, 1] or images of another size."""
     path = pattern_file_path(name)
-    files = _files(path)
+    files = pattern_files(path)
     if len(files) == 1 and files[0].suffix.lower() == ".npy":
         values = _npy_values(files[0])
     elif any(f.suffix.lower() != ".png" for f in files):
@@ -136,3 +139,22 @@ def pattern_file_set(name: str, *, width: int, height: int) -> PatternSet:
     parameters = {"path": str(path), "width": width, "height": height}
     return PatternSet(family=FILE_FAMILY, images=images, stripe_px=1, codewords=codewords,
                       sequence=None, params=params, parameters=parameters)
+
+
+def pattern_file_from_record(record) -> PatternSet:
+    """The set a file set's ``PatternSet.to_dict`` record describes, read from its file again;
+    ValueError when the record lacks path, width or height, or the file now holds other
+    images than its ``sha256`` says."""
+    parameters = record["parameters"]
+    try:
+        rebuilt = pattern_file_set(str(parameters["path"]), width=int(parameters["width"]),
+                                   height=int(parameters["height"]))
+    except KeyError as exc:
+        raise ValueError(f"a file pattern record needs parameters path, width and height; "
+                         f"{exc} is missing") from None
+    if "sha256" in record and record["sha256"] != rebuilt.sha256:
+        raise ValueError(f"pattern file {parameters['path']} now holds other images (sha256 "
+                         f"{rebuilt.sha256[:12]}..., the record says "
+                         f"{str(record['sha256'])[:12]}...); pass the file the record was made "
+                         "from")
+    return rebuilt

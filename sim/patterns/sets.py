@@ -172,22 +172,10 @@ class PatternSet:
             raise ValueError(f"a pattern set record needs 'family' and a 'parameters' dict, got "
                              f"{got}; pass what PatternSet.to_dict() returns")
         family, parameters = record["family"], dict(record["parameters"])
-        if family == "file":  # sim.patterns.files: read the file again
-            from sim.patterns.files import pattern_file_set
+        if family == "file":  # images from a file: read it again
+            from sim.patterns.files import pattern_file_from_record
 
-            try:
-                rebuilt = pattern_file_set(str(parameters["path"]),
-                                           width=int(parameters["width"]),
-                                           height=int(parameters["height"]))
-            except KeyError as exc:
-                raise ValueError(f"a file pattern record needs parameters path, width and "
-                                 f"height; {exc} is missing") from None
-            if "sha256" in record and record["sha256"] != rebuilt.sha256:
-                raise ValueError(f"pattern file {parameters['path']} now holds other images "
-                                 f"(sha256 {rebuilt.sha256[:12]}..., the record says "
-                                 f"{str(record['sha256'])[:12]}...); pass the file the record "
-                                 "was made from")
-            return rebuilt
+            return pattern_file_from_record(record)
         name = "single-shot" if family == SINGLE_SHOT_FAMILY else family
         taken = {"width", "height", "stripe_px", *get_family(name).parameter_names}
         unknown = sorted(set(parameters) - taken)
