@@ -52,15 +52,24 @@ def load_scene(name_or_path: str | os.PathLike, *, frames: int | None = None) ->
                          f"({', '.join(builtin_names())}) or the path of a .yaml scene file")
 
 
-def slanted_wall(slant_deg: float) -> Scene:
+def slanted_wall(slant_deg: float, distance_m: float | None = None) -> Scene:
     """The built-in ``wall`` turned by ``slant_deg`` degrees about the vertical through its
     centre (x = 0.137 m, z = 1.5 m; positive turns its right side towards the cameras),
-    widened to fill both views."""
+    widened to fill both views; with ``distance_m`` its centre at that depth instead and its
+    size grown with it (4 x 3 m times max(1, 2 distance / 1.5 m): a 120-degree view filled)."""
     spec = builtin_spec("wall")
     stretch = 1.0 / max(math.cos(math.radians(slant_deg)), 0.2)
+    grow = 1.0 if distance_m is None else max(1.0, 2.0 * distance_m / 1.5)
     wall = spec["objects"][0]
-    wall["plane"]["size"] = [4.0 * stretch, 3.0]
+    wall["plane"]["size"] = [4.0 * stretch * grow, 3.0 * grow]
     wall["pose"]["rotation_deg"] = [0, slant_deg, 0]
-    spec["name"] = f"wall-slant{slant_deg:g}"
-    spec["description"] = f"the wall at 1.5 m turned {slant_deg:g} degrees about the vertical"
-    return scene_from_spec(spec, source=f"wall_slant_deg {slant_deg:g}")
+    z = 1.5 if distance_m is None else float(distance_m)
+    wall["pose"]["translation"][2] = z
+    if distance_m is None:
+        spec["name"] = f"wall-slant{slant_deg:g}"
+        source = f"wall_slant_deg {slant_deg:g}"
+    else:
+        spec["name"] = f"wall-z{z:g}" + (f"-slant{slant_deg:g}" if slant_deg else "")
+        source = f"wall_distance_m {z:g}, wall_slant_deg {slant_deg:g}"
+    spec["description"] = f"the wall at {z:g} m turned {slant_deg:g} degrees about the vertical"
+    return scene_from_spec(spec, source=source)

@@ -44,9 +44,22 @@ def depth_camera_match(left, right, max_disp, window=(7, 7), *, min_disp=0, path
     """Left disparity (float32 (H, W), px, NaN invalid) of one rectified pair by the depth
     camera's chain: census over ``window``, ``paths``-path SGM (4), L/R check within
     ``lr_tolerance`` px, sub-pixel, then a ``median`` x ``median`` NaN-aware median filter
-    (3; 1 = none). Frame 0 of (T, H, W) stacks."""
+    (3; 1 = none). Frame 0 of (T, H, W) stacks.
+
+    Penalties (None): P1 = a sixth of the census code's bits, P2 = 8 P1 (8 and 64 at 7 x 7),
+    stronger than :func:`stereo.sgm`'s census defaults, because between a dot camera's dots
+    the census bits are noise (docs/presets.md, "The matching preset").
+    """
     left = left[0] if isinstance(left, np.ndarray) and left.ndim == 3 else left
     right = right[0] if isinstance(right, np.ndarray) and right.ndim == 3 else right
+    size = (window, window) if isinstance(window, (int, np.integer)) else window
+    try:
+        bits = int(size[0]) * int(size[1]) - 1
+    except (TypeError, ValueError, IndexError):
+        bits = 0  # sgm refuses the window in its own words
+    if P1 is None and bits > 0:
+        P1 = bits / 6.0
+        P2 = 8.0 * P1 if P2 is None else P2
     disp = sgm(left, right, max_disp, window, min_disp=min_disp, cost="census", paths=paths,
                P1=P1, P2=P2, lr_check=True, lr_tolerance=lr_tolerance, subpixel=subpixel)
     return nan_median_filter(disp, median)

@@ -147,13 +147,19 @@ register_engine("dp", _dp, "scanline dynamic programming (Potts or truncated L1)
                 function=scanline_dp)
 
 
-def _depth_camera(left, right, *, max_disp, **options):
-    return depth_camera_match(left, right, max_disp, **options)
+def _depth_camera(left, right, *, max_disp, cost="census", lr_check=True, **options):
+    if cost != "census":
+        raise ValueError(f"depth-camera: the chain's cost is census; drop cost={cost!r} or "
+                         "pass cost census")
+    if lr_check is not True:
+        raise ValueError("depth-camera: the chain always checks left against right; drop "
+                         "lr_check, or use engine sgm with cost census")
+    return depth_camera_match(_frame0(left), _frame0(right), max_disp, **options)
 
 
 register_engine("depth-camera", _depth_camera, "a depth camera's chain (RealSense D4xx class): "
                 "census 7x7, 4-path SGM, L/R check, sub-pixel, 3x3 median; frame 0",
-                function=depth_camera_match)
+                function=depth_camera_match, extra_options=("cost", "lr_check"))
 # what _opencv_options translates for OpenCV
 _OPENCV_EXTRA = ("cost", "lr_check", "subpixel", "window")
 register_engine("opencv-bm", _opencv_bm, "cv2.StereoBM baseline (NaN where OpenCV marks "

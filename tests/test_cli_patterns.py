@@ -22,8 +22,9 @@ FAMILY_ARGS = {
 
 def render_patterns(family, rig, stripe_px):
     """`render --pattern FAMILY --stripe-px N` (seed 0, bands 2 px) for ``rig``."""
-    args = SimpleNamespace(pattern=family, stripe_px=stripe_px, band_px=2, seed=0)
-    return render_command._patterns(args, rig)
+    args = SimpleNamespace(pattern=family, stripe_px=stripe_px, band_px=2, seed=0,
+                           resample_pattern=False)
+    return render_command._patterns(args, rig, None)[1]
 
 
 def load(out):

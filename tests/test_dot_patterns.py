@@ -97,7 +97,7 @@ def test_nan_median_filter_by_brute_force():
 def test_the_depth_camera_chain_beside_opencv_sgbm(tmp_path):
     """The depth-camera engine (census, 4-path SGM, L/R, median) and cv2.StereoSGBM on the same
     dot render: both estimate most pixels, within a pixel mostly (measured on `table` at
-    640 x 480: ours 6.5 % bad-1 at 71 % coverage, SGBM 3.1 % at 93 %)."""
+    640 x 480: ours 3.3 % bad-1 at 91 % coverage, SGBM 3.1 % at 93 %)."""
     import json
 
     from experiments.cli import main
@@ -114,7 +114,8 @@ def test_the_depth_camera_chain_beside_opencv_sgbm(tmp_path):
         assert main(["eval", str(out), str(pfm), "--json", str(js)]) == 0
         record = json.loads(js.read_text())
         scores[engine] = record.get("nonocc") or record["results"][0]["nonocc"]
-    # at half size (measured: ours 16 % bad-1 at 59 % coverage): most pixels, mostly right
+    # at half size (measured: ours 9.0 % bad-1 at 83 % coverage, SGBM 5.5 % at 93 %): most
+    # pixels, mostly right; fewer gross errors (bad-2) than SGBM's (1.8 % against 4.0 %)
     for s in scores.values():
-        assert s["coverage"] > 0.5 and s["bad_1_0"] < 0.25
-    assert scores["opencv-sgbm"]["coverage"] > scores["depth-camera"]["coverage"]
+        assert s["coverage"] > 0.7 and s["bad_1_0"] < 0.15
+    assert scores["depth-camera"]["bad_2_0"] < scores["opencv-sgbm"]["bad_2_0"]

@@ -130,6 +130,24 @@ def test_depth_errors_through_calibration():
     assert r["depth_rms_m"] == pytest.approx(np.sqrt(np.mean(dz ** 2)))
 
 
+def test_rms_within_one_pixel_by_hand():
+    """rms_within_1 and depth_rms_within_1_m: over the estimates within 1 px only (of the depth
+    pairs above, errors 0, 0.5, 1.0, 2.1, 0, 2.0: 2.1 and 2.0 are left out)."""
+    calib = {"cam0": np.diag([100.0, 100.0, 1.0]), "baseline": 100.0, "doffs": 0.0}
+    r = evaluate_disparity(EST, GT, MASK, calib=calib)["all"]
+    pairs = np.array([(1.0, 1.0), (2.5, 2.0), (3.5, 2.5), (3.6, 1.5), (0.5, 0.5), (3.0, 1.0)],
+                     dtype=np.float32).astype(np.float64)
+    e = pairs[:, 0] - pairs[:, 1]
+    est, gt = EST[np.isfinite(GT)], GT[np.isfinite(GT)]
+    errors = (est - gt)[np.isfinite(est)].astype(np.float64)
+    within = errors[np.abs(errors) <= 1]
+    assert r["rms_within_1"] == pytest.approx(np.sqrt(np.mean(within ** 2)))
+    keep = np.abs(e) <= 1
+    dz = 10.0 / pairs[keep, 0] - 10.0 / pairs[keep, 1]
+    assert r["depth_rms_within_1_m"] == pytest.approx(np.sqrt(np.mean(dz ** 2)))
+    assert r["depth_rms_within_1_m"] < r["depth_rms_m"]
+
+
 def test_nothing_estimated():
     gt = np.full((3, 5), 2.0, np.float32)
     est = np.full((3, 5), np.nan, np.float32)

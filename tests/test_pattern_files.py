@@ -108,6 +108,36 @@ def test_a_bad_pattern_file_is_one_line(dots, tmp_path, capsys, make, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_wrong_size_file_is_resampled_when_asked(dots, tmp_path, capsys):
+    """--resample-pattern: a binary image nearest-neighbour (still binary, each block where
+    cv2.resize puts it), a grey one by area (as cv2.resize INTER_AREA); recorded in
+    capture.json, announced in one notice line."""
+    path, img = dots  # 256 x 192, the projector at scale 0.25; at scale 0.5 it is 512 x 384
+    ps = pattern_file_set(str(path), width=512, height=384, resample=True)
+    want = cv2.resize(img, (512, 384), interpolation=cv2.INTER_NEAREST) / np.float32(255)
+    np.testing.assert_array_equal(ps.images[0], want)
+    assert ps.params["resampled_from"] == [256, 192] and ps.params["resample"] == "nearest"
+    grey = (np.arange(256 * 192).reshape(192, 256) % 251).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "grey.png"), grey)
+    small = pattern_file_set(str(tmp_path / "grey.png"), width=128, height=96, resample=True)
+    np.testing.assert_allclose(small.images[0], cv2.resize(grey.astype(np.float32) / 255,
+                                                           (128, 96),
+                                                           interpolation=cv2.INTER_AREA),
+                               atol=1e-6)
+    assert small.params["resample"] == "area"
+    out = tmp_path / "out"
+    assert main(["render", "wall", "--pattern", f"file:{path}", "--scale", "0.5",
+                 "--resample-pattern", "--out", str(out), "--quiet"]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if "resampled" in line]
+    assert len(notes) == 1 and "256x192" in notes[0] and "512x384" in notes[0]
+    meta = json.loads((out / "capture.json").read_text())["patterns"]
+    assert meta["params"]["resampled_from"] == [256, 192]
+    assert meta["params"]["file_sha256"] == pattern_file_sha256(path)
+    assert main(["render", "wall", "--pattern", "snb", "--resample-pattern", "--out",
+                 str(tmp_path / "o2"), "--quiet"]) == 2
+    assert "resamples pattern files" in capsys.readouterr().err
+
+
 def test_pattern_files_are_points(dots, tmp_path):
     import shutil
 
@@ -128,5 +158,8 @@ def test_pattern_files_are_points(dots, tmp_path):
     assert point_key({**point, "pattern": f"file:{elsewhere / 'dots.png'}"}) != same
     with pytest.raises(ValueError, match="pattern: pattern file .* no such file"):
         run_point({**point, "pattern": "file:missing.png"})
-    with pytest.raises(ValueError, match="a pattern file has no options"):
+    with pytest.raises(ValueError, match="a pattern file has one option, resample"):
         run_point({**point, "pattern_options": {"k": 5}})
+    resampled = run_point({**point, "scale": 0.5, "window": [9, 9],
+                           "pattern_options": {"resample": True}}, cache=False)
+    assert resampled["metrics"]["nonocc"]["coverage"] > 0.3

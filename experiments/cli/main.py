@@ -20,6 +20,7 @@ from experiments.cli.common import (
 COMMANDS = {
     "patterns": "patterns",
     "uniqueness": "uniqueness",
+    "presets": "presets",
     "render": "render",
     "match": "match",
     "decode": "decode",

@@ -25,7 +25,7 @@ def add_optics_options(parser, *, sharp_psf: bool = False) -> None:
     group = parser.add_argument_group(
         "optics", "thin-lens cameras and projector (docs/render-model.md, 'Optics')")
     group.add_argument("--optics", choices=OPTICS, nargs="?", const="thin-lens",
-                       default="thin-lens",
+                       default=None,
                        help=f"thin-lens (the default: cameras f/{d.camera.f_number:g}, PSF "
                             f"sigma {d.camera.psf_px:g} px; projector f/{d.projector.f_number:g},"
                             f" PSF sigma {d.projector.psf_px:g} px; both focused at "
@@ -49,18 +49,22 @@ def add_optics_options(parser, *, sharp_psf: bool = False) -> None:
                             f"{d.camera.focus_m:g})")
 
 
-def optics_from_args(args, *, sharp_psf: bool = False):
+def optics_from_args(args, *, sharp_psf: bool = False, base=None):
     """(Optics or None for --optics sharp, the projector PSF of sharp optics in projector px)
-    of the parsed options; ValueError (one line) for a lens setting that sharp optics have not
-    (all of them, but --projector-psf where ``sharp_psf``)."""
+    of the parsed options, the lens settings put into ``base`` (default ``Optics()``; a
+    preset's lenses, or "sharp" for a preset of pinholes, which --optics overrides);
+    ValueError (one line) for a lens setting that sharp optics have not (all of them, but
+    --projector-psf where ``sharp_psf``)."""
     from sim.render.lens import LENS_SETTINGS, Optics
 
     settings = {name: getattr(args, name, None) for name in LENS_SETTINGS}
-    if getattr(args, "optics", "thin-lens") == "sharp":
+    chosen = getattr(args, "optics", None) or ("sharp" if base == "sharp" else "thin-lens")
+    if chosen == "sharp":
         allowed = ("projector_psf",) if sharp_psf else ()
         given = [_option(n) for n, v in settings.items() if v is not None and n not in allowed]
         if given:
             raise ValueError(f"{given[0]} sets a thin lens, which --optics sharp (ideal "
                              f"pinholes) has not; drop {given[0]} or pass --optics thin-lens")
         return None, settings["projector_psf"] or 0.0
-    return Optics().adjusted(**settings), 0.0
+    lenses = base if isinstance(base, Optics) else Optics()
+    return lenses.adjusted(**settings), 0.0

@@ -40,17 +40,21 @@ def add_arguments(parser):
     d = SensorModel()
     parser.add_argument("scene", help="built-in scene name (wall, slanted, table, hand, "
                         "table-moving, ...) or a YAML scene file")
-    parser.add_argument("--pattern", required=True, metavar="FAMILY", type=pattern_name,
-                        help=pattern_help())
+    parser.add_argument("--pattern", default=None, metavar="FAMILY", type=pattern_name,
+                        help=pattern_help() + "; required unless --rig is a preset, whose "
+                        "pattern it replaces")
     parser.add_argument("--frames", type=positive_int, default=None, metavar="N",
                         help="number of frames (default: the scene's frames if it moves, else "
                              "one per pattern); frame f shows pattern f %% T")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise and of "
                         "random patterns (default 0)")
-    parser.add_argument("--rig", default=None, metavar="RIG.yaml",
+    parser.add_argument("--rig", default=None, metavar="RIG.yaml|preset:NAME",
                         help="a rig file (OpenCV YAML, docs/rig.md 'Rig files': verged, "
-                             "distorted cameras, any projector pose) instead of the default "
-                             "rig; --scale, --baseline and --projector-offset then do not apply")
+                             "distorted cameras, any projector pose), or a sensor preset "
+                             "(preset:NAME or preset:FILE.yaml: rig, dot pattern, lenses and "
+                             "sensor of a depth camera; activestereo presets lists them), "
+                             "instead of the default rig; --scale, --baseline and "
+                             "--projector-offset then do not apply")
     parser.add_argument("--scale", type=positive_number, default=None, metavar="F",
                         help="scale every resolution and focal length of the default rig "
                              "(default 1 = 640x480 cameras, 1024x768 projector)")
@@ -58,6 +62,10 @@ def add_arguments(parser):
     parser.add_argument("--stripe-px", type=positive_int, default=4,
                         help="stripe width in projector px (default 4 = 2.5 camera px at any "
                              "--scale)")
+    parser.add_argument("--resample-pattern", action="store_true",
+                        help="--pattern file:PATH: resample images of another size than the "
+                             "projector's (binary ones nearest-neighbour, grey ones by area "
+                             "or bilinear), with a notice; without it they are refused")
     parser.add_argument("--band-px", type=positive_int, default=2,
                         help="single-shot: band height per bit in projector px (default 2)")
     add_family_options(parser)
@@ -86,10 +94,11 @@ def add_arguments(parser):
                         help="--transport path: Monte Carlo paths per pixel of the "
                              "path-traced term (default 64; noise falls as 1/sqrt(N))")
     add_optics_options(parser, sharp_psf=True)
-    parser.add_argument("--exposure", type=non_negative_number, default=d.exposure,
-                        help=f"DN per unit radiance (default {d.exposure:g})")
-    parser.add_argument("--ambient", type=non_negative_number, default=d.ambient,
-                        help=f"ambient light, DN per unit albedo (default {d.ambient:g})")
+    parser.add_argument("--exposure", type=non_negative_number, default=None,
+                        help=f"DN per unit radiance (default {d.exposure:g}, or the preset's)")
+    parser.add_argument("--ambient", type=non_negative_number, default=None,
+                        help=f"ambient light (room light, sunlight) on top of the projector's, "
+                             f"DN per unit albedo (default {d.ambient:g}, or the preset's)")
     parser.add_argument("--no-noise", action="store_true", help="no photon or read noise")
     parser.add_argument("--no-cache", action="store_true", help="do not use the render cache")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -151,34 +160,51 @@ def pattern_name(text: str) -> str:
                                      "of them or a .npy stack)")
 
 
-def family_options(args) -> dict:
-    """The family parameters given on the command line, checked against --pattern."""
+def family_options(args, pattern: str) -> dict:
+    """The family parameters given on the command line, checked against ``pattern``."""
     from experiments.cli.patterns import given_family_options
     from sim.patterns.files import is_pattern_file
 
-    family = None if is_pattern_file(args.pattern) else args.pattern
+    family = None if is_pattern_file(pattern) else pattern
     return given_family_options(args, family, skip=_OWN_OPTIONS)
 
 
-def _patterns(args, rig):
-    """The PatternSet --pattern names for ``rig``'s projector (None for "none")."""
+def _patterns(args, rig, preset):
+    """The PatternSet of --pattern for ``rig``'s projector (None for "none"); without
+    --pattern the preset's family, its parameters under those given on the command line."""
+    from experiments.cli.common import CommandError
     from experiments.harness.point import patterns_for_rig
+    from sim.patterns.files import is_pattern_file
 
-    return patterns_for_rig(args.pattern, rig, stripe_px=args.stripe_px,
-                            band_px=args.band_px, seed=args.seed, options=family_options(args))
+    pattern, options = args.pattern, {}
+    if pattern is None:
+        if preset is None:
+            raise CommandError("--pattern is missing; pass a pattern family (activestereo "
+                               "patterns --list), file:PATH, or --rig preset:NAME, whose "
+                               "pattern is used")
+        pattern, options = preset.pattern, dict(preset.pattern_options)
+    options.update(family_options(args, pattern))
+    if args.resample_pattern:
+        if not is_pattern_file(pattern):
+            raise CommandError(f"--resample-pattern resamples pattern files; pattern {pattern} "
+                               "is drawn at the projector's size: drop it")
+        options["resample"] = True
+    return pattern, patterns_for_rig(pattern, rig, stripe_px=args.stripe_px,
+                                     band_px=args.band_px, seed=args.seed, options=options)
 
 
 def _rig(args):
-    """The rig of --rig (a rig file), else the default rig of --scale, --baseline and
-    --projector-offset."""
+    """(rig, preset): the rig of --rig (a rig file, or a preset and its rig), else the default
+    rig of --scale, --baseline and --projector-offset (preset None)."""
     from experiments.cli.common import CommandError, input_file, reading
     from sim.geometry import Rig
+    from sim.presets import is_preset, load_preset
 
     if args.rig is None:
         return Rig.default(1.0 if args.scale is None else args.scale,
                            baseline=0.10 if args.baseline is None else args.baseline,
                            projector_offset=args.projector_offset or (0.0, 0.0, 0.0),
-                           projector_roll_deg=args.projector_roll_deg or 0.0)
+                           projector_roll_deg=args.projector_roll_deg or 0.0), None
     given = [name for name, value in (("--scale", args.scale), ("--baseline", args.baseline),
                                       ("--projector-offset", args.projector_offset),
                                       ("--projector-roll-deg", args.projector_roll_deg))
@@ -187,12 +213,18 @@ def _rig(args):
         them = "it" if len(given) == 1 else "them"
         raise CommandError(f"--rig {args.rig} fixes the rig, so {' and '.join(given)} cannot "
                            f"change it; drop {them}, or edit the rig file")
+    if is_preset(args.rig):
+        try:
+            preset = load_preset(args.rig)
+        except ValueError as exc:
+            raise CommandError(f"--rig: {exc}") from None
+        return preset.rig, preset
     path = input_file(args.rig, "rig YAML")
     with reading(path, option="--rig"):
-        return Rig.from_opencv_yaml(path)
+        return Rig.from_opencv_yaml(path), None
 
 
-def _settings(args, scene, settings_type):
+def _settings(args, scene, settings_type, preset=None):
     """RenderSettings of --spp, --blur and the transport options for ``scene``: --transport
     as given, else 'path' (with a one-line notice) for a scene with non-diffuse materials."""
     from experiments.cli.common import CommandError
@@ -211,11 +243,11 @@ def _settings(args, scene, settings_type):
             verb, them = ("apply", "them") if len(given) > 1 else ("applies", "it")
             raise CommandError(f"{' and '.join(given)} {verb} to --transport path only; add "
                                f"--transport path or drop {them}")
-        return settings_type(spp=args.spp, **_optics(args))
+        return settings_type(spp=args.spp, **_optics(args, preset))
     extra = {"max_depth": args.max_depth, "path_spp": args.path_spp}
     try:
         return settings_type(spp=args.spp, transport="path",
-                             path_seed=args.seed % 2**32, **_optics(args),
+                             path_seed=args.seed % 2**32, **_optics(args, preset),
                              **{k: v for k, v in extra.items() if v is not None})
     except ValueError as exc:
         option = {"max_depth": "--max-depth", "path_spp": "--path-spp"}
@@ -225,14 +257,15 @@ def _settings(args, scene, settings_type):
         raise CommandError(text) from None
 
 
-def _optics(args) -> dict:
+def _optics(args, preset=None) -> dict:
     """RenderSettings keywords of the optics options: ``optics`` (Optics, or None for
     --optics sharp) and ``projector_blur`` (the PSF of a sharp projector, projector px; the
     deprecated --blur, which with thin-lens optics blurs a second time)."""
     from experiments.cli.common import CommandError
 
     try:
-        optics, blur = optics_from_args(args, sharp_psf=True)
+        base = None if preset is None else (preset.optics or "sharp")
+        optics, blur = optics_from_args(args, sharp_psf=True, base=base)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     if args.blur is not None:
@@ -257,23 +290,32 @@ def run(args) -> int:
 
     out = output_folder("--out", args.out)
     check_replaceable(out)  # before the render: a folder of other files is not replaced
-    rig = _rig(args)
+    rig, preset = _rig(args)
     scene = load_scene(args.scene, frames=args.frames)
-    patterns = _patterns(args, rig)
-    settings = _settings(args, scene, RenderSettings)
-    sensor = replace(SensorModel(), exposure=args.exposure, ambient=args.ambient,
-                     noise=not args.no_noise)
+    pattern, patterns = _patterns(args, rig, preset)
+    settings = _settings(args, scene, RenderSettings, preset)
+    sensor = SensorModel() if preset is None else preset.sensor
+    given = {k: v for k, v in (("exposure", args.exposure), ("ambient", args.ambient))
+             if v is not None}
+    sensor = replace(sensor, noise=sensor.noise and not args.no_noise, **given)
     progress = not args.quiet
     capture = render_capture(scene, rig, patterns, n_frames=args.frames, sensor=sensor,
                              seed=args.seed, settings=settings, cache=not args.no_cache,
                              progress=progress)
+    if preset is not None:
+        capture = replace(capture, meta={**capture.meta, "preset": preset.to_dict()})
     # one unit (a temporary sibling folder renamed into place): nothing half-written is left
     with writing("--out", out):
         out = write_dataset(capture, out, progress=progress)
     gt = capture.gt_left[0]
     print(f"{scene.name}: {capture.n_frames} frames {capture.shape[1]}x{capture.shape[0]}, "
-          f"pattern {args.pattern}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
+          f"pattern {pattern}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
           f"{gt.evaluated.mean():.0%} -> {out}", file=sys.stderr)
+    source = patterns.params.get("resampled_from") if patterns is not None else None
+    if source:
+        print(f"note: the pattern images are {source[0]}x{source[1]} px, the projector "
+              f"{rig.projector.width}x{rig.projector.height}: resampled "
+              f"({patterns.params['resample']}); capture.json records it", file=sys.stderr)
     notice = check_search_range(capture).notice()
     if notice:
         print(notice, file=sys.stderr)

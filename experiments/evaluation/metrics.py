@@ -118,7 +118,8 @@ def evaluate_pixels(
         f, _, _, _, b, doffs = calib_parameters(calib)
         z_est, z_gt = (disparity_to_depth(d, f, b, doffs) for d in (e_est, g_est))
         ok = np.isfinite(z_est) & np.isfinite(z_gt)
-        depth = {"depth_estimate": z_est[ok], "depth_gt": z_gt[ok]}
+        depth = {"depth_estimate": z_est[ok], "depth_gt": z_gt[ok],
+                 "depth_within_1": (np.abs(err) <= 1.0)[ok]}
     errors = PixelErrors(e_est, g_est, err, np.abs(err), int(g.size), int(err.size), **depth)
     out: dict = {
         "n_evaluated": errors.n_evaluated,

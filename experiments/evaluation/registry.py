@@ -61,6 +61,7 @@ class PixelErrors:
     n_estimated: int
     depth_estimate: np.ndarray | None = None
     depth_gt: np.ndarray | None = None
+    depth_within_1: np.ndarray | None = None  # of the depths: |error| <= 1 px
 
     @property
     def n_missing(self) -> int:
@@ -185,6 +186,10 @@ def _depth(fn: Callable[[np.ndarray, np.ndarray], float]) -> Callable[[PixelErro
     return compute
 
 
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(values * values))) if values.size else inf
+
+
 def _bad(e: PixelErrors, t: float) -> int:
     return int(np.count_nonzero(e.abs_error > t))
 
@@ -263,6 +268,9 @@ for _m in (
     Metric("rms", "rms", "px", -1, "sqrt(mean e^2) over estimated pixels; inf when nothing is "
            "estimated", lambda e: float(np.sqrt(np.mean(e.error * e.error))) if e.n_estimated
            else inf, tolerance=0.05, region=True, summary=True),
+    Metric("rms_within_1", "rms within 1", "px", -1, "sqrt(mean e^2) over estimated pixels "
+           "with |e| <= 1 px (the sub-pixel error of the right matches); inf when none",
+           lambda e: _rms(e.error[e.abs_error <= 1.0]), region=True),
     Metric("avgerr", "avgerr", "px", -1, "mean |e| over estimated pixels; inf when nothing is "
            "estimated", lambda e: float(e.abs_error.mean()) if e.n_estimated else inf,
            tolerance=0.02, region=True, summary=True),
@@ -281,6 +289,10 @@ for _m in (
     Metric("depth_rms_m", "depth rms", "m", -1, "sqrt(mean (Z_est - Z_gt)^2), Z = f B / (d + "
            "doffs)", _depth(lambda dz, z: float(np.sqrt(np.mean(dz * dz)))), tolerance=0.002,
            region=True, summary=True, depth=True),
+    Metric("depth_rms_within_1_m", "depth rms within 1", "m", -1, "sqrt(mean (Z_est - "
+           "Z_gt)^2) over the pixels of rms_within_1 (|e| <= 1 px)",
+           lambda e: inf if e.depth_estimate is None else _rms(
+               e.depth_error[e.depth_within_1]), region=True, depth=True),
     Metric("depth_avgerr_m", "depth avgerr", "m", -1, "mean |Z_est - Z_gt|",
            _depth(lambda dz, z: float(np.mean(np.abs(dz)))), depth=True),
     Metric("depth_rel", "depth rel", "ratio", -1, "mean |Z_est - Z_gt| / Z_gt",

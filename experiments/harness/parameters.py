@@ -14,7 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Parameter", "PARAMETERS", "check_point", "point_key"]
+from experiments.harness.point_devices import optics_of, rig_of, sensor_of
+
+__all__ = ["Parameter", "PARAMETERS", "check_point", "point_key", "rig_of", "sensor_of",
+           "optics_of"]
 
 
 @dataclass(frozen=True)
@@ -35,9 +38,10 @@ SPACETIME_DEFAULT_WT = 3
 
 PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("scene", "str", "wall", "built-in scene name or YAML scene file"),
-    Parameter("pattern", "str", "snb", "pattern family: one of activestereo patterns' "
+    Parameter("pattern", "str", None, "pattern family: one of activestereo patterns' "
               "families (snb, gray, random, ...: its --help lists them), single-shot (the "
-              "SNB in one image) or none (projector off)"),
+              "SNB in one image) or none (projector off); default snb, or a preset rig's "
+              "pattern (with its pattern_options)"),
     Parameter("stripe_px", "int", None, "stripe width in projector px (default 4 at scale 1, "
               "scaled with the projector)", minimum=1),
     Parameter("band_px", "int", None, "single-shot band height in projector px (default 2 at "
@@ -48,8 +52,10 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "engines, which match one frame)", minimum=1),
     Parameter("window", "ints", None, "spatial window (x, y) in px (default 5x3 for space-time "
               "engines, 5x5 for spatial ones)", minimum=1, length=2),
-    Parameter("cost", "str", "sad", "matching cost (activestereo match --help lists them)"),
-    Parameter("engine", "str", "spacetime", "registered engine name, or module:function"),
+    Parameter("cost", "str", None, "matching cost (activestereo match --help lists them; "
+              "default sad, census for engine depth-camera, whose chain fixes it)"),
+    Parameter("engine", "str", None, "registered engine name, or module:function (default "
+              "spacetime, or a preset rig's engine)"),
     Parameter("engine_options", "dict", None, "extra keyword options of the engine"),
     Parameter("lr_check", "bool", True, "left/right consistency check"),
     Parameter("lr_tolerance", "float", 1.0, "left/right check tolerance, px", minimum=0),
@@ -61,6 +67,10 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "sensor's)", minimum=0),
     Parameter("exposure", "float", None, "DN per unit radiance (default the sensor's)",
               minimum=0),
+    Parameter("rig", "str", None, "a sensor preset (preset:NAME or preset:FILE.yaml: its "
+              "rig, lenses and sensor; activestereo presets lists them) or a rig file "
+              "(RIG.yaml, docs/rig.md) instead of the default rig of scale, baseline, "
+              "projector_offset and projector_roll_deg"),
     Parameter("scale", "float", 1.0, "rig resolution factor (1 = 640x480 cameras)",
               minimum=0),
     Parameter("baseline", "float", 0.10, "baseline, metres", minimum=0),
@@ -69,6 +79,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("projector_roll_deg", "float", 0.0, "projector turned about its axis, degrees"),
     Parameter("wall_slant_deg", "float", None, "scene 'wall' only: turn the wall about the "
               "vertical axis by this angle, degrees (0 = fronto-parallel)"),
+    Parameter("wall_distance_m", "float", None, "scene 'wall' only: the wall's depth, metres "
+              "(default 1.5), widened to fill a wide view", minimum=0),
     Parameter("spp", "int", 4, "samples per pixel (a perfect square)", minimum=1),
     Parameter("blur", "float", 0.0, "projector defocus, Gaussian sigma in projector px",
               minimum=0),
@@ -114,14 +126,14 @@ LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_
 #: a row without them was computed so (sweep rows are read with them filled in), and a point
 #: at these values keeps the key it had before they existed (:func:`point_key`)
 LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp", "dataset": None, "start": 0,
-                    "pattern_options": None,
+                    "pattern_options": None, "rig": None, "wall_distance_m": None,
                     **{name: None for name in LENS_PARAMETERS}}
 #: the parameters that decide a point's capture (the rest decide its matching): none of them
 #: applies to a dataset point
 RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "pattern_options", "noise",
-                     "ambient", "exposure", "scale", "baseline", "projector_offset",
-                     "projector_roll_deg",
-                     "wall_slant_deg", "spp", "blur", "optics", *LENS_PARAMETERS, "transport",
+                     "ambient", "exposure", "rig", "scale", "baseline", "projector_offset",
+                     "projector_roll_deg", "wall_slant_deg", "wall_distance_m", "spp", "blur",
+                     "optics", *LENS_PARAMETERS, "transport",
                      "max_depth", "path_spp", "frames", "seed")
 #: deprecated parameter -> what to write instead (still read, with a note, until 0.3.0)
 DEPRECATED_PARAMETERS = {"blur": "projector_psf (with optics: sharp, a pinhole projector's "
@@ -217,6 +229,7 @@ def check_point(params: Mapping) -> dict:
         raise ValueError(f"unknown parameter '{unknown[0]}'; known: {', '.join(PARAMETERS)}")
     p = {name: _value(spec, params.get(name, spec.default))
          for name, spec in PARAMETERS.items()}
+    _preset_defaults(p)
 
     if p["dataset"] is not None:
         _check_dataset(p, params)
@@ -255,8 +268,11 @@ def _check_render(p: dict) -> None:
             pattern_files(pattern_file_path(p["pattern"]))
         except (ValueError, OSError) as exc:
             raise ValueError(f"pattern: {exc}") from None
-        if p["pattern_options"]:
-            raise ValueError("pattern_options: a pattern file has no options; leave them out")
+        extra = set(p["pattern_options"] or {}) - {"resample"}
+        if extra or not isinstance((p["pattern_options"] or {}).get("resample", False), bool):
+            raise ValueError("pattern_options: a pattern file has one option, resample: true "
+                             "(images of another size than the projector's resampled); leave "
+                             "the others out")
     elif p["pattern"] not in FAMILIES:
         raise ValueError(f"pattern: unknown family '{p['pattern']}'; pass one of "
                          f"{', '.join(FAMILIES)} or file:PATH (a PNG, a folder of PNGs, a "
@@ -272,26 +288,66 @@ def _check_render(p: dict) -> None:
     if p["blur"] and p["projector_psf"] is not None:
         raise ValueError("blur and projector_psf both blur the projector; pass projector_psf "
                          "alone")
+    _check_rig(p)
     if p["optics"] == "thin-lens":
         optics_of(p)  # a bad lens (f-number 0, focus inside the focal length) fails here
     if p["transport"] not in (None, "direct", "path"):
         raise ValueError(f"transport: expected direct or path, got '{p['transport']}'")
     if p["spp"] != math.isqrt(p["spp"]) ** 2:
         raise ValueError(f"spp: expected a perfect square (1, 4, 9, ...), got {p['spp']}")
-    if p["wall_slant_deg"] is not None:
-        if p["scene"] != "wall":
-            raise ValueError(f"wall_slant_deg: only for scene 'wall', got scene "
-                             f"'{p['scene']}'")
-        if not -80 <= p["wall_slant_deg"] <= 80:
-            raise ValueError(f"wall_slant_deg: expected an angle in -80..80 degrees, got "
-                             f"{p['wall_slant_deg']:g}")
-    width = round(640 * p["scale"])
+    for key in ("wall_slant_deg", "wall_distance_m"):
+        if p[key] is not None and p["scene"] != "wall":
+            raise ValueError(f"{key}: only for scene 'wall', got scene '{p['scene']}'")
+    if p["wall_slant_deg"] is not None and not -80 <= p["wall_slant_deg"] <= 80:
+        raise ValueError(f"wall_slant_deg: expected an angle in -80..80 degrees, got "
+                         f"{p['wall_slant_deg']:g}")
+    if p["wall_distance_m"] is not None and not 0.05 <= p["wall_distance_m"] <= 100:
+        raise ValueError(f"wall_distance_m: expected a depth in 0.05..100 metres, got "
+                         f"{p['wall_distance_m']:g}")
+    width = rig_of(p)[0].left.width
     if p["max_disp"] is not None and p["max_disp"] >= width:
+        where = f"of rig {p['rig']}" if p["rig"] else f"at scale {p['scale']:g}"
         raise ValueError(f"max_disp: {p['max_disp']} is not less than the image width {width} "
-                         f"at scale {p['scale']:g}; pass max_disp <= {width - 1}")
+                         f"{where}; pass max_disp <= {width - 1}")
     if p["start"]:
         raise ValueError("start: applies to dataset points (a render's frames start at 0); "
                          "leave it out or pass a dataset")
+
+
+def _preset_defaults(p: dict) -> None:
+    """Fill in pattern (and its pattern_options) and engine: a preset rig's, else snb and
+    spacetime."""
+    preset = None
+    if p["dataset"] is None and (p["pattern"] is None or p["engine"] is None):
+        preset = rig_of(p)[1] if p["rig"] is not None else None
+    if p["pattern"] is None:
+        if preset is not None:
+            p["pattern"] = preset.pattern
+            if p["pattern_options"] is None:
+                p["pattern_options"] = dict(preset.pattern_options) or None
+        else:
+            p["pattern"] = "snb"
+    if p["engine"] is None:
+        p["engine"] = "spacetime" if preset is None else preset.engine
+
+
+#: the parameters of the default rig, which a point's ``rig`` replaces
+DEFAULT_RIG_PARAMETERS = ("scale", "baseline", "projector_offset", "projector_roll_deg")
+
+
+def _check_rig(p: dict) -> None:
+    """rig: a preset or rig file that loads, and no default-rig parameter changed beside it."""
+    if p["rig"] is None:
+        return
+    for key in DEFAULT_RIG_PARAMETERS:
+        if _same(p[key], PARAMETERS[key].default) is False:
+            raise ValueError(f"{key}: rig {p['rig']} fixes the rig; leave {key} out, or "
+                             "edit the rig")
+    rig_of(p)
+
+
+def _same(a, b) -> bool:
+    return list(a) == list(b) if isinstance(a, (list, tuple)) else a == b
 
 
 def _check_decoder(p: dict) -> None:
@@ -347,10 +403,22 @@ def _check_dataset(p: dict, given: Mapping) -> None:
         p[name] = None
 
 
+#: the point defaults of engines that fix their cost and window (the depth camera's chain)
+ENGINE_POINT_DEFAULTS = {"depth-camera": {"cost": "census", "window": [7, 7]}}
+
+
 def _check_matching(p: dict) -> None:
     """The checks of a point's matching parameters (ValueError naming the key)."""
     from stereo import COSTS
 
+    own = ENGINE_POINT_DEFAULTS.get(p["engine"], {})
+    if p["cost"] is None:
+        p["cost"] = own.get("cost", "sad")
+    elif "cost" in own and p["cost"] != own["cost"]:
+        raise ValueError(f"cost: engine {p['engine']}'s chain fixes cost {own['cost']}; leave "
+                         "cost out, or use engine sgm")
+    if p["window"] is None and "window" in own:
+        p["window"] = list(own["window"])
     if p["cost"] not in COSTS:
         raise ValueError(f"cost: unknown cost '{p['cost']}'; pass one of {', '.join(COSTS)}")
     spacetime, options = _engine_record(p["engine"])
@@ -417,26 +485,15 @@ def point_key(params: Mapping) -> str:
         keyed["scene_file_sha256"] = hashlib.sha256(open(p["scene"], "rb").read()).hexdigest()
     from sim.patterns.files import is_pattern_file, pattern_file_sha256
 
+    if p["dataset"] is None and p["rig"] is not None:  # likewise a preset or rig file
+        from sim.presets import is_preset, preset_path
+
+        path = preset_path(p["rig"]) if is_preset(p["rig"]) else Path(p["rig"])
+        keyed["rig"] = ("preset:" if is_preset(p["rig"]) else "") + path.name
+        keyed["rig_file_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
     if p["dataset"] is None and is_pattern_file(p["pattern"]):  # likewise a pattern file
         path = p["pattern"][len("file:"):]
         keyed["pattern"] = "file:" + os.path.basename(os.path.normpath(path))
         keyed["pattern_file_sha256"] = pattern_file_sha256(path)
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def optics_of(p: dict):
-    """The :class:`sim.render.lens.Optics` of the checked point ``p`` (None for optics sharp):
-    the default lenses with the point's lens parameters put in. ValueError (one line, naming
-    the key) for a lens that cannot work."""
-    from sim.geometry import Rig
-    from sim.render.lens import Optics
-
-    if p["optics"] == "sharp":
-        return None
-    optics = Optics().adjusted(**{k: p[k] for k in LENS_PARAMETERS})
-    try:
-        optics.check_for(Rig.default(p["scale"]))
-    except ValueError as exc:  # only a focus distance can be wrong for the rig
-        raise ValueError(f"focus_m: {exc}") from None
-    return optics

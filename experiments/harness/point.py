@@ -25,6 +25,8 @@ from experiments.harness.parameters import (
     check_point,
     optics_of,
     point_key,
+    rig_of,
+    sensor_of,
 )
 
 __all__ = ["run_point", "render_point", "match_point", "patterns_for_rig", "to_float",
@@ -49,8 +51,9 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
     from sim.patterns.files import is_pattern_file, pattern_file_set
 
     p = rig.projector
-    if is_pattern_file(family):
-        return pattern_file_set(family, width=p.width, height=p.height)
+    if is_pattern_file(family):  # options: {resample: true} resamples another size
+        return pattern_file_set(family, width=p.width, height=p.height,
+                                resample=bool((options or {}).get("resample", False)))
     stripe = stripe_px or max(1, round(4 * p.width / 1024))
     extra = {}
     if "band_px" in get_family(family).parameter_names:
@@ -63,17 +66,9 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
 def _scene(p: dict):
     import scenes
 
-    if p["wall_slant_deg"] is not None:
-        return scenes.slanted_wall(p["wall_slant_deg"])
+    if p["wall_slant_deg"] is not None or p["wall_distance_m"] is not None:
+        return scenes.slanted_wall(p["wall_slant_deg"] or 0.0, p["wall_distance_m"])
     return scenes.load_scene(p["scene"], frames=p["frames"])
-
-
-def _rig(p: dict):
-    from sim.geometry import Rig
-
-    return Rig.default(p["scale"], baseline=p["baseline"],
-                       projector_offset=tuple(p["projector_offset"]),
-                       projector_roll_deg=p["projector_roll_deg"])
 
 
 def render_key(p: dict) -> str:
@@ -90,20 +85,14 @@ def render_key(p: dict) -> str:
 
 def render_point(p: dict, *, cache=True):
     """(scene, rig, Capture) of the checked point ``p`` (:func:`check_point`)."""
-    from dataclasses import replace
-
     from sim.render import RenderSettings, render_capture
-    from sim.sensor import SensorModel
 
-    rig = _rig(p)
+    rig = rig_of(p)[0]
     scene = _scene(p)
     images = patterns_for_rig(p["pattern"], rig, stripe_px=p["stripe_px"],
                               band_px=p["band_px"], seed=p["seed"],
                               options=p["pattern_options"])
-    d = SensorModel()
-    sensor = replace(d, noise=p["noise"],
-                     ambient=d.ambient if p["ambient"] is None else p["ambient"],
-                     exposure=d.exposure if p["exposure"] is None else p["exposure"])
+    sensor = sensor_of(p)
     from experiments.harness.decode import is_decoder
 
     every = scene.is_dynamic or is_decoder(p["engine"])  # a decoder takes the whole set

@@ -45,19 +45,26 @@ def _cv2_reason(exc: BaseException) -> str:
 class _RigFile:
     """The keys of one OpenCV FileStorage file, read as float64 arrays with one-line errors."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path | str, text: str | None = None):
         import cv2
 
         self.path = path
-        if not path.exists():
-            raise FileNotFoundError(f"rig file {path}: no such file; check the path")
-        if path.is_dir():
-            raise IsADirectoryError(f"rig file {path} is a folder; pass a rig YAML file")
-        if not path.read_bytes().strip():
+        if text is None:
+            if not path.exists():
+                raise FileNotFoundError(f"rig file {path}: no such file; check the path")
+            if path.is_dir():
+                raise IsADirectoryError(f"rig file {path} is a folder; pass a rig YAML file")
+            empty = not path.read_bytes().strip()
+        else:
+            empty = not text.strip()
+        if empty:
             raise RigFileError(f"rig file {path}: is empty; write 'key: value' lines (docs/rig.md, "
                                "'Rig files')")
         try:
-            self.fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+            if text is None:
+                self.fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+            else:
+                self.fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
             opened = self.fs.isOpened()
             keys = tuple(self.fs.root().keys()) if opened else ()
         except Exception as exc:  # noqa: BLE001 - cv2.error, or SystemError wrapping it
@@ -143,11 +150,12 @@ class _RigFile:
         return d
 
 
-def read_rig_file(path: Path) -> dict:
+def read_rig_file(path: Path | str, text: str | None = None) -> dict:
     """The parts of the rig in the rig file ``path`` (``left``, ``right``, ``projector``,
     ``ndisp``, ``working_range``: the arguments of :class:`sim.geometry.Rig`), for
-    :meth:`Rig.from_opencv_yaml`."""
-    f = _RigFile(path)
+    :meth:`Rig.from_opencv_yaml`; with ``text``, the rig file's text (``path`` then names it in
+    messages)."""
+    f = _RigFile(path, text)
     for key in f.keys:
         if key not in RIG_FILE_KEYS:
             f.fail(key, f"is not a rig-file key; the keys are "

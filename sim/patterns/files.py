@@ -3,7 +3,9 @@
 pattern), a folder of them (one pattern each, in name order) or a NumPy ``.npy`` array of
 shape (H, W) or (T, H, W) (integers as 8- or 16-bit values, floats in [0, 1]). Pattern values
 are what is sent to the projector, 1 = full brightness (``Projector.response`` then applies);
-the images must be the projector's size.
+images of another size than the projector's are refused, or resampled with ``resample``
+(binary images nearest-neighbour, so a code stays binary; grey ones by area when shrinking,
+bilinear when enlarging), the set then recording ``resampled_from`` and ``resample``.
 
 The set records itself (``PatternSet.to_dict``) with the file's name, the sha256 of its bytes
 and of the images; ``PatternSet.from_dict`` reads the file again and refuses one whose images
@@ -21,7 +23,7 @@ from sim.patterns.sets import PatternSet, _check_image_size, _freeze
 
 __all__ = ["FILE_PREFIX", "FILE_FAMILY", "is_pattern_file", "pattern_file_path",
            "pattern_files", "pattern_file_set", "pattern_file_sha256",
-           "pattern_file_from_record"]
+           "pattern_file_from_record", "resample_images"]
 
 #: the prefix of a pattern named by a file, and the ``PatternSet.family`` of such a set
 FILE_PREFIX = "file:"
@@ -107,10 +109,31 @@ def _npy_values(path: Path) -> np.ndarray:
     return values
 
 
-def pattern_file_set(name: str, *, width: int, height: int) -> PatternSet:
+def resample_images(values: np.ndarray, width: int, height: int) -> tuple[np.ndarray, str]:
+    """(float32 (T, height, width) images, the method's name) of float (T, H, W) ``values``
+    in [0, 1]: binary images nearest-neighbour ("nearest"), grey ones by pixel area when
+    shrinking ("area"), bilinear otherwise ("bilinear"); clipped to [0, 1]."""
+    import cv2
+
+    binary = bool(np.all((values == 0) | (values == 1)))
+    h, w = values.shape[1:]
+    if binary:
+        method, flag = "nearest", cv2.INTER_NEAREST
+    elif width <= w and height <= h:
+        method, flag = "area", cv2.INTER_AREA
+    else:
+        method, flag = "bilinear", cv2.INTER_LINEAR
+    out = np.stack([cv2.resize(np.ascontiguousarray(v, np.float32), (width, height),
+                               interpolation=flag) for v in values])
+    return np.clip(out, 0.0, 1.0), method
+
+
+def pattern_file_set(name: str, *, width: int, height: int,
+                     resample: bool = False) -> PatternSet:
     """The PatternSet of the pattern file ``name`` (``file:PATH`` or PATH) for a ``width`` x
     ``height`` projector; ValueError (one line naming the file) for a missing or unreadable
-    file, a colour image, NaN, values outside [0, 1] or images of another size."""
+    file, a colour image, NaN, values outside [0, 1] or (without ``resample``, which
+    resamples them: :func:`resample_images`) images of another size."""
     path = pattern_file_path(name)
     files = pattern_files(path)
     if len(files) == 1 and files[0].suffix.lower() == ".npy":
@@ -125,18 +148,25 @@ def pattern_file_set(name: str, *, width: int, height: int) -> PatternSet:
                              "PNGs of one size")
         values = np.stack(images)
     values = values[None] if values.ndim == 2 else values
+    resampled = {}
     if values.shape[1:] != (height, width):
-        raise ValueError(f"pattern file {path}: images are {values.shape[2]}x{values.shape[1]} "
-                         f"px but the projector is {width}x{height}; pass images of its size "
-                         "(or resize them, e.g. cv2.resize with INTER_NEAREST for dots)")
+        if not resample:
+            raise ValueError(f"pattern file {path}: images are {values.shape[2]}x"
+                             f"{values.shape[1]} px but the projector is {width}x{height}; "
+                             "pass images of its size, or have them resampled (render "
+                             "--resample-pattern; a point's pattern_options {resample: true})")
+        _check_image_size(values.shape[0], height, width)
+        resampled = {"resampled_from": [int(values.shape[2]), int(values.shape[1])]}
+        values, resampled["resample"] = resample_images(values, width, height)
     _check_image_size(values.shape[0], height, width)
     images = _freeze(np.ascontiguousarray(values, np.float32))
     codewords = _freeze(np.ascontiguousarray((images[:, 0, :] > 0.5).T.astype(np.uint8)))
     params = {"family": FILE_FAMILY, "width": width, "height": height, "stripe_px": 1,
               "source": str(path.resolve()), "files": [f.name for f in files],
               "file_sha256": pattern_file_sha256(path), "n_planes": int(images.shape[0]),
-              "codewords": "row 0 of each image, > 0.5"}
-    parameters = {"path": str(path), "width": width, "height": height}
+              "codewords": "row 0 of each image, > 0.5", **resampled}
+    parameters = {"path": str(path), "width": width, "height": height,
+                  **({"resample": True} if resampled else {})}
     return PatternSet(family=FILE_FAMILY, images=images, stripe_px=1, codewords=codewords,
                       sequence=None, params=params, parameters=parameters)
 
@@ -148,7 +178,8 @@ def pattern_file_from_record(record) -> PatternSet:
     parameters = record["parameters"]
     try:
         rebuilt = pattern_file_set(str(parameters["path"]), width=int(parameters["width"]),
-                                   height=int(parameters["height"]))
+                                   height=int(parameters["height"]),
+                                   resample=bool(parameters.get("resample", False)))
     except KeyError as exc:
         raise ValueError(f"a file pattern record needs parameters path, width and height; "
                          f"{exc} is missing") from None

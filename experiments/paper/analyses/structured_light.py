@@ -52,17 +52,19 @@ def _frames(p: Mapping) -> int:
     """The frames the point's method uses: w_t for stereo, the whole set for a decoder."""
     if not p["engine"].startswith("decode-"):
         return int(p["wt"])
-    from experiments.harness.point import _rig, patterns_for_rig
+    from experiments.harness.parameters import rig_of
+    from experiments.harness.point import patterns_for_rig
 
-    return patterns_for_rig(p["pattern"], _rig(p), stripe_px=p["stripe_px"],
+    return patterns_for_rig(p["pattern"], rig_of(p)[0], stripe_px=p["stripe_px"],
                             options=p.get("pattern_options")).n_frames
 
 
 def min_stripe_width(p: Mapping) -> int:
     """The narrowest stripe (in code stripes) of the binary planes a decoder point projects."""
-    from experiments.harness.point import _rig, patterns_for_rig
+    from experiments.harness.parameters import rig_of
+    from experiments.harness.point import patterns_for_rig
 
-    ps = patterns_for_rig(p["pattern"], _rig(p), stripe_px=p["stripe_px"],
+    ps = patterns_for_rig(p["pattern"], rig_of(p)[0], stripe_px=p["stripe_px"],
                           options=p.get("pattern_options"))
     widest = ps.images.shape[2]
     for i in ps.params["decode"]["columns"]["planes"]:

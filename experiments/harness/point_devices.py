@@ -1,0 +1,68 @@
+"""The devices of a point (:mod:`experiments.harness.parameters`): its rig (the default rig of
+``scale``, ``baseline``, ``projector_offset`` and ``projector_roll_deg``, or the ``rig`` it
+names: a sensor preset or a rig file), its sensor and its lenses, each with the point's own
+settings put in."""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["rig_of", "sensor_of", "optics_of"]
+
+
+def rig_of(p: dict):
+    """(Rig, Preset or None) of the point ``p``: its ``rig`` (a preset, a rig file), else
+    the default rig of scale, baseline, projector_offset and projector_roll_deg. ValueError
+    "rig: ..." (one line) for one that does not load."""
+    from sim.geometry import Rig
+    from sim.presets import is_preset, load_preset
+
+    if p["rig"] is None:
+        return Rig.default(p["scale"], baseline=p["baseline"],
+                           projector_offset=tuple(p["projector_offset"]),
+                           projector_roll_deg=p["projector_roll_deg"]), None
+    try:
+        if is_preset(p["rig"]):
+            preset = load_preset(p["rig"])
+            return preset.rig, preset
+        if not os.path.isfile(p["rig"]):
+            raise ValueError(f"no rig file {p['rig']!r}; pass a rig YAML file or "
+                             "preset:NAME (activestereo presets lists them)")
+        return Rig.from_opencv_yaml(p["rig"]), None
+    except ValueError as exc:
+        raise ValueError(f"rig: {exc}") from None
+
+
+def sensor_of(p: dict):
+    """The :class:`sim.sensor.SensorModel` of the rendered point ``p``: the preset's (or the
+    default) sensor with the point's noise, ambient and exposure put in."""
+    from dataclasses import replace
+
+    from sim.sensor import SensorModel
+
+    preset = rig_of(p)[1]
+    sensor = SensorModel() if preset is None else preset.sensor
+    given = {k: p[k] for k in ("ambient", "exposure") if p[k] is not None}
+    return replace(sensor, noise=sensor.noise and p["noise"], **given)
+
+
+def optics_of(p: dict):
+    """The :class:`sim.render.lens.Optics` of the checked point ``p`` (None for optics sharp):
+    the default lenses (a preset rig's) with the point's lens parameters put in. ValueError
+    (one line, naming the key) for a lens that cannot work."""
+    from experiments.harness.parameters import LENS_PARAMETERS
+    from sim.render.lens import Optics
+
+    if p["optics"] == "sharp":
+        return None
+    rig, preset = rig_of(p)
+    base = Optics() if preset is None else preset.optics
+    if base is None:
+        raise ValueError(f"optics: preset {p['rig']} has ideal pinholes (optics: sharp); pass "
+                         "optics: sharp")
+    optics = base.adjusted(**{k: p[k] for k in LENS_PARAMETERS})
+    try:
+        optics.check_for(rig)
+    except ValueError as exc:  # only a focus distance can be wrong for the rig
+        raise ValueError(f"focus_m: {exc}") from None
+    return optics
