@@ -392,7 +392,7 @@ def test_compare_lower_is_better_metrics():
     ("speed: {references: opencv-sgbm}\n", "speed.references: expected a list"),
     ("speed: [1]\n", "speed: expected a mapping"),
     ("accuracy: [correct]\n", "accuracy: expected a mapping"),
-    ("accuracy: {correct: -1}\n", "accuracy.correct: expected a number >= 0"),
+    ("accuracy: {correct: -1}\n", "accuracy.correct: expected a finite number >= 0"),
     ("speed: {ratios: 1}\n", "speed: unknown key 'ratios'"),
 ])
 def test_bad_tolerances_are_one_line(tmp_path, text, words):

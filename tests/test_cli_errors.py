@@ -43,9 +43,17 @@ def inputs(tmp_path_factory):
     (root / "empty.pfm").write_bytes(b"")
     (root / "emptydir").mkdir()
     (root / "bad.yaml").write_text("objects: [unclosed\n  - {plane: \n")
+    os.mkfifo(root / "fifo.pfm")  # reading it would wait for a writer forever
+    (root / "passwd.pfm").write_text("root:x:0:0:root:/root:/bin/bash\n")
+    (root / "sweep.yaml").write_text("name: s\ngrid: {wt: [1]}\n")
+    (root / "nested.json").write_text('{"x":' * 5000 + "1" + "}" * 5000)
+    (root / "v99.json").write_text('{"format": 99, "results": []}')
     return {"ds": ds, "est": root / "est.pfm", "small": root / "small.pfm",
             "file": root / "afile", "garbage": root / "garbage.pfm", "empty": root / "empty.pfm",
-            "emptydir": root / "emptydir", "badyaml": root / "bad.yaml"}
+            "emptydir": root / "emptydir", "badyaml": root / "bad.yaml",
+            "fifo": root / "fifo.pfm", "passwd": root / "passwd.pfm",
+            "sweepfile": root / "sweep.yaml", "nested": root / "nested.json",
+            "v99": root / "v99.json"}
 
 
 @pytest.fixture
@@ -179,7 +187,7 @@ CASES = [
     ("match {ds} --engine fake --pfm {out}.pfm --max-disp 100000", 2,
      "--max-disp 100000 is not less than the image width 24", "--max-disp 23"),
     ("match {ds} --engine fake --pfm {out}.pfm --min-disp -1", 2, "--min-disp", ">= 0"),
-    ("match {ds} --engine fake --pfm {out}.pfm --min-disp 8", 2, "--max-disp 9"),
+    ("match {ds} --engine fake --pfm {out}.pfm --min-disp 8", 2, "--max-disp 10"),
     ("match {ds} --engine fake --pfm {out}.pfm --wt 0", 2, "--wt", ">= 1"),
     ("match {ds} --engine fake --pfm {out}.pfm --start -1", 2, "--start", ">= 0"),
     ("match {ds} --engine fake --pfm {out}.pfm --start 99", 2, "--start"),
@@ -252,6 +260,27 @@ CASES = [
     ("reproduce --out {out} --scale 0.25 --dynamic-scene table", 2, "--dynamic-scene",
      "does not move"),
     ("reproduce --out {out} --bogus", 2, "unrecognized arguments: --bogus"),
+    # ------------------------------------------- magnitudes that are typos (refused up front)
+    ("render wall --pattern snb --scale 0.25 --baseline 1e9 --out {out}", 2, "--baseline",
+     "<= 100 metres"),
+    ("render wall --pattern snb --scale 0.25 --projector-offset 1e9,0,0 --out {out}", 2,
+     "--projector-offset", "<= 100"),
+    ("render wall --pattern snb --scale 0.25 --projector-roll-deg 1e300 --out {out}", 2,
+     "--projector-roll-deg", "-360 to 360"),
+    ("render wall --pattern snb --scale 0.25 --exposure 0 --out {out}", 2, "--exposure",
+     "> 0"),
+    ("render wall --pattern dots --stripe-px 9 --scale 0.25 --out {out}", 2,
+     "--stripe-px does not apply to pattern dots"),
+    ("render wall --pattern snb --band-px 3 --scale 0.25 --out {out}", 2,
+     "--band-px does not apply to pattern snb"),
+    ("match {ds} --engine fake --pfm {out}.pfm --max-disp 1", 2, "one disparity",
+     "--max-disp 2"),
+    ("eval {ds} {est} --thresholds 1,,2", 2, "--thresholds", "'1,,2'"),
+    ("eval {ds} {fifo}", 2, "not a regular file"),
+    ("eval {ds} {passwd}", 2, "not a PFM file", "a text file"),
+    ("sweep {sweepfile} --out {out} --scheduler not_a_url", 2, "not a scheduler address"),
+    ("compare {nested} {nested}", 2, "nested too deeply"),
+    ("compare {v99} {v99}", 2, "results format 99"),
 ]
 
 
@@ -264,6 +293,24 @@ def test_bad_input_gives_one_line_and_its_status(argv, status, texts, inputs, tm
     got, lines = run_cli(args, capsys)
     assert_one_error_line(lines, args[0], got, status, *texts)
     assert not fake_engine, "the engine ran"
+
+
+@pytest.mark.parametrize("argv, texts", [
+    ("cache clean --max-size 1e400GB", ("--max-size must be a finite size",)),
+    ("lab sweep window {ds} --name ../../escaped --out {out}", ("--name", "without folders")),
+])
+def test_sizes_no_disk_can_hold_and_names_out_of_out_are_refused(argv, texts, inputs,
+                                                                 tmp_path, capsys):
+    """An infinite cache size, a file name that climbs out of --out: one line, exit 2, nothing
+    written (a PSF wider than the image: tests/test_optics.py)."""
+    from experiments.cli import main
+
+    paths = {name: str(p) for name, p in inputs.items()}
+    args = [part.format(out=tmp_path / "out", **paths) for part in argv.split()]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(t in err[0] for t in texts), err
+    assert not (tmp_path / "out").exists() and not (tmp_path.parent / "escaped.csv").exists()
 
 
 # ---------------------------------------------------------------------- failing environments
@@ -359,6 +406,39 @@ def test_ctrl_c_while_matching(inputs, tmp_path, monkeypatch, capsys):
     assert_one_error_line(lines, "match", status, 130,
                           "interrupted; nothing half-written was left")
     assert list(tmp_path.iterdir()) == []
+
+
+def _kernel_interrupted(*args, **kwargs):
+    """What numba's dispatcher raises when Ctrl-C arrives inside a compiled kernel."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        raise SystemError("CPUDispatcher(<function _sgm_kernel>) returned a result with an "
+                          "exception set") from None
+
+
+def test_ctrl_c_inside_a_kernel_is_an_interrupt(inputs, tmp_path, monkeypatch, capsys):
+    """The dispatcher's SystemError (its context the KeyboardInterrupt) is Ctrl-C: exit 130
+    and one line in a command, and it stops a sweep's point instead of failing it."""
+    from experiments.harness import executors
+    from experiments.harness.interrupts import is_interrupt
+    from experiments.harness.plan import Point
+    from stereo.engines import Engine
+
+    monkeypatch.setitem(stereo.ENGINES, "fake", Engine(
+        "fake", _kernel_interrupted, lambda left, right, max_disp: None, "stand-in"))
+    status, lines = run_cli(["match", inputs["ds"], "--engine", "fake", "--pfm",
+                             tmp_path / "d.pfm"], capsys)
+    assert_one_error_line(lines, "match", status, 130, "interrupted")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(SystemError) as info:
+        _kernel_interrupted()
+    assert is_interrupt(info.value) and not is_interrupt(SystemError("a real bug"))
+    point = Point(index=0, key="k", params={"scene": "wall"})
+    with pytest.raises(KeyboardInterrupt):
+        executors.execute_point(_kernel_interrupted, point)
+    row = executors.execute_point(_raise(SystemError("a real bug")), point)
+    assert row["status"] == "error" and "a real bug" in row["error"]
 
 
 def test_ctrl_c_while_writing_pattern_planes(tmp_path, monkeypatch, capsys):

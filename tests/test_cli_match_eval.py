@@ -225,7 +225,7 @@ def test_match_errors(tmp_path, fake_engines, capsys):
     assert "--ply" in capsys.readouterr().err
     assert main(["match", str(root), "--engine", "fake-bm", "--min-disp", "4",
                  "--max-disp", "4", "--pfm", out]) == 2
-    assert "--max-disp 5" in capsys.readouterr().err
+    assert "--max-disp 6" in capsys.readouterr().err
     calls = len(fake_engines)
     assert main(["match", str(root), "--engine", "fake-bm", "--pfm", str(tmp_path)]) == 2
     err = capsys.readouterr().err  # a folder where the PFM goes: said before any matching

@@ -21,8 +21,10 @@ FAMILY_ARGS = {
 
 
 def render_patterns(family, rig, stripe_px):
-    """`render --pattern FAMILY --stripe-px N` (seed 0, bands 2 px) for ``rig``."""
-    args = SimpleNamespace(pattern=family, stripe_px=stripe_px, band_px=2, seed=0,
+    """`render --pattern FAMILY --stripe-px N` (seed 0; --stripe-px left out for a family
+    without stripes, which refuses it) for ``rig``."""
+    stripes = None if family in ("none", "dots") else stripe_px
+    args = SimpleNamespace(pattern=family, stripe_px=stripes, band_px=None, seed=0,
                            resample_pattern=False)
     return render_command._patterns(args, rig, None)[1]
 

@@ -11,7 +11,7 @@ from experiments.cli import main
 from experiments.harness.parameters import check_point, point_key
 from experiments.harness.point import run_point
 
-DEPTH_KEYS = ("depth_rms_m",)
+DEPTH_KEYS = ("depth_rms_m", "depth_rms_within_1_m")
 
 
 @pytest.fixture(scope="module")
@@ -19,11 +19,9 @@ def rendered(tmp_path_factory):
     """(render point, its dataset folder) of a static and a dynamic scene, written by
     `activestereo render` from the same capture the point renders."""
     root = tmp_path_factory.mktemp("points")
-    # render's --stripe-px is 4 projector px at any scale; a point's default follows the scale
-    static = {"scene": "table", "scale": 0.25, "pattern": "snb", "wt": 3, "frames": 3,
-              "stripe_px": 4}
-    dynamic = {"scene": "table-moving", "scale": 0.25, "pattern": "snb", "wt": 3, "frames": 5,
-               "stripe_px": 4}
+    # render's --stripe-px and a point's stripe_px have one default (scaled with the projector)
+    static = {"scene": "table", "scale": 0.25, "pattern": "snb", "wt": 3, "frames": 3}
+    dynamic = {"scene": "table-moving", "scale": 0.25, "pattern": "snb", "wt": 3, "frames": 5}
     for name, p in (("static", static), ("dynamic", dynamic)):
         assert main(["render", p["scene"], "--pattern", "snb", "--scale", "0.25", "--frames",
                      str(p["frames"]), "--out", str(root / name), "--quiet"]) == 0

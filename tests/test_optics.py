@@ -281,3 +281,24 @@ def test_traced_samples_interpolate_blurred_patterns_like_the_plane_shortcut(rig
         b = render_clean(scene, traced, pats, settings=settings)
         np.testing.assert_allclose(b.left, a.left, atol=1e-4)
         np.testing.assert_allclose(b.right, a.right, atol=1e-4)
+
+
+@pytest.mark.parametrize("option, value, text", [
+    ("--projector-psf", "1e6", "wider than the 256 x 192 projector image"),
+    ("--camera-psf", "1e9", "wider than the 160 x 120 camera image"),
+])
+def test_a_psf_wider_than_the_image_is_refused_before_work(tmp_path, capsys, option, value,
+                                                           text):
+    """A PSF sigma wider than the image would make it flat (and took hours, or all memory):
+    one line, exit 2, within a second."""
+    import time
+
+    from experiments.cli import main
+
+    t0 = time.perf_counter()
+    assert main(["render", "wall", "--pattern", "snb", "--scale", "0.25", option, value,
+                 "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert time.perf_counter() - t0 < 30
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0] and option in err[0], err
+    assert not (tmp_path / "o").exists()

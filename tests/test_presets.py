@@ -65,7 +65,12 @@ def test_the_presets_say_what_their_sources_say():
         lens = preset.optics.camera
         assert lens.focal_m(preset.rig.left.f, preset.rig.left.width) * 1e3 == pytest.approx(
             mm, abs=0.01)
-    assert _same_rig(load_preset("paper").rig, Rig.default())
+    from sim.render.lens import Optics
+    from sim.sensor import SensorModel
+
+    paper = load_preset("paper")
+    assert _same_rig(paper.rig, Rig.default())
+    assert paper.sensor == SensorModel() and paper.optics == Optics()
 
 
 @pytest.mark.parametrize("edit,message", [
@@ -79,13 +84,22 @@ def test_the_presets_say_what_their_sources_say():
     (lambda t: t.replace("  n_dots: 13000", "  n_dots: -3"), "pattern_options"),
     (lambda t: t.replace("pattern: dots", "pattern: plaid"), "pattern is 'plaid'"),
     (lambda t: "rig: [1, 2", "not a YAML mapping"),
+    (lambda t: t.replace("  baseline_m: 0.050", "  baseline_m: 0.050\n  D1: [-0.1, 0.01, 0, 0, 0]"),
+     "rig is not rectified"),
+    (lambda t: t.replace("  bits: 8", "  bits: 8\n  bits: 10"), "duplicate key"),
+    (lambda t: t.replace('  rig.baseline_m: "datasheet: D435 baseline 50 mm"',
+                         "  rig.baseline_m:"), "sources has no entry for rig.baseline_m"),
+    (lambda t: t.replace("engine: depth-camera", "engine: bogus"),
+     "engine 'bogus' is not a registered engine"),
 ])
 def test_a_bad_preset_is_one_line(tmp_path, capsys, edit, message):
     src = load_preset("d435-like").path.read_text()
     bad = tmp_path / "mine.yaml"
     bad.write_text(edit(src))
+    from experiments.harness.point_devices import load_checked_preset
+
     with pytest.raises(PresetError, match=message.replace("(", r"\(")):
-        load_preset(f"preset:{bad}")
+        load_checked_preset(f"preset:{bad}")
     assert main(["render", "wall", "--rig", f"preset:{bad}", "--out", str(tmp_path / "o"),
                  "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -119,6 +133,11 @@ def test_render_through_a_preset_at_its_size(tmp_path):
     assert meta["sensor"]["read_noise"] == preset.sensor.read_noise
     assert meta["render"]["optics"]["camera"]["f_number"] == 2.0
     assert _same_rig(Rig.from_dict(meta["rig"]), preset.rig)
+    same = tmp_path / "same"  # naming the preset's own family keeps the preset's dots
+    assert main(["render", "wall", "--rig", "preset:d435-like", "--pattern", "dots",
+                 "--planes", "2", "--out", str(same), "--quiet"]) == 0
+    params = json.loads((same / "capture.json").read_text())["patterns"]["params"]
+    assert (params["n_dots"], params["speckle_looks"], params["n_planes"]) == (13000, 4, 2)
     other = tmp_path / "other"
     assert main(["render", "wall", "--rig", "preset:d435-like", "--pattern", "single-shot",
                  "--exposure", "100", "--camera-f-number", "8", "--out", str(other),
@@ -127,6 +146,12 @@ def test_render_through_a_preset_at_its_size(tmp_path):
     assert meta["patterns"]["family"] == "snb-single-shot"
     assert meta["sensor"]["exposure"] == 100 and meta["sensor"]["ambient"] == 4
     assert meta["render"]["optics"]["camera"]["f_number"] == 8.0
+    assert meta["patterns"]["stripe_px"] == 5  # 4 per 1024 projector px, as a point's
+    from experiments.harness.parameters import check_point
+    from experiments.harness.point import patterns_for_rig
+
+    point = check_point({"scene": "wall", "rig": "preset:d435-like", "pattern": "single-shot"})
+    assert patterns_for_rig("single-shot", preset.rig, stripe_px=point["stripe_px"]).stripe_px == 5
 
 
 def test_the_presets_command_lists_and_writes_a_rig_file(tmp_path, capsys):
@@ -166,8 +191,18 @@ def test_points_take_a_preset_keyed_by_its_bytes(tmp_path):
         point = {"scene": "wall", "rig": "preset:d435-like", **bad}
         with pytest.raises(ValueError, match=message):
             check_point(point)
-    # an older point (no rig) keeps its key
-    assert check_point({"scene": "wall"})["pattern"] == "snb"
+    merged = check_point({"scene": "wall", "rig": "preset:d435-like", "pattern": "dots",
+                          "pattern_options": {"n_planes": 3}})["pattern_options"]
+    assert merged["n_planes"] == 3 and merged["n_dots"] == 13000
+    sharp = tmp_path / "sharp.yaml"
+    text = load_preset("d435-like").path.read_text()
+    head, _, tail = text.partition("optics:\n")
+    sharp.write_text(head + "optics: sharp\n" + tail[tail.index("engine:"):])
+    assert check_point({"scene": "wall", "rig": f"preset:{sharp}"})["optics"] == "sharp"
+    # a point without a rig keeps its defaults (and its key: tests/test_sweep.py)
+    plain = check_point({"scene": "wall"})
+    assert (plain["pattern"], plain["engine"], plain["optics"]) == ("snb", "spacetime",
+                                                                   "thin-lens")
 
 
 def test_a_wall_at_a_distance_has_its_depth():
@@ -206,8 +241,8 @@ def test_depth_error_follows_the_model_at_the_preset_size():
 
 def test_the_matching_chain_beside_opencv_sgbm_on_a_preset_render(tmp_path):
     """depth-camera and cv2.StereoSGBM (7x7 blocks) on the same D435-like render of `table`:
-    both estimate most pixels within a pixel (measured: ours 93.1 % correct at 94.4 %
-    coverage, SGBM 93.0 % at 94.1 %)."""
+    both estimate most pixels within a pixel (measured: ours 92.3 % correct at 93.7 %
+    coverage, SGBM 92.6 %)."""
     out = tmp_path / "table"
     assert main(["render", "table", "--rig", "preset:d435-like", "--out", str(out),
                  "--quiet"]) == 0
@@ -253,5 +288,9 @@ def test_the_depth_error_analysis_fits_the_model():
     assert fixed["worst"] == pytest.approx(0.0, abs=1e-12)
     grown = by_rule["exposure = 50 z^2"]
     assert not grown["holds"] and grown["worst"] > 0.5
+    apart = depth_error_table(exact + [{**r, "params": {**r["params"], "engine": "sgm"}}
+                                       for r in exact])
+    assert len(apart["series"]) == 2 and {"engine" in s["rig"] for s in apart["series"]} == {
+        True}
     text = depth_error_markdown(table)
     assert "0.130 px" in text and "the model holds" in text and "does not hold" in text

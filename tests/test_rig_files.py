@@ -132,7 +132,11 @@ K2: [[150, 0, 79.5], [0, 150, 59.5], [0, 0, 1]]
     ("baseline_m: 0.1\nprojector_T: [-0.05, 0, 0]\nprojector_offset: [0, -0.08, 0]\n",
      "projector_offset", "drop one"),
     ("baseline_m: 0.1\nworking_range_m: [3, 1]\n", "working_range_m", "0 < near < far"),
-    ("baseline_m: 0.1\nndisp: 1.5\n", "ndisp", "integer >= 2"),
+    ("baseline_m: 0.1\nndisp: 1.5\n", "ndisp", "an integer 2 .."),
+    ("baseline_m: 0.1\nndisp: 100000\n", "ndisp", "less than image_width"),
+    ("R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\nT: [0, 0, 0]\n", "T", "a baseline of 0"),
+    ("R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\nT: [0.1, 0, 0]\n", "T",
+     "to the left of the left one"),
     ("baseline_m: fast\n", "baseline_m", "not a number"),
 ])
 def test_rig_file_mistakes_name_the_file_and_key(tmp_path, extra, key, says):

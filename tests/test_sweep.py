@@ -405,7 +405,8 @@ def test_an_unreachable_scheduler_is_one_line_before_any_work(tmp_path, capsys, 
 @pytest.mark.parametrize("text, needle", [
     ("grid: {stripe: [1, 2]}\n", "grid: unknown parameter 'stripe'; known: scene"),
     ("grid: {}\n", "empty grid: nothing to run"),
-    ("grid: {wt: [1, x]}\n", "point 2 of 2 (wt=x): wt: expected an integer >= 1, got 'x'"),
+    ("grid: {wt: [1, x]}\n",
+     "point 2 of 2 (wt=x): wt: expected an integer >= 1 and <= 1000, got 'x'"),
     ("fixed: {scale: fast}\ngrid: {wt: [1]}\n", "scale: expected a number"),
     ("grid: {wt: [1\n", "invalid YAML"),
 ])

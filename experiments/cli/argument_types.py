@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 __all__ = ["integer", "number", "number_list", "integer_list", "range_text", "non_negative_int",
            "positive_int", "positive_number", "non_negative_number", "finite_number", "seed",
-           "from_parser"]
+           "from_parser", "file_stem"]
 
 
 def _text(value) -> str:
@@ -80,22 +80,26 @@ def number(minimum: float | None = None, maximum: float | None = None, *,
 
 
 def number_list(count: int | None = None, *, minimum: float | None = None,
-                example: str = "0.5,1,2", unit: str = "") -> Callable[[str], tuple[float, ...]]:
+                example: str = "0.5,1,2", unit: str = "",
+                maximum: float | None = None) -> Callable[[str], tuple[float, ...]]:
     """An argparse type: comma-separated finite numbers (``count`` of them if given, each
-    >= ``minimum`` if given), e.g. ``"0.5,1,2,4"`` -> (0.5, 1.0, 2.0, 4.0)."""
+    >= ``minimum`` and <= ``maximum`` if given), e.g. ``"0.5,1,2,4"`` -> (0.5, 1.0, 2.0,
+    4.0)."""
     how_many = f"{count} " if count else ""
     bound = f" >= {minimum:g}" if minimum is not None else ""
+    bound += f" and <= {maximum:g}" if maximum is not None else ""
     wanted = (f"{how_many}comma-separated finite numbers{bound}{f' ({unit})' if unit else ''} "
               f"like {example}")
 
     def parse(text: str) -> tuple[float, ...]:
-        try:
-            values = tuple(float(part) for part in text.split(",") if part.strip())
+        try:  # an empty item ("1,,2", "1,") is a typo, not a number left out
+            values = tuple(float(part) for part in text.split(","))
         except ValueError:
             values = ()
         if (not values or (count is not None and len(values) != count)
                 or not all(math.isfinite(v) for v in values)
-                or (minimum is not None and min(values) < minimum)):
+                or (minimum is not None and min(values) < minimum)
+                or (maximum is not None and max(values) > maximum)):
             raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}")
         return values
 
@@ -154,6 +158,17 @@ def from_parser(parse: Callable[[str], object]) -> Callable[[str], object]:
 
     wrapped.__name__ = parse.__name__
     return wrapped
+
+
+def file_stem(text: str) -> str:
+    """A file name without folders (letters, digits, '-', '_', '.'; not '.' or '..'): names
+    of files written into --out stay inside it."""
+    import re
+
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", text or "") or set(text) == {"."}:
+        raise argparse.ArgumentTypeError(f"must be a file name without folders (letters, "
+                                         f"digits, '-', '_', '.'), got {text!r}")
+    return text
 
 
 non_negative_int = integer(minimum=0)

@@ -37,7 +37,11 @@ def parse_size(text: str) -> float:
     if not unit and value != 0:
         raise argparse.ArgumentTypeError(f"must be a size with a unit, e.g. {text}MB or "
                                          f"{text}GB, got {text!r}")
-    return value * _UNITS.get(unit, 1)
+    size = value * _UNITS.get(unit, 1)
+    if not math.isfinite(size):
+        raise argparse.ArgumentTypeError(f"must be a finite size, e.g. 500MB or 4GB, got "
+                                         f"{text!r}")
+    return size
 
 
 def days(text: str) -> float:

@@ -174,6 +174,9 @@ def input_file(path: str | os.PathLike, what: str) -> Path:
         raise CommandError(f"{p} is a folder; pass the path of a {what} file")
     if not p.exists():
         raise CommandError(f"{p}: no such {what} file; check the path")
+    if not p.is_file():  # a FIFO, a socket, a device: reading it may never end
+        raise CommandError(f"{p} is not a regular file (a pipe, socket or device); pass the "
+                           f"path of a {what} file")
     return p
 
 

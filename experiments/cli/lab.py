@@ -8,6 +8,7 @@ import textwrap
 from pathlib import Path
 
 from experiments.cli.argument_types import (
+    file_stem,
     from_parser,
     integer_list,
     non_negative_int,
@@ -134,7 +135,8 @@ def add_arguments(parser) -> None:
                         "at most 65 pixels, larger ones are skipped)")
     w.add_argument("--frame", type=non_negative_int, default=0, metavar="F",
                    help="the frame matched (default 0)")
-    w.add_argument("--name", default="window_sweep", help="file name stem (window_sweep)")
+    w.add_argument("--name", default="window_sweep", type=file_stem,
+                   help="file name stem (window_sweep)")
     t.add_argument("--wt", type=integer_list(1), default=tuple(range(1, 8)), metavar="LIST",
                    help="temporal windows in frames, a list or range (default 1-7); the "
                         "datasets need as many frames as the largest")
@@ -142,7 +144,8 @@ def add_arguments(parser) -> None:
                    help="spatial window WxH in px (default 5x3, the paper's)")
     t.add_argument("--cost", type=from_parser(_names), default=("sad",), metavar="LIST",
                    help="matching costs (default sad, the paper's)")
-    t.add_argument("--name", default="temporal_sweep", help="file name stem (temporal_sweep)")
+    t.add_argument("--name", default="temporal_sweep", type=file_stem,
+                   help="file name stem (temporal_sweep)")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from experiments.cli.common import (
     CommandError,
     describe_os_error,
 )
+from experiments.harness.interrupts import is_interrupt
 
 # subcommand name -> module under experiments.cli
 COMMANDS = {
@@ -165,6 +166,11 @@ def run_command(args) -> int:
     except CommandError as exc:
         _say(command, str(exc))
         return exc.status
+    except SystemError as exc:  # Ctrl-C inside a numba kernel comes back as a SystemError
+        if not is_interrupt(exc):
+            raise
+        _say(command, "interrupted; nothing half-written was left")
+        return INTERRUPTED
     except MemoryError as exc:  # numpy's ArrayMemoryError too: "Unable to allocate 8 TiB ..."
         what = str(exc).rstrip(".") or "an array did not fit"
         _say(command, f"out of memory: {what}; pass {SIZE_OPTIONS.get(command, 'smaller sizes')}")

@@ -263,9 +263,10 @@ def run(args) -> int:
     if max_disp is None:
         raise ValueError(f"{ds.path / CALIB} has no ndisp=; pass --max-disp")
     min_disp = 0 if args.min_disp is None else args.min_disp
-    if max_disp <= min_disp:
-        raise ValueError(f"--max-disp {max_disp} leaves no disparity to search above "
-                         f"--min-disp {min_disp}; pass --max-disp {min_disp + 1} or more")
+    if max_disp <= min_disp + 1:
+        leaves = "no disparity" if max_disp <= min_disp else f"one disparity ({min_disp})"
+        raise ValueError(f"--max-disp {max_disp} leaves {leaves} to search above --min-disp "
+                         f"{min_disp}, no choice to make; pass --max-disp {min_disp + 2} or more")
     width = ds.shape[1]
     if max_disp >= width:
         source = "--max-disp" if args.max_disp is not None else f"{ds.path / CALIB} ndisp ="

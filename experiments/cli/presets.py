@@ -58,7 +58,8 @@ def _text(value) -> str:
 
 def run(args) -> int:
     from experiments.cli.common import CommandError, output_file
-    from sim.presets import load_preset, preset_names
+    from experiments.harness.point_devices import load_checked_preset as load_preset
+    from sim.presets import preset_names
 
     if args.preset is None:
         if args.rig_file:

@@ -8,6 +8,7 @@ import sys
 
 from experiments.cli.argument_types import (
     non_negative_number,
+    number,
     number_list,
     positive_int,
     positive_number,
@@ -59,20 +60,25 @@ def add_arguments(parser):
                         help="scale every resolution and focal length of the default rig "
                              "(default 1 = 640x480 cameras, 1024x768 projector)")
     parser.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write")
-    parser.add_argument("--stripe-px", type=positive_int, default=4,
-                        help="stripe width in projector px (default 4 = 2.5 camera px at any "
-                             "--scale)")
+    parser.add_argument("--stripe-px", type=positive_int, default=None,
+                        help="stripe width in projector px (default 4 at a 1024-px-wide "
+                             "projector, scaled with its width, as a point's: 2 at --scale "
+                             "0.5, 5 on the d435-like preset)")
     parser.add_argument("--resample-pattern", action="store_true",
                         help="--pattern file:PATH: resample images of another size than the "
                              "projector's (binary ones nearest-neighbour, grey ones by area "
                              "or bilinear), with a notice; without it they are refused")
-    parser.add_argument("--band-px", type=positive_int, default=2,
-                        help="single-shot: band height per bit in projector px (default 2)")
+    parser.add_argument("--band-px", type=positive_int, default=None,
+                        help="single-shot: band height per bit in projector px (default 2 at a "
+                             "1024-px-wide projector, scaled with its width, as a point's)")
     add_family_options(parser)
-    parser.add_argument("--baseline", type=positive_number, default=None,
+    parser.add_argument("--baseline", default=None,
+                        type=number(minimum=0, maximum=100, exclusive_minimum=True,
+                                    unit="metres"),
                         help="baseline in metres (default 0.1)")
     parser.add_argument("--projector-offset", default=None, metavar="DX,DY,DZ",
-                        type=number_list(3, example="0,-0.08,0", unit="metres"),
+                        type=number_list(3, example="0,-0.08,0", unit="metres",
+                                         minimum=-100, maximum=100),
                         help="projector offset from the baseline midpoint, metres "
                              "(e.g. 0,-0.08,0: 8 cm above the baseline)")
     parser.add_argument("--projector-roll-deg", type=float_degrees, default=None, metavar="DEG",
@@ -94,7 +100,7 @@ def add_arguments(parser):
                         help="--transport path: Monte Carlo paths per pixel of the "
                              "path-traced term (default 64; noise falls as 1/sqrt(N))")
     add_optics_options(parser, sharp_psf=True)
-    parser.add_argument("--exposure", type=non_negative_number, default=None,
+    parser.add_argument("--exposure", type=positive_number, default=None,
                         help=f"DN per unit radiance (default {d.exposure:g}, or the preset's)")
     parser.add_argument("--ambient", type=non_negative_number, default=None,
                         help=f"ambient light (room light, sunlight) on top of the projector's, "
@@ -123,8 +129,9 @@ def float_degrees(text: str) -> float:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite angle in degrees, got {text!r}")
+    if not (math.isfinite(value) and -360 <= value <= 360):
+        raise argparse.ArgumentTypeError(f"must be an angle in degrees, -360 to 360, got "
+                                         f"{text!r}")
     return value
 
 
@@ -177,13 +184,25 @@ def _patterns(args, rig, preset):
     from sim.patterns.files import is_pattern_file
 
     pattern, options = args.pattern, {}
-    if pattern is None:
-        if preset is None:
-            raise CommandError("--pattern is missing; pass a pattern family (activestereo "
-                               "patterns --list), file:PATH, or --rig preset:NAME, whose "
-                               "pattern is used")
-        pattern, options = preset.pattern, dict(preset.pattern_options)
+    if pattern is None and preset is None:
+        raise CommandError("--pattern is missing; pass a pattern family (activestereo "
+                           "patterns --list), file:PATH, or --rig preset:NAME, whose pattern "
+                           "is used")
+    pattern = pattern or preset.pattern
+    if preset is not None and pattern == preset.pattern:  # the preset's, under the options
+        options = dict(preset.pattern_options)
     options.update(family_options(args, pattern))
+    from sim.patterns import FAMILIES
+
+    family = FAMILIES.get(pattern)
+    ignores_stripes = family is None or family.name in ("dots", "none")
+    for option, value, applies in (
+            ("--stripe-px", args.stripe_px, not ignores_stripes),
+            ("--band-px", args.band_px, family is not None
+             and "band_px" in family.parameter_names)):
+        if value is not None and not applies:
+            raise CommandError(f"{option} does not apply to pattern {pattern} (it has no "
+                               f"{option[2:-3]}s); drop {option}")
     if args.resample_pattern:
         if not is_pattern_file(pattern):
             raise CommandError(f"--resample-pattern resamples pattern files; pattern {pattern} "
@@ -197,8 +216,9 @@ def _rig(args):
     """(rig, preset): the rig of --rig (a rig file, or a preset and its rig), else the default
     rig of --scale, --baseline and --projector-offset (preset None)."""
     from experiments.cli.common import CommandError, input_file, reading
+    from experiments.harness.point_devices import load_checked_preset
     from sim.geometry import Rig
-    from sim.presets import is_preset, load_preset
+    from sim.presets import is_preset
 
     if args.rig is None:
         return Rig.default(1.0 if args.scale is None else args.scale,
@@ -215,7 +235,7 @@ def _rig(args):
                            f"change it; drop {them}, or edit the rig file")
     if is_preset(args.rig):
         try:
-            preset = load_preset(args.rig)
+            preset = load_checked_preset(args.rig)
         except ValueError as exc:
             raise CommandError(f"--rig: {exc}") from None
         return preset.rig, preset
@@ -311,6 +331,11 @@ def run(args) -> int:
     print(f"{scene.name}: {capture.n_frames} frames {capture.shape[1]}x{capture.shape[0]}, "
           f"pattern {pattern}; GT on {gt.valid.mean():.0%} of pixels, evaluated "
           f"{gt.evaluated.mean():.0%} -> {out}", file=sys.stderr)
+    if gt.valid.any() and not gt.evaluated.any():
+        print("warning: no pixel is evaluated: none is seen by both cameras and lit by the "
+              "projector within the search range (a baseline or projector offset too large "
+              "for the scene, or the scene outside the views); the dataset has nothing to "
+              "score", file=sys.stderr)
     source = patterns.params.get("resampled_from") if patterns is not None else None
     if source:
         print(f"note: the pattern images are {source[0]}x{source[1]} px, the projector "

@@ -72,6 +72,16 @@ def load_results(path: str | Path) -> dict:
     except ValueError as exc:
         raise ValueError(f"{path}: not JSON ({exc}); pass a file written by activestereo "
                          "bench") from None
+    except RecursionError:
+        raise ValueError(f"{path}: JSON nested too deeply to be a bench result; pass a file "
+                         "written by activestereo bench") from None
+    from experiments.harness.bench import FORMAT
+
+    version = record.get("format", 1) if isinstance(record, dict) else None
+    if isinstance(record, dict) and not (isinstance(version, int) and 1 <= version <= FORMAT):
+        raise ValueError(f"{path}: results format {version!r}; this version reads formats 1 "
+                         f"to {FORMAT}: compare with the activestereo that wrote it, or rerun "
+                         "activestereo bench")
     results = record.get("results") if isinstance(record, dict) else None
     if not isinstance(results, list) or not all(
             isinstance(r, dict) and {"case", "engine"} <= set(r)
@@ -124,14 +134,16 @@ def load_tolerances(path: str | Path | None) -> dict:
             known = [k for k, m in METRICS.items() if m.better]
             raise ValueError(f"{path}: accuracy: unknown metric {metric!r}; known: "
                              f"{', '.join(known)}") from None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-            raise ValueError(f"{path}: accuracy.{metric}: expected a number >= 0, got "
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                math.isfinite(value) and value >= 0):
+            raise ValueError(f"{path}: accuracy.{metric}: expected a finite number >= 0, got "
                              f"{value!r}")
         tol["accuracy"][metric] = float(value)
     if "ratio" in speed:
         v = speed["ratio"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
-            raise ValueError(f"{path}: speed.ratio: expected a number >= 0, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                math.isfinite(v) and v >= 0):
+            raise ValueError(f"{path}: speed.ratio: expected a finite number >= 0, got {v!r}")
         tol["speed"]["ratio"] = float(v)
     if "statistic" in speed:
         if speed["statistic"] not in ("min", "median"):

@@ -9,6 +9,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 
+from experiments.harness.interrupts import reraise_interrupt
 from experiments.harness.plan import Point
 from experiments.harness.provenance import package_fingerprint
 from experiments.harness.threads import available_cores, limit_threads, prepare_process
@@ -87,6 +88,7 @@ def execute_point(run: Callable[[dict], dict], point: Point, threads: int | None
     try:
         row = dict(run(dict(point.params)))
     except Exception as exc:
+        reraise_interrupt(exc)  # Ctrl-C inside a kernel stops the run, it is no failed point
         return error_row(point, _one_line(exc), time.perf_counter() - t0)
     row["key"] = point.key
     if point.labels:  # the names of its bundles (pointfile)
@@ -243,6 +245,13 @@ class DaskExecutor:
         if isinstance(self.address, Client):
             self.client = self.address
             return self
+        import re
+
+        if not (isinstance(self.address, str)
+                and re.fullmatch(r"[a-z]+://\S+|[^\s/:]+:\d+", self.address.strip())):
+            raise ValueError(  # before a Client, whose half-built object complains on exit
+                f"--scheduler {self.address}: not a scheduler address; pass tcp://HOST:PORT "
+                "(the address dask scheduler prints, e.g. tcp://10.0.0.5:8786)")
         try:
             self.client = Client(self.address, timeout=self.timeout_s, set_as_default=False)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:

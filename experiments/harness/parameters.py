@@ -31,6 +31,7 @@ class Parameter:
     help: str
     minimum: float | None = None
     length: int | None = None  # "floats" / "ints": the number of values, or None for any
+    maximum: float | None = None  # beyond it a value is a typo or hours of work: refused
 
 
 SPACETIME_DEFAULT_WT = 3
@@ -49,7 +50,7 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("pattern_options", "dict", None, "the family's own parameters, e.g. {steps: 3} "
               "for phase-shift (activestereo patterns FAMILY --help lists them)"),
     Parameter("wt", "int", None, "frames per space-time window (default 3; 1 for spatial "
-              "engines, which match one frame)", minimum=1),
+              "engines, which match one frame)", minimum=1, maximum=1000),
     Parameter("window", "ints", None, "spatial window (x, y) in px (default 5x3 for space-time "
               "engines, 5x5 for spatial ones)", minimum=1, length=2),
     Parameter("cost", "str", None, "matching cost (activestereo match --help lists them; "
@@ -72,20 +73,24 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "(RIG.yaml, docs/rig.md) instead of the default rig of scale, baseline, "
               "projector_offset and projector_roll_deg"),
     Parameter("scale", "float", 1.0, "rig resolution factor (1 = 640x480 cameras)",
-              minimum=0),
-    Parameter("baseline", "float", 0.10, "baseline, metres", minimum=0),
+              minimum=0, maximum=8),
+    Parameter("baseline", "float", 0.10, "baseline, metres", minimum=0, maximum=100),
     Parameter("projector_offset", "floats", (0.0, 0.0, 0.0), "projector offset from the "
-              "baseline midpoint (dx, dy, dz), metres; dy < 0 is above", length=3),
-    Parameter("projector_roll_deg", "float", 0.0, "projector turned about its axis, degrees"),
+              "baseline midpoint (dx, dy, dz), metres; dy < 0 is above", length=3,
+              minimum=-100, maximum=100),
+    Parameter("projector_roll_deg", "float", 0.0, "projector turned about its axis, degrees",
+              minimum=-360, maximum=360),
     Parameter("wall_slant_deg", "float", None, "scene 'wall' only: turn the wall about the "
               "vertical axis by this angle, degrees (0 = fronto-parallel)"),
     Parameter("wall_distance_m", "float", None, "scene 'wall' only: the wall's depth, metres "
               "(default 1.5), widened to fill a wide view", minimum=0),
-    Parameter("spp", "int", 4, "samples per pixel (a perfect square)", minimum=1),
+    Parameter("spp", "int", 4, "samples per pixel (a perfect square)", minimum=1,
+              maximum=1024),
     Parameter("blur", "float", 0.0, "projector defocus, Gaussian sigma in projector px",
               minimum=0),
-    Parameter("optics", "str", "thin-lens", "thin-lens (the rig's lenses: defocus and PSF, "
-              "docs/render-model.md 'Optics') or sharp (ideal pinholes)"),
+    Parameter("optics", "str", None, "thin-lens (the rig's lenses: defocus and PSF, "
+              "docs/render-model.md 'Optics'; the default) or sharp (ideal pinholes; the "
+              "default of a preset rig without lenses)"),
     Parameter("camera_psf", "float", None, "optics thin-lens: camera PSF, Gaussian sigma in "
               "camera px (default the Optics default's)", minimum=0),
     Parameter("projector_psf", "float", None, "optics thin-lens: projector PSF, Gaussian sigma "
@@ -99,10 +104,11 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("transport", "str", None, "light transport: direct or path (default: direct "
               "for a matte scene, path for one with other materials)"),
     Parameter("max_depth", "int", 5, "transport path: longest path in segments (2 = direct "
-              "light only)", minimum=2),
-    Parameter("path_spp", "int", 64, "transport path: Monte Carlo paths per pixel", minimum=1),
+              "light only)", minimum=2, maximum=64),
+    Parameter("path_spp", "int", 64, "transport path: Monte Carlo paths per pixel", minimum=1,
+              maximum=1 << 16),
     Parameter("frames", "int", None, "frames rendered (default: wt for a static scene, the "
-              "scene's frames for a moving one)", minimum=1),
+              "scene's frames for a moving one)", minimum=1, maximum=10000),
     Parameter("score_from", "int", None, "moving scenes: first scored frame (default wt - 1, "
               "the first with a full window)", minimum=0),
     Parameter("seed", "int", 0, "seed of the sensor noise and of random patterns", minimum=0),
@@ -151,6 +157,7 @@ def _value(p: Parameter, value):
         return None
     kind, key = p.kind, p.name
     low = "" if p.minimum is None else f" >= {p.minimum:g}"
+    low += "" if p.maximum is None else f" and <= {p.maximum:g}"
     if kind == "bool":
         if not isinstance(value, bool):
             raise _fail(key, "true or false", value)
@@ -164,24 +171,26 @@ def _value(p: Parameter, value):
             raise _fail(key, "a mapping of option names to values", value)
         return {k: value[k] for k in sorted(value)}
     if kind in ("int", "float"):
-        return _number(key, value, integer=kind == "int", minimum=p.minimum, what=low)
+        return _number(key, value, integer=kind == "int", minimum=p.minimum, what=low,
+                       maximum=p.maximum)
     if kind in ("floats", "ints"):
         if isinstance(value, str) or not hasattr(value, "__len__"):
             raise _fail(key, f"a list of {p.length or 'some'} numbers", value)
         if p.length is not None and len(value) != p.length:
             raise _fail(key, f"a list of {p.length} numbers", value)
-        return [_number(key, v, integer=kind == "ints", minimum=p.minimum, what=low)
-                for v in value]
+        return [_number(key, v, integer=kind == "ints", minimum=p.minimum, what=low,
+                        maximum=p.maximum) for v in value]
     raise AssertionError(kind)
 
 
-def _number(key, value, *, integer: bool, minimum, what: str):
+def _number(key, value, *, integer: bool, minimum, what: str, maximum=None):
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise _fail(key, ("an integer" if integer else "a number") + what, value)
     if integer and float(value) != int(value):
         raise _fail(key, "an integer" + what, value)
     v = int(value) if integer else float(value)
-    if not math.isfinite(v) or (minimum is not None and v < minimum):
+    if not math.isfinite(v) or (minimum is not None and v < minimum) or (
+            maximum is not None and v > maximum):
         raise _fail(key, ("an integer" if integer else "a finite number") + what, value)
     if minimum == 0 and key in ("scale", "baseline") and v == 0:
         raise _fail(key, "a number > 0", value)
@@ -229,7 +238,7 @@ def check_point(params: Mapping) -> dict:
         raise ValueError(f"unknown parameter '{unknown[0]}'; known: {', '.join(PARAMETERS)}")
     p = {name: _value(spec, params.get(name, spec.default))
          for name, spec in PARAMETERS.items()}
-    _preset_defaults(p)
+    _preset_defaults(p, params)
 
     if p["dataset"] is not None:
         _check_dataset(p, params)
@@ -288,7 +297,6 @@ def _check_render(p: dict) -> None:
     if p["blur"] and p["projector_psf"] is not None:
         raise ValueError("blur and projector_psf both blur the projector; pass projector_psf "
                          "alone")
-    _check_rig(p)
     if p["optics"] == "thin-lens":
         optics_of(p)  # a bad lens (f-number 0, focus inside the focal length) fails here
     if p["transport"] not in (None, "direct", "path"):
@@ -314,40 +322,34 @@ def _check_render(p: dict) -> None:
                          "leave it out or pass a dataset")
 
 
-def _preset_defaults(p: dict) -> None:
-    """Fill in pattern (and its pattern_options) and engine: a preset rig's, else snb and
-    spacetime."""
+def _preset_defaults(p: dict, given: Mapping) -> None:
+    """Fill in pattern, engine and optics: a preset rig's (its pattern_options too, under the
+    point's own, when the point casts the preset's family), else snb, spacetime and
+    thin-lens. ValueError for a default-rig parameter given beside a rig."""
     preset = None
-    if p["dataset"] is None and (p["pattern"] is None or p["engine"] is None):
-        preset = rig_of(p)[1] if p["rig"] is not None else None
-    if p["pattern"] is None:
-        if preset is not None:
-            p["pattern"] = preset.pattern
-            if p["pattern_options"] is None:
-                p["pattern_options"] = dict(preset.pattern_options) or None
-        else:
-            p["pattern"] = "snb"
-    if p["engine"] is None:
-        p["engine"] = "spacetime" if preset is None else preset.engine
+    if p["dataset"] is None and p["rig"] is not None:
+        for key in DEFAULT_RIG_PARAMETERS:  # a filled-in point holds them at the defaults
+            default = PARAMETERS[key].default
+            if key in given and given[key] is not None and (
+                    list(given[key]) != list(default) if isinstance(default, tuple)
+                    else given[key] != default):
+                raise ValueError(f"{key}: rig {p['rig']} fixes the rig; leave {key} out, or "
+                                 "edit the rig")
+        preset = rig_of(p)[1]
+    if preset is None:
+        p["pattern"] = p["pattern"] or "snb"
+        p["engine"] = p["engine"] or "spacetime"
+        p["optics"] = p["optics"] or "thin-lens"
+        return
+    p["pattern"] = p["pattern"] or preset.pattern
+    if p["pattern"] == preset.pattern and preset.pattern_options:
+        p["pattern_options"] = {**preset.pattern_options, **(p["pattern_options"] or {})}
+    p["engine"] = p["engine"] or preset.engine
+    p["optics"] = p["optics"] or ("sharp" if preset.optics is None else "thin-lens")
 
 
 #: the parameters of the default rig, which a point's ``rig`` replaces
 DEFAULT_RIG_PARAMETERS = ("scale", "baseline", "projector_offset", "projector_roll_deg")
-
-
-def _check_rig(p: dict) -> None:
-    """rig: a preset or rig file that loads, and no default-rig parameter changed beside it."""
-    if p["rig"] is None:
-        return
-    for key in DEFAULT_RIG_PARAMETERS:
-        if _same(p[key], PARAMETERS[key].default) is False:
-            raise ValueError(f"{key}: rig {p['rig']} fixes the rig; leave {key} out, or "
-                             "edit the rig")
-    rig_of(p)
-
-
-def _same(a, b) -> bool:
-    return list(a) == list(b) if isinstance(a, (list, tuple)) else a == b
 
 
 def _check_decoder(p: dict) -> None:

@@ -7,7 +7,25 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["rig_of", "sensor_of", "optics_of"]
+__all__ = ["rig_of", "sensor_of", "optics_of", "load_checked_preset"]
+
+
+def load_checked_preset(spec: str):
+    """:func:`sim.presets.load_preset`, and its ``engine`` a registered engine (sim cannot
+    know the engines): PresetError naming the file otherwise."""
+    from experiments.harness.engines import resolve_engine
+    from sim.presets import PresetError, load_preset
+
+    preset = load_preset(spec)
+    try:
+        resolve_engine(preset.engine)
+    except ValueError:
+        import stereo
+
+        raise PresetError(f"preset file {preset.path}: engine {preset.engine!r} is not a "
+                          f"registered engine; write one of {', '.join(stereo.ENGINES)}") \
+            from None
+    return preset
 
 
 def rig_of(p: dict):
@@ -15,7 +33,7 @@ def rig_of(p: dict):
     the default rig of scale, baseline, projector_offset and projector_roll_deg. ValueError
     "rig: ..." (one line) for one that does not load."""
     from sim.geometry import Rig
-    from sim.presets import is_preset, load_preset
+    from sim.presets import is_preset
 
     if p["rig"] is None:
         return Rig.default(p["scale"], baseline=p["baseline"],
@@ -23,7 +41,7 @@ def rig_of(p: dict):
                            projector_roll_deg=p["projector_roll_deg"]), None
     try:
         if is_preset(p["rig"]):
-            preset = load_preset(p["rig"])
+            preset = load_checked_preset(p["rig"])
             return preset.rig, preset
         if not os.path.isfile(p["rig"]):
             raise ValueError(f"no rig file {p['rig']!r}; pass a rig YAML file or "

@@ -24,6 +24,7 @@ from pathlib import Path, PurePosixPath
 
 from tqdm import tqdm
 
+from experiments.harness.interrupts import is_interrupt
 from sim.dataset import file_record, sealed_json_intact, write_sealed_json
 from sim.io import atomic_write_text
 
@@ -157,6 +158,11 @@ class StageStore:
                                  "reason": f"stage {name} interrupted (Ctrl-C)"})
             return None
         except Exception as exc:  # a late stage's failure must not cost the finished ones
+            if is_interrupt(exc):  # Ctrl-C inside a numba kernel
+                self.interrupted = True
+                self.missing.append({"stage": name, "what": what,
+                                     "reason": f"stage {name} interrupted (Ctrl-C)"})
+                return None
             if isinstance(exc, OSError) and exc.errno in _FATAL_ERRNOS:
                 # the disk, not the stage: every later stage would fail the same way
                 self.stopped = f"stage {name} could not write: {exc.strerror or exc}"

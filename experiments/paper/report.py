@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from experiments.evaluation.metrics import correct_fraction
+from experiments.harness.interrupts import reraise_interrupt
 from experiments.paper import figures
 from experiments.paper.claims import (
     SHORT_WT,
@@ -242,6 +243,7 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
         try:
             drawn[key] = draw()
         except Exception as exc:  # a figure's bug must not cost the rest of the report
+            reraise_interrupt(exc)
             missing.append({"what": what, "reason": f"drawing failed: {type(exc).__name__}: "
                                                     f"{exc}"})
     document = {**table, "fig1": fig1, "offbaseline": offbaseline, "fig8f": cloud,

@@ -25,7 +25,7 @@ grid:
     - {name: passive-sgbm, pattern: none, engine: opencv-sgbm, window: [7, 7]}
     - name: dots-spacetime
       pattern: dots
-      pattern_options: {n_dots: 13000, dot_px: 3, spacing_px: 5, speckle_looks: 4, n_planes: 3}
+      pattern_options: {n_planes: 3}   # the preset's dots, three images of them
       engine: spacetime
       wt: 3
     - {name: snb-spacetime, pattern: snb, engine: spacetime, wt: 3}

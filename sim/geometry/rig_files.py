@@ -199,6 +199,15 @@ def read_rig_file(path: Path | str, text: str | None = None) -> dict:
         r, t = rr @ rl.T, -rr @ np.array([b, 0.0, 0.0])
     left = Camera(k1, w, h, R=rl, t=tl, dist=d1, name="left")
     right = Camera(k2, w, h, R=r @ rl, t=r @ tl + t, dist=d2, name="right")
+    offset = rl @ (right.center - left.center)  # the right camera in the left camera's frame
+    key = "T" if f.has("T") else "baseline_m"
+    if np.linalg.norm(offset) < 1e-9:
+        f.fail(key, "puts both cameras at one place (a baseline of 0); write the translation "
+               "left camera -> right camera, e.g. T: [-0.1, 0, 0] for 10 cm")
+    if offset[0] <= 0:
+        f.fail(key, f"puts the right camera {abs(offset[0]):g} m to the left of the left one "
+               f"(x = {offset[0]:g} m in its frame); swap the cameras (K1, D1 with K2, D2) or "
+               "negate T (OpenCV's T is about (-baseline, 0, 0))")
 
     wp = f.number("projector_width", "the projector width in px, an integer >= 2",
                   round(1.6 * w), low=2, integer=True)
@@ -237,8 +246,9 @@ def read_rig_file(path: Path | str, text: str | None = None) -> dict:
         tp = -rp @ ((left.center + right.center) / 2 + off)
     projector = Projector(wp, hp, focal, R=rp, t=tp, brightness=brightness, gamma=gamma,
                           black_level=black)
-    ndisp = f.number("ndisp", "the disparity search range, an integer >= 2",
-                     max(2, math.ceil(w / 10)), low=2, integer=True)
+    ndisp = f.number("ndisp", f"the disparity search range, an integer 2 .. {w - 1} (less "
+                     "than image_width)", max(2, math.ceil(w / 10)), low=2, high=w - 1,
+                     integer=True)
     near, far = f.array("working_range_m", 2, "[near, far] in metres, 0 < near < far",
                         (1.0, 3.0))
     if not 0 < near < far:

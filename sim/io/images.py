@@ -44,11 +44,48 @@ _PFM_LOOKS_LIKE = ("a PFM starts 'Pf' (grey) or 'PF' (colour), then width and he
                    "scale (negative = little-endian), e.g. 'Pf\\n640 480\\n-1.0\\n'")
 
 
+_SIGNATURES = ((b"\x89PNG", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"),
+               (b"II*\x00", "a TIFF image"), (b"MM\x00*", "a TIFF image"),
+               (b"\x93NUMPY", "a NumPy .npy array"), (b"PK\x03\x04", "a zip archive"),
+               (b"%YAML", "a YAML file"), (b"\x1f\x8b", "a gzip file"), (b"BM", "a BMP image"),
+               (b"P5", "a PGM image"), (b"P6", "a PPM image"))
+
+
+def check_regular_file(path: Path, what: str) -> None:
+    """FileNotFoundError for nothing at ``path``; ValueError for a folder, or a pipe, socket or
+    device (reading one may never end)."""
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such {what} file")
+    if not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file (a pipe, socket or device)"
+        raise ValueError(f"{path} is {kind}; pass a {what} file")
+
+
+def file_kind(head: bytes) -> str:
+    """What a file that starts with ``head`` looks like ("a PNG image", "a text file",
+    "binary data", ...): for messages, which name a file's kind, never its bytes."""
+    if not head:
+        return "an empty file"
+    for magic, kind in _SIGNATURES:
+        if head.startswith(magic):
+            return kind
+    stripped = head.lstrip()
+    if stripped[:1] in (b"{", b"["):
+        return "JSON or other text"
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4:  # not a character cut off at the end
+            return "binary data"
+    return "a text file"
+
+
 def _pfm_header(head: bytes, path: Path) -> tuple[int, int, int, float, int]:
     """(width, height, channels, scale, data offset) of a PFM's first bytes ``head``."""
     magic = head.lstrip()[:3]
     if magic[:2] not in (b"Pf", b"PF") or (len(magic) == 3 and not magic[2:].isspace()):
-        raise ValueError(f"{path}: not a PFM file (it starts {head[:16]!r}); {_PFM_LOOKS_LIKE}")
+        raise ValueError(f"{path}: not a PFM file (it looks like {file_kind(head)}); "
+                         f"{_PFM_LOOKS_LIKE}")
     tokens, pos = [], 0
     # four whitespace-separated tokens: magic, width, height, scale
     while len(tokens) < 4:
@@ -58,8 +95,7 @@ def _pfm_header(head: bytes, path: Path) -> tuple[int, int, int, float, int]:
                 raise ValueError(f"{path}: truncated PFM header ({len(head)} bytes); "
                                  f"{_PFM_LOOKS_LIKE}")
             raise ValueError(f"{path}: not a PFM file (no header in its first "
-                             f"{_PFM_HEADER_BYTES} bytes, which start {head[:16]!r}); "
-                             f"{_PFM_LOOKS_LIKE}")
+                             f"{_PFM_HEADER_BYTES} bytes); {_PFM_LOOKS_LIKE}")
         tokens.append(m.group(1))
         pos = m.end()
     magic, width, height, scale = tokens
@@ -86,6 +122,7 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
     size before anything is allocated).
     """
     path = Path(path)
+    check_regular_file(path, "PFM")
     with open(path, "rb") as fh:
         head = fh.read(_PFM_HEADER_BYTES)
         width, height, channels, scale, offset = _pfm_header(head, path)
@@ -131,8 +168,7 @@ def read_png(path: str | os.PathLike) -> np.ndarray:
     import cv2
 
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such image")
+    check_regular_file(path, "PNG image")
     arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if arr is None:
         raise ValueError(f"{path}: not a readable image")

@@ -77,6 +77,9 @@ def preset_path(spec: str) -> Path:
     if text in preset_names():
         return _FOLDER / f"{text}.yaml"
     path = Path(text)
+    if path.is_dir():
+        raise PresetError(f"preset file {path} is a folder; pass a preset YAML file, or one of "
+                          f"{', '.join(preset_names())}")
     if path.suffix in (".yaml", ".yml") or path.exists():
         if not path.is_file():
             raise PresetError(f"preset file {path}: no such file; check the path, or pass one "
@@ -112,8 +115,7 @@ def _opencv_text(rig: dict) -> str:
 def load_preset(spec: str) -> Preset:
     """The preset of ``spec`` (``preset:NAME``, ``preset:FILE.yaml``, a name or a path),
     checked whole: PresetError (one line, naming the file and the key) for any mistake."""
-    import yaml
-
+    from scenes.yaml_loader import YamlError, parse_yaml
     from sim.geometry import Rig
     from sim.geometry.rig_files import read_rig_file
     from sim.patterns import FAMILIES, get_family
@@ -127,12 +129,13 @@ def load_preset(spec: str) -> Preset:
     def fail(key, problem):
         raise PresetError(f"preset file {path}: {key} {problem}")
 
-    try:
-        record = yaml.safe_load(data.decode("utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        where = getattr(exc, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        raise PresetError(f"preset file {path}: not a YAML mapping{line}; see "
+    try:  # the project's safe loader: a duplicate key is an error, not the last one wins
+        record = parse_yaml(data.decode("utf-8"), str(path))
+    except UnicodeDecodeError:
+        raise PresetError(f"preset file {path}: not a YAML mapping (not UTF-8 text); see "
+                          "docs/presets.md") from None
+    except YamlError as exc:
+        raise PresetError(f"preset file {path}: not a YAML mapping ({exc}); see "
                           "docs/presets.md") from None
     if not isinstance(record, dict):
         raise PresetError(f"preset file {path}: not a YAML mapping of the keys "
@@ -154,6 +157,10 @@ def load_preset(spec: str) -> Preset:
         rig = Rig(**read_rig_file(f"{path} (rig)", _opencv_text(record["rig"])))
     except ValueError as exc:
         raise PresetError(str(exc).replace("rig file ", "preset file ", 1)) from None
+    if not rig.is_rectified:
+        fail("rig", "is not rectified (distortion, verged or offset cameras); a preset is a "
+             "depth camera, which rectifies on the chip: write a rectified pair (K1 = K2, no "
+             "D1 / D2, baseline_m without verge_deg), or use the rig file with render --rig")
 
     pattern = record["pattern"]
     options = dict(record.get("pattern_options") or {})
@@ -187,7 +194,8 @@ def load_preset(spec: str) -> Preset:
         except (TypeError, ValueError) as exc:
             fail("optics", f"cannot be lenses of this rig: {exc}")
 
-    sources = {str(k): str(v) for k, v in (record.get("sources") or {}).items()}
+    sources = {str(k): str(v).strip() for k, v in (record.get("sources") or {}).items()
+               if v is not None and str(v).strip()}
     missing = [p for p in number_paths(record) if p not in sources]
     if missing:
         fail("sources", f"has no entry for {', '.join(missing)}; give every number its "

@@ -124,12 +124,18 @@ class Optics:
 
     def check_for(self, rig) -> None:
         """Refuse (ValueError, one line) lenses ``rig`` cannot have: a focus distance inside
-        a device's focal length."""
-        for name, lens, focal, width in (
-                ("camera", self.camera, rig.left.f, rig.left.width),
-                ("camera", self.camera, rig.right.f, rig.right.width),
-                ("projector", self.projector, rig.projector.focal, rig.projector.width)):
+        a device's focal length, a PSF wider than the device's image (the image would be
+        flat)."""
+        for name, lens, focal, width, height in (
+                ("camera", self.camera, rig.left.f, rig.left.width, rig.left.height),
+                ("camera", self.camera, rig.right.f, rig.right.width, rig.right.height),
+                ("projector", self.projector, rig.projector.focal, rig.projector.width,
+                 rig.projector.height)):
             lens.check_focus(focal, width, f"Optics.{name}", name)
+            if lens.psf_px > max(width, height):
+                raise ValueError(f"Optics.{name}.psf_px (--{name}-psf) = {lens.psf_px:g} px is "
+                                 f"wider than the {width} x {height} {name} image (it would be "
+                                 f"flat); pass at most {max(width, height)}")
 
     def adjusted(self, **settings) -> Optics:
         """A copy with the :data:`LENS_SETTINGS` given (a None value keeps the lens's own);

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from experiments.harness.lineplot import _finite, _ok_rows
+from experiments.harness.lineplot import _finite, _hashable, _label, _ok_rows
 from experiments.paper.analyses.common import _analysis_inputs
 from sim.io import atomic_write_text
 
@@ -41,9 +41,9 @@ def _exposure_label(group: list[Mapping]) -> str:
     if not given:
         return "fixed exposure (the preset's)"
     ks = [x / (z * z) for z, x in given]
-    if len(given) == len(group) and max(ks) - min(ks) <= 0.01 * max(ks):
-        return f"exposure = {sum(ks) / len(ks):.4g} z^2 (auto-exposure)"
-    return "exposures " + ", ".join(f"{x:g}" for _, x in given)
+    if len({x for _, x in given}) == 1:
+        return f"fixed exposure {given[0][1]:g}"
+    return f"exposure = {sum(ks) / len(ks):.4g} z^2 (auto-exposure)"
 
 
 def depth_error_table(rows: Sequence[Mapping]) -> dict:
@@ -53,6 +53,13 @@ def depth_error_table(rows: Sequence[Mapping]) -> dict:
     "model_m", "ratio"}], "worst": max |ratio - 1|, "holds"}], "failed"}."""
     ok, failed = _ok_rows(rows)
     groups: dict[tuple, list] = {}
+    apart = ("wall_distance_m", "exposure", "rig")  # what varies along a series, its rig
+
+    def varying_beside(rig):  # the other parameters that vary between this rig's points
+        mine = [r["params"] for r in ok if _rig_name(r["params"]) == rig]
+        return [k for k in mine[0] if k not in apart
+                and len({_hashable(p[k]) for p in mine}) > 1]
+
     for r in ok:
         p = r["params"]
         z = p.get("wall_distance_m") or 1.5
@@ -62,10 +69,20 @@ def depth_error_table(rows: Sequence[Mapping]) -> dict:
                  "rms_within_1": _finite(m.get("rms_within_1")),
                  "depth_rms_m": _finite(m.get("depth_rms_within_1_m")), "f_b": None}
         entry["f_b"] = _focal_baseline(p)
-        key = (_rig_name(p), p.get("exposure") is None)
+        rig = _rig_name(p)
+        key = (rig, p.get("exposure") is None,
+               tuple((k, _hashable(p[k])) for k in varying_beside(rig)))
         groups.setdefault(key, []).append(entry)
+    split = {}
+    for key, group in groups.items():  # given exposures that do not follow z^2: one series each
+        ks = [e["exposure"] / e["z"] ** 2 for e in group if e["exposure"] is not None]
+        if ks and max(ks) - min(ks) > 0.01 * max(ks):
+            for e in group:
+                split.setdefault((*key, e["exposure"]), []).append(e)
+        else:
+            split[(*key, None)] = group
     series = []
-    for (rig, _), group in groups.items():
+    for (rig, _, others, _), group in split.items():
         group.sort(key=lambda e: e["z"])
         f_b = group[0]["f_b"]
         implied = [e["depth_rms_m"] * f_b / e["z"] ** 2 for e in group
@@ -77,7 +94,9 @@ def depth_error_table(rows: Sequence[Mapping]) -> dict:
                           else e["depth_rms_m"] / e["model_m"])
         ratios = [e["ratio"] for e in group if e["ratio"] is not None]
         worst = max((abs(x - 1) for x in ratios), default=None)
-        series.append({"rig": rig, "exposure": _exposure_label(group), "f_b": f_b,
+        setting = ", ".join(f"{k} {_label(v)}" for k, v in others)
+        series.append({"rig": rig + (f" ({setting})" if setting else ""),
+                       "exposure": _exposure_label(group), "f_b": f_b,
                        "subpixel_px": sigma, "entries": group, "worst": worst,
                        "holds": worst is not None and worst <= MODEL_TOLERANCE})
     series.sort(key=lambda s: (s["rig"], s["exposure"]))
