@@ -50,6 +50,10 @@ def add_arguments(parser):
     parser.add_argument("--scene", default="table", help="static scene (default: %(default)s)")
     parser.add_argument("--dynamic-scene", default="table-moving",
                         help="dynamic scene, one that moves (default: %(default)s)")
+    parser.add_argument("--stripe-px", type=positive_int, default=None,
+                        help="stripe width in projector px (default 4 per 1024 projector px, "
+                             "scaled with --scale, as a point's; the claims sweep found the "
+                             "claims stable from 3 px at scale 0.5 to 1, from 4 at 0.25)")
     parser.add_argument("--seed", type=seed, default=0,
                         help="seed of every random choice, >= 0 (default: %(default)s)")
     parser.add_argument("--no-cache", action="store_true",
@@ -131,6 +135,7 @@ def run(args) -> int:
     config = ReproduceConfig(out=args.out, scale=args.scale, trials=args.trials,
                              frames=args.frames, wt=tuple(args.wt), scene=args.scene,
                              dynamic_scene=args.dynamic_scene, seed=args.seed,
+                             stripe_px=args.stripe_px,
                              cache=not args.no_cache, optics=optics,
                              sharp_comparison=not args.no_sharp_comparison)
     try:
@@ -144,7 +149,12 @@ def run(args) -> int:
     except KeyboardInterrupt:
         raise CommandError("interrupted; no file was left half-written, and a rerun reuses the "
                            "stages that finished", INTERRUPTED) from None
+    setup = result["setup"]
     print(table1_markdown(result["table"]))
     print(claims_markdown(result["claims"]))
+    print(f"stripes: {setup['stripe_px']} projector px = {setup['stripe_camera_px']:.3g} camera "
+          "px wide")
+    if setup["warning"]:
+        print(f"WARNING: {setup['warning']}")
     print(f"report: {args.out}/report.html  ({result['elapsed_s']:.1f} s)")
     return 0

@@ -31,12 +31,15 @@ def summary_line(mask_name: str, result: dict, thresholds) -> str:
     from experiments.evaluation.registry import metric, summary_keys
 
     parts = [f"{result['n_evaluated']} px evaluated"]
+    if "correct" in result:  # the headline of bench, sweep and the README
+        parts.append(f"correct {metric('correct').show(result['correct'], summary=True)}")
     parts += [f"{metric(k).label} {metric(k).show(result[k], summary=True)}"
               for k in summary_keys(thresholds) if k in result]
     return f"{mask_name}: " + ", ".join(parts)
 
 
-SUMMARY_LEGEND = ("(coverage: estimated / evaluated pixels; bad-T: estimated pixels with "
+SUMMARY_LEGEND = ("(correct: evaluated pixels estimated within 1 px, holes wrong; coverage: "
+                  "estimated / evaluated pixels; bad-T: estimated pixels with "
                   "|estimate - GT| > T px; rms, avgerr: over the estimated pixels; every "
                   "metric: --print-json or --json FILE)")
 

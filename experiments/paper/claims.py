@@ -54,6 +54,37 @@ FIG1_CLAIM = "single_shot_multiplies_coverage"
 OFFBASELINE_CLAIM = "off_baseline_breaks_single_shot"
 
 
+#: where the claims sweep (experiments/sweeps/claims.yaml, its results in
+#: experiments/sweeps/results/claims.md) found every claim holding, on the default rig: scales
+#: 0.25 .. 1, stripes of at least STABLE_STRIPE_CAMERA_PX camera px (3 projector px), and of
+#: at least STABLE_STRIPE_CAMERA_PX_SMALL below scale 0.5 (at scale 0.25, 3-px stripes lost
+#: snb_wins_dynamic)
+STABLE_SCALES = (0.25, 1.0)
+STABLE_STRIPE_CAMERA_PX = 1.875
+STABLE_STRIPE_CAMERA_PX_SMALL = 2.5
+
+
+def setup_warning(scale: float, stripe_camera_px: float,
+                  camera_px_per_projector_px: float = 0.625) -> str | None:
+    """None when a run at ``scale`` with stripes ``stripe_camera_px`` camera px wide lies where
+    the claims sweep found the claims stable, else the warning to print and report (naming
+    the --stripe-px that would be, at ``camera_px_per_projector_px``)."""
+    low, high = STABLE_SCALES
+    if not low <= scale <= high:
+        return (f"scale {scale:g} lies outside the scales the claims sweep tried ({low:g} to "
+                f"{high:g}): the claims' verdicts are untested there "
+                "(experiments/sweeps/results/claims.md)")
+    least = STABLE_STRIPE_CAMERA_PX if scale >= 0.5 else STABLE_STRIPE_CAMERA_PX_SMALL
+    if stripe_camera_px < least - 1e-9:
+        return (f"stripes {stripe_camera_px:.3g} camera px wide are narrower than the "
+                f"{least:g} px where the claims sweep found every claim holding at scale "
+                f"{scale:g}: verdicts here may flip because of the stripe width, not the "
+                f"patterns (pass --stripe-px "
+                f"{math.ceil(least / camera_px_per_projector_px - 1e-9)} or more; "
+                "experiments/sweeps/results/claims.md)")
+    return None
+
+
 def required_wt_values() -> dict[str, tuple[int, ...]]:
     """{what: the temporal windows (frames) it reads}: the claims and Fig. 9. A run must
     compute every one of them."""

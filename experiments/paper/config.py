@@ -41,6 +41,8 @@ class ReproduceConfig:
     trials: noise realisations for the per-pixel standard deviation (the paper's "stddev").
     scene, dynamic_scene: the static scene and the one that moves (Table I's two halves).
     wt: the temporal windows of Table I, in frames.
+    stripe_px: stripe width in projector px (None: 4 per 1024 projector px, scaled with the
+    projector, as a point's).
     frames: stop-motion frames of the dynamic scene; frames before ``max(wt) - 1`` only warm the
     temporal window, the rest are scored.
     window: spatial (wx, wy) of space-time stereo (the paper's 5 x 3); block_window: the
@@ -69,6 +71,7 @@ class ReproduceConfig:
     projector_offset_off: tuple[float, float, float] = (0.0, -0.08, 0.0)
     offset_sweep_m: tuple[float, ...] = (0.16, 0.32)
     passive_ambient: float = 150.0
+    stripe_px: int | None = None
     seed: int = 0
     sensor: SensorModel = field(default_factory=SensorModel)
     cache: bool = True
@@ -97,6 +100,10 @@ class ReproduceConfig:
             if name not in self.patterns:
                 raise ValueError(f"patterns must include {name!r} (Table I compares snb, random "
                                  f"and gray), got {self.patterns}")
+        if self.stripe_px is not None and (isinstance(self.stripe_px, bool) or not isinstance(
+                self.stripe_px, Integral) or self.stripe_px < 1):
+            raise ValueError(f"stripe_px must be an integer >= 1 (projector px), or None for "
+                             f"4 per 1024 projector px, got {self.stripe_px!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, Integral) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0 (numpy seeds), got {self.seed!r}")
 
@@ -106,6 +113,8 @@ class ReproduceConfig:
         del d["optics"]
         if self.optics is not None:  # absent when sharp: the settings of before optics existed
             d["optics"] = self.optics.to_dict()
+        if self.stripe_px is None:  # absent at its default: the settings of before it existed
+            del d["stripe_px"]
         del d["cache"]  # the same bytes with or without it: not a setting of the results
         del d["sharp_comparison"]  # a second run beside this one, not a setting of its stages
         return d
@@ -166,7 +175,7 @@ def check_inputs(config: ReproduceConfig) -> None:
             raise InputError("patterns", f"unknown pattern family {family!r}; pass some of "
                                          f"{', '.join(pattern_lib.FAMILIES)}")
         try:
-            patterns_for_rig(family, rig, seed=config.seed)
+            patterns_for_rig(family, rig, stripe_px=config.stripe_px, seed=config.seed)
         except ValueError as exc:
             raise InputError("scale", f"the {family} pattern does not fit the "
                                       f"{rig.projector.width}x{rig.projector.height} "

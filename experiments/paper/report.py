@@ -64,14 +64,15 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
                       figures: Sequence[tuple[str, str]], extra_tables: Mapping | None = None,
                       notes: Sequence[str] = (), missing: Sequence[Mapping] = (),
                       undecided: Sequence[Mapping] = (),
-                      comparison: Mapping | None = None) -> Path:
+                      comparison: Mapping | None = None, warning: str | None = None) -> Path:
     """Write ``report.html``: Table I, the claims, extra tables and the figures.
 
     ``figures`` are (relative image path, caption) pairs, relative to the report's folder, so
     the page opens from disk with no server. A partial run names its ``missing`` parts
     ({"what", "reason"}) at the top and its ``undecided`` claims in the claims list. A
     ``comparison`` ({"label", "folder", "table", "claims"}: the same reproduction under other
-    settings) adds its claims beside these and its Table I.
+    settings) adds its claims beside these and its Table I. A ``warning`` (the run's setup
+    lies outside where the claims were found stable) comes first.
     """
     meta = table["meta"]
     header, rows = table1_rows(table)
@@ -85,6 +86,8 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
         f"engine {html.escape(meta['engine'])}, mask {html.escape(meta['mask'])}, "
         f"{html.escape(meta['aggregation'])}.</p>",
     ]
+    if warning:
+        parts.append(f"<p class='failed'><b>Warning:</b> {html.escape(warning)}</p>")
     if missing:
         parts.append("<h2 class='failed'>Incomplete run: these parts are missing</h2><ul>")
         parts += [f"<li>{html.escape(line)}</li>" for line in missing_lines(missing)]
@@ -206,7 +209,8 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
                               timings: Mapping[str, float], started_s: float,
                               missing: Sequence[Mapping] = (),
                               computed_s: Mapping[str, float] | None = None,
-                              comparison: Mapping | None = None) -> dict:
+                              comparison: Mapping | None = None,
+                              setup: Mapping | None = None) -> dict:
     """Decide the claims, draw the summary figures and write the reproduction's report.
 
     ``table`` is Table I as :func:`experiments.paper.reproduce.reproduce` builds it (a partial run
@@ -217,7 +221,10 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
     ``time.perf_counter()`` start, ``missing`` the parts a partial run lacks ({"what",
     "reason"} dicts), ``comparison`` the same reproduction under other settings
     ({"label", "folder", "table", "claims"}: sharp optics), whose claims and Table I the
-    report, claims.md and table1.md show beside these. A figure that cannot be drawn is
+    report, claims.md and table1.md show beside these; ``setup`` ({"stripe_px",
+    "stripe_camera_px", "warning"}) the run's stripe width, named in the notes, and its warning
+    (:func:`experiments.paper.claims.setup_warning`) atop claims.md and the report. A figure
+    that cannot be drawn is
     added to the missing parts. Writes table1.json, table1.md, claims.md, report.html and
     figures/{fig9,table1,penalty}.png under ``out``.
 
@@ -259,18 +266,25 @@ def write_reproduction_report(out: str | Path, table: Mapping, *, fig1: Mapping 
         claims_md += "\n" + comparison_markdown(claims, comparison)
         table_md += (f"\n## Table I with {comparison['label']} (`{comparison['folder']}/`)\n\n"
                      + table1_markdown(comparison["table"]))
+    warning = (setup or {}).get("warning")
+    if warning:
+        document["setup_warning"] = warning
+        claims_md = f"> **Warning**: {warning}\n\n" + claims_md
     write_json(out / "table1.json", document)
     atomic_write_text(out / "table1.md", table_md)
     atomic_write_text(out / "claims.md", claims_md)
 
     elapsed = time.perf_counter() - started_s
-    notes = [stage_times_note(timings, computed_s),
+    stripes = ([f"Stripes {setup['stripe_px']} projector px = {setup['stripe_camera_px']:.3g} "
+                "camera px wide."] if setup else [])
+    notes = [*stripes, stage_times_note(timings, computed_s),
              f"Total {elapsed:.1f} s. Mitsuba variant {table['meta']['mitsuba_variant']}.",
              "Every number recomputes with `activestereo eval DATASET MAP.pfm` from the "
              "files named in table1.json (dynamic: add --frame N)."]
     report = write_report_html(out / "report.html", table, claims,
                                _figure_list(out, table, fig1, cloud, drawn),
                                extra_tables=_extra_tables(fig1, offbaseline), notes=notes,
-                               missing=missing, undecided=undecided, comparison=comparison)
+                               missing=missing, undecided=undecided, comparison=comparison,
+                               warning=warning)
     return {"claims": claims, "undecided": undecided, "missing": missing, "elapsed_s": elapsed,
             "report": report}

@@ -26,6 +26,7 @@ from experiments.evaluation.pointcloud import disparity_to_ply, disparity_to_poi
 from experiments.evaluation.regions import gt_arrays, moving_mask, sideways_mask
 from experiments.harness.point import patterns_for_rig, to_float
 from experiments.harness.stages import StageStore, code_fingerprint
+from experiments.paper import claims as paper_claims
 from experiments.paper import report
 from experiments.paper.config import ReproduceConfig, check_inputs, first_scored_frame
 from experiments.paper.figures import pattern_label
@@ -81,7 +82,7 @@ def _match_st(left: np.ndarray, right: np.ndarray, rig: Rig, config: ReproduceCo
 def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Static scene: per w_t the trial-0 map's scores, and the stddev over trials."""
     wt_max = max(config.wt)
-    images = patterns_for_rig(family, rig, seed=config.seed)
+    images = patterns_for_rig(family, rig, stripe_px=config.stripe_px, seed=config.seed)
     cap = _capture(config.scene, rig, images, wt_max, config, seed=(config.seed, 0))
     gt, mask = gt_arrays(cap, 0)
     ds = write_dataset(cap, out / "datasets" / f"static-{family}")
@@ -120,7 +121,7 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
 
 def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     """Dynamic scene: per w_t the pooled scores over the scored frames, and each frame's."""
-    images = patterns_for_rig(family, rig, seed=config.seed)
+    images = patterns_for_rig(family, rig, stripe_px=config.stripe_px, seed=config.seed)
     n = config.frames
     cap = _capture(config.dynamic_scene, rig, images, n, config, seed=(config.seed, 1000),
                    frames=n)
@@ -163,7 +164,7 @@ def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
 
 def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 1: block stereo, passive (ambient only) vs the single-shot SNB pattern."""
-    single = patterns_for_rig("single-shot", rig, seed=config.seed)
+    single = patterns_for_rig("single-shot", rig, stripe_px=config.stripe_px, seed=config.seed)
     dark = None  # the projector off
     passive_sensor = replace(config.sensor, ambient=config.passive_ambient)
     results, files = {}, []
@@ -195,7 +196,7 @@ def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> 
     """Single-shot SNB (block stereo) and space-time SNB (w_t = 3) with the projector moved by
     ``offset`` (metres), scored on the wall facing sideways; returns (entry, files)."""
     r = Rig.default(config.scale, projector_offset=offset)
-    single = patterns_for_rig("single-shot", r, seed=config.seed)
+    single = patterns_for_rig("single-shot", r, stripe_px=config.stripe_px, seed=config.seed)
     entry, files = {"projector_offset_m": [float(v) for v in offset]}, []
     cap = _capture(config.scene_offbaseline, r, single, 1, config, seed=(config.seed, 3000))
     gt, _ = gt_arrays(cap, 0)
@@ -207,7 +208,7 @@ def _offbaseline_entry(out: Path, config: ReproduceConfig, tag: str, offset) -> 
     write_pfm(out / name, disp)
     files.append(name)
     entry["single_shot"] = dict(_scores(disp, gt, side, r), map=name)
-    snb = patterns_for_rig("snb", r, seed=config.seed)
+    snb = patterns_for_rig("snb", r, stripe_px=config.stripe_px, seed=config.seed)
     cap = _capture(config.scene_offbaseline, r, snb, 3, config, seed=(config.seed, 3001))
     disp = _match_st(to_float(cap.left), to_float(cap.right), r, config, 3)
     name = f"maps/offbaseline/{tag}_spacetime_snb_wt3.pfm"
@@ -237,7 +238,7 @@ def _stage_offbaseline(out: Path, rig: Rig, config: ReproduceConfig):
 
 def _stage_cloud(out: Path, rig: Rig, config: ReproduceConfig):
     """Fig. 8f: a point cloud of thin structures reconstructed with SNB, w_t = 3."""
-    snb = patterns_for_rig("snb", rig, seed=config.seed)
+    snb = patterns_for_rig("snb", rig, stripe_px=config.stripe_px, seed=config.seed)
     cap = _capture(config.scene_cloud, rig, snb, 3, config, seed=(config.seed, 4000))
     gt, mask = gt_arrays(cap, 0)
     disp = _match_st(to_float(cap.left), to_float(cap.right), rig, config, 3)
@@ -278,6 +279,16 @@ class ReproduceIncomplete(RuntimeError):
         self.missing = missing
         self.report = report
         self.interrupted = interrupted
+
+
+def stripe_setup(config: ReproduceConfig, rig: Rig) -> dict:
+    """{"stripe_px" (projector px), "stripe_camera_px", "warning" (None where the claims sweep
+    found the claims stable: :func:`experiments.paper.claims.setup_warning`)} of the run."""
+    stripe = patterns_for_rig("snb", rig, stripe_px=config.stripe_px).stripe_px
+    camera = stripe * rig.left.f / rig.projector.focal
+    return {"stripe_px": int(stripe), "stripe_camera_px": float(camera),
+            "warning": paper_claims.setup_warning(config.scale, camera,
+                                                  rig.left.f / rig.projector.focal)}
 
 
 def _table_meta(config: ReproduceConfig, rig: Rig) -> dict:
@@ -393,14 +404,15 @@ def reproduce(config: ReproduceConfig | None = None) -> dict:
     comparison = None
     if config.optics is not None and config.sharp_comparison and not stages.interrupted:
         comparison = _sharp_comparison(out, config, stages)
+    setup = stripe_setup(config, rig)
     written = report.write_reproduction_report(
         out, table, fig1=fig1, offbaseline=offb, cloud=cloud,
         disparity_range=rig.disparity_range(), timings=stages.timings, started_s=t_start,
-        computed_s=stages.computed_s, comparison=comparison,
+        computed_s=stages.computed_s, comparison=comparison, setup=setup,
         missing=[{"what": m["what"], "reason": m["reason"]} for m in stages.missing])
     result = {"table": table, "claims": written["claims"], "elapsed_s": written["elapsed_s"],
               "timings": stages.timings, "computed_s": stages.computed_s,
-              "report": written["report"]}
+              "report": written["report"], "setup": setup}
     missing = written["missing"]
     if missing:
         tqdm.write(f"[reproduce] wrote a PARTIAL report {written['report']}: "
