@@ -1,6 +1,6 @@
 """The checks every lab's test runs (tests/test_lab_scripts*.py split the labs between the
-suite's two pytest-xdist workers): the teacher's version runs headless at the test size, passes
-every check and writes its figures; the student's version stops at one of its exercises with
+suite's two pytest-xdist workers): the teacher's version runs headless at the test size and at
+the class size, passes every check and writes its figures; the student's version stops at one of its exercises with
 the message that names it."""
 
 from __future__ import annotations
@@ -17,14 +17,16 @@ from experiments.labs.source import solution_blocks
 from sim.io import read_png
 
 
-def check_lab_runs_headless(number, tmp_path, capsys):
+def check_lab_runs_headless(number, tmp_path, capsys, size="test"):
+    """``size``: "test" (small images), or "class" (640 x 480, the default of ``lab run`` and
+    of exported notebooks: what students run)."""
     info = get_lab(number)
     out = tmp_path / "out"
-    status = main(["lab", "run", str(number), "--size", "test", "--out", str(out)])
+    status = main(["lab", "run", str(number), "--size", size, "--out", str(out)])
     printed = capsys.readouterr()
     assert status == 0, printed.err
     record = json.loads((out / RECORD).read_text(encoding="utf-8"))
-    assert record["status"] == "passed" and record["size"] == "test"
+    assert record["status"] == "passed" and record["size"] == size
     assert sorted(record["figures"]) == sorted(info.figures)
     for name in info.figures:
         image = read_png(out / name)

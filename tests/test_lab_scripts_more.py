@@ -16,5 +16,11 @@ def test_lab_runs_headless_and_writes_its_figures(number, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("number", NUMBERS)
+def test_lab_passes_at_class_size(number, tmp_path, capsys):
+    """What a class runs (640 x 480): every check passes there too."""
+    check_lab_runs_headless(number, tmp_path, capsys, size="class")
+
+
+@pytest.mark.parametrize("number", NUMBERS)
 def test_student_version_stops_at_an_exercise(number, tmp_path):
     check_student_version_stops(number, tmp_path)

@@ -207,7 +207,8 @@ def test_in_a_notebook_figures_stay_open_and_no_hook_is_set(tmp_path, monkeypatc
     assert sys.excepthook is hook
     fig, ax = plt.subplots()
     ax.plot([0, 1])
-    path = lab.save(fig, "shown")
+    assert lab.save(fig, "shown") is None  # nothing printed under the figure ("Out: ...")
+    path = tmp_path / "out" / "shown.png"
     assert plt.fignum_exists(fig.number) and path.read_bytes()[:4] == b"\x89PNG"
     assert lab.size == "class"  # the default
     plt.close(fig)

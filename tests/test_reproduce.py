@@ -179,6 +179,10 @@ def test_a_setup_outside_the_claims_region_is_named_and_warned(tiny_run):
     assert json.loads((out / "table1.json").read_text())["setup_warning"] == setup["warning"]
     html = (out / "report.html").read_text()
     assert "<b>Warning:</b>" in html and "Stripes 1 projector px = 0.625 camera px" in html
+    # readable: figures at the page's width, labelled comparison columns, no raw Markdown
+    assert "max-width: 360px" not in html and "<th>verdict</th>" in html
+    notes = html[html.index("<h2>Notes</h2>"):]
+    assert "`" not in notes and "<code>activestereo eval DATASET MAP.pfm</code>" in notes
 
 
 def test_the_claims_region_follows_the_claims_sweep():

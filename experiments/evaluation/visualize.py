@@ -167,10 +167,12 @@ def save_error_png(path: str | os.PathLike, estimate: np.ndarray, gt: np.ndarray
                    dpi: int = 100) -> Path:
     """Write a signed error map (estimate - gt, clipped to ±limit px) with a colourbar.
 
-    Holes black, no ground truth grey, both named in a legend. Returns the path written.
+    Holes black, pixels not scored (GT NaN: occluded, unlit or none) grey, both named in a
+    legend. Returns the path written.
     """
     rgb = colorize_error(estimate, gt, limit=limit, cmap=cmap)
     return _save_figure(path, rgb, vmin=-limit, vmax=limit, cmap=cmap,
                         label="signed error (estimate - GT) [px]", title=title,
-                        legend=[("no estimate", HOLE_RGB), ("no ground truth", NO_GT_RGB)],
+                        legend=[("no estimate", HOLE_RGB),
+                                ("not scored (occluded, unlit or no GT)", NO_GT_RGB)],
                         dpi=dpi)

@@ -142,9 +142,10 @@ class Lab:
         self._write_record()
         print(f"{CHECK_PREFIX} {label}")
 
-    def save(self, fig, name: str) -> Path:
+    def save(self, fig, name: str) -> Path | None:
         """Write ``fig`` as ``<out>/<name>.png`` and return its path; in a notebook the figure
-        stays open so that it shows under the cell."""
+        stays open so that it shows under the cell, and nothing is returned (a cell that ends
+        with the call would print the path under the figure)."""
         from experiments.evaluation.visualize import write_figure
 
         if name.endswith(".png"):
@@ -158,7 +159,7 @@ class Lab:
         if f"{name}.png" not in self.figures:
             self.figures.append(f"{name}.png")
         self._write_record()
-        return path
+        return None if _in_notebook() else path
 
     def done(self) -> None:
         """Mark the lab finished and print what passed."""

@@ -23,7 +23,8 @@
 #
 # * the projector off (ambient light only): nothing to match (Szeliski slide 31: window
 #   stereo "fails in textureless areas");
-# * a periodic pattern, black and white stripes: many equal valleys, one per period;
+# * a periodic pattern, black and white stripes: a valley every period, several as deep as
+#   the true one (how deep each is depends on where whole-pixel d meets the stripes);
 # * the single-shot SNB pattern (Lim 2009, Fig. 6c): a code that does not repeat within the
 #   search range, so one valley (Lim 2009, Sec. II.A: "if all substrings encountered in the
 #   scanning process are unique, the correspondence will be searched without any ambiguity").
@@ -201,11 +202,16 @@ for name in curves:
           f"{np.ptp(curves[name][np.isfinite(curves[name])]):.0f} DN")
 
 # %%
-per = valleys["periodic stripes"]
-gaps = np.diff(per)
-lab.check("periodic stripes: several equal valleys, one stripe period apart",
-          len(per) >= 2 and np.all(np.abs(gaps - PERIOD_PX) <= 1.0),
-          f"valleys {ints(per)}, period {PERIOD_PX:g} px")
+per = ints(valleys["periodic stripes"])
+inner = [v for v in ints(local_minima(curves["periodic stripes"])) if 0 < v < ND - 1]
+gaps = np.diff(inner)
+lab.check("periodic stripes: a valley every stripe period, several of them as deep as the "
+          "true one", len(inner) >= 2 and bool(np.all(np.abs(gaps - PERIOD_PX) <= 1.0))
+          and len(per) >= 2, f"valleys {inner} (deep: {per}), period {PERIOD_PX:g} px")
+# Not every valley is as deep: d takes whole pixels, and each period meets the stripes at
+# another sub-pixel phase, so a valley whose best match falls between two d is shallower.
+print(f"  every valley: {inner}; within {TOL:g} of the best: {per}")
+
 snb = valleys["single-shot SNB"]
 lab.check("single-shot SNB: one valley, at the true disparity",
           len(snb) == 1 and abs(snb[0] - d_true) <= 1.0, f"valleys {ints(snb)}, GT {d_true:.2f}")

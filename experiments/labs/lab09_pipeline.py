@@ -652,20 +652,23 @@ lab.check("the estimate's principal points cost what their x errors predict "
           np.all(np.abs(got - predicted) <= 0.1 * np.abs(predicted) + 1e-4),
           f"measured {np.round(got * 1e3, 2)} mm, predicted {np.round(predicted * 1e3, 2)} mm")
 far = str(DEPTHS[-1])
+# what cancels is the bias, the mean depth error; the rms of the whole estimate also holds its
+# focal-length and distortion errors, which vary across the image and cancel nothing
+mean_at_far = {g: budget[g]["depth_mean_m"][far] for g in ("principal_point", "rotation", "all")}
 lab.check("the principal points and the rotation pull the depth opposite ways, and the whole "
-          "estimate costs less at 3 m than either alone",
-          budget["principal_point"]["depth_mean_m"][far]
-          * budget["rotation"]["depth_mean_m"][far] < 0
-          and budget["all"]["depth_rms_m"][far] < min(
-              budget["principal_point"]["depth_rms_m"][far],
-              budget["rotation"]["depth_rms_m"][far]),
-          "mean depth error at 3 m: " + ", ".join(
-              f"{g} {budget[g]['depth_mean_m'][far] * 1e3:+.2f} mm"
-              for g in ("principal_point", "rotation", "all")))
+          "estimate's mean depth error at 3 m is smaller than either's alone",
+          mean_at_far["principal_point"] * mean_at_far["rotation"] < 0
+          and abs(mean_at_far["all"]) < min(abs(mean_at_far["principal_point"]),
+                                            abs(mean_at_far["rotation"])),
+          "mean depth error at 3 m: " + ", ".join(f"{g} {v * 1e3:+.2f} mm"
+                                                   for g, v in mean_at_far.items()))
+print("  depth rms at 3 m: " + ", ".join(f"{g} {budget[g]['depth_rms_m'][far] * 1e3:.2f} mm"
+                                          for g in ("principal_point", "rotation", "all"))
+      + " (the whole estimate's rms also holds its focal and distortion errors)")
 
 # %% [markdown]
-# **Question.** Why does the whole estimate cost less than its principal points alone, or its
-# rotation alone?
+# **Question.** Why is the whole estimate's mean depth error smaller than that of its
+# principal points alone, or of its rotation alone (while its rms need not be)?
 #
 # BEGIN SOLUTION
 # *Answer.* The board's corners do not fix each parameter on its own, only what they do
@@ -673,7 +676,9 @@ lab.check("the principal points and the rotation pull the depth opposite ways, a
 # about delta / f; a rotation of the pair by the same angle about the vertical axis undoes
 # it. The calibration can trade one for the other at little cost in reprojection error, so
 # its principal-point and rotation errors come out tied together and opposite, and cancel in
-# the depth (and, for the rows, the cy errors and the rotation about the x axis do the same).
+# the depth's bias (and, for the rows, the cy errors and the rotation about the x axis do the
+# same). The rms does not have to fall: the focal-length and distortion errors, which vary
+# across the image, are in the whole estimate too and cancel nothing.
 # Mixing parts from two calibrations, or fixing one part to a "known" value while
 # re-estimating the other, breaks the cancellation: a calibration is one thing, not a list
 # of independent numbers.

@@ -40,22 +40,35 @@ from experiments.paper.tables import (
 from sim.io import atomic_write_text, write_json
 
 
-def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]],
+                caption: str | None = None) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r) + "</tr>" for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
+    return f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _inline_code(text: str) -> str:
+    """``text`` escaped for HTML, its Markdown `code` spans as <code>."""
+    import re
+
+    parts = re.split(r"`([^`]+)`", text)
+    return "".join(f"<code>{html.escape(p)}</code>" if i % 2 else html.escape(p)
+                   for i, p in enumerate(parts))
 
 
 _CSS = """
 body { font-family: sans-serif; max-width: 1200px; margin: 2em auto; color: #222; }
 table { border-collapse: collapse; font-size: 12px; margin: 1em 0; }
 th, td { border: 1px solid #bbb; padding: 3px 6px; text-align: right; }
+td:first-child { text-align: left; }
 th { background: #eee; }
+caption { font-size: 12px; text-align: left; padding: 2px 0; }
 .held { color: #070; font-weight: bold; } .failed { color: #b00; font-weight: bold; }
-figure { display: inline-block; margin: 0.5em; vertical-align: top; }
-figure img { max-width: 360px; border: 1px solid #ccc; }
-figcaption { font-size: 12px; max-width: 360px; }
+figure { display: block; margin: 1em 0; }
+figure img { max-width: 100%; border: 1px solid #ccc; }
+figcaption { font-size: 12px; }
 pre { background: #f6f6f6; padding: 0.5em; overflow-x: auto; }
 """
 
@@ -111,11 +124,14 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
     if comparison is not None:
         label, folder = html.escape(comparison["label"]), html.escape(comparison["folder"])
         parts.append(f"<h2>Against {label} (<a href='{folder}/report.html'>{folder}/</a>)</h2>")
-        parts.append(_html_table(["claim", "this run", comparison["label"], ""],
-                                 comparison_rows(claims, comparison["claims"])))
+        parts.append(_html_table(["claim", "this run", comparison["label"], "verdict"],
+                                 [[*r[:3], r[3] or "same"] for r in
+                                  comparison_rows(claims, comparison["claims"])]))
         parts.append(f"<p>Table I with {label}:</p>")
         parts.append(_html_table(*table1_rows(comparison["table"])))
-        parts.append(_html_table(*correct_rows(comparison["table"])))
+        parts.append(_html_table(*correct_rows(comparison["table"]),
+                                 caption=f"Correct (%) with {label}: evaluated pixels within 1 "
+                                         "px of the GT, holes count as wrong"))
     for title, (thead, trows) in (extra_tables or {}).items():
         parts.append(f"<h2>{html.escape(title)}</h2>")
         parts.append(_html_table(thead, trows))
@@ -126,7 +142,7 @@ def write_report_html(path: str | Path, table: Mapping, claims: Sequence[Mapping
                      "</figcaption></figure>")
     if notes:
         parts.append("<h2>Notes</h2><ul>")
-        parts += [f"<li>{html.escape(n)}</li>" for n in notes]
+        parts += [f"<li>{_inline_code(n)}</li>" for n in notes]
         parts.append("</ul>")
     parts.append("</body></html>\n")
     return atomic_write_text(path, "\n".join(parts))
