@@ -1,7 +1,7 @@
 """The checks every lab's test runs (tests/test_lab_scripts*.py split the labs between the
 suite's two pytest-xdist workers): the teacher's version runs headless at the test size and
-at the class size, passes every check and writes its figures; the student's version stops at one of its exercises with
-the message that names it."""
+at the class size, passes every check and writes its figures; the student's version stops at
+one of its exercises with the message that names it."""
 
 from __future__ import annotations
 
