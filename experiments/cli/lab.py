@@ -18,6 +18,7 @@ from experiments.cli.argument_types import (
 from experiments.cli.common import (
     ENVIRONMENT,
     CommandError,
+    input_file,
     input_folder,
     output_file,
     output_folder,
@@ -26,7 +27,8 @@ from experiments.cli.common import (
 )
 
 HELP = ("the teaching labs: list them, run one headless (checking its exercises), export one "
-        "as a notebook (teacher or student version); the window and temporal sweeps")
+        "as a notebook (teacher or student version), grade a student's notebook; the window "
+        "and temporal sweeps")
 
 SIZES = ("test", "class")
 
@@ -96,6 +98,29 @@ def add_arguments(parser) -> None:
                            "in the current folder)")
     form.add_argument("--py", default=None, metavar="FILE",
                       help="the percent-format script to write instead of a notebook")
+
+    check = actions.add_parser(
+        "check", help="grade a student's notebook: one line per exercise, exit 1 unless all "
+                      "pass",
+        description="Run a student's lab notebook (activestereo lab export N --student, "
+                    "filled in) headless in a separate Python, every code cell in order; a "
+                    "cell that fails does not stop the later exercises. Prints one line per "
+                    "exercise (passed, failed with the first error, or not answered) and the "
+                    "written answers still open; exit status 0 only when every exercise "
+                    "passed (1 otherwise), so an autograder or CI job can use it; --json "
+                    "writes the scores.")
+    check.add_argument("notebook", metavar="NOTEBOOK.ipynb", help="the student's notebook")
+    check.add_argument("--size", choices=SIZES, default="class",
+                       help="image sizes: 'test' (small, seconds) or 'class' (the classroom's, "
+                            "default)")
+    check.add_argument("--out", default=None, metavar="DIR",
+                       help="folder for the notebook's figures and lab.json (default "
+                            "lab-output/check-<notebook name>)")
+    check.add_argument("--json", default=None, metavar="FILE",
+                       help="also write the grade as JSON (per exercise: status, score 0/1, "
+                            "checks passed, first error)")
+    check.add_argument("--timeout", type=positive_int, default=900, metavar="S",
+                       help="stop a notebook that runs longer than S seconds (default 900)")
 
     sweep = actions.add_parser(
         "sweep", help="window or temporal-window sweeps of one or more datasets",
@@ -289,9 +314,43 @@ def _sweep(args) -> int:
     return 0
 
 
+def _check(args) -> int:
+    from experiments.labs.grading import NotebookError, grade_notebook
+    from sim.io import write_json
+
+    path = input_file(args.notebook, "notebook .ipynb")
+    if args.json:
+        output_file("--json", args.json, "grade.json")
+    out = output_folder("--out", args.out or Path("lab-output") / f"check-{path.stem}")
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"checking {path} (size {args.size}; figures into {out})", flush=True)
+    try:
+        grade = grade_notebook(path, size=args.size, out=out, timeout_s=args.timeout)
+    except NotebookError as exc:
+        raise CommandError(str(exc)) from None
+    if grade["setup_error"]:
+        print(f"  setup (before the first exercise) failed: {grade['setup_error']}")
+    for e in grade["exercises"]:
+        what = {"passed": f"passed ({len(e['checks'])} checks)", "failed":
+                f"FAILED: {e['error']}", "not answered": f"not answered: {e['error']}"}
+        print(f"  exercise {e['number']} ({e['title']}): {what[e['status']]}")
+    q = grade["questions"]
+    if q["asked"]:
+        print(f"  written answers: {q['asked'] - q['open']} of {q['asked']} questions answered "
+              "(read them: they are not graded here)")
+    scored = sum(e["score"] for e in grade["exercises"])
+    print(f"{scored} of {len(grade['exercises'])} exercises passed ({grade['seconds']:.1f} s)")
+    if args.json:
+        with writing("--json", args.json):
+            write_json(args.json, grade)
+    return 0 if grade["passed"] else 1
+
+
 def run(args) -> int:
     if args.action == "list":
         return _list()
+    if args.action == "check":
+        return _check(args)
     if args.action == "run":
         return _run(args)
     if args.action == "export":
