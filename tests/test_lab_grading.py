@@ -57,6 +57,7 @@ def test_the_teachers_notebook_passes_and_the_blank_one_does_not(notebooks, tmp_
                  str(tmp_path / "s")]) == 1
     out = capsys.readouterr().out
     assert out.count("): not answered: ") == 2 and "0 of 2 exercises passed" in out
+    assert "TypeError" not in out  # a placeholder used as a key says "not answered" too
 
 
 def test_a_wrong_answer_fails_with_its_check(notebooks, tmp_path, capsys):

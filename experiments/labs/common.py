@@ -77,13 +77,11 @@ class Unanswered:
     def _refuse(self, *args, **kwargs):
         raise ExerciseNotAnswered(object.__getattribute__(self, "_name"))
 
-    __hash__ = None
-
 
 _REFUSED = ("__bool__ __float__ __int__ __index__ __complex__ __len__ __iter__ __contains__ "
             "__getitem__ __setitem__ __call__ __array__ __array_ufunc__ __array_function__ "
             "__eq__ __ne__ __lt__ __le__ __gt__ __ge__ __neg__ __pos__ __abs__ __invert__ "
-            "__round__ __format__").split()
+            "__round__ __format__ __hash__").split()  # a dict key or set member too
 for _op in ("add", "sub", "mul", "matmul", "truediv", "floordiv", "mod", "pow", "and", "or",
             "xor", "lshift", "rshift"):
     _REFUSED += [f"__{_op}__", f"__r{_op}__"]
