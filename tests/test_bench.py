@@ -371,6 +371,21 @@ def test_compare_passes_identical_and_fails_worse(tiny_results, tmp_path, capsys
     assert main(["compare", str(worse), str(out), "--tolerances", str(tmp_path / "tol.yaml")]) == 0
 
 
+def test_compare_says_when_it_compared_no_speed(tiny_results, tmp_path, capsys):
+    """A result without timings compares its accuracy and says that speed was not compared."""
+    _, out = tiny_results
+    record = json.loads(out.read_text())
+    for r in record["results"]:
+        r.pop("timing", None)
+    untimed = tmp_path / "untimed.json"
+    untimed.write_text(json.dumps(record))
+    capsys.readouterr()
+    assert main(["compare", str(untimed), str(out)]) == 0
+    assert f"note: speed not compared: no timings in {untimed}" in capsys.readouterr().out
+    assert main(["compare", str(out), str(out)]) == 0
+    assert "speed not compared" not in capsys.readouterr().out
+
+
 def test_compare_lower_is_better_metrics():
     """rms and bad-1 regress when they grow, improve when they shrink, beyond tolerance."""
     def record(rms, bad):

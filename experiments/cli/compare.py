@@ -36,6 +36,11 @@ def run(args) -> int:
     if new.get("machine", {}).get("cores") != base.get("machine", {}).get("cores"):
         print(f"note: speed not compared: {new.get('machine', {}).get('cores')} cores against "
               f"{base.get('machine', {}).get('cores')} in the baseline")
+    elif not any(c.kind == "speed" and c.verdict != "not compared" for c in changes):
+        untimed = [name for name, record in ((args.new, new), (args.baseline, base))
+                   if not any(r.get("timing") for r in record["results"])]
+        print("note: speed not compared: " + (f"no timings in {' and '.join(untimed)}"
+                                               if untimed else "no timing in common"))
     if args.markdown:
         with writing("--markdown", args.markdown):
             atomic_write_text(args.markdown, cmp.changes_markdown(
