@@ -294,3 +294,24 @@ def test_the_depth_error_analysis_fits_the_model():
         True}
     text = depth_error_markdown(table)
     assert "0.130 px" in text and "the model holds" in text and "does not hold" in text
+
+
+def test_a_preset_casts_one_pattern_whatever_the_noise_seed(tmp_path):
+    """The presets pin their dots (pattern_options seed): --seed draws the noise alone; a
+    point's pattern_options seed does the same, and a family without random bits refuses
+    one."""
+    from experiments.harness.parameters import check_point
+
+    metas = []
+    for seed in (0, 5):
+        out = tmp_path / f"s{seed}"
+        assert main(["render", "wall", "--rig", "preset:d435-like", "--seed", str(seed),
+                     "--out", str(out), "--quiet"]) == 0
+        metas.append(json.loads((out / "capture.json").read_text()))
+    assert metas[0]["patterns"]["sha256"] == metas[1]["patterns"]["sha256"]
+    assert metas[0]["files"]["im0.png"] != metas[1]["files"]["im0.png"]  # other noise
+    p = check_point({"scene": "wall", "pattern": "dots", "pattern_options": {"seed": 3},
+                     "seed": 9, "scale": 0.25})
+    assert p["pattern_options"] == {"seed": 3} and p["seed"] == 9
+    with pytest.raises(ValueError, match="snb has no random bits"):
+        check_point({"scene": "wall", "pattern": "snb", "pattern_options": {"seed": 3}})

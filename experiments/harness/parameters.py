@@ -376,17 +376,24 @@ def _check_pattern_options(p: dict) -> None:
     """pattern_options: the family's own parameters, checked as the family checks them."""
     from sim.patterns.families import family_arguments, get_family
 
-    options = p["pattern_options"] or {}
+    options = dict(p["pattern_options"] or {})
     family = get_family(p["pattern"])
-    for key in ("stripe_px", "band_px", "seed"):
+    for key in ("stripe_px", "band_px"):
         if key in options:
             raise ValueError(f"pattern_options: {key} is a parameter of the point; write "
                              f"{key}: ... beside pattern")
+    if "seed" in options:  # the pattern's own seed (a device's fixed dots), apart from the noise
+        seed = options.pop("seed")
+        if "seed" not in family.parameter_names:
+            raise ValueError(f"pattern_options: {family.name} has no random bits, so no seed; "
+                             "leave seed out")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"pattern_options: seed must be an integer >= 0, got {seed!r}")
     try:
-        family_arguments(family, 0, dict(options))
+        family_arguments(family, 0, options)
     except ValueError as exc:
         raise ValueError(f"pattern_options: {exc}") from None
-    p["pattern_options"] = dict(options) or None
+    p["pattern_options"] = dict(p["pattern_options"] or {}) or None
 
 
 def _check_dataset(p: dict, given: Mapping) -> None:

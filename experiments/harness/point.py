@@ -46,7 +46,8 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
                      band_px: int | None = None, seed: int = 0, options: dict | None = None):
     """The PatternSet of the registered ``family`` for ``rig``'s projector (None for "none",
     the projector off). Default stripes 4 px and single-shot bands 2 px at a 1024 px wide
-    projector, scaled with its width; ``options``: the family's own parameters."""
+    projector, scaled with its width; ``options``: the family's own parameters (a ``seed``
+    there is the pattern's own, in place of ``seed``)."""
     from sim.patterns import get_family, pattern_set
     from sim.patterns.files import is_pattern_file, pattern_file_set
 
@@ -59,6 +60,7 @@ def patterns_for_rig(family: str, rig, *, stripe_px: int | None = None,
     if "band_px" in get_family(family).parameter_names:
         extra["band_px"] = band_px or max(1, round(2 * p.width / 1024))
     extra.update(options or {})
+    seed = extra.pop("seed", seed)  # the options' seed is the pattern's own (a device's dots)
     return pattern_set(family, width=p.width, height=p.height, stripe_px=stripe, seed=seed,
                        **extra)
 

@@ -17,6 +17,7 @@ rig:   # the keys of a rig file (docs/rig.md, "Rig files")
   working_range_m: [0.5, 3.0]
 pattern: dots
 pattern_options:
+  seed: 0
   n_dots: 23000
   dot_px: 3
   spacing_px: 4
@@ -44,6 +45,7 @@ sources:
   rig.ndisp: "datasheet / librealsense: 128 disparities (min Z = f B / 127 = 0.44 m here; the datasheet gives 0.45 m at 1280 x 720)"
   rig.working_range_m: "datasheet: ideal range 0.5 m to 3 m"
   pattern_options.n_dots: "assumed: about one dot per 40 camera px; not Intel's pattern"
+  pattern_options.seed: "assumed: one fixed pattern per device, as a real projector casts (the render's --seed then draws only the sensor noise)"
   pattern_options.dot_px: "assumed: dots about 3 camera px across at 1280 x 720"
   pattern_options.spacing_px: "assumed: Poisson-disc spacing, as a VCSEL array's emitters do not overlap"
   pattern_options.speckle_looks: "assumed: SimSense models laser speckle as a gamma field; 4 looks"

@@ -17,6 +17,7 @@ rig:   # the keys of a rig file (docs/rig.md, "Rig files")
   working_range_m: [0.3, 3.0]
 pattern: dots
 pattern_options:
+  seed: 0
   n_dots: 13000
   dot_px: 3
   spacing_px: 5
@@ -44,6 +45,7 @@ sources:
   rig.ndisp: "datasheet / librealsense: 128 disparities at the default disparity shift 0 (min Z = f B / 127 = 0.18 m here)"
   rig.working_range_m: "datasheet: ideal range 0.3 m to 3 m"
   pattern_options.n_dots: "assumed: about one dot per 30 camera px, the density seen in D435 IR frames; not Intel's pattern"
+  pattern_options.seed: "assumed: one fixed pattern per device, as a real projector casts (the render's --seed then draws only the sensor noise)"
   pattern_options.dot_px: "assumed: dots about 2 camera px across at 848 x 480"
   pattern_options.spacing_px: "assumed: Poisson-disc spacing, as a VCSEL array's emitters do not overlap"
   pattern_options.speckle_looks: "assumed: SimSense models laser speckle as a gamma field; 4 looks"
