@@ -158,7 +158,9 @@ def run_command(args) -> int:
         return int(args._run(args) or 0)
     except BrokenPipeError:  # before OSError, its base class
         return _stop_quietly_on_broken_pipe()
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not is_interrupt(exc):  # Ctrl-C inside a numba kernel comes back as a SystemError
+            raise
         # every output is written atomically (a temporary file renamed into place), and the
         # commands that write a folder file by file say so themselves (CommandError below)
         _say(command, "interrupted; nothing half-written was left")
@@ -166,11 +168,6 @@ def run_command(args) -> int:
     except CommandError as exc:
         _say(command, str(exc))
         return exc.status
-    except SystemError as exc:  # Ctrl-C inside a numba kernel comes back as a SystemError
-        if not is_interrupt(exc):
-            raise
-        _say(command, "interrupted; nothing half-written was left")
-        return INTERRUPTED
     except MemoryError as exc:  # numpy's ArrayMemoryError too: "Unable to allocate 8 TiB ..."
         what = str(exc).rstrip(".") or "an array did not fit"
         _say(command, f"out of memory: {what}; pass {SIZE_OPTIONS.get(command, 'smaller sizes')}")

@@ -35,20 +35,6 @@ def _summary(preset) -> dict:
             "engine": preset.engine, "summary": " ".join(preset.summary.split())}
 
 
-def _values(record: dict) -> dict:
-    """``"section.key"`` -> the value written in the preset (for the sources table)."""
-    out = {}
-    for section in ("rig", "pattern_options", "sensor", "optics"):
-        stack = [(section, record.get(section))]
-        while stack:
-            prefix, value = stack.pop()
-            if isinstance(value, dict):
-                stack.extend((f"{prefix}.{k}", v) for k, v in value.items())
-            elif prefix != section:
-                out[prefix] = value
-    return out
-
-
 def _text(value) -> str:
     """A value as the preset file writes it (inf, not JSON's Infinity)."""
     if isinstance(value, float) and math.isinf(value):
@@ -58,13 +44,13 @@ def _text(value) -> str:
 
 def run(args) -> int:
     from experiments.cli.common import CommandError, output_file
-    from experiments.harness.point_devices import load_checked_preset as load_preset
-    from sim.presets import preset_names
+    from experiments.harness.point_devices import load_checked_preset
+    from sim.presets import preset_names, preset_numbers
 
     if args.preset is None:
         if args.rig_file:
             raise CommandError("--rig-file writes one preset's rig; pass a preset NAME too")
-        rows = [_summary(load_preset(n)) for n in preset_names()]
+        rows = [_summary(load_checked_preset(n)) for n in preset_names()]
         if args.print_json:
             print(json.dumps(rows, indent=2))
             return 0
@@ -77,10 +63,10 @@ def run(args) -> int:
               "its numbers and sources: activestereo presets NAME", file=sys.stderr)
         return 0
     try:
-        preset = load_preset(args.preset)
+        preset = load_checked_preset(args.preset)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
-    values = _values(preset.record)
+    values = preset_numbers(preset.record)
     if args.rig_file:
         path = output_file("--rig-file", args.rig_file, f"{preset.name}.yaml")
         preset.rig.write_opencv_yaml(path)

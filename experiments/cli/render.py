@@ -302,11 +302,11 @@ def run(args) -> int:
     from dataclasses import replace
 
     from experiments.cli.common import output_folder, writing
+    from experiments.harness.point_devices import device_sensor
     from scenes import load_scene
     from sim.dataset import check_search_range, write_dataset
     from sim.dataset.writer import check_replaceable
     from sim.render import RenderSettings, render_capture
-    from sim.sensor import SensorModel
 
     out = output_folder("--out", args.out)
     check_replaceable(out)  # before the render: a folder of other files is not replaced
@@ -314,10 +314,8 @@ def run(args) -> int:
     scene = load_scene(args.scene, frames=args.frames)
     pattern, patterns = _patterns(args, rig, preset)
     settings = _settings(args, scene, RenderSettings, preset)
-    sensor = SensorModel() if preset is None else preset.sensor
-    given = {k: v for k, v in (("exposure", args.exposure), ("ambient", args.ambient))
-             if v is not None}
-    sensor = replace(sensor, noise=sensor.noise and not args.no_noise, **given)
+    sensor = device_sensor(preset, noise=not args.no_noise, ambient=args.ambient,
+                           exposure=args.exposure)
     progress = not args.quiet
     capture = render_capture(scene, rig, patterns, n_frames=args.frames, sensor=sensor,
                              seed=args.seed, settings=settings, cache=not args.no_cache,

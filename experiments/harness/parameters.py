@@ -14,7 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.harness.point_devices import optics_of, rig_of, sensor_of
+from experiments.harness.point_devices import (
+    fill_device_defaults,
+    optics_of,
+    rig_of,
+    sensor_of,
+)
 
 __all__ = ["Parameter", "PARAMETERS", "check_point", "point_key", "rig_of", "sensor_of",
            "optics_of"]
@@ -238,7 +243,7 @@ def check_point(params: Mapping) -> dict:
         raise ValueError(f"unknown parameter '{unknown[0]}'; known: {', '.join(PARAMETERS)}")
     p = {name: _value(spec, params.get(name, spec.default))
          for name, spec in PARAMETERS.items()}
-    _preset_defaults(p, params)
+    fill_device_defaults(p, params)
 
     if p["dataset"] is not None:
         _check_dataset(p, params)
@@ -320,36 +325,6 @@ def _check_render(p: dict) -> None:
     if p["start"]:
         raise ValueError("start: applies to dataset points (a render's frames start at 0); "
                          "leave it out or pass a dataset")
-
-
-def _preset_defaults(p: dict, given: Mapping) -> None:
-    """Fill in pattern, engine and optics: a preset rig's (its pattern_options too, under the
-    point's own, when the point casts the preset's family), else snb, spacetime and
-    thin-lens. ValueError for a default-rig parameter given beside a rig."""
-    preset = None
-    if p["dataset"] is None and p["rig"] is not None:
-        for key in DEFAULT_RIG_PARAMETERS:  # a filled-in point holds them at the defaults
-            default = PARAMETERS[key].default
-            if key in given and given[key] is not None and (
-                    list(given[key]) != list(default) if isinstance(default, tuple)
-                    else given[key] != default):
-                raise ValueError(f"{key}: rig {p['rig']} fixes the rig; leave {key} out, or "
-                                 "edit the rig")
-        preset = rig_of(p)[1]
-    if preset is None:
-        p["pattern"] = p["pattern"] or "snb"
-        p["engine"] = p["engine"] or "spacetime"
-        p["optics"] = p["optics"] or "thin-lens"
-        return
-    p["pattern"] = p["pattern"] or preset.pattern
-    if p["pattern"] == preset.pattern and preset.pattern_options:
-        p["pattern_options"] = {**preset.pattern_options, **(p["pattern_options"] or {})}
-    p["engine"] = p["engine"] or preset.engine
-    p["optics"] = p["optics"] or ("sharp" if preset.optics is None else "thin-lens")
-
-
-#: the parameters of the default rig, which a point's ``rig`` replaces
-DEFAULT_RIG_PARAMETERS = ("scale", "baseline", "projector_offset", "projector_roll_deg")
 
 
 def _check_decoder(p: dict) -> None:

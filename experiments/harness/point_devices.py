@@ -7,7 +7,11 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["rig_of", "sensor_of", "optics_of", "load_checked_preset"]
+__all__ = ["rig_of", "sensor_of", "optics_of", "load_checked_preset", "fill_device_defaults",
+           "DEFAULT_RIG_PARAMETERS", "device_sensor"]
+
+#: the parameters of the default rig, which a point's ``rig`` replaces
+DEFAULT_RIG_PARAMETERS = ("scale", "baseline", "projector_offset", "projector_roll_deg")
 
 
 def load_checked_preset(spec: str):
@@ -51,17 +55,24 @@ def rig_of(p: dict):
         raise ValueError(f"rig: {exc}") from None
 
 
-def sensor_of(p: dict):
-    """The :class:`sim.sensor.SensorModel` of the rendered point ``p``: the preset's (or the
-    default) sensor with the point's noise, ambient and exposure put in."""
+def device_sensor(preset, *, noise: bool, ambient=None, exposure=None):
+    """The :class:`sim.sensor.SensorModel` of ``preset`` (None: the default sensor) with
+    ``noise`` (off also turns a noisy preset's off) and the ``ambient`` and ``exposure``
+    given (None keeps the sensor's): a point's and ``render``'s alike."""
     from dataclasses import replace
 
     from sim.sensor import SensorModel
 
-    preset = rig_of(p)[1]
     sensor = SensorModel() if preset is None else preset.sensor
-    given = {k: p[k] for k in ("ambient", "exposure") if p[k] is not None}
-    return replace(sensor, noise=sensor.noise and p["noise"], **given)
+    given = {k: v for k, v in (("ambient", ambient), ("exposure", exposure)) if v is not None}
+    return replace(sensor, noise=sensor.noise and noise, **given)
+
+
+def sensor_of(p: dict):
+    """The :class:`sim.sensor.SensorModel` of the rendered point ``p``: the preset's (or the
+    default) sensor with the point's noise, ambient and exposure put in."""
+    return device_sensor(rig_of(p)[1], noise=p["noise"], ambient=p["ambient"],
+                         exposure=p["exposure"])
 
 
 def optics_of(p: dict):
@@ -84,3 +95,32 @@ def optics_of(p: dict):
     except ValueError as exc:  # only a focus distance can be wrong for the rig
         raise ValueError(f"focus_m: {exc}") from None
     return optics
+
+
+def fill_device_defaults(p: dict, given) -> None:
+    """Fill in the point ``p``'s pattern, engine and optics: a preset rig's (its
+    pattern_options too, under the point's own, when the point casts the preset's family),
+    else snb, spacetime and thin-lens. ValueError for a default-rig parameter ``given``
+    (the point as written) beside a rig."""
+    from experiments.harness.parameters import PARAMETERS
+
+    preset = None
+    if p["dataset"] is None and p["rig"] is not None:
+        for key in DEFAULT_RIG_PARAMETERS:  # a filled-in point holds them at the defaults
+            default = PARAMETERS[key].default
+            if key in given and given[key] is not None and (
+                    list(given[key]) != list(default) if isinstance(default, tuple)
+                    else given[key] != default):
+                raise ValueError(f"{key}: rig {p['rig']} fixes the rig; leave {key} out, or "
+                                 "edit the rig")
+        preset = rig_of(p)[1]
+    if preset is None:
+        p["pattern"] = p["pattern"] or "snb"
+        p["engine"] = p["engine"] or "spacetime"
+        p["optics"] = p["optics"] or "thin-lens"
+        return
+    p["pattern"] = p["pattern"] or preset.pattern
+    if p["pattern"] == preset.pattern and preset.pattern_options:
+        p["pattern_options"] = {**preset.pattern_options, **(p["pattern_options"] or {})}
+    p["engine"] = p["engine"] or preset.engine
+    p["optics"] = p["optics"] or ("sharp" if preset.optics is None else "thin-lens")

@@ -152,17 +152,13 @@ class StageStore:
         t0 = time.perf_counter()
         try:
             result = self.run(name, {}, compute)
-        except KeyboardInterrupt:
-            self.interrupted = True
-            self.missing.append({"stage": name, "what": what,
-                                 "reason": f"stage {name} interrupted (Ctrl-C)"})
-            return None
-        except Exception as exc:  # a late stage's failure must not cost the finished ones
-            if is_interrupt(exc):  # Ctrl-C inside a numba kernel
+        except (KeyboardInterrupt, Exception) as exc:
+            if is_interrupt(exc):  # Ctrl-C, in Python or inside a numba kernel
                 self.interrupted = True
                 self.missing.append({"stage": name, "what": what,
                                      "reason": f"stage {name} interrupted (Ctrl-C)"})
                 return None
+            # a late stage's failure must not cost the finished ones
             if isinstance(exc, OSError) and exc.errno in _FATAL_ERRNOS:
                 # the disk, not the stage: every later stage would fail the same way
                 self.stopped = f"stage {name} could not write: {exc.strerror or exc}"

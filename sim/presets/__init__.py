@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ["Preset", "PresetError", "PRESET_PREFIX", "is_preset", "load_preset",
-           "preset_names", "preset_path", "number_paths"]
+           "preset_names", "preset_path", "number_paths", "preset_numbers"]
 
 #: the prefix of a preset where a rig is asked for: ``--rig preset:d435-like``
 PRESET_PREFIX = "preset:"
@@ -89,20 +89,24 @@ def preset_path(spec: str) -> Path:
                       "a preset YAML file (docs/presets.md)")
 
 
-def number_paths(record: dict) -> list[str]:
-    """Every number of a preset record that needs a source: ``"section.key"`` (nested keys
-    joined with dots; one path per key, a matrix counts as one)."""
-    out = []
+def preset_numbers(record: dict) -> dict:
+    """Every number of a preset record that needs a source: ``"section.key"`` -> its value
+    as written (nested keys joined with dots; a matrix is one number here)."""
+    out = {}
     for section in ("rig", "pattern_options", "sensor", "optics"):
-        value = record.get(section)
-        stack = [(section, value)]
+        stack = [(section, record.get(section))]
         while stack:
             prefix, v = stack.pop()
             if isinstance(v, dict):
                 stack.extend((f"{prefix}.{k}", x) for k, x in v.items())
             elif prefix != section:
-                out.append(prefix)
-    return sorted(out)
+                out[prefix] = v
+    return out
+
+
+def number_paths(record: dict) -> list[str]:
+    """The sorted keys of :func:`preset_numbers`: the numbers that need a source."""
+    return sorted(preset_numbers(record))
 
 
 def _opencv_text(rig: dict) -> str:

@@ -53,13 +53,14 @@ def depth_error_table(rows: Sequence[Mapping]) -> dict:
     "model_m", "ratio"}], "worst": max |ratio - 1|, "holds"}], "failed"}."""
     ok, failed = _ok_rows(rows)
     groups: dict[tuple, list] = {}
+    params_of: dict[tuple, Mapping] = {}  # a point of each group (its rig gives f B)
     apart = ("wall_distance_m", "exposure", "rig")  # what varies along a series, its rig
-
-    def varying_beside(rig):  # the other parameters that vary between this rig's points
-        mine = [r["params"] for r in ok if _rig_name(r["params"]) == rig]
-        return [k for k in mine[0] if k not in apart
-                and len({_hashable(p[k]) for p in mine}) > 1]
-
+    by_rig: dict[str, list] = {}
+    for r in ok:
+        by_rig.setdefault(_rig_name(r["params"]), []).append(r["params"])
+    varying = {rig: [k for k in mine[0] if k not in apart  # the rest that varies per rig
+                     and len({_hashable(p[k]) for p in mine}) > 1]
+               for rig, mine in by_rig.items()}
     for r in ok:
         p = r["params"]
         z = p.get("wall_distance_m") or 1.5
@@ -67,12 +68,12 @@ def depth_error_table(rows: Sequence[Mapping]) -> dict:
         entry = {"z": float(z), "exposure": p.get("exposure"),
                  "coverage": _finite(m.get("coverage")), "bad_1": _finite(m.get("bad_1_0")),
                  "rms_within_1": _finite(m.get("rms_within_1")),
-                 "depth_rms_m": _finite(m.get("depth_rms_within_1_m")), "f_b": None}
-        entry["f_b"] = _focal_baseline(p)
+                 "depth_rms_m": _finite(m.get("depth_rms_within_1_m"))}
         rig = _rig_name(p)
         key = (rig, p.get("exposure") is None,
-               tuple((k, _hashable(p[k])) for k in varying_beside(rig)))
+               tuple((k, _hashable(p[k])) for k in varying[rig]))
         groups.setdefault(key, []).append(entry)
+        params_of.setdefault(key, p)
     split = {}
     for key, group in groups.items():  # given exposures that do not follow z^2: one series each
         ks = [e["exposure"] / e["z"] ** 2 for e in group if e["exposure"] is not None]
@@ -82,9 +83,9 @@ def depth_error_table(rows: Sequence[Mapping]) -> dict:
         else:
             split[(*key, None)] = group
     series = []
-    for (rig, _, others, _), group in split.items():
+    for (rig, fixed, others, _exposure), group in split.items():
         group.sort(key=lambda e: e["z"])
-        f_b = group[0]["f_b"]
+        f_b = _focal_baseline(params_of[(rig, fixed, others)])
         implied = [e["depth_rms_m"] * f_b / e["z"] ** 2 for e in group
                    if e["depth_rms_m"] is not None]
         sigma = sum(implied) / len(implied) if implied else None  # relative least squares
