@@ -24,7 +24,7 @@ from .costs import (
     row_cost,
     slide_col,
 )
-from .numba_policy import FASTMATH
+from .numba_policy import FASTMATH, load_aware_threads
 from .validation import check_choice, check_number, check_problem
 from .winner import subpixel_mode, subpixel_offset
 
@@ -237,9 +237,10 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
     nblocks = max(1, min(h - 2 * p.ry, 4 * numba.get_num_threads()))
-    _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir, p.kind,
-               p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
-               0 if smoothness == "potts" else 1, np.float32(lam_v), np.float32(trunc_v), sub,
-               bool(lr_check), tol, nblocks, out)
+    with load_aware_threads(follow_load=False, dynamic=True):
+        _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
+                   p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
+                   0 if smoothness == "potts" else 1, np.float32(lam_v), np.float32(trunc_v),
+                   sub, bool(lr_check), tol, nblocks, out)
     return out
 

@@ -22,6 +22,7 @@ from .costs import (
     slide_col,
     stats_rows,
 )
+from .numba_policy import load_aware_threads
 from .validation import check_number, check_problem
 from .winner import row_buffers, subpixel_mode, winners_row
 
@@ -70,9 +71,11 @@ def _run_local(pb, lr, tol, sub, uniq):
     p = prepare(pb)
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
-    _local_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir, p.kind,
-                  p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv, p.pack_mask, sub, uniq,
-                  lr, tol, _blocks(h - 2 * p.ry), out)
+    nblocks = _blocks(h - 2 * p.ry)
+    with load_aware_threads(follow_load=False, dynamic=True):
+        _local_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
+                      p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv, p.pack_mask,
+                      sub, uniq, lr, tol, nblocks, out)
     return out
 
 
@@ -251,7 +254,8 @@ def spacetime_sequence(left_seq, right_seq, max_disp, window=(5, 3, 3), *, min_d
     strip = int(np.clip(1.5e6 / (4.0 * w * p.ndisp) - 2 * p.ay, 4, 32))
     strip = max(1, min(strip, -(-(h - 2 * p.ry) // (2 * numba.get_num_threads()))))
     out = np.full((n_f, h, w), np.nan, np.float32)
-    _sequence_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.kind,
-                     COSTS[pb.cost].needs_stats, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay,
-                     pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol, strip, out)
+    with load_aware_threads(follow_load=False, dynamic=True):
+        _sequence_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.kind,
+                         COSTS[pb.cost].needs_stats, p.ndisp, p.max_disp, p.rx, p.ry, p.ax,
+                         p.ay, pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol, strip, out)
     return out

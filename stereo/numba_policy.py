@@ -14,11 +14,15 @@ engine within 1 %), and fresh and cached compiles give the same bytes
 from __future__ import annotations
 
 import hashlib
+import math
 import os
+import time
+from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["FASTMATH", "GOMP_SPINCOUNT", "apply_policy", "apply_thread_policy",
-           "apply_cache_policy", "numba_cache_dir"]
+           "apply_cache_policy", "numba_cache_dir", "process_cores", "free_cores",
+           "usable_cores", "load_aware_threads"]
 
 FASTMATH = {"nsz", "arcp", "contract", "afn"}
 
@@ -74,3 +78,111 @@ def apply_policy() -> None:
     """:func:`apply_thread_policy` and :func:`apply_cache_policy`."""
     apply_thread_policy()
     apply_cache_policy()
+
+
+# ---------------------------------------------------------------------------------------------
+# Threads that follow the cores this process actually gets
+# ---------------------------------------------------------------------------------------------
+
+def _cgroup_quota_cores() -> float:
+    """The cgroup v2 CPU quota (``cpu.max``) of this process in cores; inf without one."""
+    try:
+        with open("/proc/self/cgroup", encoding="ascii") as f:
+            rel = next((ln.strip().split(":", 2)[2] for ln in f if ln.startswith("0::")), None)
+        if rel is None:
+            return math.inf
+        with open(f"/sys/fs/cgroup{rel.rstrip('/')}/cpu.max", encoding="ascii") as f:
+            quota, period = f.read().split()
+        return math.inf if quota == "max" else max(1.0, int(quota) / int(period))
+    except (OSError, ValueError, IndexError):
+        return math.inf
+
+
+def process_cores() -> int:
+    """The cores this process may run on: its CPU affinity, capped by its cgroup's CPU quota."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    quota = _cgroup_quota_cores()
+    return max(1, cores if quota == math.inf else min(cores, math.floor(quota)))
+
+
+def _runnable_threads() -> tuple[int, int] | None:
+    """(runnable threads on the machine, runnable threads of this process) now, from Linux's
+    /proc; None where it cannot be read."""
+    try:
+        with open("/proc/stat", "rb") as f:
+            running = next(int(ln.split()[1]) for ln in f if ln.startswith(b"procs_running"))
+        own = 0
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                with open(f"/proc/self/task/{tid}/stat", "rb") as f:
+                    stat = f.read()
+            except OSError:  # the thread ended while we listed them
+                continue
+            own += stat[stat.rindex(b")") + 2:][:1] == b"R"
+        return running, own
+    except (OSError, StopIteration, ValueError):
+        return None
+
+
+def usable_cores(cores: int, machine_cpus: int, runnable: int, own_runnable: int) -> int:
+    """The cores free for this process's kernels: ``cores`` (:func:`process_cores`) less the
+    machine's cores that the runnable threads of other processes take
+    (``runnable - own_runnable``); at least 1. ``machine_cpus``: the cores those threads share
+    (``os.cpu_count()``), so that a busy 64-core host does not take a 2-core container's cores."""
+    others = max(0, runnable - own_runnable)
+    return max(1, min(cores, machine_cpus - others))
+
+
+def free_cores(confirm: int = 2, wait_s: float = 0.001) -> int:
+    """:func:`usable_cores` now: a core counts as taken only if it is taken in the first look
+    and in ``confirm`` more, ``wait_s`` apart (a kernel worker that runs for microseconds
+    does not take a core; a process that spins does). About 40 us on a quiet machine, 2 ms
+    on a busy one; :func:`process_cores` where /proc cannot be read."""
+    cores = process_cores()
+    machine = os.cpu_count() or cores
+    best = 0
+    for look in range(1 + confirm):
+        if look:
+            time.sleep(wait_s)
+        counts = _runnable_threads()
+        if counts is None:
+            return cores
+        # the calling thread is running and is one of ours; a numba worker still spinning
+        # after the last parallel loop (GOMP_SPINCOUNT) is ours too
+        best = max(best, usable_cores(cores, machine, *counts))
+        if best >= cores:
+            break
+    return best
+
+
+@contextmanager
+def load_aware_threads(*, follow_load: bool, dynamic: bool):
+    """Run the numba kernels called inside so that other processes' load costs them least.
+
+    ``follow_load``: on at most :func:`free_cores` of the calling thread's numba threads (for
+    kernels whose threads meet often, SGM's three times a row: a thread that waits for one
+    descheduled by another process loses its time slice). ``dynamic``: hand out a prange
+    loop's iterations one at a time (``numba.set_parallel_chunksize(1)``), so that a thread on
+    a core another process shares does less of the work (for kernels of independent blocks,
+    where keeping that thread still pays: DP beside a busy core 165 ms on two threads, 215 ms
+    on one). Yields the threads used. The caller lays its work out by the thread count it
+    read before (``numba.get_num_threads()``), so the bytes of a result never depend on the
+    load.
+    """
+    import numba
+
+    asked = numba.get_num_threads()
+    use = min(asked, free_cores()) if follow_load else asked
+    if use != asked:
+        numba.set_num_threads(use)
+    old_chunk = numba.set_parallel_chunksize(1) if dynamic else None
+    try:
+        yield use
+    finally:
+        if old_chunk is not None:
+            numba.set_parallel_chunksize(old_chunk)
+        if use != asked:
+            numba.set_num_threads(asked)

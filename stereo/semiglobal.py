@@ -35,7 +35,7 @@ from .costs import (
     slide_col,
     worst_window_cost,
 )
-from .numba_policy import FASTMATH
+from .numba_policy import FASTMATH, load_aware_threads
 from .validation import check_number, check_problem
 from .winner import both_winners, finish_row, subpixel_mode
 
@@ -355,9 +355,12 @@ def sgm(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad", paths=8
     # sums of the top-down paths, kept for the bottom-up pass (4 and 8 paths only)
     vol = _workspace((h, w, p.ndisp)) if up_mask else np.empty((h, 1, 1), np.float32)
     out = np.full((h, w), np.nan, np.float32)
-    _sgm_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir, p.kind,
-                p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv, np.float32(p1),
-                np.float32(p2), down_mask, up_mask, _pack_mask(pb, p1, p2, paths),
-                subpixel_mode(subpixel, cost, engine),
-                -1.0 if uniq is None else uniq, bool(lr_check), tol, vol, out)
+    # two threads meet three times a row: on the cores free now, statically split (a dynamic
+    # schedule of the two halves cost 60 %)
+    with load_aware_threads(follow_load=True, dynamic=False):
+        _sgm_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
+                    p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
+                    np.float32(p1), np.float32(p2), down_mask, up_mask,
+                    _pack_mask(pb, p1, p2, paths), subpixel_mode(subpixel, cost, engine),
+                    -1.0 if uniq is None else uniq, bool(lr_check), tol, vol, out)
     return out

@@ -432,6 +432,117 @@ def test_compare_speed_rule():
     assert verdict(record(3.0, cores=16), record(1.0)) == "not compared"
 
 
+def _timed_record(ratios: dict, *, noise: float = 0.0, rounds: int = 5, free: int = 2,
+                  case: str = "c"):
+    """A record of engines with the given ratios to opencv-sgbm (and the reference itself)."""
+    results = [{"case": case, "engine": e, "metrics": {},
+                "timing": {"ratio_min_to": {"opencv-sgbm": r}, "rounds": rounds,
+                           "ratio_noise_to": {"opencv-sgbm": noise}, "free_cores": free}}
+               for e, r in ratios.items()]
+    results.append({"case": case, "engine": "opencv-sgbm", "metrics": {},
+                    "timing": {"ratio_min_to": {"opencv-sgbm": 1.0}, "free_cores": free}})
+    return {"machine": {"cores": 2}, "references": ["opencv-bm", "opencv-sgbm"],
+            "results": results}
+
+
+def _speed(changes, engine):
+    return next(c for c in changes if c.kind == "speed" and c.engine == engine)
+
+
+def test_compare_calls_speed_only_beyond_the_measured_noise():
+    """ln(1.8) = 0.59: a change a tolerance of x1.5 calls, unless the rounds' spread makes it
+    noise (3 standard errors of the two medians: 3 x 1.2533 x sigma x sqrt(2 / 5))."""
+    base = _timed_record({"e": 1.0}, noise=0.05)
+    assert _speed(compare.compare(_timed_record({"e": 1.8}, noise=0.05), base),
+                  "e").verdict == "regression"
+    # sigma 0.3: 3 x 1.2533 x 0.3 x sqrt(0.4) = 0.713 > 0.59: noise
+    noisy = _timed_record({"e": 1.8}, noise=0.3)
+    assert _speed(compare.compare(noisy, _timed_record({"e": 1.0}, noise=0.3)),
+                  "e").verdict == "within tolerance"
+    # the bar is max(ln 1.5, 3 x error): ln 1.8 = 0.588 passes it below error 0.196
+    assert compare.speed_verdict(1.0, 1.8, 0.5, 0.195) == "regression"
+    assert compare.speed_verdict(1.0, 1.8, 0.5, 0.197) == "within tolerance"
+    assert compare.speed_verdict(1.0, 1 / 1.8, 0.5) == "improvement"
+
+
+def test_compare_takes_out_a_case_wide_shift_and_judges_it_apart():
+    """OpenCV ran 1.7x slower in the new run: every ratio falls alike and nothing is called;
+    one engine twice as slow on top of it is still caught."""
+    engines = {"a": 0.5, "b": 1.0, "c": 2.0, "d": 3.0, "e": 4.0}
+    base = _timed_record(engines, noise=0.02)
+    shifted = _timed_record({k: v / 1.7 for k, v in engines.items()}, noise=0.02)
+    changes = compare.compare(shifted, base)
+    assert all(_speed(changes, k).verdict in ("within tolerance", "unchanged")
+               for k in engines)
+    shared = _speed(changes, compare.ALL_ENGINES)
+    assert shared.new == pytest.approx(1 / 1.7) and shared.verdict == "within tolerance"
+    slowed = dict(engines, c=2 * engines["c"])
+    changes = compare.compare(_timed_record({k: v / 1.7 for k, v in slowed.items()},
+                                            noise=0.02), base)
+    assert _speed(changes, "c").verdict == "regression"
+    assert _speed(changes, "c").new == pytest.approx(4.0)  # 2x after the shift is taken out
+    assert [k for k in engines if _speed(changes, k).regression] == ["c"]
+    # every engine 3x slower: the shared row fails (x2.5 tolerance)
+    changes = compare.compare(_timed_record({k: 3 * v for k, v in engines.items()}), base)
+    assert _speed(changes, compare.ALL_ENGINES).verdict == "regression"
+
+
+def test_compare_skips_speed_when_other_cores_were_free():
+    base = _timed_record({"e": 1.0, "f": 1.0}, free=2)
+    changes = compare.compare(_timed_record({"e": 3.0, "f": 1.0}, free=1), base)
+    assert {_speed(changes, k).verdict for k in "ef"} == {"not compared"}
+    assert "2 speed numbers not" in compare.changes_text(changes)
+    # the references' speed against each other is OpenCV's: not compared at all
+    assert not [c for c in changes if c.kind == "speed" and c.engine == "opencv-sgbm"]
+
+
+def test_timing_spread_of_interleaved_rounds():
+    """ratio_noise_to: 1.4826 x MAD of ln(t_i / ref_i); a reference that slows with the
+    engine in the same rounds adds no spread."""
+    from experiments.harness.benchmarks import timing
+
+    t = timing([1.0, 2.0, 4.0], {"ref": [1.0, 2.0, 4.0], "flat": [1.0, 1.0, 1.0]}, free_cores=2)
+    assert t["ratio_noise_to"]["ref"] == 0.0
+    assert t["ratio_noise_to"]["flat"] == pytest.approx(1.4826 * math.log(2))
+    assert t["ms_mad"] == pytest.approx(1000.0) and t["rounds"] == 3 and t["free_cores"] == 2
+
+
+SLOWDOWN_SUITE = """
+name: slowdown
+description: one case at half size, timed in five rounds
+repeats: 5
+fixed: {scale: 0.5}
+grid:
+  case: [{name: wall-snb, scene: wall, pattern: snb}]
+  engine:
+    - {name: st, engine: spacetime, window: [5, 3]}
+    - {name: bm, engine: bm, window: [5, 5]}
+    - {name: cv-bm, engine: opencv-bm, window: [5, 5]}
+    - {name: sgbm, engine: opencv-sgbm, window: [5, 5]}
+"""
+
+
+def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
+    """The test hook that runs one engine's timed matching 4 times is a speed regression of
+    that engine and of no other (whether two plain runs agree is measured, not tested:
+    docs/benchmarks.md)."""
+    # another test beside this one (pytest-xdist) may take a core in one run and not in the
+    # other, which the gate rightly refuses to compare: here both runs count as quiet
+    monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
+    suite = tmp_path / "slowdown.yaml"
+    suite.write_text(SLOWDOWN_SUITE)
+    plain, slow = tmp_path / "plain.json", tmp_path / "slow.json"
+    assert main(["bench", str(suite), "--json", str(plain), "--quiet"]) == 0
+    monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=4")
+    assert main(["bench", str(suite), "--json", str(slow), "--quiet"]) == 0
+    slowed = [c for c in compare.compare(compare.load_results(slow),
+                                         compare.load_results(plain)) if c.regression]
+    assert slowed and {c.engine for c in slowed} == {"bm"}
+    monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=x")
+    assert main(["bench", str(suite), "--json", str(tmp_path / "x.json"), "--quiet"]) == 2
+    assert not (tmp_path / "x.json").exists()
+
+
 def _engines_suite(case: str = "{name: a}", engine: str = "{name: b}") -> str:
     return f"grid:\n  case: [{case}]\n  engine: [{engine}]\n"
 
@@ -470,7 +581,8 @@ def test_shipped_suites_load():
         if suite["kind"] == "engines":
             assert len(suite["points"]) == len(suite["cases"]) * len(suite["engines"])
             assert {"opencv-bm", "opencv-sgbm"} <= {e["engine"] for e in suite["engines"]}
-    assert kinds == {"small": "engines", "full": "engines", "stereo": "stereo",
+    assert kinds == {"small": "engines", "full": "engines", "real": "engines",
+                     "busy": "engines", "stereo": "stereo",
                      "render": "render", "path": "path", "sweep": "sweep",
                      "decode": "decode"}
 

@@ -210,8 +210,9 @@ def test_compare_on_a_stereo_record(records, tmp_path, capsys):
     assert main(["compare", str(path), str(path)]) == 0
     changes = compare.compare(record, record)
     speed = [c for c in changes if c.kind == "speed"]
-    # every entry against each of the record's references, but a reference against itself
-    assert len(speed) == 4 * len(record["results"]) - 4
+    # every entry but the references' against each of the 4 references, and per reference the
+    # case's shared shift
+    assert len(speed) == 4 * (len(record["results"]) - 4) + 4
     accuracy = {(c.engine, c.region, c.metric) for c in changes if c.kind == "accuracy"}
     assert ("sgm 5 paths sad 5x5", "scored", "bad_1_0") in accuracy
     worse = json.loads(path.read_text())

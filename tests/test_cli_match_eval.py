@@ -200,7 +200,10 @@ def test_match_plumbing(tmp_path, fake_engines, capsys):
     call = fake_engines[-1]
     assert call["left"].shape == (3, 12, 20) and call["max_disp"] == 6
     np.testing.assert_allclose(call["left"], left[1:4] / 255.0, atol=1e-7)
-    assert call["options"] == {"window": (5, 3, 3)}
+    # a hand-made folder (no capture.json) is foreign: the default cost is zncc, said on stderr
+    assert call["options"] == {"window": (5, 3, 3), "cost": "zncc"}
+    assert "cost zncc, the default on a dataset activestereo did not render" in \
+        capsys.readouterr().err
     assert (tmp_path / "c.ply").is_file()
     # no window: --wt frames, else every frame
     assert main(["match", str(root), "--engine", "spacetime-fake", "--pfm", str(out),

@@ -97,7 +97,9 @@ def test_a_middlebury_2014_folder_scores_like_the_folder_it_was_made_from(render
     shutil.copy(folder / "disp0GT.pfm", mb / "disp0.pfm")
     shutil.copy(folder / "calib.txt", mb / "calib.txt")
     ours = run_point({"dataset": str(folder), "engine": "bm"})
-    theirs = run_point({"dataset": str(mb), "engine": "bm"})
+    # a folder without capture.json is foreign: its default cost is zncc, ours sad
+    assert run_point({"dataset": str(mb), "engine": "bm"})["params"]["cost"] == "zncc"
+    theirs = run_point({"dataset": str(mb), "engine": "bm", "cost": "sad"})
     assert theirs["frames"] == [0]
     _same_scores(ours["metrics"]["all"], theirs["metrics"]["all"])
     (mb / "disp0.pfm").unlink()

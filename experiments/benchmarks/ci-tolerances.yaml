@@ -1,8 +1,8 @@
 # Tolerances of the CI comparison (.ci/run): the accuracy defaults of `activestereo compare`,
-# and a looser speed tolerance. On a shared 2-core VM one core is sometimes taken for a second
-# or more; numba's parallel loops (static schedule) then run at one thread's speed while
-# OpenCV's (dynamic schedule) do not, so an engine's time ratio to OpenCV SGBM can double with
-# no change in the code (measured: 1.47x -> 2.51x for sgm 5x5 on table-snb, two runs a minute
-# apart). 1.5 fails a ratio 2.5x the baseline's: a real slowdown, not a busy core.
-# The ratio to OpenCV SGBM only, as before the bench kinds (StereoBM is timed too).
-speed: {ratio: 1.5, references: [opencv-sgbm]}
+# and a speed tolerance of x1.75 on the ratio to OpenCV SGBM of the same rounds, judged after
+# each case's shared shift is taken out and beyond the measured noise (docs/benchmarks.md).
+# Measured on this 2-core machine: ten pairs of back-to-back `bench small` runs gave no speed
+# verdict at x1.75 (at x1.5 one pair in four called SGM, whose two threads meet three times a
+# row, 1.56x slower); a deliberate 2x slowdown (ACTIVESTEREO_BENCH_SLOWDOWN) of sgm-5x5 was
+# caught in 6 of 6 cases, of bm-sad-5x5 in 5 of 6.
+speed: {ratio: 0.75, references: [opencv-sgbm]}

@@ -35,7 +35,8 @@ def add_arguments(parser):
     parser.add_argument("dataset", nargs="?", metavar="DATASET",
                         help="the ground truth: a dataset folder (ours; MiddEval3 with "
                              "disp0GT.pfm; Middlebury 2014 with disp0.pfm) or a KITTI 16-bit "
-                             "disparity PNG such as disp_occ_0/000000_10.png")
+                             "disparity PNG such as disp_occ_0/000000_10.png; or "
+                             "real:motorcycle")
     parser.add_argument("estimate", nargs="*", metavar="ESTIMATE",
                         help="left-view disparity maps in px: a PFM (INF = missing), a KITTI "
                              "16-bit PNG (0 = missing), a folder (its *.pfm files; subfolders "
@@ -92,7 +93,9 @@ def jobs_from_arguments(args) -> list[Job]:
         raise CommandError(f"pass at least one estimate after the dataset {args.dataset}: "
                            f"{ESTIMATE_KINDS}")
     else:
-        groups = [(args.dataset, args.estimate, "")]
+        from experiments.harness.real_pairs import resolve_dataset
+
+        groups = [(resolve_dataset(args.dataset), args.estimate, "")]
     return make_jobs(groups)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -80,7 +81,9 @@ def add_arguments(parser):
     parser.formatter_class = argparse.RawDescriptionHelpFormatter  # keep the lists' lines
     parser.epilog = (f"engines (--engine):\n{_listing(engines)}\n\n"
                      f"costs (--cost):\n{_listing(costs)}")
-    parser.add_argument("dataset", help="dataset folder (calib.txt, im0/im1 images)")
+    parser.add_argument("dataset", help="dataset folder (calib.txt, im0/im1 images), or "
+                        "real:motorcycle (a real pair with ground truth that scikit-image "
+                        "ships)")
     parser.add_argument("--engine", required=True, metavar="NAME",
                         help=f"stereo engine: {', '.join(engines)} (listed below); "
                              "module:function, a function of your own: fn(left, right, "
@@ -101,8 +104,9 @@ def add_arguments(parser):
                         help="spatial matching window in px, e.g. 5x5 or 5x3 (default: the "
                              "engine's)")
     parser.add_argument("--cost", default=None, metavar="NAME",
-                        help=f"matching cost: {', '.join(costs)} (default: the engine's; "
-                             "listed below)")
+                        help=f"matching cost: {', '.join(costs)} (default: sad on a dataset "
+                             "activestereo rendered, zncc on any other: real cameras differ "
+                             "in exposure)")
     parser.add_argument("--no-lr-check", action="store_true",
                         help="skip the left/right consistency check")
     parser.add_argument("--wt", type=positive_int, default=None, metavar="N",
@@ -184,8 +188,6 @@ def _write_ply(args, ds, disp) -> None:
 def _warn_if_unrectified(ds) -> None:
     """A line on stderr when the dataset's capture.json describes a rig that is not rectified
     (rows of the two views do not correspond, so matching along rows is meaningless)."""
-    import sys
-
     from sim.geometry import Rig
 
     rig = ds.meta.get("rig") if isinstance(ds.meta, dict) else None
@@ -214,6 +216,10 @@ def run(args) -> int:
                          "module:function or 'cmd:COMMAND'")
     if args.cost is not None and args.cost not in costs:
         raise ValueError(f"unknown --cost {args.cost!r}; pass one of {', '.join(costs)}")
+    from experiments.harness.parameters import FIXED_COST_ENGINES, default_cost
+    from experiments.harness.real_pairs import resolve_dataset
+
+    args.dataset = resolve_dataset(args.dataset)
     input_folder(args.dataset, "dataset")
     output_file("--pfm", args.pfm, "disparity.pfm")
     png = None
@@ -277,6 +283,14 @@ def run(args) -> int:
         options["window"] = (*window, args.wt) if spacetime and args.wt else tuple(window)
     if args.cost is not None:
         options["cost"] = args.cost
+    elif engine_name in engines and "cost" in engines[engine_name].options and \
+            engine_name not in FIXED_COST_ENGINES:
+
+        options["cost"] = default_cost(args.dataset)
+        if options["cost"] != "sad":
+            print(f"activestereo match: note: cost {options['cost']}, the default on a dataset "
+                  "activestereo did not render (real cameras differ in exposure); pass --cost "
+                  "sad for the paper's protocol", file=sys.stderr)
     if args.no_lr_check:
         options["lr_check"] = False
     if args.min_disp is not None:

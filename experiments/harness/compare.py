@@ -6,8 +6,18 @@ as a fraction, an error in px), where both records have them (by default every r
 baseline's entry); speed as the ratio of an entry's minimum time to a reference's in the same
 run (``timing.ratio_min_to``; ``statistic: median`` for ``ratio_to``; the references: the
 tolerances' ``speed.references``, by default the baseline record's own ``references``),
-against a looser relative tolerance, and only when both runs come from machines with the
-same number of cores (other machines: shown, never a failure). A (case, engine) of the
+against a looser relative tolerance and beyond the measured noise: a speed change is called
+only where ln(new / baseline ratio) exceeds both ln(1 + tolerance) and :data:`NOISE_SIGMAS`
+times the standard error of the two ratios (each from its record's ``ratio_noise_to``, the
+spread of the ratio over the rounds timed together), once the case's shared shift is taken
+out: OpenCV's own time varies by up to 1.7x from one process to the next on a quiet machine,
+which moves every engine's ratio in that case alike, so each new ratio is divided by the
+median change of its case (:func:`common_shifts`, shown as the case's "(all engines)" row and
+judged against the looser ``common_ratio``). The references' speed against each other is
+OpenCV's and is not compared. Speed is compared only when both runs
+come from machines with the same number of cores and had the same cores free while they ran
+(``timing.free_cores``: a run beside a busy process is another machine); otherwise it is
+shown as not compared, never a failure. A (case, engine) of the
 baseline missing from the new run is a regression. Records of format 1 (the engines kind
 before the other kinds) are read as engines records.
 """
@@ -15,6 +25,7 @@ before the other kinds) are read as engines records.
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +33,8 @@ from pathlib import Path
 from experiments.evaluation.registry import METRICS, default_tolerances
 from experiments.evaluation.registry import metric as metric_info
 
-__all__ = ["DEFAULT_TOLERANCES", "Change", "load_results", "load_tolerances", "compare",
-           "changes_markdown", "changes_text"]
+__all__ = ["DEFAULT_TOLERANCES", "NOISE_SIGMAS", "Change", "speed_verdict", "load_results",
+           "load_tolerances", "compare", "changes_markdown", "changes_text"]
 
 DEFAULT_TOLERANCES = {
     # absolute, in each metric's unit (experiments.evaluation.registry): fractions (0.005 =
@@ -34,14 +45,28 @@ DEFAULT_TOLERANCES = {
     # relative: the new ratio to the reference may be up to this fraction larger
     # the ratio of the minimum times: a busy machine slows single runs, rarely all of them;
     # references None: the baseline record's own (its "references")
-    "speed": {"ratio": 0.5, "references": None, "statistic": "min"},
+    # common_ratio: the tolerance of the shift that every engine's ratio shares (see
+    # common_shifts): a reference that ran slower in one process, or all engines slower
+    "speed": {"ratio": 0.5, "references": None, "statistic": "min", "common_ratio": 1.5},
 }
+#: the case and engine of the speed rows that say how every engine's ratio moved together
+ALL_ENGINES = "(all engines)"
+#: the fewest comparable entries from which a shared shift is taken out
+MIN_SHIFT_ENTRIES = 4
+
+
+#: a speed change must exceed this many standard errors of the measured ratios
+NOISE_SIGMAS = 3.0
+# the standard error of a median is about sqrt(pi / 2) that of a mean
+_MEDIAN_SE = math.sqrt(math.pi / 2)
 
 
 @dataclass(frozen=True)
 class Change:
     """One compared number: ``kind`` "accuracy" or "speed"; ``verdict`` "regression",
-    "improvement", "within tolerance", "unchanged", "missing", "new" or "not compared"."""
+    "improvement", "within tolerance", "unchanged", "missing", "new" or "not compared". A
+    speed number's ``new`` is the new run's ratio after its case's shared shift (the case's
+    "(all engines)" row), the number the verdict judged."""
 
     case: str
     engine: str
@@ -117,10 +142,10 @@ def load_tolerances(path: str | Path | None) -> dict:
             what = "a mapping" if kind is Mapping else "a list of region names"
             raise ValueError(f"{path}: {key}: expected {what}, got {data[key]!r}")
     speed = data.get("speed") or {}
-    unknown = set(speed) - {"ratio", "references", "statistic"}
+    unknown = set(speed) - {"ratio", "references", "statistic", "common_ratio"}
     if unknown:
         raise ValueError(f"{path}: speed: unknown key {sorted(unknown)[0]!r}; a speed tolerance "
-                         "has ratio, references and statistic")
+                         "has ratio, common_ratio, references and statistic")
     refs = speed.get("references")
     if refs is not None and (not isinstance(refs, list) or not refs
                              or not all(isinstance(r, str) for r in refs)):
@@ -139,12 +164,14 @@ def load_tolerances(path: str | Path | None) -> dict:
             raise ValueError(f"{path}: accuracy.{metric}: expected a finite number >= 0, got "
                              f"{value!r}")
         tol["accuracy"][metric] = float(value)
-    if "ratio" in speed:
-        v = speed["ratio"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                math.isfinite(v) and v >= 0):
-            raise ValueError(f"{path}: speed.ratio: expected a finite number >= 0, got {v!r}")
-        tol["speed"]["ratio"] = float(v)
+    for name in ("ratio", "common_ratio"):
+        if name in speed:
+            v = speed[name]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and v >= 0):
+                raise ValueError(f"{path}: speed.{name}: expected a finite number >= 0, got "
+                                 f"{v!r}")
+            tol["speed"][name] = float(v)
     if "statistic" in speed:
         if speed["statistic"] not in ("min", "median"):
             raise ValueError(f"{path}: speed.statistic: expected min or median, got "
@@ -200,7 +227,14 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
     new_by = {(r["case"], r["engine"]): r for r in new["results"]}
     base_keys = {(r["case"], r["engine"]) for r in base["results"]}
     same_machine = (new.get("machine", {}).get("cores") == base.get("machine", {}).get("cores"))
-    changes = []
+    field = "ratio_min_to" if tol["speed"].get("statistic", "min") == "min" else "ratio_to"
+    changes: list = []
+    speed = []  # the speed numbers, judged once the shift of each reference is known
+    timed_references = set(references) | set(base.get("references") or ())
+
+    def engine_of(entry):
+        return entry.get("params", {}).get("engine", entry["engine"])
+
     for b in base["results"]:
         key = (b["case"], b["engine"])
         n = new_by.get(key)
@@ -220,28 +254,80 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
                 if metric in b_metrics[region]:
                     changes.append(_accuracy(*key, region, metric, b_metrics[region][metric],
                                              n_metrics[region].get(metric), t))
-        field = "ratio_min_to" if tol["speed"].get("statistic", "min") == "min" else "ratio_to"
         for ref in references:
             br = b.get("timing", {}).get(field, {}).get(ref)
             nr = n.get("timing", {}).get(field, {}).get(ref)
-            if br is None or nr is None or b.get("params", {}).get("engine", b["engine"]) == ref:
-                continue
-            limit = tol["speed"]["ratio"]
-            if not same_machine:
-                verdict = "not compared"
-            elif nr > br * (1 + limit):
-                verdict = "regression"
-            elif nr < br / (1 + limit):
-                verdict = "improvement"
-            else:
-                verdict = "within tolerance" if nr != br else "unchanged"
-            stat = "min time" if field == "ratio_min_to" else "time"
-            changes.append(Change(*key, "-", f"{stat} / {ref}", br, nr, limit, "speed",
-                                  verdict))
+            if br is None or nr is None or engine_of(b) in timed_references:
+                continue  # a reference's speed against another is OpenCV's, not ours
+            comparable = same_machine and _same_free_cores(b, n) and br > 0 and nr > 0
+            speed.append((len(changes), key, ref, br, nr, comparable,
+                          math.hypot(_ratio_error(b, ref), _ratio_error(n, ref))))
+            changes.append(None)  # filled in below, once every shift is known
+    limit = tol["speed"]["ratio"]
+    stat = "min time" if field == "ratio_min_to" else "time"
+    shifts = common_shifts(speed)
+    for i, key, ref, br, nr, comparable, error in speed:
+        shift = shifts.get((key[0], ref), 1.0) if comparable else 1.0
+        verdict = speed_verdict(br, nr * shift, limit, error) if comparable else "not compared"
+        changes[i] = Change(*key, "-", f"{stat} / {ref}", br, nr * shift, limit, "speed",
+                            verdict)
+    common = tol["speed"]["common_ratio"]
+    for (case, ref), shift in shifts.items():
+        changes.append(Change(case, ALL_ENGINES, "-", f"{stat} / {ref}", 1.0, 1.0 / shift,
+                              common, "speed", speed_verdict(1.0, 1.0 / shift, common)))
     for key in new_by:
         if key not in base_keys:
             changes.append(Change(*key, "-", "-", None, None, None, "accuracy", "new"))
     return changes
+
+
+def common_shifts(speed) -> dict[tuple[str, str], float]:
+    """Per (case, reference), the factor that takes the median of the comparable entries'
+    ratio changes back to 1 (new ratio x factor ~ base ratio), where at least
+    :data:`MIN_SHIFT_ENTRIES` entries are comparable: a reference that ran slower or faster
+    in this run of a case moves every ratio of the case alike, one engine that changed moves
+    only its own. ``speed``: (index, key, ref, base ratio, new ratio, comparable, error)."""
+    logs: dict[tuple[str, str], list[float]] = {}
+    for _, key, ref, br, nr, comparable, _ in speed:
+        if comparable:
+            logs.setdefault((key[0], ref), []).append(math.log(nr / br))
+    return {k: math.exp(-statistics.median(v)) for k, v in logs.items()
+            if len(v) >= MIN_SHIFT_ENTRIES}
+
+
+def speed_verdict(base: float, new: float, tolerance: float, error: float = 0.0) -> str:
+    """"regression", "improvement", "within tolerance" or "unchanged" for a time ratio that
+    went from ``base`` to ``new``: called only where |ln(new / base)| exceeds ln(1 +
+    ``tolerance``) and :data:`NOISE_SIGMAS` times ``error``, the standard error of that
+    log change."""
+    if new == base:
+        return "unchanged"
+    change = math.log(new / base)
+    noise = NOISE_SIGMAS * error
+    bar = max(math.log1p(tolerance), noise)
+    if change > bar:
+        return "regression"
+    if change < -bar:
+        return "improvement"
+    return "within tolerance"
+
+
+def _ratio_error(entry: Mapping, ref: str) -> float:
+    """The standard error of ln(the entry's median time ratio to ``ref``): its per-round
+    spread (``timing.ratio_noise_to``) over the square root of its rounds; 0 for a record
+    without one."""
+    t = entry.get("timing", {})
+    sigma = (t.get("ratio_noise_to") or {}).get(ref)
+    rounds = t.get("rounds") or len(t.get("ms_all") or ())
+    if sigma is None or not rounds:
+        return 0.0
+    return _MEDIAN_SE * float(sigma) / math.sqrt(rounds)
+
+
+def _same_free_cores(base: Mapping, new: Mapping) -> bool:
+    """Both runs had as many cores free for the engines (or either did not measure it)."""
+    b, n = (e.get("timing", {}).get("free_cores") for e in (base, new))
+    return b is None or n is None or b == n
 
 
 def _fmt(change: Change, value: float | None) -> str:
@@ -299,8 +385,11 @@ def changes_text(changes: list[Change], *, everything: bool = False) -> str:
     lines = ["  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
              for row in (header, *rows)] if rows else []
     bad = sum(c.regression for c in changes)
+    skipped = sum(c.kind == "speed" and c.verdict == "not compared" for c in changes)
     lines.append(f"{bad} regression(s), {sum(c.verdict == 'improvement' for c in changes)} "
                  f"improvement(s), {len(changes)} numbers compared"
+                 + (f" ({skipped} speed numbers not: another machine, or other cores free)"
+                    if skipped else "")
                  + ("" if everything else f", {len(shown)} shown (accuracy that changed, "
                                           "speed beyond its tolerance)"))
     return "\n".join(lines) + "\n"

@@ -374,9 +374,10 @@ def _check_pattern_options(p: dict) -> None:
 def _check_dataset(p: dict, given: Mapping) -> None:
     """A dataset point: an existing dataset folder, and no render parameter given (they are
     set to None: the folder's frames were rendered already)."""
+    from experiments.harness.real_pairs import resolve_dataset
     from sim.dataset.foreign import is_dataset_folder
 
-    path = p["dataset"]
+    path = p["dataset"] = resolve_dataset(p["dataset"])
     if not os.path.isdir(path) or not is_dataset_folder(Path(path)):
         raise ValueError(f"dataset: no dataset folder {path!r}; pass a folder with calib.txt "
                          "and im0/im1 images (activestereo render writes one)")
@@ -387,17 +388,37 @@ def _check_dataset(p: dict, given: Mapping) -> None:
         p[name] = None
 
 
+#: the default cost of a dataset that activestereo did not render (real cameras: the two views
+#: differ in exposure and response, which SAD pays for and zncc does not; docs/engines.md)
+FOREIGN_DATASET_COST = "zncc"
+
+
+def default_cost(dataset: str | os.PathLike | None) -> str:
+    """The cost a point or ``match`` uses when none is given: ``sad`` (the paper's protocol)
+    for a render of ours (``capture.json`` there, or no dataset: a rendered point), else
+    :data:`FOREIGN_DATASET_COST`."""
+    from sim.dataset.names import CAPTURE_JSON
+
+    if dataset is None or (Path(dataset) / CAPTURE_JSON).is_file():
+        return "sad"
+    return FOREIGN_DATASET_COST
+
+
 #: the point defaults of engines that fix their cost and window (the depth camera's chain)
 ENGINE_POINT_DEFAULTS = {"depth-camera": {"cost": "census", "window": [7, 7]}}
+#: the built-in engines whose cost is not ours to choose (OpenCV's is fixed, the depth camera's
+#: chain is census)
+FIXED_COST_ENGINES = ("opencv-bm", "opencv-sgbm", "depth-camera")
 
 
 def _check_matching(p: dict) -> None:
     """The checks of a point's matching parameters (ValueError naming the key)."""
-    from stereo import COSTS
+    from stereo import COSTS, ENGINES
 
     own = ENGINE_POINT_DEFAULTS.get(p["engine"], {})
     if p["cost"] is None:
-        p["cost"] = own.get("cost", "sad")
+        free = p["engine"] in ENGINES and p["engine"] not in FIXED_COST_ENGINES
+        p["cost"] = own.get("cost", default_cost(p.get("dataset")) if free else "sad")
     elif "cost" in own and p["cost"] != own["cost"]:
         raise ValueError(f"cost: engine {p['engine']}'s chain fixes cost {own['cost']}; leave "
                          "cost out, or use engine sgm")

@@ -20,12 +20,16 @@ from __future__ import annotations
 import importlib
 import math
 import statistics
+import subprocess
+import sys
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 __all__ = ["KINDS", "kind_module", "refuse_points", "Results", "Setting", "check_settings",
-           "timing", "case_name", "checked_cases", "fmt", "integer", "number", "boolean", "names",
-           "integers", "numbers_by_name"]
+           "timing", "log_ratio_spread", "case_name", "checked_cases", "fmt", "integer",
+           "number", "boolean", "names", "integers", "numbers_by_name", "beside_busy_processes"]
 
 KINDS = ("engines", "stereo", "render", "path", "sweep", "decode")
 
@@ -161,18 +165,55 @@ def check_settings(source: str, kind: str, given: Mapping, spec: Mapping[str, Se
 # --------------------------------------------------------------------------------------------
 
 def timing(seconds: Sequence[float], references: Mapping[str, Sequence[float]], *,
-           hypotheses: float | None = None) -> dict:
-    """The ``timing`` of a result: ``ms_median``, ``ms_min``, ``ms_all`` (the runs
-    ``seconds``, in ms), ``hypotheses_per_s`` (``hypotheses`` / median, when given) and
-    ``ratio_to`` / ``ratio_min_to`` (this median / minimum over each reference's: the
-    ``references`` map a reference name to its runs in seconds)."""
+           hypotheses: float | None = None, free_cores: int | None = None) -> dict:
+    """The ``timing`` of a result: ``ms_median``, ``ms_min``, ``ms_mad`` (median absolute
+    deviation), ``ms_all`` (the runs ``seconds``, in ms), ``rounds``, ``hypotheses_per_s``
+    (``hypotheses`` / median, when given), ``ratio_to`` / ``ratio_min_to`` (this median /
+    minimum over each reference's: the ``references`` map a reference name to its runs in
+    seconds) and ``ratio_noise_to``: the spread of the ratio over rounds timed together (1.4826
+    x the MAD of ln(run / the reference's run of the same round), a robust sigma; only for a
+    reference timed in as many rounds). ``free_cores``: the fewest cores free for the engines
+    while they ran (:func:`stereo.numba_policy.free_cores`), when measured."""
     med, low = statistics.median(seconds), min(seconds)
-    out = {"ms_median": 1e3 * med, "ms_min": 1e3 * low, "ms_all": [1e3 * t for t in seconds]}
+    out = {"ms_median": 1e3 * med, "ms_min": 1e3 * low,
+           "ms_mad": 1e3 * statistics.median(abs(t - med) for t in seconds),
+           "ms_all": [1e3 * t for t in seconds], "rounds": len(seconds)}
     if hypotheses is not None:
         out["hypotheses_per_s"] = hypotheses / med
     out["ratio_to"] = {r: med / statistics.median(v) for r, v in references.items()}
     out["ratio_min_to"] = {r: low / min(v) for r, v in references.items()}
+    out["ratio_noise_to"] = {r: log_ratio_spread(seconds, v) for r, v in references.items()
+                             if len(v) == len(seconds)}
+    if free_cores is not None:
+        out["free_cores"] = int(free_cores)
     return out
+
+
+def log_ratio_spread(seconds: Sequence[float], reference: Sequence[float]) -> float:
+    """1.4826 x the median absolute deviation of ln(seconds[i] / reference[i]) over the
+    rounds i: the robust sigma of one round's log time ratio (0 for one round)."""
+    logs = [math.log(t / r) for t, r in zip(seconds, reference, strict=True) if t > 0 and r > 0]
+    if len(logs) < 2:
+        return 0.0
+    mid = statistics.median(logs)
+    return 1.4826 * statistics.median(abs(v - mid) for v in logs)
+
+
+@contextmanager
+def beside_busy_processes(n: int):
+    """Run the block beside ``n`` processes that spin (a busy machine); they are killed when it
+    ends, however it ends."""
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                                 stdin=subprocess.DEVNULL) for _ in range(n)]
+    try:
+        if spinners:
+            time.sleep(0.3)  # started and scheduled
+        yield
+    finally:
+        for p in spinners:
+            p.kill()
+        for p in spinners:
+            p.wait()
 
 
 def case_name(labels: Mapping, raw: Mapping, varying: Sequence[str], default: str) -> str:

@@ -9,21 +9,39 @@ frame 0 of a capture of one frame (wt 1), even when its case sets ``wt``; engine
 render alike share one capture (through the render cache). Times exclude the first call
 (numba compile or cache load), which runs on the top rows of the images. The engines
 ``opencv-bm`` and ``opencv-sgbm`` must be engines of the suite.
+
+Settings: ``busy`` (processes that spin beside the timed rounds, as on a shared machine) and
+``one_thread`` (each of our engines is also timed on one numba thread in the same rounds: its
+``ratio_to["one-thread"]``; OpenCV's threads are its own). A case may be a ``dataset`` (a
+folder, or ``real:motorcycle``) instead of a render. Each timing records the fewest cores free
+while it ran (``free_cores``), which :mod:`experiments.harness.compare` checks before it
+compares speed.
+The test hook ``ACTIVESTEREO_BENCH_SLOWDOWN=NAME=K`` runs engine NAME's timed matching K
+times (a real K-fold slowdown, for testing the gate).
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 from experiments.evaluation import regions
 from experiments.harness import parameters
 from experiments.harness import point as runner
-from experiments.harness.benchmarks import Results, fmt
+from experiments.harness.benchmarks import Results, Setting, beside_busy_processes, boolean, fmt
+from experiments.harness.benchmarks import integer as integer_setting
 from experiments.harness.plan import check_names, expand_labelled
 from experiments.harness.pointfile import Bundle, SweepConfigError
 
 DEFAULT_REPEATS = 5
-SETTINGS: dict = {}
+SETTINGS = {
+    "busy": Setting(0, integer_setting(0), "processes that spin beside the timed rounds (a "
+                    "machine that other jobs share)"),
+    "one_thread": Setting(False, boolean, "also time every engine on one numba thread in the "
+                          "same rounds (ratio_to one-thread)"),
+}
+ONE_THREAD = "one-thread"
+SLOWDOWN_ENV = "ACTIVESTEREO_BENCH_SLOWDOWN"
 #: engine names timed as the speed reference
 REFERENCES = ("opencv-bm", "opencv-sgbm")
 TIMING_DEFINITION = ("ms per disparity map: the median / min over the repeats of one engine's "
@@ -73,6 +91,7 @@ def prepare(config, suite: dict) -> dict:
         except ValueError as exc:
             raise SweepConfigError(f"{src}: case {case!r}, engine {engine!r}: "
                                    f"{' '.join(str(exc).split())}") from None
+    slowdown()  # a malformed test hook is refused before any work
     for ref in REFERENCES:
         if not any(p["engine"] == ref for p in points.values()):
             raise SweepConfigError(f"{src}: grid: engine: no {ref} entry; add {{name: {ref}, "
@@ -87,8 +106,22 @@ def references(suite) -> list[str]:
 
 
 def describe(suite) -> str:
+    s = suite["settings"]
     return (f"{len(suite['cases'])} cases x {len(suite['engines'])} engines, "
-            f"{suite['repeats']} timed runs each")
+            f"{suite['repeats']} timed runs each"
+            + (f", beside {s['busy']} busy process(es)" if s["busy"] else "")
+            + (", and on one thread" if s["one_thread"] else ""))
+
+
+def slowdown() -> tuple[str | None, int]:
+    """The test hook :data:`SLOWDOWN_ENV` (``NAME=K``): (engine name, K), or (None, 1)."""
+    raw = os.environ.get(SLOWDOWN_ENV, "").strip()
+    if not raw:
+        return None, 1
+    name, sep, k = raw.rpartition("=")
+    if not sep or not name or not k.isdigit() or int(k) < 1:
+        raise ValueError(f"{SLOWDOWN_ENV}={raw!r}: pass ENGINE_NAME=K (K a whole number >= 1)")
+    return name, int(k)
 
 
 def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
@@ -96,6 +129,7 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
     with min / median / all runs, hypotheses per second and the ratios of the median and of
     the minimum time to each OpenCV reference's on the same case, and the scored frames."""
     from experiments.harness.benchmarks import timing as timing_of
+    from stereo.numba_policy import free_cores
 
     results = []
     engines = [e["name"] for e in suite["engines"]]
@@ -103,57 +137,104 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
         points = {e: suite["points"][case["name"], e] for e in engines}
         captures, render_s = {}, 0.0  # engines whose points render alike share one capture
         for e in engines:
-            key = runner.render_key(points[e])
+            key = _source_key(points[e])
             if key not in captures:
                 t0 = time.perf_counter()
-                captures[key] = runner.render_point(points[e], cache=cache)[2]
+                captures[key] = _source(points[e], cache)
                 render_s += time.perf_counter() - t0
-        capture_of = {e: captures[runner.render_key(points[e])] for e in engines}
+        capture_of = {e: captures[_source_key(points[e])] for e in engines}
         if progress:
             shape = next(iter(captures.values())).shape
-            log(f"[bench] case {ci + 1}/{len(suite['cases'])} {case['name']}: rendered "
+            done = "loaded" if points[engines[0]]["dataset"] else "rendered"
+            log(f"[bench] case {ci + 1}/{len(suite['cases'])} {case['name']}: {done} "
                 f"{len(captures)} capture(s) {shape[1]}x{shape[0]} in {render_s:.1f} s")
         maps, times = {}, {e: [] for e in engines}
+        single, free = {e: [] for e in engines}, {e: [] for e in engines}
         for e in engines:  # the first call compiles (numba) or loads caches: not timed
             cap = capture_of[e]
             runner.match_point(points[e], cap, rows=min(cap.shape[0], runner.WARM_UP_ROWS))
-        for _ in range(suite["repeats"]):  # rounds interleave the engines
-            for e in engines:
-                t = time.perf_counter()
-                maps[e] = runner.match_point(points[e], capture_of[e])
-                times[e].append((time.perf_counter() - t) / len(maps[e]))
+        slow_name, slow_k = slowdown()
+        with beside_busy_processes(suite["settings"]["busy"]):
+            for _ in range(suite["repeats"]):  # rounds interleave the engines
+                for e in engines:
+                    free[e].append(free_cores())
+                    t = time.perf_counter()
+                    for _ in range(slow_k if e == slow_name else 1):
+                        maps[e] = runner.match_point(points[e], capture_of[e])
+                    times[e].append((time.perf_counter() - t) / len(maps[e]))
+                    if suite["settings"]["one_thread"] and points[e]["engine"] not in REFERENCES:
+                        single[e].append(_one_thread_time(points[e], capture_of[e]))
         # each reference engine's first entry (the suite may name it as it likes)
         ref_entry = {r: next(e for e in engines if points[e]["engine"] == r) for r in REFERENCES}
         for e in engines:
             p, capture = points[e], capture_of[e]
             h, w = capture.shape
-            n_disp = p["max_disp"] or capture.rig.ndisp
-            timing = timing_of(times[e], {r: times[ref_entry[r]] for r in REFERENCES},
-                               hypotheses=w * h * n_disp * p["wt"])
+            n_disp = p["max_disp"] or (capture.ndisp if p["dataset"] else capture.rig.ndisp)
+            refs = {r: times[ref_entry[r]] for r in REFERENCES}
+            if single[e]:
+                refs[ONE_THREAD] = single[e]
+            timing = timing_of(times[e], refs, hypotheses=w * h * n_disp * p["wt"],
+                               free_cores=min(free[e]))
             results.append({"case": case["name"], "engine": e, "params": p, "timing": timing,
-                            "metrics": regions.score_maps(capture, maps[e], p["wt"]),
-                            "frames": sorted(maps[e])})
+                            "metrics": _scores(p, capture, maps[e]), "frames": sorted(maps[e])})
             if progress:
-                nonocc = results[-1]["metrics"]["nonocc"]
+                scored = results[-1]["metrics"]
+                nonocc = scored.get("nonocc") or scored["all"]
                 log(f"[bench]   {e}: correct {100 * nonocc['correct']:.1f} %, bad-1 "
                     f"{100 * nonocc['bad_1_0']:.1f} %, coverage {100 * nonocc['coverage']:.1f} "
                     f"%, {timing['ms_median']:.1f} ms")
     return Results(results)
 
 
+def _source_key(point) -> str:
+    return f"dataset:{point['dataset']}" if point["dataset"] else runner.render_key(point)
+
+
+def _source(point, cache):
+    """What a point matches: its render's Capture, or a dataset point's loaded Dataset."""
+    if point["dataset"]:
+        return runner.load_point_dataset(point)
+    return runner.render_point(point, cache=cache)[2]
+
+
+def _scores(point, source, maps) -> dict:
+    if point["dataset"]:
+        return regions.score_dataset_maps(source, maps, point["wt"], point["depth_bands"])
+    return regions.score_maps(source, maps, point["wt"])
+
+
+def _one_thread_time(point, capture) -> float:
+    """Seconds per map of one matching of ``capture`` on one numba thread."""
+    import numba
+
+    asked = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        t = time.perf_counter()
+        maps = runner.match_point(point, capture)
+        return (time.perf_counter() - t) / len(maps)
+    finally:
+        numba.set_num_threads(asked)
+
+
 def summary(record) -> list[str]:
-    """One row per (case, engine): nonocc accuracy, ms per map and the ratio to SGBM."""
-    lines = ["| case | engine | correct % | bad-1 % | coverage % | rms px | ms/map | x SGBM |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    """One row per (case, engine): accuracy (nonocc, else all), ms per map, the ratio to SGBM
+    and, for a suite timed on one thread too, to the same engine on one thread."""
+    one = any(ONE_THREAD in r["timing"].get("ratio_to", {}) for r in record["results"])
+    lines = ["| case | engine | correct % | bad-1 % | coverage % | rms px | ms/map | x SGBM |"
+             + (" x 1 thread |" if one else ""),
+             "|---|---|---:|---:|---:|---:|---:|---:|" + ("---:|" if one else "")]
     for r in record["results"]:
-        m, t = r.get("metrics", {}).get("nonocc", {}), r["timing"]
+        metrics, t = r.get("metrics", {}), r["timing"]
+        m = metrics.get("nonocc") or metrics.get("all") or {}
 
         def pct(key, m=m):
             v = m.get(key)
             return fmt(None if v is None else 100 * v)
 
-        sgbm = t.get("ratio_to", {}).get("opencv-sgbm")
+        ratios = t.get("ratio_to", {})
         lines.append(f"| {r['case']} | {r['engine']} | {pct('correct')} | {pct('bad_1_0')} | "
                      f"{pct('coverage')} | {fmt(m.get('rms'), '.3f')} | "
-                     f"{fmt(t.get('ms_median'))} | {fmt(sgbm)} |")
+                     f"{fmt(t.get('ms_median'))} | {fmt(ratios.get('opencv-sgbm'))} |"
+                     + (f" {fmt(ratios.get(ONE_THREAD))} |" if one else ""))
     return lines

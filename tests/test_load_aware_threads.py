@@ -1,0 +1,110 @@
+"""The engines' thread count follows the cores this process gets (stereo.numba_policy): the
+arithmetic of free cores, what /proc says beside a busy process, and results whose bytes do
+not depend on how many threads ran them."""
+
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+
+import numba
+import numpy as np
+import pytest
+from test_stereo_optim import noisy_flat_pair
+
+from stereo import block_match, numba_policy, scanline_dp, sgm, spacetime_sequence
+
+
+@pytest.mark.parametrize(("cores", "machine", "runnable", "own", "free"), [
+    (2, 2, 1, 1, 2),   # only the caller runs: both cores free
+    (2, 2, 2, 1, 1),   # one busy process on a 2-core machine
+    (2, 2, 5, 1, 1),   # four of them: never fewer than one
+    (2, 64, 30, 1, 2),  # a busy 64-core host leaves a 2-core container its cores
+    (16, 16, 4, 2, 14),  # two of our threads run (one spinning worker): three others
+    (4, 8, 1, 3, 4),   # more of ours running than the machine counts (a race): no others
+])
+def test_usable_cores_subtracts_only_other_processes(cores, machine, runnable, own, free):
+    assert numba_policy.usable_cores(cores, machine, runnable, own) == free
+
+
+def test_process_cores_is_the_affinity_set():
+    import os
+
+    assert 1 <= numba_policy.process_cores() <= len(os.sched_getaffinity(0))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads Linux's /proc")
+def test_a_busy_process_is_seen_as_a_runnable_other():
+    """/proc counts a spinning child as runnable and not as one of ours; free_cores drops by
+    one where the machine has no spare core for it."""
+    counts = numba_policy._runnable_threads()
+    assert counts is not None and counts[1] >= 1 and counts[0] >= counts[1]
+    child = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.3)
+        others = []
+        for _ in range(20):
+            running, own = numba_policy._runnable_threads()
+            others.append(running - own)
+            time.sleep(0.01)
+        assert max(others) >= 1  # the child, running on its core
+        if numba_policy.process_cores() == 2 == __import__("os").cpu_count():
+            assert min(numba_policy.free_cores() for _ in range(5)) == 1
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_load_aware_threads_restores_the_callers_settings():
+    asked = numba.get_num_threads()
+    with numba_policy.load_aware_threads(follow_load=True, dynamic=True) as used:
+        assert 1 <= used <= asked
+        assert numba.get_num_threads() == used
+    assert numba.get_num_threads() == asked
+    # the chunk size is back to numba's default (0: static schedule)
+    assert numba.set_parallel_chunksize(0) == 0
+
+
+def _inputs():
+    left, right, _ = noisy_flat_pair(3, h=40, w=72)
+    rng = np.random.default_rng(0)
+    left = np.clip(left + rng.normal(0, 1e-3, left.shape), 0, 1).astype(np.float32)
+    return left, right
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads")
+@pytest.mark.parametrize("paths, cost", [(5, "zncc"), (8, "sad"), (4, "census")])
+def test_sgm_gives_the_same_bytes_on_the_cores_it_gets(paths, cost, monkeypatch):
+    """SGM follows the load: one thread on a busy machine, two on a quiet one, the same bytes
+    (non-8-bit zncc sums are where a layout that followed the load would show)."""
+    left, right = _inputs()
+    monkeypatch.setattr(numba_policy, "free_cores", lambda: 64)
+    two = sgm(left, right, 16, (5, 5), paths=paths, cost=cost)
+    monkeypatch.setattr(numba_policy, "free_cores", lambda: 1)
+    one = sgm(left, right, 16, (5, 5), paths=paths, cost=cost)
+    assert one.tobytes() == two.tobytes()
+
+
+@contextmanager
+def _static_schedule(**_):
+    yield numba.get_num_threads()
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads")
+@pytest.mark.parametrize("engine", ["bm-zncc", "dp", "sequence"])
+def test_block_kernels_give_the_same_bytes_dynamically_shared(engine, monkeypatch):
+    """Blocks handed out one at a time give the bytes of numba's static split."""
+    import stereo.dp
+    import stereo.local
+
+    left, right = _inputs()
+    run = {
+        "bm-zncc": lambda: block_match(left, right, 16, (5, 5), cost="zncc"),
+        "dp": lambda: scanline_dp(left, right, 16, (5, 5)),
+        "sequence": lambda: spacetime_sequence(np.stack([left] * 4), np.stack([right] * 4), 16,
+                                               (5, 3, 3), cost="zncc"),
+    }[engine]
+    dynamic = run()
+    for module in (stereo.local, stereo.dp):
+        monkeypatch.setattr(module, "load_aware_threads", _static_schedule)
+    assert run().tobytes() == dynamic.tobytes()
