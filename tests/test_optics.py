@@ -302,3 +302,66 @@ def test_a_psf_wider_than_the_image_is_refused_before_work(tmp_path, capsys, opt
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and text in err[0] and option in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+def _defocus_per_level(views, rig, pats, blur, plens):
+    """The projector defocus with one lookup per level and view (the rule before levels whose
+    disk falls inside a fine pixel shared one): the reference for the shared lookups."""
+    import cv2
+
+    from sim.render import frames, lens
+    from sim.render.optics import SMOOTH_UPSAMPLE as up
+    from sim.render.optics import view_cameras
+    from sim.render.pattern_input import binary_planes, blurred, upsampled
+
+    p = rig.projector
+    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
+        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
+    weights = {v: lens.level_weights(diam[v], levels) for v in views}
+    fine_src = blurred(upsampled(pats, up), up * blur)
+    fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
+    rad = {}
+    for j, d in enumerate(levels):
+        k = lens.disk_kernel(up * d)
+        fine = fine_psf if k.shape == (1, 1) else np.stack(  # a delta convolves to a copy
+            [cv2.filter2D(i, -1, k, borderType=cv2.BORDER_REPLICATE) for i in fine_psf])
+        if fine is fine_src and blur <= 0:
+            flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
+            planes, level_up = binary_planes(flat), 0
+        else:
+            flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
+            planes, level_up = np.zeros(0, np.uint32), up
+        for v in views:
+            kk, t = weights[v]
+            w = (np.where(kk == j, 1.0 - t, 0.0) + np.where(kk == j - 1, t, 0.0)).astype(
+                np.float32)
+            if len(levels) > 1 and not w.any():
+                continue
+            img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
+            rad[v] = img * w if v not in rad else rad[v] + img * w
+            if len(levels) == 1:
+                rad[v] = img
+    assert frames.SMOOTH_UPSAMPLE == up
+    return rad, levels
+
+
+@pytest.mark.parametrize("f_number, psf", [(1.4, 0.0), (2.0, 0.5), (4.0, 0.0)])
+def test_levels_below_a_fine_pixel_share_one_lookup_bit_for_bit(rig, f_number, psf):
+    """The projector defocus looks each image up once per view, however many levels weigh
+    it: the same bytes as a lookup per level (a level of a sub-pixel disk included)."""
+    from sim.patterns import pattern_set
+    from sim.render import frames
+    from sim.render.mitsuba_scene import MitsubaScene
+    from sim.render.views import trace_views
+
+    scene = load_scene("corner")
+    pats = pattern_set("snb", width=rig.projector.width, height=rig.projector.height).images
+    views = dict(zip(("left", "right"), trace_views(MitsubaScene(scene, 0), rig,
+                                                    ("left", "right"), 1), strict=True))
+    plens = Lens(f_number=f_number, focus_m=0.8, psf_px=psf)
+    want, levels = _defocus_per_level(views, rig, pats, 0.0, plens)
+    got = frames._projector_defocus(views, rig, pats, 0.0, plens)
+    assert len(levels) >= 2
+    for v in views:
+        assert got[v].tobytes() == want[v].tobytes()

@@ -169,21 +169,44 @@ def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, ple
     fine_src = blurred(upsampled(pats, up), up * blur)
     # the PSF once (convolutions commute), then each level's disk
     fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
-    rad = {}
+    level_w = {v: [(np.where(weights[v][0] == j, 1.0 - weights[v][1], 0.0)
+                    + np.where(weights[v][0] == j - 1, weights[v][1], 0.0)).astype(np.float32)
+                   for j in range(len(levels))] for v in views}
+    # levels whose disk falls inside one fine pixel blur nothing: their images are fine_psf's
+    # values, looked up once per view (per way of looking up: the sharp patterns exactly, or
+    # fine_psf interpolated) for the pixels any of them weighs. The same bytes as a lookup per
+    # level: a pixel's lookup does not depend on which others are skipped, and convolving with
+    # a delta returns its input bit for bit.
+    groups = {"sharp": [], "psf": []}
+    for i, d in enumerate(levels):
+        kernel = lens.disk_kernel(up * d)
+        if kernel.shape == (1, 1) and fine_psf is fine_src and blur <= 0:
+            groups["sharp"].append(i)
+        elif kernel.max() == 1.0:
+            groups["psf"].append(i)
+    rad, shared = {}, {}
     for j, d in enumerate(levels):
-        fine = lens.blur_images(fine_psf, up * d, 0.0)
-        if fine is fine_src and blur <= 0:  # no blur: the sharp patterns, exactly
+        kernel = lens.disk_kernel(up * d)
+        delta = kernel.max() == 1.0
+        fine = fine_psf if delta else lens.blur_images(fine_psf, up * d, 0.0)
+        if kernel.shape == (1, 1) and fine is fine_src and blur <= 0:  # the sharp patterns
             flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
-            planes, level_up = binary_planes(flat), 0
+            planes, level_up, group = binary_planes(flat), 0, "sharp"
         else:
             flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
-            planes, level_up = np.zeros(0, np.uint32), up
+            planes, level_up, group = np.zeros(0, np.uint32), up, "psf" if delta else None
         for v in views:
-            k, t = weights[v]
-            w = (np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)).astype(np.float32)
+            w = level_w[v][j]
             if len(levels) > 1 and not w.any():
                 continue
-            img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
+            if group is None:
+                img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
+            elif (v, group) in shared:
+                img = shared[v, group]
+            else:
+                used = np.logical_or.reduce([level_w[v][i] != 0 for i in groups[group]])
+                img = shared[v, group] = views[v][0]._render(flat, planes, level_up,
+                                                              skip=~used)
             rad[v] = img * w if v not in rad else rad[v] + img * w
             if len(levels) == 1:
                 rad[v] = img

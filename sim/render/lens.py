@@ -224,15 +224,16 @@ def blur_images(images: np.ndarray, diameter: float, psf: float) -> np.ndarray:
     k = disk_kernel(diameter)
     if k.shape == (1, 1) and psf <= 0:
         return images
-    out = []
-    for img in images:
-        if k.shape != (1, 1):
-            img = cv2.filter2D(img, -1, k, borderType=cv2.BORDER_REPLICATE)
+    out = np.empty(images.shape, np.float32)  # written in place: no stack of copies
+    for img, dst in zip(images, out, strict=True):
+        src = img
+        if k.shape != (1, 1):  # into dst, or a scratch image when the Gaussian follows
+            src = cv2.filter2D(src, -1, k, dst=None if psf > 0 else dst,
+                               borderType=cv2.BORDER_REPLICATE)
         if psf > 0:
-            img = cv2.GaussianBlur(img, (0, 0), sigmaX=psf, sigmaY=psf,
-                                   borderType=cv2.BORDER_REPLICATE)
-        out.append(img)
-    return np.stack(out).astype(np.float32, copy=False)
+            cv2.GaussianBlur(src, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
+                             borderType=cv2.BORDER_REPLICATE)
+    return out
 
 
 def level_weights(diam: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -271,9 +272,11 @@ def blur_by_diameter(images: np.ndarray, diam: np.ndarray, psf: float) -> np.nda
         k, t = level_weights(diam, levels)
         images = blend_levels([blur_images(images, d, 0.0) for d in levels], k, t)
     if psf > 0:
-        images = np.stack([cv2.GaussianBlur(img, (0, 0), sigmaX=psf, sigmaY=psf,
-                                            borderType=cv2.BORDER_REPLICATE)
-                           for img in images]).astype(np.float32, copy=False)
+        out = np.empty(images.shape, np.float32)
+        for img, dst in zip(images, out, strict=True):
+            cv2.GaussianBlur(img, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
+                             borderType=cv2.BORDER_REPLICATE)
+        images = out
     return images
 
 
