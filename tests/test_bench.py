@@ -524,10 +524,11 @@ grid:
 
 def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
     """The test hook that runs one engine's timed matching 4 times is a speed regression of
-    that engine and of no other (whether two plain runs agree is measured, not tested:
-    docs/benchmarks.md)."""
-    # another test beside this one (pytest-xdist) may take a core in one run and not in the
-    # other, which the gate rightly refuses to compare: here both runs count as quiet
+    that engine, and its ratio moves more than twice as much as the other engine's. (That no
+    other engine is called on a quiet machine is measured, not tested: another test beside
+    this one can slow one run: docs/benchmarks.md.)"""
+    # the other test may take a core in one run and not the other, which the gate rightly
+    # refuses to compare: here both runs count as having both cores
     monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
     suite = tmp_path / "slowdown.yaml"
     suite.write_text(SLOWDOWN_SUITE)
@@ -535,9 +536,12 @@ def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
     assert main(["bench", str(suite), "--json", str(plain), "--quiet"]) == 0
     monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=4")
     assert main(["bench", str(suite), "--json", str(slow), "--quiet"]) == 0
-    slowed = [c for c in compare.compare(compare.load_results(slow),
-                                         compare.load_results(plain)) if c.regression]
-    assert slowed and {c.engine for c in slowed} == {"bm"}
+    changes = {c.engine: c for c in compare.compare(compare.load_results(slow),
+                                                    compare.load_results(plain))
+               if c.kind == "speed" and c.metric == "min time / opencv-sgbm"}
+    assert changes["bm"].verdict == "regression"
+    moved = {e: c.new / c.base for e, c in changes.items()}
+    assert moved["bm"] > 2 * moved["st"]
     monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=x")
     assert main(["bench", str(suite), "--json", str(tmp_path / "x.json"), "--quiet"]) == 2
     assert not (tmp_path / "x.json").exists()

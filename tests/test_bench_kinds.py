@@ -215,11 +215,17 @@ def test_compare_on_a_stereo_record(records, tmp_path, capsys):
     assert len(speed) == 4 * (len(record["results"]) - 4) + 4
     accuracy = {(c.engine, c.region, c.metric) for c in changes if c.kind == "accuracy"}
     assert ("sgm 5 paths sad 5x5", "scored", "bad_1_0") in accuracy
-    worse = json.loads(path.read_text())
-    entry = next(r for r in worse["results"] if r["engine"] == "sgm 5 paths sad 5x5")
+    # a tiny run beside other tests can be noisy enough to hide a 3x change (the gate's noise
+    # rule): this entry's rounds are made to agree in both records
+    base, worse = json.loads(path.read_text()), json.loads(path.read_text())
+    for rec in (base, worse):
+        entry = next(r for r in rec["results"] if r["engine"] == "sgm 5 paths sad 5x5")
+        entry["timing"]["ratio_noise_to"] = {}
     entry["metrics"]["scored"]["bad_1_0"] += 0.02
     entry["timing"]["ratio_min_to"]["cv2.StereoBM 5x5"] *= 3
     (tmp_path / "worse.json").write_text(json.dumps(worse))
+    path = tmp_path / "base.json"
+    path.write_text(json.dumps(base))
     capsys.readouterr()
     assert main(["compare", str(tmp_path / "worse.json"), str(path)]) == 1
     out = capsys.readouterr().out
