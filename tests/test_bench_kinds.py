@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import statistics
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -306,9 +307,8 @@ def test_committed_results_are_records_of_the_new_schema(name):
 
 
 def test_format_1_baseline_still_loads_and_compares():
-    from experiments import BENCHMARKS
-
-    base = compare.load_results(BENCHMARKS / "baselines" / "small.json")
+    # the regression baseline as it was committed before the kinds (format 1)
+    base = compare.load_results(Path(__file__).parent / "fixtures" / "small-format1.json")
     assert base["format"] == 1 and base["kind"] == "engines"
     changes = compare.compare(base, base)
     assert not any(c.regression for c in changes)

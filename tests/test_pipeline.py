@@ -191,6 +191,15 @@ def test_pipeline_command_writes_its_folder(small, tmp_path, capsys):
     assert ds.calib["cam0"][0, 0] == pytest.approx(small.rectification.focal)
     disp = read_pfm(out / "disparity.pfm")
     np.testing.assert_array_equal(np.isfinite(disp), np.isfinite(small.disparity))
+    # its true disparity scores the pipeline's map as the pipeline did: the rms of the matches
+    # within 1 px is the report's disparity rms (float32 GT against float64)
+    capsys.readouterr()
+    assert main(["eval", str(out / "rectified"), str(out / "disparity.pfm"), "--json",
+                 str(tmp_path / "eval.json")]) == 0
+    scores = json.loads((tmp_path / "eval.json").read_text())["all"]
+    overall = small.depth["overall"]
+    assert scores["rms_within_1"] == pytest.approx(overall["disparity_rms_px"], rel=1e-4)
+    assert scores["n_evaluated"] == overall["n_scored"]
     import trimesh
 
     cloud = trimesh.load(out / "points.ply")

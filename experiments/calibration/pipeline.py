@@ -308,7 +308,7 @@ def run_pipeline(scene=DEFAULT_SCENE, rig: Rig | None = None, *, scale: float = 
     say(f"pipeline: rendering the board at {n_poses} poses")
     poses = board_poses(rig, board, n_poses, seed=seed)
     views = render_board_views(rig, board, poses, seed=seed, spp=board_spp, cache=cache,
-                               optics=optics)
+                               optics=optics, progress=progress)
     say("pipeline: calibrating")
     calib = calibrate_rig(views, board, mode=mode)
     if calib.too_few:

@@ -1,5 +1,6 @@
 """The pipeline's folder: calibration.yaml (OpenCV FileStorage), rig_true.yaml, the board images,
-rectified/ (a dataset folder), the disparity, the point cloud and report.md / report.json."""
+rectified/ (a dataset folder with its true disparity), the disparity, the point cloud and
+report.md / report.json."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.calibration.pipeline import PipelineResult
-from sim.dataset.names import CALIB, LEFT_FRAMES, RIGHT_FRAMES
+from sim.dataset.names import CALIB, DISP_LEFT, LEFT_FRAMES, RIGHT_FRAMES
 
 __all__ = ["write_pipeline"]
 
@@ -178,7 +179,9 @@ def report_markdown(result: PipelineResult) -> str:
               "`calibration.yaml` (the estimate, OpenCV FileStorage), `rig_true.yaml` (the "
               "truth, a rig file), `board/im0|im1/NNNN.png` (calibration images), "
               "`rectified/im0|im1/NNNN.png` + `rectified/calib.txt` (the rectified pattern "
-              "frames, a folder `activestereo match` reads), `disparity.pfm` / "
+              "frames, a folder `activestereo match` reads) + `rectified/disp0GT.pfm` (the "
+              "true rectified disparity: `activestereo eval rectified disparity.pfm` scores "
+              "a map), `disparity.pfm` / "
               "`disparity.png`, `points.ply` (rectified left frame, m), `report.json`.", ""]
     return "\n".join(lines)
 
@@ -215,6 +218,10 @@ def write_pipeline(result: PipelineResult, out: str | Path) -> Path:
                       np.clip(np.round(img * 255), 0, 255).astype(np.uint8))
     write_calib_txt(out / "rectified" / CALIB,
                     result.rectification.calib(result.settings["max_disp"]))
+    # the true rectified correspondence x_l - x_r (pipeline.rectified_truth), INF where the
+    # surface point is not seen by both cameras: `eval rectified disparity.pfm` scores a map
+    truth = np.where(result.truth["valid"], result.truth["disparity"], np.inf)
+    write_pfm(out / "rectified" / DISP_LEFT, truth.astype(np.float32))
     write_pfm(out / "disparity.pfm", result.disparity)
     save_disparity_png(out / "disparity.png", result.disparity, vmin=0,
                        vmax=result.settings["max_disp"], title="rectified disparity [px]")

@@ -361,16 +361,27 @@ def board_scene(board: Target, pose: BoardPose, name: str = "checkerboard") -> S
 
 def render_board_views(rig: Rig, board: Target, poses, *, seed: int = 0,
                        sensor: SensorModel = CALIBRATION_SENSOR, spp: int = 1,
-                       cache=True, optics="default") -> list[tuple[np.ndarray, np.ndarray]]:
+                       cache=True, optics="default", progress: bool = False
+                       ) -> list[tuple[np.ndarray, np.ndarray]]:
     """[(left, right)] sensor images (uint8 DN, (H, W)) of the board at each pose, projector
     off; pose k's noise streams are seeded with (seed, k). ``optics``: the render's
-    (:class:`sim.render.lens.Optics`, None = sharp; default the package default's)."""
+    (:class:`sim.render.lens.Optics`, None = sharp; default the package default's).
+    ``progress``: a tqdm bar of the poses on stderr."""
+    from tqdm import tqdm
+
     from sim.render import RenderSettings, render_capture
 
     views = []
-    for k, pose in enumerate(poses):
-        cap = render_capture(board_scene(board, pose), rig, None, n_frames=1, sensor=sensor,
-                             seed=(int(seed), k),
-                             settings=RenderSettings(spp=spp, optics=optics), cache=cache)
-        views.append((cap.left[0], cap.right[0]))
+    poses = list(poses)
+    bar = tqdm(total=len(poses), desc="board views", unit="pose", leave=False,
+               disable=not progress)
+    try:
+        for k, pose in enumerate(poses):
+            cap = render_capture(board_scene(board, pose), rig, None, n_frames=1,
+                                 sensor=sensor, seed=(int(seed), k),
+                                 settings=RenderSettings(spp=spp, optics=optics), cache=cache)
+            views.append((cap.left[0], cap.right[0]))
+            bar.update()
+    finally:
+        bar.close()
     return views
