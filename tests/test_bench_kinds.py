@@ -262,6 +262,24 @@ def test_bench_list_names_every_shipped_suite_with_its_kind(capsys):
         assert f" (kind {kind}): " in line
 
 
+def test_bench_list_without_scikit_image_names_what_it_lacks(capsys, monkeypatch, tmp_path):
+    """The wheel alone has no scikit-image: --list still lists, and says which suites need it."""
+    from experiments.harness import real_pairs
+
+    def missing():
+        raise ValueError("dataset real:motorcycle: needs scikit-image (pip install "
+                         "scikit-image; ./run.sh test installs it)")
+
+    monkeypatch.setitem(real_pairs._LOADERS, "motorcycle", missing)
+    monkeypatch.setenv("ACTIVESTEREO_CACHE", str(tmp_path))
+    assert main(["bench", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(" ")[0].rstrip(":") for line in lines] == bench.suite_names()
+    lacking = {line.split(":")[0] for line in lines if "not available here" in line}
+    assert lacking == {"busy", "real"}
+    assert all("needs scikit-image" in line for line in lines if "not available" in line)
+
+
 @pytest.mark.parametrize("text, words", [
     ("kind: stereo\ngrid: {seed: [1]}\n", "grid: a suite of kind stereo names no points"),
     ("kind: stereo\nsettings: {width: 64, ndisp: 64}\n", "ndisp 64 is not less than the width"),

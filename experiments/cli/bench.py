@@ -41,7 +41,11 @@ def run(args) -> int:
         from experiments.harness.benchmarks import kind_module
 
         for name in bench.suite_names():
-            suite = bench.load_suite(name)
+            try:
+                suite = bench.load_suite(name)
+            except ValueError as exc:  # a suite whose data needs an optional package
+                print(f"{name}: not available here: {' '.join(str(exc).split())}")
+                continue
             what = kind_module(suite["kind"]).describe(suite)
             print(f"{name} (kind {suite['kind']}): {what}; {suite['description'].strip()}")
         return 0
