@@ -18,8 +18,8 @@ import math
 import os
 from collections.abc import Callable
 
-__all__ = ["DEFAULT_MEMORY_LIMIT", "MEMORY_LIMIT_ENV", "check_memory", "format_gib",
-           "memory_limit", "positive_env_number"]
+__all__ = ["DEFAULT_MEMORY_LIMIT", "MEMORY_LIMIT_ENV", "check_memory", "check_available_memory",
+           "format_gib", "memory_limit", "positive_env_number"]
 
 #: Bytes one operation may allocate when ``ACTIVESTEREO_MEMORY_LIMIT_GB`` is not set.
 DEFAULT_MEMORY_LIMIT = 2 * 1024**3
@@ -61,6 +61,16 @@ def _available_memory() -> float:
     except (OSError, ValueError, IndexError):
         pass
     return math.inf
+
+
+def check_available_memory(nbytes: float, what: str, remedy: str) -> None:
+    """Refuse (ValueError, one line) a whole command whose estimated peak ``nbytes`` exceeds
+    the memory the OS says is available (each of its allocations is also held to
+    :func:`memory_limit`)."""
+    available = _available_memory()
+    if nbytes > available:
+        raise ValueError(f"{what} needs about {format_gib(nbytes)} at its peak, more than the "
+                         f"{format_gib(available)} of memory available; {remedy}")
 
 
 def memory_limit() -> float:

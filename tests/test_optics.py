@@ -365,3 +365,24 @@ def test_levels_below_a_fine_pixel_share_one_lookup_bit_for_bit(rig, f_number, p
     assert len(levels) >= 2
     for v in views:
         assert got[v].tobytes() == want[v].tobytes()
+
+
+@pytest.mark.parametrize("diameter", [12.0, 30.0])
+def test_a_wide_blur_of_light_is_never_negative(diameter):
+    """OpenCV convolves kernels this wide through the DFT, whose round-off left values near
+    -1e-16 in the dark (a 3200 x 2400 render with the default lenses was refused for
+    "radiance must be finite and >= 0"); the blur equals a direct convolution and is >= 0."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from sim.render.lens import blur_images
+
+    img = np.zeros((1, 90, 120), np.float32)
+    img[0, :, :60] = 1.0
+    img[0, 40:45, 80:85] = 1.0
+    out = blur_images(img, diameter, 0.0)
+    k = disk_kernel(diameter).astype(np.float64)
+    r = k.shape[0] // 2
+    padded = np.pad(img[0].astype(np.float64), r, mode="edge")
+    direct = np.einsum("ijkl,kl->ij", sliding_window_view(padded, k.shape), k)
+    assert out.min() >= 0.0
+    np.testing.assert_allclose(out[0], direct, atol=1e-6)

@@ -89,3 +89,30 @@ def test_a_refusal_just_above_the_limit_shows_the_bytes():
     with pytest.raises(ValueError, match=r"^a block needs 2147483653 bytes, more than the "
                        r"2147483648 bytes allowed; pass less"):
         check_memory(2**31 + 5, "a block", "pass less")
+
+
+def test_a_render_bigger_than_the_available_memory_is_refused_before_work(monkeypatch):
+    """The whole render's estimated peak (measured model: 350 MB + (280 + 215 x frames) bytes
+    per camera pixel) is held to the available memory before anything is traced."""
+    import scenes.limits
+    from scenes import load_scene
+    from sim.patterns import pattern_set
+    from sim.render.frames import render_peak_bytes
+
+    rig = Rig.default(0.25)
+    pats = pattern_set("snb", width=rig.projector.width, height=rig.projector.height)
+    need = render_peak_bytes(3, rig.left.height, rig.left.width)
+    assert need == pytest.approx(350e6 + 160 * 120 * (280 + 215 * 3))
+    monkeypatch.setattr(scenes.limits, "_available_memory", lambda: need - 1)
+
+    def traced(*_a, **_k):
+        raise AssertionError("traced before the memory check")
+
+    monkeypatch.setattr("sim.render.frames.trace_views", traced)
+    with pytest.raises(ValueError, match=r"a render of 3 frames of 160 x 120 px needs about "
+                                         r"[0-9.]+ MiB at its peak, more than the [0-9.]+ MiB of "
+                                         r"memory available; pass a smaller --scale"):
+        render_capture(load_scene("wall"), rig, pats, cache=False)
+    monkeypatch.setattr(scenes.limits, "_available_memory", lambda: need + 1)
+    with pytest.raises(AssertionError, match="traced before"):
+        render_capture(load_scene("wall"), rig, pats, cache=False)

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from scenes.limits import check_available_memory
 from scenes.scene import MATERIAL_CLASSES, Scene
 from sim import backend
 from sim.cache import cache_key, resolve_cache
@@ -235,6 +236,22 @@ def _cached_frame(renderer: _FrameRenderer, store, pats, frame, on_step=None) ->
     return clean
 
 
+# The peak resident memory of a render with the default settings, measured with
+# `activestereo render table --no-cache` (SNB, 3 frames, at --scale 0.5, 1, 2, 3, 5: 0.38,
+# 0.60, 1.40, 2.78, 7.28 GB; Gray, 6 frames, at --scale 2: 2.15 GB; samples per pixel change
+# nothing): about 330 MB, 266 bytes per camera pixel and 203 more per frame. Rounded up.
+RENDER_BASE_BYTES = 350e6
+RENDER_BYTES_PER_PIXEL = 280
+RENDER_BYTES_PER_PIXEL_FRAME = 215
+
+
+def render_peak_bytes(n_frames: int, height: int, width: int) -> float:
+    """The estimated peak memory (bytes) of rendering ``n_frames`` frames of ``width`` x
+    ``height`` px per camera (the measured model above)."""
+    return RENDER_BASE_BYTES + height * width * (RENDER_BYTES_PER_PIXEL
+                                                 + RENDER_BYTES_PER_PIXEL_FRAME * n_frames)
+
+
 def render_clean(scene: Scene, rig: Rig, patterns, frame: int = 0, *,
                  settings: RenderSettings = DEFAULT_SETTINGS, cache=False) -> CleanRender:
     """Noise-free render of ``scene`` at ``frame`` under every pattern, both cameras.
@@ -293,6 +310,9 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
         raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
     n_frames = int(n_frames)
     check_frames_memory(n_frames, rig.left.height, rig.left.width, sensor, dynamic=dynamic)
+    check_available_memory(render_peak_bytes(n_frames, rig.left.height, rig.left.width),
+                           f"a render of {n_frames} frames of {rig.left.width} x "
+                           f"{rig.left.height} px", "pass a smaller --scale or fewer frames")
     store = resolve_cache(cache)
     renderer = _FrameRenderer(scene, rig, settings)
     pattern_index = np.arange(n_frames) % n_pat

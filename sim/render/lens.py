@@ -233,7 +233,15 @@ def blur_images(images: np.ndarray, diameter: float, psf: float) -> np.ndarray:
         if psf > 0:
             cv2.GaussianBlur(src, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
                              borderType=cv2.BORDER_REPLICATE)
-    return out
+    return _non_negative(out)
+
+
+def _non_negative(images: np.ndarray) -> np.ndarray:
+    """``images`` with values below 0 set to 0, in place: a blur of light is never negative,
+    but OpenCV convolves large kernels through the DFT, whose round-off leaves values near
+    -1e-17 (a 3200 x 2400 render with the default lenses: 51 325 of them)."""
+    np.putmask(images, images < 0, np.float32(0.0))
+    return images
 
 
 def level_weights(diam: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -276,7 +284,7 @@ def blur_by_diameter(images: np.ndarray, diam: np.ndarray, psf: float) -> np.nda
         for img, dst in zip(images, out, strict=True):
             cv2.GaussianBlur(img, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
                              borderType=cv2.BORDER_REPLICATE)
-        images = out
+        images = _non_negative(out)
     return images
 
 
