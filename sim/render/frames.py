@@ -237,9 +237,10 @@ def _cached_frame(renderer: _FrameRenderer, store, pats, frame, on_step=None) ->
 
 
 # The peak resident memory of a render with the default settings, measured with
-# `activestereo render table --no-cache` (SNB, 3 frames, at --scale 0.5, 1, 2, 3, 5: 0.38,
-# 0.60, 1.40, 2.78, 7.28 GB; Gray, 6 frames, at --scale 2: 2.15 GB; samples per pixel change
-# nothing): about 330 MB, 266 bytes per camera pixel and 203 more per frame. Rounded up.
+# `activestereo render table --no-cache` (maximum resident set; SNB, 3 frames, at --scale 0.5,
+# 1, 2, 3, 5: 0.39, 0.61, 1.44, 2.85, 7.45 GB; Gray, 6 frames, at --scale 2: 2.21 GB; samples
+# per pixel change nothing): about 340 MB, 270 bytes per camera pixel and 210 more per frame.
+# Rounded up: the model is 0 to 8 % above each measurement.
 RENDER_BASE_BYTES = 350e6
 RENDER_BYTES_PER_PIXEL = 280
 RENDER_BYTES_PER_PIXEL_FRAME = 215
