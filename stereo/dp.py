@@ -35,6 +35,32 @@ _HALF_BIG = np.float32(1e29)
 _WINDOWED = 16.0  # truncations up to this use the shifted-window form of the l1 step
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _argmin_last(v, n):
+    """(min of v[:n], the largest j with v[j] == it): what a scan keeping the last of equal
+    minima finds, in two passes that vectorise (eight running minima, then an integer max)."""
+    m0 = m1 = m2 = m3 = m4 = m5 = m6 = m7 = v[0]
+    j = 0
+    while j + 8 <= n:
+        m0 = min(m0, v[j])
+        m1 = min(m1, v[j + 1])
+        m2 = min(m2, v[j + 2])
+        m3 = min(m3, v[j + 3])
+        m4 = min(m4, v[j + 4])
+        m5 = min(m5, v[j + 5])
+        m6 = min(m6, v[j + 6])
+        m7 = min(m7, v[j + 7])
+        j += 8
+    while j < n:
+        m0 = min(m0, v[j])
+        j += 1
+    m = min(min(min(m0, m1), min(m2, m3)), min(min(m4, m5), min(m6, m7)))
+    last = 0
+    for j in range(n):
+        last = max(last, j if v[j] == m else 0)
+    return m, last
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result):
     """Minimise one scanline; cost (W, ndisp) float32 (BIG = inadmissible), j order.
@@ -49,12 +75,7 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
     for j in range(nd):
         prev[j] = cost[x_lo, j]
     for x in range(x_lo + 1, x_hi):
-        mp = prev[0]
-        am = 0
-        for j in range(1, nd):
-            if prev[j] <= mp:  # ties: the larger j, i.e. the smaller d
-                mp = prev[j]
-                am = j
+        mp, am = _argmin_last(prev, nd)
         if model == 0:
             jump = mp + lam
             for j in range(nd):
@@ -70,7 +91,7 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
             # then the cap mp + lam * trunc for every farther j'
             for j in range(nd):
                 f[j] = prev[j]
-                org[j] = j
+                org[j] = np.int32(j)
             for dlt in range(1, int(np.ceil(trunc))):
                 pen = lam * dlt
                 for i in range(nd - dlt):  # j = i + dlt from j' = i
@@ -78,12 +99,12 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
                     a = prev[i] + pen
                     u = a < f[hi]
                     f[hi] = a if u else f[hi]
-                    org[hi] = i if u else org[hi]
+                    org[hi] = np.int32(i) if u else org[hi]
                 for i in range(nd - dlt):  # j = i from j' = i + dlt
                     a = prev[u64(i + dlt)] + pen
                     u = a < f[i]
                     f[i] = a if u else f[i]
-                    org[i] = i + dlt if u else org[i]
+                    org[i] = np.int32(i + dlt) if u else org[i]
             cap = mp + lam * trunc
             for j in range(nd):
                 u = cap < f[j]
@@ -111,12 +132,7 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
                 back[x, j] = org[j]
         for j in range(nd):
             prev[j] = cur[j]
-    best = prev[0]
-    bj = 0
-    for j in range(1, nd):
-        if prev[j] <= best:
-            best = prev[j]
-            bj = j
+    _, bj = _argmin_last(prev, nd)
     for x in range(x_hi - 1, x_lo - 1, -1):
         result[x] = bj
         if x > x_lo:
@@ -144,7 +160,7 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
         prev = np.empty(nd, np.float32)
         cur = np.empty(nd, np.float32)
         f = np.empty(nd, np.float32)
-        org = np.empty(nd, np.int64)
+        org = np.empty(nd, np.int32)
         jl = np.empty(w, np.int64)
         jr = np.empty(w, np.int64)
         fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
@@ -154,9 +170,12 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
             row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, 0, zsl[y], zil[y],
                      zsr[y], zir[y], n_inv)
             for x in range(w):
-                for j in range(nd):
-                    k = keys[x, j]
-                    cost[x, j] = cost_of_key(k, 0) if (rx <= x < w - rx) else BIG
+                if rx <= x < w - rx:
+                    for j in range(nd):
+                        cost[x, j] = cost_of_key(keys[x, j], 0)
+                else:
+                    for j in range(nd):
+                        cost[x, j] = BIG
             _dp_row(cost, rx + min_disp, w - rx, model, lam, trunc, back, prev, cur, f, org,
                     jl)
             if lr:

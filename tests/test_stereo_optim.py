@@ -210,3 +210,19 @@ def test_engines_give_the_same_bytes_compiled_fresh_and_from_numba_cache(tmp_pat
     runs = [subprocess.run([sys.executable, "-c", _SGM_BYTES], capture_output=True, text=True,
                            env=env, check=True).stdout.strip() for _ in range(2)]
     assert len(runs[0]) == 64 and runs[0] == runs[1]
+
+
+def test_dp_argmin_keeps_the_last_of_equal_minima():
+    """The vectorised argmin of the DP step finds what the scan `if v[j] <= m` finds (ties:
+    the larger j, the smaller disparity), on arrays full of ties and of every length."""
+    from stereo.dp import _argmin_last
+
+    rng = np.random.default_rng(5)
+    for n in list(range(1, 20)) + [63, 64, 65, 130]:
+        for _ in range(20):
+            v = rng.integers(0, 4, n).astype(np.float32)
+            m, am = v[0], 0
+            for j in range(1, n):
+                if v[j] <= m:
+                    m, am = v[j], j
+            assert _argmin_last(v, n) == (m, am)
