@@ -167,7 +167,7 @@ def load_aware_threads(*, follow_load: bool, dynamic: bool):
     descheduled by another process loses its time slice). ``dynamic``: hand out a prange
     loop's iterations one at a time (``numba.set_parallel_chunksize(1)``), so that a thread on
     a core another process shares does less of the work (for kernels of independent blocks,
-    where keeping that thread still pays: DP beside a busy core 165 ms on two threads, 215 ms
+    where keeping that thread still pays: DP beside a busy core 97 ms on two threads, 131 ms
     on one). Yields the threads used. The caller lays its work out by the thread count it
     read before (``numba.get_num_threads()``), so the bytes of a result never depend on the
     load.
