@@ -111,6 +111,8 @@ def test_stereo_kind(records):
         assert (p["width"], p["height"], p["ndisp"]) == (64, 48, 16)
         assert t["hypotheses_per_s"] == pytest.approx(64 * 48 * 16 / (t["ms_median"] / 1e3),
                                                       rel=1e-9)
+        assert r["hypotheses_per_s_per_thread"] == pytest.approx(
+            t["hypotheses_per_s"] / r["threads"], rel=1e-9) and r["threads"] >= 1
         if "target_ratio" in r:
             assert r["target_met"] == (t["ratio_to"][r["baseline"]] <= r["target_ratio"])
         expected_maps = 7 - p["wt"] + 1 if "sequence" in name else 1

@@ -53,6 +53,10 @@ TARGETS = {  # engine: (baseline, largest allowed ratio of median times)
     "sgm 5 paths sad 5x5": (SGBM5, 1.5),
 }
 SCENE = "random 8-bit texture, piecewise-planar disparity 8..58"
+#: what one core can do at best: an int16 SIMD SAD, 16 lanes at about 3 GHz and a few
+#: instructions per (pixel, disparity), is about 1e10 hypotheses a second (the
+#: ``hypotheses_per_s_per_thread`` of an entry are measured against it)
+HYPOTHESIS_BOUND_PER_CORE = 1e10
 WIDTH, BAD_X0 = 640, 70  # at 640 px; both scale with the width
 TIMING_DEFINITION = ("ms per disparity map (per distinct window for a sequence): the median / "
                      "min over the rounds, which interleave the engines; the first call is "
@@ -320,17 +324,26 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
             e["fn"](ctx)
             times[e["name"]].append((time.perf_counter() - t) / per[e["name"]])
         say(f"[bench] round {r + 1}/{suite['repeats']} done")
+    import cv2
+    import numba
+
     results = []
     refs = {r: times[r] for r in REFERENCES}
     for e in table:
         name = e["name"]
         hyp = w * h * nd
+        # the threads it may run on: OpenCV's pool for cv2's matchers and our adapters of them
+        # (StereoSGBM's 5- and 8-direction modes use one of them), numba's for ours
+        threads = (cv2.getNumThreads() if name.startswith(("cv2.", "opencv_"))
+                   else numba.get_num_threads())
         bad, coverage = quality[name]
         entry = {"case": f"textured-{w}x{h}", "engine": name.format(frames=frames),
                  "params": {"width": w, "height": h, "ndisp": nd, "wt": e["wt"]},
                  "timing": timing(times[name], refs, hypotheses=hyp),
                  "metrics": {"scored": {"bad_1_0": bad, "coverage": coverage}},
                  "s_per_gd": statistics.median(times[name]) / (hyp * 1e-9),
+                 "threads": threads,
+                 "hypotheses_per_s_per_thread": hyp / statistics.median(times[name]) / threads,
                  "maps_per_call": per[name]}
         if e["baseline"] is not None:
             entry["baseline"] = e["baseline"]
@@ -345,13 +358,12 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
         for name in MEMORY_CASES:
             say(f"[bench] peak memory of {name} at {'x'.join(map(str, size))} ...")
             memory[name] = memory_in_subprocess(name, *size)
-    import numba
-
     extras = {
         "image": {"width": w, "height": h, "ndisp": nd, "frames": frames, "scene": SCENE},
         "scored_region": f"x >= {x0} px (the strip whose matches leave the right image is "
                          "left out)",
         "targets": {k: {"baseline": b, "max_ratio": r} for k, (b, r) in TARGETS.items()},
+        "hypothesis_bound_per_core": HYPOTHESIS_BOUND_PER_CORE,
         "numba_threading_layer": numba.threading_layer(),
     }
     if s["memory"]:
@@ -364,8 +376,10 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
 def summary(record) -> list[str]:
     """The engines' times, hypotheses per second, ratio to their baseline (and target),
     accuracy; then the peak memory."""
-    lines = ["| engine | median ms | min ms | Ghyp/s | vs | ratio (median) | ratio (min) | "
-             "bad >1px | coverage |", "|---|---:|---:|---:|---|---:|---:|---:|---:|"]
+    bound = record.get("hypothesis_bound_per_core")
+    lines = ["| engine | median ms | min ms | Ghyp/s | Ghyp/s/thread | of bound % | vs | "
+             "ratio (median) | ratio (min) | bad >1px | coverage |",
+             "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|"]
     for r in record["results"]:
         t, m = r["timing"], r.get("metrics", {}).get("scored", {})
         base, ratio, rmin = "-", "-", "-"
@@ -375,9 +389,11 @@ def summary(record) -> list[str]:
             rmin = fmt(t["ratio_min_to"].get(r["baseline"]))
         if "target_ratio" in r:
             ratio += f" (target <= {r['target_ratio']}: {'met' if r['target_met'] else 'MISSED'})"
-        hyp = t.get("hypotheses_per_s")
+        hyp, core = t.get("hypotheses_per_s"), r.get("hypotheses_per_s_per_thread")
+        share = None if core is None or not bound else 100 * core / bound
         lines.append(f"| {r['engine']} | {fmt(t['ms_median'], '.1f')} | "
                      f"{fmt(t['ms_min'], '.1f')} | {fmt(None if hyp is None else hyp / 1e9)} | "
+                     f"{fmt(None if core is None else core / 1e9)} | {fmt(share, '.0f')} | "
                      f"{base} | {ratio} | {rmin} | {fmt(m.get('bad_1_0'), '.3f')} | "
                      f"{fmt(m.get('coverage'))} |")
     mem = record.get("peak_memory_mb") or {}
