@@ -311,16 +311,9 @@ def _defocus_per_level(views, rig, pats, blur, plens):
 
     from sim.render import frames, lens
     from sim.render.optics import SMOOTH_UPSAMPLE as up
-    from sim.render.optics import view_cameras
-    from sim.render.pattern_input import binary_planes, blurred, upsampled
+    from sim.render.pattern_input import binary_planes
 
-    p = rig.projector
-    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
-        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
-    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
-    weights = {v: lens.level_weights(diam[v], levels) for v in views}
-    fine_src = blurred(upsampled(pats, up), up * blur)
-    fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
+    levels, weights, fine_src, fine_psf = frames.projector_levels(views, rig, pats, blur, plens)
     rad = {}
     for j, d in enumerate(levels):
         k = lens.disk_kernel(up * d)
@@ -333,16 +326,13 @@ def _defocus_per_level(views, rig, pats, blur, plens):
             flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
             planes, level_up = np.zeros(0, np.uint32), up
         for v in views:
-            kk, t = weights[v]
-            w = (np.where(kk == j, 1.0 - t, 0.0) + np.where(kk == j - 1, t, 0.0)).astype(
-                np.float32)
+            w = weights[v][j]
             if len(levels) > 1 and not w.any():
                 continue
             img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
             rad[v] = img * w if v not in rad else rad[v] + img * w
             if len(levels) == 1:
                 rad[v] = img
-    assert frames.SMOOTH_UPSAMPLE == up
     return rad, levels
 
 

@@ -154,6 +154,25 @@ class _FrameRenderer:
 PINHOLE = lens.Lens(f_number=math.inf)
 
 
+def projector_levels(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens):
+    """What the projector defocus blends: (levels, the CoC diameters (K,) px of
+    :func:`~sim.render.lens.defocus_levels`; weights, {view: [float32 (H, W) weight of each
+    level]}; fine_src, the patterns after ``blur`` on the grid :data:`SMOOTH_UPSAMPLE` times
+    finer; fine_psf, those after the lens PSF (convolutions commute: once for every level))."""
+    p = rig.projector
+    up = SMOOTH_UPSAMPLE
+    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
+        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
+    weights = {}
+    for v in views:
+        k, t = lens.level_weights(diam[v], levels)
+        weights[v] = [lens.level_weight(k, t, j) for j in range(len(levels))]
+    fine_src = blurred(upsampled(pats, up), up * blur)
+    fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
+    return levels, weights, fine_src, fine_psf
+
+
 def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens) -> dict:
     """float32 (T, H, W) lookup radiance per view under a thin-lens projector ``plens``: the
     patterns ``pats`` (after ``blur``, RenderSettings.projector_blur) convolved with the CoC
@@ -161,53 +180,39 @@ def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, ple
     finer than the projector's, every level looked up (interpolated), each pixel blending the
     two levels around the projector depth of its centre's surface point. A level with no blur
     at all is the sharp pattern, looked up exactly."""
-    p = rig.projector
     up = SMOOTH_UPSAMPLE
-    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
-        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
-    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
-    weights = {v: lens.level_weights(diam[v], levels) for v in views}
-    fine_src = blurred(upsampled(pats, up), up * blur)
-    # the PSF once (convolutions commute), then each level's disk
-    fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
-    level_w = {v: [(np.where(weights[v][0] == j, 1.0 - weights[v][1], 0.0)
-                    + np.where(weights[v][0] == j - 1, weights[v][1], 0.0)).astype(np.float32)
-                   for j in range(len(levels))] for v in views}
+    levels, level_w, fine_src, fine_psf = projector_levels(views, rig, pats, blur, plens)
     # levels whose disk falls inside one fine pixel blur nothing: their images are fine_psf's
-    # values, looked up once per view (per way of looking up: the sharp patterns exactly, or
-    # fine_psf interpolated) for the pixels any of them weighs. The same bytes as a lookup per
-    # level: a pixel's lookup does not depend on which others are skipped, and convolving with
-    # a delta returns its input bit for bit.
-    groups = {"sharp": [], "psf": []}
-    for i, d in enumerate(levels):
-        kernel = lens.disk_kernel(up * d)
-        if kernel.shape == (1, 1) and fine_psf is fine_src and blur <= 0:
-            groups["sharp"].append(i)
-        elif kernel.max() == 1.0:
-            groups["psf"].append(i)
+    # values, looked up once per view (per way of looking up: "sharp", the patterns exactly,
+    # or "psf", fine_psf interpolated) for the pixels any of them weighs. The same bytes as a
+    # lookup per level: a pixel's lookup does not depend on which others are skipped, and
+    # convolving with a delta returns its input bit for bit. None: a disk of its own.
+    kernels = [lens.disk_kernel(up * d) for d in levels]
+    exact = fine_psf is fine_src and blur <= 0
+    group = ["sharp" if k.shape == (1, 1) and exact else "psf" if k.max() == 1.0 else None
+             for k in kernels]
     rad, shared = {}, {}
     for j, d in enumerate(levels):
-        kernel = lens.disk_kernel(up * d)
-        delta = kernel.max() == 1.0
-        fine = fine_psf if delta else lens.blur_images(fine_psf, up * d, 0.0)
-        if kernel.shape == (1, 1) and fine is fine_src and blur <= 0:  # the sharp patterns
+        if group[j] == "sharp":
             flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
-            planes, level_up, group = binary_planes(flat), 0, "sharp"
+            planes, level_up = binary_planes(flat), 0
         else:
+            fine = fine_psf if group[j] else lens.blur_images(fine_psf, up * d, 0.0)
             flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
-            planes, level_up, group = np.zeros(0, np.uint32), up, "psf" if delta else None
+            planes, level_up = np.zeros(0, np.uint32), up
         for v in views:
             w = level_w[v][j]
             if len(levels) > 1 and not w.any():
                 continue
-            if group is None:
+            if group[j] is None:
                 img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
-            elif (v, group) in shared:
-                img = shared[v, group]
+            elif (v, group[j]) in shared:
+                img = shared[v, group[j]]
             else:
-                used = np.logical_or.reduce([level_w[v][i] != 0 for i in groups[group]])
-                img = shared[v, group] = views[v][0]._render(flat, planes, level_up,
-                                                              skip=~used)
+                used = np.logical_or.reduce([level_w[v][i] != 0 for i in range(len(levels))
+                                             if group[i] == group[j]])
+                img = shared[v, group[j]] = views[v][0]._render(flat, planes, level_up,
+                                                                skip=~used)
             rad[v] = img * w if v not in rad else rad[v] + img * w
             if len(levels) == 1:
                 rad[v] = img

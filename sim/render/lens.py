@@ -256,6 +256,12 @@ def level_weights(diam: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.
     return k, t.astype(np.float32)
 
 
+def level_weight(k: np.ndarray, t: np.ndarray, j: int) -> np.ndarray:
+    """float32 (H, W) weight of level ``j`` at each pixel of :func:`level_weights`' (k, t):
+    1 - t where k == j, t where k == j - 1, else 0."""
+    return (np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)).astype(np.float32)
+
+
 def blend_levels(stack: list, k: np.ndarray, t: np.ndarray) -> np.ndarray:
     """float32 (T, H, W) per-pixel blend of ``stack`` (K arrays (T, H, W), one per level):
     (1 - t) level k + t level k + 1."""
@@ -263,9 +269,9 @@ def blend_levels(stack: list, k: np.ndarray, t: np.ndarray) -> np.ndarray:
         return stack[0]
     out = np.zeros_like(stack[0])
     for j, img in enumerate(stack):
-        w = np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)
+        w = level_weight(k, t, j)
         if w.any():
-            out += img * w.astype(np.float32)
+            out += img * w
     return out
 
 
