@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
-from experiments.harness import parameters, real_pairs
+from experiments.harness import parameters, point_datasets, real_pairs
 from sim.dataset import load_dataset
 from sim.dataset.foreign import load_ground_truth
 
@@ -46,10 +46,10 @@ def test_unknown_pair_is_one_line():
 
 
 def test_foreign_datasets_default_to_zncc_and_renders_to_sad(motorcycle, tmp_path):
-    assert parameters.default_cost(None) == "sad"
-    assert parameters.default_cost(motorcycle) == "zncc"
+    assert point_datasets.default_cost(None) == "sad"
+    assert point_datasets.default_cost(motorcycle) == "zncc"
     (tmp_path / "capture.json").write_text("{}")
-    assert parameters.default_cost(tmp_path) == "sad"
+    assert point_datasets.default_cost(tmp_path) == "sad"
     p = parameters.check_point({"dataset": str(motorcycle), "engine": "sgm"})
     assert p["cost"] == "zncc"
     # engines that fix their cost keep it; a cost given is kept

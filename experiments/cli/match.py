@@ -216,7 +216,8 @@ def run(args) -> int:
                          "module:function or 'cmd:COMMAND'")
     if args.cost is not None and args.cost not in costs:
         raise ValueError(f"unknown --cost {args.cost!r}; pass one of {', '.join(costs)}")
-    from experiments.harness.parameters import FIXED_COST_ENGINES, default_cost
+    from experiments.harness.parameters import FIXED_COST_ENGINES
+    from experiments.harness.point_datasets import default_cost
     from experiments.harness.real_pairs import resolve_dataset
 
     args.dataset = resolve_dataset(args.dataset)

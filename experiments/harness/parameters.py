@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.harness.point_datasets import check_dataset, dataset_fingerprint, default_cost
 from experiments.harness.point_devices import (
     fill_device_defaults,
     optics_of,
@@ -246,7 +247,7 @@ def check_point(params: Mapping) -> dict:
     fill_device_defaults(p, params)
 
     if p["dataset"] is not None:
-        _check_dataset(p, params)
+        check_dataset(p, params, RENDER_PARAMETERS)
     else:
         _check_render(p)
     _check_matching(p)
@@ -371,39 +372,6 @@ def _check_pattern_options(p: dict) -> None:
     p["pattern_options"] = dict(p["pattern_options"] or {}) or None
 
 
-def _check_dataset(p: dict, given: Mapping) -> None:
-    """A dataset point: an existing dataset folder, and no render parameter given (they are
-    set to None: the folder's frames were rendered already)."""
-    from experiments.harness.real_pairs import resolve_dataset
-    from sim.dataset.foreign import is_dataset_folder
-
-    path = p["dataset"] = resolve_dataset(p["dataset"])
-    if not os.path.isdir(path) or not is_dataset_folder(Path(path)):
-        raise ValueError(f"dataset: no dataset folder {path!r}; pass a folder with calib.txt "
-                         "and im0/im1 images (activestereo render writes one)")
-    for name in RENDER_PARAMETERS:
-        if given.get(name) is not None:
-            raise ValueError(f"{name}: applies to rendered points; leave it out with dataset "
-                             f"(its frames are rendered already)")
-        p[name] = None
-
-
-#: the default cost of a dataset that activestereo did not render (real cameras: the two views
-#: differ in exposure and response, which SAD pays for and zncc does not; docs/engines.md)
-FOREIGN_DATASET_COST = "zncc"
-
-
-def default_cost(dataset: str | os.PathLike | None) -> str:
-    """The cost a point or ``match`` uses when none is given: ``sad`` (the paper's protocol)
-    for a render of ours (``capture.json`` there, or no dataset: a rendered point), else
-    :data:`FOREIGN_DATASET_COST`."""
-    from sim.dataset.names import CAPTURE_JSON
-
-    if dataset is None or (Path(dataset) / CAPTURE_JSON).is_file():
-        return "sad"
-    return FOREIGN_DATASET_COST
-
-
 #: the point defaults of engines that fix their cost and window (the depth camera's chain)
 ENGINE_POINT_DEFAULTS = {"depth-camera": {"cost": "census", "window": [7, 7]}}
 #: the built-in engines whose cost is not ours to choose (OpenCV's is fixed, the depth camera's
@@ -444,23 +412,6 @@ def _check_matching(p: dict) -> None:
                                  f"'{key}' (window, cost, lr_check, lr_tolerance and subpixel "
                                  f"are parameters of the point); it takes "
                                  f"{', '.join(o for o in options if o not in POINT_OPTIONS)}")
-
-
-def dataset_fingerprint(folder) -> str:
-    """sha256 of what a dataset point reads from ``folder`` that names its content: its
-    ``capture.json`` (the renders' record, checksums of every file included), else its
-    ``calib.txt`` and ground-truth disparity files."""
-    from sim.dataset.names import CALIB, CAPTURE_JSON
-
-    root = Path(folder)
-    digest = hashlib.sha256()
-    files = [root / CAPTURE_JSON] if (root / CAPTURE_JSON).is_file() else [
-        root / CALIB, *sorted(root.glob("disp0*.pfm"))]
-    for f in files:
-        digest.update(f.name.encode() + b"\0")
-        if f.is_file():
-            digest.update(f.read_bytes())
-    return digest.hexdigest()
 
 
 def point_key(params: Mapping) -> str:
