@@ -272,7 +272,8 @@ def test_bench_list_without_scikit_image_names_what_it_lacks(capsys, monkeypatch
         raise ValueError("dataset real:motorcycle: needs scikit-image (pip install "
                          "scikit-image; ./run.sh test installs it)")
 
-    monkeypatch.setitem(real_pairs._LOADERS, "motorcycle", missing)
+    monkeypatch.setitem(real_pairs._SOURCES, "motorcycle",
+                        (missing, real_pairs._SOURCES["motorcycle"][1]))
     monkeypatch.setenv("ACTIVESTEREO_CACHE", str(tmp_path))
     assert main(["bench", "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()

@@ -40,15 +40,21 @@ def is_real_pair(dataset: str | os.PathLike | None) -> bool:
     return isinstance(dataset, str) and dataset.startswith(PREFIX)
 
 
-def _motorcycle():
-    """(left RGB uint8, right RGB uint8, disparity float32 (not finite: no ground truth),
-    calib, version)."""
+def _motorcycle_version() -> str:
+    """The version of scikit-image, which ships the pair; ValueError when it is missing."""
     try:
         import skimage
-        from skimage import data
     except ImportError:
         raise ValueError("dataset real:motorcycle: needs scikit-image (pip install "
                          "scikit-image; ./run.sh test installs it)") from None
+    return skimage.__version__
+
+
+def _motorcycle():
+    """(left RGB uint8, right RGB uint8, disparity float32 (not finite: no ground truth),
+    calib)."""
+    from skimage import data
+
     left, right, disp = data.stereo_motorcycle()
     k0 = np.array([[_MOTORCYCLE_F, 0, _MOTORCYCLE_CX], [0, _MOTORCYCLE_F, _MOTORCYCLE_CY],
                    [0, 0, 1]])
@@ -58,10 +64,11 @@ def _motorcycle():
     calib = {"cam0": k0, "cam1": k1, "doffs": _MOTORCYCLE_DOFFS,
              "baseline": _MOTORCYCLE_BASELINE_MM, "width": w, "height": h,
              "ndisp": _MOTORCYCLE_NDISP}
-    return left, right, np.asarray(disp, np.float32), calib, skimage.__version__
+    return left, right, np.asarray(disp, np.float32), calib
 
 
-_LOADERS = {"motorcycle": _motorcycle}
+#: name: (the version of the package that ships it, the loader of its images)
+_SOURCES = {"motorcycle": (_motorcycle_version, _motorcycle)}
 
 
 def real_pair_folder(name: str, cache_dir: str | os.PathLike | None = None) -> Path:
@@ -78,11 +85,12 @@ def real_pair_folder(name: str, cache_dir: str | os.PathLike | None = None) -> P
     from sim.io.calib_txt import write_calib_txt
     from sim.io.images import write_pfm
 
-    left, right, disp, calib, version = _LOADERS[name]()
+    version, load = _SOURCES[name]
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    target = root / "real-pairs" / f"{name}-{version}"
-    if target.is_dir():
+    target = root / "real-pairs" / f"{name}-{version()}"
+    if target.is_dir():  # written before: the images are not read again
         return target
+    left, right, disp, calib = load()
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:
