@@ -169,8 +169,24 @@ def _seed_list(seed) -> list:
 
 
 def sensor_frames(rad_l, rad_r, amb_l, amb_r, sensor: SensorModel, seed):
-    """Apply the sensor to both views with independent streams (seed, 0) and (seed, 1)."""
+    """Apply the sensor to both views, frame by frame: frame f of view v (0 left, 1 right)
+    draws its noise from the stream (seed, v, f) alone, so a frame's noise does not depend on
+    how many frames the capture holds (render format 6; before it, one stream per view
+    covered the whole stack)."""
     base = _seed_list(seed)
-    left = apply_sensor(rad_l, amb_l, sensor, base + [0])
-    right = apply_sensor(rad_r, amb_r, sensor, base + [1])
-    return left, right
+    return (_view_frames(rad_l, amb_l, sensor, base + [0]),
+            _view_frames(rad_r, amb_r, sensor, base + [1]))
+
+
+def _view_frames(rad, amb, sensor: SensorModel, base: list) -> np.ndarray:
+    """(T, H, W) sensor images of one view's radiance (T, H, W) (or one (H, W) frame) under
+    its ambient image (H, W) or (T, H, W); frame f from the stream base + [f]."""
+    rad = np.asarray(rad)
+    if rad.ndim == 2:
+        return apply_sensor(rad, amb, sensor, base + [0])
+    amb = None if amb is None else np.asarray(amb)
+    out = np.empty(rad.shape, sensor.dtype)
+    for f in range(len(rad)):
+        a = amb if amb is None or amb.ndim == 2 else amb[f]
+        out[f] = apply_sensor(rad[f], a, sensor, base + [f])
+    return out

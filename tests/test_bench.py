@@ -346,6 +346,38 @@ def test_bench_scores_each_engine_like_run_point(tiny_results):
                                                      "window": [5, 3]}
 
 
+ONE_CASE_SUITE = """
+name: one-case
+description: a spatial and a space-time engine on one case
+repeats: 1
+fixed: {scale: 0.2}
+grid:
+  case:
+    - {name: wall-snb, scene: wall, pattern: snb}
+  engine:
+    - {name: bm, engine: bm, window: [5, 5]}
+    - {name: st, engine: spacetime, window: [5, 3]}
+    - {name: cv-bm, engine: opencv-bm, window: [5, 5]}
+    - {name: sgbm, engine: opencv-sgbm, window: [5, 5]}
+"""
+
+
+def test_bench_renders_one_capture_for_spatial_and_spacetime_engines(tmp_path, capsys):
+    """Issue 24: each frame's noise is its own, so the spatial engines match frame 0 of the
+    space-time capture (the scores equal those of their own one-frame renders: the tiny
+    suite's test compares every entry with run_point)."""
+    (tmp_path / "one.yaml").write_text(ONE_CASE_SUITE)
+    out = tmp_path / "r.json"
+    assert main(["bench", str(tmp_path / "one.yaml"), "--out", str(out), "--history",
+                 str(tmp_path / "h.jsonl")]) == 0
+    said = capsys.readouterr()
+    assert "rendered 1 capture(s)" in said.out + said.err
+    record = json.loads(out.read_text())
+    bm = next(r for r in record["results"] if r["engine"] == "bm")
+    assert bm["metrics"] == json.loads(json.dumps(runner.run_point(bm["params"])["metrics"])
+                                       .replace("NaN", "null"))
+
+
 def test_bench_history_is_appended_and_plotted(tiny_results):
     root, _ = tiny_results
     lines = (root / "history.jsonl").read_text().splitlines()

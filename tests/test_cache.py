@@ -20,7 +20,7 @@ from sim import cache as cache_module
 from sim import render
 from sim.cache import RenderCache, cache_key, default_cache_dir, default_max_bytes, resolve_cache
 from sim.geometry import Rig
-from sim.render import frames
+from sim.render import renderer
 
 
 @pytest.fixture(autouse=True)
@@ -381,13 +381,13 @@ def test_two_processes_share_a_capped_folder(tmp_path):
 def test_render_cache_hit_and_rerender_of_corrupt_entry(tmp_path, monkeypatch, small_rig,
                                                         wall_scene, stripes):
     calls = []
-    real = frames._FrameRenderer.render
+    real = renderer.FrameRenderer.render
 
     def counting(self, *a, **k):
         calls.append(1)
         return real(self, *a, **k)
 
-    monkeypatch.setattr(frames._FrameRenderer, "render", counting)
+    monkeypatch.setattr(renderer.FrameRenderer, "render", counting)
     first = render.render_clean(wall_scene, small_rig, stripes, cache=tmp_path)
     second = render.render_clean(wall_scene, small_rig, stripes, cache=tmp_path)
     assert len(calls) == 1

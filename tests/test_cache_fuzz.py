@@ -16,7 +16,7 @@ from sim import cache as cache_module
 from sim.cache import RenderCache
 from sim.geometry import Rig
 from sim.patterns import pattern_set
-from sim.render import frames, render_capture
+from sim.render import render_capture, renderer
 
 N_CASES = 300
 SEED = 15
@@ -124,7 +124,7 @@ def test_damaged_entries_are_rerendered_never_returned(tiny, tmp_path, monkeypat
 
     # every later render of this capture is the one above (the renderer is deterministic:
     # test_cache checks real renders cached and uncached): counted, not recomputed
-    real = frames._FrameRenderer.render
+    real = renderer.FrameRenderer.render
     rendered = {}
     calls = []
 
@@ -135,7 +135,7 @@ def test_damaged_entries_are_rerendered_never_returned(tiny, tmp_path, monkeypat
             rendered[key] = real(self, pats, frame, on_step)
         return rendered[key]
 
-    monkeypatch.setattr(frames._FrameRenderer, "render", remembered)
+    monkeypatch.setattr(renderer.FrameRenderer, "render", remembered)
     cache = RenderCache(tmp_path, max_bytes=float("inf"))
     assert _capture_bytes(render_capture(scene, rig, patterns, seed=3, cache=cache)) == want
     (path,) = tmp_path.rglob("*.entry")

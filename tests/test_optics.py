@@ -309,11 +309,11 @@ def _defocus_per_level(views, rig, pats, blur, plens):
     disk falls inside a fine pixel shared one): the reference for the shared lookups."""
     import cv2
 
-    from sim.render import frames, lens
+    from sim.render import lens, renderer
     from sim.render.optics import SMOOTH_UPSAMPLE as up
     from sim.render.pattern_input import binary_planes
 
-    levels, weights, fine_src, fine_psf = frames.projector_levels(views, rig, pats, blur, plens)
+    levels, weights, fine_src, fine_psf = renderer.projector_levels(views, rig, pats, blur, plens)
     rad = {}
     for j, d in enumerate(levels):
         k = lens.disk_kernel(up * d)
@@ -341,7 +341,7 @@ def test_levels_below_a_fine_pixel_share_one_lookup_bit_for_bit(rig, f_number, p
     """The projector defocus looks each image up once per view, however many levels weigh
     it: the same bytes as a lookup per level (a level of a sub-pixel disk included)."""
     from sim.patterns import pattern_set
-    from sim.render import frames
+    from sim.render import renderer
     from sim.render.mitsuba_scene import MitsubaScene
     from sim.render.views import trace_views
 
@@ -351,7 +351,7 @@ def test_levels_below_a_fine_pixel_share_one_lookup_bit_for_bit(rig, f_number, p
                                                     ("left", "right"), 1), strict=True))
     plens = Lens(f_number=f_number, focus_m=0.8, psf_px=psf)
     want, levels = _defocus_per_level(views, rig, pats, 0.0, plens)
-    got = frames._projector_defocus(views, rig, pats, 0.0, plens)
+    got = renderer.projector_defocus(views, rig, pats, 0.0, plens)
     assert len(levels) >= 2
     for v in views:
         assert got[v].tobytes() == want[v].tobytes()

@@ -108,7 +108,7 @@ def test_a_render_bigger_than_the_available_memory_is_refused_before_work(monkey
     def traced(*_a, **_k):
         raise AssertionError("traced before the memory check")
 
-    monkeypatch.setattr("sim.render.frames.trace_views", traced)
+    monkeypatch.setattr("sim.render.renderer.trace_views", traced)
     with pytest.raises(ValueError, match=r"a render of 3 frames of 160 x 120 px needs about "
                                          r"[0-9.]+ MiB at its peak, more than the [0-9.]+ MiB of "
                                          r"memory available; pass a smaller --scale"):

@@ -118,3 +118,29 @@ def test_frame_stacks_beyond_the_memory_limit_are_refused(monkeypatch):
     monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.001")
     with pytest.raises(ValueError, match=r"the sensor model on 4 x 200 x 300 px needs 4\.12 MiB"):
         apply_sensor(np.zeros((4, 200, 300), np.float32))
+
+
+def test_a_frames_noise_depends_on_the_seed_and_the_frame_alone():
+    """Issue 24: the first frame of a seven-frame capture is the one-frame capture of the
+    same scene (and frame 3 of seven the fourth of four), bit for bit; frames and views draw
+    different noise."""
+    from scenes import load_scene
+    from sim.geometry import Rig
+    from sim.patterns import pattern_set
+    from sim.render import RenderSettings, render_capture
+
+    rig = Rig.default(0.25)
+    pats = pattern_set("snb", width=rig.projector.width, height=rig.projector.height)
+    scene = load_scene("table")
+    settings = RenderSettings(optics=None)
+    one, four, seven = (render_capture(scene, rig, pats, n_frames=n, seed=5, settings=settings)
+                        for n in (1, 4, 7))
+    assert np.array_equal(one.left[0], seven.left[0])
+    assert np.array_equal(one.right[0], seven.right[0])
+    assert np.array_equal(four.left[3], seven.left[3])
+    # frames 0 and 3 see the same pattern (3 patterns): only their noise differs
+    assert np.array_equal(seven.radiance_left[0], seven.radiance_left[3])
+    assert not np.array_equal(seven.left[0], seven.left[3])
+    assert not np.array_equal(seven.left[0], seven.right[0])
+    redrawn = seven.redraw(seed=5)
+    assert np.array_equal(redrawn.left, seven.left)

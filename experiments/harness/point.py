@@ -75,14 +75,23 @@ def _scene(p: dict):
 
 def render_key(p: dict) -> str:
     """A text naming the capture of the checked point ``p``: points with equal keys render
-    the same frames. Without ``frames`` a static scene renders ``wt`` frames (and the sensor
-    noise of each frame depends on how many are drawn), so ``wt`` is part of the key then."""
+    the same frames. Without ``frames`` a static scene renders ``wt`` frames, so ``wt`` is part
+    of the key then (frame f's noise depends on the seed and f alone: the first frames of a
+    longer capture are a shorter one's, :func:`shared_render_key`)."""
     from experiments.harness.decode import is_decoder
 
     sub = {k: p[k] for k in RENDER_PARAMETERS}
     if sub["frames"] is None:
         sub["frames"] = "every pattern" if is_decoder(p["engine"]) else {"wt": p["wt"]}
     return json.dumps(sub, sort_keys=True)
+
+
+def shared_render_key(p: dict) -> str:
+    """A text naming the captures the checked point ``p`` can match: points with equal keys
+    render the same scene, patterns, rig and sensor and differ at most in how many frames a
+    static scene renders (``wt``); the capture of the largest ``wt`` serves them all, bit for
+    bit (each frame's noise is its own)."""
+    return render_key(dict(p, wt=0))
 
 
 def render_point(p: dict, *, cache=True):

@@ -10,8 +10,6 @@ reloading (same GT); it and :func:`render_reference` are the independent check o
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from scenes.limits import check_available_memory
@@ -21,20 +19,11 @@ from sim.cache import cache_key, resolve_cache
 from sim.capture import Capture, CleanRender, sensor_frames
 from sim.geometry import Rig
 from sim.patterns import array_sha256
-from sim.render import lens
 from sim.render.mitsuba_scene import MitsubaScene
-from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
-from sim.render.path import path_term
-from sim.render.pattern_input import (
-    binary_planes,
-    blurred,
-    pattern_images,
-    patterns_meta,
-    upsampled,
-)
+from sim.render.pattern_input import pattern_images, patterns_meta
+from sim.render.renderer import FrameRenderer, path_integrator
 from sim.render.settings import RENDER_FORMAT, RenderSettings
-from sim.render.tuning import keep_freed_memory, park_workers
-from sim.render.views import trace_views
+from sim.render.tuning import park_workers
 from sim.sensor import SensorModel, check_frames_memory
 
 __all__ = ["render_clean", "render_capture", "render_reference"]
@@ -73,159 +62,7 @@ def _check_inputs(scene, rig, frame):
         raise ValueError(f"frame must be an integer >= 0, got {frame!r}")
 
 
-class _FrameRenderer:
-    """Renders frames of one scene, building the Mitsuba scene only when first needed."""
-
-    def __init__(self, scene: Scene, rig: Rig, settings: RenderSettings):
-        settings.check_for(rig)
-        settings.check_scene(scene)
-        keep_freed_memory()
-        self.scene, self.rig, self.settings = scene, rig, settings
-        self.mis = None
-        self.ref = None
-
-    def render(self, pats: np.ndarray, frame: int, on_step=None) -> CleanRender:
-        s = self.settings
-        src = blurred(pats, s.projector_blur)
-        if s.method == "lookup":  # packed while the patterns are still in cache
-            flat = np.ascontiguousarray(src.reshape(len(src), -1))
-            planes = binary_planes(flat)  # once for both views
-        path = s.transport == "path"
-        if self.mis is None:
-            if s.method == "mitsuba" and path:  # Mitsuba's path integrator, Monte Carlo
-                self.ref = self.mis = MitsubaScene(
-                    self.scene, frame, self.rig, src[0], s.path_spp,
-                    integrator=_path_integrator(s.max_depth),
-                    sampler="independent")
-            elif s.method == "mitsuba":  # one scene with cameras and projector serves both
-                self.ref = self.mis = MitsubaScene(self.scene, frame, self.rig, src[0], s.spp)
-            elif path:  # the path tracer connects to a white projector
-                white = np.ones(src.shape[1:], np.float32)
-                self.mis = MitsubaScene(self.scene, frame, self.rig, white, 1)
-            else:
-                self.mis = MitsubaScene(self.scene, frame)
-        self.mis.set_frame(frame)
-        views = dict(zip(("left", "right"),
-                         trace_views(self.mis, self.rig, ("left", "right"), s.spp),
-                         strict=True))
-        if on_step:
-            on_step()
-            on_step()
-        ambient = {v: views[v][0].ambient for v in views}
-        if s.method == "lookup" and (s.optics is not None or s.projector_blur > 0):
-            plens = s.optics.projector if s.optics is not None else PINHOLE
-            rad = _projector_defocus(views, self.rig, pats, s.projector_blur, plens)
-        elif s.method == "lookup":
-            rad = {v: views[v][0]._render(flat, planes) for v in views}
-        else:
-            rad = {"left": [], "right": []}
-            spp = s.path_spp if path else s.spp
-            for img in src:
-                self.ref.set_pattern(img)
-                for i, v in enumerate(("left", "right")):
-                    seed = (2 * s.path_seed + i) % 2**32 if path else 0
-                    rad[v].append(self.ref.render(i, spp, seed))
-            park_workers()
-            rad = {v: np.stack(r) for v, r in rad.items()}
-        if path:  # the path-traced term (lookup), and the ambient of non-matte surfaces
-            if s.method != "lookup":
-                flat = np.zeros((1, src[0].size), np.float32)
-                planes = flat[0, :0].astype(np.uint32)
-            terms = path_term(self.mis, self.rig, tuple(views), flat, planes, s.max_depth,
-                              s.path_spp, s.path_seed)
-            for v, (extra, amb, odd) in zip(views, terms, strict=True):
-                if s.method == "lookup":
-                    rad[v] = rad[v] + extra
-                if odd.any():  # pixels that see a non-matte surface: the paths' ambient
-                    ambient[v] = np.where(odd, amb, ambient[v])
-        if s.optics is not None:  # the camera lens blurs everything it sees
-            cam_lens = s.optics.camera
-            for v in views:
-                cam = view_cameras(self.rig, v)[0]
-                diam = lens.camera_diameters(cam_lens, cam, views[v][1].depth)
-                rad[v] = lens.blur_by_diameter(rad[v], diam, cam_lens.psf_px)
-                ambient[v] = lens.blur_by_diameter(ambient[v][None], diam, cam_lens.psf_px)[0]
-        return CleanRender(left=rad["left"], right=rad["right"],
-                           ambient_left=ambient["left"], ambient_right=ambient["right"],
-                           gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
-
-
-#: the projector lens of sharp optics (``projector_blur`` alone blurs its patterns)
-PINHOLE = lens.Lens(f_number=math.inf)
-
-
-def projector_levels(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens):
-    """What the projector defocus blends: (levels, the CoC diameters (K,) px of
-    :func:`~sim.render.lens.defocus_levels`; weights, {view: [float32 (H, W) weight of each
-    level]}; fine_src, the patterns after ``blur`` on the grid :data:`SMOOTH_UPSAMPLE` times
-    finer; fine_psf, those after the lens PSF (convolutions commute: once for every level))."""
-    p = rig.projector
-    up = SMOOTH_UPSAMPLE
-    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
-        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
-    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
-    weights = {}
-    for v in views:
-        k, t = lens.level_weights(diam[v], levels)
-        weights[v] = [lens.level_weight(k, t, j) for j in range(len(levels))]
-    fine_src = blurred(upsampled(pats, up), up * blur)
-    fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
-    return levels, weights, fine_src, fine_psf
-
-
-def _projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens) -> dict:
-    """float32 (T, H, W) lookup radiance per view under a thin-lens projector ``plens``: the
-    patterns ``pats`` (after ``blur``, RenderSettings.projector_blur) convolved with the CoC
-    disk (and PSF) of each level of projector depth on a grid :data:`SMOOTH_UPSAMPLE` times
-    finer than the projector's, every level looked up (interpolated), each pixel blending the
-    two levels around the projector depth of its centre's surface point. A level with no blur
-    at all is the sharp pattern, looked up exactly."""
-    up = SMOOTH_UPSAMPLE
-    levels, level_w, fine_src, fine_psf = projector_levels(views, rig, pats, blur, plens)
-    # levels whose disk falls inside one fine pixel blur nothing: their images are fine_psf's
-    # values, looked up once per view (per way of looking up: "sharp", the patterns exactly,
-    # or "psf", fine_psf interpolated) for the pixels any of them weighs. The same bytes as a
-    # lookup per level: a pixel's lookup does not depend on which others are skipped, and
-    # convolving with a delta returns its input bit for bit. None: a disk of its own.
-    kernels = [lens.disk_kernel(up * d) for d in levels]
-    exact = fine_psf is fine_src and blur <= 0
-    group = ["sharp" if k.shape == (1, 1) and exact else "psf" if k.max() == 1.0 else None
-             for k in kernels]
-    rad, shared = {}, {}
-    for j, d in enumerate(levels):
-        if group[j] == "sharp":
-            flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
-            planes, level_up = binary_planes(flat), 0
-        else:
-            fine = fine_psf if group[j] else lens.blur_images(fine_psf, up * d, 0.0)
-            flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
-            planes, level_up = np.zeros(0, np.uint32), up
-        for v in views:
-            w = level_w[v][j]
-            if len(levels) > 1 and not w.any():
-                continue
-            if group[j] is None:
-                img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
-            elif (v, group[j]) in shared:
-                img = shared[v, group[j]]
-            else:
-                used = np.logical_or.reduce([level_w[v][i] != 0 for i in range(len(levels))
-                                             if group[i] == group[j]])
-                img = shared[v, group[j]] = views[v][0]._render(flat, planes, level_up,
-                                                                skip=~used)
-            rad[v] = img * w if v not in rad else rad[v] + img * w
-            if len(levels) == 1:
-                rad[v] = img
-    return rad
-
-
-def _path_integrator(max_depth: int) -> dict:
-    """Mitsuba's ``path`` integrator as the reference uses it: ``max_depth`` segments, no
-    Russian roulette (like :mod:`sim.render.path`); Mitsuba picks its passes."""
-    return {"type": "path", "max_depth": int(max_depth), "rr_depth": int(max_depth)}
-
-
-def _cached_frame(renderer: _FrameRenderer, store, pats, frame, on_step=None) -> CleanRender:
+def _cached_frame(renderer: FrameRenderer, store, pats, frame, on_step=None) -> CleanRender:
     key = None
     if store is not None:
         key = _key(renderer.scene, renderer.rig, pats, frame, renderer.settings)
@@ -279,7 +116,7 @@ def render_clean(scene: Scene, rig: Rig, patterns, frame: int = 0, *,
     """
     _check_inputs(scene, rig, frame)
     pats = pattern_images(patterns, rig)
-    return _cached_frame(_FrameRenderer(scene, rig, settings), resolve_cache(cache), pats,
+    return _cached_frame(FrameRenderer(scene, rig, settings), resolve_cache(cache), pats,
                          int(frame))
 
 
@@ -320,7 +157,7 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
                            f"a render of {n_frames} frames of {rig.left.width} x "
                            f"{rig.left.height} px", "pass a smaller --scale or fewer frames")
     store = resolve_cache(cache)
-    renderer = _FrameRenderer(scene, rig, settings)
+    renderer = FrameRenderer(scene, rig, settings)
     pattern_index = np.arange(n_frames) % n_pat
     bar = None
     steps = 2 * (n_frames if dynamic else 1)
@@ -396,7 +233,7 @@ def render_reference(scene: Scene, rig: Rig, patterns, *, frame: int = 0, spp: i
         RenderSettings(spp=spp, optics=None).check_for(rig)  # Mitsuba's pinholes
     if integrator == "path":
         RenderSettings(transport="path", max_depth=max_depth, optics=None).check_for(rig)
-    integ = _path_integrator(max_depth) if integrator == "path" else None
+    integ = path_integrator(max_depth) if integrator == "path" else None
     pats = pattern_images(patterns, rig)
     left, right = [], []
     ref = None

@@ -14,9 +14,10 @@ Mitsuba's ``thinlens`` sensor with ``aperture_radius = A s / (2 (s - F))`` and
 How the renderer applies it (``docs/render-model.md``, "Optics"): the projector's defocus is
 exact per depth level (each pattern convolved with the CoC disk and the projector PSF, a
 small stack of levels, each camera pixel interpolating between the two levels around its
-point's projector depth); the camera's is a depth-dependent blur of the rendered image by the
-CoC at each pixel's GT depth, then its PSF (exact on a surface of one depth, approximate at
-depth edges, where a real lens also sees around the occluder).
+point's projector depth); the camera's samples its aperture once the frame's largest CoC
+reaches :data:`APERTURE_MIN_COC` (one pinhole render per aperture point,
+:func:`aperture_camera`: exact at depth edges too, where a lens sees around the occluder),
+and below it blurs the image by each pixel's CoC (:func:`small_disk_blur`); then its PSF.
 """
 
 from __future__ import annotations
@@ -26,7 +27,17 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_by_diameter"]
+__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_by_diameter",
+           "aperture_count", "aperture_points", "aperture_camera", "small_disk_blur"]
+
+#: The camera's aperture is sampled (one pinhole render per aperture point) once the largest
+#: camera CoC in the frame reaches this diameter (px); below it the image is blurred by
+#: each pixel's CoC (:func:`small_disk_blur`).
+APERTURE_MIN_COC = 0.5
+#: Largest spacing (px) of the image shifts of neighbouring aperture points, and the most
+#: points (past it the spacing grows).
+APERTURE_SPACING_PX = 0.35
+MAX_APERTURE_POINTS = 256
 
 #: Diameter step (px) between the pre-blurred levels, and the most levels per image stack
 #: (past it the step grows).
@@ -240,7 +251,7 @@ def _non_negative(images: np.ndarray) -> np.ndarray:
     """``images`` with values below 0 set to 0, in place: a blur of light is never negative,
     but OpenCV convolves large kernels through the DFT, whose round-off leaves values near
     -1e-17 (a 3200 x 2400 render with the default lenses: 51 325 of them)."""
-    np.putmask(images, images < 0, np.float32(0.0))
+    np.maximum(images, np.float32(0.0), out=images)
     return images
 
 
@@ -279,19 +290,25 @@ def blur_by_diameter(images: np.ndarray, diam: np.ndarray, psf: float) -> np.nda
     """float32 (T, H, W): each pixel of ``images`` (T, H, W) blurred by the CoC disk of its own
     ``diam`` (H, W) px (levels interpolated) and then by a Gaussian PSF of sigma ``psf`` px;
     ``images`` unchanged (the same array) where every diameter and ``psf`` are 0."""
-    import cv2
-
     levels = defocus_levels(diam)
     if levels[-1] * 16 >= 1:  # some disk wider than the kernel's sub-samples
         k, t = level_weights(diam, levels)
         images = blend_levels([blur_images(images, d, 0.0) for d in levels], k, t)
-    if psf > 0:
-        out = np.empty(images.shape, np.float32)
-        for img, dst in zip(images, out, strict=True):
-            cv2.GaussianBlur(img, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
-                             borderType=cv2.BORDER_REPLICATE)
-        images = _non_negative(out)
-    return images
+    return psf_blur(images, psf)
+
+
+def psf_blur(images: np.ndarray, psf: float) -> np.ndarray:
+    """float32 (T, H, W) ``images`` convolved with a Gaussian of sigma ``psf`` px (edges
+    replicated); ``images`` itself for ``psf`` 0."""
+    import cv2
+
+    if psf <= 0:
+        return images
+    out = np.empty(images.shape, np.float32)
+    for img, dst in zip(images, out, strict=True):
+        cv2.GaussianBlur(img, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
+                         borderType=cv2.BORDER_REPLICATE)
+    return _non_negative(out)
 
 
 def camera_diameters(lens: Lens, cam, depth: np.ndarray) -> np.ndarray:
@@ -308,3 +325,68 @@ def projector_depths(cam, projector, depth: np.ndarray) -> np.ndarray:
     pts = cam.backproject(xs, ys, z)
     zp = pts @ projector.R[2] + projector.t[2]
     return np.where(np.isfinite(depth), zp, np.inf)
+
+
+def aperture_count(max_coc: float) -> int:
+    """Aperture points (one pinhole render each) for a largest camera CoC of ``max_coc`` px:
+    enough that neighbouring points shift the image by at most :data:`APERTURE_SPACING_PX`
+    (pi c^2 / (4 h^2): the disk's area over a cell of h x h), at least 8, at most
+    :data:`MAX_APERTURE_POINTS`."""
+    n = math.ceil(math.pi * max_coc ** 2 / (4 * APERTURE_SPACING_PX ** 2))
+    return int(min(max(n, 8), MAX_APERTURE_POINTS))
+
+
+def aperture_points(n: int) -> np.ndarray:
+    """float64 (n, 2) points of the unit disk, each standing for an equal area: Vogel's
+    sunflower spiral (radius sqrt((i + 1/2) / n), golden-angle turns)."""
+    i = np.arange(n) + 0.5
+    r = np.sqrt(i / n)
+    theta = (np.arange(n) * math.pi * (3.0 - math.sqrt(5.0)))
+    return np.stack([r * np.cos(theta), r * np.sin(theta)], axis=1)
+
+
+def aperture_radius_m(lens: Lens, cam) -> float:
+    """Radius (m) of the pinhole-equivalent aperture of ``lens`` on camera ``cam``: the one
+    whose CoC is :func:`coc_px` (Mitsuba's ``thinlens`` ``aperture_radius``)."""
+    s = lens.focus_m
+    big_f = lens.check_focus(cam.f, cam.width)
+    return 0.5 * lens.aperture_m(cam.f, cam.width) * s / (s - big_f)
+
+
+def aperture_camera(cam, lens: Lens, point):
+    """The pinhole camera of one aperture point: ``cam`` moved by ``point`` (a unit-disk
+    point, camera x and y) times :func:`aperture_radius_m`, its principal point shifted by
+    f a / s px, so that it sees the focal plane (camera z = s) where ``cam`` does; averaged
+    over the aperture, a point at depth z spreads over the CoC disk of :func:`coc_px`. With
+    lens distortion the shift is applied in px, not before the distortion (an error of the
+    distortion's slope times at most f a / s px)."""
+    from sim.geometry import Camera
+
+    a = aperture_radius_m(lens, cam) * np.asarray(point, np.float64)
+    shift = cam.f * a / lens.focus_m
+    k = np.array(cam.K)
+    k[0, 2] += shift[0]
+    k[1, 2] += shift[1]
+    return Camera(k, cam.width, cam.height, R=cam.R, t=cam.t - np.array([a[0], a[1], 0.0]),
+                  dist=cam.dist, name=cam.name)
+
+
+def small_disk_blur(images: np.ndarray, diam: np.ndarray) -> np.ndarray:
+    """float32 (T, H, W) ``images`` (pixel-integrated) blurred by CoC disks of ``diam`` (H, W)
+    px smaller than about 1 px: a separable 3-tap kernel [e, 1 - 2e, e] per axis at each
+    pixel with e = c^2 / 32, whose variance c^2 / 16 per axis is the disk's (a uniform disk
+    of radius r has E[x^2] = r^2 / 4); the pixel's own box is already in the image. Edges
+    replicated; ``images`` itself where every diameter is 0."""
+    d = np.nan_to_num(np.asarray(diam, np.float64), nan=0.0)
+    if not d.any():
+        return images
+    e = (d * d / 32.0).astype(np.float32)
+    out = np.array(images, np.float32)
+    for axis in (2, 1):  # x, then y
+        pad = [(0, 0)] * 3
+        pad[axis] = (1, 1)
+        edged = np.pad(out, pad, mode="edge")
+        before = edged[:, :, :-2] if axis == 2 else edged[:, :-2, :]
+        after = edged[:, :, 2:] if axis == 2 else edged[:, 2:, :]
+        out += e * (before + after - 2 * out)
+    return _non_negative(out)

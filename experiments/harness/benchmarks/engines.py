@@ -5,9 +5,11 @@ as the speed reference.
 The suite's points are ``grid: {case: [bundles], engine: [bundles]}`` (with ``fixed``): a
 case bundle says what is rendered (scene, patterns, rig, sensor), an engine bundle how it is
 matched (engine, window, cost, options). A spatial engine bundle that sets no ``wt`` matches
-frame 0 of a capture of one frame (wt 1), even when its case sets ``wt``; engines whose points
-render alike share one capture (through the render cache). Times exclude the first call
-(numba compile or cache load), which runs on the top rows of the images. The engines
+frame 0 of the case's capture (wt 1), even when its case sets ``wt``; engines whose points
+render alike share one capture, the spatial and the space-time ones too: each frame's noise
+is its own, so the first frame of a longer capture is the one-frame capture. Times exclude
+the first call (numba compile or cache load), which runs on the top rows of the images. The
+engines
 ``opencv-bm`` and ``opencv-sgbm`` must be engines of the suite.
 
 Settings: ``busy`` (processes that spin beside the timed rounds, as on a shared machine) and
@@ -136,7 +138,7 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
     for ci, case in enumerate(suite["cases"]):
         points = {e: suite["points"][case["name"], e] for e in engines}
         captures, render_s = {}, 0.0  # engines whose points render alike share one capture
-        for e in engines:
+        for e in sorted(engines, key=lambda e: -points[e]["wt"]):  # the longest window first
             key = _source_key(points[e])
             if key not in captures:
                 t0 = time.perf_counter()
@@ -187,7 +189,11 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
 
 
 def _source_key(point) -> str:
-    return f"dataset:{point['dataset']}" if point["dataset"] else runner.render_key(point)
+    """Points of one key match one source: a dataset, or a render that serves every ``wt``
+    up to the one it was rendered for (the largest: rendered first)."""
+    if point["dataset"]:
+        return f"dataset:{point['dataset']}"
+    return runner.shared_render_key(point)
 
 
 def _source(point, cache):

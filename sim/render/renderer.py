@@ -1,0 +1,257 @@
+"""The renderer of one scene's frames: the views traced (through every point of the camera's
+aperture when its defocus is wide), the projector's defocus levels looked up, the path-traced
+term added, then the camera's blur (:class:`FrameRenderer`; the public renders and the cache
+are :mod:`sim.render.frames`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from scenes.scene import Scene
+from sim.capture import CleanRender
+from sim.geometry import Rig
+from sim.render import lens
+from sim.render.mitsuba_scene import MitsubaScene
+from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
+from sim.render.path import path_term
+from sim.render.pattern_input import binary_planes, blurred, upsampled
+from sim.render.settings import RenderSettings
+from sim.render.tuning import keep_freed_memory, park_workers
+from sim.render.views import trace_views
+
+__all__ = ["FrameRenderer", "projector_levels", "projector_defocus", "path_integrator"]
+
+
+class FrameRenderer:
+    """Renders frames of one scene, building the Mitsuba scene only when first needed."""
+
+    def __init__(self, scene: Scene, rig: Rig, settings: RenderSettings):
+        settings.check_for(rig)
+        settings.check_scene(scene)
+        keep_freed_memory()
+        self.scene, self.rig, self.settings = scene, rig, settings
+        self.mis = None
+        self.ref = None
+
+    def render(self, pats: np.ndarray, frame: int, on_step=None) -> CleanRender:
+        s = self.settings
+        src = blurred(pats, s.projector_blur)
+        flat = planes = None
+        if s.method == "lookup":  # packed while the patterns are still in cache
+            flat = np.ascontiguousarray(src.reshape(len(src), -1))
+            planes = binary_planes(flat)  # once for both views
+        path = s.transport == "path"
+        if self.mis is None:
+            if s.method == "mitsuba" and path:  # Mitsuba's path integrator, Monte Carlo
+                self.ref = self.mis = MitsubaScene(
+                    self.scene, frame, self.rig, src[0], s.path_spp,
+                    integrator=path_integrator(s.max_depth),
+                    sampler="independent")
+            elif s.method == "mitsuba":  # one scene with cameras and projector serves both
+                self.ref = self.mis = MitsubaScene(self.scene, frame, self.rig, src[0], s.spp)
+            elif path:  # the path tracer connects to a white projector
+                white = np.ones(src.shape[1:], np.float32)
+                self.mis = MitsubaScene(self.scene, frame, self.rig, white, 1)
+            else:
+                self.mis = MitsubaScene(self.scene, frame)
+        self.mis.set_frame(frame)
+        views = self._trace(self.rig)
+        if on_step:
+            on_step()
+            on_step()
+        cam_lens = s.optics.camera if s.optics is not None else None
+        diam = {}
+        if cam_lens is not None:
+            diam = {v: lens.camera_diameters(cam_lens, view_cameras(self.rig, v)[0],
+                                             views[v][1].depth) for v in views}
+        seen = [d[np.isfinite(views[v][1].depth)] for v, d in diam.items()]  # empty: no light
+        largest = max((float(np.nanmax(d, initial=0.0)) for d in seen), default=0.0)
+        if largest >= lens.APERTURE_MIN_COC:  # the aperture sampled: a pinhole render per point
+            rad, ambient = self._aperture_light(views, pats, src, flat, planes, largest)
+        else:
+            rad, ambient = self._light(views, self.rig, pats, src, flat, planes,
+                                       s.path_spp, s.path_seed)
+        if cam_lens is not None:  # the camera lens blurs everything it sees
+            for v in views:
+                if largest < lens.APERTURE_MIN_COC:
+                    rad[v] = lens.small_disk_blur(rad[v], diam[v])
+                    ambient[v] = lens.small_disk_blur(ambient[v][None], diam[v])[0]
+                rad[v] = lens.psf_blur(rad[v], cam_lens.psf_px)
+                ambient[v] = lens.psf_blur(ambient[v][None], cam_lens.psf_px)[0]
+        return CleanRender(left=rad["left"], right=rad["right"],
+                           ambient_left=ambient["left"], ambient_right=ambient["right"],
+                           gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
+
+
+    def _trace(self, rig: Rig) -> dict:
+        """{view: (transport, ground truth)} of both views of ``rig``."""
+        return dict(zip(("left", "right"),
+                        trace_views(self.mis, rig, ("left", "right"), self.settings.spp),
+                        strict=True))
+
+    def _projector_lens(self):
+        """The projector's lens when the lookup blurs the patterns (thin-lens optics or
+        ``projector_blur``), else None."""
+        s = self.settings
+        if s.method == "lookup" and (s.optics is not None or s.projector_blur > 0):
+            return s.optics.projector if s.optics is not None else SHARP_PROJECTOR
+        return None
+
+    def _aperture_light(self, views, pats, src, flat, planes, largest: float):
+        """(radiance, ambient) per view through the camera lens: the mean of pinhole renders
+        from :func:`~sim.render.lens.aperture_count` points of its aperture
+        (:func:`~sim.render.lens.aperture_camera`), so that a depth edge is seen from every
+        point of the lens; the path-traced term spreads its paths over the points. ``views``:
+        the lens centre's, whose projector depths set the projector's defocus levels."""
+        s = self.settings
+        points = lens.aperture_points(lens.aperture_count(largest))
+        path_spp = max(1, -(-s.path_spp // len(points)))
+        rad, ambient, stack = {}, {}, {}
+        if self._projector_lens() is not None:  # the levels of the lens centre's views
+            projector_levels(views, self.rig, pats, s.projector_blur, self._projector_lens(),
+                             stack)
+        for k, point in enumerate(points):
+            sub = replace(self.rig, **{v: lens.aperture_camera(getattr(self.rig, v),
+                                                               s.optics.camera, point)
+                                       for v in ("left", "right")})
+            seed = s.path_seed if k == 0 else (s.path_seed * 1_000_003 + k) % 2**32
+            r_k, a_k = self._light(self._trace(sub), sub, pats, src, flat, planes,
+                                   path_spp, seed, stack)
+            for v in r_k:
+                if v in rad:
+                    rad[v] += r_k[v]
+                    ambient[v] += a_k[v]
+                else:
+                    rad[v], ambient[v] = np.array(r_k[v], np.float32), \
+                        np.array(a_k[v], np.float32)
+        for v in rad:
+            rad[v] /= np.float32(len(points))
+            ambient[v] /= np.float32(len(points))
+        return rad, ambient
+
+    def _light(self, views, rig, pats, src, flat, planes, path_spp, path_seed, stack=None):
+        """(radiance float32 (T, H, W), ambient float32 (H, W)) per view of the traced
+        ``views`` of ``rig`` under every pattern, before the camera lens (``stack``: the
+        projector levels shared by the aperture points, :func:`projector_levels`)."""
+        s = self.settings
+        path = s.transport == "path"
+        ambient = {v: views[v][0].ambient for v in views}
+        if self._projector_lens() is not None:
+            rad = projector_defocus(views, rig, pats, s.projector_blur, self._projector_lens(),
+                                     stack)
+        elif s.method == "lookup":
+            rad = {v: views[v][0]._render(flat, planes) for v in views}
+        else:
+            rad = {"left": [], "right": []}
+            spp = s.path_spp if path else s.spp
+            for img in src:
+                self.ref.set_pattern(img)
+                for i, v in enumerate(("left", "right")):
+                    seed = (2 * s.path_seed + i) % 2**32 if path else 0
+                    rad[v].append(self.ref.render(i, spp, seed))
+            park_workers()
+            rad = {v: np.stack(r) for v, r in rad.items()}
+        if path:  # the path-traced term (lookup), and the ambient of non-matte surfaces
+            if s.method != "lookup":
+                flat = np.zeros((1, src[0].size), np.float32)
+                planes = flat[0, :0].astype(np.uint32)
+            terms = path_term(self.mis, rig, tuple(views), flat, planes, s.max_depth,
+                              path_spp, path_seed)
+            for v, (extra, amb, odd) in zip(views, terms, strict=True):
+                if s.method == "lookup":
+                    rad[v] = rad[v] + extra
+                if odd.any():  # pixels that see a non-matte surface: the paths' ambient
+                    ambient[v] = np.where(odd, amb, ambient[v])
+        return rad, ambient
+
+#: the projector lens of sharp optics (``projector_blur`` alone blurs its patterns)
+SHARP_PROJECTOR = lens.Lens(f_number=math.inf)
+
+
+def projector_levels(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens,
+                     stack: dict | None = None):
+    """What the projector defocus blends: (levels, the CoC diameters (K,) px of
+    :func:`~sim.render.lens.defocus_levels`; weights, {view: [float32 (H, W) weight of each
+    level]}; fine_src, the patterns after ``blur`` on the grid :data:`SMOOTH_UPSAMPLE` times
+    finer; fine_psf, those after the lens PSF (convolutions commute: once for every level)).
+    ``stack``: a dict shared by renders of one frame from several aperture points; the first
+    fills it with its levels and fine patterns, the others reuse them (their pixels' weights
+    clamp to its levels)."""
+    p = rig.projector
+    up = SMOOTH_UPSAMPLE
+    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
+        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+    if stack and "levels" in stack:
+        levels, fine_src, fine_psf = stack["levels"]
+    else:
+        levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
+        fine_src = blurred(upsampled(pats, up), up * blur)
+        fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
+        if stack is not None:
+            stack["levels"] = levels, fine_src, fine_psf
+    weights = {}
+    for v in views:
+        k, t = lens.level_weights(diam[v], levels)
+        weights[v] = [lens.level_weight(k, t, j) for j in range(len(levels))]
+    return levels, weights, fine_src, fine_psf
+
+
+def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens,
+                       stack: dict | None = None) -> dict:
+    """float32 (T, H, W) lookup radiance per view under a thin-lens projector ``plens``: the
+    patterns ``pats`` (after ``blur``, RenderSettings.projector_blur) convolved with the CoC
+    disk (and PSF) of each level of projector depth on a grid :data:`SMOOTH_UPSAMPLE` times
+    finer than the projector's, every level looked up (interpolated), each pixel blending the
+    two levels around the projector depth of its centre's surface point. A level with no blur
+    at all is the sharp pattern, looked up exactly. ``stack``: see :func:`projector_levels`
+    (it also keeps each level's patterns)."""
+    up = SMOOTH_UPSAMPLE
+    levels, level_w, fine_src, fine_psf = projector_levels(views, rig, pats, blur, plens, stack)
+    stack = {} if stack is None else stack
+    # levels whose disk falls inside one fine pixel blur nothing: their images are fine_psf's
+    # values, looked up once per view (per way of looking up: "sharp", the patterns exactly,
+    # or "psf", fine_psf interpolated) for the pixels any of them weighs. The same bytes as a
+    # lookup per level: a pixel's lookup does not depend on which others are skipped, and
+    # convolving with a delta returns its input bit for bit. None: a disk of its own.
+    kernels = [lens.disk_kernel(up * d) for d in levels]
+    exact = fine_psf is fine_src and blur <= 0
+    group = ["sharp" if k.shape == (1, 1) and exact else "psf" if k.max() == 1.0 else None
+             for k in kernels]
+    rad, shared = {}, {}
+    for j, d in enumerate(levels):
+        if ("level", j) in stack:
+            flat, planes, level_up = stack["level", j]
+        elif group[j] == "sharp":
+            flat = np.ascontiguousarray(pats.reshape(len(pats), -1))
+            planes, level_up = binary_planes(flat), 0
+        else:
+            fine = fine_psf if group[j] else lens.blur_images(fine_psf, up * d, 0.0)
+            flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
+            planes, level_up = np.zeros(0, np.uint32), up
+        stack["level", j] = flat, planes, level_up
+        for v in views:
+            w = level_w[v][j]
+            if len(levels) > 1 and not w.any():
+                continue
+            if group[j] is None:
+                img = views[v][0]._render(flat, planes, level_up, skip=w == 0)
+            elif (v, group[j]) in shared:
+                img = shared[v, group[j]]
+            else:
+                used = np.logical_or.reduce([level_w[v][i] != 0 for i in range(len(levels))
+                                             if group[i] == group[j]])
+                img = shared[v, group[j]] = views[v][0]._render(flat, planes, level_up,
+                                                                skip=~used)
+            rad[v] = img * w if v not in rad else rad[v] + img * w
+            if len(levels) == 1:
+                rad[v] = img
+    return rad
+
+
+def path_integrator(max_depth: int) -> dict:
+    """Mitsuba's ``path`` integrator as the reference uses it: ``max_depth`` segments, no
+    Russian roulette (like :mod:`sim.render.path`); Mitsuba picks its passes."""
+    return {"type": "path", "max_depth": int(max_depth), "rr_depth": int(max_depth)}

@@ -1,0 +1,149 @@
+"""The camera's thin lens against Mitsuba's ``thinlens`` sensor: the edge spread of a wall's
+stripes for circles of confusion of 0.3 to 4 px (both of the renderer's ways: the small-disk
+blur below :data:`APERTURE_MIN_COC`, the sampled aperture above it), and a depth edge seen
+through an opened aperture, where a blur by the ground-truth depth cannot see around the
+occluder."""
+
+import math
+
+import numpy as np
+import pytest
+
+from scenes import load_scene
+from sim.geometry import Rig
+from sim.render import RenderSettings, render_clean
+from sim.render.lens import (
+    APERTURE_MIN_COC,
+    Lens,
+    Optics,
+    aperture_camera,
+    aperture_count,
+    aperture_points,
+    coc_px,
+    small_disk_blur,
+)
+from sim.render.mitsuba_scene import MitsubaScene
+
+PINHOLE = Lens(f_number=math.inf)
+
+
+def _lens_for_coc(rig, coc, focus, depth):
+    """A lens focused at ``focus`` m whose CoC at ``depth`` m is ``coc`` px."""
+    unit = float(coc_px(Lens(f_number=1.0, focus_m=focus), rig.left.f, rig.left.width, depth))
+    return Lens(f_number=unit / coc, focus_m=focus)
+
+
+def _edge_variances(img, edges=None):
+    """(variance px^2 of each stripe edge's line spread, the edges' columns): the profile
+    along x of rows 10..-10, normalised, each edge's |derivative| taken within -3..+4 px."""
+    prof = img[10:-10].mean(0).astype(np.float64)
+    hi, lo = np.percentile(prof[20:-20], 95), np.percentile(prof[20:-20], 5)
+    prof = (prof - lo) / (hi - lo)
+    lsf = np.abs(np.diff(prof))
+    x = np.arange(lsf.size) + 0.5
+    if edges is None:
+        edges = np.nonzero((prof[:-1] - 0.5) * (prof[1:] - 0.5) < 0)[0]
+        edges = edges[(edges >= 16) & (edges <= lsf.size - 16)]
+    out = []
+    for e in edges:
+        w = slice(e - 3, e + 5)
+        m = (lsf[w] * x[w]).sum() / lsf[w].sum()
+        out.append((lsf[w] * (x[w] - m) ** 2).sum() / lsf[w].sum())
+    return np.array(out), edges
+
+
+@pytest.mark.parametrize("coc", [0.3, 1.0, 2.0, 4.0])
+def test_edge_spread_matches_mitsuba_thinlens(coc):
+    """Stripes 13 projector px wide (8.125 camera px: successive edges step 1/8 px in phase) on
+    the wall at 1.5 m, focus 0.6 m: the phase-averaged spread of the edges within 5 % of
+    Mitsuba's (measured: within 2.4 % at 0.3 to 4 px; the old blur by each pixel's CoC on the
+    pixel grid was 0 % wider at 0.3-1 px, i.e. no blur, and 25 % wider at 2 px)."""
+    rig = Rig.default(0.25)
+    scene = load_scene("wall")
+    p = rig.projector
+    pats = (np.indices((p.height, p.width))[1] // 13 % 2).astype(np.float32)
+    lens = _lens_for_coc(rig, coc, 0.6, 1.5)
+    ours = render_clean(scene, rig, pats, settings=RenderSettings(
+        spp=64, optics=Optics(camera=lens, projector=PINHOLE))).left[0]
+    mi = MitsubaScene(scene, 0, rig, pats, 1024, sampler="independent",
+                      camera_lens=lens).render(0, 1024, 0)
+    var_mi, edges = _edge_variances(mi)
+    var_ours, _ = _edge_variances(ours, edges)
+    sharp, _ = _edge_variances(render_clean(scene, rig, pats, settings=RenderSettings(
+        spp=64, optics=None)).left[0], edges)
+    assert len(edges) >= 12
+    assert math.sqrt(var_ours.mean() / var_mi.mean()) == pytest.approx(1.0, abs=0.05)
+    assert var_ours.mean() > sharp.mean()  # it blurs, from the smallest circle on
+
+
+def test_depth_edge_through_an_open_aperture_matches_mitsuba_thinlens():
+    """``hand`` (fingers at 1.2 m, wall at 1.8 m), focus on the fingers, the wall's CoC 3 px:
+    near the fingers' edges the wall is seen past them from part of the lens. Within 4 px of
+    a depth edge our image differs from Mitsuba's by 5 % of the signal at most (measured 3.9 %,
+    Mitsuba's own noise 1.7 %; a blur by the ground-truth depth: 11 %)."""
+    import cv2
+
+    rig = Rig.default(0.5)
+    scene = load_scene("hand")
+    p = rig.projector
+    pats = (np.indices((p.height, p.width))[1] // 3 % 2).astype(np.float32)
+    lens = _lens_for_coc(rig, 3.0, 1.2, 1.8)
+    r = render_clean(scene, rig, pats, settings=RenderSettings(
+        spp=16, optics=Optics(camera=lens, projector=PINHOLE)))
+    mi = MitsubaScene(scene, 0, rig, pats, 512, sampler="independent",
+                      camera_lens=lens).render(0, 512, 0)
+    z = np.where(np.isfinite(r.gt_left.depth), r.gt_left.depth, 10.0)
+    edge = np.zeros(z.shape, np.uint8)
+    edge[:, 1:] |= np.abs(np.diff(z, axis=1)) > 0.2
+    edge[1:] |= np.abs(np.diff(z, axis=0)) > 0.2
+    band = cv2.dilate(edge, np.ones((9, 9), np.uint8)) > 0
+    band[:6] = band[-6:] = False
+    band[:, :6] = band[:, -6:] = False
+    assert band.sum() > 1000
+    err = np.abs(r.left[0] - mi)[band].mean() / mi[6:-6, 6:-6].mean()
+    assert err < 0.05
+
+
+def test_aperture_points_stand_for_the_disk():
+    for n in (8, 26, 103):
+        pts = aperture_points(n)
+        r2 = (pts ** 2).sum(1)
+        assert r2.max() < 1 and r2.mean() == pytest.approx(0.5, abs=1e-12)  # E[r^2] of a disk
+        assert np.abs(pts.mean(0)).max() < 0.05  # centred
+    assert aperture_count(0.5) == 8 and aperture_count(4.0) > aperture_count(2.0) > 8
+
+
+def test_aperture_camera_sees_the_focal_plane_where_the_centre_does():
+    """Every aperture point's camera projects a point on the focal plane (camera z = s) where
+    the lens centre does, and spreads a point three times farther along the same centre ray
+    over the CoC disk of :func:`coc_px`."""
+    cam = Rig.default(0.25).right
+    lens = Lens(f_number=0.5, focus_m=0.8)
+
+    def world(p_cam):
+        return cam.R.T @ (np.asarray(p_cam, np.float64) - cam.t)
+
+    near, far = world([0.1, -0.05, 0.8]), world([0.3, -0.15, 2.4])
+    x0 = cam.project(near)
+    assert np.allclose(cam.project(far), x0, atol=1e-9)
+    spread = []
+    for point in aperture_points(16):
+        sub = aperture_camera(cam, lens, point)
+        assert np.allclose(sub.project(near), x0, atol=1e-9)
+        spread.append(sub.project(far))
+    radius = np.linalg.norm(np.array(spread) - x0, axis=1)
+    want = float(coc_px(lens, cam.f, cam.width, 2.4))
+    # the outermost of 16 points lies at r = sqrt(15.5 / 16) of the disk's radius
+    assert 2 * radius.max() == pytest.approx(want * math.sqrt(15.5 / 16), rel=1e-6)
+
+
+def test_small_disk_blur_adds_the_disks_variance():
+    img = np.zeros((1, 9, 9), np.float32)
+    img[0, 4, 4] = 1.0
+    d = np.full((9, 9), 0.8)
+    out = small_disk_blur(img, d)[0]
+    x = np.arange(9) - 4
+    assert out.sum() == pytest.approx(1.0, abs=1e-6)
+    assert (out.sum(0) * x ** 2).sum() == pytest.approx(0.8 ** 2 / 16, rel=1e-5)
+    assert small_disk_blur(img, np.zeros((9, 9))) is img
+    assert APERTURE_MIN_COC <= 1.0
