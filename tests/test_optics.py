@@ -139,8 +139,9 @@ def test_camera_defocus_matches_mitsuba_thinlens(rig):
     m = np.s_[4:-4, 4:-4]
     err = np.abs(ours - mi)[m].mean() / mi[m].mean()
     err_sharp = np.abs(sharp - mi)[m].mean() / mi[m].mean()
-    # measured: 6.6 % (Mitsuba's noise at 512 spp about 1.7 %) against 15 % for sharp optics
-    assert err < 0.08 and err_sharp > 2 * err
+    # measured: 2.8 % (Mitsuba's noise at 512 spp about 1.7 %; the sampled aperture, about 30
+    # points; the image blur of before: 6.6 %) against 23 % for sharp optics
+    assert err < 0.05 and err_sharp > 4 * err
 
 
 def test_subpixel_metrics_against_brute_force():

@@ -142,9 +142,12 @@ GLOSSY_GLASS = {"objects": [
 
 def test_gloss_metal_and_glass_match_mitsubas_path_integrator(rig, white):
     # whole images under a white pattern, away from object and shadow edges (where the
-    # exact lookup's 2 x 2 sub-pixel grid and Mitsuba's random pixel samples may differ)
+    # exact lookup's 2 x 2 sub-pixel grid and Mitsuba's random pixel samples may differ);
+    # camera paths only: Mitsuba's path has no caustics (the caustic term is held to its
+    # ptracer in test_caustics.py)
     scene = scene_from_spec(GLOSSY_GLASS)
-    runs = [render_clean(scene, rig, white, settings=_path(path_spp=32, path_seed=s))
+    runs = [render_clean(scene, rig, white, settings=_path(path_spp=32, path_seed=s,
+                                                           caustic_paths=0))
             for s in range(4)]
     ours = np.stack([r.left[0] for r in runs])
     ref = np.stack([render_reference(scene, rig, white, spp=32, integrator="path",
@@ -282,7 +285,7 @@ def test_settings_records_and_cache_keys(rig, snb):
     assert "transport" not in direct.to_dict() and "path_spp" not in direct.to_dict()
     path = _path(path_spp=8, max_depth=4, path_seed=2)
     assert path.to_dict() == {**direct.to_dict(), "transport": "path", "max_depth": 4,
-                              "path_spp": 8, "path_seed": 2}
+                              "path_spp": 8, "path_seed": 2, "caustic_paths": 64}
     with pytest.raises(ValueError, match="max_depth applies to transport='path' only"):
         RenderSettings(max_depth=3)
     with pytest.raises(ValueError, match=r"path_spp must be an integer in 1\.\.65536"):

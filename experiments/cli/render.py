@@ -7,6 +7,7 @@ import math
 import sys
 
 from experiments.cli.argument_types import (
+    non_negative_int,
     non_negative_number,
     number,
     number_list,
@@ -99,6 +100,10 @@ def add_arguments(parser):
     parser.add_argument("--path-spp", type=positive_int, default=None, metavar="N",
                         help="--transport path: Monte Carlo paths per pixel of the "
                              "path-traced term (default 64; noise falls as 1/sqrt(N))")
+    parser.add_argument("--caustic-paths", type=non_negative_int, default=None, metavar="N",
+                        help="--transport path: light paths per projector pixel of the caustic "
+                             "term, the projector's light through glass or off a mirror "
+                             "(default 64; 0 = none)")
     add_optics_options(parser, sharp_psf=True)
     parser.add_argument("--exposure", type=positive_number, default=None,
                         help=f"DN per unit radiance (default {d.exposure:g}, or the preset's)")
@@ -257,20 +262,22 @@ def _settings(args, scene, settings_type, preset=None):
               f"transport cannot render: rendering with --transport path; pass --transport to "
               f"choose", file=sys.stderr)
     if transport != "path":
-        given = [o for o, v in (("--max-depth", args.max_depth), ("--path-spp", args.path_spp))
-                 if v is not None]
+        given = [o for o, v in (("--max-depth", args.max_depth), ("--path-spp", args.path_spp),
+                                ("--caustic-paths", args.caustic_paths)) if v is not None]
         if given:
             verb, them = ("apply", "them") if len(given) > 1 else ("applies", "it")
             raise CommandError(f"{' and '.join(given)} {verb} to --transport path only; add "
                                f"--transport path or drop {them}")
         return settings_type(spp=args.spp, **_optics(args, preset))
-    extra = {"max_depth": args.max_depth, "path_spp": args.path_spp}
+    extra = {"max_depth": args.max_depth, "path_spp": args.path_spp,
+             "caustic_paths": args.caustic_paths}
     try:
         return settings_type(spp=args.spp, transport="path",
                              path_seed=args.seed % 2**32, **_optics(args, preset),
                              **{k: v for k, v in extra.items() if v is not None})
     except ValueError as exc:
-        option = {"max_depth": "--max-depth", "path_spp": "--path-spp"}
+        option = {"max_depth": "--max-depth", "path_spp": "--path-spp",
+                  "caustic_paths": "--caustic-paths"}
         text = str(exc)
         for field, flag in option.items():
             text = text.replace(f"RenderSettings.{field}", flag)

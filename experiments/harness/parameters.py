@@ -113,6 +113,9 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               "light only)", minimum=2, maximum=64),
     Parameter("path_spp", "int", 64, "transport path: Monte Carlo paths per pixel", minimum=1,
               maximum=1 << 16),
+    Parameter("caustic_paths", "int", 64, "transport path: light paths per projector pixel "
+              "of the caustic term (light through glass or off a mirror; 0 = none)",
+              minimum=0, maximum=1 << 16),
     Parameter("frames", "int", None, "frames rendered (default: wt for a static scene, the "
               "scene's frames for a moving one)", minimum=1, maximum=10000),
     Parameter("score_from", "int", None, "moving scenes: first scored frame (default wt - 1, "
@@ -138,6 +141,7 @@ LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_
 #: a row without them was computed so (sweep rows are read with them filled in), and a point
 #: at these values keeps the key it had before they existed (:func:`point_key`)
 LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp", "dataset": None, "start": 0,
+                    "caustic_paths": 64,  # rows of before render format 6 had none: same key
                     "pattern_options": None, "rig": None, "wall_distance_m": None,
                     **{name: None for name in LENS_PARAMETERS}}
 #: the parameters that decide a point's capture (the rest decide its matching): none of them
@@ -146,7 +150,7 @@ RENDER_PARAMETERS = ("scene", "pattern", "stripe_px", "band_px", "pattern_option
                      "ambient", "exposure", "rig", "scale", "baseline", "projector_offset",
                      "projector_roll_deg", "wall_slant_deg", "wall_distance_m", "spp", "blur",
                      "optics", *LENS_PARAMETERS, "transport",
-                     "max_depth", "path_spp", "frames", "seed")
+                     "max_depth", "path_spp", "caustic_paths", "frames", "seed")
 #: deprecated parameter -> what to write instead (still read, with a note, until 0.3.0)
 DEPRECATED_PARAMETERS = {"blur": "projector_psf (with optics: sharp, a pinhole projector's "
                                  "PSF; with thin-lens optics blur adds a second blur)"}

@@ -114,6 +114,7 @@ def render_point(p: dict, *, cache=True):
     if transport == "path":
         settings = RenderSettings(spp=p["spp"], projector_blur=blur, transport="path",
                                   max_depth=p["max_depth"], path_spp=p["path_spp"],
+                                  caustic_paths=p["caustic_paths"],
                                   path_seed=p["seed"] % 2**32, optics=optics)
     else:
         settings = RenderSettings(spp=p["spp"], projector_blur=blur, optics=optics)

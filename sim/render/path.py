@@ -26,7 +26,8 @@ from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.tuning import park_workers
 
-__all__ = ["CHUNK_LANES", "MAX_SPLIT", "first_hit_split", "lattice_generator", "path_term"]
+__all__ = ["CHUNK_LANES", "MAX_SPLIT", "first_hit_split", "lattice_generator", "path_term",
+           "projector_constants", "projector_pixel"]
 
 #: Paths traced per Mitsuba call (each lane keeps T float32 sums: T * 8 MB of results).
 CHUNK_LANES = 1 << 21
@@ -58,6 +59,35 @@ def _chunk_seed(path_seed: int, view: int, chunk: int) -> int:
     return int(np.random.SeedSequence([path_seed, view, chunk]).generate_state(1)[0])
 
 
+def projector_constants(mi, projector) -> list:
+    """The projector's pose and pinhole (R row-major, t, focal px, centre px) as opaque drjit
+    Floats, for :func:`projector_pixel`."""
+    import drjit as dr
+
+    p = projector
+    return [dr.opaque(mi.Float, float(v)) for v in
+            (*p.R.ravel(), *p.t, p.focal, (p.width - 1) / 2, (p.height - 1) / 2)]
+
+
+def projector_pixel(mi, proj: list, size: tuple[int, int], q):
+    """(inside Bool, flat pixel UInt32) of the projector pixel (nearest, as the lookup) that
+    lights world point ``q``; ``proj`` from :func:`projector_constants`, ``size`` (width,
+    height)."""
+    import drjit as dr
+
+    r = proj
+    x = r[0] * q.x + r[1] * q.y + r[2] * q.z + r[9]
+    y = r[3] * q.x + r[4] * q.y + r[5] * q.z + r[10]
+    z = r[6] * q.x + r[7] * q.y + r[8] * q.z + r[11]
+    col = dr.floor(r[12] * x / z + r[13] + 0.5)
+    row = dr.floor(r[12] * y / z + r[14] + 0.5)
+    w, h = size
+    inside = (z > 0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    ci = mi.UInt32(dr.select(inside, col, 0.0))
+    ri = mi.UInt32(dr.select(inside, row, 0.0))
+    return inside, ri * w + ci
+
+
 class _Kernel:
     """The path tracer of one Mitsuba scene (cameras and a white projector in it): scene
     constants as drjit arrays, every per-call value opaque, so one compiled kernel serves
@@ -75,10 +105,8 @@ class _Kernel:
         self.matte = mi.Bool(mis.matte)
         self.all_matte = bool(mis.matte.all())
         self.ambient = mi.Float(mis.ambient_albedos())
-        p = rig.projector
-        self.proj = [dr.opaque(mi.Float, float(v)) for v in
-                     (*p.R.ravel(), *p.t, p.focal, (p.width - 1) / 2, (p.height - 1) / 2)]
-        self.proj_size = (p.width, p.height)
+        self.proj = projector_constants(mi, rig.projector)
+        self.proj_size = (rig.projector.width, rig.projector.height)
 
     def _object(self, si):
         """Object index (Int32, -1 = none) of each interaction."""
@@ -86,21 +114,6 @@ class _Kernel:
         valid = si.is_valid()
         sid = dr.select(valid, dr.reinterpret_array(mi.UInt32, si.shape), 0)
         return dr.gather(mi.Int32, self.oid_lut, sid, valid & (sid < dr.width(self.oid_lut))) - 1
-
-    def _projector_pixel(self, q):
-        """(inside, flat pixel UInt32) of the projector pixel that lights world point q."""
-        mi, dr = self.mi, self.dr
-        r = self.proj
-        x = r[0] * q.x + r[1] * q.y + r[2] * q.z + r[9]
-        y = r[3] * q.x + r[4] * q.y + r[5] * q.z + r[10]
-        z = r[6] * q.x + r[7] * q.y + r[8] * q.z + r[11]
-        col = dr.floor(r[12] * x / z + r[13] + 0.5)
-        row = dr.floor(r[12] * y / z + r[14] + 0.5)
-        w, h = self.proj_size
-        inside = (z > 0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        ci = mi.UInt32(dr.select(inside, col, 0.0))
-        ri = mi.UInt32(dr.select(inside, row, 0.0))
-        return inside, ri * w + ci
 
     def run(self, cam: Camera, p0: int, n_px: int, spp: int, seed: int, patterns) -> tuple:
         """(radiance sums float32 (T, n_px * spp), ambient float32 (n_px * spp,), bool
@@ -137,7 +150,7 @@ class _Kernel:
                 connect &= ~first_matte
             if depth or not self.all_matte:
                 ds, em = self.emitter.sample_direction(si, mi.Point2f(0.5, 0.5), connect)
-                inside, pixel = self._projector_pixel(si.p)
+                inside, pixel = projector_pixel(mi, self.proj, self.proj_size, si.p)
                 connect &= (ds.pdf != 0) & inside
                 connect &= ~self.mis.scene.ray_test(si.spawn_ray_to(ds.p), connect)
                 value = bsdf.eval(ctx, si, si.to_local(ds.d), connect)

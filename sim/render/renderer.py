@@ -14,6 +14,7 @@ from scenes.scene import Scene
 from sim.capture import CleanRender
 from sim.geometry import Rig
 from sim.render import lens
+from sim.render.caustics import caustic_term, has_delta_bsdf
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
 from sim.render.path import path_term
@@ -109,6 +110,7 @@ class FrameRenderer:
         s = self.settings
         points = lens.aperture_points(lens.aperture_count(largest))
         path_spp = max(1, -(-s.path_spp // len(points)))
+        caustic_paths = -(-s.caustic_paths // len(points))
         rad, ambient, stack = {}, {}, {}
         if self._projector_lens() is not None:  # the levels of the lens centre's views
             projector_levels(views, self.rig, pats, s.projector_blur, self._projector_lens(),
@@ -119,7 +121,7 @@ class FrameRenderer:
                                        for v in ("left", "right")})
             seed = s.path_seed if k == 0 else (s.path_seed * 1_000_003 + k) % 2**32
             r_k, a_k = self._light(self._trace(sub), sub, pats, src, flat, planes,
-                                   path_spp, seed, stack)
+                                   path_spp, seed, stack, caustic_paths)
             for v in r_k:
                 if v in rad:
                     rad[v] += r_k[v]
@@ -132,10 +134,12 @@ class FrameRenderer:
             ambient[v] /= np.float32(len(points))
         return rad, ambient
 
-    def _light(self, views, rig, pats, src, flat, planes, path_spp, path_seed, stack=None):
+    def _light(self, views, rig, pats, src, flat, planes, path_spp, path_seed, stack=None,
+               caustic_paths=None):
         """(radiance float32 (T, H, W), ambient float32 (H, W)) per view of the traced
         ``views`` of ``rig`` under every pattern, before the camera lens (``stack``: the
-        projector levels shared by the aperture points, :func:`projector_levels`)."""
+        projector levels shared by the aperture points, :func:`projector_levels`;
+        ``caustic_paths``: per projector pixel, default the settings')."""
         s = self.settings
         path = s.transport == "path"
         ambient = {v: views[v][0].ambient for v in views}
@@ -165,6 +169,12 @@ class FrameRenderer:
                     rad[v] = rad[v] + extra
                 if odd.any():  # pixels that see a non-matte surface: the paths' ambient
                     ambient[v] = np.where(odd, amb, ambient[v])
+            caustic_paths = s.caustic_paths if caustic_paths is None else caustic_paths
+            if s.method == "lookup" and caustic_paths and has_delta_bsdf(self.mis):
+                terms = caustic_term(self.mis, rig, tuple(views), flat, s.max_depth,
+                                     caustic_paths, path_seed)
+                for v, extra in zip(views, terms, strict=True):
+                    rad[v] = rad[v] + extra
         return rad, ambient
 
 #: the projector lens of sharp optics (``projector_blur`` alone blurs its patterns)

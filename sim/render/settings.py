@@ -22,7 +22,7 @@ METHODS = ("lookup", "mitsuba")
 TRANSPORTS = ("direct", "path")
 #: the fields that only ``transport='path'`` uses (absent from ``to_dict`` under ``direct``,
 #: so that a direct render's record and cache key are those of before ``path`` existed)
-PATH_FIELDS = ("max_depth", "path_spp", "path_seed")
+PATH_FIELDS = ("max_depth", "path_spp", "path_seed", "caustic_paths")
 MAX_PATH_DEPTH = 64
 MAX_PATH_SPP = 1 << 16
 #: Bytes per traced sub-sample of one view: its float64 and float32 directions, projector
@@ -68,6 +68,10 @@ class RenderSettings:
     path_spp: Monte Carlo samples per pixel of the path-traced term (any integer >= 1); noise
         falls as 1 / sqrt(path_spp). 'path' only.
     path_seed: seed of the path tracer's samples (same inputs, same bytes). 'path' only.
+    caustic_paths: light paths per projector pixel of the caustic term (the projector's light
+        through smooth glass or off a mirror, traced from the projector,
+        :mod:`sim.render.caustics`; only pixels whose light meets such a surface first send
+        any); 0 = none. 'path' with method 'lookup' only.
     optics: "thin-lens" (the rig's lenses, ``Optics()``), "sharp" (ideal pinhole optics,
         sharp at every depth, ``--optics sharp``; stored as None) or a
         :class:`sim.render.lens.Optics` of thin-lens defocus and PSF of the cameras and the
@@ -86,6 +90,7 @@ class RenderSettings:
     max_depth: int = 5
     path_spp: int = 64
     path_seed: int = 0
+    caustic_paths: int = 64
     optics: object = DEFAULT_OPTICS
 
     def __post_init__(self):
@@ -103,7 +108,7 @@ class RenderSettings:
             raise ValueError(f"RenderSettings.transport must be one of {TRANSPORTS}, got "
                              f"{self.transport!r}")
         for name, lo, hi in (("max_depth", 2, MAX_PATH_DEPTH), ("path_spp", 1, MAX_PATH_SPP),
-                             ("path_seed", 0, 2**32 - 1)):
+                             ("path_seed", 0, 2**32 - 1), ("caustic_paths", 0, MAX_PATH_SPP)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
                 raise ValueError(f"RenderSettings.{name} must be an integer in {lo}..{hi}, got "
