@@ -52,7 +52,7 @@ def _edge_variances(img, edges=None):
     return np.array(out), edges
 
 
-@pytest.mark.parametrize("coc", [0.3, 1.0, 2.0, 4.0])
+@pytest.mark.parametrize("coc", [0.3, 0.45, 0.5, 1.0, 2.0, 4.0])  # 0.45 | 0.5: the switch
 def test_edge_spread_matches_mitsuba_thinlens(coc):
     """Stripes 13 projector px wide (8.125 camera px: successive edges step 1/8 px in phase) on
     the wall at 1.5 m, focus 0.6 m: the phase-averaged spread of the edges within 5 % of
@@ -74,22 +74,28 @@ def test_edge_spread_matches_mitsuba_thinlens(coc):
     assert len(edges) >= 12
     assert math.sqrt(var_ours.mean() / var_mi.mean()) == pytest.approx(1.0, abs=0.05)
     assert var_ours.mean() > sharp.mean()  # it blurs, from the smallest circle on
+    # per pixel (measured 0.4-0.8 % of the signal, Mitsuba's noise at 1024 spp 0.2-0.7 %)
+    m = np.s_[10:-10, 20:-20]
+    assert np.abs(ours - mi)[m].mean() / mi[m].mean() < 0.015
 
 
-def test_depth_edge_through_an_open_aperture_matches_mitsuba_thinlens():
-    """``hand`` (fingers at 1.2 m, wall at 1.8 m), focus on the fingers, the wall's CoC 3 px:
-    near the fingers' edges the wall is seen past them from part of the lens. Within 4 px of
-    a depth edge our image differs from Mitsuba's by 5 % of the signal at most (measured 3.9 %,
-    Mitsuba's own noise 1.7 %; a blur by the ground-truth depth: 11 %)."""
+@pytest.mark.parametrize("focus, other, spp", [(1.2, 1.8, 16), (1.8, 1.2, 64)])
+def test_depth_edge_through_an_open_aperture_matches_mitsuba_thinlens(focus, other, spp):
+    """``hand`` (fingers at 1.2 m, wall at 1.8 m), focused on one, the other's CoC 3 px: near
+    the fingers' edges the wall is seen past them from part of the lens (focus on the
+    fingers), or the blurred fingers spill over the wall (focus on the wall). Within 4 px of a
+    depth edge our image differs from Mitsuba's by 5 % of the signal at most (measured at
+    Mitsuba 2 x 1024 spp, noise 1.2-1.5 %: 3.9 % and, at spp 64, 3.1 %; a blur by the
+    ground-truth depth: 11.0 % and 12.6 %; here Mitsuba has 512 spp, noise about 1.7 %)."""
     import cv2
 
     rig = Rig.default(0.5)
     scene = load_scene("hand")
     p = rig.projector
     pats = (np.indices((p.height, p.width))[1] // 3 % 2).astype(np.float32)
-    lens = _lens_for_coc(rig, 3.0, 1.2, 1.8)
+    lens = _lens_for_coc(rig, 3.0, focus, other)
     r = render_clean(scene, rig, pats, settings=RenderSettings(
-        spp=16, optics=Optics(camera=lens, projector=PINHOLE)))
+        spp=spp, optics=Optics(camera=lens, projector=PINHOLE)))
     mi = MitsubaScene(scene, 0, rig, pats, 512, sampler="independent",
                       camera_lens=lens).render(0, 512, 0)
     z = np.where(np.isfinite(r.gt_left.depth), r.gt_left.depth, 10.0)

@@ -53,6 +53,24 @@ def test_glass_casts_the_light_ptracer_finds(materials):
     assert without_term < 0.95
 
 
+def test_light_paths_start_only_where_the_projector_meets_glass(materials):
+    """The projector pixels that send light paths: those whose centre ray (or a neighbour's)
+    first hits the glass cube, 670 of 49 152 on ``materials`` at 160 x 120; each of them does
+    see the glass, and no pixel far from it is taken."""
+    from sim.render.caustics import _LightTracer
+
+    rig, scene, white, _, _ = materials
+    tracer = _LightTracer(MitsubaScene(scene, 0, rig, white, 1), rig, 5)
+    pixels = tracer.delta_pixels()
+    assert 300 < len(pixels) < 2000 and len(pixels) < 0.05 * rig.projector.width \
+        * rig.projector.height
+    rows, cols = np.divmod(pixels, rig.projector.width)
+    glass = [o for o in scene.objects if o.name == "glass-cube"][0]
+    uv = rig.projector.project(glass.vertices_at(0))  # the cube's corners in the projector
+    assert cols.min() >= uv[:, 0].min() - 2 and cols.max() <= uv[:, 0].max() + 2
+    assert rows.min() >= uv[:, 1].min() - 2 and rows.max() <= uv[:, 1].max() + 2
+
+
 def test_no_delta_surface_no_caustic_term():
     """``corner`` (matte walls) and a rough-only scene send no light paths: the images are
     those without the term, bit for bit."""

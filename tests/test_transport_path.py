@@ -167,6 +167,38 @@ def test_gloss_metal_and_glass_match_mitsubas_path_integrator(rig, white):
         assert abs((mo - mr)[m].sum()) < 4 * np.sqrt(var[m].sum()), obj.name
 
 
+def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(rig):
+    """Issue 24: 4-px stripes, every 10 x 10 block touching each object (edges included)
+    agrees with Mitsuba's ``path`` within its noise at spp 16 (measured rms z 1.1-1.2, max 3.5;
+    at spp 4 the 2 x 2 sub-sample grid's quadrature of the stripe edges gave rms z 4-6 and up
+    to 26: the source of the edge residuals), and the noise per path on the glossy spheres is
+    no higher than Mitsuba's (measured 1.04x on copper, 0.9x on plastic; 2.1x and 1.5x when 4
+    paths shared a camera ray)."""
+    scene = scene_from_spec(GLOSSY_GLASS)
+    p = rig.projector
+    stripes = (np.indices((p.height, p.width))[1] // 4 % 2).astype(np.float32)
+    n = 4
+    runs = [render_clean(scene, rig, stripes, settings=_path(spp=16, path_spp=64, path_seed=s,
+                                                             caustic_paths=0))
+            for s in range(n)]
+    ours = np.stack([r.left[0] for r in runs])
+    ref = np.stack([render_reference(scene, rig, stripes[None], spp=64, integrator="path",
+                                     seed=100 + s)[0][0] for s in range(n)])
+    gt = runs[0].gt_left
+    diff = ours.mean(0) - ref.mean(0)
+    var = ours.var(0, ddof=1) / n + ref.var(0, ddof=1) / n
+    z = _blocks(diff, 10) / np.sqrt(_blocks(var, 10))
+    names = [o.name for o in scene.objects]
+    for name in ("wall", "floor", "plastic", "metal"):
+        on = gt.object_id == names.index(name)
+        touching = _blocks(on.astype(np.float64), 10) > 0
+        assert touching.sum() >= 8, name
+        assert np.sqrt(np.mean(z[touching] ** 2)) < 1.5 and np.abs(z[touching]).max() < 5, name
+        if name in ("plastic", "metal"):
+            assert np.sqrt(ours.var(0, ddof=1)[on].mean()) \
+                < 1.2 * np.sqrt(ref.var(0, ddof=1)[on].mean()), name
+
+
 # ---------------------------------------------------------------- the corner's limit
 
 

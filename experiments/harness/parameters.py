@@ -141,7 +141,7 @@ LENS_PARAMETERS = ("camera_psf", "projector_psf", "camera_f_number", "projector_
 #: a row without them was computed so (sweep rows are read with them filled in), and a point
 #: at these values keeps the key it had before they existed (:func:`point_key`)
 LATER_PARAMETERS = {"depth_bands": None, "optics": "sharp", "dataset": None, "start": 0,
-                    "caustic_paths": 64,  # rows of before render format 6 had none: same key
+                    "caustic_paths": 64,  # rows of before render format 7 had none: same key
                     "pattern_options": None, "rig": None, "wall_distance_m": None,
                     **{name: None for name in LENS_PARAMETERS}}
 #: the parameters that decide a point's capture (the rest decide its matching): none of them

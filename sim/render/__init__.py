@@ -18,13 +18,19 @@ rendered:
    of weight * pattern at the nearest projector pixel.
 4. Under ``RenderSettings(transport='path')`` a path-traced term (:mod:`sim.render.path`:
    interreflections, non-matte materials through Mitsuba's BSDFs) is added, traced once per
-   view for all the patterns; ``transport='direct'`` (the default) refuses non-matte scenes.
+   view for all the patterns, and a caustic term (:mod:`sim.render.caustics`: the projector's
+   light through glass, traced from the projector); ``transport='direct'`` (the default)
+   refuses non-matte scenes.
+5. The camera lens (:mod:`sim.render.lens`): a sampled aperture (one pinhole render per point
+   of the lens) from a 0.5-px circle of confusion on, a small blur below it, then the PSF.
 
 Rooms: :mod:`~sim.render.settings`, :mod:`~sim.render.pattern_input`,
 :mod:`~sim.render.optics`, :mod:`~sim.render.mitsuba_scene` (the Mitsuba adapter),
 :mod:`~sim.render.ground_truth`, :mod:`~sim.render.shortcuts`, :mod:`~sim.render.transport`,
 :mod:`~sim.render.views`, :mod:`~sim.render.path` (the path-traced term),
-:mod:`~sim.render.frames` (public renders and cache),
+:mod:`~sim.render.caustics` (the caustic term), :mod:`~sim.render.lens` (thin lenses),
+:mod:`~sim.render.renderer` (one scene's frames), :mod:`~sim.render.frames` (public renders
+and cache),
 :mod:`~sim.render.tuning` (process tuning).
 
 Units: radiance is Mitsuba's (projector brightness 1 = ``scale`` 1; a white pattern on a

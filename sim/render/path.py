@@ -11,8 +11,10 @@ The estimator is Mitsuba's ``path`` integrator's for a delta light (BSDF-sampled
 no Russian roulette, paths of up to ``max_depth`` segments); its noise is seeded.
 
 What it leaves out (``docs/render-model.md``): light from the projector that reaches a
-surface through glass or by a mirror reflection (caustics: camera paths cannot connect a
-delta light through a delta BSDF), so glass casts a full shadow; and camera lens effects.
+surface through glass or by a mirror reflection (camera paths cannot connect a delta light
+through a delta BSDF): :mod:`sim.render.caustics` traces it from the projector. The camera's
+lens is applied by :mod:`sim.render.renderer` (each aperture point's pinhole camera is traced
+here).
 Units: radiance as in :mod:`sim.render` (per unit pattern value).
 """
 
@@ -26,22 +28,11 @@ from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.tuning import park_workers
 
-__all__ = ["CHUNK_LANES", "MAX_SPLIT", "first_hit_split", "lattice_generator", "path_term",
-           "projector_constants", "projector_pixel"]
+__all__ = ["CHUNK_LANES", "lattice_generator", "path_term", "projector_constants",
+           "projector_pixel"]
 
 #: Paths traced per Mitsuba call (each lane keeps T float32 sums: T * 8 MB of results).
 CHUNK_LANES = 1 << 21
-#: At most this many paths share one camera ray and branch at its first hit.
-MAX_SPLIT = 4
-
-
-def first_hit_split(spp: int) -> int:
-    """Paths that share one camera ray: the largest divisor of ``spp`` up to
-    :data:`MAX_SPLIT` (measured 5 % faster than a camera ray per path; the pixel footprint
-    needs far fewer samples than the interreflections)."""
-    return max(d for d in range(1, MAX_SPLIT + 1) if spp % d == 0)
-
-
 def lattice_generator(n: int) -> int:
     """Generator g of the n-point rank-1 lattice {(s / n, frac(s g / n))}: the integer nearest
     n / golden ratio that is coprime with n (a Fibonacci lattice when n is a Fibonacci
@@ -122,9 +113,8 @@ class _Kernel:
         UInt32 planes, T) or ('float', [Float], T). The ambient of a matte first hit is its
         albedo (texture included) where it faces the camera, as in the lookup."""
         mi, dr = self.mi, self.dr
-        split = first_hit_split(spp)
         kind, table, n_t = patterns
-        si, pix, lane = self._first_hits(cam, p0, n_px, spp, split, seed)
+        si, pix, lane = self._first_hits(cam, p0, n_px, spp, seed)
         n = n_px * spp
         sampler = mi.load_dict({"type": "independent"})
         sampler.seed(dr.opaque(mi.UInt32, (seed ^ 0x5BD1E995) & 0xFFFFFFFF), n)
@@ -177,33 +167,27 @@ class _Kernel:
             out[t] = total.numpy()
         return out, ambient.numpy(), odd.numpy()
 
-    def _first_hits(self, cam: Camera, p0: int, n_px: int, spp: int, split: int, seed: int):
-        """(SurfaceInteraction3f, pixel UInt32, lane UInt32) of the n_px * spp lanes: camera
-        rays through uniform random points of each pixel, one ray per ``split`` consecutive
-        lanes (they share the first hit and branch at it)."""
+    def _first_hits(self, cam: Camera, p0: int, n_px: int, spp: int, seed: int):
+        """(SurfaceInteraction3f, pixel UInt32, lane UInt32) of the n_px * spp lanes: one
+        camera ray per path through a uniform random point of its pixel (paths that shared a
+        first hit had twice the noise on glossy surfaces under stripes: their direct light,
+        the pattern at the hit, was drawn once for all of them)."""
         mi, dr = self.mi, self.dr
-        n1 = n_px * (spp // split)
-        lane1 = dr.arange(mi.UInt32, n1)
-        pix1 = lane1 // dr.opaque(mi.UInt32, spp // split) + dr.opaque(mi.UInt32, p0)
+        lane = dr.arange(mi.UInt32, n_px * spp)
+        pix = lane // dr.opaque(mi.UInt32, spp) + dr.opaque(mi.UInt32, p0)
         sampler = mi.load_dict({"type": "independent"})
-        sampler.seed(dr.opaque(mi.UInt32, seed), n1)
+        sampler.seed(dr.opaque(mi.UInt32, seed), n_px * spp)
         u = sampler.next_2d()
         width = dr.opaque(mi.UInt32, cam.width)
         f = dr.opaque(mi.Float, float(cam.f))
-        a = (mi.Float(pix1 % width) + u.x - 0.5 - dr.opaque(mi.Float, float(cam.cx))) / f
-        b = (mi.Float(pix1 // width) + u.y - 0.5 - dr.opaque(mi.Float, float(cam.cy))) / f
+        a = (mi.Float(pix % width) + u.x - 0.5 - dr.opaque(mi.Float, float(cam.cx))) / f
+        b = (mi.Float(pix // width) + u.y - 0.5 - dr.opaque(mi.Float, float(cam.cy))) / f
         rot = [dr.opaque(mi.Float, float(v)) for v in cam.R.ravel()]  # camera rows: R^T d
         d = dr.normalize(mi.Vector3f(rot[0] * a + rot[3] * b + rot[6],
                                      rot[1] * a + rot[4] * b + rot[7],
                                      rot[2] * a + rot[5] * b + rot[8]))
         o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in cam.center))
-        si = self.mis.scene.ray_intersect(mi.Ray3f(o, d), mi.RayFlags.All, True)
-        lane = dr.arange(mi.UInt32, n1 * split)
-        if split == 1:
-            return si, pix1, lane
-        dr.eval(si)
-        si = dr.gather(mi.SurfaceInteraction3f, si, lane // dr.opaque(mi.UInt32, split))
-        return si, lane // dr.opaque(mi.UInt32, spp) + dr.opaque(mi.UInt32, p0), lane
+        return self.mis.scene.ray_intersect(mi.Ray3f(o, d), mi.RayFlags.All, True), pix, lane
 
     def _lattice(self, k, spp: int, pix, seed: int):
         """Point2f: point k of the ``spp``-point rank-1 lattice (:func:`lattice_generator`),

@@ -17,7 +17,7 @@ DEFAULT_OPTICS = "default"
 #: the optics by name, as every command and point file spells them: the rig's thin lenses
 #: (``Optics()``) or ideal pinholes (None)
 OPTICS = ("thin-lens", "sharp")
-RENDER_FORMAT = 6  # bump when the renderer's output changes (invalidates cached renders)
+RENDER_FORMAT = 7  # bump when the renderer's output changes (invalidates cached renders)
 METHODS = ("lookup", "mitsuba")
 TRANSPORTS = ("direct", "path")
 #: the fields that only ``transport='path'`` uses (absent from ``to_dict`` under ``direct``,
