@@ -169,10 +169,10 @@ def _seed_list(seed) -> list:
 
 
 def sensor_frames(rad_l, rad_r, amb_l, amb_r, sensor: SensorModel, seed):
-    """Apply the sensor to both views, frame by frame: frame f of view v (0 left, 1 right)
-    draws its noise from the stream (seed, v, f) alone, so a frame's noise does not depend on
-    how many frames the capture holds (render format 6; before it, one stream per view
-    covered the whole stack)."""
+    """(left, right) uint8 / uint16 (T, H, W) DN of the sensor on both views, frame by frame:
+    frame f of view v (0 left, 1 right) draws its noise from the stream (seed, v, f) alone, so
+    a frame's noise does not depend on how many frames the capture holds (render format 6;
+    before it, one stream per view covered the whole stack)."""
     base = _seed_list(seed)
     return (_view_frames(rad_l, amb_l, sensor, base + [0]),
             _view_frames(rad_r, amb_r, sensor, base + [1]))

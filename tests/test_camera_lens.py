@@ -56,7 +56,7 @@ def _edge_variances(img, edges=None):
 def test_edge_spread_matches_mitsuba_thinlens(coc):
     """Stripes 13 projector px wide (8.125 camera px: successive edges step 1/8 px in phase) on
     the wall at 1.5 m, focus 0.6 m: the phase-averaged spread of the edges within 5 % of
-    Mitsuba's (measured: within 2.4 % at 0.3 to 4 px; the old blur by each pixel's CoC on the
+    Mitsuba's (measured: within 2.0 % at 0.3 to 4 px; the old blur by each pixel's CoC on the
     pixel grid was 0 % wider at 0.3-1 px, i.e. no blur, and 25 % wider at 2 px)."""
     rig = Rig.default(0.25)
     scene = load_scene("wall")
@@ -74,7 +74,7 @@ def test_edge_spread_matches_mitsuba_thinlens(coc):
     assert len(edges) >= 12
     assert math.sqrt(var_ours.mean() / var_mi.mean()) == pytest.approx(1.0, abs=0.05)
     assert var_ours.mean() > sharp.mean()  # it blurs, from the smallest circle on
-    # per pixel (measured 0.4-0.8 % of the signal, Mitsuba's noise at 1024 spp 0.2-0.7 %)
+    # per pixel (measured 0.3-0.7 % of the signal, Mitsuba's noise at 1024 spp 0.2-0.7 %)
     m = np.s_[10:-10, 20:-20]
     assert np.abs(ours - mi)[m].mean() / mi[m].mean() < 0.015
 
@@ -85,7 +85,7 @@ def test_depth_edge_through_an_open_aperture_matches_mitsuba_thinlens(focus, oth
     the fingers' edges the wall is seen past them from part of the lens (focus on the
     fingers), or the blurred fingers spill over the wall (focus on the wall). Within 4 px of a
     depth edge our image differs from Mitsuba's by 5 % of the signal at most (measured at
-    Mitsuba 2 x 1024 spp, noise 1.2-1.5 %: 3.9 % and, at spp 64, 3.1 %; a blur by the
+    Mitsuba 2 x 1024 spp, noise 1.2-1.5 %: 3.8 % and, at spp 64, 3.0 %; a blur by the
     ground-truth depth: 11.0 % and 12.6 %; here Mitsuba has 512 spp, noise about 1.7 %)."""
     import cv2
 
@@ -111,12 +111,17 @@ def test_depth_edge_through_an_open_aperture_matches_mitsuba_thinlens(focus, oth
 
 
 def test_aperture_points_stand_for_the_disk():
-    for n in (8, 26, 103):
+    """The points' mean is 0 and their second moments are a uniform disk's along x (the
+    disparity axis) and y alike, E[x^2] = E[y^2] = r^2 / 4, at every count."""
+    for n in (8, 12, 28, 104, 256):
         pts = aperture_points(n)
-        r2 = (pts ** 2).sum(1)
-        assert r2.max() < 1 and r2.mean() == pytest.approx(0.5, abs=1e-12)  # E[r^2] of a disk
-        assert np.abs(pts.mean(0)).max() < 0.05  # centred
+        assert (pts ** 2).sum(1).max() < 1
+        np.testing.assert_allclose(pts.mean(0), 0.0, atol=1e-12)
+        np.testing.assert_allclose((pts ** 2).mean(0), 0.25, atol=1e-12)
     assert aperture_count(0.5) == 8 and aperture_count(4.0) > aperture_count(2.0) > 8
+    assert all(aperture_count(c) % 4 == 0 for c in np.linspace(0.5, 20, 40))
+    with pytest.raises(ValueError, match="multiple of 4"):
+        aperture_points(26)
 
 
 def test_aperture_camera_sees_the_focal_plane_where_the_centre_does():
@@ -139,8 +144,8 @@ def test_aperture_camera_sees_the_focal_plane_where_the_centre_does():
         spread.append(sub.project(far))
     radius = np.linalg.norm(np.array(spread) - x0, axis=1)
     want = float(coc_px(lens, cam.f, cam.width, 2.4))
-    # the outermost of 16 points lies at r = sqrt(15.5 / 16) of the disk's radius
-    assert 2 * radius.max() == pytest.approx(want * math.sqrt(15.5 / 16), rel=1e-6)
+    # the outermost of 16 points (4 spiral points, turned) lies at r = sqrt(3.5 / 4)
+    assert 2 * radius.max() == pytest.approx(want * math.sqrt(3.5 / 4), rel=1e-6)
 
 
 def test_small_disk_blur_adds_the_disks_variance():

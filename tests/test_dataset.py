@@ -370,6 +370,29 @@ def test_written_then_read_round_trip(tmp_path, dynamic):
     assert ds.meta["beyond_search_range"] == check_search_range(cap).to_dict()
 
 
+@pytest.mark.parametrize("dynamic", [False, True])
+def test_a_dataset_without_projector_ground_truth(tmp_path, dynamic):
+    """``projector_gt=False`` (what ``reproduce`` writes) leaves out the four projector
+    coordinate maps of every frame and nothing else; the reader gives None for them and the
+    same arrays for the rest."""
+    cap = synthetic_capture(4, dynamic=dynamic)
+    full = write_dataset(cap, tmp_path / "full")
+    lean = write_dataset(cap, tmp_path / "lean", projector_gt=False)
+    names = {p.relative_to(full).as_posix() for p in full.rglob("*") if p.is_file()}
+    kept = {p.relative_to(lean).as_posix() for p in lean.rglob("*") if p.is_file()}
+    gone = names - kept
+    per_frame = 4 * (cap.n_frames if dynamic else 0)
+    assert kept <= names and len(gone) == 4 + per_frame
+    from sim.dataset.names import PROJ_GT_FRAMES
+
+    assert all(name.split("/")[0].removesuffix(".pfm") in PROJ_GT_FRAMES
+               for name in gone)
+    a, b = load_dataset(full), load_dataset(lean)
+    assert a.proj_col is not None and b.proj_col is None and b.proj_row_right is None
+    np.testing.assert_array_equal(a.gt_disparity, b.gt_disparity)
+    np.testing.assert_array_equal(a.left, b.left)
+
+
 def test_uint16_images_and_their_point_colours(tmp_path):
     import trimesh
 

@@ -147,6 +147,29 @@ def test_cli_bad_options_are_one_line(tmp_path, capsys, argv, expect):
     assert not out.exists()
 
 
+def test_many_trials_get_a_time_estimate_before_work(capsys):
+    """Issue 25: --trials 1000000 says up front how long the trials take (at 640 x 480 about
+    a month on the 2-core machine); the default says nothing. The options are checked, and the
+    note printed, before any work."""
+    import types
+
+    from experiments.cli.reproduce import TRIAL_S, check_options, trials_time_note
+
+    assert trials_time_note(20, 1.0, range(1, 8), twin=True) is None
+    note = trials_time_note(1000000, 1.0, range(1, 8), twin=True)
+    assert "--trials 1000000" in note and "days" in note
+    days = float(note.split("about ")[1].split(" days")[0])
+    assert days == pytest.approx(1000000 * 3 * 2 * TRIAL_S / 86400, rel=0.01)
+    # a quarter of the pixels, half the disparities, no twin: 1/16 of the time
+    hours = trials_time_note(1000000, 0.5, range(1, 8), twin=False)
+    assert float(hours.split("about ")[1].split(" h")[0]) == pytest.approx(days * 24 / 16,
+                                                                            rel=0.01)
+    args = types.SimpleNamespace(scale=1.0, wt=list(range(1, 8)), trials=1000000, frames=13,
+                                 no_sharp_comparison=False)
+    check_options(args)
+    assert capsys.readouterr().err.strip() == note
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from experiments.cli.argument_types import (
     integer_list,
     positive_int,
@@ -97,6 +99,42 @@ def check_options(args) -> None:
                          f"--frames {fewest} or more")
     _check_dynamic_memory(args.scale, f"--frames {args.frames}", args.frames,
                           f"pass fewer --frames (at least {fewest}) or a smaller --scale")
+    trials_note = trials_time_note(args.trials, args.scale, wt,
+                                   twin=not args.no_sharp_comparison)
+    if trials_note:
+        print(trials_note, file=sys.stderr)
+
+
+#: Seconds one noise trial of one pattern's static stage takes at 640 x 480, 64 disparities,
+#: w_t 1-7 (28 frames of windows), measured on the project's 2-core machine (20 trials in
+#: 7.6-9.8 s a pattern, render included)
+TRIAL_S = 0.45
+#: Trials whose estimated time passes this many seconds get a note before any work
+TRIALS_NOTE_S = 600.0
+
+
+def trials_time_note(trials: int, scale: float, wt, *, twin: bool) -> str | None:
+    """A one-line note (or None) estimating the time of the static stages' ``trials`` noise
+    trials at ``scale`` and windows ``wt`` (three patterns; twice with the sharp twin) when it
+    passes :data:`TRIALS_NOTE_S`: the cost grows with pixels, disparities and frames matched."""
+    from sim.geometry import Rig
+
+    rig = Rig.default(scale)
+    per_trial = (TRIAL_S * rig.left.width * rig.left.height / (640 * 480)
+                 * rig.ndisp / 64 * sum(wt) / 28)
+    total = trials * 3 * per_trial * (2 if twin else 1)
+    if total <= TRIALS_NOTE_S:
+        return None
+    if total < 3600:
+        span = f"{total / 60:.0f} min"
+    elif total < 2 * 86400:
+        span = f"{total / 3600:.1f} h"
+    else:
+        span = f"{total / 86400:.1f} days"
+    return (f"note: --trials {trials}: the noise trials alone take about {span} on a 2-core "
+            f"machine ({per_trial:.2g} s a trial per pattern at {rig.left.width}x"
+            f"{rig.left.height}{', and again for the sharp twin' if twin else ''}); the "
+            f"default is 20, and a bar shows the progress")
 
 
 def _check_dynamic_memory(scale: float, setting: str, frames: int, remedy: str) -> None:

@@ -85,7 +85,7 @@ def _stage_static(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     images = patterns_for_rig(family, rig, stripe_px=config.stripe_px, seed=config.seed)
     cap = _capture(config.scene, rig, images, wt_max, config, seed=(config.seed, 0))
     gt, mask = gt_arrays(cap, 0)
-    ds = write_dataset(cap, out / "datasets" / f"static-{family}")
+    ds = write_dataset(cap, out / "datasets" / f"static-{family}", projector_gt=False)
     files = _dataset_files(out, ds)
     # the trial-0 maps are scored; the spread over trials is streamed (memory does not grow
     # with the trials)
@@ -125,7 +125,7 @@ def _stage_dynamic(out: Path, rig: Rig, config: ReproduceConfig, family: str):
     n = config.frames
     cap = _capture(config.dynamic_scene, rig, images, n, config, seed=(config.seed, 1000),
                    frames=n)
-    ds = write_dataset(cap, out / "datasets" / f"dynamic-{family}")
+    ds = write_dataset(cap, out / "datasets" / f"dynamic-{family}", projector_gt=False)
     left, right = to_float(cap.left), to_float(cap.right)
     first = first_scored_frame(config.wt)
     scored = list(range(first, n))
@@ -176,7 +176,7 @@ def _stage_fig1(out: Path, rig: Rig, config: ReproduceConfig):
         left, right = to_float(cap.left[0]), to_float(cap.right[0])
         disp = block_match(left, right, rig.ndisp, window=config.block_window, lr_check=True,
                            lr_tolerance=config.lr_tolerance, subpixel=True)
-        ds = write_dataset(cap, out / "datasets" / f"fig1-{name}")
+        ds = write_dataset(cap, out / "datasets" / f"fig1-{name}", projector_gt=False)
         pfm = f"maps/fig1/{name}.pfm"
         write_pfm(out / pfm, disp)
         png = f"figures/fig1_{name}.png"

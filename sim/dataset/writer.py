@@ -253,8 +253,12 @@ def _swap_in(tmp: Path, target: Path) -> None:
 
 
 def write_dataset(capture: Capture, out_dir: str | os.PathLike, *,
-                  progress: bool = False) -> Path:
+                  progress: bool = False, projector_gt: bool = True) -> Path:
     """Write ``capture`` as a dataset folder (the files of this module's docstring).
+
+    ``projector_gt=False`` leaves out the exact projector coordinates (``projcol0GT.pfm``
+    and the rest: four float32 maps per frame, half of a moving capture's bytes), which only
+    structured-light decoding is scored against; the reader gives None for them.
 
     ``calib.txt``'s vmin/vmax are the left GT disparity range over all frames, rounded outward
     to integers (the rig's working range when no pixel has GT); ndisp is the rig's search
@@ -273,7 +277,7 @@ def write_dataset(capture: Capture, out_dir: str | os.PathLike, *,
     tmp = _sibling(target, "tmp")
     tmp.mkdir()
     try:
-        _write_files(capture, tmp, progress=progress)
+        _write_files(capture, tmp, progress=progress, projector_gt=projector_gt)
         _swap_in(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -288,7 +292,7 @@ def _write_projector_gt(out: Path, gl, gr, frame: int | None) -> None:
         write_pfm(out / frame_file(name, frame), np.asarray(values, np.float32))
 
 
-def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
+def _write_files(capture: Capture, out: Path, *, progress: bool, projector_gt: bool) -> None:
     """Write every file of ``capture`` into the (new, empty) folder ``out``."""
     n = capture.n_frames
     dynamic = len({id(g) for g in capture.gt_left}) > 1
@@ -321,7 +325,8 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
     write_pfm(out / DEPTH_LEFT, gl.depth)
     write_png(out / MASK_LEFT, gl.mask())
     write_png(out / MASK_RIGHT, gr.mask())
-    _write_projector_gt(out, gl, gr, None)
+    if projector_gt:
+        _write_projector_gt(out, gl, gr, None)
     materials = material_map(capture, gl)
     if materials is not None:
         write_png(out / MATERIAL_LEFT, materials)
@@ -333,7 +338,8 @@ def _write_files(capture: Capture, out: Path, *, progress: bool) -> None:
             write_pfm(out / frame_file(DISP_RIGHT, f), gr_f.disparity)
             write_pfm(out / frame_file(DEPTH_LEFT, f), gl_f.depth)
             write_png(out / frame_file(MASK_LEFT, f), gl_f.mask())
-            _write_projector_gt(out, gl_f, gr_f, f)
+            if projector_gt:
+                _write_projector_gt(out, gl_f, gr_f, f)
             if materials is not None:
                 write_png(out / frame_file(MATERIAL_LEFT, f), material_map(capture, gl_f))
             tick()

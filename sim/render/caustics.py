@@ -15,7 +15,9 @@ are traced once per view and every pattern's image is a weighted sum of its proj
 
 Not traced: light that leaves the lit surface by a further delta bounce before the camera
 (a caustic seen through the glass, P S+ D S+ C, which ``ptracer`` misses too) and the
-diffuse interreflection of caustic light (P S+ D D ... C).
+diffuse interreflection of caustic light (P S+ D D ... C). The light paths leave a pinhole
+projector with the patterns after ``projector_blur``: the projector lens's defocus and PSF,
+which blur the direct light, do not blur the caustics.
 """
 
 from __future__ import annotations
@@ -80,15 +82,19 @@ class _LightTracer:
         a diffuse surface first, which the camera paths light)."""
         mi, dr = self.mi, self.dr
         wp, hp = self.proj_size
-        idx = dr.arange(mi.UInt32, wp * hp)
-        ray = self._rays(mi.Float(idx % wp), mi.Float(idx // wp))
-        si = self.mis.scene.ray_intersect(ray)
-        hit = si.is_valid() & mi.has_flag(si.bsdf(ray).flags(), mi.BSDFFlags.Delta)
-        mask = hit.numpy().reshape(hp, wp)
-        grown = mask.copy()
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                grown |= np.roll(np.roll(mask, dy, 0), dx, 1)
+        mask = np.zeros(wp * hp, bool)
+        for start in range(0, wp * hp, CHUNK_LANES):  # one Mitsuba call per chunk of pixels
+            n = min(CHUNK_LANES, wp * hp - start)
+            idx = dr.arange(mi.UInt32, n) + dr.opaque(mi.UInt32, start)
+            ray = self._rays(mi.Float(idx % wp), mi.Float(idx // wp))
+            si = self.mis.scene.ray_intersect(ray)
+            hit = si.is_valid() & mi.has_flag(si.bsdf(ray).flags(), mi.BSDFFlags.Delta)
+            mask[start:start + n] = hit.numpy()
+        padded = np.pad(mask.reshape(hp, wp), 1)
+        grown = np.zeros((hp, wp), bool)
+        for dy in range(3):
+            for dx in range(3):
+                grown |= padded[dy:dy + hp, dx:dx + wp]
         return np.flatnonzero(grown)
 
     def run(self, cam: Camera, pixels: np.ndarray, per_pixel: int, seed: int) -> tuple:

@@ -133,7 +133,8 @@ def render_capture(scene: Scene, rig: Rig, patterns, *, n_frames: int | None = N
         frame per pattern). Static scenes repeat the clean render of pattern f % T with fresh
         noise per frame; dynamic scenes move objects to frame f and render its own GT.
     sensor : SensorModel applied to every frame (:func:`sim.sensor.apply_sensor`).
-    seed : int or sequence of ints; left and right frames use streams (seed, 0), (seed, 1).
+    seed : int or sequence of ints; frame f of the left and right view draws its noise from
+        the streams (seed, 0, f) and (seed, 1, f).
     cache : True (default folder), False, a folder or a RenderCache; clean renders are
         cached, the sensor is always re-applied.
     progress : show a tqdm bar on stderr.

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_by_diameter",
+__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "psf_blur",
            "aperture_count", "aperture_points", "aperture_camera", "small_disk_blur"]
 
 #: The camera's aperture is sampled (one pinhole render per aperture point) once the largest
@@ -286,17 +286,6 @@ def blend_levels(stack: list, k: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def blur_by_diameter(images: np.ndarray, diam: np.ndarray, psf: float) -> np.ndarray:
-    """float32 (T, H, W): each pixel of ``images`` (T, H, W) blurred by the CoC disk of its own
-    ``diam`` (H, W) px (levels interpolated) and then by a Gaussian PSF of sigma ``psf`` px;
-    ``images`` unchanged (the same array) where every diameter and ``psf`` are 0."""
-    levels = defocus_levels(diam)
-    if levels[-1] * 16 >= 1:  # some disk wider than the kernel's sub-samples
-        k, t = level_weights(diam, levels)
-        images = blend_levels([blur_images(images, d, 0.0) for d in levels], k, t)
-    return psf_blur(images, psf)
-
-
 def psf_blur(images: np.ndarray, psf: float) -> np.ndarray:
     """float32 (T, H, W) ``images`` convolved with a Gaussian of sigma ``psf`` px (edges
     replicated); ``images`` itself for ``psf`` 0."""
@@ -330,19 +319,28 @@ def projector_depths(cam, projector, depth: np.ndarray) -> np.ndarray:
 def aperture_count(max_coc: float) -> int:
     """Aperture points (one pinhole render each) for a largest camera CoC of ``max_coc`` px:
     enough that neighbouring points shift the image by at most :data:`APERTURE_SPACING_PX`
-    (pi c^2 / (4 h^2): the disk's area over a cell of h x h), at least 8, at most
-    :data:`MAX_APERTURE_POINTS`."""
+    (pi c^2 / (4 h^2): the disk's area over a cell of h x h), a multiple of 4 (the points'
+    symmetry), at least 8, at most :data:`MAX_APERTURE_POINTS`."""
     n = math.ceil(math.pi * max_coc ** 2 / (4 * APERTURE_SPACING_PX ** 2))
+    n = 4 * math.ceil(n / 4)
     return int(min(max(n, 8), MAX_APERTURE_POINTS))
 
 
 def aperture_points(n: int) -> np.ndarray:
-    """float64 (n, 2) points of the unit disk, each standing for an equal area: Vogel's
-    sunflower spiral (radius sqrt((i + 1/2) / n), golden-angle turns)."""
-    i = np.arange(n) + 0.5
-    r = np.sqrt(i / n)
-    theta = (np.arange(n) * math.pi * (3.0 - math.sqrt(5.0)))
-    return np.stack([r * np.cos(theta), r * np.sin(theta)], axis=1)
+    """float64 (n, 2) points of the unit disk, each standing for an equal area, n a multiple
+    of 4: Vogel's sunflower spiral of n / 4 points (radius sqrt((i + 1/2) / (n / 4)),
+    golden-angle turns) and its turns by 90, 180 and 270 degrees, so that their mean is 0
+    and their second moments are the disk's along x and y alike (E[x^2] = E[y^2] = 1/4)."""
+    if n % 4 or n < 4:
+        raise ValueError(f"aperture_points needs a multiple of 4 points, got {n}")
+    m = n // 4
+    i = np.arange(m) + 0.5
+    r = np.sqrt(i / m)
+    theta = np.arange(m) * math.pi * (3.0 - math.sqrt(5.0))
+    base = np.stack([r * np.cos(theta), r * np.sin(theta)], axis=1)
+    turns = [base, base @ np.array([[0.0, 1.0], [-1.0, 0.0]]), -base,
+             base @ np.array([[0.0, -1.0], [1.0, 0.0]])]
+    return np.concatenate(turns)
 
 
 def aperture_radius_m(lens: Lens, cam) -> float:

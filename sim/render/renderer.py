@@ -71,6 +71,7 @@ class FrameRenderer:
         seen = [d[np.isfinite(views[v][1].depth)] for v, d in diam.items()]  # empty: no light
         largest = max((float(np.nanmax(d, initial=0.0)) for d in seen), default=0.0)
         if largest >= lens.APERTURE_MIN_COC:  # the aperture sampled: a pinhole render per point
+            views = {v: (None, views[v][1]) for v in views}  # the centre's GT alone is kept
             rad, ambient = self._aperture_light(views, pats, src, flat, planes, largest)
         else:
             rad, ambient = self._light(views, self.rig, pats, src, flat, planes,
@@ -105,8 +106,10 @@ class FrameRenderer:
         """(radiance, ambient) per view through the camera lens: the mean of pinhole renders
         from :func:`~sim.render.lens.aperture_count` points of its aperture
         (:func:`~sim.render.lens.aperture_camera`), so that a depth edge is seen from every
-        point of the lens; the path-traced term spreads its paths over the points. ``views``:
-        the lens centre's, whose projector depths set the projector's defocus levels."""
+        point of the lens; the path-traced and caustic terms spread their paths over the
+        points (each point traces at least one per pixel: a ``path_spp`` below the points'
+        count traces more paths than asked). ``views``: the lens centre's, whose projector
+        depths set the projector's defocus levels. Sums in float64."""
         s = self.settings
         points = lens.aperture_points(lens.aperture_count(largest))
         path_spp = max(1, -(-s.path_spp // len(points)))
@@ -119,7 +122,8 @@ class FrameRenderer:
             sub = replace(self.rig, **{v: lens.aperture_camera(getattr(self.rig, v),
                                                                s.optics.camera, point)
                                        for v in ("left", "right")})
-            seed = s.path_seed if k == 0 else (s.path_seed * 1_000_003 + k) % 2**32
+            seed = s.path_seed if k == 0 else int(np.random.SeedSequence(
+                [s.path_seed, k, 0xA7]).generate_state(1)[0])
             r_k, a_k = self._light(self._trace(sub), sub, pats, src, flat, planes,
                                    path_spp, seed, stack, caustic_paths)
             for v in r_k:
@@ -127,12 +131,9 @@ class FrameRenderer:
                     rad[v] += r_k[v]
                     ambient[v] += a_k[v]
                 else:
-                    rad[v], ambient[v] = np.array(r_k[v], np.float32), \
-                        np.array(a_k[v], np.float32)
-        for v in rad:
-            rad[v] /= np.float32(len(points))
-            ambient[v] /= np.float32(len(points))
-        return rad, ambient
+                    rad[v], ambient[v] = r_k[v].astype(np.float64), a_k[v].astype(np.float64)
+        return ({v: (r / len(points)).astype(np.float32) for v, r in rad.items()},
+                {v: (a / len(points)).astype(np.float32) for v, a in ambient.items()})
 
     def _light(self, views, rig, pats, src, flat, planes, path_spp, path_seed, stack=None,
                caustic_paths=None):
@@ -220,6 +221,7 @@ def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plen
     (it also keeps each level's patterns)."""
     up = SMOOTH_UPSAMPLE
     levels, level_w, fine_src, fine_psf = projector_levels(views, rig, pats, blur, plens, stack)
+    keep = stack is not None  # aperture points share the levels; a lone render frees each
     stack = {} if stack is None else stack
     # levels whose disk falls inside one fine pixel blur nothing: their images are fine_psf's
     # values, looked up once per view (per way of looking up: "sharp", the patterns exactly,
@@ -241,7 +243,8 @@ def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plen
             fine = fine_psf if group[j] else lens.blur_images(fine_psf, up * d, 0.0)
             flat = np.ascontiguousarray(fine.reshape(len(fine), -1))
             planes, level_up = np.zeros(0, np.uint32), up
-        stack["level", j] = flat, planes, level_up
+        if keep:
+            stack["level", j] = flat, planes, level_up
         for v in views:
             w = level_w[v][j]
             if len(levels) > 1 and not w.any():
