@@ -377,3 +377,29 @@ def test_a_wide_blur_of_light_is_never_negative(diameter):
     direct = np.einsum("ijkl,kl->ij", sliding_window_view(padded, k.shape), k)
     assert out.min() >= 0.0
     np.testing.assert_allclose(out[0], direct, atol=1e-6)
+
+
+def test_stripe_shortcuts_give_the_full_computations_bytes():
+    """Stripes (every row alike) are blurred on a strip of rows and binary patterns go
+    through the projector's response as two values; both give the bytes of the full
+    computation (cv2 on the whole image, numpy's power on every value)."""
+    import cv2
+
+    from sim.render import lens
+
+    rng = np.random.default_rng(3)
+    stripes = np.repeat((rng.random(512) > 0.5).astype(np.float32)[None], 384, 0)[None]
+    for diameter, psf in ((0.0, 2.0), (2.2, 0.0), (3.3, 2.0), (7.0, 0.5)):
+        full = cv2.filter2D(stripes[0], -1, lens.disk_kernel(diameter),
+                            borderType=cv2.BORDER_REPLICATE) if diameter else stripes[0]
+        if psf:
+            full = cv2.GaussianBlur(full, (0, 0), sigmaX=psf, sigmaY=psf,
+                                    borderType=cv2.BORDER_REPLICATE)
+        assert np.array_equal(lens.blur_images(stripes, diameter, psf)[0],
+                              np.maximum(full, 0)), (diameter, psf)
+    projector = Rig.default(0.5).projector
+    binary = (rng.random((2, 192, 256)) > 0.5).astype(np.float32)
+    want = np.power(binary, np.float32(projector.gamma))
+    if projector.black_level:
+        want = np.float32(projector.black_level) + np.float32(1 - projector.black_level) * want
+    assert np.array_equal(projector.response(binary), want.astype(np.float32))

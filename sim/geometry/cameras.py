@@ -259,6 +259,9 @@ class Projector:
         v = np.asarray(values, dtype=np.float32)
         if self.linear:
             return v
+        if v.size > 4096 and bool(((v == 0) | (v == 1)).all()):  # binary: two values to map
+            zero, one = self.response(np.array([0.0, 1.0], np.float32))
+            return np.where(v == 1, one, zero).astype(np.float32)
         out = np.power(v, np.float32(self.gamma))
         if self.black_level:
             out = np.float32(self.black_level) + np.float32(1 - self.black_level) * out

@@ -237,14 +237,35 @@ def blur_images(images: np.ndarray, diameter: float, psf: float) -> np.ndarray:
         return images
     out = np.empty(images.shape, np.float32)  # written in place: no stack of copies
     for img, dst in zip(images, out, strict=True):
-        src = img
-        if k.shape != (1, 1):  # into dst, or a scratch image when the Gaussian follows
-            src = cv2.filter2D(src, -1, k, dst=None if psf > 0 else dst,
+        if len(img) > STRIP_ROWS and _rows_equal(img):
+            # stripes: every row alike, so is every row of the blur (edges replicated); a
+            # strip of rows gives the same numbers, tap for tap
+            dst[:] = _non_negative(_blur_one(cv2, img[:STRIP_ROWS], k, psf))[STRIP_ROWS // 2]
+        else:
+            _non_negative(_blur_one(cv2, img, k, psf, dst))
+    return out
+
+
+#: Rows of the strip that stands for an image whose rows are all alike
+STRIP_ROWS = 16
+
+
+def _rows_equal(img: np.ndarray) -> bool:
+    """Whether every row of the (H, W) ``img`` equals its first."""
+    return bool((img == img[:1]).all())
+
+
+def _blur_one(cv2, img, k, psf, dst=None):
+    """float32 ``img`` (H, W) convolved with the kernel ``k`` (skipped when (1, 1)), then a
+    Gaussian of sigma ``psf`` (skipped at 0), edges replicated, into ``dst`` if given."""
+    src = img
+    if k.shape != (1, 1):  # into dst, or a scratch image when the Gaussian follows
+        src = cv2.filter2D(src, -1, k, dst=None if psf > 0 else dst,
+                           borderType=cv2.BORDER_REPLICATE)
+    if psf > 0:
+        src = cv2.GaussianBlur(src, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
                                borderType=cv2.BORDER_REPLICATE)
-        if psf > 0:
-            cv2.GaussianBlur(src, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
-                             borderType=cv2.BORDER_REPLICATE)
-    return _non_negative(out)
+    return src
 
 
 def _non_negative(images: np.ndarray) -> np.ndarray:
