@@ -26,10 +26,11 @@ import numpy as np
 
 from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import MitsubaScene
-from sim.render.path import CHUNK_LANES, projector_constants
+from sim.render.optics import view_cameras
+from sim.render.path import CHUNK_LANES, chunk_seed, projector_constants
 from sim.render.tuning import park_workers
 
-__all__ = ["caustic_term", "has_delta_bsdf"]
+__all__ = ["caustic_pixels", "caustic_term", "has_delta_bsdf"]
 
 
 def has_delta_bsdf(mis: MitsubaScene) -> bool:
@@ -39,10 +40,15 @@ def has_delta_bsdf(mis: MitsubaScene) -> bool:
     return any(mi.has_flag(m.bsdf().flags(), mi.BSDFFlags.Delta) for m in mis.meshes)
 
 
-def _chunk_seed(seed: int, view: int, chunk: int) -> int:
-    """uint32 seed of the light paths of one chunk of one view (streams apart from the camera
-    paths' of :mod:`sim.render.path`)."""
-    return int(np.random.SeedSequence([seed, view, chunk, 0xCA]).generate_state(1)[0])
+#: the stream tag of the light paths' seeds (apart from the camera paths' of sim.render.path)
+LIGHT_PATH_STREAM = 0xCA
+
+
+def caustic_pixels(mis: MitsubaScene, rig: Rig) -> np.ndarray:
+    """int64 flat indices of the projector pixels that send light paths
+    (:meth:`_LightTracer.delta_pixels`); they depend on the scene and the projector, not on
+    the cameras."""
+    return _LightTracer(mis, rig, 2).delta_pixels()
 
 
 class _LightTracer:
@@ -179,24 +185,25 @@ class _LightTracer:
 
 
 def caustic_term(mis: MitsubaScene, rig: Rig, views, flat: np.ndarray, max_depth: int,
-                 paths_per_pixel: int, seed: int) -> list[np.ndarray]:
+                 paths_per_pixel: int, seed: int, *,
+                 pixels: np.ndarray | None = None) -> list[np.ndarray]:
     """[float32 (T, H, W) radiance] of each of ``views`` ('left' / 'right'): the caustic term
     under each pattern of ``flat`` (T, Hp*Wp), from ``paths_per_pixel`` light paths per
     projector pixel (their noise falls as 1 / sqrt of it), paths of up to ``max_depth``
-    segments, seeded by ``seed``."""
+    segments, seeded by ``seed``; ``pixels``: :func:`caustic_pixels` when known already."""
     tracer = _LightTracer(mis, rig, max_depth)
     wp, hp = tracer.proj_size
-    pixels = tracer.delta_pixels()
+    pixels = tracer.delta_pixels() if pixels is None else pixels
     n_total = paths_per_pixel * wp * hp  # the light paths a whole image would send
     step = max(1, CHUNK_LANES // paths_per_pixel)
     out = []
     for v, view in enumerate(views):
-        cam = rig.left if view == "left" else rig.right
+        cam = view_cameras(rig, view)[0]
         n_px = cam.width * cam.height
         sums = np.zeros((len(flat), n_px), np.float64)
         for chunk, start in enumerate(range(0, len(pixels), step)):
             cam_px, proj_px, w = tracer.run(cam, pixels[start:start + step], paths_per_pixel,
-                                            _chunk_seed(seed, v, chunk))
+                                            chunk_seed(seed, v, chunk, LIGHT_PATH_STREAM))
             for t in range(len(flat)):
                 sums[t] += np.bincount(cam_px, weights=w * flat[t, proj_px], minlength=n_px)
         out.append((sums / n_total).astype(np.float32).reshape(len(flat), cam.height,

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "psf_blur",
+__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_images",
            "aperture_count", "aperture_points", "aperture_camera", "small_disk_blur"]
 
 #: The camera's aperture is sampled (one pinhole render per aperture point) once the largest
@@ -292,33 +292,6 @@ def level_weight(k: np.ndarray, t: np.ndarray, j: int) -> np.ndarray:
     """float32 (H, W) weight of level ``j`` at each pixel of :func:`level_weights`' (k, t):
     1 - t where k == j, t where k == j - 1, else 0."""
     return (np.where(k == j, 1.0 - t, 0.0) + np.where(k == j - 1, t, 0.0)).astype(np.float32)
-
-
-def blend_levels(stack: list, k: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """float32 (T, H, W) per-pixel blend of ``stack`` (K arrays (T, H, W), one per level):
-    (1 - t) level k + t level k + 1."""
-    if len(stack) == 1:
-        return stack[0]
-    out = np.zeros_like(stack[0])
-    for j, img in enumerate(stack):
-        w = level_weight(k, t, j)
-        if w.any():
-            out += img * w
-    return out
-
-
-def psf_blur(images: np.ndarray, psf: float) -> np.ndarray:
-    """float32 (T, H, W) ``images`` convolved with a Gaussian of sigma ``psf`` px (edges
-    replicated); ``images`` itself for ``psf`` 0."""
-    import cv2
-
-    if psf <= 0:
-        return images
-    out = np.empty(images.shape, np.float32)
-    for img, dst in zip(images, out, strict=True):
-        cv2.GaussianBlur(img, (0, 0), dst=dst, sigmaX=psf, sigmaY=psf,
-                         borderType=cv2.BORDER_REPLICATE)
-    return _non_negative(out)
 
 
 def camera_diameters(lens: Lens, cam, depth: np.ndarray) -> np.ndarray:

@@ -28,8 +28,8 @@ from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.tuning import park_workers
 
-__all__ = ["CHUNK_LANES", "lattice_generator", "path_term", "projector_constants",
-           "projector_pixel"]
+__all__ = ["CHUNK_LANES", "chunk_seed", "lattice_generator", "path_term",
+           "projector_constants", "projector_pixel"]
 
 #: Paths traced per Mitsuba call (each lane keeps T float32 sums: T * 8 MB of results).
 CHUNK_LANES = 1 << 21
@@ -45,9 +45,11 @@ def lattice_generator(n: int) -> int:
     return 1
 
 
-def _chunk_seed(path_seed: int, view: int, chunk: int) -> int:
-    """uint32 seed of the sampler of one chunk of one view (independent streams)."""
-    return int(np.random.SeedSequence([path_seed, view, chunk]).generate_state(1)[0])
+def chunk_seed(path_seed: int, view: int, chunk: int, *stream: int) -> int:
+    """uint32 seed of the sampler of one chunk of one view (independent streams; ``stream``:
+    a tag that sets another term's streams apart, none for the camera paths)."""
+    return int(np.random.SeedSequence([path_seed, view, chunk, *stream])
+               .generate_state(1)[0])
 
 
 def projector_constants(mi, projector) -> list:
@@ -228,7 +230,7 @@ def path_term(mis: MitsubaScene, rig: Rig, views, flat: np.ndarray, planes: np.n
         odd = np.zeros(h * w, bool)
         for c, p0 in enumerate(range(0, h * w, chunk_px)):
             n_px = min(chunk_px, h * w - p0)
-            sums, ambient, hits = kernel.run(cam, p0, n_px, spp, _chunk_seed(seed, v, c),
+            sums, ambient, hits = kernel.run(cam, p0, n_px, spp, chunk_seed(seed, v, c),
                                              patterns)
             if n_t:
                 rad[:, p0:p0 + n_px] = (sums.reshape(n_t, n_px, spp).sum(axis=2, dtype=np.float64)

@@ -14,7 +14,7 @@ from scenes.scene import Scene
 from sim.capture import CleanRender
 from sim.geometry import Rig
 from sim.render import lens
-from sim.render.caustics import caustic_term, has_delta_bsdf
+from sim.render.caustics import caustic_pixels, caustic_term, has_delta_bsdf
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
 from sim.render.path import path_term
@@ -81,12 +81,11 @@ class FrameRenderer:
                 if largest < lens.APERTURE_MIN_COC:
                     rad[v] = lens.small_disk_blur(rad[v], diam[v])
                     ambient[v] = lens.small_disk_blur(ambient[v][None], diam[v])[0]
-                rad[v] = lens.psf_blur(rad[v], cam_lens.psf_px)
-                ambient[v] = lens.psf_blur(ambient[v][None], cam_lens.psf_px)[0]
+                rad[v] = lens.blur_images(rad[v], 0.0, cam_lens.psf_px)
+                ambient[v] = lens.blur_images(ambient[v][None], 0.0, cam_lens.psf_px)[0]
         return CleanRender(left=rad["left"], right=rad["right"],
                            ambient_left=ambient["left"], ambient_right=ambient["right"],
                            gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
-
 
     def _trace(self, rig: Rig) -> dict:
         """{view: (transport, ground truth)} of both views of ``rig``."""
@@ -102,6 +101,13 @@ class FrameRenderer:
             return s.optics.projector if s.optics is not None else SHARP_PROJECTOR
         return None
 
+    def _caustics(self, caustic_paths: int) -> bool:
+        """Whether the render adds the caustic term: transport path by lookup, light paths
+        asked for, and a surface with a delta lobe in the scene."""
+        s = self.settings
+        return (s.transport == "path" and s.method == "lookup" and bool(caustic_paths)
+                and has_delta_bsdf(self.mis))
+
     def _aperture_light(self, views, pats, src, flat, planes, largest: float):
         """(radiance, ambient) per view through the camera lens: the mean of pinhole renders
         from :func:`~sim.render.lens.aperture_count` points of its aperture
@@ -115,9 +121,12 @@ class FrameRenderer:
         path_spp = max(1, -(-s.path_spp // len(points)))
         caustic_paths = -(-s.caustic_paths // len(points))
         rad, ambient, stack = {}, {}, {}
-        if self._projector_lens() is not None:  # the levels of the lens centre's views
-            projector_levels(views, self.rig, pats, s.projector_blur, self._projector_lens(),
-                             stack)
+        plens = self._projector_lens()
+        if plens is not None:  # the levels of the lens centre's views, blurred once
+            stack["levels"] = _level_patterns(_projector_diameters(views, self.rig, plens),
+                                              pats, s.projector_blur, plens)
+        if self._caustics(caustic_paths):  # which projector pixels send light paths: once
+            stack["caustic pixels"] = caustic_pixels(self.mis, self.rig)
         for k, point in enumerate(points):
             sub = replace(self.rig, **{v: lens.aperture_camera(getattr(self.rig, v),
                                                                s.optics.camera, point)
@@ -171,12 +180,14 @@ class FrameRenderer:
                 if odd.any():  # pixels that see a non-matte surface: the paths' ambient
                     ambient[v] = np.where(odd, amb, ambient[v])
             caustic_paths = s.caustic_paths if caustic_paths is None else caustic_paths
-            if s.method == "lookup" and caustic_paths and has_delta_bsdf(self.mis):
+            if self._caustics(caustic_paths):
                 terms = caustic_term(self.mis, rig, tuple(views), flat, s.max_depth,
-                                     caustic_paths, path_seed)
+                                     caustic_paths, path_seed,
+                                     pixels=(stack or {}).get("caustic pixels"))
                 for v, extra in zip(views, terms, strict=True):
                     rad[v] = rad[v] + extra
         return rad, ambient
+
 
 #: the projector lens of sharp optics (``projector_blur`` alone blurs its patterns)
 SHARP_PROJECTOR = lens.Lens(f_number=math.inf)
@@ -191,16 +202,11 @@ def projector_levels(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens
     ``stack``: a dict shared by renders of one frame from several aperture points; the first
     fills it with its levels and fine patterns, the others reuse them (their pixels' weights
     clamp to its levels)."""
-    p = rig.projector
-    up = SMOOTH_UPSAMPLE
-    diam = {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
-        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+    diam = _projector_diameters(views, rig, plens)
     if stack and "levels" in stack:
         levels, fine_src, fine_psf = stack["levels"]
     else:
-        levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
-        fine_src = blurred(upsampled(pats, up), up * blur)
-        fine_psf = lens.blur_images(fine_src, 0.0, up * plens.psf_px)
+        levels, fine_src, fine_psf = _level_patterns(diam, pats, blur, plens)
         if stack is not None:
             stack["levels"] = levels, fine_src, fine_psf
     weights = {}
@@ -208,6 +214,22 @@ def projector_levels(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens
         k, t = lens.level_weights(diam[v], levels)
         weights[v] = [lens.level_weight(k, t, j) for j in range(len(levels))]
     return levels, weights, fine_src, fine_psf
+
+
+def _projector_diameters(views: dict, rig: Rig, plens) -> dict:
+    """{view: float64 (H, W) projector CoC diameter (projector px) of the surface point at
+    each pixel centre of the traced ``views``' ground truth}."""
+    p = rig.projector
+    return {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
+        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+
+
+def _level_patterns(diam: dict, pats: np.ndarray, blur: float, plens) -> tuple:
+    """(levels, fine_src, fine_psf) of :func:`projector_levels` for the diameters ``diam``."""
+    up = SMOOTH_UPSAMPLE
+    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
+    fine_src = blurred(upsampled(pats, up), up * blur)
+    return levels, fine_src, lens.blur_images(fine_src, 0.0, up * plens.psf_px)
 
 
 def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens,

@@ -9,8 +9,7 @@ frame 0 of the case's capture (wt 1), even when its case sets ``wt``; engines wh
 render alike share one capture, the spatial and the space-time ones too: each frame's noise
 is its own, so the first frame of a longer capture is the one-frame capture. Times exclude
 the first call (numba compile or cache load), which runs on the top rows of the images. The
-engines
-``opencv-bm`` and ``opencv-sgbm`` must be engines of the suite.
+engines ``opencv-bm`` and ``opencv-sgbm`` must be engines of the suite.
 
 Settings: ``busy`` (processes that spin beside the timed rounds, as on a shared machine) and
 ``one_thread`` (each of our engines is also timed on one numba thread in the same rounds: its
