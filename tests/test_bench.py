@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import textwrap
 
@@ -577,6 +578,60 @@ def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
     monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=x")
     assert main(["bench", str(suite), "--json", str(tmp_path / "x.json"), "--quiet"]) == 2
     assert not (tmp_path / "x.json").exists()
+
+
+def test_recheck_keeps_only_a_slowdown_that_repeats(tmp_path, monkeypatch, capsys):
+    """compare --recheck: a 4x slowdown in the first run only (a machine busy for a moment)
+    is "not repeated" and exit 0; the same slowdown in every run stays a regression, exit 1."""
+    monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
+    suite = tmp_path / "slowdown.yaml"
+    suite.write_text(SLOWDOWN_SUITE)
+    plain, slow = tmp_path / "plain.json", tmp_path / "slow.json"
+    assert main(["bench", str(suite), "--json", str(plain), "--quiet"]) == 0
+    monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=4")
+    assert main(["bench", str(suite), "--json", str(slow), "--quiet"]) == 0
+    capsys.readouterr()
+    # the slowdown is still on: both re-timings repeat it
+    assert main(["compare", str(slow), str(plain), "--recheck", "2"]) == 1
+    out = capsys.readouterr()
+    assert "re-timing them (2/2)" in out.err
+    assert re.search(r"wall-snb\s+bm\s.*REGRESSION", out.out)
+    # the slowdown was a moment's: the re-timing runs at full speed
+    monkeypatch.delenv("ACTIVESTEREO_BENCH_SLOWDOWN")
+    assert main(["compare", str(slow), str(plain), "--recheck", "1"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"wall-snb\s+bm\s.*not repeated", out) and "REGRESSION" not in out
+    assert re.search(r"\d speed change\(s\) not repeated when re-timed", out)
+    # without re-timing the first run's verdict stands
+    assert main(["compare", str(slow), str(plain)]) == 1
+
+
+def test_recheck_refuses_a_changed_suite(tmp_path, monkeypatch):
+    """A re-timing must time the same work: a suite file edited since the run is refused."""
+    monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
+    suite = tmp_path / "slowdown.yaml"
+    suite.write_text(SLOWDOWN_SUITE)
+    run = tmp_path / "run.json"
+    assert main(["bench", str(suite), "--json", str(run), "--quiet"]) == 0
+    suite.write_text(SLOWDOWN_SUITE.replace("repeats: 5", "repeats: 3"))
+    from experiments.harness.bench import retime
+
+    with pytest.raises(ValueError, match="changed since the results were written"):
+        retime(compare.load_results(run), ["wall-snb"])
+
+
+def test_confirm_keeps_what_every_recheck_repeats():
+    first = [compare.Change("a", "e", "-", "t", 1.0, 2.0, 0.5, "speed", "regression"),
+             compare.Change("b", "e", "-", "t", 1.0, 0.4, 0.5, "speed", "improvement"),
+             compare.Change("a", "e", "all", "correct", 0.9, 0.8, 0.005, "accuracy",
+                            "regression")]
+    again = [compare.Change("a", "e", "-", "t", 1.0, 2.1, 0.5, "speed", "regression"),
+             compare.Change("b", "e", "-", "t", 1.0, 0.9, 0.5, "speed", "within tolerance")]
+    assert compare.called_cases(first) == ["a", "b"]
+    kept = compare.confirm(first, [again, again])
+    assert [c.verdict for c in kept] == ["regression", compare.NOT_REPEATED, "regression"]
+    # one re-timing of two that does not repeat it is enough to drop a verdict
+    assert compare.confirm(first, [again, again[1:]])[0].verdict == compare.NOT_REPEATED
 
 
 def _engines_suite(case: str = "{name: a}", engine: str = "{name: b}") -> str:

@@ -8,6 +8,8 @@ REGRESSION = 1  # the exit status of a regression (0: none; 2: bad input)
 
 
 def add_arguments(parser):
+    from experiments.cli.argument_types import non_negative_int
+
     parser.add_argument("new", help="results JSON of the run to check (activestereo bench)")
     parser.add_argument("baseline", help="results JSON to compare against")
     parser.add_argument("--tolerances", default=None, metavar="FILE",
@@ -16,6 +18,11 @@ def add_arguments(parser):
                              "(defaults: docs/benchmarks.md)")
     parser.add_argument("--markdown", default=None, metavar="FILE",
                         help="also write the report as Markdown (for a pull request) here")
+    parser.add_argument("--recheck", type=non_negative_int, default=0, metavar="N",
+                        help="re-time the cases with a speed verdict N times (this checkout "
+                             "runs NEW's suite again, those cases only) and keep a verdict "
+                             "only where every re-timing repeats it: a machine busy for a "
+                             "moment slows one run, a real change every run (default 0)")
     parser.add_argument("--all", action="store_true",
                         help="list every compared number, not only those that changed")
 
@@ -32,6 +39,18 @@ def run(args) -> int:
     tol = cmp.load_tolerances(args.tolerances and input_file(args.tolerances, "tolerances"))
     new, base = cmp.load_results(new_path), cmp.load_results(base_path)
     changes = cmp.compare(new, base, tol)
+    cases = cmp.called_cases(changes)
+    if args.recheck and cases:
+        import sys
+
+        from experiments.harness.bench import retime
+
+        rechecks = []
+        for i in range(args.recheck):
+            print(f"[compare] speed verdicts in {len(cases)} case(s) ({', '.join(cases)}): "
+                  f"re-timing them ({i + 1}/{args.recheck})", file=sys.stderr, flush=True)
+            rechecks.append(cmp.compare(retime(new, cases), base, tol))
+        changes = cmp.confirm(changes, rechecks)
     print(cmp.changes_text(changes, everything=args.all), end="")
     if new.get("machine", {}).get("cores") != base.get("machine", {}).get("cores"):
         print(f"note: speed not compared: {new.get('machine', {}).get('cores')} cores against "

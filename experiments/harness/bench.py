@@ -39,7 +39,8 @@ from experiments.harness.provenance import git_commit, package_version
 from sim.io import JsonLog
 
 __all__ = ["SUITES_DIR", "FORMAT", "KINDS", "suite_path", "suite_names", "load_suite",
-           "run_suite", "build_record", "append_history", "plot_history", "summary_markdown"]
+           "run_suite", "retime", "build_record", "append_history", "plot_history",
+           "summary_markdown"]
 
 SUITES_DIR = BENCHMARKS / "suites"
 FORMAT = 2  # of the results JSON (1: the engines records of before the kinds)
@@ -166,6 +167,42 @@ def run_suite(suite: Mapping, *, cache=True, progress: bool = True, log=print) -
     t_start = time.perf_counter()
     results = module.run(suite, cache=cache, progress=progress, log=log)
     return build_record(suite, results, elapsed_s=time.perf_counter() - t_start)
+
+
+def _same_config(a, b) -> bool:
+    import json
+
+    def plain(x):
+        return json.loads(json.dumps(x, sort_keys=True, default=str))
+    return plain(a) == plain(b)
+
+
+def retime(record: Mapping, cases, *, log=print) -> dict:
+    """A fresh run, in this process, of the suite that made ``record`` (its ``source`` file,
+    else the shipped suite of its name), on only the ``cases`` named where the kind can run a
+    subset (``only_cases``: engines), else whole. ValueError when the suite's file changed
+    since, or when this checkout is another commit than the record's: a re-timing must time
+    the same work with the same code."""
+    source = Path(str(record.get("source", "")))
+    name = source if source.is_file() else record.get("suite")
+    if not name or (name == record.get("suite") and name not in suite_names()):
+        raise ValueError(f"cannot re-time suite {record.get('suite')!r}: its file "
+                         f"{record.get('source')!r} is not here; run the comparison where "
+                         "the suite is")
+    suite = load_suite(str(name))
+    if record.get("config") is not None and not _same_config(suite["config"],
+                                                             record["config"]):
+        raise ValueError(f"cannot re-time suite {record.get('suite')!r}: {suite['source']} "
+                         "changed since the results were written; rerun activestereo bench")
+    here, there = git_commit(), record.get("git_commit")
+    if here and there and here != there:
+        raise ValueError(f"cannot re-time suite {record.get('suite')!r}: this checkout is "
+                         f"commit {here[:12]}, the results come from {there[:12]}; re-time in "
+                         "the checkout that wrote them")
+    module = kind_module(suite.get("kind", "engines"))
+    if hasattr(module, "only_cases"):
+        suite = module.only_cases(suite, cases)
+    return run_suite(suite, progress=False, log=log)
 
 
 def build_record(suite: Mapping, results, *, elapsed_s: float | None) -> dict:

@@ -33,8 +33,9 @@ from pathlib import Path
 from experiments.evaluation.registry import METRICS, default_tolerances
 from experiments.evaluation.registry import metric as metric_info
 
-__all__ = ["DEFAULT_TOLERANCES", "NOISE_SIGMAS", "Change", "speed_verdict", "load_results",
-           "load_tolerances", "compare", "changes_markdown", "changes_text"]
+__all__ = ["DEFAULT_TOLERANCES", "NOISE_SIGMAS", "NOT_REPEATED", "Change", "speed_verdict",
+           "load_results", "load_tolerances", "compare", "called_cases", "confirm",
+           "changes_markdown", "changes_text"]
 
 DEFAULT_TOLERANCES = {
     # absolute, in each metric's unit (experiments.evaluation.registry): fractions (0.005 =
@@ -55,6 +56,8 @@ ALL_ENGINES = "(all engines)"
 MIN_SHIFT_ENTRIES = 4
 
 
+#: the verdict of a speed change that a re-timing of its case did not repeat (:func:`confirm`)
+NOT_REPEATED = "not repeated"
 #: a speed change must exceed this many standard errors of the measured ratios
 NOISE_SIGMAS = 3.0
 # the standard error of a median is about sqrt(pi / 2) that of a mean
@@ -64,7 +67,8 @@ _MEDIAN_SE = math.sqrt(math.pi / 2)
 @dataclass(frozen=True)
 class Change:
     """One compared number: ``kind`` "accuracy" or "speed"; ``verdict`` "regression",
-    "improvement", "within tolerance", "unchanged", "missing", "new" or "not compared". A
+    "improvement", "within tolerance", "unchanged", "missing", "new", "not compared" or
+    :data:`NOT_REPEATED` (a speed change a re-timing did not repeat: not a regression). A
     speed number's ``new`` is the new run's ratio after its case's shared shift (the case's
     "(all engines)" row), the number the verdict judged."""
 
@@ -281,6 +285,33 @@ def compare(new: Mapping, base: Mapping, tolerances: Mapping | None = None) -> l
     return changes
 
 
+def called_cases(changes: list[Change]) -> list[str]:
+    """The cases with a speed regression or improvement, the ones to re-time, in order."""
+    return list(dict.fromkeys(c.case for c in changes if c.kind == "speed"
+                              and c.verdict in ("regression", "improvement")))
+
+
+def confirm(changes: list[Change], rechecks: list[list[Change]]) -> list[Change]:
+    """``changes`` with each speed regression or improvement kept only where every re-timing
+    repeats it: ``rechecks`` are the changes of the same comparison with the new run's cases
+    timed again (:func:`compare` of each re-timed record against the same baseline). A
+    machine that was busy for a moment slows one run of a case; a real change slows every
+    run. A verdict that is not repeated becomes :data:`NOT_REPEATED`; accuracy changes (the
+    same bytes in every run) are kept as they are."""
+    def speed_key(c):
+        return c.case, c.engine, c.metric
+
+    repeats = [{speed_key(c): c.verdict for c in r if c.kind == "speed"} for r in rechecks]
+    out = []
+    for c in changes:
+        if c.kind == "speed" and c.verdict in ("regression", "improvement") and not all(
+                r.get(speed_key(c)) == c.verdict for r in repeats):
+            c = Change(c.case, c.engine, c.region, c.metric, c.base, c.new, c.tolerance,
+                       c.kind, NOT_REPEATED)
+        out.append(c)
+    return out
+
+
 def common_shifts(speed) -> dict[tuple[str, str], float]:
     """Per (case, reference), the factor that takes the median of the comparable entries'
     ratio changes back to 1 (new ratio x factor ~ base ratio), where at least
@@ -385,9 +416,13 @@ def changes_text(changes: list[Change], *, everything: bool = False) -> str:
     lines = ["  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
              for row in (header, *rows)] if rows else []
     bad = sum(c.regression for c in changes)
+    unrepeated = sum(c.verdict == NOT_REPEATED for c in changes)
     skipped = sum(c.kind == "speed" and c.verdict == "not compared" for c in changes)
     lines.append(f"{bad} regression(s), {sum(c.verdict == 'improvement' for c in changes)} "
-                 f"improvement(s), {len(changes)} numbers compared"
+                 f"improvement(s), "
+                 + (f"{unrepeated} speed change(s) not repeated when re-timed, "
+                    if unrepeated else "")
+                 + f"{len(changes)} numbers compared"
                  + (f" ({skipped} speed numbers not: another machine, or other cores free)"
                     if skipped else "")
                  + ("" if everything else f", {len(shown)} shown (accuracy that changed, "

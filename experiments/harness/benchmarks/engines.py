@@ -102,6 +102,13 @@ def prepare(config, suite: dict) -> dict:
             "engines": [b.to_dict() for b in grid["engine"]], "points": points}
 
 
+def only_cases(suite, names) -> dict:
+    """The checked ``suite`` cut to the cases ``names`` (every engine of each), for a re-timing
+    of those cases alone (:func:`experiments.harness.bench.retime`)."""
+    keep = set(names)
+    return {**suite, "cases": [c for c in suite["cases"] if c["name"] in keep]}
+
+
 def references(suite) -> list[str]:
     return list(REFERENCES)
 
