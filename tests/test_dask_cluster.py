@@ -112,9 +112,9 @@ def test_a_worker_killed_mid_sweep_costs_only_its_points(cluster, tmp_path):
                 break
             time.sleep(0.1)
         os.kill(next(iter(pids.values())), signal.SIGKILL)  # one worker process, by its PID
-        sweep.communicate(timeout=300)
+        _, err = sweep.communicate(timeout=300)
         client.wait_for_workers(2, timeout=120)  # the nanny restarts it
-    assert sweep.returncode in (0, 3), sweep.stderr
+    assert sweep.returncode in (0, 3), err
     # the rerun completes whatever the killed worker cost: every point exactly once, all ok
     assert main(["sweep", str(config), "--out", str(out), "--scheduler", cluster,
                  "--quiet"]) == 0

@@ -1,5 +1,5 @@
-"""Labs 1, 3, 4, 7 run headless at the test size and their student versions stop at an exercise
-(the checks: tests/lab_script_checks.py). The labs are split over two files so that the
+"""Labs 1, 3, 4, 7, 10 run headless at the test size and their student versions stop at an
+exercise (the checks: tests/lab_script_checks.py). The labs are split over two files so that the
 suite's two pytest-xdist workers (--dist loadfile) share them."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 from lab_script_checks import check_lab_runs_headless, check_student_version_stops
 
-NUMBERS = (1, 3, 4, 7)
+NUMBERS = (1, 3, 4, 7, 10)
 
 
 @pytest.mark.parametrize("number", NUMBERS)

@@ -216,10 +216,10 @@ def test_in_a_notebook_figures_stay_open_and_no_hook_is_set(tmp_path, monkeypatc
 
 @pytest.fixture
 def unavailable_lab(monkeypatch):
-    """A lab 10 waiting for a command that does not exist, added to LABS for one test."""
+    """A lab 11 waiting for a command that does not exist, added to LABS for one test."""
     import experiments.labs as labs_package
 
-    future = LabInfo(10, "lab10_future", "The future", "what comes next",
+    future = LabInfo(11, "lab11_future", "The future", "what comes next",
                      needs="`activestereo future`")
     monkeypatch.setattr(labs_package, "LABS", (*LABS, future))
     return future
@@ -234,7 +234,7 @@ def test_cli_list_shows_every_lab_and_the_ones_not_yet_available(capsys, unavail
     for info in AVAILABLE:
         assert f"{info.number:>3}  {info.title}" in lines[info.number]
         assert "not yet available" not in lines[info.number]
-    assert "not yet available (needs `activestereo future`)" in lines[10]
+    assert "not yet available (needs `activestereo future`)" in lines[11]
 
 
 def test_cli_export_notebook_and_script(tmp_path, capsys):
@@ -252,9 +252,9 @@ def test_cli_export_notebook_and_script(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["lab", "export", "10"], "lab 10 (The future) is not yet available: it needs "
-                              "`activestereo future`; run one of 1, 2, 3, 4, 5, 6, 7, 8, 9"),
-    (["lab", "run", "10", "--size", "test"], "is not yet available"),
+    (["lab", "export", "11"], "lab 11 (The future) is not yet available: it needs "
+                              "`activestereo future`; run one of 1, 2, 3, 4, 5, 6, 7, 8, 9, 10"),
+    (["lab", "run", "11", "--size", "test"], "is not yet available"),
     (["lab", "run", "0"], "--number"),
     (["lab", "export", "12"], "there is no lab 12"),
     (["lab", "export", "1", "--ipynb", "lab.txt"], "pass a file ending in .ipynb"),

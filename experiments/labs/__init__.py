@@ -73,6 +73,11 @@ LABS: tuple[LabInfo, ...] = (
             "corners vs their true projection, calibration vs the truth, rectified rows, "
             "triangulation from Q; what calibration errors cost in depth",
             ("lab09_board.png", "lab09_rectified.png", "lab09_depth.png", "lab09_budget.png")),
+    LabInfo(10, "lab10_decoding", "Structured-light decoding",
+            "a Gray code with inverse planes decoded into projector columns and triangulated, "
+            "against the exact correspondences; frames against accuracy: Gray, phase shift, "
+            "space-time SNB",
+            ("lab10_frames.png", "lab10_columns.png", "lab10_frames_accuracy.png")),
 )
 
 

@@ -27,6 +27,13 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from sim.render.lens_kernels import (
+    coc_kernel,
+    level_pair_kernel,
+    projector_depth_kernel,
+    small_blur_kernel,
+)
+
 __all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_images",
            "aperture_count", "aperture_points", "aperture_camera", "small_disk_blur"]
 
@@ -190,9 +197,10 @@ def coc_px(lens: Lens, focal_px: float, width_px: int, depth) -> np.ndarray:
     big_f = lens.check_focus(focal_px, width_px)
     s = lens.focus_m
     a = lens.aperture_m(focal_px, width_px)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c = focal_px * a * np.abs(1.0 / z - 1.0 / s) * s / (s - big_f)
-    return np.where(z > 0, c, np.nan)
+    out = np.empty(z.shape, np.float64)
+    coc_kernel(np.ascontiguousarray(z).reshape(-1), focal_px * a, 1.0 / s, s, s - big_f,
+               out.reshape(-1))
+    return out if out.ndim else out[()]
 
 
 def disk_kernel(diameter: float, sub: int = 16) -> np.ndarray:
@@ -280,12 +288,11 @@ def level_weights(diam: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.
     """(index k (H, W) int, weight of level k + 1 (H, W) float32) interpolating linearly in
     diameter between the two levels around each pixel's ``diam`` (clamped to the ends; NaN ->
     level 0)."""
-    d = np.nan_to_num(np.asarray(diam, np.float64), nan=levels[0])
-    if len(levels) == 1:
-        return np.zeros(d.shape, np.int64), np.zeros(d.shape, np.float32)
-    k = np.clip(np.searchsorted(levels, d, side="right") - 1, 0, len(levels) - 2)
-    t = np.clip((d - levels[k]) / (levels[k + 1] - levels[k]), 0.0, 1.0)
-    return k, t.astype(np.float32)
+    d = np.ascontiguousarray(diam, np.float64)
+    k, t = np.empty(d.shape, np.int64), np.empty(d.shape, np.float32)
+    level_pair_kernel(d.reshape(-1), np.ascontiguousarray(levels, np.float64), k.reshape(-1),
+                      t.reshape(-1))
+    return k, t
 
 
 def level_weight(k: np.ndarray, t: np.ndarray, j: int) -> np.ndarray:
@@ -303,11 +310,14 @@ def projector_depths(cam, projector, depth: np.ndarray) -> np.ndarray:
     """float64 (H, W) projector-axis depth (m) of the surface point seen at each pixel centre
     of ``cam`` (GT camera-z ``depth``; inf where none)."""
     h, w = depth.shape
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
-    z = np.where(np.isfinite(depth), depth, 1.0).astype(np.float64)
-    pts = cam.backproject(xs, ys, z)
-    zp = pts @ projector.R[2] + projector.t[2]
-    return np.where(np.isfinite(depth), zp, np.inf)
+    xn, yn = cam.normalized(np.arange(w, dtype=np.float64)[None, :],
+                            np.arange(h, dtype=np.float64)[:, None])
+    out = np.empty((h, w), np.float64)
+    projector_depth_kernel(depth, np.broadcast_to(xn, (h, w)), np.broadcast_to(yn, (h, w)),
+                           np.asarray(cam.t, np.float64), np.asarray(cam.R, np.float64),
+                           np.ascontiguousarray(projector.R[2], np.float64),
+                           float(projector.t[2]), out)
+    return out
 
 
 def aperture_count(max_coc: float) -> int:
@@ -373,12 +383,7 @@ def small_disk_blur(images: np.ndarray, diam: np.ndarray) -> np.ndarray:
     if not d.any():
         return images
     e = (d * d / 32.0).astype(np.float32)
-    out = np.array(images, np.float32)
-    for axis in (2, 1):  # x, then y
-        pad = [(0, 0)] * 3
-        pad[axis] = (1, 1)
-        edged = np.pad(out, pad, mode="edge")
-        before = edged[:, :, :-2] if axis == 2 else edged[:, :-2, :]
-        after = edged[:, :, 2:] if axis == 2 else edged[:, 2:, :]
-        out += e * (before + after - 2 * out)
-    return _non_negative(out)
+    src = np.ascontiguousarray(images, np.float32)
+    out = np.empty(src.shape, np.float32)
+    small_blur_kernel(src, e, out)  # x, then y, then clamped at 0
+    return out

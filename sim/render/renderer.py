@@ -20,6 +20,7 @@ from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
 from sim.render.path import path_term
 from sim.render.pattern_input import binary_planes, blurred, upsampled
 from sim.render.settings import RenderSettings
+from sim.render.stripes import rows_alike, stripe_defocus, stripe_levels
 from sim.render.tuning import keep_freed_memory, park_workers
 from sim.render.views import trace_views
 
@@ -123,8 +124,11 @@ class FrameRenderer:
         rad, ambient, stack = {}, {}, {}
         plens = self._projector_lens()
         if plens is not None:  # the levels of the lens centre's views, blurred once
-            stack["levels"] = _level_patterns(_projector_diameters(views, self.rig, plens),
-                                              pats, s.projector_blur, plens)
+            diam = _projector_diameters(views, self.rig, plens)
+            if _stripes(pats, s.projector_blur):
+                stack["stripe levels"] = _stripe_levels(diam, pats, plens)
+            else:
+                stack["levels"] = _level_patterns(diam, pats, s.projector_blur, plens)
         if self._caustics(caustic_paths):  # which projector pixels send light paths: once
             stack["caustic pixels"] = caustic_pixels(self.mis, self.rig)
         for k, point in enumerate(points):
@@ -232,6 +236,19 @@ def _level_patterns(diam: dict, pats: np.ndarray, blur: float, plens) -> tuple:
     return levels, fine_src, lens.blur_images(fine_src, 0.0, up * plens.psf_px)
 
 
+def _stripes(pats: np.ndarray, blur: float) -> bool:
+    """Whether the defocus levels of ``pats`` are one row each (:mod:`sim.render.stripes`):
+    stripe patterns, no Gaussian ``blur`` before the lens (a full-image blur)."""
+    return blur <= 0 and rows_alike(pats)
+
+
+def _stripe_levels(diam: dict, pats: np.ndarray, plens) -> tuple:
+    """(levels, profiles, sharp) of stripe patterns for the projector CoC diameters ``diam``
+    (:func:`~sim.render.stripes.stripe_levels`)."""
+    levels = lens.defocus_levels(np.concatenate([d.ravel() for d in diam.values()]))
+    return (levels, *stripe_levels(pats, levels, plens, SMOOTH_UPSAMPLE))
+
+
 def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens,
                        stack: dict | None = None) -> dict:
     """float32 (T, H, W) lookup radiance per view under a thin-lens projector ``plens``: the
@@ -239,9 +256,18 @@ def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plen
     disk (and PSF) of each level of projector depth on a grid :data:`SMOOTH_UPSAMPLE` times
     finer than the projector's, every level looked up (interpolated), each pixel blending the
     two levels around the projector depth of its centre's surface point. A level with no blur
-    at all is the sharp pattern, looked up exactly. ``stack``: see :func:`projector_levels`
-    (it also keeps each level's patterns)."""
+    at all is the sharp pattern, looked up exactly. Stripe patterns take
+    :mod:`sim.render.stripes` (one row per level, one pass per view: the same bytes).
+    ``stack``: see :func:`projector_levels` (it also keeps each level's patterns)."""
     up = SMOOTH_UPSAMPLE
+    if _stripes(pats, blur):  # every level one row: one pass per view, the same bytes
+        diam = _projector_diameters(views, rig, plens)
+        if stack and "stripe levels" in stack:
+            levels, profiles, sharp = stack["stripe levels"]
+        else:
+            levels, profiles, sharp = _stripe_levels(diam, pats, plens)
+        return {v: stripe_defocus(views[v][0], profiles, sharp, up,
+                                  *lens.level_weights(diam[v], levels)) for v in views}
     levels, level_w, fine_src, fine_psf = projector_levels(views, rig, pats, blur, plens, stack)
     keep = stack is not None  # aperture points share the levels; a lone render frees each
     stack = {} if stack is None else stack

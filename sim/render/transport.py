@@ -29,7 +29,7 @@ from sim.render.optics import (
 from sim.render.pattern_input import binary_planes
 
 __all__ = ["LightTransport", "LookupTables", "sample_directions", "sample_lookup",
-           "store_sample_means"]
+           "sample_offsets", "store_sample_means"]
 
 
 class LookupTables(NamedTuple):
@@ -203,6 +203,18 @@ def _store_mean(kk, ww, ns, inv_s, pats, out, i):  # pragma: no cover - numba
         out[t, i] = a * inv_s
 
 
+@numba.njit(inline="always", error_model="numpy")
+def sample_offsets(n_sub):  # pragma: no cover - numba
+    """(x, y) float64 (n_sub**2,) offsets (px) from the pixel centre of its n_sub x n_sub
+    sub-samples, row by row."""
+    ns = n_sub * n_sub
+    off_x, off_y = np.empty(ns), np.empty(ns)
+    for s in range(ns):
+        off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
+        off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
+    return off_x, off_y
+
+
 # Rows of the lookup kernel's scratch block (BLOCK pixels): the triangle's camera -> projector
 # map (its first _MAP_COEFS coefficients, see optics.plane_sample), its weight scale, the
 # weighted sum of one pattern, then one weight per sub-sample.
@@ -230,10 +242,7 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
-    off_x, off_y = np.empty(ns), np.empty(ns)
-    for s in range(ns):
-        off_x[s] = (s % n_sub + 0.5) / n_sub - 0.5
-        off_y[s] = (s // n_sub + 0.5) / n_sub - 0.5
+    off_x, off_y = sample_offsets(n_sub)
     pf, pw, ph = proj[0], proj[1], proj[2]
     height = tri.shape[0] // width
     binary = planes.shape[0] > 0
