@@ -581,8 +581,10 @@ def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
 
 
 def test_recheck_keeps_only_a_slowdown_that_repeats(tmp_path, monkeypatch, capsys):
-    """compare --recheck: a 4x slowdown in the first run only (a machine busy for a moment)
-    is "not repeated" and exit 0; the same slowdown in every run stays a regression, exit 1."""
+    """compare --recheck: a 4x slowdown that is still on when the case is re-timed stays a
+    regression (exit 1, a real re-timing); one that was a moment's (the re-timing is the
+    plain run's record: the timings are the test's, not the machine's, which another test
+    beside this one can slow) is "not repeated", exit 0."""
     monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
     suite = tmp_path / "slowdown.yaml"
     suite.write_text(SLOWDOWN_SUITE)
@@ -596,10 +598,15 @@ def test_recheck_keeps_only_a_slowdown_that_repeats(tmp_path, monkeypatch, capsy
     out = capsys.readouterr()
     assert "re-timing them (2/2)" in out.err
     assert re.search(r"wall-snb\s+bm\s.*REGRESSION", out.out)
-    # the slowdown was a moment's: the re-timing runs at full speed
-    monkeypatch.delenv("ACTIVESTEREO_BENCH_SLOWDOWN")
+    # the slowdown was a moment's: the re-timing runs at full speed, as the plain run did
+    from experiments.harness import bench
+
+    retimed = []
+    monkeypatch.setattr(bench, "retime", lambda record, cases, **_: retimed.append(cases)
+                        or compare.load_results(plain))
     assert main(["compare", str(slow), str(plain), "--recheck", "1"]) == 0
     out = capsys.readouterr().out
+    assert retimed == [["wall-snb"]]
     assert re.search(r"wall-snb\s+bm\s.*not repeated", out) and "REGRESSION" not in out
     assert re.search(r"\d speed change\(s\) not repeated when re-timed", out)
     # without re-timing the first run's verdict stands

@@ -124,6 +124,49 @@ def test_projector_defocus_grows_away_from_focus(rig):
     assert cv2 is not None
 
 
+def _disk_share(d, radius):
+    """The share of a disk of ``radius`` whose centre is ``d`` past a straight edge that lies
+    on the far side of the edge (the analytic circular segment)."""
+    h = np.clip(np.abs(d) / radius, 0.0, 1.0)
+    segment = (np.arccos(h) - h * np.sqrt(1.0 - h * h)) / np.pi  # beyond distance h
+    return np.where(d >= 0, 1.0 - segment, segment)
+
+
+def test_projector_defocus_of_one_depth_is_the_coc_disk(rig):
+    """On the wall, every point at one projector depth (1.5 m), the pattern is convolved with
+    its CoC disk: a step edge's profile is the share of the disk past the edge (the analytic
+    circular segment), averaged over each camera pixel's sub-samples, within 0.005 of the
+    signal (measured 0.0012; what is left: the fine grid's bilinear interpolation); a
+    Gaussian of the disk's variance misses by 0.028."""
+    p = rig.projector
+    plens = Lens(f_number=0.25, focus_m=0.6, psf_px=0.0, sensor_mm=7.78)
+    diameter = float(coc_px(plens, p.focal, p.width, 1.5))
+    assert 5.0 < diameter < 10.0
+    edge = 127.5  # columns 128 and on are lit
+    pat = np.zeros((p.height, p.width), np.float32)
+    pat[:, 128:] = 1
+    c = render_clean(load_scene("wall"), rig, np.stack([pat, np.ones_like(pat)]),
+                     settings=RenderSettings(spp=16, optics=Optics(camera=PINHOLE,
+                                                                   projector=plens)))
+    y = rig.left.height // 2
+    ratio = c.left[0, y] / np.maximum(c.left[1, y], 1e-12)
+    u = np.arange(rig.left.width, dtype=np.float64)
+    offsets = (np.arange(4) + 0.5) / 4 - 0.5  # the 4 x 4 sub-samples along x
+    cols = p.focal * (((u[:, None] + offsets) - rig.left.cx) / rig.left.f * 1.5 - 0.05) / 1.5 \
+        + (p.width - 1) / 2
+    expected = _disk_share(cols - edge, diameter / 2).mean(axis=1)
+    near = np.abs(cols.mean(axis=1) - edge) < diameter
+    assert near.sum() > 6
+    np.testing.assert_allclose(ratio[near], expected[near], atol=0.005)
+    # the Gaussian of the same variance (d^2 / 16) is off by more: the disk is the lens's
+    from math import erf, sqrt
+    sigma = diameter / 4
+    gauss = np.array([np.mean([0.5 * (1 + erf((c_ - edge) / (sigma * sqrt(2)))) for c_ in row])
+                      for row in cols])
+    assert np.max(np.abs(gauss[near] - ratio[near])) > 2 * np.max(np.abs(expected[near]
+                                                                         - ratio[near]))
+
+
 def test_camera_defocus_matches_mitsuba_thinlens(rig):
     from sim.render.mitsuba_scene import MitsubaScene
 
