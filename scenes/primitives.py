@@ -9,10 +9,31 @@ watertight with positive signed volume.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+
+
+def _raise_a_swallowed_interrupt() -> None:
+    """Raise the KeyboardInterrupt that importing trimesh swallowed, if any: trimesh imports
+    its optional dependencies (scipy, networkx, ...) under ``except BaseException`` and keeps
+    the exception for when they are used, so a Ctrl-C during that second of imports was
+    ignored and the command ran to its end."""
+    from trimesh.exceptions import ExceptionWrapper
+
+    for name, module in list(sys.modules.items()):
+        if name.partition(".")[0] != "trimesh" or module is None:
+            continue
+        for value in list(vars(module).values()):
+            if type(value) is ExceptionWrapper:
+                kind = object.__getattribute__(value, "exception")[0]
+                if issubclass(kind, KeyboardInterrupt):
+                    raise KeyboardInterrupt
+
+
+_raise_a_swallowed_interrupt()
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
 

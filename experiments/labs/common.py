@@ -167,8 +167,11 @@ class Lab:
               f"in {self.out} ({time.perf_counter() - self._t0:.1f} s)")
 
     def _excepthook(self, kind, exc, tb):
-        self._status = "failed"
-        self._error = f"{kind.__name__}: {' '.join(str(exc).split())}"
+        if issubclass(kind, KeyboardInterrupt):
+            self._status, self._error = "interrupted", "interrupted (Ctrl-C)"
+        else:
+            self._status = "failed"
+            self._error = f"{kind.__name__}: {' '.join(str(exc).split())}"
         try:
             self._write_record()
         finally:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -13,7 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["LabRun", "lab_environment", "lab_process_args", "run_lab"]
+__all__ = ["LabRun", "lab_environment", "lab_process_args", "mark_interrupted", "run_lab"]
 
 #: how a lab script is started: as __main__ through runpy, so that neither the script's own
 #: folder (its sibling modules would shadow top-level names) nor the current one is on
@@ -38,6 +39,24 @@ def lab_environment(size: str, out: str | os.PathLike) -> dict:
     env[ENV_OUT] = str(out)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
     return env
+
+
+#: how long an interrupted lab may take to record that it stopped before it is killed (s)
+INTERRUPT_GRACE_S = 0.3
+
+
+def mark_interrupted(record_path: Path) -> None:
+    """Rewrite a lab record that still says "running" (its process was interrupted or killed
+    before it could say so) as "interrupted", atomically; nothing when there is none."""
+    from sim.io import write_json
+
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    if record.get("status") == "running":
+        record.update(status="interrupted", error="interrupted (Ctrl-C)")
+        write_json(record_path, record)
 
 
 def last_error_line(text: str) -> str:
@@ -88,7 +107,17 @@ def run_lab(script: str | os.PathLike, size: str, out: str | os.PathLike,
                     if echo is not None:
                         echo(line)
                 status = proc.wait()
-            except BaseException:  # Ctrl-C (the lab got it too) or a closed stdout
+            except KeyboardInterrupt:  # Ctrl-C: the lab's own record says where it stopped
+                if proc.poll() is None:  # a terminal's Ctrl-C reaches it too, a kill's not
+                    proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=INTERRUPT_GRACE_S)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+                mark_interrupted(record_path)
+                raise
+            except BaseException:  # a closed stdout
                 proc.kill()
                 raise
         err.seek(0)
