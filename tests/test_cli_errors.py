@@ -132,6 +132,10 @@ CASES = [
     ("render wall --pattern snb --out {out} --scale 0", 2, "--scale must be a finite number > 0"),
     ("render wall --pattern snb --out {out} --scale nan", 2, "--scale", "got nan"),
     ("render wall --pattern snb --out {out} --scale -1", 2, "--scale", "got -1"),
+    # a typing error: refused by the rig, not deep inside an allocation (a fuzz of every
+    # option found pipeline's "array is too big; `arr.size * arr.dtype.itemsize` ...")
+    ("render wall --pattern snb --out {out} --scale 1e9", 2, "pass a scale of at most 32"),
+    ("pipeline --out {out} --scale 1e9", 2, "pass a scale of at most 32"),
     ("render wall --pattern snb --out {out} --scale inf", 2, "--scale", "got inf"),
     ("render wall --pattern snb --out {out} --seed -1", 2,
      "--seed must be an integer >= 0, got -1"),
@@ -241,7 +245,7 @@ CASES = [
     ("reproduce --out {out} --seed -1", 2, "--seed must be an integer >= 0, got -1"),
     ("reproduce --out {out} --scale nan", 2, "--scale", "got nan"),
     ("reproduce --out {out} --scale 0", 2, "--scale"),
-    ("reproduce --out {out} --scale 1e6", 2, "--scale 1e+06", "GiB", "a smaller --scale"),
+    ("reproduce --out {out} --scale 1e6", 2, "--scale 1e+06", "pass a scale of at most 32"),
     ("reproduce --out {out} --trials 1", 2, "--trials 1 is too few", "--trials 2"),
     ("reproduce --out {out} --trials 0", 2, "--trials", ">= 1"),
     ("reproduce --out {out} --trials nan", 2, "--trials", "'nan'"),

@@ -39,7 +39,11 @@ from sim.geometry.cameras import DEFAULT_GAMMA, Camera, Projector, _size, yaw_ro
 from sim.geometry.depth import depth_to_disparity, disparity_to_depth
 from sim.io import atomic_write_text, write_calib_txt
 
-__all__ = ["Rig"]
+__all__ = ["Rig", "MAX_IMAGE_PX"]
+
+#: the widest image (px) a scaled default rig may have: its projector at scale 32; larger
+#: scales are typing errors that would otherwise fail deep inside an allocation
+MAX_IMAGE_PX = 32768
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +98,10 @@ class Rig:
         if min(w, h, wp, hp) < 8:
             raise ValueError(f"scale {scale} gives images smaller than 8 px; pass scale >= "
                              f"{8 / 480:.3f}")
+        if wp > MAX_IMAGE_PX:
+            raise ValueError(f"scale {scale:g} gives a {wp} px wide projector and {w} px wide "
+                             f"cameras; pass a scale of at most {MAX_IMAGE_PX / 1024:g} (a "
+                             f"{MAX_IMAGE_PX} px wide projector)")
         f = 600.0 * scale
         k = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
         left = Camera(k, w, h, name="left")
