@@ -9,31 +9,39 @@ watertight with positive signed volume.
 from __future__ import annotations
 
 import os
-import sys
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 
-def _raise_a_swallowed_interrupt() -> None:
-    """Raise the KeyboardInterrupt that importing trimesh swallowed, if any: trimesh imports
-    its optional dependencies (scipy, networkx, ...) under ``except BaseException`` and keeps
-    the exception for when they are used, so a Ctrl-C during that second of imports was
-    ignored and the command ran to its end."""
-    from trimesh.exceptions import ExceptionWrapper
+def _import_trimesh():
+    """trimesh, imported with Ctrl-C held back until it is in: trimesh imports its optional
+    dependencies (scipy, networkx, ...) under ``except BaseException`` and keeps the
+    exception for when they are used, so a Ctrl-C during that second of imports was ignored
+    (or turned into a failed scipy extension) and the command ran to its end. In the main
+    thread SIGINT is recorded meanwhile and raised as KeyboardInterrupt after the import;
+    elsewhere (a worker thread: no signal arrives there) it is a plain import. (A few
+    trimesh methods catch BaseException at run time too; a Ctrl-C in one of them is still
+    lost, a window of microseconds.)"""
+    import signal
+    import threading
 
-    for name, module in list(sys.modules.items()):
-        if name.partition(".")[0] != "trimesh" or module is None:
-            continue
-        for value in list(vars(module).values()):
-            if type(value) is ExceptionWrapper:
-                kind = object.__getattribute__(value, "exception")[0]
-                if issubclass(kind, KeyboardInterrupt):
-                    raise KeyboardInterrupt
+    if threading.current_thread() is not threading.main_thread():
+        import trimesh
+
+        return trimesh
+    held = []
+    old = signal.signal(signal.SIGINT, lambda *_: held.append(True))
+    try:
+        import trimesh
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if old is None else old)
+    if held:
+        raise KeyboardInterrupt
+    return trimesh
 
 
-_raise_a_swallowed_interrupt()
+trimesh = _import_trimesh()
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
 

@@ -637,8 +637,13 @@ def test_confirm_keeps_what_every_recheck_repeats():
     assert compare.called_cases(first) == ["a", "b"]
     kept = compare.confirm(first, [again, again])
     assert [c.verdict for c in kept] == ["regression", compare.NOT_REPEATED, "regression"]
-    # one re-timing of two that does not repeat it is enough to drop a verdict
-    assert compare.confirm(first, [again, again[1:]])[0].verdict == compare.NOT_REPEATED
+    # one re-timing of two that measured it otherwise is enough to drop a verdict ...
+    calm = [compare.Change("a", "e", "-", "t", 1.0, 1.1, 0.5, "speed", "within tolerance")]
+    assert compare.confirm(first, [again, calm])[0].verdict == compare.NOT_REPEATED
+    # ... one that could not judge it (the number missing, other cores free) is not
+    unjudged = [compare.Change("a", "e", "-", "t", 1.0, 2.0, 0.5, "speed", "not compared")]
+    assert compare.confirm(first, [again, again[1:]])[0].verdict == "regression"
+    assert compare.confirm(first, [unjudged])[0].verdict == "regression"
 
 
 def _engines_suite(case: str = "{name: a}", engine: str = "{name: b}") -> str:

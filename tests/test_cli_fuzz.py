@@ -75,12 +75,13 @@ def test_bad_values_of_every_option(command, dataset, tmp_path, monkeypatch):
         raise _TooLong
 
     old = signal.signal(signal.SIGALRM, too_long)
-    problems = []
+    problems, cases = [], 0
     try:
         for flag in _options(command):
             for value in BAD_VALUES:
-                out = tmp_path / f"case{len(problems)}"
-                out.mkdir(exist_ok=True)
+                cases += 1  # a fresh folder each: an earlier case's outputs change nothing
+                out = tmp_path / f"case{cases}"
+                out.mkdir()
                 argv = [a.format(out=out, ds=dataset) for a in BASES[command]]
                 if flag in argv:
                     i = argv.index(flag)

@@ -93,5 +93,5 @@ def test_a_real_ctrl_c_at_random_moments(command, dataset, tmp_path):
         limit = EXIT_WITHIN_REPORT_S if command == "reproduce" else EXIT_WITHIN_S
         assert seconds < limit, (where, seconds)
         record = out / "lab.json"
-        if record.exists():
-            assert json.loads(record.read_text())["status"] == "interrupted", where
+        if record.exists():  # "passed" when the lab had finished as the signal came
+            assert json.loads(record.read_text())["status"] in ("interrupted", "passed"), where

@@ -113,7 +113,7 @@ def _defocus(scene_name, family, settings, stripes: bool, monkeypatch):
 
 
 @pytest.mark.parametrize("scene_name, family, optics", [
-    ("table", "snb", "default"), ("hand", "gray", "default"),
+    ("table", "snb", "default"), ("hand", "gray", "default"), ("wall", "snb", "default"),
     ("table", "snb", "sharp projector lens"), ("hand", "snb", "open camera")])
 def test_stripe_defocus_is_the_per_level_lookup_bit_for_bit(scene_name, family, optics,
                                                             monkeypatch):

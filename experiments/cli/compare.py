@@ -20,8 +20,8 @@ def add_arguments(parser):
                         help="also write the report as Markdown (for a pull request) here")
     parser.add_argument("--recheck", type=non_negative_int, default=0, metavar="N",
                         help="re-time the cases with a speed verdict N times (this checkout "
-                             "runs NEW's suite again, those cases only) and keep a verdict "
-                             "only where every re-timing repeats it: a machine busy for a "
+                             "runs NEW's suite again, those cases only) and drop a verdict "
+                             "that a re-timing measures otherwise: a machine busy for a "
                              "moment slows one run, a real change every run (default 0)")
     parser.add_argument("--all", action="store_true",
                         help="list every compared number, not only those that changed")

@@ -6,6 +6,7 @@ import argparse
 import importlib
 import os
 import re
+import signal
 import sys
 
 from experiments.cli.common import (
@@ -199,5 +200,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # while importing the commands
         _say(None, "interrupted; nothing was written")
         return INTERRUPTED
-    return run_command(args)
+    status = run_command(args)
+    if argv is None:  # the command's own process, its work done and written: a Ctrl-C from
+        # here on (exit handlers, shutdown) ends it as SIGINT does, not with a traceback
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    return status
 

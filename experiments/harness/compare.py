@@ -296,16 +296,20 @@ def confirm(changes: list[Change], rechecks: list[list[Change]]) -> list[Change]
     repeats it: ``rechecks`` are the changes of the same comparison with the new run's cases
     timed again (:func:`compare` of each re-timed record against the same baseline). A
     machine that was busy for a moment slows one run of a case; a real change slows every
-    run. A verdict that is not repeated becomes :data:`NOT_REPEATED`; accuracy changes (the
-    same bytes in every run) are kept as they are."""
+    run. A verdict that a re-timing measured otherwise becomes :data:`NOT_REPEATED`; one that
+    a re-timing could not judge (the number missing, or not compared) stands. Accuracy
+    changes (the same bytes in every run) are kept as they are."""
     def speed_key(c):
         return c.case, c.engine, c.metric
 
     repeats = [{speed_key(c): c.verdict for c in r if c.kind == "speed"} for r in rechecks]
+    # a re-timing that could not judge (no such number, or "not compared": other cores
+    # free) neither repeats nor clears a verdict; one that measured it otherwise clears it
+    cleared = {"within tolerance", "unchanged", "regression", "improvement"}
     out = []
     for c in changes:
-        if c.kind == "speed" and c.verdict in ("regression", "improvement") and not all(
-                r.get(speed_key(c)) == c.verdict for r in repeats):
+        if c.kind == "speed" and c.verdict in ("regression", "improvement") and any(
+                r.get(speed_key(c)) in cleared - {c.verdict} for r in repeats):
             c = Change(c.case, c.engine, c.region, c.metric, c.base, c.new, c.tolerance,
                        c.kind, NOT_REPEATED)
         out.append(c)

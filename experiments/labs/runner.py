@@ -41,8 +41,9 @@ def lab_environment(size: str, out: str | os.PathLike) -> dict:
     return env
 
 
-#: how long an interrupted lab may take to record that it stopped before it is killed (s)
-INTERRUPT_GRACE_S = 0.3
+#: how long an interrupted lab may take to stop (finish the file it writes, record that it
+#: stopped) before it is killed (s); measured 0.05-1.1 s
+INTERRUPT_GRACE_S = 3.0
 
 
 def mark_interrupted(record_path: Path) -> None:
@@ -99,8 +100,11 @@ def run_lab(script: str | os.PathLike, size: str, out: str | os.PathLike,
     t0 = time.perf_counter()
     printed: list[str] = []
     with tempfile.TemporaryFile("w+", encoding="utf-8") as err:
+        # its own session: a terminal's Ctrl-C reaches the runner alone, which passes it on
+        # once (a second one could land in the lab's own handler as it writes its record)
         with subprocess.Popen(lab_process_args(script), stdout=subprocess.PIPE, stderr=err,
-                              text=True, env=lab_environment(size, out)) as proc:
+                              text=True, env=lab_environment(size, out),
+                              start_new_session=True) as proc:
             try:
                 for line in proc.stdout:
                     printed.append(line)
@@ -108,7 +112,7 @@ def run_lab(script: str | os.PathLike, size: str, out: str | os.PathLike,
                         echo(line)
                 status = proc.wait()
             except KeyboardInterrupt:  # Ctrl-C: the lab's own record says where it stopped
-                if proc.poll() is None:  # a terminal's Ctrl-C reaches it too, a kill's not
+                if proc.poll() is None:
                     proc.send_signal(signal.SIGINT)
                 try:
                     proc.wait(timeout=INTERRUPT_GRACE_S)

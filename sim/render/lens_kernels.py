@@ -1,9 +1,10 @@
 """The per-pixel arithmetic of :mod:`sim.render.lens` in one pass each (numba): a point's
 projector depth, its CoC, its pair of defocus levels, the blur of a sub-pixel CoC. Each does
 the operations of its formula in the order written there, in the same precision, so that it
-gives the numbers numpy gives for that formula (tested against numpy, bit for bit;
-``tests/test_lens_kernels.py``), without numpy's temporary arrays: together about 40 ms of a
-default 640 x 480 render.
+gives the numbers numpy gives for that formula (tested against numpy, bit for bit, except
+where numpy's matrix products fuse multiply-adds: a rotated camera's or projector's depth,
+within 1e-12 m; ``tests/test_lens_kernels.py``), without numpy's temporary arrays: together
+they took about 40 ms off a default 640 x 480 render.
 """
 
 from __future__ import annotations
@@ -71,8 +72,8 @@ def level_pair_kernel(diam, levels, k_out, t_out):  # pragma: no cover - numba
 def small_blur_kernel(images, e, out):  # pragma: no cover - numba
     """out = ``images`` (float32 (T, H, W)) blurred by the 3-tap kernel [e, 1 - 2e, e] along x,
     then along y (e float32 (H, W); edges replicated), then clamped at 0: per pass
-    ``v + e * ((before + after) - 2 v)`` in float32, as
-    :func:`~sim.render.lens.small_disk_blur` writes it."""
+    ``v + e * ((before + after) - 2 v)`` in float32, numpy's order (a NaN or -0 comes out
+    +0, where ``np.maximum`` kept it)."""
     n_t, h, w = images.shape
     two = np.float32(2.0)
     mid = np.empty_like(images)

@@ -260,7 +260,11 @@ def projector_defocus(views: dict, rig: Rig, pats: np.ndarray, blur: float, plen
     :mod:`sim.render.stripes` (one row per level, one pass per view: the same bytes).
     ``stack``: see :func:`projector_levels` (it also keeps each level's patterns)."""
     up = SMOOTH_UPSAMPLE
-    if _stripes(pats, blur):  # every level one row: one pass per view, the same bytes
+    if stack is not None and ("stripe levels" in stack or "levels" in stack):
+        stripes = "stripe levels" in stack  # decided once for the frame's aperture points
+    else:
+        stripes = _stripes(pats, blur)
+    if stripes:  # every level one row: one pass per view, the same bytes
         diam = _projector_diameters(views, rig, plens)
         if stack and "stripe levels" in stack:
             levels, profiles, sharp = stack["stripe levels"]

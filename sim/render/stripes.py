@@ -7,7 +7,7 @@ the whole image: for stripes that is tens of MB per level read at random, and th
 coordinates computed once per level. Here a level is its row alone (``profiles``: a few KB,
 in cache), and one pass per view computes each sample's projector coordinates once and blends
 the two levels around each pixel's projector depth. The numbers are those of the per-level
-lookup bit for bit (``tests/test_optics.py``): the same rows (:func:`stripe_levels` blurs a
+lookup bit for bit (``tests/test_lens_kernels.py``): the same rows (:func:`stripe_levels` blurs a
 strip of rows exactly as :func:`~sim.render.lens.blur_images` does for an image whose rows
 are alike), the same bilinear arithmetic (its two rows are equal), each level's mean rounded
 to float32 and blended in float32 as the per-level sums are.
@@ -58,7 +58,7 @@ def stripe_levels(pats: np.ndarray, levels: np.ndarray, plens, up: int) -> tuple
     lens ``plens``: level j's row of each pattern on the fine grid (the patterns upsampled,
     through the lens PSF, then its disk), or, where ``sharp[j]`` (a disk inside one fine pixel
     and no PSF), the patterns' own rows (the first Wp values), looked up nearest."""
-    fine_src = np.repeat(pats[:, 0, :], up, axis=1)
+    fine_src = np.repeat(np.asarray(pats[:, 0, :], np.float32), up, axis=1)
     fine_psf = _strip_blur(fine_src, 0.0, up * plens.psf_px)
     profiles = np.zeros((len(levels), len(pats), fine_src.shape[1]), np.float32)
     sharp = np.zeros(len(levels), np.uint8)
