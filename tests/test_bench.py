@@ -555,13 +555,11 @@ grid:
 """
 
 
-def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
-    """The test hook that runs one engine's timed matching 4 times is a speed regression of
-    that engine, and its ratio moves more than twice as much as the other engine's. (That no
-    other engine is called on a quiet machine is measured, not tested: another test beside
-    this one can slow one run: docs/benchmarks.md.)"""
-    # the other test may take a core in one run and not the other, which the gate rightly
-    # refuses to compare: here both runs count as having both cores
+def _plain_and_slowed_runs(tmp_path, monkeypatch):
+    """(suite, plain results, results with bm's timed matching run 4 times) of
+    SLOWDOWN_SUITE; the slowdown hook stays set. The other test may take a core in one run
+    and not the other, which the gate rightly refuses to compare: here both runs count as
+    having both cores."""
     monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
     suite = tmp_path / "slowdown.yaml"
     suite.write_text(SLOWDOWN_SUITE)
@@ -569,6 +567,15 @@ def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
     assert main(["bench", str(suite), "--json", str(plain), "--quiet"]) == 0
     monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=4")
     assert main(["bench", str(suite), "--json", str(slow), "--quiet"]) == 0
+    return suite, plain, slow
+
+
+def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
+    """The test hook that runs one engine's timed matching 4 times is a speed regression of
+    that engine, and its ratio moves more than twice as much as the other engine's. (That no
+    other engine is called on a quiet machine is measured, not tested: another test beside
+    this one can slow one run: docs/benchmarks.md.)"""
+    suite, plain, slow = _plain_and_slowed_runs(tmp_path, monkeypatch)
     changes = {c.engine: c for c in compare.compare(compare.load_results(slow),
                                                     compare.load_results(plain))
                if c.kind == "speed" and c.metric == "min time / opencv-sgbm"}
@@ -585,13 +592,7 @@ def test_recheck_keeps_only_a_slowdown_that_repeats(tmp_path, monkeypatch, capsy
     regression (exit 1, a real re-timing); one that was a moment's (the re-timing is the
     plain run's record: the timings are the test's, not the machine's, which another test
     beside this one can slow) is "not repeated", exit 0."""
-    monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
-    suite = tmp_path / "slowdown.yaml"
-    suite.write_text(SLOWDOWN_SUITE)
-    plain, slow = tmp_path / "plain.json", tmp_path / "slow.json"
-    assert main(["bench", str(suite), "--json", str(plain), "--quiet"]) == 0
-    monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=4")
-    assert main(["bench", str(suite), "--json", str(slow), "--quiet"]) == 0
+    _, plain, slow = _plain_and_slowed_runs(tmp_path, monkeypatch)
     capsys.readouterr()
     # the slowdown is still on: both re-timings repeat it
     assert main(["compare", str(slow), str(plain), "--recheck", "2"]) == 1

@@ -104,9 +104,12 @@ def _place(col, row, inside, pw, ph, up):  # pragma: no cover - numba
 
 
 @numba.njit(inline="always", error_model="numpy")
-def _sample_place(col, row, inside, pw, ph, up, s, idx, fcs, frs, ncols):  # pragma: no cover
-    """:func:`_place` of sample s into ``idx[s]``, ``fcs[s]``, ``frs[s]``, ``ncols[s]``."""
-    idx[s], fcs[s], frs[s], ncols[s] = _place(col, row, inside, pw, ph, up)
+def _fine_value(flat, at, i, fc, fr, dc):  # pragma: no cover - numba
+    """A level's fine row (``flat`` from ``at``) at a sample of :func:`_place` (left column
+    ``i``, fractions ``fc`` / ``fr``), interpolated as :func:`~sim.render.optics.bilinear`
+    does: the same arithmetic, its bottom row equal to its top."""
+    top = flat[at + i] * (1.0 - fc) + flat[at + i + dc] * fc
+    return top * (1.0 - fr) + top * fr
 
 
 @numba.njit(inline="always", error_model="numpy")
@@ -114,8 +117,7 @@ def _level_sum(prof, is_sharp, idx, fcs, frs, ncols, ws, ns, dc,
                traced):  # pragma: no cover - numba
     """Sum over samples s of ws[s] * the level's pattern at sample s (float64, in order): the
     nearest projector pixel's value (a traced sample's product in float32, as the lookup's
-    float32 weights give it), or the fine row interpolated as
-    :func:`~sim.render.optics.bilinear` does (its bottom row equal to its top)."""
+    float32 weights give it), or the fine row interpolated (:func:`_fine_value`)."""
     a = 0.0
     for s in range(ns):
         if is_sharp and traced:
@@ -123,9 +125,7 @@ def _level_sum(prof, is_sharp, idx, fcs, frs, ncols, ws, ns, dc,
         elif is_sharp:
             a += ws[s] * prof[ncols[s]]
         elif ws[s] != 0.0:
-            i, fc, fr = idx[s], fcs[s], frs[s]
-            top = prof[i] * (1.0 - fc) + prof[i + dc] * fc
-            a += ws[s] * (top * (1.0 - fr) + top * fr)
+            a += ws[s] * _fine_value(prof, 0, idx[s], fcs[s], frs[s], dc)
     return a
 
 
@@ -155,20 +155,15 @@ def _add_level(flat, rows, t_off, sharp, any_sharp, idx, fcs, frs, ncols, ws, dc
                sums):  # pragma: no cover - numba
     """sums[j] += ws[j] * pixel j's level (its row rows[j] + t_off of ``flat``) at one sample
     of each of the n pixels of a block: nearest where ``sharp[j]``, else the fine row
-    interpolated as :func:`~sim.render.optics.bilinear` does (bottom row = top row)."""
+    interpolated (:func:`_fine_value`)."""
     if any_sharp:
         for j in range(n):
             at = rows[j] + t_off
-            fc, fr = fcs[j], frs[j]
-            top = flat[at + idx[j]] * (1.0 - fc) + flat[at + idx[j] + dc] * fc
-            v = flat[at + ncols[j]] if sharp[j] else top * (1.0 - fr) + top * fr
-            sums[j] += ws[j] * v
-    else:
-        for j in range(n):  # vectorised (gathers)
-            at = rows[j] + t_off
-            fc, fr = fcs[j], frs[j]
-            top = flat[at + idx[j]] * (1.0 - fc) + flat[at + idx[j] + dc] * fc
-            sums[j] += ws[j] * (top * (1.0 - fr) + top * fr)
+            v = _fine_value(flat, at, idx[j], fcs[j], frs[j], dc)
+            sums[j] += ws[j] * (flat[at + ncols[j]] if sharp[j] else v)
+    else:  # no select: the loop vectorises (gathers)
+        for j in range(n):
+            sums[j] += ws[j] * _fine_value(flat, rows[j] + t_off, idx[j], fcs[j], frs[j], dc)
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -251,7 +246,7 @@ def _stripe_kernel(n_sub, width, tables, profiles, sharp, up, kk, wa, wb,
         for s in range(ns):
             c, r, inside, ws[s] = plane_coords(coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
                                                np.float64(seam_scale[s, j]), pf, pw, ph)
-            _sample_place(c, r, inside, pw, ph, up, s, idx, fcs, frs, ncols)
+            idx[s], fcs[s], frs[s], ncols[s] = _place(c, r, inside, pw, ph, up)
         _blend(profiles, sharp, kk[i], wa[i], wb[i], idx, fcs, frs, ncols, ws, ns, dc, False,
                out, i)
     n_s = s_idx.shape[0]
@@ -261,8 +256,8 @@ def _stripe_kernel(n_sub, width, tables, profiles, sharp, up, kk, wa, wb,
         i = sel[j]
         for s in range(n_s):
             ws[s] = s_w[s, j]
-            _sample_place(np.float64(s_col[s, j]), np.float64(s_row[s, j]), False, pw, ph, up,
-                          s, idx, fcs, frs, ncols)
-            ncols[s] = s_idx[s, j] % int(pw)
+            idx[s], fcs[s], frs[s], _ = _place(np.float64(s_col[s, j]),
+                                               np.float64(s_row[s, j]), False, pw, ph, up)
+            ncols[s] = s_idx[s, j] % int(pw)  # its own nearest pixel
         _blend(profiles, sharp, kk[i], wa[i], wb[i], idx, fcs, frs, ncols, ws, n_s, dc, True,
                out, i)
