@@ -7,6 +7,7 @@ import pytest
 
 from sim.io import (
     atomic_write_text,
+    link_identical_files,
     read_calib_txt,
     read_pfm,
     read_png,
@@ -295,3 +296,50 @@ def test_atomic_write_gives_ordinary_permissions(tmp_path):
     os.umask(umask)
     path = atomic_write_text(tmp_path / "x.txt", "hello")
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+
+
+def _tree(root, files):
+    for name, text in files.items():
+        atomic_write_text(root / name, text)
+    return [root / name for name in files]
+
+
+def test_identical_files_become_one_file_and_stay_apart_on_rewrite(tmp_path):
+    import os
+
+    a, b, c, d, e = _tree(tmp_path, {"x/gt.pfm": "same" * 100, "y/gt.pfm": "same" * 100,
+                                     "y/z/gt.pfm": "same" * 100, "y/im.png": "other" * 80,
+                                     "x/im.png": "diff " * 80})
+    assert link_identical_files([tmp_path / "x", tmp_path / "y", tmp_path / "missing"]) \
+        == (2, 800)
+    assert os.path.samefile(a, b) and os.path.samefile(a, c) and a.stat().st_nlink == 3
+    assert not os.path.samefile(d, e) and d.stat().st_nlink == 1  # same size, other bytes
+    assert [p.read_text() for p in (a, b, c)] == ["same" * 100] * 3
+    assert sorted(p.name for p in tmp_path.rglob("*")) == \
+        ["gt.pfm", "gt.pfm", "gt.pfm", "im.png", "im.png", "x", "y", "z"]  # no temporaries
+    assert link_identical_files([tmp_path]) == (0, 0)  # a rerun reads nothing new
+    atomic_write_text(b, "new" * 10)  # a writer replaces the file: its twins keep their bytes
+    assert a.read_text() == c.read_text() == "same" * 100 and b.read_text() == "new" * 10
+
+
+def test_a_group_linked_before_joins_its_twin_and_frees_its_blocks(tmp_path):
+    import os
+
+    a, b, c = _tree(tmp_path, {"main/gt": "g" * 64, "twin/gt": "g" * 64, "twin/gt2": "g" * 64})
+    assert link_identical_files([tmp_path / "twin"]) == (1, 64)
+    assert link_identical_files([tmp_path / "main", tmp_path / "twin"]) == (2, 64)
+    assert os.path.samefile(a, b) and os.path.samefile(a, c)
+
+
+def test_without_hard_links_the_copies_stay(tmp_path, monkeypatch):
+    import os
+
+    a, b = _tree(tmp_path, {"a": "q" * 50, "b": "q" * 50})
+
+    def refuse(*_):
+        raise PermissionError("hard links not permitted")
+
+    monkeypatch.setattr(os, "link", refuse)
+    assert link_identical_files([tmp_path]) == (0, 0)
+    assert not os.path.samefile(a, b) and b.read_text() == "q" * 50
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]

@@ -250,6 +250,22 @@ def test_sharp_comparison_beside_the_thin_lens_run(tiny_run):
     assert "comparison" not in sharp and not (out / "sharp" / "sharp").exists()
 
 
+def test_the_captures_ground_truth_is_kept_once_on_disk(tiny_run):
+    """Every dataset of one scene (each pattern's, the sharp twin's) has the same ground truth:
+    one file on disk, each dataset folder still complete."""
+    import os
+
+    out = tiny_run[0]
+    gt = out / "datasets/dynamic-snb/disp0GT/0001.pfm"
+    twins = [out / f"{root}datasets/dynamic-{fam}/disp0GT/0001.pfm"
+             for root in ("", "sharp/") for fam in ("gray", "random")]
+    assert all(os.path.samefile(gt, twin) for twin in twins)
+    assert os.path.samefile(out / "datasets/static-snb/depth0GT.pfm",
+                            out / "sharp/datasets/static-snb/depth0GT.pfm")
+    assert not os.path.samefile(out / "datasets/static-snb/im0.png",
+                                out / "sharp/datasets/static-snb/im0.png")  # other optics
+
+
 def test_table_numbers_recompute_with_eval(tiny_run, capsys):
     out, _, _ = tiny_run
     table = json.loads((out / "table1.json").read_text())

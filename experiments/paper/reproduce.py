@@ -33,7 +33,7 @@ from experiments.paper.figures import pattern_label
 from sim.capture import Capture
 from sim.dataset import dataset_files, write_dataset
 from sim.geometry import Rig
-from sim.io import write_pfm, write_png
+from sim.io import link_identical_files, write_pfm, write_png
 from sim.patterns import PatternSet
 from sim.render import RenderSettings, render_capture
 from sim.sensor import SensorModel
@@ -333,6 +333,17 @@ def write_pairs_file(out: Path, static: dict, dynamic: dict, fig1: dict | None) 
 SHARP_FOLDER = "sharp"
 
 
+def _link_identical_datasets(out: Path) -> None:
+    """The ground truth every capture of one scene shares (each pattern's dataset, and the
+    sharp twin's) kept once on disk: each dataset folder stays complete, its identical files
+    hard links of one another."""
+    linked, saved = link_identical_files([out / "datasets", out / SHARP_FOLDER / "datasets"])
+    if linked:
+        tqdm.write(f"[reproduce] {linked} dataset files are byte-identical to another "
+                   f"dataset's (the same scene's ground truth): hard-linked, "
+                   f"{saved / 2**20:.0f} MiB saved")
+
+
 def _sharp_comparison(out: Path, config: ReproduceConfig, stages: StageStore) -> dict | None:
     """The same reproduction with sharp optics in ``out/sharp/`` (its own stages, reused when
     done): {"label", "folder", "table", "claims"} for the report, or None (noted among the
@@ -404,6 +415,8 @@ def reproduce(config: ReproduceConfig | None = None) -> dict:
     comparison = None
     if config.optics is not None and config.sharp_comparison and not stages.interrupted:
         comparison = _sharp_comparison(out, config, stages)
+    if not stages.interrupted:
+        _link_identical_datasets(out)
     setup = stripe_setup(config, rig)
     written = report.write_reproduction_report(
         out, table, fig1=fig1, offbaseline=offb, cloud=cloud,

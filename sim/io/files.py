@@ -5,19 +5,20 @@ interrupted run leaves nothing behind."""
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
 import re
 import socket
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["HOST", "process_running", "atomic_write_bytes", "atomic_write_text", "json_text",
-           "write_json"]
+           "write_json", "link_identical_files"]
 
 
 _UMASK = os.umask(0)
@@ -129,3 +130,55 @@ def write_json(path: str | os.PathLike, obj, *, indent: int = 2, strict: bool = 
     """Write :func:`json_text` of ``obj`` atomically: strict JSON, NaN and +-inf as ``null``
     (``strict=False``: Python's ``NaN`` / ``Infinity`` tokens)."""
     return atomic_write_text(path, json_text(obj, indent=indent, strict=strict) + "\n")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def link_identical_files(roots: Iterable[str | os.PathLike]) -> tuple[int, int]:
+    """Make files under ``roots`` with the same bytes one file on disk (hard links), as conda
+    and pip caches do; returns (files linked, bytes saved).
+
+    Each duplicate is replaced atomically (a link under a temporary name, then a rename), so a
+    reader sees the same bytes throughout. Every writer of this package replaces a file rather
+    than writing into it, so a later rewrite of one name leaves the others as they were. Where
+    the file system has no hard links (or across devices) the copies stay as they are.
+    """
+    by_size: dict[int, list[Path]] = {}
+    for root in roots:
+        root = Path(root)
+        if root.is_dir():
+            for path in sorted(root.rglob("*")):
+                if path.is_file() and not path.is_symlink() and not path.name.startswith("."):
+                    by_size.setdefault(path.stat().st_size, []).append(path)
+    linked = saved = 0
+    for size, paths in by_size.items():
+        if size == 0 or len(paths) < 2:
+            continue
+        first_of: dict[str, tuple[Path, tuple[int, int]]] = {}
+        digest_of: dict[tuple[int, int], str] = {}  # a file linked already is not read again
+        for path in paths:
+            st = path.stat()
+            inode = (st.st_dev, st.st_ino)
+            if inode not in digest_of:
+                digest_of[inode] = _sha256(path)
+            first, first_inode = first_of.setdefault(digest_of[inode], (path, inode))
+            if first_inode == inode:
+                continue
+            tmp = path.parent / f".{path.name}.{os.getpid()}.link.tmp"
+            try:
+                os.link(first, tmp)
+                os.replace(tmp, path)
+            except OSError:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+                continue
+            linked += 1
+            if st.st_nlink == 1:  # its last name: its blocks are free now
+                saved += size
+    return linked, saved
