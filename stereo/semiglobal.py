@@ -8,8 +8,10 @@ the window's frames first). Paths: 4 (left, right, top, bottom), 5 (left, right 
 three from the row above: OpenCV's MODE_SGBM set, one top-down pass, no volume) or 8 (all).
 Rows are swept top-down, each row's costs and vertical path computed by two threads on
 the two halves; then one thread runs the left-to-right path interleaved with the diagonal
-from x - 1, the other the right-to-left path with the diagonal from x + 1 (the chains of
-dependent minima along a row hide behind the independent diagonal work). 4 and 8 paths
+from x + 1, the other the right-to-left path with the diagonal from x - 1 (the chains of
+dependent minima along a row hide behind the independent diagonal work; each diagonal's row
+is updated in place, as its sweep reads pixel x + step before writing it). Each step returns
+its minimum over d, so no pass over a path's row is spent on it. 4 and 8 paths
 keep the top-down sums in one float32 (H, W, ndisp) volume and add the bottom-up paths in a
 second sweep. The winner, uniqueness test, sub-pixel fit and L/R check are those of
 :mod:`stereo.winner`, applied to the sum of the paths.
@@ -90,9 +92,11 @@ def _cost(k):
 
 @njit(cache=True, fastmath=FASTMATH)
 def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
-    """out[xo, 1:nd+1] = path costs at pixel xi from prev[xp] (padded rows, BIG at ends)."""
+    """out[xo, 1:nd+1] = path costs at pixel xi from prev[xp] (padded rows, BIG at ends);
+    returns their minimum (the next step's ``mp``)."""
     nd = ckeys.shape[1]
     cap = mp + p2
+    best = INT_MAX
     for j in range(nd):
         c = _cost(ckeys[xi, j])
         a = prev[xp, j + 1]
@@ -101,28 +105,27 @@ def _step(ckeys, xi, prev, xp, mp, out, xo, p1, p2):
         b = (b0 if b0 < b2 else b2) + p1
         m = a if a < b else b
         m = m if m < cap else cap
-        out[xo, j + 1] = c + (m - mp)
+        v = c + (m - mp)
+        out[xo, j + 1] = v
+        best = min(best, float_bits(v))
+    return bits_float(best)
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def _start(ckeys, xi, out, xo):
-    """A path starts at pixel xi: out[xo, 1:nd+1] = its costs."""
-    for j in range(ckeys.shape[1]):
-        out[xo, j + 1] = _cost(ckeys[xi, j])
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _row_min(buf_i, xo, nd):
+    """A path starts at pixel xi: out[xo, 1:nd+1] = its costs; returns their minimum."""
     best = INT_MAX
-    for j in range(nd):
-        best = min(best, buf_i[xo, j + 1])  # non-negative floats order as their bits
+    for j in range(ckeys.shape[1]):
+        v = _cost(ckeys[xi, j])
+        out[xo, j + 1] = v
+        best = min(best, float_bits(v))
     return bits_float(best)
 
 
 @njit(cache=True)
-def _vertical(ckeys, x0, x1, x_lo, x_hi, prev, mprev, cur, cur_i, mcur, dx, first, p1, p2):
-    """One vertical/diagonal path, x0 <= x < x1, from pixel x + dx of the previous row."""
-    nd = ckeys.shape[1]
+def _vertical(ckeys, x0, x1, x_lo, x_hi, prev, mprev, cur, mcur, dx, first, p1, p2):
+    """One vertical/diagonal path, x0 <= x < x1, from pixel x + dx of the previous row (prev,
+    its minima mprev) into cur / mcur."""
     for x in range(x0, x1):
         xs = x + dx
         xi = u64(x)
@@ -132,62 +135,42 @@ def _vertical(ckeys, x0, x1, x_lo, x_hi, prev, mprev, cur, cur_i, mcur, dx, firs
             mp = mprev[xs]
             start = not mp < _HALF_BIG
         if start:
-            _start(ckeys, xi, cur, xi)
+            mcur[x] = _start(ckeys, xi, cur, xi)
         else:
-            _step(ckeys, xi, prev, u64(xs), mp, cur, xi, p1, p2)
-        mcur[x] = _row_min(cur_i, xi, nd)
+            mcur[x] = _step(ckeys, xi, prev, u64(xs), mp, cur, xi, p1, p2)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _sweep(ckeys, x_lo, x_hi, step, horizontal, prev, cur, cur_i, hrow, vertical, vprev,
-           vmprev, vcur, vcur_i, vmcur, first, p1, p2):
+def _sweep(ckeys, x_lo, x_hi, step, horizontal, hrow, vertical, vbuf, vmins, first, p1, p2):
     """One thread's share of a row, x_lo <= x < x_hi in the direction ``step`` (+-1).
 
-    horizontal: the path along the row (left-to-right for step 1) into hrow (padded rows;
-    prev / cur are (ndisp + 2,) scratch with BIG at both ends); its chain of dependent
-    minima is interleaved with, if ``vertical``, the diagonal path from pixel x - step of
-    the previous row (vprev -> vcur), whose pixels are independent of each other.
+    horizontal: the path along the row (left-to-right for step 1) into hrow (padded rows,
+    BIG at both ends), each pixel from the one before it; its chain of dependent minima is
+    interleaved with, if ``vertical``, the diagonal path from pixel x + step of the previous
+    row, whose pixels are independent of each other: vbuf holds that row and is overwritten
+    in place (x + step is read before it is written), vmins its minima.
     """
-    nd = ckeys.shape[1]
     mp = _HALF_BIG
     for i in range(x_hi - x_lo):
         x = x_lo + i if step > 0 else x_hi - 1 - i
         xi = u64(x)
         if horizontal:
             if mp < _HALF_BIG:
-                cap = mp + p2
-                for j in range(nd):
-                    c = _cost(ckeys[xi, j])
-                    a = prev[j + 1]
-                    b0 = prev[j]
-                    b2 = prev[j + 2]
-                    b = (b0 if b0 < b2 else b2) + p1
-                    m = a if a < b else b
-                    m = m if m < cap else cap
-                    cur[j + 1] = c + (m - mp)
+                mp = _step(ckeys, xi, hrow, u64(x - step), mp, hrow, xi, p1, p2)
             else:
-                for j in range(nd):
-                    cur[j + 1] = _cost(ckeys[xi, j])
-            best = INT_MAX
-            for j in range(nd):
-                best = min(best, cur_i[j + 1])  # non-negative floats order as their bits
-            for j in range(nd):
-                v = cur[j + 1]
-                prev[j + 1] = v
-                hrow[xi, j + 1] = v
-            mp = bits_float(best)
+                mp = _start(ckeys, xi, hrow, xi)
         if vertical:
-            xs = x - step
+            # in place: pixel x + step of the row before is overwritten after x reads it
+            xs = x + step
             vm = np.float32(0.0)
             start = first or xs < x_lo or xs >= x_hi
             if not start:
-                vm = vmprev[xs]
+                vm = vmins[xs]
                 start = not vm < _HALF_BIG
             if start:
-                _start(ckeys, xi, vcur, xi)
+                vmins[x] = _start(ckeys, xi, vbuf, xi)
             else:
-                _step(ckeys, xi, vprev, u64(xs), vm, vcur, xi, p1, p2)
-            vmcur[x] = _row_min(vcur_i, xi, nd)
+                vmins[x] = _step(ckeys, xi, vbuf, u64(xs), vm, vbuf, xi, p1, p2)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -242,13 +225,11 @@ def _sgm_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, 
     cols = np.zeros((2, w, nd), np.float32)
     acc = np.zeros((2, nd + 16), np.float32)
     keys = np.full((w, nd), BIG_KEY, np.int32)  # the row's cost keys, then its sums' keys
-    vbufs = np.full((2, 3, w, nd + 2), BIG, np.float32)  # [row parity, direction]
-    vbufs_i = vbufs.view(np.int32)
-    vmins = np.full((2, 3, w + 16), BIG, np.float32)
+    # the vertical paths' rows: [0] from x - 1 and [2] from x + 1, updated in place; from x,
+    # [1] and [3] by turns (its d - 1 and d + 1 neighbours are read after d is written)
+    vbufs = np.full((4, w, nd + 2), BIG, np.float32)
+    vmins = np.full((4, w + 16), BIG, np.float32)
     hbuf = np.full((2, w, nd + 2), BIG, np.float32)
-    # [direction, prev / cur]; 32 spare floats keep the two threads off each other's lines
-    scratch = np.full((2, 2, nd + 34), BIG, np.float32)
-    scratch_i = scratch.view(np.int32)
     min_r = np.empty((2, w + nd + 32), np.int32)
     arg_r = np.empty((2, w + nd + 32), np.int32)
     dl = np.empty(w, np.int32)
@@ -262,7 +243,8 @@ def _sgm_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, 
         last = pss == 1 or up_mask == 0
         for step in range(n_rows):
             y = ry + step if down else h - ry - 1 - step
-            par = step % 2
+            v_cur = 1 + 2 * (step % 2)
+            v_prev = 4 - v_cur
             for hh in prange(2):
                 x0 = bounds[hh, 0]
                 x1 = bounds[hh, 1]
@@ -278,22 +260,19 @@ def _sgm_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, 
                 row_cost(c, acc[hh], keys, x0, x1, rx, ax, max_disp, kind, 0, zsl[y], zil[y],
                          zsr[y], zir[y], n_inv)
                 if mask & 8:
-                    _vertical(keys, x0, x1, rx, w - rx, vbufs[1 - par, 1], vmins[1 - par, 1],
-                              vbufs[par, 1], vbufs_i[par, 1], vmins[par, 1], 0, step == 0,
-                              p1, p2)
+                    _vertical(keys, x0, x1, rx, w - rx, vbufs[v_prev], vmins[v_prev],
+                              vbufs[v_cur], vmins[v_cur], 0, step == 0, p1, p2)
             if down or mask & 20:
-                # thread 0: left-to-right + the path from x - 1 of the row before;
-                # thread 1: right-to-left + the path from x + 1
+                # thread 0: left-to-right + the path from x + 1 of the row before;
+                # thread 1: right-to-left + the path from x - 1
                 for hh in prange(2):
-                    p = 2 * hh
-                    _sweep(keys, rx, w - rx, 1 - 2 * hh, down, scratch[hh, 0], scratch[hh, 1],
-                           scratch_i[hh, 1], hbuf[hh], (mask & (4 << p)) != 0,
-                           vbufs[1 - par, p], vmins[1 - par, p], vbufs[par, p],
-                           vbufs_i[par, p], vmins[par, p], step == 0, p1, p2)
+                    p = 2 - 2 * hh
+                    _sweep(keys, rx, w - rx, 1 - 2 * hh, down, hbuf[hh],
+                           (mask & (4 << p)) != 0, vbufs[p], vmins[p], step == 0, p1, p2)
             for hh in prange(2):
                 x0 = bounds[hh, 0]
                 x1 = bounds[hh, 1]
-                _sum_keys(keys, x0, x1, vbufs[par, 0], vbufs[par, 1], vbufs[par, 2], mask,
+                _sum_keys(keys, x0, x1, vbufs[0], vbufs[v_cur], vbufs[2], mask,
                           hbuf[0], hbuf[1], down, vol[y], not down, not last, rx, max_disp,
                           pack)
                 if last:
