@@ -480,3 +480,19 @@ def test_lookup_is_linear_in_the_pattern_on_both_paths(odd_rig, random_patterns)
     half = lt.render(random_patterns * np.float32(0.5))
     assert binary.max() > 0.01
     np.testing.assert_array_equal(half, binary * np.float32(0.5))
+
+
+def test_only_edges_and_textures_are_ray_traced_per_sample():
+    """The pixel classes of docs/render-model.md: on the untextured built-in scenes all but a
+    few percent of the pixels take a triangle's exact map (PLANE, or a seam's nearest
+    triangle); a textured object is traced at every pixel."""
+    small = Rig.default(scale=0.25)
+    for name in scenes.builtin_names():
+        transport, _ = trace_view(scenes.load_scene(name), small, "left")
+        t, n = transport.tables, transport.shape[0] * transport.shape[1]
+        plane, seam, traced = (t.tri >= 0).sum() / n, len(t.seam) / n, len(t.sel) / n
+        assert plane + seam + traced == pytest.approx(1.0), name
+        if name == "wall-textured":
+            assert traced == 1.0
+        else:  # measured at 160 x 120: 0-8.4 % (at 640 x 480: 0-2.6 %)
+            assert traced < 0.10 and plane > 0.8, (name, plane, seam, traced)

@@ -123,6 +123,7 @@ def test_interreflections_match_mitsubas_path_integrator(rig, snb):
     assert abs(z_all) < 4, z_all
     assert np.sqrt(np.mean(z ** 2)) < 1.4 and np.abs(z).max() < 5, (np.sqrt(np.mean(z ** 2)),
                                                                     np.abs(z).max())
+    assert abs(_agreement(ours * 1.05, ref)[1]) > 8  # the test sees a 5 % error (z 17)
 
 
 GLOSSY_GLASS = {"objects": [
@@ -159,6 +160,7 @@ def test_gloss_metal_and_glass_match_mitsubas_path_integrator(rig, white):
             == cv2.erode(key, kernel, borderType=cv2.BORDER_REPLICATE))
     z, z_all = _agreement(ours, ref, keep)
     assert abs(z_all) < 4 and np.sqrt(np.mean(z ** 2)) < 1.4 and np.abs(z).max() < 5
+    assert abs(_agreement(ours * 1.05, ref, keep)[1]) > 20  # and a 5 % error (z 293)
     mo, mr = ours.mean(0), ref.mean(0)
     var = ours.var(0, ddof=1) / 4 + ref.var(0, ddof=1) / 4
     for i, obj in enumerate(scene.objects):  # each material on its own
@@ -341,3 +343,35 @@ def test_mitsuba_method_path_shares_ground_truth_and_ambient(rig, snb, tmp_path)
     wall = cv2.erode((ours.gt_left.object_id == 0).astype(np.uint8), np.ones((3, 3), np.uint8))
     assert np.allclose(ours.ambient_left[wall > 0], 0.8, atol=1e-6)
     assert ours.left.mean() == pytest.approx(ref.left.mean(), rel=0.03)
+
+
+def test_the_first_bounce_lattice_is_unbiased_and_less_noisy_than_independent_samples(
+        rig, white, snb, monkeypatch):
+    """The first bounce takes a randomly shifted rank-1 lattice over each pixel's paths: the
+    same mean as independent samples (within the noise), with less variance (on `corner`,
+    whose interreflections are all the paths carry: a white pattern and SNB's first)."""
+    from sim.render import path as path_module
+
+    scene = scenes.load_scene("corner")
+
+    def renders():
+        return np.stack([render_clean(scene, rig, np.concatenate([white, snb[:1]]),
+                                      settings=_path(path_spp=64, path_seed=s)).left
+                         for s in range(4)])
+
+    lattice = renders()
+
+    def independent(self, k, spp, pix, seed):
+        mi = self.mi
+        lane = pix * spp + k
+        key = (seed ^ 0x85EBCA6B) & 0xFFFFFFFF
+        return mi.Point2f(mi.sample_tea_float32(lane, key),
+                          mi.sample_tea_float32(lane, key ^ 0x9E3779B9))
+
+    monkeypatch.setattr(path_module._Kernel, "_lattice", independent)
+    plain = renders()
+    for t, least in ((0, 3.0), (1, 1.3)):  # measured 5.7x white, 1.9x SNB's first pattern
+        _, z_all = _agreement(lattice[:, t], plain[:, t])
+        ratio = plain[:, t].var(0, ddof=1).mean() / lattice[:, t].var(0, ddof=1).mean()
+        assert abs(z_all) < 4, (t, z_all)
+        assert ratio > least, (t, ratio)
