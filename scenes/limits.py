@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Callable
 
 __all__ = ["DEFAULT_MEMORY_LIMIT", "MEMORY_LIMIT_ENV", "check_memory", "check_available_memory",
@@ -66,11 +67,16 @@ def _available_memory() -> float:
 def check_available_memory(nbytes: float, what: str, remedy: str) -> None:
     """Refuse (ValueError, one line) a whole command whose estimated peak ``nbytes`` exceeds
     the memory the OS says is available (each of its allocations is also held to
-    :func:`memory_limit`)."""
+    :func:`memory_limit`); a one-line note on stderr with the estimate when it exceeds the
+    configured limit of one operation."""
     available = _available_memory()
     if nbytes > available:
         raise ValueError(f"{what} needs about {format_gib(nbytes)} at its peak, more than the "
                          f"{format_gib(available)} of memory available; {remedy}")
+    if nbytes > _configured_limit():  # it fits, but a user should know before it starts
+        print(f"note: {what} needs about {format_gib(nbytes)} at its peak (more than the "
+              f"{format_gib(_configured_limit())} one operation may take; "
+              f"{format_gib(available)} available)", file=sys.stderr)
 
 
 def memory_limit() -> float:

@@ -47,6 +47,20 @@ def _repr_pieces(value, path: set, depth: int):
     path.discard(id(value))
 
 
+def file_kind(value) -> str:
+    """What a whole file parsed to, for a message that must not quote the file (it may be any
+    file a user points at): "plain text of 1123 characters", "a list of 3 items", "a number"."""
+    if isinstance(value, str):
+        return f"plain text of {len(value)} characters, not YAML keys and values"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)} items"
+    if isinstance(value, bool):
+        return "a true / false value"
+    if isinstance(value, (int, float)):
+        return "a number"
+    return f"a YAML {type(value).__name__}"
+
+
 def short_repr(value, limit: int = 60) -> str:
     """``repr(value)`` on one line, cut to ``limit`` characters; reads only the first pieces of
     a large value's repr (never the whole of it)."""
@@ -72,9 +86,9 @@ class SpecContext:
 def spec_mapping(ctx: SpecContext, value, path: str, allowed, required=()) -> dict:
     if value is None and not path:
         ctx.fail(path, "the file is empty; expected a mapping with an 'objects' list")
-    if not isinstance(value, dict):
+    if not isinstance(value, dict):  # a whole file's contents are not quoted
         ctx.fail(path, f"expected a mapping with keys {', '.join(allowed)}, "
-                       f"got {short_repr(value)}")
+                       f"got {short_repr(value) if path else file_kind(value)}")
     for key in value:
         if not isinstance(key, str) or key not in allowed:
             ctx.fail(f"{path}.{key}" if path else str(key),

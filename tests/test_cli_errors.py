@@ -285,6 +285,12 @@ CASES = [
     ("sweep {sweepfile} --out {out} --scheduler not_a_url", 2, "not a scheduler address"),
     ("compare {nested} {nested}", 2, "nested too deeply"),
     ("compare {v99} {v99}", 2, "results format 99"),
+    # a whole file that is not what was asked for is named by its kind, never quoted
+    ("render {passwd} --pattern snb --scale 0.25 --out {out}", 2, "plain text of 31 characters"),
+    ("sweep {passwd} --out {out}", 2, "plain text of 31 characters"),
+    ("eval --pairs {passwd}", 2, "got one field"),
+    ("render wall --pattern snb --stripe-px 1000000000 --scale 0.25 --out {out}", 2,
+     "wider than the 256-px projector image", "pass at most 256"),
 ]
 
 
@@ -297,6 +303,7 @@ def test_bad_input_gives_one_line_and_its_status(argv, status, texts, inputs, tm
     got, lines = run_cli(args, capsys)
     assert_one_error_line(lines, args[0], got, status, *texts)
     assert not fake_engine, "the engine ran"
+    assert "root:x" not in "\n".join(lines)  # no file's contents in a message
 
 
 @pytest.mark.parametrize("argv, texts", [

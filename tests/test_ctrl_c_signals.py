@@ -22,10 +22,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-#: seconds from the signal to the exit: measured 0.05-1.1 s on the 2-core machine (reproduce
-#: writes its partial report first: 1.7-2 s); the bounds leave room for a loaded CI runner
+#: seconds from the signal to the exit: measured 0.05-0.6 s on the 2-core machine; the bound
+#: leaves room for a loaded CI runner
 EXIT_WITHIN_S = 6.0
-EXIT_WITHIN_REPORT_S = 15.0
 MOMENTS = 2  # random moments per command
 
 COMMANDS = {
@@ -90,8 +89,7 @@ def test_a_real_ctrl_c_at_random_moments(command, dataset, tmp_path):
         assert status == 130, (where, err[-2000:])
         assert "Traceback" not in err, (where, err[-2000:])
         assert lines and ERROR_LINE.match(lines[-1]), (where, lines[-3:])
-        limit = EXIT_WITHIN_REPORT_S if command == "reproduce" else EXIT_WITHIN_S
-        assert seconds < limit, (where, seconds)
+        assert seconds < EXIT_WITHIN_S, (where, seconds)
         record = out / "lab.json"
         if record.exists():  # "passed" when the lab had finished as the signal came
             assert json.loads(record.read_text())["status"] in ("interrupted", "passed"), where

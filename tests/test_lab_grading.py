@@ -89,4 +89,5 @@ def test_what_is_no_lab_notebook_is_one_line(tmp_path, capsys):
         assert main(["lab", "check", str(path), "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err
+        assert not (tmp_path / "o").exists()  # no folder for what is no lab notebook
     assert notebook_cells(empty)[0]["source"] == "x = 1"

@@ -108,3 +108,47 @@ def test_block_kernels_give_the_same_bytes_dynamically_shared(engine, monkeypatc
     for module in (stereo.local, stereo.dp):
         monkeypatch.setattr(module, "load_aware_threads", _static_schedule)
     assert run().tobytes() == dynamic.tobytes()
+
+
+def test_kernels_give_the_same_bytes_through_the_interruptible_helper_thread(monkeypatch):
+    """run_kernel's helper thread carries the caller's thread count and chunk size: every
+    engine's map is the same as when its kernel runs in the calling thread."""
+    rng = np.random.default_rng(3)
+    left = (rng.random((3, 40, 64)) * 255).astype(np.uint8)
+    right = np.roll(left, -3, axis=2)
+    runs = {"block": lambda: block_match(left[0], right[0], 12, (5, 5)),
+            "sgm": lambda: sgm(left[0], right[0], 12, (5, 5), paths=8),
+            "dp": lambda: scanline_dp(left[0], right[0], 12, (5, 5)),
+            "sequence": lambda: spacetime_sequence(left, right, 12, (5, 3, 2))}
+    for threads in (1, numba.get_num_threads()):
+        numba.set_num_threads(threads)
+        monkeypatch.setattr(numba_policy, "INTERRUPTIBLE_WORK", float("inf"))
+        direct = {name: run() for name, run in runs.items()}
+        monkeypatch.setattr(numba_policy, "INTERRUPTIBLE_WORK", 0.0)
+        for name, run in runs.items():
+            np.testing.assert_array_equal(run(), direct[name], err_msg=name)
+
+
+def test_ctrl_c_stops_a_long_kernel_at_once():
+    """A Ctrl-C 1 s into an 8-path SGM of several seconds (1440 x 1920 x 192) reaches the
+    main thread at once as KeyboardInterrupt: numba cannot stop its kernel, so the kernel
+    runs in a helper thread that the main thread leaves to finish unseen."""
+    script = (
+        "import os, signal, threading, time\n"
+        "import numpy as np\n"
+        "from stereo import sgm, numba_policy\n"
+        "left = (np.random.default_rng(0).random((1440, 1920)) * 255).astype(np.uint8)\n"
+        "right = np.roll(left, -5, axis=1)\n"
+        "sgm(left[:60, :200], right[:60, :200], 64, paths=8)\n"
+        "t0 = time.perf_counter()\n"
+        "threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()\n"
+        "try:\n"
+        "    sgm(left, right, 192, paths=8)\n"
+        "    print('finished', time.perf_counter() - t0)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', time.perf_counter() - t0, numba_policy.abandoned_kernels())\n"
+        "os._exit(0)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120).stdout.split()
+    assert out[0] == "interrupted", out
+    assert float(out[1]) < 1.5 and out[2] == "1", out

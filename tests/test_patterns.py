@@ -456,3 +456,9 @@ def test_family_parameter_maximum_is_checked():
         FamilyParameter("levels", 9, "x", maximum=8)
     with pytest.raises(ValueError, match="maximum of parameter levels"):
         FamilyParameter("levels", None, "x", maximum=0)
+
+
+def test_a_stripe_wider_than_the_projector_is_refused():
+    with pytest.raises(ValueError, match="wider than the 64-px projector image.*at most 64"):
+        pattern_set("snb", width=64, height=8, stripe_px=65)
+    assert pattern_set("gray", width=64, height=8, stripe_px=64).images.shape[2] == 64

@@ -116,3 +116,65 @@ def test_a_render_bigger_than_the_available_memory_is_refused_before_work(monkey
     monkeypatch.setattr(scenes.limits, "_available_memory", lambda: need + 1)
     with pytest.raises(AssertionError, match="traced before"):
         render_capture(load_scene("wall"), rig, pats, cache=False)
+
+
+@pytest.mark.parametrize("options, device, option", [
+    (["--focus-m", "0.01"], "projector", "--projector-f-number"),
+    (["--camera-f-number", "0.001", "--projector-f-number", "100", "--focus-m", "0.01"],
+     "camera", "--camera-f-number"),
+])
+def test_a_defocus_wider_than_the_image_is_refused_before_its_kernels(options, device, option,
+                                                                       tmp_path, capsys):
+    """Focused at 1 cm, the projector's circle of confusion on a wall at 1.5 m is about 1300
+    projector px (its disk kernel would have taken 8 GB, at f/0.001 petabytes): one line,
+    exit 2, after the ground truth is traced and before any blur."""
+    from experiments.cli import main
+
+    status = main(["render", "wall", "--pattern", "snb", "--scale", "0.25", "--no-cache",
+                   "--out", str(tmp_path / "out"), *options])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert status == 2, err
+    assert f"the {device}'s circle of confusion reaches" in err and option in err, err
+    assert "wider than its" in err and "--focus-m" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_disk_kernel_counts_one_row_of_sub_samples_at_a_time():
+    """The same kernel as counting every sub-sample of the (k sub)^2 grid at once, in
+    memory k^2 sub."""
+    import math
+
+    from sim.render.lens import disk_kernel
+
+    def all_at_once(diameter, sub):
+        r = 0.5 * diameter
+        half = int(math.ceil(r + 0.5))
+        o = (np.arange(sub) + 0.5) / sub - 0.5
+        x = (np.arange(-half, half + 1)[:, None] + o[None, :]).reshape(-1)
+        inside = (x[:, None] ** 2 + x[None, :] ** 2 <= r * r).astype(np.float64)
+        if r * sub < 0.5 or not inside.any():  # smaller than the sub-samples resolve
+            return np.ones((1, 1), np.float32)
+        n = 2 * half + 1
+        k = inside.reshape(n, sub, n, sub).sum(axis=(1, 3))
+        return (k / k.sum()).astype(np.float32)
+
+    for diameter in (0.1, 0.7, 1.0, 2.5, 7.0, 12.3, 40.0):
+        for sub in (4, 16):
+            np.testing.assert_array_equal(disk_kernel(diameter, sub), all_at_once(diameter, sub))
+
+
+def test_a_render_past_the_limit_of_one_operation_says_its_estimate(monkeypatch, capsys):
+    """A whole render that fits in the memory available but needs more than one operation may
+    take runs, with one note naming its estimated peak."""
+    from scenes import limits
+
+    monkeypatch.setattr(limits, "_configured_limit", lambda: 1e9)
+    monkeypatch.setattr(limits, "_available_memory", lambda: 8e9)
+    limits.check_available_memory(3e9, "a render of 3 frames", "pass a smaller --scale")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["note: a render of 3 frames needs about 2.79 GiB at its peak (more than the "
+                   "953.67 MiB one operation may take; 7.45 GiB available)"], err
+    limits.check_available_memory(0.5e9, "a small render", "-")
+    assert not capsys.readouterr().err
+    with pytest.raises(ValueError, match="more than the 7.45 GiB of memory available"):
+        limits.check_available_memory(9e9, "a huge render", "pass a smaller --scale")

@@ -192,7 +192,7 @@ def test_reproduce_writes_everything(tiny_run):
 
 def test_a_setup_outside_the_claims_region_is_named_and_warned(tiny_run):
     """At scale 0.25 the default stripes are 1 projector px = 0.625 camera px, below the 2.5
-    where the claims sweep found every claim holding at that scale: claims.md, table1.json
+    where the claims sweep found Table I's claims holding at that scale: claims.md, table1.json
     and the report say so, and name the stripe width."""
     out, _, result = tiny_run
     setup = result["setup"]
@@ -210,18 +210,21 @@ def test_a_setup_outside_the_claims_region_is_named_and_warned(tiny_run):
 
 def test_the_claims_region_follows_the_claims_sweep():
     """setup_warning against the claims sweep's table (experiments/sweeps/results/claims.md):
-    every claim held at 4-px stripes on every scale and at 3 px from scale 0.5; at 0.25 with
-    3 px, at 2 px and at 1 px some claim failed."""
+    every claim held at 4-, 6- and 8-px stripes on every scale and at 3 px from scale 0.5; at
+    0.25 with 3 px, at 2 px and at 1 px some claim failed; wider than 8 px is untested."""
     from experiments.paper.claims import setup_warning
 
     def camera(px):
         return px * 0.625
 
-    held = [(s, 4) for s in (0.25, 0.5, 0.75, 1)] + [(s, 3) for s in (0.5, 0.75, 1)]
+    held = [(s, px) for s in (0.25, 0.5, 0.75, 1) for px in (4, 6, 8)] \
+        + [(s, 3) for s in (0.5, 0.75, 1)]
     failed = [(0.25, 3)] + [(s, px) for s in (0.25, 0.5, 0.75, 1) for px in (1, 2)]
     assert all(setup_warning(s, camera(px)) is None for s, px in held)
     assert all(setup_warning(s, camera(px)) for s, px in failed)
     assert "outside the scales" in setup_warning(2.0, camera(8))
+    wide = setup_warning(1.0, camera(9))
+    assert "wider than the 5 px" in wide and "--stripe-px 8 or less" in wide
 
 
 def test_sharp_comparison_beside_the_thin_lens_run(tiny_run):

@@ -322,7 +322,6 @@ def _check(args) -> int:
     if args.json:
         output_file("--json", args.json, "grade.json")
     out = output_folder("--out", args.out or Path("lab-output") / f"check-{path.stem}")
-    out.mkdir(parents=True, exist_ok=True)
     print(f"checking {path} (size {args.size}; figures into {out})", flush=True)
     try:
         grade = grade_notebook(path, size=args.size, out=out, timeout_s=args.timeout)

@@ -182,6 +182,13 @@ def run_command(args) -> int:
         return BAD_INPUT
 
 
+def _children() -> bool:
+    """Whether this process has child processes of its own (a sweep's pool): those are ended
+    by the interpreter's exit handlers, so it must not skip them."""
+    mp = sys.modules.get("multiprocessing")
+    return bool(mp and mp.active_children())
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``activestereo`` command: returns the exit status (2 for a bad command line too);
     --help and --version exit with SystemExit(0), as argparse does."""
@@ -204,5 +211,13 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the command's own process, its work done and written: a Ctrl-C from
         # here on (exit handlers, shutdown) ends it as SIGINT does, not with a traceback
         signal.signal(signal.SIGINT, signal.SIG_DFL)
+        policy = sys.modules.get("stereo.numba_policy")  # loaded where a kernel ran
+        abandoned = policy is not None and policy.abandoned_kernels() > 0
+        if abandoned or (status == INTERRUPTED and not _children()):
+            # after Ctrl-C, with every file written or removed: not waiting for a kernel a
+            # Ctrl-C left running, nor for Mitsuba's and numba's teardown (0.5-0.8 s)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(status)
     return status
 

@@ -164,8 +164,8 @@ def parse_pairs(text: str, file: Path) -> list[tuple[str, list[str], str]]:
         if not parts:
             continue
         if len(parts) < 2:
-            raise ValueError(f"{where}a line is DATASET ESTIMATE [ESTIMATE ...], got "
-                             f"{line.strip()!r}")
+            raise ValueError(f"{where}a line is DATASET ESTIMATE [ESTIMATE ...] (two paths or "
+                             f"more), got one field")
         paths = [p if Path(p).is_absolute() else str(file.parent / p) for p in parts]
         groups.append((paths[0], paths[1:], where))
     if not groups:

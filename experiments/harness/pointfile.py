@@ -23,6 +23,8 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
+from scenes.spec_values import file_kind
+
 __all__ = ["SweepConfigError", "SweepConfig", "Bundle", "parse_sweep", "parse_suite",
            "load_sweep", "read_point_file", "is_bundle_axis"]
 
@@ -153,7 +155,7 @@ def _parse(data, source: str, sha256: str, default_name: str, *, bench: bool,
     what = "a suite" if bench else "a sweep file"
     if not isinstance(data, Mapping):
         raise SweepConfigError(f"{source}: expected a mapping with keys {', '.join(keys)}, "
-                               f"got {_short(data)}")
+                               f"got {file_kind(data)}")
     if not bench:
         only_bench = [k for k in data if k in BENCH_KEYS]
         if only_bench:

@@ -121,6 +121,7 @@ def grade_notebook(path: str | os.PathLike, *, size: str, out: str | os.PathLike
     code = [(c["index"], _runnable(c["source"])) for c in cells if c["type"] == "code"]
 
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)  # for a lab notebook only
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         cells_file, results_file = Path(tmp) / "cells.json", Path(tmp) / "results.jsonl"

@@ -62,6 +62,8 @@ OFFBASELINE_CLAIM = "off_baseline_breaks_single_shot"
 STABLE_SCALES = (0.25, 1.0)
 STABLE_STRIPE_CAMERA_PX = 1.875
 STABLE_STRIPE_CAMERA_PX_SMALL = 2.5
+#: the widest stripes the sweep tried: 8 projector px, 5 camera px on the default rig
+STABLE_STRIPE_CAMERA_PX_MAX = 5.0
 
 
 def setup_warning(scale: float, stripe_camera_px: float,
@@ -77,10 +79,16 @@ def setup_warning(scale: float, stripe_camera_px: float,
     least = STABLE_STRIPE_CAMERA_PX if scale >= 0.5 else STABLE_STRIPE_CAMERA_PX_SMALL
     if stripe_camera_px < least - 1e-9:
         return (f"stripes {stripe_camera_px:.3g} camera px wide are narrower than the "
-                f"{least:g} px where the claims sweep found every claim holding at scale "
+                f"{least:g} px where the claims sweep found Table I's claims holding at scale "
                 f"{scale:g}: verdicts here may flip because of the stripe width, not the "
                 f"patterns (pass --stripe-px "
                 f"{math.ceil(least / camera_px_per_projector_px - 1e-9)} or more; "
+                "experiments/sweeps/results/claims.md)")
+    most = STABLE_STRIPE_CAMERA_PX_MAX
+    if stripe_camera_px > most + 1e-9:
+        return (f"stripes {stripe_camera_px:.3g} camera px wide are wider than the {most:g} px "
+                f"the claims sweep tried: the claims' verdicts are untested there (pass "
+                f"--stripe-px {math.floor(most / camera_px_per_projector_px + 1e-9)} or less; "
                 "experiments/sweeps/results/claims.md)")
     return None
 

@@ -177,7 +177,8 @@ def check_inputs(config: ReproduceConfig) -> None:
         try:
             patterns_for_rig(family, rig, stripe_px=config.stripe_px, seed=config.seed)
         except ValueError as exc:
-            raise InputError("scale", f"the {family} pattern does not fit the "
+            field = "stripe_px" if "stripe_px" in str(exc) else "scale"
+            raise InputError(field, f"the {family} pattern does not fit the "
                                       f"{rig.projector.width}x{rig.projector.height} "
                                       f"projector: {exc}") from None
     loaded = {}

@@ -410,6 +410,8 @@ def reproduce(config: ReproduceConfig | None = None) -> dict:
     cloud = stages.attempt("fig8f", "Fig. 8f (point cloud)",
                            lambda: _stage_cloud(out, rig, config))
 
+    if stages.interrupted:  # Ctrl-C: out at once (the finished stages are kept, and a
+        raise KeyboardInterrupt  # rerun reuses them and writes the report)
     table = {"meta": _table_meta(config, rig), "static": static, "dynamic": dynamic}
     write_pairs_file(out, static, dynamic, fig1)
     comparison = None

@@ -18,5 +18,5 @@ from sim.io.jsonl import JsonLog
 from sim.io.ply import write_ply
 
 __all__ = ["HOST", "process_running", "atomic_write_bytes", "atomic_write_text", "json_text",
-           "write_json", "link_identical_files", "write_pfm", "read_pfm", "write_png", "read_png", "write_calib_txt",
-           "read_calib_txt", "write_ply", "JsonLog"]
+           "write_json", "link_identical_files", "write_pfm", "read_pfm", "write_png",
+           "read_png", "write_calib_txt", "read_calib_txt", "write_ply", "JsonLog"]

@@ -221,6 +221,9 @@ def _check_common(width, height, stripe_px):
     width = int_at_least("width", width, 1, " (projector width in pixels)")
     height = int_at_least("height", height, 1, " (projector height in pixels)")
     stripe_px = int_at_least("stripe_px", stripe_px, 1, " (stripe width in projector pixels)")
+    if stripe_px > width:
+        raise ValueError(f"stripe_px (--stripe-px) = {stripe_px} is wider than the {width}-px "
+                         f"projector image (one stripe would cover it); pass at most {width}")
     return width, height, stripe_px
 
 

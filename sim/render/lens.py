@@ -34,8 +34,9 @@ from sim.render.lens_kernels import (
     small_blur_kernel,
 )
 
-__all__ = ["Lens", "Optics", "coc_px", "disk_kernel", "defocus_levels", "blur_images",
-           "aperture_count", "aperture_points", "aperture_camera", "small_disk_blur"]
+__all__ = ["Lens", "Optics", "coc_px", "check_defocus", "disk_kernel", "defocus_levels",
+           "blur_images", "aperture_count", "aperture_points", "aperture_camera",
+           "small_disk_blur"]
 
 #: The camera's aperture is sampled (one pinhole render per aperture point) once the largest
 #: camera CoC in the frame reaches this diameter (px); below it the image is blurred by
@@ -203,21 +204,43 @@ def coc_px(lens: Lens, focal_px: float, width_px: int, depth) -> np.ndarray:
     return out if out.ndim else out[()]
 
 
+def check_defocus(lens: Lens, diameters: np.ndarray, depths: np.ndarray, device: str,
+                  width: int, height: int) -> None:
+    """Refuse (ValueError, one line) a defocus whose circle of confusion (``diameters``, px,
+    at the device-axis ``depths``, m) is wider than the device's ``width`` x ``height`` image:
+    its image would be flat, and the blur kernels would not fit in memory."""
+    d = np.where(np.isfinite(diameters), diameters, -1.0)
+    if d.size == 0 or float(d.max()) <= max(width, height):
+        return
+    i = int(np.argmax(d))
+    option = "camera" if device == "camera" else "projector"
+    raise ValueError(
+        f"the {device}'s circle of confusion reaches {float(d.flat[i]):.4g} px (a surface at "
+        f"{float(np.asarray(depths).flat[i]):.3g} m; f/{lens.f_number:g} focused at "
+        f"{lens.focus_m:g} m), wider than its {width} x {height} image, which would be flat; "
+        f"pass a focus distance within the scene's depths (--focus-m, default 1.5) or a larger "
+        f"--{option}-f-number")
+
+
 def disk_kernel(diameter: float, sub: int = 16) -> np.ndarray:
     """float32 (k, k) kernel, sum 1: the area of a uniform disk of ``diameter`` px over each
     pixel (``sub`` x ``sub`` point samples per pixel); [[1]] for a disk that holds none of
-    the samples (below about 1.4 / sub px)."""
+    the samples (below about 1.4 / sub px). Counted one row of sub-samples at a time (memory
+    k^2 sub, not (k sub)^2)."""
     r = 0.5 * float(diameter)
     if r * sub < 0.5:
         return np.ones((1, 1), np.float32)
     half = int(math.ceil(r + 0.5))
-    o = (np.arange(sub) + 0.5) / sub - 0.5
-    x = (np.arange(-half, half + 1)[:, None] + o[None, :]).reshape(-1)
-    inside = (x[:, None] ** 2 + x[None, :] ** 2 <= r * r).astype(np.float64)
-    if not inside.any():  # a disk between the point samples: smaller than they resolve
-        return np.ones((1, 1), np.float32)
     n = 2 * half + 1
-    k = inside.reshape(n, sub, n, sub).sum(axis=(1, 3))
+    o = (np.arange(sub) + 0.5) / sub - 0.5
+    x = np.arange(-half, half + 1)[:, None] + o[None, :]  # (pixel, sub-sample)
+    x2 = (x ** 2).reshape(-1)
+    k = np.zeros((n, n), np.float64)
+    for i in range(sub):
+        inside = x[:, i, None] ** 2 + x2[None, :] <= r * r
+        k += inside.reshape(n, n, sub).sum(axis=2)
+    if not k.any():  # a disk between the point samples: smaller than they resolve
+        return np.ones((1, 1), np.float32)
     return (k / k.sum()).astype(np.float32)
 
 

@@ -69,6 +69,10 @@ class FrameRenderer:
         if cam_lens is not None:
             diam = {v: lens.camera_diameters(cam_lens, view_cameras(self.rig, v)[0],
                                              views[v][1].depth) for v in views}
+            for v, d in diam.items():
+                cam = view_cameras(self.rig, v)[0]
+                lens.check_defocus(cam_lens, d, views[v][1].depth, "camera", cam.width,
+                                   cam.height)
         seen = [d[np.isfinite(views[v][1].depth)] for v, d in diam.items()]  # empty: no light
         largest = max((float(np.nanmax(d, initial=0.0)) for d in seen), default=0.0)
         if largest >= lens.APERTURE_MIN_COC:  # the aperture sampled: a pinhole render per point
@@ -222,10 +226,15 @@ def projector_levels(views: dict, rig: Rig, pats: np.ndarray, blur: float, plens
 
 def _projector_diameters(views: dict, rig: Rig, plens) -> dict:
     """{view: float64 (H, W) projector CoC diameter (projector px) of the surface point at
-    each pixel centre of the traced ``views``' ground truth}."""
+    each pixel centre of the traced ``views``' ground truth}; ValueError where it is wider
+    than the projector's image (:func:`~sim.render.lens.check_defocus`)."""
     p = rig.projector
-    return {v: lens.coc_px(plens, p.focal, p.width, lens.projector_depths(
-        view_cameras(rig, v)[0], p, views[v][1].depth)) for v in views}
+    diam = {}
+    for v in views:
+        depth = lens.projector_depths(view_cameras(rig, v)[0], p, views[v][1].depth)
+        diam[v] = lens.coc_px(plens, p.focal, p.width, depth)
+        lens.check_defocus(plens, diam[v], depth, "projector", p.width, p.height)
+    return diam
 
 
 def _level_patterns(diam: dict, pats: np.ndarray, blur: float, plens) -> tuple:
