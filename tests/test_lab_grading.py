@@ -91,3 +91,25 @@ def test_what_is_no_lab_notebook_is_one_line(tmp_path, capsys):
         assert len(err) == 1 and says in err[0], err
         assert not (tmp_path / "o").exists()  # no folder for what is no lab notebook
     assert notebook_cells(empty)[0]["source"] == "x = 1"
+
+
+def test_a_name_an_earlier_failed_exercise_sets_points_back_at_it(tmp_path):
+    """Exercise 2 uses a name exercise 1 sets after its failing check: its NameError says
+    which exercise to fix first."""
+    from experiments.labs.grading import grade_notebook
+
+    def cell(kind, text):
+        return {"cell_type": kind, "source": text, "metadata": {}, **(
+            {"outputs": [], "execution_count": None} if kind == "code" else {})}
+
+    nb = {"nbformat": 4, "nbformat_minor": 5, "metadata": {}, "cells": [
+        cell("markdown", "## Exercise 1: set p"), cell("code", "assert 1 == 2, 'wrong'\np = 3"),
+        cell("markdown", "## Exercise 2: use p"), cell("code", "q = p + 1")]}
+    path = tmp_path / "student.ipynb"
+    path.write_text(json.dumps(nb))
+    grade = grade_notebook(path, size="test", out=tmp_path / "o", timeout_s=60)
+    first, second = grade["exercises"]
+    assert first["status"] == "failed" and "wrong" in first["error"]
+    assert second["status"] == "failed" and "NameError" in second["error"]
+    assert second["error"].endswith("(perhaps because exercise 1 did not pass: a name it sets "
+                                    "is missing)")

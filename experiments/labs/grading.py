@@ -157,11 +157,16 @@ def grade_notebook(path: str | os.PathLike, *, size: str, out: str | os.PathLike
                                  f"{r['error']['message']}")
             exercise["status"] = "not answered" if r["error"]["not_answered"] else "failed"
     ran = {r["cell"] for r in results}
-    for exercise in exercises:
+    for k, exercise in enumerate(exercises):
         mine = [i for i, e in owner.items() if e is exercise]
         if exercise["error"] is None and any(i not in ran for i in mine):
             exercise["status"] = "failed"
             exercise["error"] = stopped or "its cells did not run"
+        earlier = [e["number"] for e in exercises[:k] if e["status"] != "passed"]
+        if exercise["status"] == "failed" and earlier and "NameError" in exercise["error"]:
+            # a name an earlier exercise would have set: the first failure is the one to fix
+            exercise["error"] += (f" (perhaps because exercise {earlier[0]} did not pass: a "
+                                  "name it sets is missing)")
         exercise["score"] = int(exercise["status"] == "passed")
     return {"notebook": str(path), "size": size, "exercises": exercises,
             "setup_error": setup_error or (stopped if not results else None),
