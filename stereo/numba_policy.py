@@ -16,15 +16,13 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["FASTMATH", "GOMP_SPINCOUNT", "apply_policy", "apply_thread_policy",
            "apply_cache_policy", "numba_cache_dir", "process_cores", "free_cores",
-           "usable_cores", "load_aware_threads", "run_kernel", "abandoned_kernels",
-           "INTERRUPTIBLE_WORK"]
+           "usable_cores", "load_aware_threads"]
 
 FASTMATH = {"nsz", "arcp", "contract", "afn"}
 
@@ -188,56 +186,3 @@ def load_aware_threads(*, follow_load: bool, dynamic: bool):
             numba.set_parallel_chunksize(old_chunk)
         if use != asked:
             numba.set_num_threads(asked)
-
-
-# ---------------------------------------------------------------------------------------------
-# Kernels that a Ctrl-C can interrupt
-# ---------------------------------------------------------------------------------------------
-
-#: the work (hypotheses: pixels x disparities x frames) from which :func:`run_kernel` runs a
-#: kernel in a helper thread (about 30 ms of SGM here; below it a Ctrl-C waits for the kernel)
-INTERRUPTIBLE_WORK = 2e7
-
-_abandoned = 0
-
-
-def abandoned_kernels() -> int:
-    """How many kernels a Ctrl-C left running in their helper threads (their results are
-    dropped; a process that ends should end without waiting for them: ``os._exit``)."""
-    return _abandoned
-
-
-def run_kernel(kernel, *args, work: float = math.inf):
-    """``kernel(*args)``: a numba kernel compiled with ``nogil=True``, run in a helper thread
-    with the calling thread's numba thread count and chunk size, so that a Ctrl-C reaches the
-    main thread at once (numba cannot stop a kernel; Python runs signal handlers only between
-    bytecodes of the main thread) and raises KeyboardInterrupt there, leaving the kernel to
-    finish unseen. Directly where the ``work`` is below :data:`INTERRUPTIBLE_WORK` or the
-    caller is not the main thread."""
-    global _abandoned
-    if work < INTERRUPTIBLE_WORK or threading.current_thread() is not threading.main_thread():
-        return kernel(*args)
-    import numba
-
-    threads, chunk = numba.get_num_threads(), numba.get_parallel_chunksize()
-    box = {}
-
-    def work_in_thread():
-        try:
-            numba.set_num_threads(threads)
-            numba.set_parallel_chunksize(chunk)
-            box["result"] = kernel(*args)
-        except BaseException as exc:  # handed to the caller
-            box["error"] = exc
-
-    helper = threading.Thread(target=work_in_thread, name="activestereo-kernel", daemon=True)
-    helper.start()
-    try:
-        while helper.is_alive():
-            helper.join(0.05)
-    except KeyboardInterrupt:
-        _abandoned += 1
-        raise
-    if "error" in box:
-        raise box["error"]
-    return box["result"]

@@ -211,11 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the command's own process, its work done and written: a Ctrl-C from
         # here on (exit handlers, shutdown) ends it as SIGINT does, not with a traceback
         signal.signal(signal.SIGINT, signal.SIG_DFL)
-        policy = sys.modules.get("stereo.numba_policy")  # loaded where a kernel ran
-        abandoned = policy is not None and policy.abandoned_kernels() > 0
-        if abandoned or (status == INTERRUPTED and not _children()):
-            # after Ctrl-C, with every file written or removed: not waiting for a kernel a
-            # Ctrl-C left running, nor for Mitsuba's and numba's teardown (0.5-0.8 s)
+        if status == INTERRUPTED and not _children():
+            # after Ctrl-C, with every file written or removed: not waiting for Mitsuba's and
+            # numba's teardown (0.5-0.8 s)
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(status)
