@@ -24,7 +24,7 @@ from .costs import (
     row_cost,
     slide_col,
 )
-from .numba_policy import FASTMATH, load_aware_threads
+from .numba_policy import FASTMATH, kernel_running, load_aware_threads
 from .validation import check_choice, check_number, check_problem
 from .winner import subpixel_mode, subpixel_offset
 
@@ -139,7 +139,7 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
             bj = back[x, bj]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, rx, ry, ax, ay,
                n_inv, model, lam, trunc, sub_mode, lr, tol, nblocks, out):
     _, h, w = left.shape
@@ -256,7 +256,7 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
     nblocks = max(1, min(h - 2 * p.ry, 4 * numba.get_num_threads()))
-    with load_aware_threads(follow_load=False, dynamic=True):
+    with load_aware_threads(follow_load=False, dynamic=True), kernel_running():
         _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                    p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
                    0 if smoothness == "potts" else 1, np.float32(lam_v), np.float32(trunc_v),

@@ -22,14 +22,14 @@ from .costs import (
     slide_col,
     stats_rows,
 )
-from .numba_policy import load_aware_threads
+from .numba_policy import kernel_running, load_aware_threads
 from .validation import check_number, check_problem
 from .winner import row_buffers, subpixel_mode, winners_row
 
 __all__ = ["block_match", "spacetime_match", "spacetime_sequence"]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _local_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, rx, ry, ax,
                   ay, n_inv, pack, sub_mode, uniq, lr, tol, nblocks, out):
     _, h, w = left.shape
@@ -72,7 +72,7 @@ def _run_local(pb, lr, tol, sub, uniq):
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
     nblocks = _blocks(h - 2 * p.ry)
-    with load_aware_threads(follow_load=False, dynamic=True):
+    with load_aware_threads(follow_load=False, dynamic=True), kernel_running():
         _local_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                       p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv, p.pack_mask,
                       sub, uniq, lr, tol, nblocks, out)
@@ -156,7 +156,7 @@ def spacetime_match(left, right, max_disp, window=(5, 3, None), *, min_disp=0, c
 # Sliding temporal window over a sequence
 # ---------------------------------------------------------------------------------------------
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _sequence_kernel(left, right_p, cl, crp, kind, stats, nd, max_disp, rx, ry, ax, ay, wt,
                      n_inv, pack, sub_mode, uniq, lr, tol, strip, out):
     n_f, h, w = left.shape
@@ -254,7 +254,7 @@ def spacetime_sequence(left_seq, right_seq, max_disp, window=(5, 3, 3), *, min_d
     strip = int(np.clip(1.5e6 / (4.0 * w * p.ndisp) - 2 * p.ay, 4, 32))
     strip = max(1, min(strip, -(-(h - 2 * p.ry) // (2 * numba.get_num_threads()))))
     out = np.full((n_f, h, w), np.nan, np.float32)
-    with load_aware_threads(follow_load=False, dynamic=True):
+    with load_aware_threads(follow_load=False, dynamic=True), kernel_running():
         _sequence_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.kind,
                          COSTS[pb.cost].needs_stats, p.ndisp, p.max_disp, p.rx, p.ry, p.ax,
                          p.ay, pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol, strip, out)

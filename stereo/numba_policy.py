@@ -22,7 +22,7 @@ from pathlib import Path
 
 __all__ = ["FASTMATH", "GOMP_SPINCOUNT", "apply_policy", "apply_thread_policy",
            "apply_cache_policy", "numba_cache_dir", "process_cores", "free_cores",
-           "usable_cores", "load_aware_threads"]
+           "usable_cores", "load_aware_threads", "kernel_running", "in_kernel"]
 
 FASTMATH = {"nsz", "arcp", "contract", "afn"}
 
@@ -186,3 +186,24 @@ def load_aware_threads(*, follow_load: bool, dynamic: bool):
             numba.set_parallel_chunksize(old_chunk)
         if use != asked:
             numba.set_num_threads(asked)
+
+
+_kernels_running = 0
+
+
+@contextmanager
+def kernel_running():
+    """Mark the engine kernel called inside as running (the kernels release the GIL): a Ctrl-C
+    reaches Python's handler only when the kernel returns, seconds at large sizes, and a
+    watcher (the command line's) may end the process at once while :func:`in_kernel`."""
+    global _kernels_running
+    _kernels_running += 1
+    try:
+        yield
+    finally:
+        _kernels_running -= 1
+
+
+def in_kernel() -> bool:
+    """Whether an engine kernel is running (:func:`kernel_running`)."""
+    return _kernels_running > 0

@@ -37,7 +37,7 @@ from .costs import (
     slide_col,
     worst_window_cost,
 )
-from .numba_policy import FASTMATH, load_aware_threads
+from .numba_policy import FASTMATH, kernel_running, load_aware_threads
 from .validation import check_number, check_problem
 from .winner import both_winners, finish_row, subpixel_mode
 
@@ -213,7 +213,7 @@ def _merge_right(min_r, arg_r):
             arg_r[0, i] = arg_r[1, i]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _sgm_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, rx, ry, ax, ay,
                 n_inv, p1, p2, down_mask, up_mask, pack, sub_mode, uniq, lr, tol, vol, out):
     """Top-down pass (left-to-right, right-to-left and the down_mask vertical paths), then,
@@ -336,7 +336,7 @@ def sgm(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad", paths=8
     out = np.full((h, w), np.nan, np.float32)
     # two threads meet three times a row: on the cores free now, statically split (a dynamic
     # schedule of the two halves cost 60 %)
-    with load_aware_threads(follow_load=True, dynamic=False):
+    with load_aware_threads(follow_load=True, dynamic=False), kernel_running():
         _sgm_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                     p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
                     np.float32(p1), np.float32(p2), down_mask, up_mask,

@@ -183,10 +183,50 @@ def run_command(args) -> int:
 
 
 def _children() -> bool:
-    """Whether this process has child processes of its own (a sweep's pool): those are ended
-    by the interpreter's exit handlers, so it must not skip them."""
-    mp = sys.modules.get("multiprocessing")
-    return bool(mp and mp.active_children())
+    """Whether this process has child processes (a sweep's pool, a bench's busy loops, a lab):
+    those are ended by its own exit path, so it must not be skipped. True where Linux's /proc
+    cannot tell."""
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/children", encoding="ascii") as fh:
+                if fh.read().strip():
+                    return True
+    except OSError:
+        return True
+    return False
+
+
+def _watch_ctrl_c(command: str) -> None:
+    """In the command's own process: end it at once (exit 130, the usual line) on a Ctrl-C
+    that lands while an engine kernel runs. numba cannot stop a kernel, and Python runs its
+    SIGINT handler only when the kernel returns (an 8-path SGM of 2560 x 1920 runs 17 s);
+    nothing is being written then. Python's C-level handler writes each signal's number to
+    the wakeup fd at once, and this thread reads it (the kernels release the GIL)."""
+    import threading
+
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    try:
+        signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+    except ValueError:  # not the main thread
+        return
+
+    def watch():
+        while True:
+            try:
+                got = os.read(read_end, 64)
+            except OSError:
+                return
+            if not got:
+                return
+            policy = sys.modules.get("stereo.numba_policy")
+            if signal.SIGINT in got and policy is not None and policy.in_kernel() \
+                    and not _children():
+                _say(command, "interrupted; nothing half-written was left")
+                sys.stderr.flush()
+                os._exit(INTERRUPTED)
+
+    threading.Thread(target=watch, name="activestereo-ctrl-c", daemon=True).start()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -207,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # while importing the commands
         _say(None, "interrupted; nothing was written")
         return INTERRUPTED
+    if argv is None:
+        _watch_ctrl_c(args.command)
     status = run_command(args)
     if argv is None:  # the command's own process, its work done and written: a Ctrl-C from
         # here on (exit handlers, shutdown) ends it as SIGINT does, not with a traceback
