@@ -73,9 +73,10 @@ def check_available_memory(nbytes: float, what: str, remedy: str) -> None:
     if nbytes > available:
         raise ValueError(f"{what} needs about {format_gib(nbytes)} at its peak, more than the "
                          f"{format_gib(available)} of memory available; {remedy}")
-    if nbytes > _configured_limit():  # it fits, but a user should know before it starts
+    configured = _configured_limit()
+    if nbytes > configured:  # it fits, but a user should know before it starts
         print(f"note: {what} needs about {format_gib(nbytes)} at its peak (more than the "
-              f"{format_gib(_configured_limit())} one operation may take; "
+              f"{format_gib(configured)} one operation may take; "
               f"{format_gib(available)} available)", file=sys.stderr)
 
 

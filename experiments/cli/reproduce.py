@@ -183,7 +183,7 @@ def run(args) -> int:
         option = "--" + exc.field.replace("_", "-") if hasattr(args, exc.field) else exc.field
         raise ValueError(f"{option} {getattr(config, exc.field)}: {exc.problem}") from None
     except ReproduceIncomplete as exc:
-        raise CommandError(str(exc), INTERRUPTED if exc.interrupted else ENVIRONMENT) from None
+        raise CommandError(str(exc), ENVIRONMENT) from None
     except KeyboardInterrupt:
         raise CommandError("interrupted; no file was left half-written, and a rerun reuses the "
                            "stages that finished", INTERRUPTED) from None

@@ -268,17 +268,15 @@ class ReproduceIncomplete(RuntimeError):
     """Some stages (or figures) did not finish; the partial report is written.
 
     ``result``: what :func:`reproduce` returns for a full run, for the finished parts;
-    ``missing``: {"what", "reason"} of every missing part; ``report``: report.html's path;
-    ``interrupted``: the run was stopped with Ctrl-C.
+    ``missing``: {"what", "reason"} of every missing part; ``report``: report.html's path.
+    (A run stopped with Ctrl-C raises KeyboardInterrupt instead, and writes no report.)
     """
 
-    def __init__(self, message: str, *, result: dict, missing: list[dict], report: Path,
-                 interrupted: bool):
+    def __init__(self, message: str, *, result: dict, missing: list[dict], report: Path):
         super().__init__(message)
         self.result = result
         self.missing = missing
         self.report = report
-        self.interrupted = interrupted
 
 
 def stripe_setup(config: ReproduceConfig, rig: Rig) -> dict:
@@ -356,8 +354,6 @@ def _sharp_comparison(out: Path, config: ReproduceConfig, stages: StageStore) ->
     except ReproduceIncomplete as exc:
         stages.missing.append({"stage": SHARP_FOLDER, "what": "the comparison with sharp optics",
                                "reason": f"incomplete: {exc}"})
-        if exc.interrupted:
-            stages.interrupted = True
         return None
     return {"label": "sharp optics", "folder": SHARP_FOLDER, "table": result["table"],
             "claims": result["claims"]}
@@ -415,10 +411,9 @@ def reproduce(config: ReproduceConfig | None = None) -> dict:
     table = {"meta": _table_meta(config, rig), "static": static, "dynamic": dynamic}
     write_pairs_file(out, static, dynamic, fig1)
     comparison = None
-    if config.optics is not None and config.sharp_comparison and not stages.interrupted:
+    if config.optics is not None and config.sharp_comparison:
         comparison = _sharp_comparison(out, config, stages)
-    if not stages.interrupted:
-        _link_identical_datasets(out)
+    _link_identical_datasets(out)
     setup = stripe_setup(config, rig)
     written = report.write_reproduction_report(
         out, table, fig1=fig1, offbaseline=offb, cloud=cloud,
@@ -437,7 +432,7 @@ def reproduce(config: ReproduceConfig | None = None) -> dict:
         raise ReproduceIncomplete(
             f"{first['what']}: {first['reason']}{more}; wrote a partial report naming what is "
             f"missing: {written['report']}", result=result, missing=missing,
-            report=written["report"], interrupted=stages.interrupted)
+            report=written["report"])
     tqdm.write(f"[reproduce] wrote {out / 'report.html'}, table1.md, table1.json "
                f"({written['elapsed_s']:.1f} s)")
     return result

@@ -213,13 +213,12 @@ def check_defocus(lens: Lens, diameters: np.ndarray, depths: np.ndarray, device:
     if d.size == 0 or float(d.max()) <= max(width, height):
         return
     i = int(np.argmax(d))
-    option = "camera" if device == "camera" else "projector"
     raise ValueError(
         f"the {device}'s circle of confusion reaches {float(d.flat[i]):.4g} px (a surface at "
         f"{float(np.asarray(depths).flat[i]):.3g} m; f/{lens.f_number:g} focused at "
         f"{lens.focus_m:g} m), wider than its {width} x {height} image, which would be flat; "
         f"pass a focus distance within the scene's depths (--focus-m, default 1.5) or a larger "
-        f"--{option}-f-number")
+        f"--{device}-f-number")
 
 
 def disk_kernel(diameter: float, sub: int = 16) -> np.ndarray:
