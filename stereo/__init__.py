@@ -5,7 +5,7 @@ This package never imports :mod:`sim` or Mitsuba: it runs on any rectified pair.
 
 Disparities searched are d = min_disp .. max_disp - 1 (``max_disp`` is OpenCV's
 minDisparity + numDisparities, Middlebury's ndisp when min_disp = 0).
-:data:`COSTS` ({name: :class:`~stereo.costs.CostSpec`}) lists the matching costs,
+:data:`COSTS` ({name: :class:`~stereo.cost_catalog.CostSpec`}) lists the matching costs,
 :data:`ENGINES` ({name: :class:`~stereo.engines.Engine`}) the engines.
 
 The engines are imported on first use (``stereo.sgm``, ``from stereo import block_match``), so that
@@ -20,7 +20,7 @@ apply_policy()  # before numba is imported and starts its threads
 
 # public name -> the submodule that defines it
 _LAZY = {
-    "COSTS": "costs",
+    "COSTS": "cost_catalog",
     "ENGINES": "engines",
     "register_engine": "engines",
     "run_engine": "engines",

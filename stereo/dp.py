@@ -15,10 +15,10 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as u64
 
+from .cost_catalog import default_penalties
 from .costs import (
     BIG,
     cost_of_key,
-    default_penalties,
     fill_col,
     prepare,
     row_cost,
@@ -224,7 +224,7 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
         V(delta) = lam [delta != 0], or lam * min(|delta|, trunc) (truncated linear).
     lam : float or None
         Weight in the cost's units (window sums). None: P2 of
-        :func:`stereo.costs.default_penalties` for potts, P1 for l1.
+        :func:`stereo.cost_catalog.default_penalties` for potts, P1 for l1.
     trunc : float or None
         Truncation of l1 in disparities; None: P2 / P1 (4) with the default lam, else no
         truncation.

@@ -12,8 +12,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from .cost_catalog import COSTS
 from .costs import (
-    COSTS,
     accumulate,
     add_rows,
     fill_col,
@@ -95,7 +95,7 @@ def block_match(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
     min_disp : int
         Smallest disparity searched (>= 0).
     cost : {"sad", "ssd", "zncc", "census"}
-        Matching cost (see :mod:`stereo.costs`); "sad" is the paper's.
+        Matching cost (see :mod:`stereo.cost_catalog`); "sad" is the paper's.
     lr_check : bool
         Keep x only where |d_L(x) - d_R(x - d_L(x))| <= lr_tolerance (integer winners of
         both views from the same costs).

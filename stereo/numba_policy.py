@@ -43,11 +43,15 @@ def apply_thread_policy() -> None:
     os.environ.setdefault("GOMP_SPINCOUNT", GOMP_SPINCOUNT)
 
 
+#: files without kernels whose constants kernels compile in (the costs' kernel codes)
+_KERNEL_CONSTANTS = ("stereo/cost_catalog.py",)
+
+
 def numba_cache_dir(root: Path | None = None) -> Path:
     """Where numba caches this project's compiled kernels: a folder named after a hash of the
     source files that define numba kernels (in :mod:`stereo` and :mod:`sim`; a kernel can only
-    call kernels), under ``$XDG_CACHE_HOME/activestereo/numba`` (default
-    ``~/.cache/activestereo/numba``).
+    call kernels) and of those whose constants they compile in (:data:`_KERNEL_CONSTANTS`),
+    under ``$XDG_CACHE_HOME/activestereo/numba`` (default ``~/.cache/activestereo/numba``).
 
     numba keys a cached kernel on its own file only, while the kernel holds the compiled code
     of the functions it calls from other files: after an edit or an upgrade of a callee, the
@@ -59,8 +63,9 @@ def numba_cache_dir(root: Path | None = None) -> Path:
     for package in ("stereo", "sim"):
         for path in sorted((root / package).rglob("*.py")):
             source = path.read_bytes()
-            if b"njit" in source:
-                h.update(path.relative_to(root).as_posix().encode())
+            name = path.relative_to(root).as_posix()
+            if b"njit" in source or name in _KERNEL_CONSTANTS:
+                h.update(name.encode())
                 h.update(source)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return base / "activestereo" / "numba" / h.hexdigest()[:16]

@@ -23,19 +23,18 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as u64
 
+from .cost_catalog import default_penalties, worst_window_cost
 from .costs import (
     BIG,
     BIG_KEY,
     INT_MAX,
     bits_float,
-    default_penalties,
     fill_col,
     float_bits,
     pack_mask_for,
     prepare,
     row_cost,
     slide_col,
-    worst_window_cost,
 )
 from .numba_policy import FASTMATH, kernel_running, load_aware_threads
 from .validation import check_number, check_problem

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .costs import COSTS
+from .cost_catalog import COSTS
 from .numba_policy import FASTMATH
 
 __all__ = ["COSTS", "Problem", "check_problem", "check_choice", "check_number"]

@@ -10,7 +10,7 @@ exact equality).
 Sub-pixel refinement fits the costs at d - 1, d, d + 1: a parabola, or an equiangular (V)
 fit that suits L1-like costs (SAD, census). The offset is clamped to [-0.5, 0.5] and is 0 at
 the ends of the search range. ``subpixel=True`` picks each cost's fit (equiangular for SAD and
-census, parabola for SSD and ZNCC: :data:`stereo.costs.COSTS`).
+census, parabola for SSD and ZNCC: :data:`stereo.cost_catalog.COSTS`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ import numpy as np
 from numba import njit
 from numba import uint64 as u64
 
-from .costs import BIG_KEY, COSTS, INT_MAX, cost_of_key
+from .cost_catalog import COSTS
+from .costs import BIG_KEY, INT_MAX, cost_of_key
 from .numba_policy import FASTMATH
 
 __all__ = ["SUBPIXEL_MODES", "subpixel_mode", "subpixel_offset", "wta_row", "decode_right",
@@ -30,7 +31,7 @@ SUBPIXEL_MODES = {"none": 0, "parabola": 1, "equiangular": 2}
 
 def subpixel_mode(subpixel, cost: str, engine: str = "engine") -> int:
     """Kernel code of a ``subpixel`` option: False, True (the cost's fit,
-    :attr:`stereo.costs.CostSpec.subpixel`) or a fit's name."""
+    :attr:`stereo.cost_catalog.CostSpec.subpixel`) or a fit's name."""
     if subpixel is True:
         return SUBPIXEL_MODES[COSTS[cost].subpixel]
     if subpixel is False or subpixel is None:

@@ -11,8 +11,7 @@ from test_stereo_local import as_map, planar_pair, reference_costs, reference_wt
 from test_stereo_optim import reference_sgm_sum
 
 import stereo
-from stereo import COSTS, ENGINES, block_match, scanline_dp, sgm
-from stereo import costs as costs_module
+from stereo import COSTS, ENGINES, block_match, cost_catalog, scanline_dp, sgm
 from stereo import engines as engines_module
 from stereo.costs import prepare
 from stereo.validation import check_problem
@@ -24,10 +23,10 @@ from stereo.validation import check_problem
 
 def test_costs_are_one_ordered_registry():
     assert list(COSTS) == ["sad", "ssd", "zncc", "census"]
-    assert stereo.COSTS is costs_module.COSTS and stereo.validation.COSTS is COSTS
+    assert stereo.COSTS is cost_catalog.COSTS and stereo.validation.COSTS is COSTS
     assert all(spec.name == name for name, spec in COSTS.items())
     kinds = [spec.kind for spec in COSTS.values()]
-    assert kinds == [costs_module.SAD, costs_module.SSD, costs_module.ZNCC, costs_module.CENSUS]
+    assert kinds == [cost_catalog.SAD, cost_catalog.SSD, cost_catalog.ZNCC, cost_catalog.CENSUS]
     assert len(set(kinds)) == len(kinds)
     assert all(spec.summary for spec in COSTS.values())
 
@@ -105,7 +104,7 @@ def test_default_penalties_and_fits():
     np.testing.assert_allclose(COSTS["census"].penalties(5, 5, 1),
                                (8 / 85 * 12, 32 / 85 * 12))
     np.testing.assert_allclose(COSTS["zncc"].penalties(5, 5, 3), (8 / 85, 32 / 85))
-    assert costs_module.default_penalties("ssd", 3, 3, 2) == COSTS["ssd"].penalties(3, 3, 2)
+    assert cost_catalog.default_penalties("ssd", 3, 3, 2) == COSTS["ssd"].penalties(3, 3, 2)
     assert {c: s.subpixel for c, s in COSTS.items()} == {
         "sad": "equiangular", "ssd": "parabola", "zncc": "parabola", "census": "equiangular"}
 
@@ -149,15 +148,15 @@ def test_unknown_costs_list_the_registry():
     for call in (lambda: block_match(left[0], right[0], 8, cost="mse"),
                  lambda: sgm(left[0], right[0], 8, cost="mse"),
                  lambda: scanline_dp(left[0], right[0], 8, cost=["sad"]),
-                 lambda: costs_module.default_penalties("mse", 5, 5, 1),
-                 lambda: costs_module.cost_spec("mse")):
+                 lambda: cost_catalog.default_penalties("mse", 5, 5, 1),
+                 lambda: cost_catalog.cost_spec("mse")):
         with pytest.raises(ValueError, match=f"unknown cost .*{choices}"):
             call()
 
 
 def test_a_cost_spec_needs_a_known_fit():
     with pytest.raises(ValueError, match="equiangular, parabola"):
-        costs_module.CostSpec("x", 0, lambda wx, wy, wt, g: 0, "cubic", False, False,
+        cost_catalog.CostSpec("x", 0, lambda wx, wy, wt, g: 0, "cubic", False, False,
                               lambda wx, wy, wt: (1.0, 2.0), "x")
 
 
@@ -265,7 +264,11 @@ def test_numba_cache_folder_follows_the_kernel_sources(tmp_path):
     assert numba_cache_dir(tmp_path) == first
     with open(tmp_path / "stereo" / "costs.py", "a") as fh:  # kernels that others inline
         fh.write("# comment\n")
-    assert numba_cache_dir(tmp_path) != first
+    second = numba_cache_dir(tmp_path)
+    assert second != first
+    with open(tmp_path / "stereo" / "cost_catalog.py", "a") as fh:  # the kernel codes
+        fh.write("# comment\n")
+    assert numba_cache_dir(tmp_path) != second
 
 
 @pytest.mark.parametrize("preset", [None, "/somewhere/else"])

@@ -43,7 +43,7 @@ from sim.geometry import Rig
 from sim.render import render_capture
 from sim.sensor import SensorModel
 from stereo import block_match, scanline_dp, sgm
-from stereo.costs import default_penalties
+from stereo.cost_catalog import default_penalties
 
 lab = Lab("lab04_energy")
 SCALE = lab.pick(test=0.25, classroom=1.0)
