@@ -20,6 +20,8 @@ from sim.geometry import Rig
 from sim.patterns import pattern_set
 from sim.render import RenderSettings, render_clean, render_reference
 from sim.render.frames import _key
+from sim.render.mitsuba_scene import MitsubaScene
+from sim.render.views import trace_views
 
 EXPOSURE = 500  # DN per unit radiance (the default sensor)
 
@@ -92,15 +94,27 @@ def test_convex_scenes_get_exactly_the_direct_light(rig, snb, name):
              "pose": {"translation": [0.03, 0.02, 1.4], "rotation_deg": [20, 30, 0]}}]})
     else:
         scene = scenes.load_scene(name)
-    direct = render_clean(scene, rig, snb, settings=SHARP)
+    # the direct light of the same sub-samples: under transport='path' the lookup takes as
+    # many as the paths (16), each pixel's grid shifted by the path seed (Monte Carlo)
+    assert _path(path_spp=16).lookup_spp() == 16
+    lookups = trace_views(MitsubaScene(scene, 0), rig, ("left", "right"), 16, seed=0)
     path = render_clean(scene, rig, snb, settings=_path(path_spp=16, max_depth=6))
-    assert direct.left.max() > 0.1
-    for view in ("left", "right"):
-        np.testing.assert_array_equal(getattr(path, view), getattr(direct, view))
-    np.testing.assert_array_equal(path.ambient_left, direct.ambient_left)
+    for view, (transport, _) in zip(("left", "right"), lookups, strict=True):
+        direct = transport.render(snb)
+        assert direct.max() > 0.1
+        np.testing.assert_array_equal(getattr(path, view), direct)
+    np.testing.assert_array_equal(path.ambient_left, lookups[0][0].ambient)
 
 
 # ---------------------------------------------------------------- Mitsuba's path integrator
+
+
+def _lookup_of(scene, rig, pats, settings):
+    """float32 (T, H, W) the left view's direct lookup of the sub-samples a path render of
+    ``settings`` takes (RenderSettings.lookup_spp, the grids shifted by its path seed)."""
+    lookup = trace_views(MitsubaScene(scene, 0), rig, ("left",), settings.lookup_spp(),
+                         seed=settings.path_seed)
+    return lookup[0][0].render(pats)
 
 
 def test_interreflections_match_mitsubas_path_integrator(rig, snb):
@@ -108,9 +122,9 @@ def test_interreflections_match_mitsubas_path_integrator(rig, snb):
     # Mitsuba's = path - direct integrators with the same seed and sampler (the same first
     # hits and direct samples, so they cancel)
     scene, pat = scenes.load_scene("corner"), snb[:1]
-    direct = render_clean(scene, rig, pat, settings=SHARP).left[0]
     ours = np.stack([render_clean(scene, rig, pat, settings=_path(path_spp=32, path_seed=s))
-                     .left[0] - direct for s in range(4)])
+                     .left[0] - _lookup_of(scene, rig, pat, _path(path_spp=32, path_seed=s))[0]
+                     for s in range(4)])
     ref = []
     for s in range(4):
         p_left, _ = render_reference(scene, rig, pat, spp=32, integrator="path", seed=100 + s)
@@ -169,19 +183,23 @@ def test_gloss_metal_and_glass_match_mitsubas_path_integrator(rig, white):
         assert abs((mo - mr)[m].sum()) < 4 * np.sqrt(var[m].sum()), obj.name
 
 
-def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(rig):
-    """Issue 24: 4-px stripes, every 10 x 10 block touching each object (edges included)
-    agrees with Mitsuba's ``path`` within its noise at spp 16 (measured rms z 1.1-1.2, max 3.5;
-    at spp 4 the 2 x 2 sub-sample grid's quadrature of the stripe edges gave rms z 4-6 and up
-    to 26: the source of the edge residuals), and the noise per path on the glossy spheres is
-    no higher than Mitsuba's (measured 1.04x on copper, 0.9x on plastic; 2.1x and 1.5x when 4
-    paths shared a camera ray)."""
+@pytest.mark.parametrize("spp", [4, 64])
+def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(rig, spp):
+    """Issue 24: 4-px stripes, every 10 x 10 block touching each object (edges included), on
+    every material class, agrees with Mitsuba's ``path`` within its noise (measured rms z
+    0.96-1.33, max 3.7 at the default spp 4; 0.90-1.31 at spp 64). Before each pixel's
+    sub-sample grid was shifted at random (a grid at the cell centres misses an edge's sliver
+    narrower than half a cell: up to 26 sigmas at spp 4, 4.7 at spp 16 where the glass cube's
+    shadow cut a wall column by 2.5 %) they did not. At equal samples (spp = path_spp = 64)
+    the noise per pixel is below Mitsuba's on every object (measured 0.38x wall to 0.75x
+    floor; copper 0.49x, plastic 0.56x, glass 0.69x: stratified camera rays and first
+    bounces)."""
     scene = scene_from_spec(GLOSSY_GLASS)
     p = rig.projector
     stripes = (np.indices((p.height, p.width))[1] // 4 % 2).astype(np.float32)
     n = 4
-    runs = [render_clean(scene, rig, stripes, settings=_path(spp=16, path_spp=64, path_seed=s,
-                                                             caustic_paths=0))
+    runs = [render_clean(scene, rig, stripes, settings=_path(spp=spp, path_spp=64,
+                                                             path_seed=s, caustic_paths=0))
             for s in range(n)]
     ours = np.stack([r.left[0] for r in runs])
     ref = np.stack([render_reference(scene, rig, stripes[None], spp=64, integrator="path",
@@ -191,14 +209,14 @@ def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(ri
     var = ours.var(0, ddof=1) / n + ref.var(0, ddof=1) / n
     z = _blocks(diff, 10) / np.sqrt(_blocks(var, 10))
     names = [o.name for o in scene.objects]
-    for name in ("wall", "floor", "plastic", "metal"):
+    for name in ("wall", "floor", "plastic", "metal", "glass"):
         on = gt.object_id == names.index(name)
         touching = _blocks(on.astype(np.float64), 10) > 0
         assert touching.sum() >= 8, name
         assert np.sqrt(np.mean(z[touching] ** 2)) < 1.5 and np.abs(z[touching]).max() < 5, name
-        if name in ("plastic", "metal"):
+        if spp == 64:
             assert np.sqrt(ours.var(0, ddof=1)[on].mean()) \
-                < 1.2 * np.sqrt(ref.var(0, ddof=1)[on].mean()), name
+                < np.sqrt(ref.var(0, ddof=1)[on].mean()), name
 
 
 # ---------------------------------------------------------------- the corner's limit
@@ -314,6 +332,16 @@ def test_noise_is_seeded_and_falls_with_the_samples(rig, snb):
     assert 1.6 < noise[16] / noise[64] < 2.8, noise  # 1 / sqrt(spp), a little better
 
 
+def test_the_lookup_of_a_path_render_takes_as_many_samples_as_its_paths():
+    """Under transport='path' the lookup's grid is the smallest square holding max(spp,
+    path_spp), at most 16 x 16; under 'direct' it is spp's."""
+    assert RenderSettings(spp=4).lookup_spp() == 4
+    assert [_path(spp=4, path_spp=n).lookup_spp() for n in (1, 4, 5, 64, 65, 256, 4096)] \
+        == [4, 4, 9, 64, 81, 256, 256]
+    assert _path(spp=100, path_spp=8).lookup_spp() == 100
+    assert _path(spp=4, path_spp=64).lookup_spp(path_spp=8) == 9  # an aperture point's share
+
+
 def test_settings_records_and_cache_keys(rig, snb):
     direct = SHARP
     assert "transport" not in direct.to_dict() and "path_spp" not in direct.to_dict()
@@ -361,10 +389,10 @@ def test_the_first_bounce_lattice_is_unbiased_and_less_noisy_than_independent_sa
 
     lattice = renders()
 
-    def independent(self, k, spp, pix, seed):
+    def independent(self, k, spp, pix, key):  # camera-ray positions and first bounces
         mi = self.mi
         lane = pix * spp + k
-        key = (seed ^ 0x85EBCA6B) & 0xFFFFFFFF
+        key = key & 0xFFFFFFFF
         return mi.Point2f(mi.sample_tea_float32(lane, key),
                           mi.sample_tea_float32(lane, key ^ 0x9E3779B9))
 

@@ -94,6 +94,32 @@ def _sub_offsets_of(spp: int) -> np.ndarray:
     return np.stack(np.meshgrid(o, o), -1).reshape(-1, 2)
 
 
+#: the stream tag of the sub-sample grids' shifts (apart from the paths' of sim.render.path)
+GRID_SHIFT_STREAM = 0x5B
+
+
+def grid_shifts(seed: int | None, view: int, n_px: int) -> np.ndarray:
+    """float64 (2, n_px) each pixel's shift (x, y) of its sub-sample grid, in grid cells,
+    uniform in [-1/2, 1/2): the grid of a Monte Carlo render seeded by ``seed``
+    (``transport='path'``: its ``path_seed``; ``view`` 0 left, 1 right), so that over seeds
+    every sample is uniform in its cell and the pixel integral is unbiased where a sharp edge
+    cuts the pixel (the cell centres miss a sliver narrower than half a cell). Zeros (the
+    cell centres) for ``seed`` None. Each pixel's own shift keeps the pixels' errors
+    independent, as a sampler's are."""
+    if seed is None:
+        return np.zeros((2, n_px))
+    rng = np.random.default_rng([int(seed), int(view), GRID_SHIFT_STREAM])
+    return rng.random((2, n_px)) - 0.5
+
+
+@numba.njit(inline="always", error_model="numpy")
+def shifted(offset, shift, n_sub):  # pragma: no cover - numba
+    """A sub-sample's offset (px) from its pixel centre: its cell centre's ``offset``
+    (:func:`sub_offsets`) moved by the pixel's ``shift`` (cells, :func:`grid_shifts`) of the
+    ``n_sub`` x ``n_sub`` grid; ``offset`` itself, bit for bit, for a shift of 0."""
+    return offset + shift / n_sub
+
+
 @numba.njit(inline="always", error_model="numpy")
 def pixel_ray(x, y, cam, rot):  # pragma: no cover - numba
     """World direction (not normalised) through pixel (x, y); cam = (f, cx, cy, W, H, 1/f)."""

@@ -28,21 +28,35 @@ from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.tuning import park_workers
 
-__all__ = ["CHUNK_LANES", "chunk_seed", "lattice_generator", "path_term",
+__all__ = ["CHUNK_LANES", "chunk_seed", "lattice_generator", "bounce_multiplier", "path_term",
            "projector_constants", "projector_pixel"]
 
 #: Paths traced per Mitsuba call (each lane keeps T float32 sums: T * 8 MB of results).
 CHUNK_LANES = 1 << 21
-def lattice_generator(n: int) -> int:
-    """Generator g of the n-point rank-1 lattice {(s / n, frac(s g / n))}: the integer nearest
-    n / golden ratio that is coprime with n (a Fibonacci lattice when n is a Fibonacci
-    number), so that both coordinates take every value k / n once."""
-    g0 = max(1, round(n / 1.618033988749895))
+def _coprime_near(n: int, target: float) -> int:
+    """The integer in [1, n) nearest ``target`` that is coprime with n (1 when n is 1)."""
+    g0 = max(1, round(target))
     for d in range(n):
         for g in (g0 + d, g0 - d):
             if 1 <= g < max(n, 2) and math.gcd(g, n) == 1:
                 return g
     return 1
+
+
+def lattice_generator(n: int) -> int:
+    """Generator g of the n-point rank-1 lattice {(s / n, frac(s g / n))}: the integer nearest
+    n / golden ratio that is coprime with n (a Fibonacci lattice when n is a Fibonacci
+    number), so that both coordinates take every value k / n once."""
+    return _coprime_near(n, n / 1.618033988749895)
+
+
+def bounce_multiplier(n: int) -> int:
+    """m such that a pixel's path k takes lattice point k of its camera ray's position and
+    point k m mod n of its first bounce: the integer nearest 0.7549 n (R2's plastic-number
+    constant) coprime with n, so that the two 2-D lattices are not the same points paired
+    with themselves (measured on the glossy spheres under stripes: noise 0.96 / 0.73 of
+    copper's / plastic's with m = 1 at 256 paths; ``docs/render-model.md``)."""
+    return _coprime_near(n, 0.7548776662466927 * n)
 
 
 def chunk_seed(path_seed: int, view: int, chunk: int, *stream: int) -> int:
@@ -117,6 +131,7 @@ class _Kernel:
         mi, dr = self.mi, self.dr
         kind, table, n_t = patterns
         si, pix, lane = self._first_hits(cam, p0, n_px, spp, seed)
+        k = lane % dr.opaque(mi.UInt32, spp)
         n = n_px * spp
         sampler = mi.load_dict({"type": "independent"})
         sampler.seed(dr.opaque(mi.UInt32, (seed ^ 0x5BD1E995) & 0xFFFFFFFF), n)
@@ -158,7 +173,9 @@ class _Kernel:
                 break
             u2 = sampler.next_2d(active)
             if depth == 0:  # the first bounce: a randomly shifted lattice over each pixel
-                u2 = self._lattice(lane % dr.opaque(mi.UInt32, spp), spp, pix, seed)
+                k_bounce = (k * dr.opaque(mi.UInt32, bounce_multiplier(spp))) \
+                    % dr.opaque(mi.UInt32, spp)
+                u2 = self._lattice(k_bounce, spp, pix, seed ^ 0x85EBCA6B)
             sample, bsdf_weight = bsdf.sample(ctx, si, sampler.next_1d(active), u2, active)
             throughput = throughput * bsdf_weight[0]
             active &= throughput != 0
@@ -171,15 +188,14 @@ class _Kernel:
 
     def _first_hits(self, cam: Camera, p0: int, n_px: int, spp: int, seed: int):
         """(SurfaceInteraction3f, pixel UInt32, lane UInt32) of the n_px * spp lanes: one
-        camera ray per path through a uniform random point of its pixel (paths that shared a
-        first hit had twice the noise on glossy surfaces under stripes: their direct light,
-        the pattern at the hit, was drawn once for all of them)."""
+        camera ray per path through point k of a randomly shifted rank-1 lattice over its
+        pixel (:meth:`_lattice`; each point uniform in the pixel; paths that shared a first
+        hit had twice the noise on glossy surfaces under stripes: their direct light, the
+        pattern at the hit, was drawn once for all of them)."""
         mi, dr = self.mi, self.dr
         lane = dr.arange(mi.UInt32, n_px * spp)
         pix = lane // dr.opaque(mi.UInt32, spp) + dr.opaque(mi.UInt32, p0)
-        sampler = mi.load_dict({"type": "independent"})
-        sampler.seed(dr.opaque(mi.UInt32, seed), n_px * spp)
-        u = sampler.next_2d()
+        u = self._lattice(lane % dr.opaque(mi.UInt32, spp), spp, pix, seed ^ 0x27D4EB2F)
         width = dr.opaque(mi.UInt32, cam.width)
         f = dr.opaque(mi.Float, float(cam.f))
         a = (mi.Float(pix % width) + u.x - 0.5 - dr.opaque(mi.Float, float(cam.cx))) / f
@@ -191,13 +207,14 @@ class _Kernel:
         o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in cam.center))
         return self.mis.scene.ray_intersect(mi.Ray3f(o, d), mi.RayFlags.All, True), pix, lane
 
-    def _lattice(self, k, spp: int, pix, seed: int):
+    def _lattice(self, k, spp: int, pix, key: int):
         """Point2f: point k of the ``spp``-point rank-1 lattice (:func:`lattice_generator`),
-        shifted by a uniform random vector per pixel (so each point is uniform: unbiased)."""
+        shifted by a uniform random vector per pixel drawn from ``key`` (so each point is
+        uniform: unbiased)."""
         mi, dr = self.mi, self.dr
         nn = dr.opaque(mi.UInt32, spp)
         g = dr.opaque(mi.UInt32, lattice_generator(spp))
-        key = dr.opaque(mi.UInt32, (seed ^ 0x85EBCA6B) & 0xFFFFFFFF)
+        key = dr.opaque(mi.UInt32, key & 0xFFFFFFFF)
         x = mi.Float(k) / spp + mi.sample_tea_float32(pix, key)
         y = mi.Float((k * g) % nn) / spp + mi.sample_tea_float32(pix, key ^ 0x9E3779B9)
         return mi.Point2f(x - dr.floor(x), y - dr.floor(y))

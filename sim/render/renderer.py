@@ -92,11 +92,20 @@ class FrameRenderer:
                            ambient_left=ambient["left"], ambient_right=ambient["right"],
                            gt_left=views["left"][1], gt_right=views["right"][1], frame=frame)
 
-    def _trace(self, rig: Rig) -> dict:
-        """{view: (transport, ground truth)} of both views of ``rig``."""
+    def _trace(self, rig: Rig, seed: int | None = None, path_spp: int | None = None) -> dict:
+        """{view: (transport, ground truth)} of both views of ``rig``, the lookup with
+        :meth:`RenderSettings.lookup_spp` samples (``path_spp``: the paths per pixel, default
+        the settings'); under ``transport='path'``, a Monte Carlo render like its paths,
+        each pixel's sub-sample grid is shifted at random by ``seed`` (default the
+        ``path_seed``; :func:`~sim.render.optics.grid_shifts`)."""
+        s = self.settings
+        if s.transport == "path":
+            seed = s.path_seed if seed is None else seed
+        else:
+            seed = None
         return dict(zip(("left", "right"),
-                        trace_views(self.mis, rig, ("left", "right"), self.settings.spp),
-                        strict=True))
+                        trace_views(self.mis, rig, ("left", "right"), s.lookup_spp(path_spp),
+                                    seed), strict=True))
 
     def _projector_lens(self):
         """The projector's lens when the lookup blurs the patterns (thin-lens optics or
@@ -141,8 +150,8 @@ class FrameRenderer:
                                        for v in ("left", "right")})
             seed = s.path_seed if k == 0 else int(np.random.SeedSequence(
                 [s.path_seed, k, 0xA7]).generate_state(1)[0])
-            r_k, a_k = self._light(self._trace(sub), sub, pats, src, flat, planes,
-                                   path_spp, seed, stack, caustic_paths)
+            r_k, a_k = self._light(self._trace(sub, seed, path_spp), sub, pats, src, flat,
+                                   planes, path_spp, seed, stack, caustic_paths)
             for v in r_k:
                 if v in rad:
                     rad[v] += r_k[v]

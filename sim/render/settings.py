@@ -17,7 +17,7 @@ DEFAULT_OPTICS = "default"
 #: the optics by name, as every command and point file spells them: the rig's thin lenses
 #: (``Optics()``) or ideal pinholes (None)
 OPTICS = ("thin-lens", "sharp")
-RENDER_FORMAT = 7  # bump when the renderer's output changes (invalidates cached renders)
+RENDER_FORMAT = 8  # bump when the renderer's output changes (invalidates cached renders)
 METHODS = ("lookup", "mitsuba")
 TRANSPORTS = ("direct", "path")
 #: the fields that only ``transport='path'`` uses (absent from ``to_dict`` under ``direct``,
@@ -33,6 +33,11 @@ SAMPLE_BYTES = 104
 #: Bytes per sub-sample that every pixel may hold whatever is traced (a seam pixel's triangle
 #: and weight scale, both views): the bound :meth:`RenderSettings.check_for` applies up front.
 SEAM_SAMPLE_BYTES = 16
+
+
+#: the most sub-samples per pixel the lookup of a 'path' render takes (16 x 16: past it the
+#: lookup's noise at an edge is below the paths'; RenderSettings.lookup_spp)
+PATH_GRID_MAX = 256
 
 
 def check_traced_samples(spp: int, n_pixels: int, shape: tuple[int, int]) -> None:
@@ -52,7 +57,8 @@ class RenderSettings:
 
     spp: samples per pixel for the pattern and ambient images, a perfect square (n x n regular
         sub-pixel grid, box filter); 1 = the pixel-centre ray only. The default 4 integrates
-        2.5-px stripes over the pixel like a sensor does.
+        2.5-px stripes over the pixel like a sensor does. Under 'path' the lookup takes at
+        least as many as the paths, each pixel's grid shifted at random (:meth:`lookup_spp`).
     method: 'lookup' (traced light transport, fast) or 'mitsuba' (Mitsuba's own integrator
         with the projector emitter, pattern swapped by parameter update).
     projector_blur: Gaussian sigma of projector defocus in projector px, applied to every
@@ -144,6 +150,19 @@ class RenderSettings:
                 raise ValueError(f"RenderSettings.{changed[0]} applies to transport='path' "
                                  f"only; pass transport='path' or leave it at its default")
 
+    def lookup_spp(self, path_spp: int | None = None) -> int:
+        """Sub-samples per pixel of the lookup (the direct light of matte surfaces): ``spp``
+        under 'direct' (the cell centres of its grid); under 'path', a Monte Carlo render, the
+        smallest square >= max(spp, min(path_spp, :data:`PATH_GRID_MAX`)) (``path_spp``:
+        default the settings'), each pixel's grid shifted at random by the path seed
+        (:func:`~sim.render.optics.grid_shifts`): unbiased where an edge cuts a pixel, its
+        noise falling with the paths' count like theirs."""
+        if self.transport != "path":
+            return self.spp
+        paths = self.path_spp if path_spp is None else path_spp
+        n = math.isqrt(max(self.spp, min(int(paths), PATH_GRID_MAX)) - 1) + 1
+        return n * n
+
     def check_for(self, rig) -> None:
         """Refuse (ValueError, one line) what ``rig`` cannot render, before any work: an
         ``spp`` whose sub-samples every pixel may hold need more memory than
@@ -153,9 +172,15 @@ class RenderSettings:
         height, width = rig.left.height, rig.left.width
         per_spp = SEAM_SAMPLE_BYTES * 2 * height * width
         fits = math.isqrt(int(min(memory_limit(), 2.0**62) // per_spp)) ** 2
-        check_memory(per_spp * self.spp,
-                     f"RenderSettings.spp (--spp) = {self.spp} samples per pixel at {width} x "
-                     f"{height} px (both views)", f"pass spp <= {fits}")
+        spp = self.lookup_spp()
+        if spp == self.spp:
+            what, fix = f"RenderSettings.spp (--spp) = {spp}", f"pass spp <= {fits}"
+        else:
+            what = (f"the lookup's {spp} (transport 'path': as many as path_spp (--path-spp) "
+                    f"= {self.path_spp}, up to {PATH_GRID_MAX})")
+            fix = f"pass path_spp and spp <= {fits}"
+        check_memory(per_spp * spp, f"{what} samples per pixel at {width} x {height} px "
+                     "(both views)", fix)
         if self.optics is not None:
             self.optics.check_for(rig)
         if self.transport == "path":

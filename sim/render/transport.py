@@ -24,6 +24,7 @@ from sim.render.optics import (
     plane_sample,
     projector_frame,
     projector_light,
+    shifted,
     surface_response,
 )
 from sim.render.pattern_input import binary_planes
@@ -42,7 +43,9 @@ class LookupTables(NamedTuple):
     (S, K). The other pixels (``sel``, K') keep their traced samples: ``s_idx`` int32 (S, K')
     flat projector pixel (row * Wp + col), ``s_w`` float32 (S, K') radiance per unit pattern
     value, and ``s_col`` / ``s_row`` float32 (S, K') their continuous projector coordinates
-    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness).
+    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness). ``shift``:
+    float64 (2, H*W) each pixel's sub-sample grid shift in cells
+    (:func:`~sim.render.optics.grid_shifts`; zeros: the cell centres).
     """
 
     tri: np.ndarray
@@ -57,6 +60,7 @@ class LookupTables(NamedTuple):
     s_w: np.ndarray
     s_col: np.ndarray
     s_row: np.ndarray
+    shift: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,16 +114,20 @@ class LightTransport:
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def sample_directions(sel, offs, cam, rot, d64, d32):  # pragma: no cover - numba
-    """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera:
+def sample_directions(sel, offs, shift, cam, rot, d64, d32):  # pragma: no cover - numba
+    """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera (cell
+    offsets ``offs`` (S, 2), each pixel's grid ``shift`` (2, H*W)):
     sample s of pixel j is row s * len(sel) + j of float64 ``d64`` and row j * S + s of its
     float32 ``d32`` (the rays cast: a pixel's samples side by side trace faster)."""
     width = int(cam[3])
     n_sel = sel.shape[0]
+    n_sub = np.sqrt(offs.shape[0])
     for j in numba.prange(n_sel):
         x, y = float(sel[j] % width), float(sel[j] // width)
+        sx, sy = shift[0, sel[j]], shift[1, sel[j]]
         for s in range(offs.shape[0]):  # the arithmetic of Camera.ray_directions
-            a, b = (x + offs[s, 0] - cam[1]) / cam[0], (y + offs[s, 1] - cam[2]) / cam[0]
+            a = (x + shifted(offs[s, 0], sx, n_sub) - cam[1]) / cam[0]
+            b = (y + shifted(offs[s, 1], sy, n_sub) - cam[2]) / cam[0]
             dx = a * rot[0, 0] + b * rot[1, 0] + rot[2, 0]
             dy = a * rot[0, 1] + b * rot[1, 1] + rot[2, 1]
             dz = a * rot[0, 2] + b * rot[1, 2] + rot[2, 2]
@@ -239,6 +247,7 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
     s_idx, s_w, s_col, s_row = tables.s_idx, tables.s_w, tables.s_col, tables.s_row
+    sh_x, sh_y = tables.shift[0], tables.shift[1]
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
@@ -270,7 +279,8 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                         q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j],
                              g[7, j], g[8, j], g[9, j], g[10, j], g[11, j])
                         c, r, _, w = plane_coords(
-                            q, float(x0 + j) + ox, yf + oy, g[_SCALE, j], pf, pw, ph)
+                            q, float(x0 + j) + shifted(ox, sh_x[i0 + j], n_sub),
+                            yf + shifted(oy, sh_y[i0 + j], n_sub), g[_SCALE, j], pf, pw, ph)
                         g[_WEIGHT0 + s, j] = w if skip.shape[0] == 0 or skip[i0 + j] == 0 \
                             else 0.0
                         sc_col[s, j], sc_row[s, j] = c, r
@@ -278,8 +288,9 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                 for j in range(n):  # vectorised
                     q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
                          g[8, j], g[9, j], g[10, j], g[11, j])
-                    f, g[_WEIGHT0 + s, j] = plane_sample(q, float(x0 + j) + ox, yf + oy,
-                                                         g[_SCALE, j], pf, pw, ph)
+                    f, g[_WEIGHT0 + s, j] = plane_sample(
+                        q, float(x0 + j) + shifted(ox, sh_x[i0 + j], n_sub),
+                        yf + shifted(oy, sh_y[i0 + j], n_sub), g[_SCALE, j], pf, pw, ph)
                     kk[s, j] = int(f)
             if binary:
                 for s in range(ns):  # one gather a sample for all patterns (scalar)
@@ -319,10 +330,13 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
             for s in range(ns):
                 if smooth:
                     cc[s], rr[s], _, ww[s] = plane_coords(
-                        coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
-                        np.float64(seam_scale[s, j]), pf, pw, ph)
+                        coef[seam_tri[s, j]], x + shifted(off_x[s], sh_x[i], n_sub),
+                        y + shifted(off_y[s], sh_y[i], n_sub), np.float64(seam_scale[s, j]),
+                        pf, pw, ph)
                 else:
-                    f, ww[s] = plane_sample(coef[seam_tri[s, j]], x + off_x[s], y + off_y[s],
+                    f, ww[s] = plane_sample(coef[seam_tri[s, j]],
+                                            x + shifted(off_x[s], sh_x[i], n_sub),
+                                            y + shifted(off_y[s], sh_y[i], n_sub),
                                             np.float64(seam_scale[s, j]), pf, pw, ph)
                     kk[s] = int(f)
             if smooth:
