@@ -2,6 +2,7 @@
 from the projector, against Mitsuba's light tracer ``ptracer`` on ``materials`` (a glass cube
 on a table before a corner), and the settings that switch it."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -57,10 +58,10 @@ def test_light_paths_start_only_where_the_projector_meets_glass(materials):
     """The projector pixels that send light paths: those whose centre ray (or a neighbour's)
     first hits the glass cube, 670 of 49 152 on ``materials`` at 160 x 120; each of them does
     see the glass, and no pixel far from it is taken."""
-    from sim.render.caustics import _LightTracer
+    from sim.render.caustics import LightTracer
 
     rig, scene, white, _, _ = materials
-    tracer = _LightTracer(MitsubaScene(scene, 0, rig, white, 1), rig, 5)
+    tracer = LightTracer(MitsubaScene(scene, 0, rig, white, 1), rig, 5)
     pixels = tracer.delta_pixels()
     assert 300 < len(pixels) < 2000 and len(pixels) < 0.05 * rig.projector.width \
         * rig.projector.height
@@ -91,3 +92,52 @@ def test_caustic_settings_are_checked():
     s = RenderSettings(transport="path", caustic_paths=8)
     assert RenderSettings.from_dict(s.to_dict()) == s
     assert "caustic_paths" not in RenderSettings().to_dict()
+
+
+def test_a_thin_lens_projector_blurs_the_caustics_like_the_direct_light():
+    """A thin glass pane (``thindielectric``) 0.25 m before the projector: the wall behind it
+    is lit only through the pane, by the caustic term. Through a projector lens focused at
+    0.4 m (f/1, CoC 3.6 projector px on the wall, PSF 0.5 px) that light is the direct light
+    of the wall without the pane times the pane's transmittance T = 1 - 2R / (1 + R) (R the
+    normal-incidence Fresnel reflectance): measured 0.9231 against T = 0.9232 in sum, 4.6 %
+    rms per pixel at 256 light paths per projector pixel (2.3 % at 1024: the paths' noise).
+    Light paths from a pinhole projector (before) draw the stripes sharp: 17 %."""
+    from scenes.spec import scene_from_spec
+    from sim.render.lens import Lens, Optics
+
+    rig = Rig.default(0.25)
+    p = rig.projector
+    plens = Lens(f_number=1.0, focus_m=0.4, psf_px=0.5, sensor_mm=7.78)
+    optics = Optics(camera=Lens(f_number=float("inf"), psf_px=0.0), projector=plens)
+    wall = {"name": "wall", "plane": {"size": [4.5, 3.5]},
+            "pose": {"translation": [0.137, 0.071, 2.0]}}
+    pane = {"name": "pane", "plane": {"size": [0.08, 0.08]},
+            "material": {"type": "thindielectric"},
+            "pose": {"translation": [float(p.center[0]), float(p.center[1]), 0.25]}}
+    stripes = (np.indices((p.height, p.width))[1] // 8 % 2).astype(np.float32)
+    white = np.ones_like(stripes)
+    pats = np.stack([stripes, white])
+    bare = render_clean(scene_from_spec({"objects": [wall]}), rig, stripes,
+                        settings=RenderSettings(optics=optics, spp=16)).left[0]
+    scene = scene_from_spec({"objects": [wall, pane]})
+
+    def caustic(lens_optics):
+        s = dict(transport="path", max_depth=3, path_spp=1, optics=lens_optics)
+        with_term, without = (render_clean(scene, rig, pats, settings=RenderSettings(
+            caustic_paths=n, **s)).left for n in (256, 0))
+        return with_term - without
+
+    lensed, pinhole = caustic(optics), caustic(None)
+    inside = np.ones((9, 9), np.uint8)  # 4 px inside the pane's light in both
+    on = np.logical_and.reduce([cv2.erode((c[1] > 0.5 * c[1].max()).astype(np.uint8), inside) > 0
+                                for c in (lensed, pinhole)]) & (bare > 0.02 * bare.max())
+    assert on.sum() > 300
+    r = ((1.5 - 1.000277) / (1.5 + 1.000277)) ** 2
+    t = 1 - 2 * r / (1 + r)
+
+    def residual(c):
+        return np.sqrt(np.mean((c[0][on] - t * bare[on]) ** 2)) / (t * bare[on]).mean()
+
+    assert lensed[0][on].sum() / bare[on].sum() == pytest.approx(t, rel=0.01)
+    assert residual(lensed) < 0.08
+    assert residual(pinhole) > 2.5 * residual(lensed)

@@ -15,13 +15,16 @@ are traced once per view and every pattern's image is a weighted sum of its proj
 
 Not traced: light that leaves the lit surface by a further delta bounce before the camera
 (a caustic seen through the glass, P S+ D S+ C, which ``ptracer`` misses too) and the
-diffuse interreflection of caustic light (P S+ D D ... C). The light paths leave a pinhole
-projector with the patterns after ``projector_blur``: the projector lens's defocus and PSF,
-which blur the direct light, do not blur the caustics.
+diffuse interreflection of caustic light (P S+ D D ... C). Through a thin-lens projector
+(``plens``) each light path leaves a uniform point of the lens's aperture towards the point
+of the focal plane its image point maps to, the image point moved by a draw of the lens's
+Gaussian PSF: the defocus and PSF that blur the direct light blur the caustics alike, however
+long their path (the patterns themselves are the ones after ``projector_blur``).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from sim.geometry import Camera, Rig
@@ -30,7 +33,7 @@ from sim.render.optics import view_cameras
 from sim.render.path import CHUNK_LANES, chunk_seed, projector_constants
 from sim.render.tuning import park_workers
 
-__all__ = ["caustic_pixels", "caustic_term", "has_delta_bsdf"]
+__all__ = ["LightTracer", "caustic_pixels", "caustic_term", "has_delta_bsdf"]
 
 
 def has_delta_bsdf(mis: MitsubaScene) -> bool:
@@ -44,51 +47,77 @@ def has_delta_bsdf(mis: MitsubaScene) -> bool:
 LIGHT_PATH_STREAM = 0xCA
 
 
-def caustic_pixels(mis: MitsubaScene, rig: Rig) -> np.ndarray:
+def caustic_pixels(mis: MitsubaScene, rig: Rig, plens=None) -> np.ndarray:
     """int64 flat indices of the projector pixels that send light paths
-    (:meth:`_LightTracer.delta_pixels`); they depend on the scene and the projector, not on
-    the cameras."""
-    return _LightTracer(mis, rig, 2).delta_pixels()
+    (:meth:`LightTracer.delta_pixels`); they depend on the scene and the projector (and its
+    lens ``plens``), not on the cameras."""
+    return LightTracer(mis, rig, 2, plens).delta_pixels()
 
 
-class _LightTracer:
+class LightTracer:
     """Light paths from the projector of one Mitsuba scene (built with the rig and a white
-    projector), delta bounces only, connected to a pinhole camera."""
+    projector), delta bounces only, connected to a pinhole camera; through the thin lens
+    ``plens`` (:class:`~sim.render.lens.Lens`; None: a pinhole)."""
 
-    def __init__(self, mis: MitsubaScene, rig: Rig, max_depth: int):
+    def __init__(self, mis: MitsubaScene, rig: Rig, max_depth: int, plens=None):
         import drjit as dr
 
         mi = mis.mi
+        p = rig.projector
         self.mi, self.dr, self.mis = mi, dr, mis
         self.max_depth = max_depth
         self.emitter = mis.scene.emitters()[0]
-        self.proj = projector_constants(mis.mi, rig.projector)
-        self.proj_size = (rig.projector.width, rig.projector.height)
-        self.centre = rig.projector.center
+        self.proj = projector_constants(mis.mi, p)
+        self.proj_size = (p.width, p.height)
+        self.centre = p.center
+        # the lens: the pinhole-equivalent aperture radius (m, lens.aperture_radius_m), its
+        # focal plane (projector z, m) and PSF sigma (projector px)
+        self.radius, self.focus, self.psf = 0.0, 1.0, 0.0
+        if plens is not None:
+            self.psf = float(plens.psf_px)
+            if np.isfinite(plens.f_number):
+                s = plens.focus_m
+                big_f = plens.check_focus(p.focal, p.width, "Optics.projector", "projector")
+                self.radius = 0.5 * plens.aperture_m(p.focal, p.width) * s / (s - big_f)
+                self.focus = s
         # the flux of one light path of a white pattern (Mitsuba's uniform image sample)
         _, power = self.emitter.sample_ray(0.0, mi.Float(0.5), mi.Point2f(0.5, 0.5),
                                            mi.Point2f(0.5, 0.5))
         self.power = float(power[0].numpy()[0])
 
-    def _rays(self, col, row):
+    def _rays(self, col, row, lens_xy=None):
         """Ray3f from the projector's centre through projector image points (col, row) (Float,
-        px, OpenCV's convention: pixel j spans j - 1/2 .. j + 1/2)."""
+        px, OpenCV's convention: pixel j spans j - 1/2 .. j + 1/2); with ``lens_xy`` (Float
+        pair, projector frame, m) from that point of the lens towards the point of the focal
+        plane that (col, row) maps to."""
         mi, dr = self.mi, self.dr
         r = self.proj
         a = (col - r[13]) / r[12]
         b = (row - r[14]) / r[12]
-        d = dr.normalize(mi.Vector3f(r[0] * a + r[3] * b + r[6], r[1] * a + r[4] * b + r[7],
-                                     r[2] * a + r[5] * b + r[8]))
         o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in self.centre))
+        if lens_xy is None:
+            v = (a, b, mi.Float(1.0))
+        else:  # (a, b, 1) s - (lx, ly, 0), and the origin moved by R^T (lx, ly, 0)
+            lx, ly = lens_xy
+            s = dr.opaque(mi.Float, self.focus)
+            v = (a * s - lx, b * s - ly, dr.full(mi.Float, self.focus, dr.width(a)))
+            o = o + mi.Vector3f(r[0] * lx + r[3] * ly, r[1] * lx + r[4] * ly,
+                                r[2] * lx + r[5] * ly)
+        d = dr.normalize(mi.Vector3f(r[0] * v[0] + r[3] * v[1] + r[6] * v[2],
+                                     r[1] * v[0] + r[4] * v[1] + r[7] * v[2],
+                                     r[2] * v[0] + r[5] * v[1] + r[8] * v[2]))
         return mi.Ray3f(o, d)
 
     def delta_pixels(self) -> np.ndarray:
         """int64 flat indices of the projector pixels whose centre ray first hits a surface
-        with a delta lobe, and their 8 neighbours (a light path from any other pixel meets
-        a diffuse surface first, which the camera paths light)."""
+        with a delta lobe, and their neighbours within 1 px plus what the lens spreads a
+        pixel's light over there (4 PSF sigmas and the CoC radius at the farthest such hit): a
+        light path from any other pixel meets a diffuse surface first, which the camera paths
+        light."""
         mi, dr = self.mi, self.dr
         wp, hp = self.proj_size
         mask = np.zeros(wp * hp, bool)
+        far = 0.0  # the largest projector depth (m) of a delta hit
         for start in range(0, wp * hp, CHUNK_LANES):  # one Mitsuba call per chunk of pixels
             n = min(CHUNK_LANES, wp * hp - start)
             idx = dr.arange(mi.UInt32, n) + dr.opaque(mi.UInt32, start)
@@ -96,11 +125,17 @@ class _LightTracer:
             si = self.mis.scene.ray_intersect(ray)
             hit = si.is_valid() & mi.has_flag(si.bsdf(ray).flags(), mi.BSDFFlags.Delta)
             mask[start:start + n] = hit.numpy()
-        padded = np.pad(mask.reshape(hp, wp), 1)
-        grown = np.zeros((hp, wp), bool)
-        for dy in range(3):
-            for dx in range(3):
-                grown |= padded[dy:dy + hp, dx:dx + wp]
+            if self.radius and mask[start:start + n].any():
+                r = self.proj
+                z = (r[6] * si.p.x + r[7] * si.p.y + r[8] * si.p.z + r[11]).numpy()
+                far = max(far, float(z[mask[start:start + n]].max()))
+        reach = 1 + int(np.ceil(4.0 * self.psf))
+        if self.radius and far > 0:  # the CoC radius (px) at the farthest hit
+            f_px = float(self.proj[12].numpy()[0])
+            reach += int(np.ceil(f_px * self.radius * abs(1.0 / far - 1.0 / self.focus)))
+        square = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+        grown = cv2.dilate(mask.reshape(hp, wp).astype(np.uint8), square,
+                           borderType=cv2.BORDER_CONSTANT, borderValue=0)
         return np.flatnonzero(grown)
 
     def run(self, cam: Camera, pixels: np.ndarray, per_pixel: int, seed: int) -> tuple:
@@ -119,7 +154,15 @@ class _LightTracer:
         pixel = dr.gather(mi.UInt32, mi.UInt32(pixels.astype(np.uint32)),
                           lane // dr.opaque(mi.UInt32, per_pixel))
         u = sampler.next_2d()
-        ray = self._rays(mi.Float(pixel % wp) + u.x - 0.5, mi.Float(pixel // wp) + u.y - 0.5)
+        col, row = mi.Float(pixel % wp) + u.x - 0.5, mi.Float(pixel // wp) + u.y - 0.5
+        if self.psf > 0:  # the PSF moves the image point (Box-Muller: a Gaussian pair)
+            g = mi.warp.square_to_std_normal(sampler.next_2d())
+            col, row = col + g.x * self.psf, row + g.y * self.psf
+        lens_xy = None
+        if self.radius > 0:  # a uniform point of the lens's aperture
+            disk = mi.warp.square_to_uniform_disk_concentric(sampler.next_2d())
+            lens_xy = (disk.x * self.radius, disk.y * self.radius)
+        ray = self._rays(col, row, lens_xy)
         active = dr.full(mi.Bool, True, n)
         beta = dr.full(mi.Float, self.power, n)
         ctx = mi.BSDFContext(mi.TransportMode.Importance)
@@ -185,13 +228,16 @@ class _LightTracer:
 
 
 def caustic_term(mis: MitsubaScene, rig: Rig, views, flat: np.ndarray, max_depth: int,
-                 paths_per_pixel: int, seed: int, *,
-                 pixels: np.ndarray | None = None) -> list[np.ndarray]:
+                 paths_per_pixel: int, seed: int, *, plens=None,
+                 pixels: np.ndarray | None = None,
+                 tracer: LightTracer | None = None) -> list[np.ndarray]:
     """[float32 (T, H, W) radiance] of each of ``views`` ('left' / 'right'): the caustic term
     under each pattern of ``flat`` (T, Hp*Wp), from ``paths_per_pixel`` light paths per
     projector pixel (their noise falls as 1 / sqrt of it), paths of up to ``max_depth``
-    segments, seeded by ``seed``; ``pixels``: :func:`caustic_pixels` when known already."""
-    tracer = _LightTracer(mis, rig, max_depth)
+    segments, seeded by ``seed``, through the projector lens ``plens`` (None: a pinhole);
+    ``pixels``: :func:`caustic_pixels` and ``tracer``: a :class:`LightTracer` of the same
+    arguments, when known already (the aperture points of one frame share them)."""
+    tracer = LightTracer(mis, rig, max_depth, plens) if tracer is None else tracer
     wp, hp = tracer.proj_size
     pixels = tracer.delta_pixels() if pixels is None else pixels
     n_total = paths_per_pixel * wp * hp  # the light paths a whole image would send

@@ -14,7 +14,7 @@ from scenes.scene import Scene
 from sim.capture import CleanRender
 from sim.geometry import Rig
 from sim.render import lens
-from sim.render.caustics import caustic_pixels, caustic_term, has_delta_bsdf
+from sim.render.caustics import LightTracer, caustic_term, has_delta_bsdf
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.optics import SMOOTH_UPSAMPLE, view_cameras
 from sim.render.path import path_term
@@ -142,8 +142,9 @@ class FrameRenderer:
                 stack["stripe levels"] = _stripe_levels(diam, pats, plens)
             else:
                 stack["levels"] = _level_patterns(diam, pats, s.projector_blur, plens)
-        if self._caustics(caustic_paths):  # which projector pixels send light paths: once
-            stack["caustic pixels"] = caustic_pixels(self.mis, self.rig)
+        if self._caustics(caustic_paths):  # the light tracer and its projector pixels: once
+            tracer = LightTracer(self.mis, self.rig, s.max_depth, plens)
+            stack["light tracer"] = tracer, tracer.delta_pixels()
         for k, point in enumerate(points):
             sub = replace(self.rig, **{v: lens.aperture_camera(getattr(self.rig, v),
                                                                s.optics.camera, point)
@@ -198,9 +199,10 @@ class FrameRenderer:
                     ambient[v] = np.where(odd, amb, ambient[v])
             caustic_paths = s.caustic_paths if caustic_paths is None else caustic_paths
             if self._caustics(caustic_paths):
+                tracer, pixels = (stack or {}).get("light tracer", (None, None))
                 terms = caustic_term(self.mis, rig, tuple(views), flat, s.max_depth,
-                                     caustic_paths, path_seed,
-                                     pixels=(stack or {}).get("caustic pixels"))
+                                     caustic_paths, path_seed, plens=self._projector_lens(),
+                                     pixels=pixels, tracer=tracer)
                 for v, extra in zip(views, terms, strict=True):
                     rad[v] = rad[v] + extra
         return rad, ambient
