@@ -11,7 +11,7 @@ import pytest
 
 from scenes import load_scene
 from sim.geometry import Rig
-from sim.render import RenderSettings, render_clean
+from sim.render import RenderSettings, render_clean, trace_view
 from sim.render.lens import (
     APERTURE_MIN_COC,
     Lens,
@@ -19,6 +19,7 @@ from sim.render.lens import (
     aperture_camera,
     aperture_count,
     aperture_points,
+    camera_diameters,
     coc_px,
     small_disk_blur,
 )
@@ -158,3 +159,30 @@ def test_small_disk_blur_adds_the_disks_variance():
     assert (out.sum(0) * x ** 2).sum() == pytest.approx(0.8 ** 2 / 16, rel=1e-5)
     assert small_disk_blur(img, np.zeros((9, 9))) is img
     assert APERTURE_MIN_COC <= 1.0
+
+
+def test_the_default_lenses_numbers_the_docs_give():
+    """docs/render-model.md's table of the default lenses: the camera's CoC 0.17 px at 2.8 m
+    and 0.32 px at 0.8 m, the projector's 1.09 projector px at 2.8 m (full size); the
+    aperture points 8 at 0.5-1.1 px, 28 at 2, 104 at 4, 256 at most."""
+    o = Optics()
+    assert coc_px(o.camera, 600.0, 640, 2.8) == pytest.approx(0.1675, abs=5e-4)
+    assert coc_px(o.camera, 600.0, 640, 0.8) == pytest.approx(0.3158, abs=5e-4)
+    assert coc_px(o.projector, 960.0, 1024, 2.8) == pytest.approx(1.089, abs=1e-3)
+    assert [aperture_count(c) for c in (0.5, 1.1, 2.0, 4.0, 50.0)] == [8, 8, 28, 104, 256]
+
+
+def test_the_default_camera_lens_blurs_every_builtin_scene_under_a_fifth_of_a_pixel():
+    """On every built-in scene the default cameras' largest CoC at full size is 0.17 px (the
+    far background at 2.8 m), under the 0.5 px from which the aperture is sampled: the
+    default renders take the small-disk blur."""
+    import scenes
+
+    small, full = Rig.default(0.25), Rig.default(1.0)
+    largest = {}
+    for name in scenes.builtin_names():
+        _, gt = trace_view(load_scene(name), small, "left", spp=1)
+        d = camera_diameters(Optics().camera, full.left, gt.depth)
+        largest[name] = float(np.nanmax(np.where(np.isfinite(d), d, np.nan), initial=0.0))
+    assert max(largest.values()) == pytest.approx(0.1675, abs=1e-3), largest
+    assert max(largest.values()) < APERTURE_MIN_COC

@@ -159,6 +159,9 @@ def test_bsdfs_reflect_what_fresnel_says():
     al = _albedo({"type": "roughconductor", "metal": "Al", "roughness": 0.001})
     cu = _albedo({"type": "roughconductor", "metal": "Cu", "roughness": 0.001})
     assert 0.85 < al < 0.95 and cu < al  # aluminium reflects about 91 % in the visible
+    # docs/render-model.md: the materials scene's aluminium at roughness 0.2
+    assert _albedo({"type": "roughconductor", "metal": "Al", "roughness": 0.2}) \
+        == pytest.approx(0.87, abs=0.01)
 
 
 # ---------------------------------------------------------------- built-in scenes

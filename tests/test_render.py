@@ -496,3 +496,16 @@ def test_only_edges_and_textures_are_ray_traced_per_sample():
             assert traced == 1.0
         else:  # measured at 160 x 120: 0-8.4 % (at 640 x 480: 0-2.6 %)
             assert traced < 0.10 and plane > 0.8, (name, plane, seam, traced)
+
+
+def test_at_the_default_size_under_three_percent_of_pixels_are_traced():
+    """docs/render-model.md's shares at 640 x 480 (left view): on every untextured built-in
+    scene under 3 % of the pixels trace their samples (measured 0 % on `wall` to 2.6 % on
+    `table`), the edges being a smaller share of a larger image."""
+    full = Rig.default(scale=1.0)
+    for name in scenes.builtin_names():
+        if name == "wall-textured":
+            continue
+        transport, _ = trace_view(scenes.load_scene(name), full, "left")
+        traced = len(transport.tables.sel) / (transport.shape[0] * transport.shape[1])
+        assert traced < 0.03, (name, traced)

@@ -183,23 +183,23 @@ def test_gloss_metal_and_glass_match_mitsubas_path_integrator(rig, white):
         assert abs((mo - mr)[m].sum()) < 4 * np.sqrt(var[m].sum()), obj.name
 
 
-@pytest.mark.parametrize("spp", [4, 64])
-def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(rig, spp):
+@pytest.mark.parametrize("paths", [16, 64])
+def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(rig, paths):
     """Issue 24: 4-px stripes, every 10 x 10 block touching each object (edges included), on
-    every material class, agrees with Mitsuba's ``path`` within its noise (measured rms z
-    0.96-1.33, max 3.7 at the default spp 4; 0.90-1.31 at spp 64). Before each pixel's
-    sub-sample grid was shifted at random (a grid at the cell centres misses an edge's sliver
-    narrower than half a cell: up to 26 sigmas at spp 4, 4.7 at spp 16 where the glass cube's
-    shadow cut a wall column by 2.5 %) they did not. At equal samples (spp = path_spp = 64)
-    the noise per pixel is below Mitsuba's on every object (measured 0.38x wall to 0.75x
-    floor; copper 0.49x, plastic 0.56x, glass 0.69x: stratified camera rays and first
+    every material class, agrees with Mitsuba's ``path`` (64 spp) within its noise (measured
+    rms z 0.70-1.30, max 2.9 at 16 paths per pixel; 0.85-1.29, max 2.9 at 64). Before a path
+    render's lookup jittered its sub-samples (the cell centres of spp 4 miss an edge's sliver
+    narrower than half a cell: up to 26 sigmas; at spp 16, 4.7 where the glass cube's shadow
+    cut a wall column by 2.5 %) they did not. At equal samples (64 paths) the noise per pixel
+    is below Mitsuba's on every object (measured 0.37x on the wall, 0.53x floor, 0.48x
+    plastic, 0.48x copper, 0.68x glass: jittered strata, stratified camera rays and first
     bounces)."""
     scene = scene_from_spec(GLOSSY_GLASS)
     p = rig.projector
     stripes = (np.indices((p.height, p.width))[1] // 4 % 2).astype(np.float32)
     n = 4
-    runs = [render_clean(scene, rig, stripes, settings=_path(spp=spp, path_spp=64,
-                                                             path_seed=s, caustic_paths=0))
+    runs = [render_clean(scene, rig, stripes, settings=_path(path_spp=paths, path_seed=s,
+                                                             caustic_paths=0))
             for s in range(n)]
     ours = np.stack([r.left[0] for r in runs])
     ref = np.stack([render_reference(scene, rig, stripes[None], spp=64, integrator="path",
@@ -214,7 +214,7 @@ def test_every_block_agrees_with_mitsuba_under_stripes_and_noise_is_no_higher(ri
         touching = _blocks(on.astype(np.float64), 10) > 0
         assert touching.sum() >= 8, name
         assert np.sqrt(np.mean(z[touching] ** 2)) < 1.5 and np.abs(z[touching]).max() < 5, name
-        if spp == 64:
+        if paths == 64:
             assert np.sqrt(ours.var(0, ddof=1)[on].mean()) \
                 < np.sqrt(ref.var(0, ddof=1)[on].mean()), name
 
@@ -403,3 +403,68 @@ def test_the_first_bounce_lattice_is_unbiased_and_less_noisy_than_independent_sa
         ratio = plain[:, t].var(0, ddof=1).mean() / lattice[:, t].var(0, ddof=1).mean()
         assert abs(z_all) < 4, (t, z_all)
         assert ratio > least, (t, ratio)
+
+
+def test_jittered_samples_are_uniform_in_their_cells_and_the_same_in_numpy_and_numba():
+    """The lookup's jitter (optics.cell_jitter, numba) and its numpy twin (cell_jitters, used
+    for distorted cameras) give the same bits; per (pixel, sample) it is uniform in
+    [-1/2, 1/2) with uncorrelated x and y, and key 0 leaves the cell centres."""
+    import numba
+
+    from sim.render.optics import cell_jitter, cell_jitters, jitter_key
+
+    @numba.njit
+    def all_jitters(key, pixels, spp):
+        out = np.empty((2, spp, len(pixels)))
+        for j in range(len(pixels)):
+            for s in range(spp):
+                out[0, s, j], out[1, s, j] = cell_jitter(key, pixels[j], s)
+        return out
+
+    key = jitter_key(3, 1)
+    pixels = np.arange(0, 200000, 7, dtype=np.int64)
+    fast = all_jitters(key[0], pixels, 16)
+    jx, jy = cell_jitters(key, pixels, 16)
+    assert fast[0].tobytes() == jx.tobytes() and fast[1].tobytes() == jy.tobytes()
+    assert jx.min() >= -0.5 and jx.max() < 0.5 and jy.min() >= -0.5 and jy.max() < 0.5
+    counts = np.histogram(jx, bins=10, range=(-0.5, 0.5))[0]
+    assert counts.min() > 0.97 * counts.mean()  # uniform (457k draws: 1.5 % per bin at 5 sigma)
+    assert abs(np.corrcoef(jx.ravel(), jy.ravel())[0, 1]) < 0.01
+    assert not np.array_equal(jx, cell_jitters(jitter_key(4, 1), pixels, 16)[0])
+    assert all_jitters(np.uint64(0), pixels[:5], 4).max() == 0.0
+
+
+def test_a_path_render_integrates_an_edge_pixel_without_bias(rig):
+    """A wall lit by a half-white projector image (the edge between projector columns 127
+    and 128): the mean over seeds of a path render's edge pixel is the pixel's covered
+    fraction, which the analytic edge position predicts, within its noise, with 4 jittered
+    samples per pixel; the cell centres of a 2 x 2 grid miss it by up to 1/4."""
+    from dataclasses import replace
+
+    from sim.geometry import Projector
+
+    rig = replace(rig, projector=Projector(256, 192, 241.37, t=[-0.0517, -0.0031, -0.002]))
+    p = rig.projector  # off the default rig's round ratios: the edge cuts a pixel
+    pat = np.zeros((1, p.height, p.width), np.float32)
+    pat[0, :, 128:] = 1
+    white = np.ones_like(pat)
+    scene = scenes.load_scene("wall")
+    z_p = 1.5 - p.center[2]
+    x = p.center[0] + (127.5 - (p.width - 1) / 2) * z_p / p.focal  # the edge on the wall, m
+    u = rig.left.f * x / 1.5 + rig.left.cx
+    k = int(np.floor(u + 0.5))
+    covered = (k + 0.5) - u
+    row = rig.left.height // 2
+    mitsuba = MitsubaScene(scene, 0)
+    ratios = []
+    for seed in range(48):  # 48 seeds x 4 samples x the lit rows
+        lookup = trace_views(mitsuba, rig, ("left",), 4, seed=seed)[0][0]
+        img = lookup.render(np.concatenate([pat, white]))
+        lit = img[1, :, k] > 0  # the rows the projector lights
+        ratios.append(img[0, lit, k] / img[1, lit, k])
+    ratios = np.concatenate(ratios)
+    stderr = ratios.std() / np.sqrt(ratios.size)
+    assert abs(ratios.mean() - covered) < 4 * stderr + 1e-3, (ratios.mean(), covered)
+    centres = trace_views(mitsuba, rig, ("left",), 4)[0][0].render(np.concatenate([pat, white]))
+    assert centres[0, row, k] / centres[1, row, k] in (0.0, 0.5, 1.0)  # the 2 x 2 grid's steps
+    assert abs(centres[0, row, k] / centres[1, row, k] - covered) > 0.05

@@ -7,12 +7,14 @@ description: >-
   degrees, albedo 0.8 and 0.95 at 60 degrees), each path-traced (max_depth 5) and with direct
   light only (the control). Complementary Gray, XOR-02, XOR-04 and 4-step phase shifting
   decoded and matched across the cameras (`decode-stereo`), space-time SNB (w_t = 3) as the
-  stereo reference. Scale 0.5 with 4-px stripes. `activestereo plot DIR --analysis
+  stereo reference. Every render at 64 samples per pixel (a path render's lookup takes as many
+  as its 64 paths: the control takes the same). Scale 0.5 with 4-px stripes. `activestereo plot DIR --analysis
   structured-light` decides the claim per scene.
 fixed:
   scale: 0.5
   stripe_px: 4
   max_depth: 5
+  spp: 64
   seed: 0
 points:
   - {scene: corner, transport: path}

@@ -13,13 +13,16 @@ description: >-
   projector). On `table` (direct light), `corner` with path-traced light (interreflection)
   and with direct light only (the control), `materials` (gloss, glass; path-traced), with the
   default thin-lens optics; and, all of them again, on `table` across a projector defocus range (projector PSF
-  sigma 1 (the default), 2, 3, 4 projector px). Scale 0.5 with 4-px stripes (2.5 camera px).
+  sigma 1 (the default), 2, 3, 4 projector px). Scale 0.5 with 4-px stripes (2.5 camera px),
+  every render at 64 samples per pixel (a path render's lookup takes as many as its 64 paths:
+  the direct-light controls take the same).
   experiments.paper.analyses (`--analysis structured-light`) tabulates and decides Gupta et
   al.'s two claims.
 fixed:
   scale: 0.5
   stripe_px: 4
   max_depth: 5
+  spp: 64
   seed: 0
 points:
   - {scene: table, transport: direct}

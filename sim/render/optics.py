@@ -94,30 +94,66 @@ def _sub_offsets_of(spp: int) -> np.ndarray:
     return np.stack(np.meshgrid(o, o), -1).reshape(-1, 2)
 
 
-#: the stream tag of the sub-sample grids' shifts (apart from the paths' of sim.render.path)
-GRID_SHIFT_STREAM = 0x5B
+#: the stream tag of the sub-samples' jitter keys (apart from the paths' of sim.render.path)
+JITTER_STREAM = 0x5B
 
 
-def grid_shifts(seed: int | None, view: int, n_px: int) -> np.ndarray:
-    """float64 (2, n_px) each pixel's shift (x, y) of its sub-sample grid, in grid cells,
-    uniform in [-1/2, 1/2): the grid of a Monte Carlo render seeded by ``seed``
-    (``transport='path'``: its ``path_seed``; ``view`` 0 left, 1 right), so that over seeds
-    every sample is uniform in its cell and the pixel integral is unbiased where a sharp edge
-    cuts the pixel (the cell centres miss a sliver narrower than half a cell). Zeros (the
-    cell centres) for ``seed`` None. Each pixel's own shift keeps the pixels' errors
-    independent, as a sampler's are."""
+def jitter_key(seed: int | None, view: int) -> np.ndarray:
+    """uint64 (1,) the key of the jittered sub-samples of one view (``view`` 0 left, 1 right)
+    of a Monte Carlo render seeded by ``seed`` (``transport='path'``: its ``path_seed``); 0,
+    the cell centres, for ``seed`` None (:func:`cell_jitter`)."""
     if seed is None:
-        return np.zeros((2, n_px))
-    rng = np.random.default_rng([int(seed), int(view), GRID_SHIFT_STREAM])
-    return rng.random((2, n_px)) - 0.5
+        return np.zeros(1, np.uint64)
+    k = np.random.SeedSequence([int(seed), int(view), JITTER_STREAM]).generate_state(1, np.uint64)
+    return k | np.uint64(1 << 63)  # never 0
+
+
+_GOLDEN, _MIX = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xD1B54A32D192ED03)
+_M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31 = np.uint64(30), np.uint64(27), np.uint64(31)
+_S40, _S16, _LOW24 = np.uint64(40), np.uint64(16), np.uint64(0xFFFFFF)
 
 
 @numba.njit(inline="always", error_model="numpy")
-def shifted(offset, shift, n_sub):  # pragma: no cover - numba
+def cell_jitter(key, pixel, s):  # pragma: no cover - numba
+    """(jx, jy) float64 in [-1/2, 1/2): sample ``s`` of flat ``pixel`` moved within its grid
+    cell, in cells, uniform and independent per (pixel, sample): a splitmix64 hash of
+    (``key``, pixel, s) (:func:`cell_jitters` is the same in numpy). (0, 0), the cell
+    centre, for ``key`` 0. Jittered strata: unbiased where an edge cuts a pixel, with the
+    noise of stratified sampling (falling as n^-3/2 per pixel for an edge)."""
+    if key == 0:
+        return 0.0, 0.0
+    h = key + np.uint64(pixel) * _GOLDEN + np.uint64(s) * _MIX
+    h = (h ^ (h >> _S30)) * _M1
+    h = (h ^ (h >> _S27)) * _M2
+    h = h ^ (h >> _S31)
+    return (float(h >> _S40) * 5.9604644775390625e-08 - 0.5,
+            float((h >> _S16) & _LOW24) * 5.9604644775390625e-08 - 0.5)
+
+
+def cell_jitters(key: np.ndarray, pixels: np.ndarray, spp: int) -> tuple:
+    """(jx, jy) float64 (spp, K): :func:`cell_jitter` of every sample of ``pixels`` (K,), in
+    numpy with the same arithmetic."""
+    k = np.uint64(key[0])
+    if k == 0:
+        z = np.zeros((spp, len(pixels)))
+        return z, z.copy()
+    with np.errstate(over="ignore"):
+        h = (k + np.asarray(pixels, np.uint64)[None, :] * _GOLDEN
+             + np.arange(spp, dtype=np.uint64)[:, None] * _MIX)
+        h = (h ^ (h >> _S30)) * _M1
+        h = (h ^ (h >> _S27)) * _M2
+        h = h ^ (h >> _S31)
+    return ((h >> _S40).astype(np.float64) * 5.9604644775390625e-08 - 0.5,
+            ((h >> _S16) & _LOW24).astype(np.float64) * 5.9604644775390625e-08 - 0.5)
+
+
+@numba.njit(inline="always", error_model="numpy")
+def shifted(offset, jitter, n_sub):  # pragma: no cover - numba
     """A sub-sample's offset (px) from its pixel centre: its cell centre's ``offset``
-    (:func:`sub_offsets`) moved by the pixel's ``shift`` (cells, :func:`grid_shifts`) of the
-    ``n_sub`` x ``n_sub`` grid; ``offset`` itself, bit for bit, for a shift of 0."""
-    return offset + shift / n_sub
+    (:func:`sub_offsets`) moved by ``jitter`` (cells, :func:`cell_jitter`) in the ``n_sub`` x
+    ``n_sub`` grid; ``offset`` itself, bit for bit, for a jitter of 0."""
+    return offset + jitter / n_sub
 
 
 @numba.njit(inline="always", error_model="numpy")

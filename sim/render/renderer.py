@@ -96,8 +96,8 @@ class FrameRenderer:
         """{view: (transport, ground truth)} of both views of ``rig``, the lookup with
         :meth:`RenderSettings.lookup_spp` samples (``path_spp``: the paths per pixel, default
         the settings'); under ``transport='path'``, a Monte Carlo render like its paths,
-        each pixel's sub-sample grid is shifted at random by ``seed`` (default the
-        ``path_seed``; :func:`~sim.render.optics.grid_shifts`)."""
+        every sub-sample is jittered at random in its grid cell, seeded by ``seed`` (default
+        the ``path_seed``; :func:`~sim.render.optics.cell_jitter`)."""
         s = self.settings
         if s.transport == "path":
             seed = s.path_seed if seed is None else seed

@@ -58,7 +58,7 @@ class RenderSettings:
     spp: samples per pixel for the pattern and ambient images, a perfect square (n x n regular
         sub-pixel grid, box filter); 1 = the pixel-centre ray only. The default 4 integrates
         2.5-px stripes over the pixel like a sensor does. Under 'path' the lookup takes at
-        least as many as the paths, each pixel's grid shifted at random (:meth:`lookup_spp`).
+        least as many as the paths, each jittered in its cell (:meth:`lookup_spp`).
     method: 'lookup' (traced light transport, fast) or 'mitsuba' (Mitsuba's own integrator
         with the projector emitter, pattern swapped by parameter update).
     projector_blur: Gaussian sigma of projector defocus in projector px, applied to every
@@ -154,9 +154,9 @@ class RenderSettings:
         """Sub-samples per pixel of the lookup (the direct light of matte surfaces): ``spp``
         under 'direct' (the cell centres of its grid); under 'path', a Monte Carlo render, the
         smallest square >= max(spp, min(path_spp, :data:`PATH_GRID_MAX`)) (``path_spp``:
-        default the settings'), each pixel's grid shifted at random by the path seed
-        (:func:`~sim.render.optics.grid_shifts`): unbiased where an edge cuts a pixel, its
-        noise falling with the paths' count like theirs."""
+        default the settings'), each sample jittered at random in its grid cell, seeded by
+        the path seed (:func:`~sim.render.optics.cell_jitter`): unbiased where an edge cuts a
+        pixel, its noise falling with the count like the paths'."""
         if self.transport != "path":
             return self.spp
         paths = self.path_spp if path_spp is None else path_spp

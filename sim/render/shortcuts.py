@@ -16,7 +16,14 @@ import numpy as np
 
 from sim.geometry import Camera, Rig
 from sim.render.mitsuba_scene import RayHits, Triangles
-from sim.render.optics import camera_args, shifted, sub_offsets, surface_response, triangle_maps
+from sim.render.optics import (
+    camera_args,
+    cell_jitter,
+    shifted,
+    sub_offsets,
+    surface_response,
+    triangle_maps,
+)
 
 __all__ = ["PLANE", "CANDIDATES", "TRACED", "TriangleTables", "Shortcuts", "sample_shortcuts",
            "pixel_classes", "triangle_tables", "candidate_samples", "keep_seams"]
@@ -219,10 +226,10 @@ def triangle_tables(view, maps, p_c, brightness, tris, out):  # pragma: no cover
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def candidate_samples(cand, offs, shift, width, height, hits, tris, tables, s_tri, s_scale, amb,
-                      ok):  # pragma: no cover - numba
-    """Sub-samples (cell offsets ``offs``, each pixel's grid ``shift`` (2, H*W)) of the
-    CANDIDATES pixels ``cand``: the nearest of the triangles hit by the
+def candidate_samples(cand, offs, jitter, width, height, hits, tris, tables, s_tri, s_scale,
+                      amb, ok):  # pragma: no cover - numba
+    """Sub-samples (cell offsets ``offs``, jittered in their cells by the key ``jitter``
+    (1,)) of the CANDIDATES pixels ``cand``: the nearest of the triangles hit by the
     pixel's in-image 3x3 centre rays that contains each sample in the image (``s_tri`` (S, K),
     global triangle), its weight scale ``s_scale`` (``tri_scale``; 0 where the pixel is in
     shadow) and the pixel's ambient ``amb`` (K,). The triangle tables are
@@ -233,6 +240,7 @@ def candidate_samples(cand, offs, shift, width, height, hits, tris, tables, s_tr
     img, img_ok, tri_facing, tri_scale = tables.image, tables.in_image, tables.facing, tables.scale
     n_s = offs.shape[0]
     n_sub = np.sqrt(n_s)
+    key = jitter[0]
     chunk = 64
     for c in numba.prange((cand.shape[0] + chunk - 1) // chunk):
         ks = np.empty(9, np.int64)
@@ -254,8 +262,9 @@ def candidate_samples(cand, offs, shift, width, height, hits, tris, tables, s_tr
             ok[j] = True
             amb_sum = 0.0
             for s in range(n_s):
-                sx = x + shifted(offs[s, 0], shift[0, i], n_sub)
-                sy = y + shifted(offs[s, 1], shift[1, i], n_sub)
+                jx, jy = cell_jitter(key, i, s)
+                sx = x + shifted(offs[s, 0], jx, n_sub)
+                sy = y + shifted(offs[s, 1], jy, n_sub)
                 best_iz, best_k = 0.0, -1
                 for m in range(n_k):
                     e = img[ks[m]]
@@ -299,10 +308,10 @@ def keep_seams(cand, ok, s_tri, s_scale, s_amb, cls, amb, seam, seam_tri,
 
 
 def sample_shortcuts(triangles: Triangles, textured: np.ndarray, rig: Rig, cam: Camera, spp: int,
-                     hits: RayHits, amb: np.ndarray, shift: np.ndarray) -> Shortcuts:
-    """Which sub-samples of the pinhole view ``cam`` (each pixel's grid moved by ``shift``
-    (2, H*W) cells) need no ray, from its pixel-centre ``hits`` (``textured``: per object);
-    ``amb`` (H*W,) of the seam pixels is filled in."""
+                     hits: RayHits, amb: np.ndarray, jitter: np.ndarray) -> Shortcuts:
+    """Which sub-samples of the pinhole view ``cam`` (jittered in their cells by the key
+    ``jitter``, :func:`~sim.render.optics.cell_jitter`) need no ray, from its pixel-centre
+    ``hits`` (``textured``: per object); ``amb`` (H*W,) of the seam pixels is filled in."""
     h, w = cam.shape
     n = h * w
     tables = TriangleTables.empty(len(triangles.normals))
@@ -315,7 +324,7 @@ def sample_shortcuts(triangles: Triangles, textured: np.ndarray, rig: Rig, cam: 
     seam_scale = np.empty((spp, len(cand)), np.float32)
     seam_amb = np.empty(len(cand), np.float32)
     ok = np.empty(len(cand), bool)
-    candidate_samples(cand, sub_offsets(spp), shift, w, h, hits, triangles, tables, seam_tri,
+    candidate_samples(cand, sub_offsets(spp), jitter, w, h, hits, triangles, tables, seam_tri,
                       seam_scale, seam_amb, ok)
     n_seam = int(np.count_nonzero(ok))
     seam = np.empty(n_seam, np.int32)

@@ -17,6 +17,7 @@ import numpy as np
 
 from sim.render.optics import (
     BLOCK,
+    cell_jitter,
     fine_bilinear,
     nearest_pixel,
     plane_coords,
@@ -43,9 +44,9 @@ class LookupTables(NamedTuple):
     (S, K). The other pixels (``sel``, K') keep their traced samples: ``s_idx`` int32 (S, K')
     flat projector pixel (row * Wp + col), ``s_w`` float32 (S, K') radiance per unit pattern
     value, and ``s_col`` / ``s_row`` float32 (S, K') their continuous projector coordinates
-    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness). ``shift``:
-    float64 (2, H*W) each pixel's sub-sample grid shift in cells
-    (:func:`~sim.render.optics.grid_shifts`; zeros: the cell centres).
+    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness). ``jitter``:
+    uint64 (1,) the key of the samples' jitter in their grid cells
+    (:func:`~sim.render.optics.cell_jitter`; 0: the cell centres).
     """
 
     tri: np.ndarray
@@ -60,7 +61,7 @@ class LookupTables(NamedTuple):
     s_w: np.ndarray
     s_col: np.ndarray
     s_row: np.ndarray
-    shift: np.ndarray
+    jitter: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,20 +115,21 @@ class LightTransport:
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def sample_directions(sel, offs, shift, cam, rot, d64, d32):  # pragma: no cover - numba
+def sample_directions(sel, offs, jitter, cam, rot, d64, d32):  # pragma: no cover - numba
     """Unit world directions of the sub-samples of pixels ``sel`` of a pinhole camera (cell
-    offsets ``offs`` (S, 2), each pixel's grid ``shift`` (2, H*W)):
+    offsets ``offs`` (S, 2), jittered in their cells by the key ``jitter`` (1,)):
     sample s of pixel j is row s * len(sel) + j of float64 ``d64`` and row j * S + s of its
     float32 ``d32`` (the rays cast: a pixel's samples side by side trace faster)."""
     width = int(cam[3])
     n_sel = sel.shape[0]
     n_sub = np.sqrt(offs.shape[0])
+    key = jitter[0]
     for j in numba.prange(n_sel):
         x, y = float(sel[j] % width), float(sel[j] // width)
-        sx, sy = shift[0, sel[j]], shift[1, sel[j]]
         for s in range(offs.shape[0]):  # the arithmetic of Camera.ray_directions
-            a = (x + shifted(offs[s, 0], sx, n_sub) - cam[1]) / cam[0]
-            b = (y + shifted(offs[s, 1], sy, n_sub) - cam[2]) / cam[0]
+            jx, jy = cell_jitter(key, sel[j], s)
+            a = (x + shifted(offs[s, 0], jx, n_sub) - cam[1]) / cam[0]
+            b = (y + shifted(offs[s, 1], jy, n_sub) - cam[2]) / cam[0]
             dx = a * rot[0, 0] + b * rot[1, 0] + rot[2, 0]
             dy = a * rot[0, 1] + b * rot[1, 1] + rot[2, 1]
             dz = a * rot[0, 2] + b * rot[1, 2] + rot[2, 2]
@@ -247,7 +249,7 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
     s_idx, s_w, s_col, s_row = tables.s_idx, tables.s_w, tables.s_col, tables.s_row
-    sh_x, sh_y = tables.shift[0], tables.shift[1]
+    key = tables.jitter[0]
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
@@ -278,9 +280,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                     for j in range(n):
                         q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j],
                              g[7, j], g[8, j], g[9, j], g[10, j], g[11, j])
+                        jx, jy = cell_jitter(key, i0 + j, s)
                         c, r, _, w = plane_coords(
-                            q, float(x0 + j) + shifted(ox, sh_x[i0 + j], n_sub),
-                            yf + shifted(oy, sh_y[i0 + j], n_sub), g[_SCALE, j], pf, pw, ph)
+                            q, float(x0 + j) + shifted(ox, jx, n_sub),
+                            yf + shifted(oy, jy, n_sub), g[_SCALE, j], pf, pw, ph)
                         g[_WEIGHT0 + s, j] = w if skip.shape[0] == 0 or skip[i0 + j] == 0 \
                             else 0.0
                         sc_col[s, j], sc_row[s, j] = c, r
@@ -288,9 +291,10 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                 for j in range(n):  # vectorised
                     q = (g[0, j], g[1, j], g[2, j], g[3, j], g[4, j], g[5, j], g[6, j], g[7, j],
                          g[8, j], g[9, j], g[10, j], g[11, j])
+                    jx, jy = cell_jitter(key, i0 + j, s)
                     f, g[_WEIGHT0 + s, j] = plane_sample(
-                        q, float(x0 + j) + shifted(ox, sh_x[i0 + j], n_sub),
-                        yf + shifted(oy, sh_y[i0 + j], n_sub), g[_SCALE, j], pf, pw, ph)
+                        q, float(x0 + j) + shifted(ox, jx, n_sub),
+                        yf + shifted(oy, jy, n_sub), g[_SCALE, j], pf, pw, ph)
                     kk[s, j] = int(f)
             if binary:
                 for s in range(ns):  # one gather a sample for all patterns (scalar)
@@ -328,15 +332,16 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
             y = i // width
             x = i - y * width
             for s in range(ns):
+                jx, jy = cell_jitter(key, i, s)
                 if smooth:
                     cc[s], rr[s], _, ww[s] = plane_coords(
-                        coef[seam_tri[s, j]], x + shifted(off_x[s], sh_x[i], n_sub),
-                        y + shifted(off_y[s], sh_y[i], n_sub), np.float64(seam_scale[s, j]),
+                        coef[seam_tri[s, j]], x + shifted(off_x[s], jx, n_sub),
+                        y + shifted(off_y[s], jy, n_sub), np.float64(seam_scale[s, j]),
                         pf, pw, ph)
                 else:
                     f, ww[s] = plane_sample(coef[seam_tri[s, j]],
-                                            x + shifted(off_x[s], sh_x[i], n_sub),
-                                            y + shifted(off_y[s], sh_y[i], n_sub),
+                                            x + shifted(off_x[s], jx, n_sub),
+                                            y + shifted(off_y[s], jy, n_sub),
                                             np.float64(seam_scale[s, j]), pf, pw, ph)
                     kk[s] = int(f)
             if smooth:

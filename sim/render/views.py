@@ -17,7 +17,14 @@ from sim.capture import ViewGroundTruth
 from sim.geometry import Camera, Rig
 from sim.render.ground_truth import GroundTruthBuffers, view_ground_truth
 from sim.render.mitsuba_scene import MitsubaScene, RayHits
-from sim.render.optics import camera_args, grid_shifts, projector_args, sub_offsets, view_cameras
+from sim.render.optics import (
+    camera_args,
+    cell_jitters,
+    jitter_key,
+    projector_args,
+    sub_offsets,
+    view_cameras,
+)
 from sim.render.settings import RenderSettings, check_traced_samples
 from sim.render.shortcuts import TRACED, Shortcuts, sample_shortcuts
 from sim.render.transport import (
@@ -56,7 +63,7 @@ class ViewState:
     finished: LightTransport | None = None
     s_col: np.ndarray | None = None  # float32 (S, K): the samples' projector coordinates
     s_row: np.ndarray | None = None
-    shift: np.ndarray | None = None  # float64 (2, H*W): each pixel's grid shift in cells
+    jitter: np.ndarray | None = None  # uint64 (1,): the samples' jitter key (optics.cell_jitter)
 
     def transport(self, rig: Rig) -> LightTransport:
         """The finished :class:`LightTransport` of the view."""
@@ -66,7 +73,7 @@ class ViewState:
         sc = self.shortcuts
         tables = LookupTables(sc.tri, sc.scale, sc.coef, projector_args(rig).intrinsics, sc.seam,
                               sc.seam_tri, sc.seam_scale, self.sel, self.s_idx, self.s_w,
-                              self.s_col, self.s_row, self.shift)
+                              self.s_col, self.s_row, self.jitter)
         return LightTransport(math.isqrt(self.spp), tables, self.amb.reshape(h, w), (h, w),
                               (rig.projector.height, rig.projector.width))
 
@@ -86,7 +93,7 @@ def _centre_ray_transport(rig: Rig, cam: Camera, buf: GroundTruthBuffers) -> Lig
                           buf.pixel[lit_px][None], buf.weight[lit_px][None],
                           np.nan_to_num(buf.proj_col[lit_px][None]).astype(np.float32),
                           np.nan_to_num(buf.proj_row[lit_px][None]).astype(np.float32),
-                          np.zeros((2, n)))
+                          np.zeros(1, np.uint64))
     return LightTransport(1, tables, buf.ambient.reshape(h, w), (h, w),
                           (rig.projector.height, rig.projector.width))
 
@@ -94,8 +101,8 @@ def _centre_ray_transport(rig: Rig, cam: Camera, buf: GroundTruthBuffers) -> Lig
 def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
                 dirs: np.ndarray, seed: int | None) -> ViewState:
     """Ground truth of a view from its pixel-centre hits, and what its samples need (with
-    spp 1 the finished transport of the centre rays; ``seed``: the sub-sample grids',
-    :func:`~sim.render.optics.grid_shifts`)."""
+    spp 1 the finished transport of the centre rays; ``seed``: the sub-samples' jitter,
+    :func:`~sim.render.optics.jitter_key`)."""
     cam, _ = view_cameras(rig, view)
     h, w = cam.shape
     n = h * w
@@ -104,10 +111,10 @@ def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
         none = np.zeros((1, 0), np.int32)
         return ViewState(cam, gt, 1, None, none[0], buf.ambient, none, none.astype(np.float32),
                          finished=_centre_ray_transport(rig, cam, buf))
-    shift = grid_shifts(seed, 0 if view == "left" else 1, n)
+    jitter = jitter_key(seed, 0 if view == "left" else 1)
     if cam.dist is None:
         shortcuts = sample_shortcuts(mis.triangles, mis.textured, rig, cam, spp, hits,
-                                     buf.ambient, shift)
+                                     buf.ambient, jitter)
     else:  # distorted camera: every sample is traced
         shortcuts = Shortcuts(np.full(n, TRACED, np.int8), np.full(n, -1, np.int32),
                               np.zeros(n, np.float32), np.zeros((1, 13)), *_no_seams(spp))
@@ -116,17 +123,18 @@ def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
     st = ViewState(cam, gt, spp, shortcuts, sel, buf.ambient,
                    np.zeros((spp, len(sel)), np.int32), np.zeros((spp, len(sel)), np.float32),
                    s_col=np.zeros((spp, len(sel)), np.float32),
-                   s_row=np.zeros((spp, len(sel)), np.float32), shift=shift)
+                   s_row=np.zeros((spp, len(sel)), np.float32), jitter=jitter)
     if len(sel):
         offs = sub_offsets(spp)
         if cam.dist is None:
             d = np.empty((spp * len(sel), 3))
             d32 = np.empty((spp * len(sel), 3), np.float32)
-            sample_directions(sel, offs, shift, camera_args(cam).intrinsics, cam.R, d, d32)
+            sample_directions(sel, offs, jitter, camera_args(cam).intrinsics, cam.R, d, d32)
         else:  # the arithmetic of optics.shifted
             n_sub = np.sqrt(spp)
-            sx = (sel % w)[None, :] + (offs[:, :1] + shift[0, sel][None, :] / n_sub)
-            sy = (sel // w)[None, :] + (offs[:, 1:] + shift[1, sel][None, :] / n_sub)
+            jx, jy = cell_jitters(jitter, sel, spp)
+            sx = (sel % w)[None, :] + (offs[:, :1] + jx / n_sub)
+            sy = (sel // w)[None, :] + (offs[:, 1:] + jy / n_sub)
             d = np.ascontiguousarray(cam.ray_directions(sx, sy).reshape(-1, 3))
             d32 = np.ascontiguousarray(d.reshape(spp, len(sel), 3).transpose(1, 0, 2)
                                        .reshape(-1, 3), np.float32)
@@ -145,8 +153,8 @@ def _finish_samples(mis: MitsubaScene, rig: Rig, st: ViewState, hits: RayHits) -
 
 def trace_views(mis: MitsubaScene, rig: Rig, views, spp: int, seed: int | None = None) -> list:
     """[(LightTransport, ViewGroundTruth)] of ``views`` ('left' / 'right') of the scene frame
-    ``mis`` holds; ``seed``: each pixel's sub-sample grid shifted at random
-    (:func:`~sim.render.optics.grid_shifts`; None: the cell centres); their rays are cast
+    ``mis`` holds; ``seed``: every sub-sample jittered at random in its grid cell
+    (:func:`~sim.render.optics.cell_jitter`; None: the cell centres); their rays are cast
     together (one Mitsuba call for the pixel centres, one for the sub-samples)."""
     jobs, dirs_all = [], []
     for view in views:
