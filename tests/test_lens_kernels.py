@@ -114,12 +114,14 @@ def _defocus(scene_name, family, settings, stripes: bool, monkeypatch):
 
 @pytest.mark.parametrize("scene_name, family, optics", [
     ("table", "snb", "default"), ("hand", "gray", "default"), ("wall", "snb", "default"),
-    ("table", "snb", "sharp projector lens"), ("hand", "snb", "open camera")])
+    ("table", "snb", "sharp projector lens"), ("hand", "snb", "open camera"),
+    ("table", "snb", "path"), ("hand", "snb", "open camera, path")])
 def test_stripe_defocus_is_the_per_level_lookup_bit_for_bit(scene_name, family, optics,
                                                             monkeypatch):
     """Stripe patterns take one pass per view over one row per level; the full per-level
     lookups give the same bytes (seams and traced pixels included, a sharp projector level
-    looked up nearest, the camera's aperture sampled)."""
+    looked up nearest, the camera's aperture sampled, and a path render's jittered
+    sub-samples, with the aperture sampled too)."""
     from sim.render import RenderSettings
     from sim.render.lens import Lens, Optics
 
@@ -128,7 +130,10 @@ def test_stripe_defocus_is_the_per_level_lookup_bit_for_bit(scene_name, family, 
                     f_number=1.4, psf_px=0.0, sensor_mm=7.78))),
                 # CoC 0.9 px on the hand at this size: the aperture sampled
                 "open camera": RenderSettings(optics=Optics(camera=Lens(
-                    f_number=0.5, focus_m=0.6, psf_px=0.5)))}[optics]
+                    f_number=0.5, focus_m=0.6, psf_px=0.5))),
+                "path": RenderSettings(transport="path", path_spp=16),
+                "open camera, path": RenderSettings(transport="path", path_spp=8, optics=Optics(
+                    camera=Lens(f_number=0.5, focus_m=0.6, psf_px=0.5)))}[optics]
     fast = _defocus(scene_name, family, settings, True, monkeypatch)
     slow = _defocus(scene_name, family, settings, False, monkeypatch)
     for a, b in ((fast.left, slow.left), (fast.right, slow.right)):

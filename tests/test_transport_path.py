@@ -95,7 +95,7 @@ def test_convex_scenes_get_exactly_the_direct_light(rig, snb, name):
     else:
         scene = scenes.load_scene(name)
     # the direct light of the same sub-samples: under transport='path' the lookup takes as
-    # many as the paths (16), each pixel's grid shifted by the path seed (Monte Carlo)
+    # many as the paths (16), each jittered in its grid cell by the path seed (Monte Carlo)
     assert _path(path_spp=16).lookup_spp() == 16
     lookups = trace_views(MitsubaScene(scene, 0), rig, ("left", "right"), 16, seed=0)
     path = render_clean(scene, rig, snb, settings=_path(path_spp=16, max_depth=6))
@@ -111,7 +111,7 @@ def test_convex_scenes_get_exactly_the_direct_light(rig, snb, name):
 
 def _lookup_of(scene, rig, pats, settings):
     """float32 (T, H, W) the left view's direct lookup of the sub-samples a path render of
-    ``settings`` takes (RenderSettings.lookup_spp, the grids shifted by its path seed)."""
+    ``settings`` takes (RenderSettings.lookup_spp, each jittered in its cell by the seed)."""
     lookup = trace_views(MitsubaScene(scene, 0), rig, ("left",), settings.lookup_spp(),
                          seed=settings.path_seed)
     return lookup[0][0].render(pats)
@@ -373,11 +373,12 @@ def test_mitsuba_method_path_shares_ground_truth_and_ambient(rig, snb, tmp_path)
     assert ours.left.mean() == pytest.approx(ref.left.mean(), rel=0.03)
 
 
-def test_the_first_bounce_lattice_is_unbiased_and_less_noisy_than_independent_samples(
+def test_the_path_lattices_are_unbiased_and_less_noisy_than_independent_samples(
         rig, white, snb, monkeypatch):
-    """The first bounce takes a randomly shifted rank-1 lattice over each pixel's paths: the
-    same mean as independent samples (within the noise), with less variance (on `corner`,
-    whose interreflections are all the paths carry: a white pattern and SNB's first)."""
+    """The camera rays and the first bounces take randomly shifted rank-1 lattices over each
+    pixel's paths: the same mean as independent samples for both (within the noise), with less
+    variance (on `corner`, whose interreflections are all the paths carry: a white pattern and
+    SNB's first; measured 5.7x and 1.8x at render format 8)."""
     from sim.render import path as path_module
 
     scene = scenes.load_scene("corner")
@@ -398,7 +399,7 @@ def test_the_first_bounce_lattice_is_unbiased_and_less_noisy_than_independent_sa
 
     monkeypatch.setattr(path_module._Kernel, "_lattice", independent)
     plain = renders()
-    for t, least in ((0, 3.0), (1, 1.3)):  # measured 5.7x white, 1.9x SNB's first pattern
+    for t, least in ((0, 3.0), (1, 1.3)):  # measured 5.7x white, 1.8x SNB's first pattern
         _, z_all = _agreement(lattice[:, t], plain[:, t])
         ratio = plain[:, t].var(0, ddof=1).mean() / lattice[:, t].var(0, ddof=1).mean()
         assert abs(z_all) < 4, (t, z_all)
@@ -468,3 +469,30 @@ def test_a_path_render_integrates_an_edge_pixel_without_bias(rig):
     centres = trace_views(mitsuba, rig, ("left",), 4)[0][0].render(np.concatenate([pat, white]))
     assert centres[0, row, k] / centres[1, row, k] in (0.0, 0.5, 1.0)  # the 2 x 2 grid's steps
     assert abs(centres[0, row, k] / centres[1, row, k] - covered) > 0.05
+
+
+def test_a_path_lookup_takes_what_memory_allows_instead_of_refusing(rig, monkeypatch):
+    """At 640 x 480 the 16 x 16 cap would need more than the 2 GiB one operation may take for
+    every pixel's seam tables: a path render's lookup takes the most that fits
+    (``settings.seam_fits``) and the render is not refused; a textured view, every pixel
+    traced, takes what its traced samples can hold (``settings.traced_fits``), where a direct
+    render of that spp is refused in one line."""
+    from sim.render import settings as settings_module
+
+    full = Rig.default(1.0)
+    fits = settings_module.seam_fits(full.left.shape)
+    wanted = _path(path_spp=1088)
+    assert wanted.lookup_spp() == 256
+    assert wanted.lookup_spp(shape=full.left.shape) == min(256, fits)
+    wanted.check_for(full)  # no refusal
+    assert _path(spp=400, path_spp=8).lookup_spp(shape=full.left.shape) == 400  # the user's spp
+    # a small memory limit, a textured wall at 160 x 120: every pixel traced
+    mitsuba = MitsubaScene(scenes.load_scene("wall-textured"), 0)  # its texture: 56 MiB
+    monkeypatch.setenv("ACTIVESTEREO_MEMORY_LIMIT_GB", "0.06")
+    n_px = rig.left.width * rig.left.height
+    room = settings_module.traced_fits(n_px)
+    assert 1 < room < 64
+    lookup = trace_views(mitsuba, rig, ("left",), 64, seed=0)[0][0]
+    assert lookup.spp == room and len(lookup.tables.sel) == n_px
+    with pytest.raises(ValueError, match=r"pass spp <= "):
+        trace_views(mitsuba, rig, ("left",), 64)

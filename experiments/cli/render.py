@@ -86,7 +86,9 @@ def add_arguments(parser):
                         help="turn the projector about its optical axis by DEG degrees "
                              "(default 0)")
     parser.add_argument("--spp", type=perfect_square, default=4,
-                        help="samples per pixel for the images (perfect square; default 4)")
+                        help="samples per pixel for the images (perfect square; default 4; "
+                             "--transport path takes at least --path-spp, up to 256, each "
+                             "jittered in its cell)")
     parser.add_argument("--blur", type=non_negative_number, default=None,
                         help=argparse.SUPPRESS)  # deprecated: --projector-psf
     parser.add_argument("--transport", choices=("direct", "path"), default=None,

@@ -24,7 +24,6 @@ long their path (the patterns themselves are the ones after ``projector_blur``).
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from sim.geometry import Camera, Rig
@@ -33,7 +32,7 @@ from sim.render.optics import view_cameras
 from sim.render.path import CHUNK_LANES, chunk_seed, projector_constants
 from sim.render.tuning import park_workers
 
-__all__ = ["LightTracer", "caustic_pixels", "caustic_term", "has_delta_bsdf"]
+__all__ = ["LightTracer", "caustic_term", "has_delta_bsdf"]
 
 
 def has_delta_bsdf(mis: MitsubaScene) -> bool:
@@ -45,13 +44,6 @@ def has_delta_bsdf(mis: MitsubaScene) -> bool:
 
 #: the stream tag of the light paths' seeds (apart from the camera paths' of sim.render.path)
 LIGHT_PATH_STREAM = 0xCA
-
-
-def caustic_pixels(mis: MitsubaScene, rig: Rig, plens=None) -> np.ndarray:
-    """int64 flat indices of the projector pixels that send light paths
-    (:meth:`LightTracer.delta_pixels`); they depend on the scene and the projector (and its
-    lens ``plens``), not on the cameras."""
-    return LightTracer(mis, rig, 2, plens).delta_pixels()
 
 
 class LightTracer:
@@ -111,13 +103,18 @@ class LightTracer:
     def delta_pixels(self) -> np.ndarray:
         """int64 flat indices of the projector pixels whose centre ray first hits a surface
         with a delta lobe, and their neighbours within 1 px plus what the lens spreads a
-        pixel's light over there (4 PSF sigmas and the CoC radius at the farthest such hit): a
-        light path from any other pixel meets a diffuse surface first, which the camera paths
-        light."""
+        pixel's light over there (4 PSF sigmas and the largest CoC radius of such hits, at the
+        nearest or the farthest): a light path from any other pixel meets a diffuse surface
+        first, which the camera paths light. (The pixels are chosen by their centre rays; a
+        lens ray of a chosen pixel whose first hit is diffuse sends nothing, the lookup's
+        light, taken from the lens centre, has it: within a CoC of a glass silhouette the
+        split between the two follows the centre ray.)"""
+        import cv2
+
         mi, dr = self.mi, self.dr
         wp, hp = self.proj_size
         mask = np.zeros(wp * hp, bool)
-        far = 0.0  # the largest projector depth (m) of a delta hit
+        near, far = np.inf, 0.0  # the projector depths (m) of the delta hits
         for start in range(0, wp * hp, CHUNK_LANES):  # one Mitsuba call per chunk of pixels
             n = min(CHUNK_LANES, wp * hp - start)
             idx = dr.arange(mi.UInt32, n) + dr.opaque(mi.UInt32, start)
@@ -128,11 +125,13 @@ class LightTracer:
             if self.radius and mask[start:start + n].any():
                 r = self.proj
                 z = (r[6] * si.p.x + r[7] * si.p.y + r[8] * si.p.z + r[11]).numpy()
-                far = max(far, float(z[mask[start:start + n]].max()))
+                z = z[mask[start:start + n]]
+                near, far = min(near, float(z.min())), max(far, float(z.max()))
         reach = 1 + int(np.ceil(4.0 * self.psf))
-        if self.radius and far > 0:  # the CoC radius (px) at the farthest hit
+        if self.radius and far > 0:  # the CoC radius (px): largest at one of the extremes
             f_px = float(self.proj[12].numpy()[0])
-            reach += int(np.ceil(f_px * self.radius * abs(1.0 / far - 1.0 / self.focus)))
+            spread = max(abs(1.0 / z - 1.0 / self.focus) for z in (near, far))
+            reach += int(np.ceil(f_px * self.radius * spread))
         square = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
         grown = cv2.dilate(mask.reshape(hp, wp).astype(np.uint8), square,
                            borderType=cv2.BORDER_CONSTANT, borderValue=0)
@@ -235,8 +234,9 @@ def caustic_term(mis: MitsubaScene, rig: Rig, views, flat: np.ndarray, max_depth
     under each pattern of ``flat`` (T, Hp*Wp), from ``paths_per_pixel`` light paths per
     projector pixel (their noise falls as 1 / sqrt of it), paths of up to ``max_depth``
     segments, seeded by ``seed``, through the projector lens ``plens`` (None: a pinhole);
-    ``pixels``: :func:`caustic_pixels` and ``tracer``: a :class:`LightTracer` of the same
-    arguments, when known already (the aperture points of one frame share them)."""
+    ``tracer``: a :class:`LightTracer` of these arguments and ``pixels`` its
+    :meth:`~LightTracer.delta_pixels`, when known already (the aperture points of one frame
+    share them; ``plens`` and ``max_depth`` are then the tracer's)."""
     tracer = LightTracer(mis, rig, max_depth, plens) if tracer is None else tracer
     wp, hp = tracer.proj_size
     pixels = tracer.delta_pixels() if pixels is None else pixels

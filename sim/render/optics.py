@@ -149,7 +149,7 @@ def cell_jitters(key: np.ndarray, pixels: np.ndarray, spp: int) -> tuple:
 
 
 @numba.njit(inline="always", error_model="numpy")
-def shifted(offset, jitter, n_sub):  # pragma: no cover - numba
+def jittered_offset(offset, jitter, n_sub):  # pragma: no cover - numba
     """A sub-sample's offset (px) from its pixel centre: its cell centre's ``offset``
     (:func:`sub_offsets`) moved by ``jitter`` (cells, :func:`cell_jitter`) in the ``n_sub`` x
     ``n_sub`` grid; ``offset`` itself, bit for bit, for a jitter of 0."""

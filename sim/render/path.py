@@ -54,8 +54,8 @@ def bounce_multiplier(n: int) -> int:
     """m such that a pixel's path k takes lattice point k of its camera ray's position and
     point k m mod n of its first bounce: the integer nearest 0.7549 n (R2's plastic-number
     constant) coprime with n, so that the two 2-D lattices are not the same points paired
-    with themselves (measured on the glossy spheres under stripes: noise 0.96 / 0.73 of
-    copper's / plastic's with m = 1 at 256 paths; ``docs/render-model.md``)."""
+    with themselves (measured on the glossy spheres under stripes at 256 paths: copper 0.89 DN
+    against 1.11 with m = 1, plastic 0.61 against 0.77; ``docs/render-model.md``)."""
     return _coprime_near(n, 0.7548776662466927 * n)
 
 

@@ -104,8 +104,9 @@ class FrameRenderer:
         else:
             seed = None
         return dict(zip(("left", "right"),
-                        trace_views(self.mis, rig, ("left", "right"), s.lookup_spp(path_spp),
-                                    seed), strict=True))
+                        trace_views(self.mis, rig, ("left", "right"),
+                                    s.lookup_spp(path_spp, rig.left.shape), seed),
+                        strict=True))
 
     def _projector_lens(self):
         """The projector's lens when the lookup blurs the patterns (thin-lens optics or

@@ -36,8 +36,22 @@ SEAM_SAMPLE_BYTES = 16
 
 
 #: the most sub-samples per pixel the lookup of a 'path' render takes (16 x 16: past it the
-#: lookup's noise at an edge is below the paths'; RenderSettings.lookup_spp)
+#: lookup's noise at an edge is below the paths'; RenderSettings.lookup_spp), memory allowing
 PATH_GRID_MAX = 256
+
+
+def seam_fits(shape: tuple[int, int]) -> int:
+    """The most sub-samples per pixel (a square) whose seam tables every pixel of both views
+    of ``shape`` (H, W) may hold within :func:`scenes.limits.memory_limit`."""
+    per_spp = SEAM_SAMPLE_BYTES * 2 * shape[0] * shape[1]
+    return math.isqrt(int(min(memory_limit(), 2.0**62) // per_spp)) ** 2
+
+
+def traced_fits(n_pixels: int) -> int:
+    """The most sub-samples per pixel (a square, at least 1) that ``n_pixels`` traced pixels
+    of each of two views may hold within :func:`scenes.limits.memory_limit`."""
+    per_spp = max(2.0 * SAMPLE_BYTES * n_pixels, 1.0)
+    return max(math.isqrt(int(min(memory_limit(), 2.0**62) // per_spp)), 1) ** 2
 
 
 def check_traced_samples(spp: int, n_pixels: int, shape: tuple[int, int]) -> None:
@@ -45,10 +59,9 @@ def check_traced_samples(spp: int, n_pixels: int, shape: tuple[int, int]) -> Non
     view of ``shape`` (H, W) (object and shadow edges, textures) when both views' samples would
     need more than :func:`scenes.limits.memory_limit`."""
     need = 2.0 * SAMPLE_BYTES * spp * n_pixels
-    fits = math.isqrt(int(min(memory_limit(), 2.0**62) // max(2.0 * SAMPLE_BYTES * n_pixels, 1)))
     check_memory(need, f"RenderSettings.spp (--spp) = {spp} samples per pixel, traced at "
                        f"{n_pixels} of the {shape[1]} x {shape[0]} px of each view (object and "
-                       "shadow edges, textures)", f"pass spp <= {max(fits, 1) ** 2}")
+                       "shadow edges, textures)", f"pass spp <= {traced_fits(n_pixels)}")
 
 
 @dataclass(frozen=True)
@@ -150,17 +163,22 @@ class RenderSettings:
                 raise ValueError(f"RenderSettings.{changed[0]} applies to transport='path' "
                                  f"only; pass transport='path' or leave it at its default")
 
-    def lookup_spp(self, path_spp: int | None = None) -> int:
+    def lookup_spp(self, path_spp: int | None = None, shape: tuple | None = None) -> int:
         """Sub-samples per pixel of the lookup (the direct light of matte surfaces): ``spp``
         under 'direct' (the cell centres of its grid); under 'path', a Monte Carlo render, the
         smallest square >= max(spp, min(path_spp, :data:`PATH_GRID_MAX`)) (``path_spp``:
-        default the settings'), each sample jittered at random in its grid cell, seeded by
-        the path seed (:func:`~sim.render.optics.cell_jitter`): unbiased where an edge cuts a
-        pixel, its noise falling with the count like the paths'."""
+        default the settings'), and for views of ``shape`` (H, W) no more than every pixel's
+        seam tables may hold (:func:`seam_fits`; never fewer than ``spp``), each sample
+        jittered at random in its grid cell, seeded by the path seed
+        (:func:`~sim.render.optics.cell_jitter`): unbiased where an edge cuts a pixel, its
+        noise falling with the count like the paths'. A view whose traced pixels could not
+        hold them takes fewer (:func:`sim.render.views.trace_views`)."""
         if self.transport != "path":
             return self.spp
         paths = self.path_spp if path_spp is None else path_spp
         n = math.isqrt(max(self.spp, min(int(paths), PATH_GRID_MAX)) - 1) + 1
+        if shape is not None:
+            n = max(min(n, math.isqrt(seam_fits(shape))), math.isqrt(self.spp))
         return n * n
 
     def check_for(self, rig) -> None:
@@ -170,17 +188,10 @@ class RenderSettings:
         :func:`check_traced_samples`), and a ``projector_blur`` wider than the projector (its
         image would be flat; OpenCV's kernel is 8 sigma + 1 wide)."""
         height, width = rig.left.height, rig.left.width
-        per_spp = SEAM_SAMPLE_BYTES * 2 * height * width
-        fits = math.isqrt(int(min(memory_limit(), 2.0**62) // per_spp)) ** 2
-        spp = self.lookup_spp()
-        if spp == self.spp:
-            what, fix = f"RenderSettings.spp (--spp) = {spp}", f"pass spp <= {fits}"
-        else:
-            what = (f"the lookup's {spp} (transport 'path': as many as path_spp (--path-spp) "
-                    f"= {self.path_spp}, up to {PATH_GRID_MAX})")
-            fix = f"pass path_spp and spp <= {fits}"
-        check_memory(per_spp * spp, f"{what} samples per pixel at {width} x {height} px "
-                     "(both views)", fix)
+        per_spp = SEAM_SAMPLE_BYTES * 2 * height * width  # a path lookup takes what fits
+        check_memory(per_spp * self.spp,
+                     f"RenderSettings.spp (--spp) = {self.spp} samples per pixel at {width} x "
+                     f"{height} px (both views)", f"pass spp <= {seam_fits((height, width))}")
         if self.optics is not None:
             self.optics.check_for(rig)
         if self.transport == "path":

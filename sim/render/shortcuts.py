@@ -19,7 +19,7 @@ from sim.render.mitsuba_scene import RayHits, Triangles
 from sim.render.optics import (
     camera_args,
     cell_jitter,
-    shifted,
+    jittered_offset,
     sub_offsets,
     surface_response,
     triangle_maps,
@@ -263,8 +263,8 @@ def candidate_samples(cand, offs, jitter, width, height, hits, tris, tables, s_t
             amb_sum = 0.0
             for s in range(n_s):
                 jx, jy = cell_jitter(key, i, s)
-                sx = x + shifted(offs[s, 0], jx, n_sub)
-                sy = y + shifted(offs[s, 1], jy, n_sub)
+                sx = x + jittered_offset(offs[s, 0], jx, n_sub)
+                sy = y + jittered_offset(offs[s, 1], jy, n_sub)
                 best_iz, best_k = 0.0, -1
                 for m in range(n_k):
                     e = img[ks[m]]

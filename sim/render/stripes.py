@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from sim.render import lens
-from sim.render.optics import BLOCK, TIE_BREAK_PX, cell_jitter, plane_coords, shifted
+from sim.render.optics import BLOCK, TIE_BREAK_PX, cell_jitter, jittered_offset, plane_coords
 from sim.render.transport import LightTransport, sample_offsets
 
 __all__ = ["rows_alike", "stripe_levels", "stripe_defocus"]
@@ -175,7 +175,7 @@ def _stripe_kernel(n_sub, width, tables, profiles, sharp, up, kk, wa, wb,
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
     s_idx, s_w, s_col, s_row = tables.s_idx, tables.s_w, tables.s_col, tables.s_row
-    key = tables.jitter[0]
+    key = tables.jitter_key[0]
     ns = n_sub * n_sub
     off_x, off_y = sample_offsets(n_sub)
     pf, pw, ph = proj[0], proj[1], proj[2]
@@ -216,8 +216,8 @@ def _stripe_kernel(n_sub, width, tables, profiles, sharp, up, kk, wa, wb,
                          g[8, j], g[9, j], g[10, j], g[11, j])
                     jx, jy = cell_jitter(key, i0 + j, s)
                     c, r, inside, ws[s, j] = plane_coords(
-                        q, float(x0 + j) + shifted(ox, jx, n_sub),
-                        yf + shifted(oy, jy, n_sub), g[_MAP_COEFS, j], pf, pw, ph)
+                        q, float(x0 + j) + jittered_offset(ox, jx, n_sub),
+                        yf + jittered_offset(oy, jy, n_sub), g[_MAP_COEFS, j], pf, pw, ph)
                     idx[s, j], fcs[s, j], frs[s, j], ncols[s, j] = _place(c, r, inside, pw,
                                                                           ph, up)
             # a level that no pixel of the block weighs adds 0 (the lookup's skipped level)
@@ -249,8 +249,8 @@ def _stripe_kernel(n_sub, width, tables, profiles, sharp, up, kk, wa, wb,
         for s in range(ns):
             jx, jy = cell_jitter(key, i, s)
             c, r, inside, ws[s] = plane_coords(coef[seam_tri[s, j]],
-                                               x + shifted(off_x[s], jx, n_sub),
-                                               y + shifted(off_y[s], jy, n_sub),
+                                               x + jittered_offset(off_x[s], jx, n_sub),
+                                               y + jittered_offset(off_y[s], jy, n_sub),
                                                np.float64(seam_scale[s, j]), pf, pw, ph)
             idx[s], fcs[s], frs[s], ncols[s] = _place(c, r, inside, pw, ph, up)
         _blend(profiles, sharp, kk[i], wa[i], wb[i], idx, fcs, frs, ncols, ws, ns, dc, False,

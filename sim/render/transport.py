@@ -19,13 +19,13 @@ from sim.render.optics import (
     BLOCK,
     cell_jitter,
     fine_bilinear,
+    jittered_offset,
     nearest_pixel,
     plane_coords,
     plane_hit,
     plane_sample,
     projector_frame,
     projector_light,
-    shifted,
     surface_response,
 )
 from sim.render.pattern_input import binary_planes
@@ -44,7 +44,7 @@ class LookupTables(NamedTuple):
     (S, K). The other pixels (``sel``, K') keep their traced samples: ``s_idx`` int32 (S, K')
     flat projector pixel (row * Wp + col), ``s_w`` float32 (S, K') radiance per unit pattern
     value, and ``s_col`` / ``s_row`` float32 (S, K') their continuous projector coordinates
-    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness). ``jitter``:
+    (for blurred patterns). ``proj``: the projector's (f, W, H, brightness). ``jitter_key``:
     uint64 (1,) the key of the samples' jitter in their grid cells
     (:func:`~sim.render.optics.cell_jitter`; 0: the cell centres).
     """
@@ -61,7 +61,7 @@ class LookupTables(NamedTuple):
     s_w: np.ndarray
     s_col: np.ndarray
     s_row: np.ndarray
-    jitter: np.ndarray
+    jitter_key: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,8 +128,8 @@ def sample_directions(sel, offs, jitter, cam, rot, d64, d32):  # pragma: no cove
         x, y = float(sel[j] % width), float(sel[j] // width)
         for s in range(offs.shape[0]):  # the arithmetic of Camera.ray_directions
             jx, jy = cell_jitter(key, sel[j], s)
-            a = (x + shifted(offs[s, 0], jx, n_sub) - cam[1]) / cam[0]
-            b = (y + shifted(offs[s, 1], jy, n_sub) - cam[2]) / cam[0]
+            a = (x + jittered_offset(offs[s, 0], jx, n_sub) - cam[1]) / cam[0]
+            b = (y + jittered_offset(offs[s, 1], jy, n_sub) - cam[2]) / cam[0]
             dx = a * rot[0, 0] + b * rot[1, 0] + rot[2, 0]
             dy = a * rot[0, 1] + b * rot[1, 1] + rot[2, 1]
             dz = a * rot[0, 2] + b * rot[1, 2] + rot[2, 2]
@@ -249,7 +249,7 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
     tri, scale, coef, proj, seam = tables.tri, tables.scale, tables.coef, tables.proj, tables.seam
     seam_tri, seam_scale, sel = tables.seam_tri, tables.seam_scale, tables.sel
     s_idx, s_w, s_col, s_row = tables.s_idx, tables.s_w, tables.s_col, tables.s_row
-    key = tables.jitter[0]
+    key = tables.jitter_key[0]
     n_t = pats.shape[0]
     ns = n_sub * n_sub
     inv_s = 1.0 / ns
@@ -282,8 +282,8 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                              g[7, j], g[8, j], g[9, j], g[10, j], g[11, j])
                         jx, jy = cell_jitter(key, i0 + j, s)
                         c, r, _, w = plane_coords(
-                            q, float(x0 + j) + shifted(ox, jx, n_sub),
-                            yf + shifted(oy, jy, n_sub), g[_SCALE, j], pf, pw, ph)
+                            q, float(x0 + j) + jittered_offset(ox, jx, n_sub),
+                            yf + jittered_offset(oy, jy, n_sub), g[_SCALE, j], pf, pw, ph)
                         g[_WEIGHT0 + s, j] = w if skip.shape[0] == 0 or skip[i0 + j] == 0 \
                             else 0.0
                         sc_col[s, j], sc_row[s, j] = c, r
@@ -293,8 +293,8 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                          g[8, j], g[9, j], g[10, j], g[11, j])
                     jx, jy = cell_jitter(key, i0 + j, s)
                     f, g[_WEIGHT0 + s, j] = plane_sample(
-                        q, float(x0 + j) + shifted(ox, jx, n_sub),
-                        yf + shifted(oy, jy, n_sub), g[_SCALE, j], pf, pw, ph)
+                        q, float(x0 + j) + jittered_offset(ox, jx, n_sub),
+                        yf + jittered_offset(oy, jy, n_sub), g[_SCALE, j], pf, pw, ph)
                     kk[s, j] = int(f)
             if binary:
                 for s in range(ns):  # one gather a sample for all patterns (scalar)
@@ -335,13 +335,13 @@ def _lookup_kernel(n_sub, width, tables, pats, planes, up, skip, out):  # pragma
                 jx, jy = cell_jitter(key, i, s)
                 if smooth:
                     cc[s], rr[s], _, ww[s] = plane_coords(
-                        coef[seam_tri[s, j]], x + shifted(off_x[s], jx, n_sub),
-                        y + shifted(off_y[s], jy, n_sub), np.float64(seam_scale[s, j]),
+                        coef[seam_tri[s, j]], x + jittered_offset(off_x[s], jx, n_sub),
+                        y + jittered_offset(off_y[s], jy, n_sub), np.float64(seam_scale[s, j]),
                         pf, pw, ph)
                 else:
                     f, ww[s] = plane_sample(coef[seam_tri[s, j]],
-                                            x + shifted(off_x[s], jx, n_sub),
-                                            y + shifted(off_y[s], jy, n_sub),
+                                            x + jittered_offset(off_x[s], jx, n_sub),
+                                            y + jittered_offset(off_y[s], jy, n_sub),
                                             np.float64(seam_scale[s, j]), pf, pw, ph)
                     kk[s] = int(f)
             if smooth:

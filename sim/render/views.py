@@ -25,7 +25,7 @@ from sim.render.optics import (
     sub_offsets,
     view_cameras,
 )
-from sim.render.settings import RenderSettings, check_traced_samples
+from sim.render.settings import RenderSettings, check_traced_samples, traced_fits
 from sim.render.shortcuts import TRACED, Shortcuts, sample_shortcuts
 from sim.render.transport import (
     LightTransport,
@@ -63,7 +63,7 @@ class ViewState:
     finished: LightTransport | None = None
     s_col: np.ndarray | None = None  # float32 (S, K): the samples' projector coordinates
     s_row: np.ndarray | None = None
-    jitter: np.ndarray | None = None  # uint64 (1,): the samples' jitter key (optics.cell_jitter)
+    jitter_key: np.ndarray | None = None  # uint64 (1,): the samples' (optics.cell_jitter)
 
     def transport(self, rig: Rig) -> LightTransport:
         """The finished :class:`LightTransport` of the view."""
@@ -73,7 +73,7 @@ class ViewState:
         sc = self.shortcuts
         tables = LookupTables(sc.tri, sc.scale, sc.coef, projector_args(rig).intrinsics, sc.seam,
                               sc.seam_tri, sc.seam_scale, self.sel, self.s_idx, self.s_w,
-                              self.s_col, self.s_row, self.jitter)
+                              self.s_col, self.s_row, self.jitter_key)
         return LightTransport(math.isqrt(self.spp), tables, self.amb.reshape(h, w), (h, w),
                               (rig.projector.height, rig.projector.width))
 
@@ -107,32 +107,38 @@ def _view_state(mis: MitsubaScene, rig: Rig, view: str, spp: int, hits: RayHits,
     h, w = cam.shape
     n = h * w
     gt, buf = view_ground_truth(mis.triangles, rig, view, spp, hits, dirs)
-    if spp == 1:
+    if spp == 1 and seed is None:  # the centre rays; a path render's one sample is jittered
         none = np.zeros((1, 0), np.int32)
         return ViewState(cam, gt, 1, None, none[0], buf.ambient, none, none.astype(np.float32),
                          finished=_centre_ray_transport(rig, cam, buf))
-    jitter = jitter_key(seed, 0 if view == "left" else 1)
+    key = jitter_key(seed, 0 if view == "left" else 1)
     if cam.dist is None:
         shortcuts = sample_shortcuts(mis.triangles, mis.textured, rig, cam, spp, hits,
-                                     buf.ambient, jitter)
+                                     buf.ambient, key)
     else:  # distorted camera: every sample is traced
         shortcuts = Shortcuts(np.full(n, TRACED, np.int8), np.full(n, -1, np.int32),
                               np.zeros(n, np.float32), np.zeros((1, 13)), *_no_seams(spp))
     sel = np.flatnonzero(shortcuts.cls == TRACED).astype(np.int32)
+    if seed is not None and traced_fits(len(sel)) < spp and cam.dist is None:
+        # a path render's lookup (Monte Carlo) takes what its traced pixels can hold
+        spp = traced_fits(len(sel))
+        shortcuts = sample_shortcuts(mis.triangles, mis.textured, rig, cam, spp, hits,
+                                     buf.ambient, key)
+        sel = np.flatnonzero(shortcuts.cls == TRACED).astype(np.int32)
     check_traced_samples(spp, len(sel), (h, w))
     st = ViewState(cam, gt, spp, shortcuts, sel, buf.ambient,
                    np.zeros((spp, len(sel)), np.int32), np.zeros((spp, len(sel)), np.float32),
                    s_col=np.zeros((spp, len(sel)), np.float32),
-                   s_row=np.zeros((spp, len(sel)), np.float32), jitter=jitter)
+                   s_row=np.zeros((spp, len(sel)), np.float32), jitter_key=key)
     if len(sel):
         offs = sub_offsets(spp)
         if cam.dist is None:
             d = np.empty((spp * len(sel), 3))
             d32 = np.empty((spp * len(sel), 3), np.float32)
-            sample_directions(sel, offs, jitter, camera_args(cam).intrinsics, cam.R, d, d32)
-        else:  # the arithmetic of optics.shifted
+            sample_directions(sel, offs, key, camera_args(cam).intrinsics, cam.R, d, d32)
+        else:  # the arithmetic of optics.jittered_offset
             n_sub = np.sqrt(spp)
-            jx, jy = cell_jitters(jitter, sel, spp)
+            jx, jy = cell_jitters(key, sel, spp)
             sx = (sel % w)[None, :] + (offs[:, :1] + jx / n_sub)
             sy = (sel // w)[None, :] + (offs[:, 1:] + jy / n_sub)
             d = np.ascontiguousarray(cam.ray_directions(sx, sy).reshape(-1, 3))
