@@ -6,7 +6,7 @@ description: >-
   walls, glossy plastic sphere, rough aluminium cylinder, glass cube; scored per material
   class) and on `corner` (two albedo-0.8 walls at 90 degrees, the corner line at 1.8 m;
   scored per depth band, camera z) with path-traced light (max_depth 5, 512 paths per pixel:
-  about 1.3 DN of Monte Carlo noise at scale 0.5), and `corner` again with direct light only
+  about 1.6 DN of Monte Carlo noise at scale 0.5), and `corner` again with direct light only
   (no interreflection) as the control, every render at 256 samples per pixel (a path render's
   lookup takes as many as its paths, up to 256: the control takes the same). Scale 0.5 with 4-px stripes (2.5 camera px, as the
   full-size rig's defaults). experiments.paper.analyses (`--analysis materials`) tabulates and
