@@ -406,10 +406,11 @@ def test_the_path_lattices_are_unbiased_and_less_noisy_than_independent_samples(
         assert ratio > least, (t, ratio)
 
 
-def test_jittered_samples_are_uniform_in_their_cells_and_the_same_in_numpy_and_numba():
-    """The lookup's jitter (optics.cell_jitter, numba) and its numpy twin (cell_jitters, used
-    for distorted cameras) give the same bits; per (pixel, sample) it is uniform in
-    [-1/2, 1/2) with uncorrelated x and y, and key 0 leaves the cell centres."""
+def test_jittered_samples_are_uniform_in_their_cells_and_splitmix64_of_pixel_and_sample():
+    """The lookup's jitter (optics.cell_jitter, per sample) and its array form (cell_jitters,
+    used for distorted cameras) give the same bits, those of splitmix64 written out in plain
+    Python integers; per (pixel, sample) it is uniform in [-1/2, 1/2) with uncorrelated x and
+    y, and key 0 leaves the cell centres."""
     import numba
 
     from sim.render.optics import cell_jitter, cell_jitters, jitter_key
@@ -427,6 +428,14 @@ def test_jittered_samples_are_uniform_in_their_cells_and_the_same_in_numpy_and_n
     fast = all_jitters(key[0], pixels, 16)
     jx, jy = cell_jitters(key, pixels, 16)
     assert fast[0].tobytes() == jx.tobytes() and fast[1].tobytes() == jy.tobytes()
+    mask = (1 << 64) - 1
+    for j, smp in ((0, 0), (5, 3), (28000, 15), (1234, 7)):
+        h = (int(key[0]) + int(pixels[j]) * 0x9E3779B97F4A7C15 + smp * 0xD1B54A32D192ED03) & mask
+        h = ((h ^ (h >> 30)) * 0xBF58476D1CE4E5B9) & mask
+        h = ((h ^ (h >> 27)) * 0x94D049BB133111EB) & mask
+        h ^= h >> 31
+        assert (jx[smp, j], jy[smp, j]) == ((h >> 40) / 2**24 - 0.5,
+                                            ((h >> 16) & 0xFFFFFF) / 2**24 - 0.5)
     assert jx.min() >= -0.5 and jx.max() < 0.5 and jy.min() >= -0.5 and jy.max() < 0.5
     counts = np.histogram(jx, bins=10, range=(-0.5, 0.5))[0]
     assert counts.min() > 0.97 * counts.mean()  # uniform (457k draws: 1.5 % per bin at 5 sigma)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.geometry import Camera, Rig
+from sim.render import lens
 from sim.render.mitsuba_scene import MitsubaScene
 from sim.render.optics import view_cameras
 from sim.render.path import CHUNK_LANES, chunk_seed, projector_constants
@@ -62,16 +63,16 @@ class LightTracer:
         self.proj = projector_constants(mis.mi, p)
         self.proj_size = (p.width, p.height)
         self.centre = p.center
-        # the lens: the pinhole-equivalent aperture radius (m, lens.aperture_radius_m), its
-        # focal plane (projector z, m) and PSF sigma (projector px)
+        # the lens: the pinhole-equivalent aperture radius (m), its focal plane (projector
+        # z, m) and PSF sigma (projector px)
+        self.lens, self.focal, self.width = plens, p.focal, p.width
         self.radius, self.focus, self.psf = 0.0, 1.0, 0.0
         if plens is not None:
             self.psf = float(plens.psf_px)
             if np.isfinite(plens.f_number):
-                s = plens.focus_m
-                big_f = plens.check_focus(p.focal, p.width, "Optics.projector", "projector")
-                self.radius = 0.5 * plens.aperture_m(p.focal, p.width) * s / (s - big_f)
-                self.focus = s
+                self.radius = lens.aperture_radius_m(plens, p.focal, p.width,
+                                                     "Optics.projector", "projector")
+                self.focus = plens.focus_m
         # the flux of one light path of a white pattern (Mitsuba's uniform image sample)
         _, power = self.emitter.sample_ray(0.0, mi.Float(0.5), mi.Point2f(0.5, 0.5),
                                            mi.Point2f(0.5, 0.5))
@@ -129,9 +130,8 @@ class LightTracer:
                 near, far = min(near, float(z.min())), max(far, float(z.max()))
         reach = 1 + int(np.ceil(4.0 * self.psf))
         if self.radius and far > 0:  # the CoC radius (px): largest at one of the extremes
-            f_px = float(self.proj[12].numpy()[0])
-            spread = max(abs(1.0 / z - 1.0 / self.focus) for z in (near, far))
-            reach += int(np.ceil(f_px * self.radius * spread))
+            coc = lens.coc_px(self.lens, self.focal, self.width, np.array([near, far]))
+            reach += int(np.ceil(0.5 * float(coc.max())))
         square = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
         grown = cv2.dilate(mask.reshape(hp, wp).astype(np.uint8), square,
                            borderType=cv2.BORDER_CONSTANT, borderValue=0)

@@ -369,12 +369,14 @@ def aperture_points(n: int) -> np.ndarray:
     return np.concatenate(turns)
 
 
-def aperture_radius_m(lens: Lens, cam) -> float:
-    """Radius (m) of the pinhole-equivalent aperture of ``lens`` on camera ``cam``: the one
-    whose CoC is :func:`coc_px` (Mitsuba's ``thinlens`` ``aperture_radius``)."""
+def aperture_radius_m(lens: Lens, focal_px: float, width_px: int, what: str = "Lens",
+                      device: str = "") -> float:
+    """Radius (m) of the pinhole-equivalent aperture of ``lens`` on a device of ``focal_px``
+    px, ``width_px`` px wide: the one whose CoC is :func:`coc_px` (Mitsuba's ``thinlens``
+    ``aperture_radius``); ``what``, ``device``: :meth:`Lens.check_focus`'s."""
     s = lens.focus_m
-    big_f = lens.check_focus(cam.f, cam.width)
-    return 0.5 * lens.aperture_m(cam.f, cam.width) * s / (s - big_f)
+    big_f = lens.check_focus(focal_px, width_px, what, device)
+    return 0.5 * lens.aperture_m(focal_px, width_px) * s / (s - big_f)
 
 
 def aperture_camera(cam, lens: Lens, point):
@@ -386,7 +388,7 @@ def aperture_camera(cam, lens: Lens, point):
     distortion's slope times at most f a / s px)."""
     from sim.geometry import Camera
 
-    a = aperture_radius_m(lens, cam) * np.asarray(point, np.float64)
+    a = aperture_radius_m(lens, cam.f, cam.width) * np.asarray(point, np.float64)
     shift = cam.f * a / lens.focus_m
     k = np.array(cam.K)
     k[0, 2] += shift[0]

@@ -118,7 +118,7 @@ _S40, _S16, _LOW24 = np.uint64(40), np.uint64(16), np.uint64(0xFFFFFF)
 def cell_jitter(key, pixel, s):  # pragma: no cover - numba
     """(jx, jy) float64 in [-1/2, 1/2): sample ``s`` of flat ``pixel`` moved within its grid
     cell, in cells, uniform and independent per (pixel, sample): a splitmix64 hash of
-    (``key``, pixel, s) (:func:`cell_jitters` is the same in numpy). (0, 0), the cell
+    (``key``, pixel, s) (:func:`cell_jitters`: for arrays of pixels). (0, 0), the cell
     centre, for ``key`` 0. Jittered strata: unbiased where an edge cuts a pixel, with the
     noise of stratified sampling (falling as n^-3/2 per pixel for an edge)."""
     if key == 0:
@@ -132,20 +132,19 @@ def cell_jitter(key, pixel, s):  # pragma: no cover - numba
 
 
 def cell_jitters(key: np.ndarray, pixels: np.ndarray, spp: int) -> tuple:
-    """(jx, jy) float64 (spp, K): :func:`cell_jitter` of every sample of ``pixels`` (K,), in
-    numpy with the same arithmetic."""
-    k = np.uint64(key[0])
-    if k == 0:
-        z = np.zeros((spp, len(pixels)))
-        return z, z.copy()
-    with np.errstate(over="ignore"):
-        h = (k + np.asarray(pixels, np.uint64)[None, :] * _GOLDEN
-             + np.arange(spp, dtype=np.uint64)[:, None] * _MIX)
-        h = (h ^ (h >> _S30)) * _M1
-        h = (h ^ (h >> _S27)) * _M2
-        h = h ^ (h >> _S31)
-    return ((h >> _S40).astype(np.float64) * 5.9604644775390625e-08 - 0.5,
-            ((h >> _S16) & _LOW24).astype(np.float64) * 5.9604644775390625e-08 - 0.5)
+    """(jx, jy) float64 (spp, K): :func:`cell_jitter` of every sample of ``pixels`` (K,) for
+    the key ``key`` (uint64 (1,), :func:`jitter_key`)."""
+    out = np.empty((2, spp, len(pixels)))
+    _cell_jitters(key, np.ascontiguousarray(pixels, np.int64), out)
+    return out[0], out[1]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cell_jitters(key, pixels, out):  # pragma: no cover - numba
+    k = key[0]
+    for j in range(pixels.shape[0]):
+        for s in range(out.shape[1]):
+            out[0, s, j], out[1, s, j] = cell_jitter(k, pixels[j], s)
 
 
 @numba.njit(inline="always", error_model="numpy")
