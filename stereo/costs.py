@@ -173,13 +173,13 @@ def _acc_sad(dst, la, ra, lb, rb, sub, x0, x1):
             a = la[x]
             b = lb[x]
             for j in range(nd):
-                dst[x, j] += abs(a - ra[x + j]) - abs(b - rb[x + j])
+                dst[x, j] += abs(a - ra[x + u64(j)]) - abs(b - rb[x + u64(j)])
     else:
         for i in range(x1 - x0):
             x = u64(x0 + i)
             a = la[x]
             for j in range(nd):
-                dst[x, j] += abs(a - ra[x + j])
+                dst[x, j] += abs(a - ra[x + u64(j)])
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -191,15 +191,15 @@ def _acc_ssd(dst, la, ra, lb, rb, sub, x0, x1):
             a = la[x]
             b = lb[x]
             for j in range(nd):
-                p = a - ra[x + j]
-                q = b - rb[x + j]
+                p = a - ra[x + u64(j)]
+                q = b - rb[x + u64(j)]
                 dst[x, j] += p * p - q * q
     else:
         for i in range(x1 - x0):
             x = u64(x0 + i)
             a = la[x]
             for j in range(nd):
-                p = a - ra[x + j]
+                p = a - ra[x + u64(j)]
                 dst[x, j] += p * p
 
 
@@ -212,13 +212,13 @@ def _acc_prod(dst, la, ra, lb, rb, sub, x0, x1):
             a = la[x]
             b = lb[x]
             for j in range(nd):
-                dst[x, j] += a * ra[x + j] - b * rb[x + j]
+                dst[x, j] += a * ra[x + u64(j)] - b * rb[x + u64(j)]
     else:
         for i in range(x1 - x0):
             x = u64(x0 + i)
             a = la[x]
             for j in range(nd):
-                dst[x, j] += a * ra[x + j]
+                dst[x, j] += a * ra[x + u64(j)]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -230,14 +230,14 @@ def _acc_census(dst, la, ra, lb, rb, sub, x0, x1):
             a = la[x]
             b = lb[x]
             for j in range(nd):
-                dst[x, j] += (np.float32(_popcount(a ^ ra[x + j]))
-                              - np.float32(_popcount(b ^ rb[x + j])))
+                dst[x, j] += (np.float32(_popcount(a ^ ra[x + u64(j)]))
+                              - np.float32(_popcount(b ^ rb[x + u64(j)])))
     else:
         for i in range(x1 - x0):
             x = u64(x0 + i)
             a = la[x]
             for j in range(nd):
-                dst[x, j] += np.float32(_popcount(a ^ ra[x + j]))
+                dst[x, j] += np.float32(_popcount(a ^ ra[x + u64(j)]))
 
 
 @njit(cache=True)
@@ -312,7 +312,7 @@ def row_cost(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, 
             for j in range(nd):
                 s = acc[j] + col[xa, j]
                 acc[j] = s - col[xb, j]
-                c = np.float32(1.0) - (s - a * sr[xi + j]) * b * ir[xi + j]
+                c = np.float32(1.0) - (s - a * sr[xi + u64(j)]) * b * ir[xi + u64(j)]
                 k = float_bits(c)
                 k = k if k >= 0 else k ^ 0x7FFFFFFF
                 keys[xi, j] = k if j >= jlo else BIG_KEY
