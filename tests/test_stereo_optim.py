@@ -226,3 +226,26 @@ def test_dp_argmin_keeps_the_last_of_equal_minima():
                 if v[j] <= m:
                     m, am = v[j], j
             assert _argmin_last(v, n) == (m, am)
+
+
+@pytest.mark.parametrize("name", ["_acc_sad", "_acc_ssd", "_acc_prod", "_acc_census"])
+def test_cost_kernels_read_the_right_row_without_gathers(name):
+    """A pixel cost reads the padded right row at x + j, contiguous in j. With a signed
+    index numba checks each element for a negative (wrap-around) index, and LLVM vectorised
+    that as a gather per 16 costs: the column sums slid 7x slower (19 against 2.7 ms on
+    Motorcycle). Compiled afresh (numba does not show the machine code of cached kernels)."""
+    import re
+
+    from numba import njit
+
+    from stereo import costs
+    from stereo.numba_policy import FASTMATH
+
+    kernel = njit(fastmath=FASTMATH)(getattr(costs, name).py_func)
+    kind = np.uint64 if name == "_acc_census" else np.float32
+    dst = np.zeros((8, 16), np.float32)
+    row, right = np.zeros(8, kind), np.zeros(8 + 15, kind)
+    for sub in (False, True):
+        kernel(dst, row, right, row, right, sub, 0, 8)
+    for asm in kernel.inspect_asm().values():
+        assert not re.search(r"\bv(p)?gather", asm), f"{name} gathers its loads"
