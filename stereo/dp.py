@@ -33,6 +33,7 @@ __all__ = ["scanline_dp", "SMOOTHNESS"]
 SMOOTHNESS = ("potts", "l1")
 _HALF_BIG = np.float32(1e29)
 _WINDOWED = 16.0  # truncations up to this use the shifted-window form of the l1 step
+_NEAR_PAD = 3  # truncations up to this + 1 (the default 4) take the one-pass l1 step
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -61,17 +62,32 @@ def _argmin_last(v, n):
     return m, last
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _near_candidate(a, fv, o, j):
+    """(min, its j) of the running (fv, o) and candidate a from j: a strict < keeps the first
+    of equals."""
+    u = a < fv
+    return (a if u else fv), (np.int32(j) if u else o)
+
+
 @njit(cache=True, fastmath=FASTMATH)
-def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result):
+def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, padded, result):
     """Minimise one scanline; cost (W, ndisp) float32 (BIG = inadmissible), j order.
 
-    result[x] = chosen j for x_lo <= x < x_hi (-1 outside). back (W, ndisp) int32 scratch.
+    result[x] = chosen j for x_lo <= x < x_hi (-1 outside). back (W, ndisp) int32 scratch;
+    padded (ndisp + 2 * _NEAR_PAD,) float32 scratch. Float32 arithmetic throughout.
     """
     nd = cost.shape[1]
     for x in range(result.shape[0]):
         result[x] = -1
     if x_hi <= x_lo:
         return
+    # the one-pass l1 step's penalties per offset (infinite where the offset is unused)
+    pen1 = np.float32(lam * 1) if trunc > 1 else np.float32(np.inf)
+    pen2 = np.float32(lam * 2) if trunc > 2 else np.float32(np.inf)
+    pen3 = np.float32(lam * 3) if trunc > 3 else np.float32(np.inf)
+    for i in range(padded.shape[0]):
+        padded[i] = np.inf
     for j in range(nd):
         prev[j] = cost[x_lo, j]
     for x in range(x_lo + 1, x_hi):
@@ -86,6 +102,25 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
                 else:
                     cur[j] = cost[x, j] + lam
                     back[x, j] = am
+        elif trunc <= _NEAR_PAD + 1:
+            # one pass: for each j the candidates j' = j - 1, j + 1, j - 2, j + 2, j - 3,
+            # j + 3 of prev[j'] + lam |j - j'| from the padded row, then the cap mp + lam trunc
+            for j in range(nd):
+                padded[u64(j + _NEAR_PAD)] = prev[j]
+            cap = mp + lam * trunc
+            for j in range(nd):
+                i = u64(j + _NEAR_PAD)
+                fv = padded[i]
+                o = np.int32(j)
+                fv, o = _near_candidate(padded[i - u64(1)] + pen1, fv, o, j - 1)
+                fv, o = _near_candidate(padded[i + u64(1)] + pen1, fv, o, j + 1)
+                fv, o = _near_candidate(padded[i - u64(2)] + pen2, fv, o, j - 2)
+                fv, o = _near_candidate(padded[i + u64(2)] + pen2, fv, o, j + 2)
+                fv, o = _near_candidate(padded[i - u64(3)] + pen3, fv, o, j - 3)
+                fv, o = _near_candidate(padded[i + u64(3)] + pen3, fv, o, j + 3)
+                u = cap < fv
+                cur[j] = cost[x, j] + ((cap if u else fv) - mp)
+                back[x, j] = np.int32(am) if u else o
         elif trunc <= _WINDOWED:
             # min over |j - j'| < trunc of prev[j'] + lam |j - j'| (shifted, vectorised),
             # then the cap mp + lam * trunc for every farther j'
@@ -93,7 +128,7 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, result
                 f[j] = prev[j]
                 org[j] = np.int32(j)
             for dlt in range(1, int(np.ceil(trunc))):
-                pen = lam * dlt
+                pen = np.float32(lam * dlt)
                 for i in range(nd - dlt):  # j = i + dlt from j' = i
                     hi = u64(i + dlt)
                     a = prev[i] + pen
@@ -161,6 +196,7 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
         cur = np.empty(nd, np.float32)
         f = np.empty(nd, np.float32)
         org = np.empty(nd, np.int32)
+        padded = np.empty(nd + 2 * _NEAR_PAD, np.float32)
         jl = np.empty(w, np.int64)
         jr = np.empty(w, np.int64)
         fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
@@ -177,7 +213,7 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
                     for j in range(nd):
                         cost[x, j] = BIG
             _dp_row(cost, rx + min_disp, w - rx, model, lam, trunc, back, prev, cur, f, org,
-                    jl)
+                    padded, jl)
             if lr:
                 # right view: C_R(x_r, d) = C(x_r + d, d)
                 for xr in range(w):
@@ -185,7 +221,7 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
                         x = xr + max_disp - 1 - j
                         cost_r[xr, j] = cost[x, j] if x < w - rx else BIG
                 _dp_row(cost_r, rx, w - rx - min_disp, model, lam, trunc, back, prev, cur, f,
-                        org, jr)
+                        org, padded, jr)
             for x in range(rx, w - rx):
                 j = jl[x]
                 if j < 0:

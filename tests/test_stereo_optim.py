@@ -103,8 +103,11 @@ def test_sgm_minimises_brute_force_path_sums(paths):
     assert np.sum(wta != got) > 0
 
 
-@pytest.mark.parametrize("model,trunc,max_disp", [("potts", None, 9), ("l1", 3.0, 9),
-                                                   ("l1", 2.5, 9), ("l1", None, 21)])
+@pytest.mark.parametrize("model,trunc,max_disp", [
+    ("potts", None, 9),
+    ("l1", 1.0, 9), ("l1", 2.5, 9), ("l1", 3.0, 9), ("l1", 4.0, 9),  # the one-pass step
+    ("l1", 6.0, 13),  # the shifted-window form
+    ("l1", None, 21)])  # the lower envelope
 def test_dp_reaches_the_brute_force_minimum(model, trunc, max_disp):
     left, right, _ = planar_pair(12, h=10, w=40)
     lam = 60.0
