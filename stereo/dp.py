@@ -25,6 +25,7 @@ from .costs import (
     slide_col,
 )
 from .numba_policy import FASTMATH, kernel_running, load_aware_threads
+from .sharing import take_block
 from .validation import check_choice, check_number, check_problem
 from .winner import subpixel_mode, subpixel_offset
 
@@ -176,16 +177,12 @@ def _dp_row(cost, x_lo, x_hi, model, lam, trunc, back, prev, cur, f, org, padded
 
 @njit(parallel=True, cache=True, nogil=True)
 def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, rx, ry, ax, ay,
-               n_inv, model, lam, trunc, sub_mode, lr, tol, nblocks, out):
+               n_inv, model, lam, trunc, sub_mode, lr, tol, nblocks, workers, out):
     _, h, w = left.shape
-    min_disp = max_disp - nd
     rows = h - 2 * ry
     per = (rows + nblocks - 1) // nblocks
-    for b in prange(nblocks):
-        y0 = ry + b * per
-        y1 = min(h - ry, y0 + per)
-        if y0 >= y1:
-            continue
+    taken = np.zeros(1, np.int64)
+    for _ in prange(workers):  # each thread takes the next block (stereo.sharing)
         col = np.zeros((w, nd), np.float32)
         acc = np.empty(nd, np.float32)
         keys = np.empty((w, nd), np.int32)
@@ -199,47 +196,67 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
         padded = np.empty(nd + 2 * _NEAR_PAD, np.float32)
         jl = np.empty(w, np.int64)
         jr = np.empty(w, np.int64)
-        fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
-        for y in range(y0, y1):
-            if y > y0:
-                slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
-            row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, 0, zsl[y], zil[y],
-                     zsr[y], zir[y], n_inv)
-            for x in range(w):
-                if rx <= x < w - rx:
-                    for j in range(nd):
-                        cost[x, j] = cost_of_key(keys[x, j], 0)
-                else:
-                    for j in range(nd):
-                        cost[x, j] = BIG
-            _dp_row(cost, rx + min_disp, w - rx, model, lam, trunc, back, prev, cur, f, org,
-                    padded, jl)
+        while True:
+            b = take_block(taken)
+            if b >= nblocks:
+                break
+            y0 = ry + b * per
+            y1 = min(h - ry, y0 + per)
+            if y0 < y1:
+                _dp_block(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, max_disp, rx, ax,
+                          ay, n_inv, model, lam, trunc, sub_mode, lr, tol, y0, y1, col, acc,
+                          keys, cost, cost_r, back, prev, cur, f, org, padded, jl, jr, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _dp_block(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, max_disp, rx, ax, ay, n_inv,
+              model, lam, trunc, sub_mode, lr, tol, y0, y1, col, acc, keys, cost, cost_r, back,
+              prev, cur, f, org, padded, jl, jr, out):
+    """The maps of rows y0..y1-1 (one block of :func:`_dp_kernel`; the arrays its scratch)."""
+    w, nd = col.shape
+    min_disp = max_disp - nd
+    fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
+    for y in range(y0, y1):
+        if y > y0:
+            slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
+        row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, 0, zsl[y], zil[y],
+                 zsr[y], zir[y], n_inv)
+        for x in range(w):
+            if rx <= x < w - rx:
+                for j in range(nd):
+                    cost[x, j] = cost_of_key(keys[x, j], 0)
+            else:
+                for j in range(nd):
+                    cost[x, j] = BIG
+        _dp_row(cost, rx + min_disp, w - rx, model, lam, trunc, back, prev, cur, f, org,
+                padded, jl)
+        if lr:
+            # right view: C_R(x_r, d) = C(x_r + d, d)
+            for xr in range(w):
+                for j in range(nd):
+                    x = xr + max_disp - 1 - j
+                    cost_r[xr, j] = cost[x, j] if x < w - rx else BIG
+            _dp_row(cost_r, rx, w - rx - min_disp, model, lam, trunc, back, prev, cur, f,
+                    org, padded, jr)
+        for x in range(rx, w - rx):
+            j = jl[x]
+            if j < 0:
+                continue
+            d = max_disp - 1 - j
             if lr:
-                # right view: C_R(x_r, d) = C(x_r + d, d)
-                for xr in range(w):
-                    for j in range(nd):
-                        x = xr + max_disp - 1 - j
-                        cost_r[xr, j] = cost[x, j] if x < w - rx else BIG
-                _dp_row(cost_r, rx, w - rx - min_disp, model, lam, trunc, back, prev, cur, f,
-                        org, padded, jr)
-            for x in range(rx, w - rx):
-                j = jl[x]
-                if j < 0:
+                xr = x - d
+                if jr[xr] < 0 or abs(d - (max_disp - 1 - jr[xr])) > tol:
                     continue
-                d = max_disp - 1 - j
-                if lr:
-                    xr = x - d
-                    if jr[xr] < 0 or abs(d - (max_disp - 1 - jr[xr])) > tol:
-                        continue
-                off = 0.0
-                if sub_mode > 0 and 1 <= j <= nd - 2 and cost[x, j - 1] < _HALF_BIG:
-                    c0 = cost[x, j]
-                    cm = cost[x, j + 1]  # d - 1
-                    cp = cost[x, j - 1]  # d + 1
-                    if c0 <= cm and c0 <= cp:
-                        off = subpixel_offset(np.float64(cm), np.float64(c0), np.float64(cp),
-                                              sub_mode)
-                out[y, x] = np.float32(d + off)
+            off = 0.0
+            if sub_mode > 0 and 1 <= j <= nd - 2 and cost[x, j - 1] < _HALF_BIG:
+                c0 = cost[x, j]
+                cm = cost[x, j + 1]  # d - 1
+                cp = cost[x, j - 1]  # d + 1
+                if c0 <= cm and c0 <= cp:
+                    off = subpixel_offset(np.float64(cm), np.float64(c0), np.float64(cp),
+                                          sub_mode)
+            out[y, x] = np.float32(d + off)
     return out
 
 
@@ -292,10 +309,10 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
     nblocks = max(1, min(h - 2 * p.ry, 4 * numba.get_num_threads()))
-    with load_aware_threads(follow_load=False, dynamic=True), kernel_running():
+    with load_aware_threads(follow_load=False) as workers, kernel_running():
         _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                    p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
                    0 if smoothness == "potts" else 1, np.float32(lam_v), np.float32(trunc_v),
-                   sub, bool(lr_check), tol, nblocks, out)
+                   sub, bool(lr_check), tol, nblocks, workers, out)
     return out
 

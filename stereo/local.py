@@ -23,6 +23,7 @@ from .costs import (
     stats_rows,
 )
 from .numba_policy import kernel_running, load_aware_threads
+from .sharing import take_block
 from .validation import check_number, check_problem
 from .winner import row_buffers, subpixel_mode, winners_row
 
@@ -31,27 +32,32 @@ __all__ = ["block_match", "spacetime_match", "spacetime_sequence"]
 
 @njit(parallel=True, cache=True, nogil=True)
 def _local_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, rx, ry, ax,
-                  ay, n_inv, pack, sub_mode, uniq, lr, tol, nblocks, out):
+                  ay, n_inv, pack, sub_mode, uniq, lr, tol, nblocks, workers, out):
     _, h, w = left.shape
     rows = h - 2 * ry
     per = (rows + nblocks - 1) // nblocks
-    for b in prange(nblocks):
-        y0 = ry + b * per
-        y1 = min(h - ry, y0 + per)
-        if y0 >= y1:
-            continue
+    taken = np.zeros(1, np.int64)
+    for _ in prange(workers):  # each thread takes the next block (stereo.sharing)
         col = np.zeros((w, nd), np.float32)
         keys = np.empty((w, nd), np.int32)
         acc = np.empty(nd, np.float32)
         min_r, arg_r, dl, dsub = row_buffers(w, nd)
-        fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
-        for y in range(y0, y1):
-            if y > y0:
-                slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
-            row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y], zil[y],
-                     zsr[y], zir[y], n_inv)
-            winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol, dl,
-                        dsub, min_r, arg_r, out[y])
+        while True:
+            b = take_block(taken)
+            if b >= nblocks:
+                break
+            y0 = ry + b * per
+            y1 = min(h - ry, y0 + per)
+            if y0 >= y1:
+                continue
+            fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
+            for y in range(y0, y1):
+                if y > y0:
+                    slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
+                row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y],
+                         zil[y], zsr[y], zir[y], n_inv)
+                winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol,
+                            dl, dsub, min_r, arg_r, out[y])
     return out
 
 
@@ -72,10 +78,10 @@ def _run_local(pb, lr, tol, sub, uniq):
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
     nblocks = _blocks(h - 2 * p.ry)
-    with load_aware_threads(follow_load=False, dynamic=True), kernel_running():
+    with load_aware_threads(follow_load=False) as workers, kernel_running():
         _local_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                       p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv, p.pack_mask,
-                      sub, uniq, lr, tol, nblocks, out)
+                      sub, uniq, lr, tol, nblocks, workers, out)
     return out
 
 
@@ -158,58 +164,80 @@ def spacetime_match(left, right, max_disp, window=(5, 3, None), *, min_disp=0, c
 
 @njit(parallel=True, cache=True, nogil=True)
 def _sequence_kernel(left, right_p, cl, crp, kind, stats, nd, max_disp, rx, ry, ax, ay, wt,
-                     n_inv, pack, sub_mode, uniq, lr, tol, strip, out):
+                     n_inv, pack, sub_mode, uniq, lr, tol, strip, workers, out):
     n_f, h, w = left.shape
     rows = h - 2 * ry
     n_strips = (rows + strip - 1) // strip
-    for s in prange(n_strips):
-        y0 = ry + s * strip
-        y1 = min(h - ry, y0 + strip)
-        r0 = y0 - ay
-        n_r = y1 + ay - r0
-        # temporal running sums of the pixel costs of this strip's rows
-        e = np.zeros((n_r, w, nd), np.float32)
+    taken = np.zeros(1, np.int64)
+    for _ in prange(workers):  # each thread takes the next strip (stereo.sharing)
+        # temporal running sums of the pixel costs of a strip's rows
+        e = np.empty((strip + 2 * ay, w, nd), np.float32)
         col = np.zeros((w, nd), np.float32)
         keys = np.empty((w, nd), np.int32)
         acc = np.empty(nd, np.float32)
         min_r, arg_r, dl, dsub = row_buffers(w, nd)
         zw = w if stats else 1  # the cost needs window statistics (CostSpec.needs_stats)
         zwp = right_p.shape[2] if stats else 1
-        zsl = np.zeros((y1 - y0, zw), np.float32)
-        zil = np.zeros((y1 - y0, zw), np.float32)
-        zsr = np.zeros((y1 - y0, zwp), np.float32)
-        zir = np.zeros((y1 - y0, zwp), np.float32)
-        for f in range(n_f):
-            if 0 < f < wt:  # frames 0..wt-1 share the first window
-                for y in range(y0, y1):
-                    out[f, y, :] = out[0, y, :]
-                continue
-            t0 = 0 if f == 0 else f - wt + 1
-            for r in range(n_r):
-                y = r0 + r
-                if f == 0:
-                    for t in range(wt):
-                        accumulate(e[r], kind, left[t, y], right_p[t, y], left[t, y],
-                                   right_p[t, y], cl[t, y], crp[t, y], cl[t, y], crp[t, y],
-                                   False, 0, w)
-                else:
-                    o = f - wt
-                    accumulate(e[r], kind, left[f, y], right_p[f, y], left[o, y],
-                               right_p[o, y], cl[f, y], crp[f, y], cl[o, y], crp[o, y], True,
-                               0, w)
-            if stats:
-                stats_rows(left, t0, t0 + wt, rx, ry, y0, y1, zsl, zil, y0)
-                stats_rows(right_p, t0, t0 + wt, rx, ry, y0, y1, zsr, zir, y0)
-            col[:, :] = 0.0
-            for r in range(2 * ay + 1):
-                add_rows(col, e[r], e[r], False, 0, w)
+        zsl = np.zeros((strip, zw), np.float32)
+        zil = np.zeros((strip, zw), np.float32)
+        zsr = np.zeros((strip, zwp), np.float32)
+        zir = np.zeros((strip, zwp), np.float32)
+        while True:
+            s = take_block(taken)
+            if s >= n_strips:
+                break
+            y0 = ry + s * strip
+            y1 = min(h - ry, y0 + strip)
+            r0 = y0 - ay
+            n_r = y1 + ay - r0
+            e[:n_r] = 0.0
+            _strip_frames(left, right_p, cl, crp, kind, stats, max_disp, rx, ry, ax, ay, wt,
+                          n_inv, pack, sub_mode, uniq, lr, tol, y0, y1, e, col, keys, acc,
+                          min_r, arg_r, dl, dsub, zsl, zil, zsr, zir, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _strip_frames(left, right_p, cl, crp, kind, stats, max_disp, rx, ry, ax, ay, wt, n_inv,
+                  pack, sub_mode, uniq, lr, tol, y0, y1, e, col, keys, acc, min_r, arg_r, dl,
+                  dsub, zsl, zil, zsr, zir, out):
+    """Every frame's maps of rows y0..y1-1 (one strip of :func:`_sequence_kernel`; e zeroed,
+    the other arrays the strip's scratch)."""
+    n_f, _, w = left.shape
+    nd = col.shape[1]
+    r0 = y0 - ay
+    n_r = y1 + ay - r0
+    for f in range(n_f):
+        if 0 < f < wt:  # frames 0..wt-1 share the first window
             for y in range(y0, y1):
-                if y > y0:
-                    add_rows(col, e[y + ay - r0], e[y - ay - 1 - r0], True, 0, w)
-                row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y - y0],
-                         zil[y - y0], zsr[y - y0], zir[y - y0], n_inv)
-                winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol,
-                            dl, dsub, min_r, arg_r, out[f, y])
+                out[f, y, :] = out[0, y, :]
+            continue
+        t0 = 0 if f == 0 else f - wt + 1
+        for r in range(n_r):
+            y = r0 + r
+            if f == 0:
+                for t in range(wt):
+                    accumulate(e[r], kind, left[t, y], right_p[t, y], left[t, y],
+                               right_p[t, y], cl[t, y], crp[t, y], cl[t, y], crp[t, y],
+                               False, 0, w)
+            else:
+                o = f - wt
+                accumulate(e[r], kind, left[f, y], right_p[f, y], left[o, y],
+                           right_p[o, y], cl[f, y], crp[f, y], cl[o, y], crp[o, y], True,
+                           0, w)
+        if stats:
+            stats_rows(left, t0, t0 + wt, rx, ry, y0, y1, zsl, zil, y0)
+            stats_rows(right_p, t0, t0 + wt, rx, ry, y0, y1, zsr, zir, y0)
+        col[:, :] = 0.0
+        for r in range(2 * ay + 1):
+            add_rows(col, e[r], e[r], False, 0, w)
+        for y in range(y0, y1):
+            if y > y0:
+                add_rows(col, e[y + ay - r0], e[y - ay - 1 - r0], True, 0, w)
+            row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y - y0],
+                     zil[y - y0], zsr[y - y0], zir[y - y0], n_inv)
+            winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol,
+                        dl, dsub, min_r, arg_r, out[f, y])
     return out
 
 
@@ -254,8 +282,9 @@ def spacetime_sequence(left_seq, right_seq, max_disp, window=(5, 3, 3), *, min_d
     strip = int(np.clip(1.5e6 / (4.0 * w * p.ndisp) - 2 * p.ay, 4, 32))
     strip = max(1, min(strip, -(-(h - 2 * p.ry) // (2 * numba.get_num_threads()))))
     out = np.full((n_f, h, w), np.nan, np.float32)
-    with load_aware_threads(follow_load=False, dynamic=True), kernel_running():
+    with load_aware_threads(follow_load=False) as workers, kernel_running():
         _sequence_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.kind,
                          COSTS[pb.cost].needs_stats, p.ndisp, p.max_disp, p.rx, p.ry, p.ax,
-                         p.ay, pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol, strip, out)
+                         p.ay, pb.wt, p.n_inv, p.pack_mask, sub, uniq, lr, tol, strip, workers,
+                         out)
     return out

@@ -49,8 +49,9 @@ _KERNEL_CONSTANTS = ("stereo/cost_catalog.py",)
 
 def numba_cache_dir(root: Path | None = None) -> Path:
     """Where numba caches this project's compiled kernels: a folder named after a hash of the
-    source files that define numba kernels (in :mod:`stereo` and :mod:`sim`; a kernel can only
-    call kernels) and of those whose constants they compile in (:data:`_KERNEL_CONSTANTS`),
+    source files that define numba kernels or intrinsics (in :mod:`stereo` and :mod:`sim`; a
+    kernel can only call kernels) and of those whose constants they compile in
+    (:data:`_KERNEL_CONSTANTS`),
     under ``$XDG_CACHE_HOME/activestereo/numba`` (default ``~/.cache/activestereo/numba``).
 
     numba keys a cached kernel on its own file only, while the kernel holds the compiled code
@@ -64,7 +65,7 @@ def numba_cache_dir(root: Path | None = None) -> Path:
         for path in sorted((root / package).rglob("*.py")):
             source = path.read_bytes()
             name = path.relative_to(root).as_posix()
-            if b"njit" in source or name in _KERNEL_CONSTANTS:
+            if b"njit" in source or b"@intrinsic" in source or name in _KERNEL_CONSTANTS:
                 h.update(name.encode())
                 h.update(source)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
@@ -164,18 +165,17 @@ def free_cores(confirm: int = 2, wait_s: float = 0.001) -> int:
 
 
 @contextmanager
-def load_aware_threads(*, follow_load: bool, dynamic: bool):
+def load_aware_threads(*, follow_load: bool):
     """Run the numba kernels called inside so that other processes' load costs them least.
 
     ``follow_load``: on at most :func:`free_cores` of the calling thread's numba threads (for
     kernels whose threads meet often, SGM's three times a row: a thread that waits for one
-    descheduled by another process loses its time slice). ``dynamic``: hand out a prange
-    loop's iterations one at a time (``numba.set_parallel_chunksize(1)``), so that a thread on
-    a core another process shares does less of the work (for kernels of independent blocks,
-    where keeping that thread still pays: DP beside a busy core 97 ms on two threads, 131 ms
-    on one). Yields the threads used. The caller lays its work out by the thread count it
-    read before (``numba.get_num_threads()``), so the bytes of a result never depend on the
-    load.
+    descheduled by another process loses its time slice). Kernels of independent blocks
+    keep every thread and share the blocks out as the threads finish them
+    (:mod:`stereo.sharing`), so that a thread on a core another process shares does less of
+    the work. Yields the threads to use: the caller lays its work out by the thread count it
+    read before (``numba.get_num_threads()``) or by blocks, so the bytes of a result never
+    depend on the load.
     """
     import numba
 
@@ -183,12 +183,9 @@ def load_aware_threads(*, follow_load: bool, dynamic: bool):
     use = min(asked, free_cores()) if follow_load else asked
     if use != asked:
         numba.set_num_threads(use)
-    old_chunk = numba.set_parallel_chunksize(1) if dynamic else None
     try:
         yield use
     finally:
-        if old_chunk is not None:
-            numba.set_parallel_chunksize(old_chunk)
         if use != asked:
             numba.set_num_threads(asked)
 

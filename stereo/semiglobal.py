@@ -335,7 +335,7 @@ def sgm(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad", paths=8
     out = np.full((h, w), np.nan, np.float32)
     # two threads meet three times a row: on the cores free now, statically split (a dynamic
     # schedule of the two halves cost 60 %)
-    with load_aware_threads(follow_load=True, dynamic=False), kernel_running():
+    with load_aware_threads(follow_load=True), kernel_running():
         _sgm_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                     p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
                     np.float32(p1), np.float32(p2), down_mask, up_mask,

@@ -10,9 +10,11 @@ from contextlib import contextmanager
 import numba
 import numpy as np
 import pytest
+from numba import njit, prange
 from test_stereo_optim import noisy_flat_pair
 
 from stereo import block_match, numba_policy, scanline_dp, sgm, spacetime_sequence
+from stereo.sharing import take_block
 
 
 @pytest.mark.parametrize(("cores", "machine", "runnable", "own", "free"), [
@@ -57,12 +59,44 @@ def test_a_busy_process_is_seen_as_a_runnable_other():
 
 def test_load_aware_threads_restores_the_callers_settings():
     asked = numba.get_num_threads()
-    with numba_policy.load_aware_threads(follow_load=True, dynamic=True) as used:
+    with numba_policy.load_aware_threads(follow_load=True) as used:
         assert 1 <= used <= asked
         assert numba.get_num_threads() == used
     assert numba.get_num_threads() == asked
-    # the chunk size is back to numba's default (0: static schedule)
-    assert numba.set_parallel_chunksize(0) == 0
+
+
+@njit(parallel=True)
+def _share_blocks(owner, work, workers):
+    """owner[b] = the thread that ran block b; block b spins work[b] steps."""
+    taken = np.zeros(1, np.int64)
+    for _ in prange(workers):
+        while True:
+            b = take_block(taken)
+            if b >= owner.shape[0]:
+                break
+            owner[b] = numba.get_thread_id()
+            s = 0.0
+            for i in range(work[b]):
+                s += np.sqrt(i + 1.0)
+            work[b] = int(s) % 7
+
+
+def test_blocks_are_taken_once_each_by_the_threads_that_are_free():
+    """A thread busy with a long block takes no more while the others take the rest: numba's
+    prange alone gives each thread half the blocks whatever the chunk size (measured: the
+    first 8 of 16 to thread 0 with set_parallel_chunksize(1))."""
+    owner = np.full(16, -1, np.int64)
+    work = np.full(16, 20_000, np.int64)
+    _share_blocks(owner, work.copy(), 1)
+    assert (owner == 0).all()  # one thread: every block, in turn
+    if numba.get_num_threads() < 2:
+        pytest.skip("needs two numba threads")
+    work[0] = 200 * 20_000  # block 0 takes 200 times the others
+    owner[:] = -1
+    _share_blocks(owner, work.copy(), 2)
+    assert (owner >= 0).all() and set(owner) <= {0, 1}
+    slow = owner[0]
+    assert np.sum(owner == slow) <= 3  # the other thread took (nearly) all the others
 
 
 def _inputs():
@@ -86,14 +120,16 @@ def test_sgm_gives_the_same_bytes_on_the_cores_it_gets(paths, cost, monkeypatch)
 
 
 @contextmanager
-def _static_schedule(**_):
-    yield numba.get_num_threads()
+def _one_worker(**_):
+    yield 1
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads")
 @pytest.mark.parametrize("engine", ["bm-zncc", "dp", "sequence"])
-def test_block_kernels_give_the_same_bytes_dynamically_shared(engine, monkeypatch):
-    """Blocks handed out one at a time give the bytes of numba's static split."""
+def test_block_kernels_give_the_same_bytes_however_the_blocks_are_shared(engine, monkeypatch):
+    """The blocks shared out to two threads (in an order that changes from call to call) give
+    the bytes of one thread taking them all in turn (the same blocks: their layout follows
+    numba.get_num_threads(), not the load)."""
     import stereo.dp
     import stereo.local
 
@@ -104,8 +140,8 @@ def test_block_kernels_give_the_same_bytes_dynamically_shared(engine, monkeypatc
         "sequence": lambda: spacetime_sequence(np.stack([left] * 4), np.stack([right] * 4), 16,
                                                (5, 3, 3), cost="zncc"),
     }[engine]
-    dynamic = run()
+    shared = [run().tobytes() for _ in range(3)]
     for module in (stereo.local, stereo.dp):
-        monkeypatch.setattr(module, "load_aware_threads", _static_schedule)
-    assert run().tobytes() == dynamic.tobytes()
-
+        monkeypatch.setattr(module, "load_aware_threads", _one_worker)
+    alone = run().tobytes()
+    assert all(b == alone for b in shared)

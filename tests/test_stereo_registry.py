@@ -268,7 +268,11 @@ def test_numba_cache_folder_follows_the_kernel_sources(tmp_path):
     assert second != first
     with open(tmp_path / "stereo" / "cost_catalog.py", "a") as fh:  # the kernel codes
         fh.write("# comment\n")
-    assert numba_cache_dir(tmp_path) != second
+    third = numba_cache_dir(tmp_path)
+    assert third != second
+    with open(tmp_path / "stereo" / "sharing.py", "a") as fh:  # an intrinsic, no njit
+        fh.write("# comment\n")
+    assert numba_cache_dir(tmp_path) != third
 
 
 @pytest.mark.parametrize("preset", [None, "/somewhere/else"])
