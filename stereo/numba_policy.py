@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -74,10 +75,18 @@ def numba_cache_dir(root: Path | None = None) -> Path:
 
 def apply_cache_policy() -> None:
     """Point ``NUMBA_CACHE_DIR`` at :func:`numba_cache_dir` unless it is already set (a value
-    the user set is kept). numba reads it when it is first imported, so this must run before
-    (importing :mod:`stereo` or :mod:`sim` does, before they import numba)."""
-    if "NUMBA_CACHE_DIR" not in os.environ:
-        os.environ["NUMBA_CACHE_DIR"] = str(numba_cache_dir())
+    the user set is kept). numba reads it when it is first imported; where numba was imported
+    first (a script or notebook that imports it before :mod:`stereo`), its read setting is
+    changed too. Without that, this project's kernels were cached beside their source files,
+    keyed on their own file only, and a kernel could run a callee's old code after the
+    callee changed. Must run before the kernels are defined (importing :mod:`stereo` or
+    :mod:`sim` does)."""
+    if "NUMBA_CACHE_DIR" in os.environ:
+        return
+    os.environ["NUMBA_CACHE_DIR"] = str(numba_cache_dir())
+    config = sys.modules.get("numba.core.config")
+    if config is not None and not config.CACHE_DIR:
+        config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 
 def apply_policy() -> None:

@@ -291,3 +291,23 @@ def test_importing_sim_versions_numba_cache_unless_the_user_chose_one(preset):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          check=True).stdout.strip()
     assert out == (preset or str(numba_cache_dir()))
+
+
+def test_kernels_are_cached_in_the_versioned_folder_when_numba_was_imported_first():
+    """A script that imports numba before stereo (numba has then read no cache folder) still
+    gets the versioned cache: in the folder beside the sources, keyed on a kernel's own file
+    only, a kernel ran a changed callee's old code (found by a timing that did not move)."""
+    import os
+    import subprocess
+    import sys
+
+    from stereo.numba_policy import numba_cache_dir
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    code = ("import numba, stereo.local as m; "
+            "print(numba.config.CACHE_DIR); print(m._local_kernel.stats.cache_path)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True).stdout.split()
+    assert out[0] == str(numba_cache_dir())
+    assert out[1].startswith(str(numba_cache_dir()))
