@@ -48,7 +48,7 @@ def subpixel_offset(cm, c0, cp, mode):
     if mode == 1:
         den = cm - 2.0 * c0 + cp
     elif mode == 2:
-        den = (cm - c0) if cp < cm else (cp - c0)
+        den = max(cm, cp) - c0  # the steeper side: (cm - c0) if cp < cm else (cp - c0)
     else:
         return 0.0
     if not den > 0.0:
