@@ -25,7 +25,7 @@ from .costs import (
     slide_col,
 )
 from .numba_policy import FASTMATH, kernel_running, load_aware_threads
-from .sharing import take_block
+from .sharing import take_rows
 from .validation import check_choice, check_number, check_problem
 from .winner import subpixel_mode, subpixel_offset
 
@@ -197,15 +197,12 @@ def _dp_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp, r
         jl = np.empty(w, np.int64)
         jr = np.empty(w, np.int64)
         while True:
-            b = take_block(taken)
-            if b >= nblocks:
+            y0, y1 = take_rows(taken, ry, h - ry, per)
+            if y0 >= y1:
                 break
-            y0 = ry + b * per
-            y1 = min(h - ry, y0 + per)
-            if y0 < y1:
-                _dp_block(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, max_disp, rx, ax,
-                          ay, n_inv, model, lam, trunc, sub_mode, lr, tol, y0, y1, col, acc,
-                          keys, cost, cost_r, back, prev, cur, f, org, padded, jl, jr, out)
+            _dp_block(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, max_disp, rx, ax, ay,
+                      n_inv, model, lam, trunc, sub_mode, lr, tol, y0, y1, col, acc, keys, cost,
+                      cost_r, back, prev, cur, f, org, padded, jl, jr, out)
     return out
 
 

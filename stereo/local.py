@@ -23,7 +23,7 @@ from .costs import (
     stats_rows,
 )
 from .numba_policy import kernel_running, load_aware_threads
-from .sharing import take_block
+from .sharing import take_rows
 from .validation import check_number, check_problem
 from .winner import row_buffers, subpixel_mode, winners_row
 
@@ -43,13 +43,9 @@ def _local_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp
         acc = np.empty(nd, np.float32)
         min_r, arg_r, dl, dsub = row_buffers(w, nd)
         while True:
-            b = take_block(taken)
-            if b >= nblocks:
-                break
-            y0 = ry + b * per
-            y1 = min(h - ry, y0 + per)
+            y0, y1 = take_rows(taken, ry, h - ry, per)
             if y0 >= y1:
-                continue
+                break
             fill_col(col, kind, left, right_p, cl, crp, y0 - ay, y0 + ay + 1, 0, w)
             for y in range(y0, y1):
                 if y > y0:
@@ -166,8 +162,6 @@ def spacetime_match(left, right, max_disp, window=(5, 3, None), *, min_disp=0, c
 def _sequence_kernel(left, right_p, cl, crp, kind, stats, nd, max_disp, rx, ry, ax, ay, wt,
                      n_inv, pack, sub_mode, uniq, lr, tol, strip, workers, out):
     n_f, h, w = left.shape
-    rows = h - 2 * ry
-    n_strips = (rows + strip - 1) // strip
     taken = np.zeros(1, np.int64)
     for _ in prange(workers):  # each thread takes the next strip (stereo.sharing)
         # temporal running sums of the pixel costs of a strip's rows
@@ -183,14 +177,9 @@ def _sequence_kernel(left, right_p, cl, crp, kind, stats, nd, max_disp, rx, ry, 
         zsr = np.zeros((strip, zwp), np.float32)
         zir = np.zeros((strip, zwp), np.float32)
         while True:
-            s = take_block(taken)
-            if s >= n_strips:
+            y0, y1 = take_rows(taken, ry, h - ry, strip)
+            if y0 >= y1:
                 break
-            y0 = ry + s * strip
-            y1 = min(h - ry, y0 + strip)
-            r0 = y0 - ay
-            n_r = y1 + ay - r0
-            e[:n_r] = 0.0
             _strip_frames(left, right_p, cl, crp, kind, stats, max_disp, rx, ry, ax, ay, wt,
                           n_inv, pack, sub_mode, uniq, lr, tol, y0, y1, e, col, keys, acc,
                           min_r, arg_r, dl, dsub, zsl, zil, zsr, zir, out)
@@ -201,12 +190,13 @@ def _sequence_kernel(left, right_p, cl, crp, kind, stats, nd, max_disp, rx, ry, 
 def _strip_frames(left, right_p, cl, crp, kind, stats, max_disp, rx, ry, ax, ay, wt, n_inv,
                   pack, sub_mode, uniq, lr, tol, y0, y1, e, col, keys, acc, min_r, arg_r, dl,
                   dsub, zsl, zil, zsr, zir, out):
-    """Every frame's maps of rows y0..y1-1 (one strip of :func:`_sequence_kernel`; e zeroed,
-    the other arrays the strip's scratch)."""
+    """Every frame's maps of rows y0..y1-1 (one strip of :func:`_sequence_kernel`; the arrays
+    the strip's scratch)."""
     n_f, _, w = left.shape
     nd = col.shape[1]
     r0 = y0 - ay
     n_r = y1 + ay - r0
+    e[:n_r] = 0.0
     for f in range(n_f):
         if 0 < f < wt:  # frames 0..wt-1 share the first window
             for y in range(y0, y1):

@@ -4,17 +4,17 @@ numba's ``prange`` splits its iterations into equal shares, one per thread, what
 chunk size set (``numba.set_parallel_chunksize`` changes how the share is cut, not who runs
 it: measured with numba 0.68's omp layer). A thread on a core another process shares then
 holds back the whole call with its half. A kernel of independent blocks instead runs one
-``prange`` iteration per thread, and each thread takes the next block with
-:func:`take_block` until none is left::
+``prange`` iteration per thread, and each thread takes the next block of rows with
+:func:`take_rows` until none is left::
 
     taken = np.zeros(1, np.int64)
     for _ in prange(workers):
         ...  # the thread's buffers
         while True:
-            b = take_block(taken)
-            if b >= n_blocks:
+            y0, y1 = take_rows(taken, first, stop, per)
+            if y0 >= y1:
                 break
-            ...  # block b
+            ...  # rows y0..y1-1
 
 Which thread runs a block changes from call to call; what a block computes does not, so the
 bytes of a result never depend on the load.
@@ -23,10 +23,10 @@ bytes of a result never depend on the load.
 from __future__ import annotations
 
 from llvmlite import ir
-from numba import types
+from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["take_block"]
+__all__ = ["take_block", "take_rows"]
 
 
 @intrinsic
@@ -44,3 +44,11 @@ def take_block(typingctx, counter):
         return builder.atomic_rmw("add", ary.data, one, "monotonic")
 
     return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def take_rows(taken, first, stop, per):
+    """(y0, y1): the next block of ``per`` rows of first..stop-1 (the last one shorter), by
+    :func:`take_block` on ``taken``; y0 >= y1 once none is left."""
+    y0 = first + take_block(taken) * per
+    return y0, min(stop, y0 + per)
