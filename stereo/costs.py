@@ -41,6 +41,7 @@ __all__ = [
     "accumulate",
     "add_rows",
     "row_cost",
+    "packed_row_keys",
     "fill_col",
     "slide_col",
 ]
@@ -324,6 +325,41 @@ def row_cost(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, 
                 k = k if k >= 0 else k ^ 0x7FFFFFFF
                 k = k | ((nd - 1 - j) & pack_mask)
                 keys[xi, j] = k if j >= jlo else BIG_KEY
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def packed_row_keys(col, acc, keys, x0, x1, rx, ax, max_disp, pack_mask, best, min_r):
+    """:func:`row_cost`'s keys of a row whose keys carry d (pack_mask != 0: SAD, SSD or census
+    of exact integer costs), and in the same pass each pixel's smallest key, best[x] (its
+    winner, x0 <= x < x1), and the right view's: min_r[x + j] = min(min_r[x + j], keys[x, j])
+    (the running minimum :func:`stereo.winner.wta_row` takes, from the keys still in
+    registers)."""
+    nd = col.shape[1]
+    for j in range(nd):
+        acc[j] = 0.0
+    for i in range(2 * ax):
+        xs = u64(x0 - ax + i)
+        for j in range(nd):
+            acc[j] += col[xs, j]
+    for i in range(x1 - x0):
+        x = x0 + i
+        xi = u64(x)
+        xa = u64(x + ax)
+        xb = u64(x - ax)
+        jlo = max_disp - 1 - (x - rx)
+        low = INT_MAX
+        for j in range(nd):
+            s = acc[j] + col[xa, j]
+            acc[j] = s - col[xb, j]
+            k = float_bits(s)
+            k = k if k >= 0 else k ^ 0x7FFFFFFF
+            k = k | ((nd - 1 - j) & pack_mask)
+            k = k if j >= jlo else BIG_KEY
+            keys[xi, j] = k
+            low = min(low, k)
+            r = xi + u64(j)
+            min_r[r] = min(min_r[r], k)
+        best[xi] = low
 
 
 @njit(cache=True)

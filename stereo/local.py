@@ -18,14 +18,13 @@ from .costs import (
     add_rows,
     fill_col,
     prepare,
-    row_cost,
     slide_col,
     stats_rows,
 )
 from .numba_policy import kernel_running, load_aware_threads
 from .sharing import take_rows
 from .validation import check_number, check_problem
-from .winner import row_buffers, subpixel_mode, winners_row
+from .winner import row_buffers, row_disparities, subpixel_mode
 
 __all__ = ["block_match", "spacetime_match", "spacetime_sequence"]
 
@@ -50,10 +49,9 @@ def _local_kernel(left, right_p, cl, crp, zsl, zil, zsr, zir, kind, nd, max_disp
             for y in range(y0, y1):
                 if y > y0:
                     slide_col(col, kind, left, right_p, cl, crp, y + ay, y - ay - 1, 0, w)
-                row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y],
-                         zil[y], zsr[y], zir[y], n_inv)
-                winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol,
-                            dl, dsub, min_r, arg_r, out[y])
+                row_disparities(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack,
+                                zsl[y], zil[y], zsr[y], zir[y], n_inv, sub_mode, uniq, lr, tol,
+                                dl, dsub, min_r, arg_r, out[y])
     return out
 
 
@@ -193,7 +191,6 @@ def _strip_frames(left, right_p, cl, crp, kind, stats, max_disp, rx, ry, ax, ay,
     """Every frame's maps of rows y0..y1-1 (one strip of :func:`_sequence_kernel`; the arrays
     the strip's scratch)."""
     n_f, _, w = left.shape
-    nd = col.shape[1]
     r0 = y0 - ay
     n_r = y1 + ay - r0
     e[:n_r] = 0.0
@@ -224,10 +221,9 @@ def _strip_frames(left, right_p, cl, crp, kind, stats, max_disp, rx, ry, ax, ay,
         for y in range(y0, y1):
             if y > y0:
                 add_rows(col, e[y + ay - r0], e[y - ay - 1 - r0], True, 0, w)
-            row_cost(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack, zsl[y - y0],
-                     zil[y - y0], zsr[y - y0], zir[y - y0], n_inv)
-            winners_row(keys, rx, w - rx, rx, max_disp, nd, pack, sub_mode, uniq, lr, tol,
-                        dl, dsub, min_r, arg_r, out[f, y])
+            row_disparities(col, acc, keys, rx, w - rx, rx, ax, max_disp, kind, pack,
+                            zsl[y - y0], zil[y - y0], zsr[y - y0], zir[y - y0], n_inv, sub_mode,
+                            uniq, lr, tol, dl, dsub, min_r, arg_r, out[f, y])
     return out
 
 

@@ -20,11 +20,12 @@ from numba import njit
 from numba import uint64 as u64
 
 from .cost_catalog import COSTS
-from .costs import BIG_KEY, INT_MAX, cost_of_key
+from .costs import BIG_KEY, INT_MAX, cost_of_key, packed_row_keys, row_cost
 from .numba_policy import FASTMATH
 
-__all__ = ["SUBPIXEL_MODES", "subpixel_mode", "subpixel_offset", "wta_row", "decode_right",
-           "finish_row", "row_buffers", "both_winners", "winners_row"]
+__all__ = ["SUBPIXEL_MODES", "subpixel_mode", "subpixel_offset", "wta_row", "packed_wta_row",
+           "decode_right", "finish_row", "row_buffers", "both_winners", "winners_row",
+           "row_disparities"]
 
 SUBPIXEL_MODES = {"none": 0, "parabola": 1, "equiangular": 2}
 
@@ -68,6 +69,22 @@ def wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, min
     :func:`decode_right`). uniq < 0 disables the uniqueness test; else a pixel is rejected
     when some d with |d - d*| > 1 has C(d) <= C(d*) * (1 + uniq).
     """
+    _wta(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, min_r, arg_r, False)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def packed_wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub):
+    """:func:`wta_row`'s left winners where the keys carry d (pack_mask != 0) and dl[x] holds
+    each pixel's smallest key on entry (:func:`stereo.costs.packed_row_keys`, which takes the
+    right view's minima too); writes dl and dsub as :func:`wta_row` does."""
+    _wta(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, dl, dl, True)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _wta(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, min_r, arg_r,
+         minima_given):
+    """:func:`wta_row` (``minima_given`` False) or :func:`packed_wta_row` (True: dl holds the
+    pixels' smallest keys and the right view's minima are taken)."""
     nd = keys.shape[1]
     for i in range(x1 - x0):
         x = x0 + i
@@ -77,24 +94,28 @@ def wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, min
             dl[x] = -1
             dsub[x] = np.nan
             continue
-        best = INT_MAX
-        for j in range(nd):
-            best = min(best, keys[xi, j])
-        if pack_mask:
+        if minima_given:
+            best = dl[x]
             bj = nd - 1 - (best & pack_mask)
-            for j in range(nd):
-                idx = u64(x + j)
-                min_r[idx] = min(min_r[idx], keys[xi, j])
         else:
-            bj = -1
+            best = INT_MAX
             for j in range(nd):
-                bj = max(bj, j if keys[xi, j] == best else -1)
-            for j in range(nd):
-                k = keys[xi, j]
-                idx = u64(x + j)
-                if k < min_r[idx]:
-                    min_r[idx] = k
-                    arg_r[idx] = max_disp - 1 - j
+                best = min(best, keys[xi, j])
+            if pack_mask:
+                bj = nd - 1 - (best & pack_mask)
+                for j in range(nd):
+                    idx = u64(x + j)
+                    min_r[idx] = min(min_r[idx], keys[xi, j])
+            else:
+                bj = -1
+                for j in range(nd):
+                    bj = max(bj, j if keys[xi, j] == best else -1)
+                for j in range(nd):
+                    k = keys[xi, j]
+                    idx = u64(x + j)
+                    if k < min_r[idx]:
+                        min_r[idx] = k
+                        arg_r[idx] = max_disp - 1 - j
         c0 = cost_of_key(best, pack_mask)
         d = max_disp - 1 - bj
         if uniq >= 0.0:
@@ -168,3 +189,24 @@ def finish_row(dl, dsub, arg_r, x0, x1, max_disp, lr, tol, out_row):
                 out_row[x] = np.nan
                 continue
         out_row[x] = dsub[x]
+
+
+@njit(cache=True)
+def row_disparities(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, sr, ir,
+                    n_inv, sub_mode, uniq, lr, tol, dl, dsub, min_r, arg_r, out_row):
+    """One row's disparities from its column sums into out_row (NaN where none): the window
+    costs (:func:`stereo.costs.row_cost`), then :func:`winners_row`. Where the keys carry d,
+    the costs' pass also takes both views' minima (:func:`stereo.costs.packed_row_keys`):
+    the same winners, with one pass over the keys less. Arguments as those functions take
+    them."""
+    if pack_mask:
+        min_r[:] = BIG_KEY
+        packed_row_keys(col, acc, keys, x0, x1, rx, ax, max_disp, pack_mask, dl, min_r)
+        packed_wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub)
+        decode_right(min_r, arg_r, max_disp, keys.shape[1], pack_mask)
+        finish_row(dl, dsub, arg_r, x0, x1, max_disp, lr, tol, out_row)
+    else:
+        row_cost(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, sr, ir,
+                 n_inv)
+        winners_row(keys, x0, x1, rx, max_disp, keys.shape[1], pack_mask, sub_mode, uniq, lr,
+                    tol, dl, dsub, min_r, arg_r, out_row)
