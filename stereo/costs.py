@@ -86,8 +86,11 @@ def _popcount(typingctx, x):
 
 def pad_right(right: np.ndarray, max_disp: int) -> np.ndarray:
     """Pad the last axis on the left by ``max_disp - 1`` zeros (the kernels' layout)."""
-    pad = [(0, 0)] * (right.ndim - 1) + [(max_disp - 1, 0)]
-    return np.ascontiguousarray(np.pad(right, pad))
+    pad = max_disp - 1
+    out = np.empty(right.shape[:-1] + (right.shape[-1] + pad,), right.dtype)
+    out[..., :pad] = 0
+    out[..., pad:] = right
+    return out
 
 
 @njit(parallel=True, cache=True)
@@ -377,10 +380,36 @@ def fill_col(col, kind, left, rightp, cl, crp, y_lo, y_hi, x0, x1):
 def slide_col(col, kind, left, rightp, cl, crp, y_in, y_out, x0, x1):
     """col += costs of row y_in - costs of row y_out, over every frame (x0 <= x < x1)."""
     t_n = left.shape[0]
-    for t in range(t_n):
+    t = 0
+    if kind == SAD:  # three frames a pass: col's row is read and written once for them
+        while t + 3 <= t_n:
+            _slide_sad3(col, left, rightp, t, y_in, y_out, x0, x1)
+            t += 3
+    while t < t_n:
         accumulate(col, kind, left[t, y_in], rightp[t, y_in], left[t, y_out],
                    rightp[t, y_out], cl[t, y_in], crp[t, y_in], cl[t, y_out], crp[t, y_out],
                    True, x0, x1)
+        t += 1
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _slide_sad3(dst, left, rightp, t, y_in, y_out, x0, x1):
+    """dst += SAD of row y_in - SAD of row y_out over frames t, t + 1, t + 2 (x0 <= x < x1):
+    three :func:`_acc_sad` passes in one, adding in their order (the same float32 sums)."""
+    nd = dst.shape[1]
+    la0, ra0, lb0, rb0 = left[t, y_in], rightp[t, y_in], left[t, y_out], rightp[t, y_out]
+    la1, ra1 = left[t + 1, y_in], rightp[t + 1, y_in]
+    lb1, rb1 = left[t + 1, y_out], rightp[t + 1, y_out]
+    la2, ra2 = left[t + 2, y_in], rightp[t + 2, y_in]
+    lb2, rb2 = left[t + 2, y_out], rightp[t + 2, y_out]
+    for i in range(x1 - x0):
+        x = u64(x0 + i)
+        a0, b0, a1, b1, a2, b2 = la0[x], lb0[x], la1[x], lb1[x], la2[x], lb2[x]
+        for j in range(nd):
+            k = x + u64(j)
+            c = dst[x, j] + (abs(a0 - ra0[k]) - abs(b0 - rb0[k]))
+            c += abs(a1 - ra1[k]) - abs(b1 - rb1[k])
+            dst[x, j] = c + (abs(a2 - ra2[k]) - abs(b2 - rb2[k]))
 
 
 @dataclass(frozen=True)

@@ -69,14 +69,16 @@ def _to_grey(img: np.ndarray, name: str, engine: str):
     Floats within 1e-3 grey levels of an integer everywhere (8-bit data stored as k / 255)
     are snapped to the exact grey levels.
     """
+    if img.dtype == np.uint8:  # exact grey levels already
+        return img.astype(np.float32, order="C"), True, float(img.min()), float(img.max())
     src = np.ascontiguousarray(img).reshape(-1)
     out = np.empty(src.shape, np.float32)
-    n_frac = _grey_kernel(src, out, 1.0 if img.dtype == np.uint8 else 255.0)
+    n_frac = _grey_kernel(src, out, 255.0)
     lo, hi = float(out.min()), float(out.max())
     if not (np.isfinite(lo) and np.isfinite(hi)):
         raise ValueError(f"{engine}: {name} contains NaN or inf; pass finite images "
                          "(fill holes first)")
-    if n_frac == 0 and img.dtype != np.uint8:
+    if n_frac == 0:
         np.rint(out, out=out)
     return out.reshape(img.shape), n_frac == 0, lo, hi
 
