@@ -305,7 +305,8 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
     p = prepare(pb)
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
-    nblocks = max(1, min(h - 2 * p.ry, 4 * numba.get_num_threads()))
+    rows = h - 2 * p.ry  # blocks of about 16 rows: a thread held up holds back less
+    nblocks = max(1, min(rows, max(4 * numba.get_num_threads(), rows // 16)))
     with load_aware_threads(follow_load=False) as workers, kernel_running():
         _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,
                    p.kind, p.ndisp, p.max_disp, p.rx, p.ry, p.ax, p.ay, p.n_inv,
