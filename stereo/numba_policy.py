@@ -182,18 +182,23 @@ def load_aware_threads(*, follow_load: bool):
     descheduled by another process loses its time slice). Kernels of independent blocks
     keep every thread and share the blocks out as the threads finish them
     (:mod:`stereo.sharing`), so that a thread on a core another process shares does less of
-    the work. Yields the threads to use: the caller lays its work out by the thread count it
-    read before (``numba.get_num_threads()``) or by blocks, so the bytes of a result never
-    depend on the load.
+    the work. Where they are as many as this process's cores, each is bound to its own core
+    while they run (:func:`stereo.sharing.threads_on_own_cores`). Yields the threads to use:
+    the caller lays its work out by the thread count it read before
+    (``numba.get_num_threads()``) or by blocks, so the bytes of a result never depend on the
+    load.
     """
     import numba
+
+    from .sharing import threads_on_own_cores
 
     asked = numba.get_num_threads()
     use = min(asked, free_cores()) if follow_load else asked
     if use != asked:
         numba.set_num_threads(use)
     try:
-        yield use
+        with threads_on_own_cores(use):
+            yield use
     finally:
         if use != asked:
             numba.set_num_threads(asked)

@@ -18,15 +18,35 @@ holds back the whole call with its half. A kernel of independent blocks instead 
 
 Which thread runs a block changes from call to call; what a block computes does not, so the
 bytes of a result never depend on the load.
+
+Where a kernel runs as many threads as the process has cores, :func:`threads_on_own_cores`
+binds each to its own core while it runs. Left to Linux, a worker woken while every core is
+busy is put beside the thread that woke it: beside one busy process on 2 cores, the two
+threads of a kernel then shared one core and ran no faster than one thread (DP on Motorcycle
+0.95-1.02x its one-thread time). Bound, the busy process shares a core with one of them only,
+and the blocks go to the thread with a core of its own (0.70-0.72x).
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
+from contextlib import contextmanager
+
+import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import get_thread_id, njit, prange, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["take_block", "take_rows"]
+__all__ = ["take_block", "take_rows", "threads_on_own_cores", "BIND_THREADS_VARIABLE"]
+
+#: set to 0 to leave the kernels' threads where the scheduler puts them
+BIND_THREADS_VARIABLE = "ACTIVESTEREO_BIND_THREADS"
+#: the user binds the threads already (OpenMP's own settings): they are left alone
+_USER_BINDING = ("OMP_PROC_BIND", "OMP_PLACES", "GOMP_CPU_AFFINITY", "KMP_AFFINITY")
+_binding_works = True  # False once the thread ids could not be read
 
 
 @intrinsic
@@ -52,3 +72,79 @@ def take_rows(taken, first, stop, per):
     :func:`take_block` on ``taken``; y0 >= y1 once none is left."""
     y0 = first + take_block(taken) * per
     return y0, min(stop, y0 + per)
+
+
+@intrinsic
+def _own_tid(typingctx):
+    """The calling thread's Linux thread id (glibc's ``gettid``)."""
+    sig = types.int64()
+
+    def codegen(context, builder, signature, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), []),
+                                            "gettid")
+        return builder.sext(builder.call(fn, []), ir.IntType(64))
+
+    return sig, codegen
+
+
+@njit(parallel=True, cache=True)
+def _team_tids(workers):
+    """The Linux thread id of each of the ``workers`` threads of a parallel loop, by numba
+    thread id (-1 for one that ran no iteration)."""
+    tids = np.full(workers, -1, np.int64)
+    for _ in prange(workers):
+        tids[get_thread_id()] = _own_tid()
+    return tids
+
+
+def _binding_cores(workers: int) -> list[int] | None:
+    """The cores, one per thread, to bind ``workers`` kernel threads to; None where they are
+    left alone: off Linux, when the user binds threads or set :data:`BIND_THREADS_VARIABLE`
+    to 0, and unless there are as many threads as cores in the calling thread's CPU set (with
+    fewer, binding would stack several processes' threads on the first cores)."""
+    if (workers < 2 or not sys.platform.startswith("linux")
+            or os.environ.get(BIND_THREADS_VARIABLE, "1") == "0"
+            or any(v in os.environ for v in _USER_BINDING)):
+        return None
+    try:
+        cores = sorted(os.sched_getaffinity(0))
+    except OSError:
+        return None
+    return cores if len(cores) == workers else None
+
+
+@contextmanager
+def threads_on_own_cores(workers: int):
+    """Bind the ``workers`` threads of the numba kernels called inside one to a core of the
+    calling thread's CPU set while they run (the module docstring says why), and restore their
+    CPU sets after. Yields whether they were bound (:func:`_binding_cores` says when they are
+    not; nor where numba's threading layer is not omp, whose team of threads is fixed)."""
+    global _binding_works
+    cores = _binding_cores(workers) if _binding_works else None
+    bound = []  # (thread id, its CPU set before)
+    if cores is not None:
+        import numba
+
+        try:
+            tids = _team_tids(workers).tolist()
+        except Exception:  # noqa: BLE001 (a libc without gettid: numba cannot link it)
+            _binding_works = False
+            tids = []
+        # one thread per iteration, the caller first: numba's omp layer, whose team is fixed
+        if (len(set(tids)) == workers and min(tids, default=0) > 0
+                and tids[0] == threading.get_native_id() and numba.threading_layer() == "omp"):
+            try:
+                for tid, core in zip(tids, cores, strict=True):
+                    before = os.sched_getaffinity(tid)
+                    os.sched_setaffinity(tid, (core,))
+                    bound.append((tid, before))
+            except OSError:
+                pass
+    try:
+        yield len(bound) == workers
+    finally:
+        for tid, before in bound:
+            try:
+                os.sched_setaffinity(tid, before)
+            except OSError:  # the thread ended
+                pass

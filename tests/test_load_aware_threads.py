@@ -145,3 +145,62 @@ def test_block_kernels_give_the_same_bytes_however_the_blocks_are_shared(engine,
         monkeypatch.setattr(module, "load_aware_threads", _one_worker)
     alone = run().tobytes()
     assert all(b == alone for b in shared)
+
+
+def _cpu_sets() -> dict[int, set[int]]:
+    """{thread id: CPU set} of this process's threads now (numba's started first)."""
+    import os
+
+    from stereo import sharing
+
+    sharing._team_tids(numba.get_num_threads())
+    return {int(t): os.sched_getaffinity(int(t)) for t in os.listdir("/proc/self/task")}
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux thread affinity")
+def test_kernel_threads_are_bound_one_to_a_core_while_they_run_and_restored_after(monkeypatch):
+    """With as many numba threads as cores, each kernel thread runs on its own core (the caller
+    on the first) and gets its CPU set back after; with fewer, or switched off, none is
+    bound."""
+    import os
+    import threading
+
+    from stereo import sharing
+
+    cores = sorted(os.sched_getaffinity(0))
+    n = numba.get_num_threads()
+    if len(cores) < 2 or n != len(cores):
+        pytest.skip("needs as many numba threads as cores, at least two")
+    monkeypatch.delenv(sharing.BIND_THREADS_VARIABLE, raising=False)
+    for v in ("OMP_PROC_BIND", "OMP_PLACES", "GOMP_CPU_AFFINITY", "KMP_AFFINITY"):
+        monkeypatch.delenv(v, raising=False)
+    before = _cpu_sets()
+    with sharing.threads_on_own_cores(n) as bound:
+        inside = _cpu_sets()
+        tids = sharing._team_tids(n).tolist()
+    assert bound
+    assert [inside[t] for t in tids] == [{c} for c in cores]
+    assert tids[0] == threading.get_native_id()
+    assert _cpu_sets() == before
+    with sharing.threads_on_own_cores(n - 1) as bound:  # fewer threads than cores
+        assert not bound and _cpu_sets() == before
+    monkeypatch.setenv(sharing.BIND_THREADS_VARIABLE, "0")
+    with sharing.threads_on_own_cores(n) as bound:
+        assert not bound and _cpu_sets() == before
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux thread affinity")
+def test_bound_threads_give_the_same_bytes_and_are_restored_after_an_error(monkeypatch):
+    """An engine gives the same bytes with its threads bound or not, and a kernel that raises
+    inside leaves every thread's CPU set as it was."""
+    from stereo import sharing
+
+    left, right = _inputs()
+    monkeypatch.delenv(sharing.BIND_THREADS_VARIABLE, raising=False)
+    before = _cpu_sets()
+    bound = scanline_dp(left, right, 16, (5, 5)).tobytes()
+    with pytest.raises(RuntimeError), sharing.threads_on_own_cores(numba.get_num_threads()):
+        raise RuntimeError("inside the kernel")
+    assert _cpu_sets() == before
+    monkeypatch.setenv(sharing.BIND_THREADS_VARIABLE, "0")
+    assert scanline_dp(left, right, 16, (5, 5)).tobytes() == bound
