@@ -2,12 +2,14 @@
 it becomes, read back by the commands; the default cost on foreign datasets."""
 
 import json
+import sys
+import time
 
 import numpy as np
 import pytest
 
 from experiments.cli import main
-from experiments.harness import parameters, point_datasets, real_pairs
+from experiments.harness import bench, parameters, point_datasets, real_pairs
 from sim.dataset import load_dataset
 from sim.dataset.foreign import load_ground_truth
 
@@ -83,12 +85,12 @@ def test_match_on_a_real_pair_says_its_default_cost_and_beats_sad(motorcycle, tm
 
 def test_a_benchmark_case_can_be_a_real_pair(tmp_path):
     """A dataset case is loaded, not rendered; each entry scores as the point runner does,
-    and the one-thread and busy settings time and record what they say."""
+    and the one-thread, busy and quiet-rounds settings time and record what they say."""
     from experiments.harness import point as runner
 
     suite = tmp_path / "real-tiny.yaml"
     suite.write_text(
-        "name: real-tiny\nrepeats: 2\nsettings: {busy: 1, one_thread: true}\n"
+        "name: real-tiny\nrepeats: 2\nsettings: {busy: 1, one_thread: true, quiet_rounds: true}\n"
         "grid:\n  case: [{name: motorcycle, dataset: 'real:motorcycle'}]\n"
         "  engine:\n    - {name: bm, engine: bm, window: [5, 5]}\n"
         "    - {name: cv-bm, engine: opencv-bm, window: [5, 5]}\n"
@@ -103,5 +105,43 @@ def test_a_benchmark_case_can_be_a_real_pair(tmp_path):
                                               .replace("NaN", "null"))
     t = bm["timing"]
     assert t["ratio_to"]["one-thread"] > 0 and len(t["ms_all"]) == 2 and t["free_cores"] >= 1
+    quiet = t["quiet"]  # the same rounds with the spinner stopped
+    assert len(quiet["ms_all"]) == 2 and quiet["ratio_to"]["opencv-bm"] > 0
+    for ref in ("opencv-bm", "opencv-sgbm"):
+        assert t["worsening_to"][ref] == pytest.approx(t["ratio_to"][ref]
+                                                       / quiet["ratio_to"][ref])
     assert "one-thread" not in next(r for r in record["results"]
                                     if r["engine"] == "sgbm")["timing"]["ratio_to"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads Linux's /proc")
+def test_busy_processes_stop_and_start_again():
+    """The spinners beside a benchmark stop (state T) when paused, for the quiet rounds, and
+    spin again (R) when resumed."""
+    from experiments.harness.benchmarks import beside_busy_processes
+
+    def states(spinners):
+        out = []
+        for p in spinners.processes:
+            with open(f"/proc/{p.pid}/stat") as f:
+                out.append(f.read().rsplit(")", 1)[1].split()[0])
+        return out
+
+    with beside_busy_processes(2) as spinners:
+        spinners.pause()
+        assert states(spinners) == ["T", "T"]
+        spinners.resume()
+        time.sleep(0.2)
+        assert set(states(spinners)) <= {"R"}
+    assert all(p.poll() is not None for p in spinners.processes)  # killed after
+
+
+def test_quiet_rounds_need_busy_processes(tmp_path):
+    suite = tmp_path / "q.yaml"
+    suite.write_text(
+        "name: q\nsettings: {quiet_rounds: true}\n"
+        "grid:\n  case: [{name: motorcycle, dataset: 'real:motorcycle'}]\n"
+        "  engine:\n    - {name: cv-bm, engine: opencv-bm, window: [5, 5]}\n"
+        "    - {name: sgbm, engine: opencv-sgbm, window: [5, 5]}\n")
+    with pytest.raises(Exception, match="set busy: 1"):
+        bench.load_suite(str(suite))

@@ -2,11 +2,12 @@ name: busy
 description: >-
   The engines on a machine that another job shares: the cases of `real` (Motorcycle, the table
   under a random pattern) matched beside one process that spins, each engine also timed on one
-  numba thread in the same rounds (its ratio to one-thread should stay at or below 1), with
-  OpenCV in the same rounds. Compare its ratios to OpenCV with a quiet run of `real`.
+  numba thread in the same rounds (its ratio to one-thread should stay at or below 1), and
+  with the spinning process stopped (the same rounds quiet: how much each ratio to OpenCV
+  worsens beside it, at most 1.5x), with OpenCV in the same rounds.
 kind: engines
 repeats: 7
-settings: {busy: 1, one_thread: true}
+settings: {busy: 1, one_thread: true, quiet_rounds: true}
 grid:
   case:
     - {name: motorcycle, dataset: "real:motorcycle"}

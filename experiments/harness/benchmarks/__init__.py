@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import signal
 import statistics
 import subprocess
 import sys
@@ -199,16 +200,36 @@ def log_ratio_spread(seconds: Sequence[float], reference: Sequence[float]) -> fl
     return 1.4826 * statistics.median(abs(v - mid) for v in logs)
 
 
+class Spinners:
+    """The processes that spin beside a block (:func:`beside_busy_processes`); ``pause()``
+    stops them (SIGSTOP: the machine is quiet again) and ``resume()`` restarts them."""
+
+    def __init__(self, processes):
+        self.processes = processes
+
+    def _signal(self, sig) -> None:
+        for p in self.processes:
+            p.send_signal(sig)
+        if self.processes:
+            time.sleep(0.05)  # stopped, or running and scheduled
+
+    def pause(self) -> None:
+        self._signal(signal.SIGSTOP)
+
+    def resume(self) -> None:
+        self._signal(signal.SIGCONT)
+
+
 @contextmanager
 def beside_busy_processes(n: int):
-    """Run the block beside ``n`` processes that spin (a busy machine); they are killed when it
-    ends, however it ends."""
+    """Run the block beside ``n`` processes that spin (a busy machine); yields their
+    :class:`Spinners`. They are killed when the block ends, however it ends."""
     spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"],
                                  stdin=subprocess.DEVNULL) for _ in range(n)]
     try:
         if spinners:
             time.sleep(0.3)  # started and scheduled
-        yield
+        yield Spinners(spinners)
     finally:
         for p in spinners:
             p.kill()

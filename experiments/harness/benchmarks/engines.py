@@ -11,9 +11,12 @@ is its own, so the first frame of a longer capture is the one-frame capture. Tim
 the first call (numba compile or cache load), which runs on the top rows of the images. The
 engines ``opencv-bm`` and ``opencv-sgbm`` must be engines of the suite.
 
-Settings: ``busy`` (processes that spin beside the timed rounds, as on a shared machine) and
+Settings: ``busy`` (processes that spin beside the timed rounds, as on a shared machine),
 ``one_thread`` (each of our engines is also timed on one numba thread in the same rounds: its
-``ratio_to["one-thread"]``; OpenCV's threads are its own). A case may be a ``dataset`` (a
+``ratio_to["one-thread"]``; OpenCV's threads are its own) and ``quiet_rounds`` (with
+``busy``: each round also times every engine with the busy processes stopped, into
+``timing["quiet"]``, and ``timing["worsening_to"]`` is each ratio to OpenCV beside them over
+the same ratio quiet, both from the same rounds). A case may be a ``dataset`` (a
 folder, or ``real:motorcycle``) instead of a render. Each timing records the fewest cores free
 while it ran (``free_cores``), which :mod:`experiments.harness.compare` checks before it
 compares speed.
@@ -24,6 +27,7 @@ times (a real K-fold slowdown, for testing the gate).
 from __future__ import annotations
 
 import os
+import signal
 import time
 
 from experiments.evaluation import regions
@@ -40,6 +44,9 @@ SETTINGS = {
                     "machine that other jobs share)"),
     "one_thread": Setting(False, boolean, "also time every engine on one numba thread in the "
                           "same rounds (ratio_to one-thread)"),
+    "quiet_rounds": Setting(False, boolean, "with busy: also time every engine in the same "
+                            "rounds with the busy processes stopped (timing quiet and "
+                            "worsening_to)"),
 }
 ONE_THREAD = "one-thread"
 SLOWDOWN_ENV = "ACTIVESTEREO_BENCH_SLOWDOWN"
@@ -93,6 +100,13 @@ def prepare(config, suite: dict) -> dict:
             raise SweepConfigError(f"{src}: case {case!r}, engine {engine!r}: "
                                    f"{' '.join(str(exc).split())}") from None
     slowdown()  # a malformed test hook is refused before any work
+    if suite["settings"]["quiet_rounds"] and not suite["settings"]["busy"]:
+        raise SweepConfigError(f"{src}: settings: quiet_rounds times the engines with the busy "
+                               "processes stopped; set busy: 1 (or more) with it, or leave it "
+                               "out")
+    if suite["settings"]["quiet_rounds"] and not hasattr(signal, "SIGSTOP"):
+        raise SweepConfigError(f"{src}: settings: quiet_rounds stops the busy processes with "
+                               "SIGSTOP, which this platform does not have; leave it out")
     for ref in REFERENCES:
         if not any(p["engine"] == ref for p in points.values()):
             raise SweepConfigError(f"{src}: grid: engine: no {ref} entry; add {{name: {ref}, "
@@ -118,7 +132,8 @@ def describe(suite) -> str:
     return (f"{len(suite['cases'])} cases x {len(suite['engines'])} engines, "
             f"{suite['repeats']} timed runs each"
             + (f", beside {s['busy']} busy process(es)" if s["busy"] else "")
-            + (", and on one thread" if s["one_thread"] else ""))
+            + (", and on one thread" if s["one_thread"] else "")
+            + (", and with them stopped" if s["quiet_rounds"] else ""))
 
 
 def slowdown() -> tuple[str | None, int]:
@@ -158,18 +173,24 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
                 f"{len(captures)} capture(s) {shape[1]}x{shape[0]} in {render_s:.1f} s")
         maps, times = {}, {e: [] for e in engines}
         single, free = {e: [] for e in engines}, {e: [] for e in engines}
+        quiet = {e: [] for e in engines}  # quiet_rounds: the same rounds, spinners stopped
         for e in engines:  # the first call compiles (numba) or loads caches: not timed
             cap = capture_of[e]
             runner.match_point(points[e], cap, rows=min(cap.shape[0], runner.WARM_UP_ROWS))
         slow_name, slow_k = slowdown()
-        with beside_busy_processes(suite["settings"]["busy"]):
+        with beside_busy_processes(suite["settings"]["busy"]) as spinners:
             for _ in range(suite["repeats"]):  # rounds interleave the engines
+                if suite["settings"]["quiet_rounds"]:
+                    spinners.pause()
+                    for e in engines:
+                        quiet[e].append(_time_point(points[e], capture_of[e],
+                                                    slow_k if e == slow_name else 1)[0])
+                    spinners.resume()
                 for e in engines:
                     free[e].append(free_cores())
-                    t = time.perf_counter()
-                    for _ in range(slow_k if e == slow_name else 1):
-                        maps[e] = runner.match_point(points[e], capture_of[e])
-                    times[e].append((time.perf_counter() - t) / len(maps[e]))
+                    seconds, maps[e] = _time_point(points[e], capture_of[e],
+                                                   slow_k if e == slow_name else 1)
+                    times[e].append(seconds)
                     if suite["settings"]["one_thread"] and points[e]["engine"] not in REFERENCES:
                         single[e].append(_one_thread_time(points[e], capture_of[e]))
         # each reference engine's first entry (the suite may name it as it likes)
@@ -183,6 +204,11 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
                 refs[ONE_THREAD] = single[e]
             timing = timing_of(times[e], refs, hypotheses=w * h * n_disp * p["wt"],
                                free_cores=min(free[e]))
+            if quiet[e]:
+                timing["quiet"] = timing_of(quiet[e], {r: quiet[ref_entry[r]] for r in REFERENCES},
+                                            hypotheses=w * h * n_disp * p["wt"])
+                timing["worsening_to"] = {r: timing["ratio_to"][r] / timing["quiet"]["ratio_to"][r]
+                                          for r in REFERENCES}
             results.append({"case": case["name"], "engine": e, "params": p, "timing": timing,
                             "metrics": _scores(p, capture, maps[e]), "frames": sorted(maps[e])})
             if progress:
@@ -215,6 +241,15 @@ def _scores(point, source, maps) -> dict:
     return regions.score_maps(source, maps, point["wt"])
 
 
+def _time_point(point, capture, repeat: int = 1):
+    """(seconds per map, the maps) of matching ``capture`` ``repeat`` times (the test hook's
+    slowdown; 1 otherwise)."""
+    t = time.perf_counter()
+    for _ in range(repeat):
+        maps = runner.match_point(point, capture)
+    return (time.perf_counter() - t) / len(maps), maps
+
+
 def _one_thread_time(point, capture) -> float:
     """Seconds per map of one matching of ``capture`` on one numba thread."""
     import numba
@@ -231,11 +266,15 @@ def _one_thread_time(point, capture) -> float:
 
 def summary(record) -> list[str]:
     """One row per (case, engine): accuracy (nonocc, else all), ms per map, the ratio to SGBM
-    and, for a suite timed on one thread too, to the same engine on one thread."""
+    and, for a suite timed on one thread too, to the same engine on one thread, and for one
+    timed quiet too, the ms per map quiet and how much the ratio to SGBM worsened."""
     one = any(ONE_THREAD in r["timing"].get("ratio_to", {}) for r in record["results"])
+    quiet = any("quiet" in r["timing"] for r in record["results"])
     lines = ["| case | engine | correct % | bad-1 % | coverage % | rms px | ms/map | x SGBM |"
-             + (" x 1 thread |" if one else ""),
-             "|---|---|---:|---:|---:|---:|---:|---:|" + ("---:|" if one else "")]
+             + (" x 1 thread |" if one else "")
+             + (" ms/map quiet | x SGBM quiet | worsening |" if quiet else ""),
+             "|---|---|---:|---:|---:|---:|---:|---:|" + ("---:|" if one else "")
+             + ("---:|---:|---:|" if quiet else "")]
     for r in record["results"]:
         metrics, t = r.get("metrics", {}), r["timing"]
         m = metrics.get("nonocc") or metrics.get("all") or {}
@@ -248,5 +287,9 @@ def summary(record) -> list[str]:
         lines.append(f"| {r['case']} | {r['engine']} | {pct('correct')} | {pct('bad_1_0')} | "
                      f"{pct('coverage')} | {fmt(m.get('rms'), '.3f')} | "
                      f"{fmt(t.get('ms_median'))} | {fmt(ratios.get('opencv-sgbm'))} |"
-                     + (f" {fmt(ratios.get(ONE_THREAD))} |" if one else ""))
+                     + (f" {fmt(ratios.get(ONE_THREAD))} |" if one else "")
+                     + (f" {fmt(t.get('quiet', {}).get('ms_median'))} | "
+                        f"{fmt(t.get('quiet', {}).get('ratio_to', {}).get('opencv-sgbm'))} | "
+                        f"{fmt(t.get('worsening_to', {}).get('opencv-sgbm'))} |"
+                        if quiet else ""))
     return lines
