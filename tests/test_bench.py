@@ -556,22 +556,24 @@ grid:
 
 
 def _plain_and_slowed_runs(tmp_path, monkeypatch):
-    """(suite, plain results, results with bm's timed matching run 4 times) of
+    """(suite, plain results, results with bm's timed matching run 8 times) of
     SLOWDOWN_SUITE; the slowdown hook stays set. The other test may take a core in one run
     and not the other, which the gate rightly refuses to compare: here both runs count as
-    having both cores."""
+    having both cores. 8x, not the 2x the gate is built to catch on a quiet machine: a test
+    running beside this one moved the ratios of engines that were not slowed by up to 4x
+    between the two runs (in 2-4 of 9 tries beside the stereo tests)."""
     monkeypatch.setattr("stereo.numba_policy.free_cores", lambda: 2)
     suite = tmp_path / "slowdown.yaml"
     suite.write_text(SLOWDOWN_SUITE)
     plain, slow = tmp_path / "plain.json", tmp_path / "slow.json"
     assert main(["bench", str(suite), "--json", str(plain), "--quiet"]) == 0
-    monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=4")
+    monkeypatch.setenv("ACTIVESTEREO_BENCH_SLOWDOWN", "bm=8")
     assert main(["bench", str(suite), "--json", str(slow), "--quiet"]) == 0
     return suite, plain, slow
 
 
 def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
-    """The test hook that runs one engine's timed matching 4 times is a speed regression of
+    """The test hook that runs one engine's timed matching 8 times is a speed regression of
     that engine, and its ratio moves more than twice as much as the other engine's. (That no
     other engine is called on a quiet machine is measured, not tested: another test beside
     this one can slow one run: docs/benchmarks.md.)"""
@@ -588,7 +590,7 @@ def test_a_deliberate_slowdown_is_caught(tmp_path, monkeypatch):
 
 
 def test_recheck_keeps_only_a_slowdown_that_repeats(tmp_path, monkeypatch, capsys):
-    """compare --recheck: a 4x slowdown that is still on when the case is re-timed stays a
+    """compare --recheck: an 8x slowdown that is still on when the case is re-timed stays a
     regression (exit 1, a real re-timing); one that was a moment's (the re-timing is the
     plain run's record: the timings are the test's, not the machine's, which another test
     beside this one can slow) is "not repeated", exit 0."""
