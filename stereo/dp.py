@@ -305,7 +305,9 @@ def scanline_dp(left, right, max_disp, window=(5, 5), *, min_disp=0, cost="sad",
     p = prepare(pb)
     h, w = pb.shape
     out = np.full((h, w), np.nan, np.float32)
-    rows = h - 2 * p.ry  # blocks of about 16 rows: a thread held up holds back less
+    # blocks of 16 rows (fewer, larger ones on short images): a thread held up holds back
+    # less. A block's column sums start afresh: non-integer grey levels round by the layout
+    rows = h - 2 * p.ry
     nblocks = max(1, min(rows, max(4 * numba.get_num_threads(), rows // 16)))
     with load_aware_threads(follow_load=False) as workers, kernel_running():
         _dp_kernel(p.left, p.right_p, p.codes_l, p.codes_rp, p.zsl, p.zil, p.zsr, p.zir,

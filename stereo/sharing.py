@@ -29,6 +29,7 @@ and the blocks go to the thread with a core of its own (0.70-0.72x).
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import threading
@@ -46,7 +47,7 @@ __all__ = ["take_block", "take_rows", "threads_on_own_cores", "BIND_THREADS_VARI
 BIND_THREADS_VARIABLE = "ACTIVESTEREO_BIND_THREADS"
 #: the user binds the threads already (OpenMP's own settings): they are left alone
 _USER_BINDING = ("OMP_PROC_BIND", "OMP_PLACES", "GOMP_CPU_AFFINITY", "KMP_AFFINITY")
-_binding_works = True  # False once the thread ids could not be read
+_binding_works = None  # whether the threads can be bound: unknown until _can_bind looks
 
 
 @intrinsic
@@ -113,38 +114,71 @@ def _binding_cores(workers: int) -> list[int] | None:
     return cores if len(cores) == workers else None
 
 
-@contextmanager
-def threads_on_own_cores(workers: int):
-    """Bind the ``workers`` threads of the numba kernels called inside one to a core of the
-    calling thread's CPU set while they run (the module docstring says why), and restore their
-    CPU sets after. Yields whether they were bound (:func:`_binding_cores` says when they are
-    not; nor where numba's threading layer is not omp, whose team of threads is fixed)."""
+def _can_bind() -> bool:
+    """Whether this process can read its threads' ids (a C library with ``gettid``: glibc
+    2.30, musl 1.2.2; with an older one numba could not link :func:`_team_tids`, a fatal LLVM
+    error rather than an exception) under numba's omp layer, the one whose team of threads is
+    fixed from call to call; looked up once."""
     global _binding_works
-    cores = _binding_cores(workers) if _binding_works else None
-    bound = []  # (thread id, its CPU set before)
-    if cores is not None:
-        import numba
+    if _binding_works is None:
+        import ctypes
 
         try:
-            tids = _team_tids(workers).tolist()
-        except Exception:  # noqa: BLE001 (a libc without gettid: numba cannot link it)
+            _binding_works = hasattr(ctypes.CDLL(None), "gettid")
+        except OSError:
             _binding_works = False
-            tids = []
-        # one thread per iteration, the caller first: numba's omp layer, whose team is fixed
-        if (len(set(tids)) == workers and min(tids, default=0) > 0
-                and tids[0] == threading.get_native_id() and numba.threading_layer() == "omp"):
-            try:
-                for tid, core in zip(tids, cores, strict=True):
-                    before = os.sched_getaffinity(tid)
-                    os.sched_setaffinity(tid, (core,))
-                    bound.append((tid, before))
-            except OSError:
-                pass
+    return _binding_works
+
+
+@contextmanager
+def threads_on_own_cores(workers: int):
+    """Bind each of the ``workers`` threads of the numba kernel called inside the block to its
+    own core of the calling thread's CPU set while it runs (the module docstring says why);
+    their CPU sets are restored after, however the block ends. Yields whether they were bound
+    (:func:`_binding_cores` and :func:`_can_bind` say when they are not).
+
+    The block should hold the kernel call only: a thread started inside it would inherit the
+    caller's one core, and :func:`stereo.numba_policy.free_cores` called inside it would see
+    one core."""
+    global _binding_works
+    cores = _binding_cores(workers) if _binding_works is not False else None
+    bound = []  # (thread id, its CPU set before, its core)
+    failed = False
     try:
-        yield len(bound) == workers
+        if cores is not None and _can_bind():
+            import numba
+
+            tids = _team_tids(workers).tolist()
+            if numba.threading_layer() != "omp":
+                _binding_works = False  # tbb and workqueue teams change from call to call
+            # one iteration a thread, the caller's first
+            elif (len(set(tids)) == workers and min(tids) > 0
+                  and tids[0] == threading.get_native_id()):
+                for tid, core in zip(tids, cores, strict=True):
+                    try:
+                        bound.append((tid, os.sched_getaffinity(tid), core))
+                        os.sched_setaffinity(tid, (core,))
+                    except OSError:
+                        failed = True
+                        break
+        yield len(bound) == workers and not failed
     finally:
-        for tid, before in bound:
-            try:
-                os.sched_setaffinity(tid, before)
-            except OSError:  # the thread ended
-                pass
+        for tid, before, core in bound:
+            _restore(tid, before, core)
+
+
+def _restore(tid: int, before, core: int) -> None:
+    """Give thread ``tid`` back its CPU set ``before``, unless something else changed it from
+    ``core`` meanwhile; where ``before`` is no longer allowed (a cpuset that shrank), every
+    core the system allows."""
+    try:
+        if os.sched_getaffinity(tid) != {core}:
+            return
+        try:
+            os.sched_setaffinity(tid, before)
+        except OSError as exc:
+            if exc.errno != errno.EINVAL:
+                raise
+            os.sched_setaffinity(tid, range(os.cpu_count() or 1))
+    except ProcessLookupError:  # the thread ended
+        pass

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 from numba import uint64 as u64
 
-from .cost_catalog import COSTS
+from .cost_catalog import COSTS, ZNCC
 from .costs import BIG_KEY, INT_MAX, cost_of_key, packed_row_keys, row_cost
 from .numba_policy import FASTMATH
 
@@ -199,7 +199,7 @@ def row_disparities(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, s
     the costs' pass also takes both views' minima (:func:`stereo.costs.packed_row_keys`):
     the same winners, with one pass over the keys less. Arguments as those functions take
     them."""
-    if pack_mask:
+    if pack_mask and kind != ZNCC:  # zncc's costs are never exact integers: no pack mask
         min_r[:] = BIG_KEY
         packed_row_keys(col, acc, keys, x0, x1, rx, ax, max_disp, pack_mask, dl, min_r)
         packed_wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub)

@@ -192,14 +192,16 @@ def test_kernel_threads_are_bound_one_to_a_core_while_they_run_and_restored_afte
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux thread affinity")
 def test_bound_threads_give_the_same_bytes_and_are_restored_after_an_error(monkeypatch):
     """An engine gives the same bytes with its threads bound or not, and a kernel that raises
-    inside leaves every thread's CPU set as it was."""
+    inside, bound, leaves every thread's CPU set as it was."""
     from stereo import sharing
 
     left, right = _inputs()
     monkeypatch.delenv(sharing.BIND_THREADS_VARIABLE, raising=False)
     before = _cpu_sets()
     bound = scanline_dp(left, right, 16, (5, 5)).tobytes()
-    with pytest.raises(RuntimeError), sharing.threads_on_own_cores(numba.get_num_threads()):
+    n = numba.get_num_threads()
+    with pytest.raises(RuntimeError), sharing.threads_on_own_cores(n) as bound_inside:
+        assert bound_inside or n != len(__import__("os").sched_getaffinity(0))
         raise RuntimeError("inside the kernel")
     assert _cpu_sets() == before
     monkeypatch.setenv(sharing.BIND_THREADS_VARIABLE, "0")

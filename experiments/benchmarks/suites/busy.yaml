@@ -4,7 +4,8 @@ description: >-
   under a random pattern) matched beside one process that spins, each engine also timed on one
   numba thread in the same rounds (its ratio to one-thread should stay at or below 1), and
   with the spinning process stopped (the same rounds quiet: how much each ratio to OpenCV
-  worsens beside it, at most 1.5x), with OpenCV in the same rounds.
+  worsens beside it; issue 23 asks at most 1.5x, reported here, not checked), with OpenCV in
+  the same rounds.
 kind: engines
 repeats: 7
 settings: {busy: 1, one_thread: true, quiet_rounds: true}

@@ -200,6 +200,11 @@ def log_ratio_spread(seconds: Sequence[float], reference: Sequence[float]) -> fl
     return 1.4826 * statistics.median(abs(v - mid) for v in logs)
 
 
+#: a busy loop that ends when its parent does (a benchmark killed with SIGKILL leaves none)
+_SPIN = ("import os\nparent = os.getppid()\ni = 0\nwhile True:\n    i += 1\n"
+         "    if i % 4000000 == 0 and os.getppid() != parent:\n        break\n")
+
+
 class Spinners:
     """The processes that spin beside a block (:func:`beside_busy_processes`); ``pause()``
     stops them (SIGSTOP: the machine is quiet again) and ``resume()`` restarts them."""
@@ -224,8 +229,8 @@ class Spinners:
 def beside_busy_processes(n: int):
     """Run the block beside ``n`` processes that spin (a busy machine); yields their
     :class:`Spinners`. They are killed when the block ends, however it ends."""
-    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"],
-                                 stdin=subprocess.DEVNULL) for _ in range(n)]
+    spinners = [subprocess.Popen([sys.executable, "-c", _SPIN], stdin=subprocess.DEVNULL)
+                for _ in range(n)]
     try:
         if spinners:
             time.sleep(0.3)  # started and scheduled

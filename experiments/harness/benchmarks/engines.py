@@ -150,7 +150,9 @@ def slowdown() -> tuple[str | None, int]:
 def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
     """Every (case, engine) of the checked ``suite``: params, metrics per region, timing in ms
     with min / median / all runs, hypotheses per second and the ratios of the median and of
-    the minimum time to each OpenCV reference's on the same case, and the scored frames."""
+    the minimum time to each OpenCV reference's on the same case, and the scored frames; with
+    ``quiet_rounds``, the timing of the same rounds with the busy processes stopped
+    (``quiet``) and ``worsening_to``."""
     from experiments.harness.benchmarks import timing as timing_of
     from stereo.numba_policy import free_cores
 
@@ -179,20 +181,26 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
             runner.match_point(points[e], cap, rows=min(cap.shape[0], runner.WARM_UP_ROWS))
         slow_name, slow_k = slowdown()
         with beside_busy_processes(suite["settings"]["busy"]) as spinners:
-            for _ in range(suite["repeats"]):  # rounds interleave the engines
-                if suite["settings"]["quiet_rounds"]:
-                    spinners.pause()
+            for r in range(suite["repeats"]):  # rounds interleave the engines
+                # quiet_rounds: the quiet half first in even rounds, last in odd ones
+                halves = (("quiet", "busy") if r % 2 == 0 else ("busy", "quiet")) \
+                    if suite["settings"]["quiet_rounds"] else ("busy",)
+                for half in halves:
+                    if half == "quiet":
+                        spinners.pause()
+                        for e in engines:
+                            quiet[e].append(_time_point(points[e], capture_of[e],
+                                                        slow_k if e == slow_name else 1)[0])
+                        spinners.resume()
+                        continue
                     for e in engines:
-                        quiet[e].append(_time_point(points[e], capture_of[e],
-                                                    slow_k if e == slow_name else 1)[0])
-                    spinners.resume()
-                for e in engines:
-                    free[e].append(free_cores())
-                    seconds, maps[e] = _time_point(points[e], capture_of[e],
-                                                   slow_k if e == slow_name else 1)
-                    times[e].append(seconds)
-                    if suite["settings"]["one_thread"] and points[e]["engine"] not in REFERENCES:
-                        single[e].append(_one_thread_time(points[e], capture_of[e]))
+                        free[e].append(free_cores())
+                        seconds, maps[e] = _time_point(points[e], capture_of[e],
+                                                       slow_k if e == slow_name else 1)
+                        times[e].append(seconds)
+                        if (suite["settings"]["one_thread"]
+                                and points[e]["engine"] not in REFERENCES):
+                            single[e].append(_one_thread_time(points[e], capture_of[e]))
         # each reference engine's first entry (the suite may name it as it likes)
         ref_entry = {r: next(e for e in engines if points[e]["engine"] == r) for r in REFERENCES}
         for e in engines:
