@@ -285,6 +285,28 @@ def cost_of_key(k, pack_mask):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _start_window_sums(col, acc, x0, ax):
+    """acc[j] = the sum of col[x0 - ax .. x0 + ax - 1, j]: the running window sums of a row
+    before its first pixel x0 (which adds col[x0 + ax] and drops col[x0 - ax])."""
+    for j in range(col.shape[1]):
+        acc[j] = 0.0
+    for i in range(2 * ax):
+        xs = u64(x0 - ax + i)
+        for j in range(col.shape[1]):
+            acc[j] += col[xs, j]
+
+
+@njit(cache=True, inline="always")
+def _window_key(s, j, jlo, nd, pack_mask):
+    """The order key of window cost s at column j (BIG_KEY where j < jlo: d > x - rx), with
+    d's low bits where pack_mask is set (see :func:`row_cost`)."""
+    k = float_bits(s)
+    k = k if k >= 0 else k ^ 0x7FFFFFFF
+    k = k | ((nd - 1 - j) & pack_mask)
+    return k if j >= jlo else BIG_KEY
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def row_cost(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, sr, ir, n_inv):
     """Window costs of one row as order keys, keys[x, j] for x0 <= x < x1.
 
@@ -298,12 +320,7 @@ def row_cost(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, 
     sl/il, sr/ir: zncc window sums and inverse norms of this row (left, padded right).
     """
     nd = col.shape[1]
-    for j in range(nd):
-        acc[j] = 0.0
-    for i in range(2 * ax):
-        xs = u64(x0 - ax + i)
-        for j in range(nd):
-            acc[j] += col[xs, j]
+    _start_window_sums(col, acc, x0, ax)
     for i in range(x1 - x0):
         x = x0 + i
         xi = u64(x)
@@ -317,17 +334,12 @@ def row_cost(col, acc, keys, x0, x1, rx, ax, max_disp, kind, pack_mask, sl, il, 
                 s = acc[j] + col[xa, j]
                 acc[j] = s - col[xb, j]
                 c = np.float32(1.0) - (s - a * sr[xi + u64(j)]) * b * ir[xi + u64(j)]
-                k = float_bits(c)
-                k = k if k >= 0 else k ^ 0x7FFFFFFF
-                keys[xi, j] = k if j >= jlo else BIG_KEY
+                keys[xi, j] = _window_key(c, j, jlo, nd, 0)
         else:
             for j in range(nd):
                 s = acc[j] + col[xa, j]
                 acc[j] = s - col[xb, j]
-                k = float_bits(s)
-                k = k if k >= 0 else k ^ 0x7FFFFFFF
-                k = k | ((nd - 1 - j) & pack_mask)
-                keys[xi, j] = k if j >= jlo else BIG_KEY
+                keys[xi, j] = _window_key(s, j, jlo, nd, pack_mask)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -338,12 +350,7 @@ def packed_row_keys(col, acc, keys, x0, x1, rx, ax, max_disp, pack_mask, best, m
     (the running minimum :func:`stereo.winner.wta_row` takes, from the keys still in
     registers)."""
     nd = col.shape[1]
-    for j in range(nd):
-        acc[j] = 0.0
-    for i in range(2 * ax):
-        xs = u64(x0 - ax + i)
-        for j in range(nd):
-            acc[j] += col[xs, j]
+    _start_window_sums(col, acc, x0, ax)
     for i in range(x1 - x0):
         x = x0 + i
         xi = u64(x)
@@ -354,10 +361,7 @@ def packed_row_keys(col, acc, keys, x0, x1, rx, ax, max_disp, pack_mask, best, m
         for j in range(nd):
             s = acc[j] + col[xa, j]
             acc[j] = s - col[xb, j]
-            k = float_bits(s)
-            k = k if k >= 0 else k ^ 0x7FFFFFFF
-            k = k | ((nd - 1 - j) & pack_mask)
-            k = k if j >= jlo else BIG_KEY
+            k = _window_key(s, j, jlo, nd, pack_mask)
             keys[xi, j] = k
             low = min(low, k)
             r = xi + u64(j)

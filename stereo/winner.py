@@ -77,6 +77,7 @@ def packed_wta_row(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, ds
     """:func:`wta_row`'s left winners where the keys carry d (pack_mask != 0) and dl[x] holds
     each pixel's smallest key on entry (:func:`stereo.costs.packed_row_keys`, which takes the
     right view's minima too); writes dl and dsub as :func:`wta_row` does."""
+    # min_r / arg_r are not read or written when the minima are given: dl stands in for them
     _wta(keys, x0, x1, rx, max_disp, pack_mask, sub_mode, uniq, dl, dsub, dl, dl, True)
 
 

@@ -180,26 +180,26 @@ def run(suite, *, cache=True, progress: bool = True, log=print) -> Results:
             cap = capture_of[e]
             runner.match_point(points[e], cap, rows=min(cap.shape[0], runner.WARM_UP_ROWS))
         slow_name, slow_k = slowdown()
-        with beside_busy_processes(suite["settings"]["busy"]) as spinners:
+        repeat = {e: slow_k if e == slow_name else 1 for e in engines}
+        settings = suite["settings"]
+        with beside_busy_processes(settings["busy"]) as spinners:
             for r in range(suite["repeats"]):  # rounds interleave the engines
                 # quiet_rounds: the quiet half first in even rounds, last in odd ones
-                halves = (("quiet", "busy") if r % 2 == 0 else ("busy", "quiet")) \
-                    if suite["settings"]["quiet_rounds"] else ("busy",)
+                halves = ("busy",)
+                if settings["quiet_rounds"]:
+                    halves = ("quiet", "busy") if r % 2 == 0 else ("busy", "quiet")
                 for half in halves:
                     if half == "quiet":
                         spinners.pause()
                         for e in engines:
-                            quiet[e].append(_time_point(points[e], capture_of[e],
-                                                        slow_k if e == slow_name else 1)[0])
+                            quiet[e].append(_time_point(points[e], capture_of[e], repeat[e])[0])
                         spinners.resume()
                         continue
                     for e in engines:
                         free[e].append(free_cores())
-                        seconds, maps[e] = _time_point(points[e], capture_of[e],
-                                                       slow_k if e == slow_name else 1)
+                        seconds, maps[e] = _time_point(points[e], capture_of[e], repeat[e])
                         times[e].append(seconds)
-                        if (suite["settings"]["one_thread"]
-                                and points[e]["engine"] not in REFERENCES):
+                        if settings["one_thread"] and points[e]["engine"] not in REFERENCES:
                             single[e].append(_one_thread_time(points[e], capture_of[e]))
         # each reference engine's first entry (the suite may name it as it likes)
         ref_entry = {r: next(e for e in engines if points[e]["engine"] == r) for r in REFERENCES}
@@ -265,9 +265,7 @@ def _one_thread_time(point, capture) -> float:
     asked = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        t = time.perf_counter()
-        maps = runner.match_point(point, capture)
-        return (time.perf_counter() - t) / len(maps)
+        return _time_point(point, capture)[0]
     finally:
         numba.set_num_threads(asked)
 
